@@ -1,0 +1,77 @@
+//! `planguard`: learn failure-aware plans from a few demonstrations, and check them in simulation.
+//!
+//! This binary is thin on purpose: argument parsing, progress and error reporting only. Every
+//! subcommand lives in its own module and calls into the library crates.
+
+mod cmd_data;
+mod cmd_dmp;
+mod cmd_nn;
+mod cmd_robot;
+mod cmd_sim;
+
+use clap::{Parser, Subcommand};
+
+/// Learn a failure-aware plan from a few demonstrations and run it with a check after every action.
+#[derive(Parser, Debug)]
+#[command(name = "planguard", version, about, long_about = None, after_help = EXAMPLES)]
+struct Cli {
+    /// More log output (-v info, -vv debug). Logs go to stderr.
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    verbose: u8,
+    #[command(subcommand)]
+    command: Command,
+}
+
+const EXAMPLES: &str = "\
+Examples:
+  planguard sim run --scenario assets/scenarios/ser.toml --task assets/tasks/pick_place.toml --episodes 100 --seed 0
+  planguard robot check assets/robots/fetch.urdf --joints 0,0,0,0,0,0,0
+  planguard sim features
+";
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run, inspect and benchmark the simulated world.
+    Sim(cmd_sim::SimArgs),
+    /// Inspect a robot description (URDF): joint table and forward kinematics.
+    Robot(cmd_robot::RobotArgs),
+    /// Inspect, validate, merge, import and export episode datasets.
+    Data(cmd_data::DataArgs),
+    /// Fit and roll out Dynamic Movement Primitives from CSV trajectories.
+    Dmp(cmd_dmp::DmpArgs),
+    /// Train the Action Model or the Detect Model.
+    Train(cmd_nn::TrainArgs),
+    /// Segment demonstrations into action fragments with a trained Action Model.
+    Segment(cmd_nn::SegmentArgs),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    init_logging(cli.verbose);
+    let result = match cli.command {
+        Command::Sim(a) => cmd_sim::run(a),
+        Command::Robot(a) => cmd_robot::run(a),
+        Command::Data(a) => cmd_data::run(a),
+        Command::Dmp(a) => cmd_dmp::run(a),
+        Command::Train(a) => cmd_nn::run_train(a),
+        Command::Segment(a) => cmd_nn::run_segment(a),
+    };
+    if let Err(err) = result {
+        eprintln!("error: {err:#}");
+        std::process::exit(1);
+    }
+}
+
+fn init_logging(verbose: u8) {
+    let level = match verbose {
+        0 => "warn",
+        1 => "info",
+        _ => "debug",
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_env("PLANGUARD_LOG")
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(level));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .init();
+}
