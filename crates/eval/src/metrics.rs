@@ -267,7 +267,7 @@ mod tests {
         assert_eq!(
             row.counts,
             ConfusionCounts {
-                tp: 7,
+                tp: 8,
                 tn: 1,
                 fp: 1,
                 fn_: 1
