@@ -13,10 +13,14 @@
 mod action;
 mod data;
 mod detect;
+mod detector;
 mod error;
 mod layers;
+mod maml;
+mod metrics;
 mod params;
 mod rng;
+mod stages;
 
 pub use action::{
     train_action_model, vote, ActionModel, ActionModelConfig, ActionTrainConfig, EpochReport,
@@ -24,10 +28,24 @@ pub use action::{
 };
 pub use data::{check_finite, pad_to, resample, window_starts, Normalizer, Sequence, Window};
 pub use detect::{DetectModel, DetectModelConfig};
+pub use detector::{
+    fine_tune, fine_tune_set, Detector, FineTuneConfig, FineTuneCurve, LabeledWindow, Verdict,
+};
 pub use error::{NnError, Result};
 pub use layers::{layer_norm, linear, softmax_last, Activation, Functional, Loss, Mlp};
+pub use maml::{
+    accuracy, adapt, adapt_path, adapted_accuracy, hessian_vector_product, meta_gradient,
+    outer_loss, task_loss, MamlConfig, MamlTrainer, MetaGradient, Task,
+};
+pub use metrics::{
+    edit_score, f1_at_overlap, frame_accuracy, segmentation_scores, segments, Segment,
+    SegmentationScores,
+};
 pub use params::{
     axpy, dot, flatten, global_norm, init_params, scale, value_and_grad, Adam, Init, ParamSet,
     ParamSpec,
 };
 pub use rng::Rng;
+pub use stages::{
+    stage_window, stage_windows, windows_tensor, Fragment, Stage, StageCategories, TaskSampler,
+};

@@ -1,0 +1,263 @@
+//! Fine-tuning the meta-learned Detect Model into a per-action [`Detector`] (paper section 3.4).
+
+use crate::data::{Normalizer, Window};
+use crate::detect::DetectModel;
+use crate::error::{CandleContext, NnError, Result};
+use crate::layers::{softmax_last, Functional};
+use crate::params::{axpy, value_and_grad, ParamSet};
+use crate::rng::Rng;
+use crate::stages::{stage_windows, windows_tensor, Fragment, Stage};
+use candle_core::{DType, Device, Tensor};
+use serde::{Deserialize, Serialize};
+
+/// A window with its fine-tuning label: `success` is true for the end stage of a successful
+/// execution of the detector's action.
+#[derive(Debug, Clone)]
+pub struct LabeledWindow {
+    /// The window.
+    pub window: Window,
+    /// Positive (the action has succeeded) or negative.
+    pub success: bool,
+}
+
+/// The fine-tuning set of `action` (paper section 3.4): positives are end-stage windows of
+/// successful fragments of the action; negatives are its start and middle stages, every stage of
+/// the other actions, and end stages of failed fragments of the action.
+pub fn fine_tune_set(
+    fragments: &[Fragment],
+    action: usize,
+    window_len: usize,
+    crops: usize,
+    rng: &mut Rng,
+) -> Result<Vec<LabeledWindow>> {
+    let mut out = Vec::new();
+    for f in fragments {
+        for st in Stage::ALL {
+            let positive = f.action == action && st == Stage::End && f.success;
+            for w in stage_windows(&f.seq, st, window_len, crops.max(1), rng)? {
+                out.push(LabeledWindow {
+                    window: w,
+                    success: positive,
+                });
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Fine-tuning settings. `Default`: 15 full-batch SGD steps of rate 0.05, threshold 0.5.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FineTuneConfig {
+    /// Gradient steps (the paper converges in about 10-15).
+    pub steps: usize,
+    /// SGD learning rate.
+    pub lr: f64,
+    /// Probability of success above which a check passes.
+    pub threshold: f64,
+}
+
+impl Default for FineTuneConfig {
+    fn default() -> Self {
+        Self {
+            steps: 15,
+            lr: 0.05,
+            threshold: 0.5,
+        }
+    }
+}
+
+/// Held-out performance after each fine-tuning step (index 0 = before fine-tuning): the data of
+/// the paper's Figure 3.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FineTuneCurve {
+    /// Held-out accuracy per step.
+    pub accuracy: Vec<f64>,
+    /// Held-out balanced accuracy (mean of the per-class recalls) per step.
+    pub balanced_accuracy: Vec<f64>,
+    /// Class-balanced training loss per step.
+    pub train_loss: Vec<f64>,
+}
+
+/// The answer of a check.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Verdict {
+    /// True if the action is judged successful (`probability >= threshold`).
+    pub success: bool,
+    /// Probability of success from the network.
+    pub probability: f64,
+}
+
+/// A fine-tuned per-action failure detector: `Detector_a(s)` of the paper.
+#[derive(Debug, Clone)]
+pub struct Detector {
+    /// The action this detector checks (its name in the plan).
+    pub action: String,
+    /// Architecture.
+    pub model: DetectModel,
+    /// Fine-tuned weights.
+    pub params: ParamSet,
+    /// Input normalisation (the meta-model's).
+    pub norm: Normalizer,
+    /// Decision threshold on the success probability.
+    pub threshold: f64,
+}
+
+impl Detector {
+    /// Checks one window (the end stage of an execution, see [`crate::stage_window`]).
+    pub fn check(&self, window: &Window) -> Result<Verdict> {
+        Ok(self.check_many(std::slice::from_ref(window))?[0])
+    }
+
+    /// Checks several windows in one batch.
+    pub fn check_many(&self, windows: &[Window]) -> Result<Vec<Verdict>> {
+        let c = &self.model.config;
+        for (k, w) in windows.iter().enumerate() {
+            if w.len != c.window_len || w.dim != c.input_dim || w.data.len() != w.len * w.dim {
+                return Err(NnError::Shape {
+                    what: format!("window {k} given to detector '{}'", self.action),
+                    expected: format!("{} x {}", c.window_len, c.input_dim),
+                    found: format!("{} x {} ({} values)", w.len, w.dim, w.data.len()),
+                });
+            }
+            crate::data::check_finite(&w.data, "window given to a detector")?;
+        }
+        let refs: Vec<&Window> = windows.iter().collect();
+        let probs = success_probabilities(&self.model, &self.params.tensors, &refs, &self.norm)?;
+        Ok(probs
+            .into_iter()
+            .map(|p| Verdict {
+                success: p >= self.threshold,
+                probability: p,
+            })
+            .collect())
+    }
+}
+
+fn success_probabilities(
+    model: &DetectModel,
+    params: &[Tensor],
+    windows: &[&Window],
+    norm: &Normalizer,
+) -> Result<Vec<f64>> {
+    let x = windows_tensor(windows, norm, model.dtype())?;
+    let p = softmax_last(&model.forward(params, &x)?)?;
+    p.narrow(1, 1, 1)
+        .and_then(|t| t.flatten_all())
+        .and_then(|t| t.to_dtype(DType::F64))
+        .and_then(|t| t.to_vec1::<f64>())
+        .ctx("reading probabilities")
+}
+
+/// Class-balanced cross-entropy: the mean loss over positives and over negatives, averaged, so a
+/// handful of positives is not drowned by the negatives.
+fn balanced_loss(logits: &Tensor, y: &Tensor, weights: &Tensor) -> Result<Tensor> {
+    let lsm = candle_nn::ops::log_softmax(logits, 1).ctx("balanced loss")?;
+    lsm.gather(&y.unsqueeze(1)?, 1)
+        .and_then(|t| t.squeeze(1))
+        .and_then(|t| (t * weights)?.sum_all())
+        .and_then(|t| t.neg())
+        .ctx("balanced loss")
+}
+
+fn labels_and_weights(data: &[LabeledWindow], dtype: DType) -> Result<(Tensor, Tensor)> {
+    let pos = data.iter().filter(|d| d.success).count();
+    let neg = data.len() - pos;
+    let y: Vec<u32> = data.iter().map(|d| u32::from(d.success)).collect();
+    let classes = (pos > 0) as usize + (neg > 0) as usize;
+    let w: Vec<f64> = data
+        .iter()
+        .map(|d| 1.0 / (classes as f64 * if d.success { pos } else { neg } as f64))
+        .collect();
+    let n = data.len();
+    Ok((
+        Tensor::from_vec(y, n, &Device::Cpu).ctx("labels")?,
+        Tensor::from_vec(w, n, &Device::Cpu)
+            .and_then(|t| t.to_dtype(dtype))
+            .ctx("weights")?,
+    ))
+}
+
+fn scores(
+    model: &DetectModel,
+    params: &[Tensor],
+    data: &[LabeledWindow],
+    norm: &Normalizer,
+    thr: f64,
+) -> Result<(f64, f64)> {
+    let refs: Vec<&Window> = data.iter().map(|d| &d.window).collect();
+    let p = success_probabilities(model, params, &refs, norm)?;
+    let (mut tp, mut tn, mut np, mut nn) = (0usize, 0usize, 0usize, 0usize);
+    for (pr, d) in p.iter().zip(data) {
+        let said = *pr >= thr;
+        if d.success {
+            np += 1;
+            tp += usize::from(said);
+        } else {
+            nn += 1;
+            tn += usize::from(!said);
+        }
+    }
+    let acc = (tp + tn) as f64 / data.len().max(1) as f64;
+    let recalls: Vec<f64> = [(tp, np), (tn, nn)]
+        .iter()
+        .filter(|(_, n)| *n > 0)
+        .map(|(k, n)| *k as f64 / *n as f64)
+        .collect();
+    let bal = recalls.iter().sum::<f64>() / recalls.len().max(1) as f64;
+    Ok((acc, bal))
+}
+
+/// Fine-tunes the meta-learned weights on `train` with full-batch SGD and class-balanced
+/// cross-entropy, recording the held-out curve after every step; returns the Detector after the
+/// last step.
+pub fn fine_tune(
+    model: &DetectModel,
+    meta_params: &ParamSet,
+    norm: &Normalizer,
+    train: &[LabeledWindow],
+    heldout: &[LabeledWindow],
+    cfg: &FineTuneConfig,
+    action: &str,
+) -> Result<(Detector, FineTuneCurve)> {
+    if train.is_empty() {
+        return Err(NnError::Empty {
+            what: format!("fine-tuning set of detector '{action}'"),
+        });
+    }
+    if !train.iter().any(|d| d.success) {
+        return Err(NnError::Empty {
+            what: format!("positive (successful end-stage) windows for detector '{action}'"),
+        });
+    }
+    let refs: Vec<&Window> = train.iter().map(|d| &d.window).collect();
+    let x = windows_tensor(&refs, norm, model.dtype())?;
+    let (y, w) = labels_and_weights(train, model.dtype())?;
+    let mut params = meta_params.tensors.clone();
+    let mut curve = FineTuneCurve {
+        accuracy: Vec::new(),
+        balanced_accuracy: Vec::new(),
+        train_loss: Vec::new(),
+    };
+    for step in 0..=cfg.steps {
+        let (loss, g) = value_and_grad(&params, |p| balanced_loss(&model.forward(p, &x)?, &y, &w))?;
+        if !heldout.is_empty() {
+            let (a, b) = scores(model, &params, heldout, norm, cfg.threshold)?;
+            curve.accuracy.push(a);
+            curve.balanced_accuracy.push(b);
+        }
+        curve.train_loss.push(loss);
+        if step < cfg.steps {
+            params = axpy(&params, -cfg.lr, &g)?;
+        }
+    }
+    Ok((
+        Detector {
+            action: action.to_string(),
+            model: model.clone(),
+            params: meta_params.with_tensors(params),
+            norm: norm.clone(),
+            threshold: cfg.threshold,
+        },
+        curve,
+    ))
+}

@@ -1,0 +1,322 @@
+//! Stage categories (paper section 3.4): each action fragment is split into start, middle and end
+//! stages, giving C x 3 categories from which MAML draws its binary tasks.
+
+use crate::data::{resample, Normalizer, Sequence, Window};
+use crate::error::{CandleContext, NnError, Result};
+use crate::maml::Task;
+use crate::rng::Rng;
+use candle_core::{DType, Device, Tensor};
+use serde::{Deserialize, Serialize};
+
+/// The three stages of an action execution.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum Stage {
+    /// The first third: the action is starting.
+    Start,
+    /// The middle third: the motion itself.
+    Middle,
+    /// The last third: the state the action should have produced (what a Detector checks).
+    End,
+}
+
+impl Stage {
+    /// All stages in order.
+    pub const ALL: [Stage; 3] = [Stage::Start, Stage::Middle, Stage::End];
+
+    /// 0, 1, 2.
+    pub fn index(self) -> usize {
+        self as usize
+    }
+
+    /// Steps `start..end` of this stage in a fragment of `len` steps (equal thirds, each at
+    /// least one step; very short fragments give overlapping stages).
+    pub fn range(self, len: usize) -> (usize, usize) {
+        let len = len.max(1);
+        let a = len / 3;
+        let b = (2 * len) / 3;
+        let (s, e) = match self {
+            Stage::Start => (0, a),
+            Stage::Middle => (a, b),
+            Stage::End => (b, len),
+        };
+        if e > s {
+            (s, e)
+        } else {
+            let s = s.min(len - 1);
+            (s, s + 1)
+        }
+    }
+}
+
+/// One action fragment: the steps of one execution of one action, and whether it succeeded.
+#[derive(Debug, Clone)]
+pub struct Fragment {
+    /// Action label in `0..C`.
+    pub action: usize,
+    /// The fragment's observations.
+    pub seq: Sequence,
+    /// Whether the action succeeded (true for all of a successful demonstration).
+    pub success: bool,
+}
+
+/// The window of one stage of a fragment: the stage's steps resampled to `window_len`.
+pub fn stage_window(seq: &Sequence, stage: Stage, window_len: usize) -> Result<Window> {
+    if seq.is_empty() {
+        return Err(NnError::Empty {
+            what: "fragment".into(),
+        });
+    }
+    let (s, e) = stage.range(seq.len());
+    resample(seq, s, e, window_len)
+}
+
+/// Windows of one stage: the exact stage window, plus `crops - 1` seeded random crops (a
+/// sub-interval of at least 60% of the stage, shifted by up to 20% of it), to give small
+/// demonstration sets some variety.
+pub fn stage_windows(
+    seq: &Sequence,
+    stage: Stage,
+    window_len: usize,
+    crops: usize,
+    rng: &mut Rng,
+) -> Result<Vec<Window>> {
+    let mut out = vec![stage_window(seq, stage, window_len)?];
+    let (s, e) = stage.range(seq.len());
+    let n = e - s;
+    for _ in 1..crops {
+        let width = ((n as f64) * rng.range(0.6, 1.0)).round().max(1.0) as usize;
+        let shift = (n as f64 * 0.2) as isize;
+        let off = if shift > 0 {
+            rng.below(2 * shift as usize + 1) as isize - shift
+        } else {
+            0
+        };
+        let lo = (s as isize + off).clamp(0, (seq.len() - width.min(seq.len())) as isize) as usize;
+        let hi = (lo + width).min(seq.len());
+        out.push(resample(seq, lo, hi, window_len)?);
+    }
+    Ok(out)
+}
+
+/// The C x 3 stage categories: `windows[action * 3 + stage]`.
+#[derive(Debug, Clone)]
+pub struct StageCategories {
+    /// Number of actions C.
+    pub num_actions: usize,
+    /// Windows per category, index `action * 3 + stage.index()`.
+    pub windows: Vec<Vec<Window>>,
+}
+
+impl StageCategories {
+    /// Splits every fragment (successful or not: the stage, not the outcome, is the category)
+    /// into stage windows.
+    pub fn from_fragments(
+        fragments: &[Fragment],
+        num_actions: usize,
+        window_len: usize,
+        crops: usize,
+        rng: &mut Rng,
+    ) -> Result<Self> {
+        let mut windows = vec![Vec::new(); num_actions * 3];
+        for (k, f) in fragments.iter().enumerate() {
+            if f.action >= num_actions {
+                return Err(NnError::Label {
+                    what: format!("fragment {k}"),
+                    label: f.action,
+                    num_classes: num_actions,
+                });
+            }
+            for st in Stage::ALL {
+                windows[f.action * 3 + st.index()].extend(stage_windows(
+                    &f.seq,
+                    st,
+                    window_len,
+                    crops.max(1),
+                    rng,
+                )?);
+            }
+        }
+        Ok(Self {
+            num_actions,
+            windows,
+        })
+    }
+
+    /// The windows of one (action, stage) category.
+    pub fn get(&self, action: usize, stage: Stage) -> &[Window] {
+        &self.windows[action * 3 + stage.index()]
+    }
+
+    /// Indices of categories with at least one window.
+    pub fn non_empty(&self) -> Vec<usize> {
+        (0..self.windows.len())
+            .filter(|&i| !self.windows[i].is_empty())
+            .collect()
+    }
+
+    /// A normaliser over every step of every window.
+    pub fn normalizer(&self) -> Result<Normalizer> {
+        let dim = self
+            .windows
+            .iter()
+            .flatten()
+            .next()
+            .map(|w| w.dim)
+            .ok_or_else(|| NnError::Empty {
+                what: "stage categories (no windows)".into(),
+            })?;
+        Normalizer::fit(self.windows.iter().flatten().map(|w| &w.data[..]), dim)
+    }
+}
+
+/// Stacks normalised windows into a `[N, len, dim]` tensor of `dtype`.
+pub fn windows_tensor(windows: &[&Window], norm: &Normalizer, dtype: DType) -> Result<Tensor> {
+    let first = windows.first().ok_or_else(|| NnError::Empty {
+        what: "window batch".into(),
+    })?;
+    let (len, dim) = (first.len, first.dim);
+    if dim != norm.dim() {
+        return Err(NnError::Shape {
+            what: "window features".into(),
+            expected: format!("{} (the normaliser's)", norm.dim()),
+            found: format!("{dim}"),
+        });
+    }
+    let mut buf = Vec::with_capacity(windows.len() * len * dim);
+    for (k, w) in windows.iter().enumerate() {
+        if w.len != len || w.dim != dim {
+            return Err(NnError::Shape {
+                what: format!("window {k} of a batch"),
+                expected: format!("{len} x {dim}"),
+                found: format!("{} x {}", w.len, w.dim),
+            });
+        }
+        buf.extend(norm.apply(&w.data));
+    }
+    Tensor::from_vec(buf, (windows.len(), len, dim), &Device::Cpu)
+        .and_then(|t| t.to_dtype(dtype))
+        .ctx("stacking windows")
+}
+
+/// Draws MAML's binary tasks from stage categories (paper: two random categories, labelled 0/1).
+#[derive(Debug, Clone)]
+pub struct TaskSampler<'a> {
+    /// The categories.
+    pub categories: &'a StageCategories,
+    /// Input normalisation.
+    pub norm: &'a Normalizer,
+    /// Support windows per class.
+    pub shots: usize,
+    /// Query windows per class.
+    pub queries: usize,
+    /// Tensor dtype.
+    pub dtype: DType,
+}
+
+impl TaskSampler<'_> {
+    /// One task; support and query are disjoint when the category has enough windows.
+    pub fn sample(&self, rng: &mut Rng) -> Result<Task> {
+        let cats = self.categories.non_empty();
+        if cats.len() < 2 {
+            return Err(NnError::Empty {
+                what: format!(
+                    "stage categories: need 2 non-empty categories, have {}",
+                    cats.len()
+                ),
+            });
+        }
+        let a = cats[rng.below(cats.len())];
+        let mut b = cats[rng.below(cats.len() - 1)];
+        if b == a {
+            b = cats[cats.len() - 1];
+        }
+        let mut sx = Vec::new();
+        let mut sy = Vec::new();
+        let mut qx = Vec::new();
+        let mut qy = Vec::new();
+        for (label, cat) in [(0u32, a), (1u32, b)] {
+            let pool = &self.categories.windows[cat];
+            let mut idx: Vec<usize> = (0..pool.len()).collect();
+            rng.shuffle(&mut idx);
+            let need = self.shots + self.queries;
+            let picks: Vec<usize> = (0..need)
+                .map(|i| {
+                    if i < idx.len() {
+                        idx[i]
+                    } else {
+                        idx[rng.below(idx.len())]
+                    }
+                })
+                .collect();
+            for (i, &p) in picks.iter().enumerate() {
+                if i < self.shots {
+                    sx.push(&pool[p]);
+                    sy.push(label);
+                } else {
+                    qx.push(&pool[p]);
+                    qy.push(label);
+                }
+            }
+        }
+        let y = |v: Vec<u32>| {
+            let n = v.len();
+            Tensor::from_vec(v, n, &Device::Cpu).ctx("task labels")
+        };
+        Ok(Task {
+            support_x: windows_tensor(&sx, self.norm, self.dtype)?,
+            support_y: y(sy)?,
+            query_x: windows_tensor(&qx, self.norm, self.dtype)?,
+            query_y: y(qy)?,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stages_partition_a_fragment() {
+        assert_eq!(Stage::Start.range(9), (0, 3));
+        assert_eq!(Stage::Middle.range(9), (3, 6));
+        assert_eq!(Stage::End.range(9), (6, 9));
+        assert_eq!(Stage::Start.range(1), (0, 1));
+        assert_eq!(Stage::End.range(2), (1, 2));
+    }
+
+    #[test]
+    fn sampler_needs_two_categories_and_gives_balanced_tasks() {
+        let seq = Sequence::new((0..18).map(|v| v as f32).collect(), 2).unwrap();
+        let frags = vec![Fragment {
+            action: 0,
+            seq,
+            success: true,
+        }];
+        let mut rng = Rng::new(3);
+        let cats = StageCategories::from_fragments(&frags, 2, 4, 2, &mut rng).unwrap();
+        assert_eq!(cats.non_empty(), vec![0, 1, 2]);
+        let norm = cats.normalizer().unwrap();
+        let s = TaskSampler {
+            categories: &cats,
+            norm: &norm,
+            shots: 3,
+            queries: 2,
+            dtype: DType::F32,
+        };
+        let t = s.sample(&mut rng).unwrap();
+        assert_eq!(t.support_x.dims(), &[6, 4, 2]);
+        assert_eq!(
+            t.support_y.to_vec1::<u32>().unwrap(),
+            vec![0, 0, 0, 1, 1, 1]
+        );
+        let one = StageCategories {
+            num_actions: 1,
+            windows: vec![cats.windows[0].clone(), vec![], vec![]],
+        };
+        let s1 = TaskSampler {
+            categories: &one,
+            ..s
+        };
+        assert!(matches!(s1.sample(&mut rng), Err(NnError::Empty { .. })));
+    }
+}
