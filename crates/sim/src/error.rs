@@ -1,0 +1,110 @@
+//! The crate's one error type.
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong when loading or running the simulated world. Every variant
+/// names the file (or the object) and what is wrong, so the CLI can print it as is.
+#[non_exhaustive]
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// A file could not be read.
+    #[error("cannot read {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// A TOML file is malformed or misses fields.
+    #[error("{path}: malformed TOML: {message}")]
+    Toml {
+        /// The file.
+        path: PathBuf,
+        /// The parser's message (with line and column).
+        message: String,
+    },
+    /// A file parsed but a value is invalid (negative size, NaN, empty range, ...).
+    #[error("{path}: invalid value for `{field}`: {message}")]
+    Invalid {
+        /// The file (or `<memory>`).
+        path: PathBuf,
+        /// The offending field.
+        field: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A task names an object the scenario does not have.
+    #[error("{path}: action {index} (`{action}`) names unknown object `{name}`; the scenario has: {known}")]
+    UnknownObject {
+        /// The task file.
+        path: PathBuf,
+        /// Index of the action in the task.
+        index: usize,
+        /// The action label.
+        action: String,
+        /// The unknown name.
+        name: String,
+        /// The names the scenario defines.
+        known: String,
+    },
+    /// The URDF could not be parsed.
+    #[error("{path}: cannot parse URDF: {message}")]
+    Urdf {
+        /// The file.
+        path: PathBuf,
+        /// The parser's message.
+        message: String,
+    },
+    /// The URDF lacks the structure the simulator needs.
+    #[error("{path}: robot description is not usable: {message}")]
+    RobotStructure {
+        /// The file.
+        path: PathBuf,
+        /// What is missing.
+        message: String,
+    },
+    /// A command-line style input had the wrong shape (e.g. 6 joint values instead of 7).
+    #[error("wrong shape for {what}: expected {expected}, got {got}")]
+    Shape {
+        /// What was being read.
+        what: String,
+        /// Expected count.
+        expected: usize,
+        /// Actual count.
+        got: usize,
+    },
+    /// The physics produced non-finite or exploding values.
+    #[error("physics became invalid at step {step}: {message}")]
+    Physics {
+        /// Control step at which it was detected.
+        step: usize,
+        /// What was detected.
+        message: String,
+    },
+    /// An output file could not be written.
+    #[error("cannot write {path}: {source}")]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+}
+
+/// Result alias of this crate.
+pub type Result<T> = std::result::Result<T, SimError>;
+
+/// Writes `contents` to `path` through a temp file and a rename, so a reader never sees a
+/// half-written file.
+pub fn write_atomic(path: &std::path::Path, contents: &[u8]) -> Result<()> {
+    let tmp = path.with_extension(format!(
+        "{}.tmp",
+        path.extension().and_then(|e| e.to_str()).unwrap_or("out")
+    ));
+    let werr = |source| SimError::Write {
+        path: path.to_path_buf(),
+        source,
+    };
+    std::fs::write(&tmp, contents).map_err(werr)?;
+    std::fs::rename(&tmp, path).map_err(werr)
+}

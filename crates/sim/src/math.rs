@@ -1,0 +1,227 @@
+//! Small f64 rigid-transform maths for kinematics (rapier works in f32; kinematics and the
+//! supervisor work in f64 so forward kinematics is exact to the printed digits).
+
+use serde::{Deserialize, Serialize};
+
+/// A 3-vector.
+pub type V3 = [f64; 3];
+
+/// Adds two vectors.
+pub fn add(a: V3, b: V3) -> V3 {
+    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+}
+/// Subtracts `b` from `a`.
+pub fn sub(a: V3, b: V3) -> V3 {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+/// Scales a vector.
+pub fn scale(a: V3, s: f64) -> V3 {
+    [a[0] * s, a[1] * s, a[2] * s]
+}
+/// Dot product.
+pub fn dot(a: V3, b: V3) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+/// Cross product.
+pub fn cross(a: V3, b: V3) -> V3 {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+/// Euclidean norm.
+pub fn norm(a: V3) -> f64 {
+    dot(a, a).sqrt()
+}
+
+/// Wraps an angle to (-pi, pi].
+pub fn wrap_angle(a: f64) -> f64 {
+    let mut x = a % (2.0 * std::f64::consts::PI);
+    if x > std::f64::consts::PI {
+        x -= 2.0 * std::f64::consts::PI;
+    } else if x <= -std::f64::consts::PI {
+        x += 2.0 * std::f64::consts::PI;
+    }
+    x
+}
+
+/// A 3x3 rotation matrix, row-major.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Mat3(pub [[f64; 3]; 3]);
+
+impl Mat3 {
+    /// The identity rotation.
+    pub const IDENTITY: Mat3 = Mat3([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]);
+
+    /// Rotation by `angle` about a unit `axis` (Rodrigues).
+    pub fn from_axis_angle(axis: V3, angle: f64) -> Mat3 {
+        let n = norm(axis);
+        if n < 1e-12 {
+            return Mat3::IDENTITY;
+        }
+        let [x, y, z] = scale(axis, 1.0 / n);
+        let (s, c) = angle.sin_cos();
+        let t = 1.0 - c;
+        Mat3([
+            [t * x * x + c, t * x * y - s * z, t * x * z + s * y],
+            [t * x * y + s * z, t * y * y + c, t * y * z - s * x],
+            [t * x * z - s * y, t * y * z + s * x, t * z * z + c],
+        ])
+    }
+
+    /// URDF roll-pitch-yaw (fixed axes x, y, z): R = Rz(yaw) Ry(pitch) Rx(roll).
+    pub fn from_rpy(r: f64, p: f64, y: f64) -> Mat3 {
+        let rx = Mat3::from_axis_angle([1.0, 0.0, 0.0], r);
+        let ry = Mat3::from_axis_angle([0.0, 1.0, 0.0], p);
+        let rz = Mat3::from_axis_angle([0.0, 0.0, 1.0], y);
+        rz.mul(&ry).mul(&rx)
+    }
+
+    /// Rotation about z.
+    pub fn rot_z(yaw: f64) -> Mat3 {
+        Mat3::from_axis_angle([0.0, 0.0, 1.0], yaw)
+    }
+
+    /// Matrix product.
+    pub fn mul(&self, o: &Mat3) -> Mat3 {
+        let mut m = [[0.0; 3]; 3];
+        for (i, row) in m.iter_mut().enumerate() {
+            for (j, v) in row.iter_mut().enumerate() {
+                *v = (0..3).map(|k| self.0[i][k] * o.0[k][j]).sum();
+            }
+        }
+        Mat3(m)
+    }
+
+    /// Matrix-vector product.
+    pub fn apply(&self, v: V3) -> V3 {
+        [dot(self.0[0], v), dot(self.0[1], v), dot(self.0[2], v)]
+    }
+
+    /// Transpose (= inverse for rotations).
+    pub fn transpose(&self) -> Mat3 {
+        let m = self.0;
+        Mat3([
+            [m[0][0], m[1][0], m[2][0]],
+            [m[0][1], m[1][1], m[2][1]],
+            [m[0][2], m[1][2], m[2][2]],
+        ])
+    }
+
+    /// Column `j` (the image of basis vector j).
+    pub fn col(&self, j: usize) -> V3 {
+        [self.0[0][j], self.0[1][j], self.0[2][j]]
+    }
+
+    /// Builds a rotation from its three columns.
+    pub fn from_cols(a: V3, b: V3, c: V3) -> Mat3 {
+        Mat3([[a[0], b[0], c[0]], [a[1], b[1], c[1]], [a[2], b[2], c[2]]])
+    }
+
+    /// Rotation vector (axis * angle) of this rotation, used as an orientation error.
+    pub fn log(&self) -> V3 {
+        let m = self.0;
+        let tr = m[0][0] + m[1][1] + m[2][2];
+        let c = ((tr - 1.0) / 2.0).clamp(-1.0, 1.0);
+        let angle = c.acos();
+        let v = [m[2][1] - m[1][2], m[0][2] - m[2][0], m[1][0] - m[0][1]];
+        if angle < 1e-9 {
+            return scale(v, 0.5);
+        }
+        let s = angle.sin();
+        if s.abs() < 1e-6 {
+            // Near pi: take the axis from the diagonal.
+            let x = ((m[0][0] + 1.0) / 2.0).max(0.0).sqrt();
+            let y = ((m[1][1] + 1.0) / 2.0)
+                .max(0.0)
+                .sqrt()
+                .copysign(m[0][1] + m[1][0]);
+            let z = ((m[2][2] + 1.0) / 2.0)
+                .max(0.0)
+                .sqrt()
+                .copysign(m[0][2] + m[2][0]);
+            return scale([x, y, z], angle);
+        }
+        scale(v, angle / (2.0 * s))
+    }
+
+    /// Yaw of the x axis projected on the ground plane.
+    pub fn yaw(&self) -> f64 {
+        self.0[1][0].atan2(self.0[0][0])
+    }
+}
+
+/// A rigid transform: rotation then translation (`p' = R p + t`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Iso3 {
+    /// Rotation part.
+    pub rot: Mat3,
+    /// Translation part.
+    pub trans: V3,
+}
+
+impl Iso3 {
+    /// The identity transform.
+    pub const IDENTITY: Iso3 = Iso3 {
+        rot: Mat3::IDENTITY,
+        trans: [0.0; 3],
+    };
+
+    /// Builds a transform.
+    pub fn new(rot: Mat3, trans: V3) -> Iso3 {
+        Iso3 { rot, trans }
+    }
+
+    /// Composition `self * o` (apply `o` first).
+    pub fn mul(&self, o: &Iso3) -> Iso3 {
+        Iso3 {
+            rot: self.rot.mul(&o.rot),
+            trans: add(self.rot.apply(o.trans), self.trans),
+        }
+    }
+
+    /// Transforms a point.
+    pub fn apply(&self, p: V3) -> V3 {
+        add(self.rot.apply(p), self.trans)
+    }
+
+    /// Inverse transform.
+    pub fn inverse(&self) -> Iso3 {
+        let rt = self.rot.transpose();
+        Iso3 {
+            rot: rt,
+            trans: scale(rt.apply(self.trans), -1.0),
+        }
+    }
+
+    /// A planar pose (x, y, yaw) lifted to 3D at height z.
+    pub fn planar(x: f64, y: f64, yaw: f64, z: f64) -> Iso3 {
+        Iso3::new(Mat3::rot_z(yaw), [x, y, z])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rpy_and_log_roundtrip() {
+        let r = Mat3::from_rpy(0.3, -0.2, 1.1);
+        let v = r.log();
+        let r2 = Mat3::from_axis_angle(v, norm(v));
+        for i in 0..3 {
+            for j in 0..3 {
+                assert!((r.0[i][j] - r2.0[i][j]).abs() < 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn inverse_composes_to_identity() {
+        let t = Iso3::new(Mat3::from_rpy(0.1, 0.2, 0.3), [1.0, -2.0, 0.5]);
+        let i = t.mul(&t.inverse());
+        assert!(norm(i.trans) < 1e-12);
+        assert!((wrap_angle(7.0) - (7.0 - 2.0 * std::f64::consts::PI)).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,638 @@
+//! Scenario files (TOML): the room, the tables, the cubes, the robot start, noise levels and
+//! randomisation ranges; and the per-episode *draw* that turns a scenario plus a seed into
+//! concrete poses and physical parameters.
+
+use crate::error::{Result, SimError};
+use crate::rng::{derive_seed, Rng};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// A randomised quantity: a plain number, or `{ uniform = [lo, hi] }`, `{ normal = [mean,
+/// std] }` (clamped to mean +- 3 std), `{ lognormal = [median, sigma] }`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Dist {
+    /// A fixed value.
+    Fixed(f64),
+    /// A distribution.
+    Random(DistKind),
+}
+
+/// The distribution families of [`Dist`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DistKind {
+    /// Uniform on [lo, hi].
+    Uniform([f64; 2]),
+    /// Normal (mean, std), clamped to 3 std.
+    Normal([f64; 2]),
+    /// Log-normal (median, sigma of the log).
+    Lognormal([f64; 2]),
+}
+
+impl Dist {
+    /// Draws a value.
+    pub fn sample(&self, rng: &mut Rng) -> f64 {
+        match *self {
+            Dist::Fixed(v) => v,
+            Dist::Random(DistKind::Uniform([a, b])) => rng.range(a, b),
+            Dist::Random(DistKind::Normal([m, s])) => m + s * rng.normal().clamp(-3.0, 3.0),
+            Dist::Random(DistKind::Lognormal([m, s])) => {
+                m * (s * rng.normal().clamp(-3.0, 3.0)).exp()
+            }
+        }
+    }
+
+    fn check(&self, path: &Path, field: &str, min: f64) -> Result<()> {
+        let bad = |m: String| {
+            Err(SimError::Invalid {
+                path: path.to_path_buf(),
+                field: field.to_string(),
+                message: m,
+            })
+        };
+        let (lo, hi) = match *self {
+            Dist::Fixed(v) => (v, v),
+            Dist::Random(DistKind::Uniform([a, b])) => {
+                if a > b {
+                    return bad(format!("uniform range [{a}, {b}] is empty"));
+                }
+                (a, b)
+            }
+            Dist::Random(DistKind::Normal([m, s])) => {
+                if s < 0.0 {
+                    return bad(format!("negative std {s}"));
+                }
+                (m - 3.0 * s, m + 3.0 * s)
+            }
+            Dist::Random(DistKind::Lognormal([m, s])) => {
+                if m <= 0.0 || s < 0.0 {
+                    return bad(format!(
+                        "lognormal needs median > 0 and sigma >= 0, got [{m}, {s}]"
+                    ));
+                }
+                (m * (-3.0 * s).exp(), m * (3.0 * s).exp())
+            }
+        };
+        if !lo.is_finite() || !hi.is_finite() {
+            return bad("value is not finite".into());
+        }
+        if lo < min {
+            return bad(format!("values can go below {min} (range {lo}..{hi})"));
+        }
+        Ok(())
+    }
+}
+
+/// A planar pose in the map frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct Pose2 {
+    /// x (m).
+    pub x: f64,
+    /// y (m).
+    pub y: f64,
+    /// Heading (rad).
+    pub yaw: f64,
+}
+
+/// The room: an axis-aligned rectangle of walls with one doorway.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Room {
+    /// West wall x (m).
+    pub x_min: f64,
+    /// East wall x (m).
+    pub x_max: f64,
+    /// South wall y (m).
+    pub y_min: f64,
+    /// North wall y (m).
+    pub y_max: f64,
+    /// Wall thickness (m).
+    pub wall_thickness: f64,
+    /// The wall holding the doorway: one of `x_min`, `x_max`, `y_min`, `y_max`.
+    pub door_wall: String,
+    /// Doorway centre along its wall (m).
+    pub door_center: f64,
+    /// Doorway width (m).
+    pub door_width: f64,
+}
+
+/// Which side of a table the robot works from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Side {
+    /// From the table's -x side (robot faces +x).
+    #[serde(rename = "-x")]
+    MinusX,
+    /// From +x (robot faces -x).
+    #[serde(rename = "+x")]
+    PlusX,
+    /// From -y (robot faces +y).
+    #[serde(rename = "-y")]
+    MinusY,
+    /// From +y (robot faces -y).
+    #[serde(rename = "+y")]
+    PlusY,
+}
+
+/// A table in the scenario file.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct TableSpec {
+    /// Name used by tasks (e.g. `TableA`).
+    pub name: String,
+    /// Centre x (m).
+    pub x: Dist,
+    /// Centre y (m).
+    pub y: Dist,
+    /// Extent along map x (m).
+    pub length: Dist,
+    /// Extent along map y (m).
+    pub width: Dist,
+    /// Top height (m).
+    pub height: Dist,
+    /// The side the robot approaches from.
+    pub approach: Side,
+}
+
+/// A cube in the scenario file, standing on a table.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct CubeSpec {
+    /// Name used by tasks (e.g. `cube1`).
+    pub name: String,
+    /// The table it stands on.
+    pub table: String,
+    /// Offset from the table centre along map x (m).
+    pub dx: Dist,
+    /// Offset from the table centre along map y (m).
+    pub dy: Dist,
+    /// Yaw (rad).
+    pub yaw: Dist,
+    /// Edge length (m).
+    pub size: Dist,
+}
+
+/// Physical parameters randomised per episode.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct PhysicsSpec {
+    /// Friction coefficient between the cube and the finger pads.
+    pub grip_friction: Dist,
+    /// Friction coefficient between the cube and table tops.
+    pub table_friction: Dist,
+    /// Cube mass (kg).
+    pub cube_mass: Dist,
+    /// Actual / commanded grip force (actuator gain error).
+    pub grip_force_gain: Dist,
+    /// Relative error of the wheel speed (slip), linear.
+    pub wheel_slip: Dist,
+    /// Relative error of the rotation rate (slip), angular.
+    pub turn_slip: Dist,
+    /// Floor roughness: vertical vibration amplitude of the base at 0.5 m/s (m).
+    pub floor_roughness: Dist,
+    /// Vibration frequency (Hz).
+    pub vibration_hz: Dist,
+}
+
+/// Sensor and actuator noise levels.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct NoiseSpec {
+    /// Per-episode localisation bias, std per axis (m).
+    pub loc_bias_xy: f64,
+    /// Per-episode localisation heading bias, std (rad).
+    pub loc_bias_yaw: f64,
+    /// Per-sample localisation noise std (m).
+    pub loc_noise_xy: f64,
+    /// Per-sample localisation heading noise std (rad).
+    pub loc_noise_yaw: f64,
+    /// Wheel encoder noise per sample, relative.
+    pub odom_noise: f64,
+    /// Per-episode joint calibration offset, std (rad).
+    pub joint_bias: f64,
+    /// Joint encoder noise std (rad).
+    pub joint_noise: f64,
+    /// Effort noise std (N m).
+    pub effort_noise: f64,
+    /// Wrist force noise std (N).
+    pub ft_noise: f64,
+    /// Object perception position noise std (m).
+    pub perception_noise: f64,
+    /// Probability a perception sample is dropped even when in view.
+    pub perception_dropout: f64,
+}
+
+/// Where the robot starts.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct StartSpec {
+    /// x (m).
+    pub x: Dist,
+    /// y (m).
+    pub y: Dist,
+    /// Heading (rad).
+    pub yaw: Dist,
+}
+
+/// A scenario file.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Scenario name (e.g. `SeR`).
+    pub name: String,
+    /// One line of description.
+    #[serde(default)]
+    pub description: String,
+    /// Robot start pose.
+    pub start: StartSpec,
+    /// The room with its doorway.
+    pub room: Room,
+    /// Tables.
+    pub tables: Vec<TableSpec>,
+    /// Cubes.
+    pub cubes: Vec<CubeSpec>,
+    /// Randomised physics.
+    pub physics: PhysicsSpec,
+    /// Noise levels.
+    pub noise: NoiseSpec,
+    /// The file the scenario came from (set by `load`).
+    #[serde(skip)]
+    pub path: PathBuf,
+}
+
+/// A concrete table of one episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TableDraw {
+    /// Name.
+    pub name: String,
+    /// Centre x.
+    pub x: f64,
+    /// Centre y.
+    pub y: f64,
+    /// Extent along x.
+    pub length: f64,
+    /// Extent along y.
+    pub width: f64,
+    /// Top height.
+    pub height: f64,
+    /// Approach side.
+    pub approach: Side,
+}
+
+impl TableDraw {
+    /// Whether a map point lies over the table top, with `margin` inside the edges.
+    pub fn contains(&self, x: f64, y: f64, margin: f64) -> bool {
+        (x - self.x).abs() <= self.length / 2.0 - margin
+            && (y - self.y).abs() <= self.width / 2.0 - margin
+    }
+}
+
+/// A concrete cube of one episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CubeDraw {
+    /// Name.
+    pub name: String,
+    /// Table it starts on.
+    pub table: String,
+    /// Centre x.
+    pub x: f64,
+    /// Centre y.
+    pub y: f64,
+    /// Centre z (resting on the table).
+    pub z: f64,
+    /// Yaw.
+    pub yaw: f64,
+    /// Edge length.
+    pub size: f64,
+    /// Mass (kg).
+    pub mass: f64,
+}
+
+/// Concrete physical parameters of one episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PhysicsDraw {
+    /// Cube-pad friction.
+    pub grip_friction: f64,
+    /// Cube-table friction.
+    pub table_friction: f64,
+    /// Actual / commanded grip force.
+    pub grip_force_gain: f64,
+    /// Linear wheel slip.
+    pub wheel_slip: f64,
+    /// Angular slip.
+    pub turn_slip: f64,
+    /// Vibration amplitude (m).
+    pub floor_roughness: f64,
+    /// Vibration frequency (Hz).
+    pub vibration_hz: f64,
+    /// Localisation bias (x, y, yaw).
+    pub loc_bias: [f64; 3],
+    /// Joint calibration offsets (rad).
+    pub joint_bias: [f64; 7],
+}
+
+/// Everything concrete about one episode: what the scenario plus an episode seed produced.
+/// Serialisable so a dataset can record it and replay the episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeDraw {
+    /// Scenario name.
+    pub scenario: String,
+    /// Episode seed.
+    pub seed: u64,
+    /// Robot start pose.
+    pub start: Pose2,
+    /// The room.
+    pub room: Room,
+    /// Tables.
+    pub tables: Vec<TableDraw>,
+    /// Cubes.
+    pub cubes: Vec<CubeDraw>,
+    /// Physical parameters.
+    pub physics: PhysicsDraw,
+    /// Noise levels (copied from the scenario).
+    pub noise: NoiseSpec,
+}
+
+impl PartialEq for NoiseSpec {
+    fn eq(&self, o: &Self) -> bool {
+        serde_json::to_string(self).ok() == serde_json::to_string(o).ok()
+    }
+}
+
+impl EpisodeDraw {
+    /// The table with this name.
+    pub fn table(&self, name: &str) -> Option<&TableDraw> {
+        self.tables.iter().find(|t| t.name == name)
+    }
+    /// The cube with this name.
+    pub fn cube(&self, name: &str) -> Option<&CubeDraw> {
+        self.cubes.iter().find(|c| c.name == name)
+    }
+}
+
+impl Scenario {
+    /// Reads and validates a scenario file.
+    pub fn load(path: impl AsRef<Path>) -> Result<Scenario> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|source| SimError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_toml_str(&text, path)
+    }
+
+    /// Parses and validates scenario TOML (`path` only names it in messages).
+    pub fn from_toml_str(text: &str, path: &Path) -> Result<Scenario> {
+        let mut s: Scenario = toml::from_str(text).map_err(|e| SimError::Toml {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        s.path = path.to_path_buf();
+        s.validate()?;
+        Ok(s)
+    }
+
+    fn validate(&self) -> Result<()> {
+        let p = &self.path;
+        let inv = |field: &str, m: String| {
+            Err(SimError::Invalid {
+                path: p.clone(),
+                field: field.to_string(),
+                message: m,
+            })
+        };
+        if self.tables.is_empty() {
+            return inv("tables", "the scenario has no tables".into());
+        }
+        let mut names: Vec<&str> = Vec::new();
+        for t in &self.tables {
+            if names.contains(&t.name.as_str()) {
+                return inv("tables.name", format!("duplicate object name `{}`", t.name));
+            }
+            names.push(&t.name);
+            t.x.check(p, &format!("tables.{}.x", t.name), f64::MIN)?;
+            t.y.check(p, &format!("tables.{}.y", t.name), f64::MIN)?;
+            t.length
+                .check(p, &format!("tables.{}.length", t.name), 0.05)?;
+            t.width
+                .check(p, &format!("tables.{}.width", t.name), 0.05)?;
+            t.height
+                .check(p, &format!("tables.{}.height", t.name), 0.2)?;
+        }
+        for c in &self.cubes {
+            if names.contains(&c.name.as_str()) {
+                return inv("cubes.name", format!("duplicate object name `{}`", c.name));
+            }
+            names.push(&c.name);
+            if !self.tables.iter().any(|t| t.name == c.table) {
+                return inv(
+                    &format!("cubes.{}.table", c.name),
+                    format!("no table named `{}`", c.table),
+                );
+            }
+            c.size.check(p, &format!("cubes.{}.size", c.name), 0.01)?;
+            c.dx.check(p, &format!("cubes.{}.dx", c.name), f64::MIN)?;
+            c.dy.check(p, &format!("cubes.{}.dy", c.name), f64::MIN)?;
+            c.yaw.check(p, &format!("cubes.{}.yaw", c.name), f64::MIN)?;
+        }
+        let ph = &self.physics;
+        ph.grip_friction.check(p, "physics.grip_friction", 0.0)?;
+        ph.table_friction.check(p, "physics.table_friction", 0.0)?;
+        ph.cube_mass.check(p, "physics.cube_mass", 0.001)?;
+        ph.grip_force_gain
+            .check(p, "physics.grip_force_gain", 0.0)?;
+        ph.wheel_slip.check(p, "physics.wheel_slip", -0.9)?;
+        ph.turn_slip.check(p, "physics.turn_slip", -0.9)?;
+        ph.floor_roughness
+            .check(p, "physics.floor_roughness", 0.0)?;
+        ph.vibration_hz.check(p, "physics.vibration_hz", 0.0)?;
+        let r = &self.room;
+        if !(r.x_max > r.x_min && r.y_max > r.y_min) {
+            return inv(
+                "room",
+                "x_max must exceed x_min and y_max exceed y_min".into(),
+            );
+        }
+        if !["x_min", "x_max", "y_min", "y_max"].contains(&r.door_wall.as_str()) {
+            return inv(
+                "room.door_wall",
+                format!("`{}` is not one of x_min, x_max, y_min, y_max", r.door_wall),
+            );
+        }
+        if r.door_width <= 0.0 || r.wall_thickness <= 0.0 {
+            return inv(
+                "room",
+                "door_width and wall_thickness must be positive".into(),
+            );
+        }
+        let n = &self.noise;
+        for (f, v) in [
+            ("loc_bias_xy", n.loc_bias_xy),
+            ("loc_bias_yaw", n.loc_bias_yaw),
+            ("loc_noise_xy", n.loc_noise_xy),
+            ("loc_noise_yaw", n.loc_noise_yaw),
+            ("odom_noise", n.odom_noise),
+            ("joint_bias", n.joint_bias),
+            ("joint_noise", n.joint_noise),
+            ("effort_noise", n.effort_noise),
+            ("ft_noise", n.ft_noise),
+            ("perception_noise", n.perception_noise),
+            ("perception_dropout", n.perception_dropout),
+        ] {
+            if !v.is_finite() || v < 0.0 {
+                return inv(
+                    &format!("noise.{f}"),
+                    format!("must be a finite number >= 0, got {v}"),
+                );
+            }
+        }
+        Ok(())
+    }
+
+    /// Names of all objects (tables then cubes), for messages.
+    pub fn object_names(&self) -> Vec<String> {
+        self.tables
+            .iter()
+            .map(|t| t.name.clone())
+            .chain(self.cubes.iter().map(|c| c.name.clone()))
+            .collect()
+    }
+
+    /// Draws one episode: poses, sizes and physical parameters from the scenario's ranges,
+    /// using only `seed`. Cubes are kept on their table top (at least half a cube from the edge).
+    pub fn draw(&self, seed: u64) -> EpisodeDraw {
+        let mut rng = Rng::new(derive_seed(seed, "scene"));
+        let start = Pose2 {
+            x: self.start.x.sample(&mut rng),
+            y: self.start.y.sample(&mut rng),
+            yaw: self.start.yaw.sample(&mut rng),
+        };
+        let tables: Vec<TableDraw> = self
+            .tables
+            .iter()
+            .map(|t| TableDraw {
+                name: t.name.clone(),
+                x: t.x.sample(&mut rng),
+                y: t.y.sample(&mut rng),
+                length: t.length.sample(&mut rng),
+                width: t.width.sample(&mut rng),
+                height: t.height.sample(&mut rng),
+                approach: t.approach,
+            })
+            .collect();
+        let mass = self.physics.cube_mass;
+        let cubes = self
+            .cubes
+            .iter()
+            .map(|c| {
+                let t = tables
+                    .iter()
+                    .find(|t| t.name == c.table)
+                    .expect("validated");
+                let size = c.size.sample(&mut rng);
+                let hx = (t.length / 2.0 - size).max(0.0);
+                let hy = (t.width / 2.0 - size).max(0.0);
+                let dx = c.dx.sample(&mut rng).clamp(-hx, hx);
+                let dy = c.dy.sample(&mut rng).clamp(-hy, hy);
+                CubeDraw {
+                    name: c.name.clone(),
+                    table: c.table.clone(),
+                    x: t.x + dx,
+                    y: t.y + dy,
+                    z: t.height + size / 2.0,
+                    yaw: c.yaw.sample(&mut rng),
+                    size,
+                    mass: mass.sample(&mut rng),
+                }
+            })
+            .collect();
+        let ph = &self.physics;
+        let mut prng = Rng::new(derive_seed(seed, "physics"));
+        let n = &self.noise;
+        let physics = PhysicsDraw {
+            grip_friction: ph.grip_friction.sample(&mut prng),
+            table_friction: ph.table_friction.sample(&mut prng),
+            grip_force_gain: ph.grip_force_gain.sample(&mut prng),
+            wheel_slip: ph.wheel_slip.sample(&mut prng),
+            turn_slip: ph.turn_slip.sample(&mut prng),
+            floor_roughness: ph.floor_roughness.sample(&mut prng),
+            vibration_hz: ph.vibration_hz.sample(&mut prng),
+            loc_bias: [
+                prng.gauss(0.0, n.loc_bias_xy),
+                prng.gauss(0.0, n.loc_bias_xy),
+                prng.gauss(0.0, n.loc_bias_yaw),
+            ],
+            joint_bias: std::array::from_fn(|_| prng.gauss(0.0, n.joint_bias)),
+        };
+        EpisodeDraw {
+            scenario: self.name.clone(),
+            seed,
+            start,
+            room: self.room.clone(),
+            tables,
+            cubes,
+            physics,
+            noise: self.noise.clone(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn asset(p: &str) -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../assets")
+            .join(p)
+    }
+
+    #[test]
+    fn shipped_scenarios_load_and_draw_deterministically() {
+        for f in ["scenarios/ser.toml", "scenarios/ver.toml"] {
+            let s = Scenario::load(asset(f)).unwrap();
+            let a = s.draw(3);
+            let b = s.draw(3);
+            assert_eq!(a, b);
+            assert_ne!(a.physics, s.draw(4).physics);
+            for c in &a.cubes {
+                let t = a.table(&c.table).unwrap();
+                assert!(
+                    t.contains(c.x, c.y, c.size / 2.0 - 1e-9),
+                    "{f}: cube off its table"
+                );
+            }
+            let json = serde_json::to_string(&a).unwrap();
+            let back: EpisodeDraw = serde_json::from_str(&json).unwrap();
+            assert_eq!(a, back);
+        }
+    }
+
+    #[test]
+    fn ver_moves_tables_but_ser_does_not() {
+        let ser = Scenario::load(asset("scenarios/ser.toml")).unwrap();
+        let ver = Scenario::load(asset("scenarios/ver.toml")).unwrap();
+        assert_eq!(ser.draw(1).tables, ser.draw(2).tables);
+        assert_ne!(ver.draw(1).tables, ver.draw(2).tables);
+    }
+
+    #[test]
+    fn malformed_toml_names_the_file() {
+        let e = Scenario::from_toml_str("name = ", Path::new("broken.toml")).unwrap_err();
+        let s = e.to_string();
+        assert!(s.contains("broken.toml") && s.contains("malformed"), "{s}");
+    }
+
+    #[test]
+    fn empty_uniform_range_is_rejected() {
+        let text = std::fs::read_to_string(asset("scenarios/ser.toml")).unwrap();
+        let bad = text.replacen(
+            "cube_mass = { uniform = [0.15, 0.45] }",
+            "cube_mass = { uniform = [0.45, 0.15] }",
+            1,
+        );
+        assert_ne!(bad, text);
+        let e = Scenario::from_toml_str(&bad, Path::new("x.toml")).unwrap_err();
+        assert!(
+            e.to_string().contains("physics.cube_mass") && e.to_string().contains("empty"),
+            "{e}"
+        );
+        let bad = text.replacen("door_wall = \"x_min\"", "door_wall = \"ceiling\"", 1);
+        let e = Scenario::from_toml_str(&bad, Path::new("x.toml")).unwrap_err();
+        assert!(e.to_string().contains("door_wall"), "{e}");
+    }
+}
