@@ -1,1 +1,44 @@
-//! planguard-data.
+//! Episode datasets for planguard: a LeRobot-style Parquet folder layout, its reader, writer,
+//! validator and merger, and CSV import/export.
+//!
+//! The paper learns from random robot executions labelled per step by a supervisor (D_M) and
+//! from a few user demonstrations (unlabelled until segmented into D_N). Both live in the same
+//! format, documented in `docs/dataset.md`:
+//!
+//! ```text
+//! DIR/meta/info.json                               DatasetInfo
+//! DIR/meta/episodes.parquet                        one EpisodeMeta per row
+//! DIR/data/chunk-000/episode_000000.parquet        one step per row
+//! ```
+//!
+//! Writing is streaming and resumable ([`DatasetWriter`]), reading is lazy ([`Dataset`]),
+//! [`validate`] lists every problem, [`merge`] joins shards, [`import_csv`] / [`export_csv`]
+//! connect to other tools. The crate does not know the simulator or any ML library.
+
+mod csv;
+mod dataset;
+mod episode;
+mod error;
+mod fsutil;
+mod info;
+mod merge;
+mod parquet_io;
+mod writer;
+
+pub use crate::csv::{export_csv, import_csv, CsvImport, ImportReport};
+pub use crate::dataset::{
+    validate, Dataset, DatasetSummary, OutcomeCounts, Problem, ValidationReport,
+};
+pub use crate::episode::{
+    compute_stages, fragments, ActionOutcome, Episode, EpisodeBuilder, EpisodeKind, EpisodeMeta,
+    Fragment, Stage, Verdict, UNLABELLED,
+};
+pub use crate::error::{DataError, Result};
+pub use crate::info::{
+    DatasetInfo, DEFAULT_ACTION_LABELS, DEFAULT_CHUNKS_SIZE, FORMAT_VERSION, STAGE_NAMES,
+};
+pub use crate::merge::{merge, MergeReport};
+pub use crate::parquet_io::{
+    columns, data_schema, episodes_schema, read_episode_file, EPISODE_META_KEY,
+};
+pub use crate::writer::{DatasetWriter, DEFAULT_FLUSH_EVERY};

@@ -1,0 +1,398 @@
+//! Reading datasets: open, list, read episodes, summarise, validate.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use crate::episode::{Episode, EpisodeMeta, UNLABELLED};
+use crate::error::{DataError, Result};
+use crate::fsutil;
+use crate::info::DatasetInfo;
+use crate::parquet_io::{read_episode_file, read_episodes_table};
+use crate::writer::list_data_files;
+
+/// An opened dataset folder: its description and episode list, with episodes read on demand.
+#[derive(Debug, Clone)]
+pub struct Dataset {
+    dir: PathBuf,
+    info: DatasetInfo,
+    episodes: Vec<EpisodeMeta>,
+}
+
+impl Dataset {
+    /// Opens the dataset at `dir`: reads `meta/info.json` and `meta/episodes.parquet`.
+    /// Data files are only read by [`Dataset::read_episode`] and friends.
+    pub fn open(dir: impl AsRef<Path>) -> Result<Dataset> {
+        let dir = dir.as_ref().to_path_buf();
+        let info = DatasetInfo::read(&dir)?;
+        let table = dir.join("meta").join("episodes.parquet");
+        let episodes = read_episodes_table(&table)?;
+        for w in episodes.windows(2) {
+            if w[1].episode_index <= w[0].episode_index {
+                return Err(DataError::Schema {
+                    path: table.clone(),
+                    column: "episode_index".into(),
+                    problem: format!(
+                        "not strictly increasing ({} after {})",
+                        w[1].episode_index, w[0].episode_index
+                    ),
+                });
+            }
+        }
+        Ok(Dataset {
+            dir,
+            info,
+            episodes,
+        })
+    }
+
+    /// The dataset folder.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// The dataset description (`meta/info.json`).
+    pub fn info(&self) -> &DatasetInfo {
+        &self.info
+    }
+
+    /// Metadata of every episode, sorted by index.
+    pub fn episodes(&self) -> &[EpisodeMeta] {
+        &self.episodes
+    }
+
+    /// Number of episodes.
+    pub fn len(&self) -> usize {
+        self.episodes.len()
+    }
+
+    /// Whether the dataset holds no episodes.
+    pub fn is_empty(&self) -> bool {
+        self.episodes.is_empty()
+    }
+
+    /// Total number of frames over all episodes.
+    pub fn total_frames(&self) -> u64 {
+        self.episodes.iter().map(|m| m.length as u64).sum()
+    }
+
+    /// Metadata of episode `index`, if present.
+    pub fn episode_meta(&self, index: u64) -> Option<&EpisodeMeta> {
+        self.episodes
+            .binary_search_by_key(&index, |m| m.episode_index)
+            .ok()
+            .map(|i| &self.episodes[i])
+    }
+
+    /// The data file of episode `index`.
+    pub fn episode_path(&self, index: u64) -> PathBuf {
+        self.dir.join(self.info.episode_path(index))
+    }
+
+    /// Reads and checks episode `index` (shapes, NaN, labels, stages, frame order, length).
+    pub fn read_episode(&self, index: u64) -> Result<Episode> {
+        let meta = self
+            .episode_meta(index)
+            .ok_or_else(|| DataError::NoSuchEpisode {
+                path: self.dir.clone(),
+                episode: index,
+            })?;
+        let path = self.episode_path(index);
+        let mut ep = read_episode_file(&path, &self.info, Some(index))?;
+        ep.meta = meta.clone();
+        ep.check(&self.info, &path)?;
+        Ok(ep)
+    }
+
+    /// Reads every episode in index order.
+    pub fn iter(&self) -> impl Iterator<Item = Result<Episode>> + '_ {
+        self.episodes
+            .iter()
+            .map(|m| self.read_episode(m.episode_index))
+    }
+
+    /// Reads every episode into memory; fails on the first bad one.
+    pub fn read_all(&self) -> Result<Vec<Episode>> {
+        self.iter().collect()
+    }
+
+    /// Counts for `planguard data info`: kinds, verdicts, label steps, outcomes. Reads all data.
+    pub fn summary(&self) -> Result<DatasetSummary> {
+        let mut s = DatasetSummary {
+            dir: self.dir.clone(),
+            robot: self.info.robot.clone(),
+            fps: self.info.fps,
+            state_dim: self.info.state_dim(),
+            command_dim: self.info.command_dim(),
+            action_labels: self.info.action_labels.clone(),
+            episodes: self.len() as u64,
+            frames: self.total_frames(),
+            ..Default::default()
+        };
+        let name = |l: i32| {
+            if l == UNLABELLED {
+                "unlabelled".to_string()
+            } else {
+                self.info.action_labels[l as usize].clone()
+            }
+        };
+        for m in &self.episodes {
+            *s.kinds.entry(m.kind.name().into()).or_default() += 1;
+            *s.tasks.entry(m.task.clone()).or_default() += 1;
+            *s.scenarios.entry(m.scenario.clone()).or_default() += 1;
+            if let Some(v) = m.verdict {
+                *s.verdicts.entry(v.name().into()).or_default() += 1;
+            }
+            for o in &m.outcomes {
+                let c = s.outcomes.entry(o.action.clone()).or_default();
+                if o.success {
+                    c.success += 1;
+                } else {
+                    c.failure += 1;
+                    let r = o.reason.clone().unwrap_or_else(|| "unspecified".into());
+                    *c.reasons.entry(r).or_default() += 1;
+                }
+            }
+        }
+        for ep in self.iter() {
+            let ep = ep?;
+            for &l in &ep.labels {
+                *s.label_steps.entry(name(l)).or_default() += 1;
+            }
+            if let Some(t) = &ep.truth_labels {
+                for &l in t {
+                    *s.truth_label_steps.entry(name(l)).or_default() += 1;
+                }
+            }
+        }
+        Ok(s)
+    }
+}
+
+/// Success and failure counts of one action over a dataset.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
+pub struct OutcomeCounts {
+    /// Executions that succeeded.
+    pub success: u64,
+    /// Executions that failed.
+    pub failure: u64,
+    /// Failure counts per reason.
+    pub reasons: BTreeMap<String, u64>,
+}
+
+/// What `planguard data info` prints: the shape and balance of a dataset.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct DatasetSummary {
+    /// The dataset folder.
+    pub dir: PathBuf,
+    /// Robot name.
+    pub robot: String,
+    /// Frames per second.
+    pub fps: f64,
+    /// Width of `observation.state`.
+    pub state_dim: usize,
+    /// Width of `action`.
+    pub command_dim: usize,
+    /// The action label set.
+    pub action_labels: Vec<String>,
+    /// Number of episodes.
+    pub episodes: u64,
+    /// Number of frames.
+    pub frames: u64,
+    /// Episodes per kind (random, demo).
+    pub kinds: BTreeMap<String, u64>,
+    /// Episodes per task.
+    pub tasks: BTreeMap<String, u64>,
+    /// Episodes per scenario.
+    pub scenarios: BTreeMap<String, u64>,
+    /// Demo verdict counts.
+    pub verdicts: BTreeMap<String, u64>,
+    /// Steps per visible label (including `unlabelled`).
+    pub label_steps: BTreeMap<String, u64>,
+    /// Steps per hidden true label (demos only).
+    pub truth_label_steps: BTreeMap<String, u64>,
+    /// Outcome counts per action.
+    pub outcomes: BTreeMap<String, OutcomeCounts>,
+}
+
+/// One problem found by [`validate`]: the file it is in and what is wrong.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct Problem {
+    /// The file (or folder) concerned.
+    pub path: PathBuf,
+    /// The episode concerned, when there is one.
+    pub episode: Option<u64>,
+    /// What is wrong, naming the row or column where known.
+    pub message: String,
+}
+
+/// Everything [`validate`] found. A dataset is valid when `problems` is empty; warnings are
+/// worth knowing but harmless (for example gaps in episode indices left by an interrupted run).
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
+pub struct ValidationReport {
+    /// The dataset folder.
+    pub dir: PathBuf,
+    /// Episodes whose data file was read and checked.
+    pub episodes_checked: u64,
+    /// Frames in those episodes.
+    pub frames_checked: u64,
+    /// Errors: the dataset must not be used as is.
+    pub problems: Vec<Problem>,
+    /// Harmless oddities.
+    pub warnings: Vec<Problem>,
+}
+
+impl ValidationReport {
+    /// Whether no problem was found.
+    pub fn is_valid(&self) -> bool {
+        self.problems.is_empty()
+    }
+
+    fn problem(&mut self, path: &Path, episode: Option<u64>, message: impl std::fmt::Display) {
+        self.problems.push(Problem {
+            path: path.to_path_buf(),
+            episode,
+            message: message.to_string(),
+        });
+    }
+
+    fn warning(&mut self, path: &Path, episode: Option<u64>, message: impl std::fmt::Display) {
+        self.warnings.push(Problem {
+            path: path.to_path_buf(),
+            episode,
+            message: message.to_string(),
+        });
+    }
+}
+
+/// Checks a whole dataset folder and reports every problem instead of stopping at the first:
+/// description, episode table, totals, and for every episode its data file's schema, widths,
+/// NaN/inf values, label and stage ranges, stage consistency, frame order and length; data files
+/// not listed anywhere; an empty dataset.
+pub fn validate(dir: impl AsRef<Path>) -> ValidationReport {
+    let dir = dir.as_ref();
+    let mut r = ValidationReport {
+        dir: dir.to_path_buf(),
+        ..Default::default()
+    };
+    let info_path = dir.join("meta").join("info.json");
+    let info = match DatasetInfo::read(dir) {
+        Ok(i) => i,
+        Err(e) => {
+            r.problem(&info_path, None, e);
+            return r;
+        }
+    };
+    let table = dir.join("meta").join("episodes.parquet");
+    let metas = match read_episodes_table(&table) {
+        Ok(m) => m,
+        Err(e) => {
+            r.problem(&table, None, e);
+            return r;
+        }
+    };
+    if metas.is_empty() {
+        r.problem(
+            dir,
+            None,
+            DataError::EmptyDataset {
+                path: dir.to_path_buf(),
+                detail: "meta/episodes.parquet lists no episodes".into(),
+            },
+        );
+    }
+    let mut seen = std::collections::BTreeSet::new();
+    for m in &metas {
+        if !seen.insert(m.episode_index) {
+            r.problem(&table, Some(m.episode_index), "episode listed twice");
+        }
+    }
+    let frames: u64 = metas.iter().map(|m| m.length as u64).sum();
+    if info.total_episodes != metas.len() as u64 || info.total_frames != frames {
+        r.problem(
+            &info_path,
+            None,
+            format!(
+                "totals say {} episodes / {} frames but meta/episodes.parquet lists {} / {}",
+                info.total_episodes,
+                info.total_frames,
+                metas.len(),
+                frames
+            ),
+        );
+    }
+    if let (Some(first), Some(last)) = (seen.first(), seen.last()) {
+        let span = last - first + 1;
+        if span != seen.len() as u64 || *first != 0 {
+            r.warning(
+                &table,
+                None,
+                format!(
+                    "episode indices are not 0..{} ({} episodes between {first} and {last}); \
+                     `planguard data merge` re-indexes",
+                    seen.len(),
+                    seen.len()
+                ),
+            );
+        }
+    }
+    for m in &metas {
+        let path = dir.join(info.episode_path(m.episode_index));
+        let ep = read_episode_file(&path, &info, Some(m.episode_index)).and_then(|mut ep| {
+            let kv_len = ep.meta.length;
+            ep.meta = m.clone();
+            if ep.len() != m.length {
+                return Err(DataError::InvalidEpisode {
+                    path: path.clone(),
+                    episode: m.episode_index,
+                    row: None,
+                    problem: format!(
+                        "meta/episodes.parquet says length {} but the file has {} rows (file metadata says {kv_len})",
+                        m.length,
+                        ep.len()
+                    ),
+                });
+            }
+            ep.check(&info, &path)?;
+            Ok(ep)
+        });
+        match ep {
+            Ok(ep) => {
+                r.episodes_checked += 1;
+                r.frames_checked += ep.len() as u64;
+                if ep.meta.kind == crate::episode::EpisodeKind::Demo && ep.meta.verdict.is_none() {
+                    r.warning(&path, Some(m.episode_index), "demo without a verdict");
+                }
+            }
+            Err(e) => r.problem(&path, Some(m.episode_index), e),
+        }
+    }
+    match list_data_files(dir, false) {
+        Ok(files) => {
+            for (i, p) in files {
+                if !seen.contains(&i) {
+                    r.problem(
+                        &p,
+                        Some(i),
+                        "data file not listed in meta/episodes.parquet (opening the folder with a \
+                         writer re-lists it)",
+                    );
+                } else if p != dir.join(info.episode_path(i)) {
+                    r.problem(&p, Some(i), "data file in the wrong chunk folder");
+                }
+            }
+        }
+        Err(e) => r.problem(&dir.join("data"), None, e),
+    }
+    for sub in [dir.join("meta")] {
+        if let Ok(entries) = std::fs::read_dir(&sub) {
+            for e in entries.flatten() {
+                if fsutil::is_temp_name(&e.file_name().to_string_lossy()) {
+                    r.warning(&e.path(), None, "stale temp file from an interrupted write");
+                }
+            }
+        }
+    }
+    r
+}

@@ -1,0 +1,138 @@
+//! Writing and reading back: bit-exact round trips, appending, resuming, parallel writers.
+
+mod common;
+
+use common::*;
+use planguard_data::*;
+
+fn bits(v: &[f32]) -> Vec<u32> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
+#[test]
+fn roundtrip_is_bit_exact() {
+    for truth in [false, true] {
+        let dir = tmp(&format!("roundtrip-{truth}"));
+        write_dataset(&dir, 3, 17, truth);
+        let ds = Dataset::open(&dir).unwrap();
+        assert_eq!(ds.len(), 3);
+        assert_eq!(ds.total_frames(), 51);
+        assert_eq!(ds.info().total_episodes, 3);
+        for i in 0..3 {
+            let want = episode(i, 17, truth);
+            let got = ds.read_episode(i).unwrap();
+            assert_eq!(bits(&got.states), bits(&want.states));
+            assert_eq!(bits(&got.commands), bits(&want.commands));
+            assert_eq!(bits(&got.timestamps), bits(&want.timestamps));
+            assert_eq!(got, want);
+        }
+        assert!(validate(&dir).is_valid(), "{:?}", validate(&dir));
+    }
+}
+
+#[test]
+fn demo_labels_stay_hidden_and_stages_follow_visible_labels() {
+    let dir = tmp("demo-hidden");
+    write_dataset(&dir, 1, 12, true);
+    let ep = Dataset::open(&dir).unwrap().read_episode(0).unwrap();
+    assert!(ep.labels.iter().all(|&l| l == UNLABELLED));
+    assert!(ep.stages.iter().all(|s| s.is_none()));
+    assert_eq!(ep.truth_labels.as_ref().unwrap()[11], 3);
+}
+
+#[test]
+fn append_resumes_with_missing_indices() {
+    let dir = tmp("append");
+    write_dataset(&dir, 3, 8, false);
+    let w = DatasetWriter::open_or_create(&dir, info(false)).unwrap();
+    assert_eq!(w.existing_indices(), vec![0, 1, 2]);
+    assert_eq!(w.missing_indices(0..5), vec![3, 4]);
+    for i in w.missing_indices(0..5) {
+        w.write_episode(&episode(i, 8, false)).unwrap();
+    }
+    let info = w.finish().unwrap();
+    assert_eq!((info.total_episodes, info.total_frames), (5, 40));
+    let ds = Dataset::open(&dir).unwrap();
+    assert_eq!(ds.read_episode(4).unwrap(), episode(4, 8, false));
+    assert!(validate(&dir).is_valid());
+}
+
+#[test]
+fn resume_recovers_episodes_written_after_the_last_flush() {
+    let dir = tmp("crash");
+    let w = DatasetWriter::open_or_create(&dir, info(false)).unwrap();
+    w.set_flush_every(1000);
+    for i in 0..3 {
+        w.write_episode(&episode(i, 6, false)).unwrap();
+    }
+    // Simulate a crash: no flush, no Drop.
+    std::mem::forget(w);
+    assert_eq!(Dataset::open(&dir).unwrap().len(), 0);
+    let stale = dir.join("meta").join(".episodes.parquet.tmp.999");
+    std::fs::write(&stale, b"half").unwrap();
+    let w = DatasetWriter::open_or_create(&dir, info(false)).unwrap();
+    assert_eq!(w.existing_indices(), vec![0, 1, 2]);
+    assert!(!stale.exists(), "stale temp files are cleaned on open");
+    drop(w);
+    let ds = Dataset::open(&dir).unwrap();
+    assert_eq!(ds.episodes()[2], episode(2, 6, false).meta);
+    assert!(validate(&dir).is_valid());
+}
+
+#[test]
+fn parallel_writers_give_the_same_bytes_as_a_sequential_one() {
+    let seq = tmp("seq");
+    write_dataset(&seq, 6, 9, false);
+    let par = tmp("par");
+    let w = DatasetWriter::open_or_create(&par, info(false)).unwrap();
+    w.set_flush_every(2);
+    std::thread::scope(|s| {
+        for k in 0..3u64 {
+            let w = &w;
+            s.spawn(move || {
+                for i in [5 - k, k] {
+                    w.write_episode(&episode(i, 9, false)).unwrap();
+                }
+            });
+        }
+    });
+    w.finish().unwrap();
+    for rel in [
+        "meta/info.json",
+        "meta/episodes.parquet",
+        "data/chunk-000/episode_000004.parquet",
+    ] {
+        assert_eq!(
+            std::fs::read(seq.join(rel)).unwrap(),
+            std::fs::read(par.join(rel)).unwrap(),
+            "{rel} differs"
+        );
+    }
+}
+
+#[test]
+fn summary_counts_labels_and_outcomes() {
+    let dir = tmp("summary");
+    write_dataset(&dir, 4, 8, false);
+    let s = Dataset::open(&dir).unwrap().summary().unwrap();
+    assert_eq!(s.episodes, 4);
+    assert_eq!(s.label_steps["move"], 8);
+    assert_eq!(s.outcomes["pick"].success, 2);
+    assert_eq!(s.outcomes["pick"].failure, 2);
+    assert_eq!(s.outcomes["pick"].reasons["cube slipped"], 2);
+    assert_eq!(s.kinds["random"], 4);
+}
+
+#[test]
+fn episode_chunks_follow_chunks_size() {
+    let dir = tmp("chunks");
+    let mut i = info(false);
+    i.chunks_size = 2;
+    let w = DatasetWriter::open_or_create(&dir, i).unwrap();
+    for k in 0..3 {
+        w.write_episode(&episode(k, 4, false)).unwrap();
+    }
+    w.finish().unwrap();
+    assert!(dir.join("data/chunk-001/episode_000002.parquet").exists());
+    assert!(validate(&dir).is_valid());
+}
