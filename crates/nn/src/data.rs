@@ -25,7 +25,7 @@ impl Sequence {
                 found: "0".into(),
             });
         }
-        if data.len() % dim != 0 {
+        if !data.len().is_multiple_of(dim) {
             return Err(NnError::Shape {
                 what: "sequence".into(),
                 expected: format!("a multiple of the feature dimension {dim}"),
@@ -178,7 +178,7 @@ impl Normalizer {
         let mut sq = vec![0f64; dim];
         let mut n = 0usize;
         for buf in rows {
-            if buf.len() % dim != 0 {
+            if !buf.len().is_multiple_of(dim) {
                 return Err(NnError::Shape {
                     what: "normaliser input".into(),
                     expected: format!("rows of {dim} features"),

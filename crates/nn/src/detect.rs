@@ -63,7 +63,7 @@ impl DetectModelConfig {
                 });
             }
         }
-        if self.d_model % self.heads != 0 {
+        if !self.d_model.is_multiple_of(self.heads) {
             return Err(NnError::Config {
                 field: "heads",
                 reason: format!(

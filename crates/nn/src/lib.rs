@@ -15,10 +15,12 @@ mod data;
 mod detect;
 mod detector;
 mod error;
+mod io;
 mod layers;
 mod maml;
 mod metrics;
 mod params;
+mod pretrain;
 mod rng;
 mod stages;
 
@@ -32,6 +34,10 @@ pub use detector::{
     fine_tune, fine_tune_set, Detector, FineTuneConfig, FineTuneCurve, LabeledWindow, Verdict,
 };
 pub use error::{NnError, Result};
+pub use io::{
+    load_action_model, load_detect_model, load_detector, save_action_model, save_detect_model,
+    save_detector, write_atomic, MetaDetectModel, CONFIG_FILE, FORMAT_VERSION, WEIGHTS_FILE,
+};
 pub use layers::{layer_norm, linear, softmax_last, Activation, Functional, Loss, Mlp};
 pub use maml::{
     accuracy, adapt, adapt_path, adapted_accuracy, hessian_vector_product, meta_gradient,
@@ -45,6 +51,7 @@ pub use params::{
     axpy, dot, flatten, global_norm, init_params, scale, value_and_grad, Adam, Init, ParamSet,
     ParamSpec,
 };
+pub use pretrain::{pretrain_detect_model, MetaValidation, PretrainConfig};
 pub use rng::Rng;
 pub use stages::{
     stage_window, stage_windows, windows_tensor, Fragment, Stage, StageCategories, TaskSampler,
