@@ -87,10 +87,11 @@ fn write_batch(path: &Path, batch: &RecordBatch, kv: Vec<KeyValue>) -> Result<()
     })
 }
 
-fn fixed_list(values: &[f32], dim: usize) -> Result<ArrayRef> {
+fn fixed_list(values: &[f32], dim: usize, rows: usize) -> Result<ArrayRef> {
     let field = Arc::new(Field::new("item", DataType::Float32, false));
     let child: ArrayRef = Arc::new(Float32Array::from(values.to_vec()));
-    FixedSizeListArray::try_new(field, dim as i32, child, None)
+    // With an explicit length so that zero-width lists (no commands) keep their row count.
+    FixedSizeListArray::try_new_with_length(field, dim as i32, child, None, rows)
         .map(|a| Arc::new(a) as ArrayRef)
         .map_err(|e| DataError::InvalidArgument(format!("building a list column: {e}")))
 }
@@ -120,8 +121,8 @@ pub fn write_episode_file(path: &Path, info: &DatasetInfo, ep: &Episode) -> Resu
         Arc::new(Int64Array::from(vec![idx; n])),
         Arc::new(Int64Array::from((0..n as i64).collect::<Vec<_>>())),
         Arc::new(Float32Array::from(ep.timestamps.clone())),
-        fixed_list(&ep.states, ep.state_dim)?,
-        fixed_list(&ep.commands, ep.command_dim)?,
+        fixed_list(&ep.states, ep.state_dim, n)?,
+        fixed_list(&ep.commands, ep.command_dim, n)?,
         Arc::new(Int32Array::from(ep.labels.clone())),
         Arc::new(Int32Array::from(
             ep.stages

@@ -62,11 +62,11 @@ pub fn episode(index: u64, n: usize, truth: bool) -> Episode {
                 action: "pick".into(),
                 start: n / 4,
                 end: n / 2,
-                success: index % 2 == 0,
-                reason: (index % 2 == 1).then(|| "cube slipped".to_string()),
+                success: index.is_multiple_of(2),
+                reason: (!index.is_multiple_of(2)).then(|| "cube slipped".to_string()),
             },
         ],
-        verdict: truth.then_some(if index % 2 == 0 {
+        verdict: truth.then_some(if index.is_multiple_of(2) {
             Verdict::Success
         } else {
             Verdict::Failure
