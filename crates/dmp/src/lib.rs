@@ -44,3 +44,8 @@ pub use runner::{
 pub use trajectory::{
     finite_differences, nearest_equivalent_angle, unwrap_angles, wrap_angle, Trajectory,
 };
+
+/// Compiles the README's example, so it cannot drift from the API.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;
