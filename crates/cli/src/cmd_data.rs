@@ -1,12 +1,348 @@
-//! `planguard data`: not built yet (see the open issues).
+//! `planguard data`: inspect, validate, import, export and merge episode datasets.
 
-use clap::Args;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::{Args, Subcommand, ValueEnum};
+use planguard_data::{
+    export_csv, import_csv, merge, validate, CsvImport, Dataset, DatasetSummary, EpisodeKind,
+    Verdict, DEFAULT_ACTION_LABELS,
+};
+
+/// Prints a line to stdout; a closed pipe (`planguard data info x | head`) ends quietly instead
+/// of panicking.
+macro_rules! emit {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let mut out = std::io::stdout().lock();
+        if let Err(e) = writeln!(out, $($arg)*) {
+            if e.kind() != std::io::ErrorKind::BrokenPipe {
+                return Err(e.into());
+            }
+        }
+    }};
+}
 
 /// Arguments of `planguard data`.
 #[derive(Args, Debug)]
-pub struct DataArgs {}
+#[command(after_help = DATA_EXAMPLES)]
+pub struct DataArgs {
+    #[command(subcommand)]
+    command: DataCommand,
+}
+
+const DATA_EXAMPLES: &str = "\
+Examples:
+  planguard data info runs/dm
+  planguard data validate runs/dm
+  planguard data import --csv my_robot.csv --features x,y,yaw --label-column action --kind random --out runs/mine
+  planguard data export runs/demos --out demos.csv
+  planguard data merge runs/dm-0 runs/dm-1 --out runs/dm
+
+The format is documented in docs/dataset.md.";
+
+#[derive(Subcommand, Debug)]
+enum DataCommand {
+    /// Print episodes, steps, per-label step counts, per-action outcomes and kinds.
+    #[command(
+        after_help = "Examples:\n  planguard data info runs/dm\n  planguard data info runs/dm --json > dm.json"
+    )]
+    Info(InfoArgs),
+    /// Check a dataset thoroughly; exits non-zero and lists every problem if there are any.
+    #[command(
+        after_help = "Examples:\n  planguard data validate runs/dm\n  planguard data validate runs/demos --json"
+    )]
+    Validate(ValidateArgs),
+    /// Import CSV logs (one row per step, with a header) into a dataset.
+    #[command(after_help = "\
+Examples:
+  # One episode per file, states from three columns, 20 Hz:
+  planguard data import --csv run1.csv --csv run2.csv --features x,y,yaw --fps 20 --out runs/mine
+  # Labelled random executions with an `episode` column and command columns:
+  planguard data import --csv dm.csv --features x,y,yaw --commands v,w --label-column action \\
+      --kind random --out runs/dm-mine
+  # Demonstrations whose labels are only kept as hidden truth:
+  planguard data import --csv demos.csv --features x,y,yaw --label-column action --kind demo \\
+      --verdict success --out runs/demos-mine
+
+Labels may be names from --labels or 0-based indices; empty or -1 means unlabelled.
+Appends to --out if it holds a compatible dataset; refuses a different one.")]
+    Import(ImportArgs),
+    /// Export a dataset (or one episode) to CSV: one row per step, states and commands by name.
+    #[command(
+        after_help = "Examples:\n  planguard data export runs/demos --out demos.csv\n  planguard data export runs/dm --episode 3 --out ep3.csv"
+    )]
+    Export(ExportArgs),
+    /// Merge datasets (for example collection shards) into a new one, re-indexing episodes.
+    #[command(
+        after_help = "Examples:\n  planguard data merge runs/dm-0 runs/dm-1 runs/dm-2 --out runs/dm"
+    )]
+    Merge(MergeArgs),
+}
+
+#[derive(Args, Debug)]
+struct InfoArgs {
+    /// The dataset folder.
+    dir: PathBuf,
+    /// Print the summary as JSON instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args, Debug)]
+struct ValidateArgs {
+    /// The dataset folder.
+    dir: PathBuf,
+    /// Print the report as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum KindArg {
+    Random,
+    Demo,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum VerdictArg {
+    Success,
+    Failure,
+}
+
+#[derive(Args, Debug)]
+struct ImportArgs {
+    /// CSV file(s) to import; repeat the flag for several files.
+    #[arg(long = "csv", required = true)]
+    csv: Vec<PathBuf>,
+    /// Columns forming the state vector, in order (comma-separated).
+    #[arg(long, value_delimiter = ',', required = true)]
+    features: Vec<String>,
+    /// Columns forming the command vector, in order (comma-separated).
+    #[arg(long, value_delimiter = ',')]
+    commands: Vec<String>,
+    /// The dataset folder to create or append to.
+    #[arg(long)]
+    out: PathBuf,
+    /// Frames per second of the log.
+    #[arg(long, default_value_t = 10.0)]
+    fps: f64,
+    /// Column holding the action label of each row.
+    #[arg(long)]
+    label_column: Option<String>,
+    /// Column separating episodes (default: `episode_index` or `episode` if present, else one
+    /// episode per file).
+    #[arg(long)]
+    episode_column: Option<String>,
+    /// Column of timestamps in seconds (default: `timestamp` if present, else frame / fps).
+    #[arg(long)]
+    timestamp_column: Option<String>,
+    /// The action label set (comma-separated).
+    #[arg(long, value_delimiter = ',', default_values_t = DEFAULT_ACTION_LABELS.map(String::from))]
+    labels: Vec<String>,
+    /// Random executions (labels visible) or demonstrations (labels kept as hidden truth).
+    #[arg(long, value_enum, default_value_t = KindArg::Demo)]
+    kind: KindArg,
+    /// Verdict recorded for every imported episode (for demos).
+    #[arg(long, value_enum)]
+    verdict: Option<VerdictArg>,
+    /// Robot name recorded in meta/info.json.
+    #[arg(long, default_value = "imported")]
+    robot: String,
+    /// Task name recorded per episode.
+    #[arg(long, default_value = "imported")]
+    task: String,
+    /// Scenario name recorded per episode.
+    #[arg(long, default_value = "imported")]
+    scenario: String,
+}
+
+#[derive(Args, Debug)]
+struct ExportArgs {
+    /// The dataset folder.
+    dir: PathBuf,
+    /// The CSV file to write.
+    #[arg(long)]
+    out: PathBuf,
+    /// Export only this episode.
+    #[arg(long)]
+    episode: Option<u64>,
+}
+
+#[derive(Args, Debug)]
+struct MergeArgs {
+    /// The datasets to merge, in order.
+    #[arg(required = true)]
+    inputs: Vec<PathBuf>,
+    /// The new dataset folder (must not exist or be empty).
+    #[arg(long)]
+    out: PathBuf,
+}
 
 /// Runs `planguard data`.
-pub fn run(_args: DataArgs) -> anyhow::Result<()> {
-    anyhow::bail!("`planguard data` is not implemented yet")
+pub fn run(args: DataArgs) -> anyhow::Result<()> {
+    match args.command {
+        DataCommand::Info(a) => info(a),
+        DataCommand::Validate(a) => run_validate(a),
+        DataCommand::Import(a) => import(a),
+        DataCommand::Export(a) => {
+            let ds = Dataset::open(&a.dir)?;
+            let rows = export_csv(&ds, &a.out, a.episode)?;
+            emit!("wrote {rows} rows to {}", a.out.display());
+            Ok(())
+        }
+        DataCommand::Merge(a) => {
+            let rep = merge(&a.inputs, &a.out)?;
+            for (p, n) in &rep.per_input {
+                emit!("{:>8} episodes from {}", n, p.display());
+            }
+            emit!(
+                "merged {} episodes, {} frames into {}",
+                rep.episodes,
+                rep.frames,
+                rep.out.display()
+            );
+            Ok(())
+        }
+    }
+}
+
+fn info(a: InfoArgs) -> anyhow::Result<()> {
+    let ds = Dataset::open(&a.dir)?;
+    let s = ds.summary()?;
+    if a.json {
+        emit!("{}", serde_json::to_string_pretty(&s)?);
+    } else {
+        emit!("{}", render_summary(&s).trim_end());
+    }
+    Ok(())
+}
+
+fn render_summary(s: &DatasetSummary) -> String {
+    use std::fmt::Write;
+    let mut o = String::new();
+    let join = |m: &std::collections::BTreeMap<String, u64>| {
+        m.iter()
+            .map(|(k, v)| format!("{k} {v}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let _ = writeln!(o, "dataset   {}", s.dir.display());
+    let _ = writeln!(
+        o,
+        "robot     {} at {} fps, state {} values, command {} values",
+        s.robot, s.fps, s.state_dim, s.command_dim
+    );
+    let _ = writeln!(o, "episodes  {} ({})", s.episodes, join(&s.kinds));
+    let _ = writeln!(o, "frames    {}", s.frames);
+    let _ = writeln!(o, "tasks     {}", join(&s.tasks));
+    let _ = writeln!(o, "scenarios {}", join(&s.scenarios));
+    if !s.verdicts.is_empty() {
+        let _ = writeln!(o, "verdicts  {}", join(&s.verdicts));
+    }
+    let _ = writeln!(o, "steps per visible label:");
+    for l in s
+        .action_labels
+        .iter()
+        .chain(std::iter::once(&"unlabelled".to_string()))
+    {
+        if let Some(n) = s.label_steps.get(l) {
+            let _ = writeln!(o, "  {l:<12} {n}");
+        }
+    }
+    if !s.truth_label_steps.is_empty() {
+        let _ = writeln!(o, "steps per true label (truth.action_label):");
+        for (l, n) in &s.truth_label_steps {
+            let _ = writeln!(o, "  {l:<12} {n}");
+        }
+    }
+    if !s.outcomes.is_empty() {
+        let _ = writeln!(o, "action outcomes:");
+        let _ = writeln!(
+            o,
+            "  {:<12} {:>8} {:>8}  failure reasons",
+            "action", "success", "failure"
+        );
+        let order: Vec<&String> = s
+            .action_labels
+            .iter()
+            .filter(|l| s.outcomes.contains_key(*l))
+            .collect();
+        for l in order {
+            let c = &s.outcomes[l];
+            let _ = writeln!(
+                o,
+                "  {l:<12} {:>8} {:>8}  {}",
+                c.success,
+                c.failure,
+                join(&c.reasons)
+            );
+        }
+    }
+    o
+}
+
+fn run_validate(a: ValidateArgs) -> anyhow::Result<()> {
+    let r = validate(&a.dir);
+    if a.json {
+        emit!("{}", serde_json::to_string_pretty(&r)?);
+    } else {
+        for w in &r.warnings {
+            emit!("warning: {}: {}", w.path.display(), w.message);
+        }
+        for p in &r.problems {
+            emit!("problem: {}", p.message);
+        }
+        emit!(
+            "{}: {} episodes, {} frames checked; {} problems, {} warnings",
+            a.dir.display(),
+            r.episodes_checked,
+            r.frames_checked,
+            r.problems.len(),
+            r.warnings.len()
+        );
+    }
+    if !r.is_valid() {
+        anyhow::bail!(
+            "{} is not a valid dataset ({} problems)",
+            a.dir.display(),
+            r.problems.len()
+        );
+    }
+    Ok(())
+}
+
+fn import(a: ImportArgs) -> anyhow::Result<()> {
+    let opts = CsvImport {
+        commands: a.commands,
+        label_column: a.label_column,
+        episode_column: a.episode_column,
+        timestamp_column: a.timestamp_column,
+        fps: a.fps,
+        robot: a.robot,
+        task: a.task,
+        scenario: a.scenario,
+        kind: match a.kind {
+            KindArg::Random => EpisodeKind::Random,
+            KindArg::Demo => EpisodeKind::Demo,
+        },
+        verdict: a.verdict.map(|v| match v {
+            VerdictArg::Success => Verdict::Success,
+            VerdictArg::Failure => Verdict::Failure,
+        }),
+        action_labels: a.labels,
+        ..CsvImport::new(a.features)
+    };
+    let rep = import_csv(&a.csv, &opts, &a.out)
+        .with_context(|| format!("importing into {}", a.out.display()))?;
+    let (first, last) = (rep.episodes.first(), rep.episodes.last());
+    emit!(
+        "imported {} episodes ({} frames) into {} as episodes {}..={}",
+        rep.episodes.len(),
+        rep.frames,
+        rep.out.display(),
+        first.copied().unwrap_or(0),
+        last.copied().unwrap_or(0)
+    );
+    Ok(())
 }
