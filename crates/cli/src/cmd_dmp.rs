@@ -36,6 +36,7 @@ enum DmpCommand {
 Examples:
   planguard dmp fit --demo demo.csv --out dmp.json
   planguard dmp fit --demo a.csv --demo b.csv --out base.json --angles yaw --formulation ijspeert --basis 40
+  planguard dmp fit --demo noisy.csv --out dmp.json --smooth 0.2
 
 All demos must have the same columns. Each is time-normalised on its own and the regression
 pools them, so the DMP follows their mean motion; its default start, goal and duration are the
@@ -88,6 +89,10 @@ struct FitArgs {
     /// Canonical-system decay alpha_x.
     #[arg(long, default_value_t = DmpConfig::default().alpha_x)]
     alpha_x: f64,
+    /// Smoothing window in seconds for noisy demos (local quadratic fit; 0 = exact finite
+    /// differences). Try 0.1-0.2 for sensor data.
+    #[arg(long, default_value_t = 0.0, value_name = "S")]
+    smooth: f64,
 }
 
 /// Arguments of `planguard dmp rollout`.
@@ -188,7 +193,8 @@ fn fit(a: &FitArgs) -> anyhow::Result<String> {
         .with_formulation(formulation)
         .with_basis(a.basis)
         .with_alpha_y(a.alpha_y)
-        .with_alpha_x(a.alpha_x);
+        .with_alpha_x(a.alpha_x)
+        .with_smoothing_window(a.smooth);
     if let Some(b) = a.beta_y {
         cfg = cfg.with_beta_y(b);
     }
@@ -396,6 +402,7 @@ mod tests {
             alpha_y: 25.0,
             beta_y: None,
             alpha_x: DmpConfig::default().alpha_x,
+            smooth: 0.0,
         })
         .unwrap();
         assert!(report.contains("fitted 2 DoF(s)"), "{report}");
@@ -444,6 +451,7 @@ mod tests {
             alpha_y: 25.0,
             beta_y: None,
             alpha_x: 8.0,
+            smooth: 0.0,
         })
         .unwrap_err();
         assert!(format!("{e:#}").contains("ragged.csv: line 3"), "{e:#}");

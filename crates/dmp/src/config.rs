@@ -101,6 +101,13 @@ pub struct DmpConfig {
     /// instead of NaN. Default 1e-12 (small against the late-phase sums, which scale
     /// with `x^2` and are about 1e-9 for the last basis function).
     pub ridge: f64,
+    /// Width in seconds of the local-quadratic smoothing window used to estimate positions,
+    /// velocities and accelerations of noisy demos ([`crate::smoothed_derivatives`]); 0 (the
+    /// default) uses exact finite differences ([`crate::finite_differences`]). Double
+    /// differencing amplifies noise by `1/dt^2`: for sensor noise of about a millimetre at 100 Hz
+    /// or faster, a window of 0.1 to 0.2 s keeps the fit within about 1% of the range.
+    #[serde(default)]
+    pub smoothing_window: f64,
 }
 
 impl Default for DmpConfig {
@@ -116,6 +123,7 @@ impl Default for DmpConfig {
             widths: None,
             angular_dofs: Vec::new(),
             ridge: 1e-12,
+            smoothing_window: 0.0,
         }
     }
 }
@@ -180,6 +188,12 @@ impl DmpConfig {
         self
     }
 
+    /// Sets the smoothing window in seconds (0 = exact finite differences).
+    pub fn with_smoothing_window(mut self, seconds: f64) -> Self {
+        self.smoothing_window = seconds;
+        self
+    }
+
     /// Sets `alpha_x`.
     pub fn with_alpha_x(mut self, alpha_x: f64) -> Self {
         self.alpha_x = alpha_x;
@@ -209,6 +223,15 @@ impl DmpConfig {
         positive("alpha_y", self.alpha_y)?;
         positive("beta_y", self.beta_y)?;
         positive("alpha_x", self.alpha_x)?;
+        if !(self.smoothing_window.is_finite() && self.smoothing_window >= 0.0) {
+            return bad(
+                "smoothing_window",
+                format!(
+                    "must be finite and >= 0 seconds, got {}",
+                    self.smoothing_window
+                ),
+            );
+        }
         if !(self.ridge.is_finite() && self.ridge >= 0.0) {
             return bad(
                 "ridge",

@@ -7,7 +7,9 @@ use serde::{Deserialize, Serialize};
 use crate::config::{Basis, DmpConfig, Formulation};
 use crate::error::{DmpError, Result};
 use crate::runner::{DmpRunner, RolloutSpec};
-use crate::trajectory::{finite_differences, nearest_equivalent_angle, write_atomic, Trajectory};
+use crate::trajectory::{
+    finite_differences, nearest_equivalent_angle, smoothed_derivatives, write_atomic, Trajectory,
+};
 
 /// The `format` tag of model files.
 pub const MODEL_FORMAT: &str = "planguard-dmp";
@@ -67,7 +69,9 @@ impl Dmp {
     /// Each demo is time-normalised on its own: its time stamps are shifted to start at 0, its
     /// duration is its `tau`, its first and last samples are its `y0` and `g`, and its phase is
     /// `x = exp(-alpha_x t / tau)`. Velocities and accelerations come from
-    /// [`finite_differences`] (explicit one-sided stencils at both ends). The target forcing
+    /// [`finite_differences`] (explicit one-sided stencils at both ends), or, when
+    /// `config.smoothing_window > 0`, from [`smoothed_derivatives`] (then `y0` and `g` are the
+    /// smoothed end values too). The target forcing
     /// values of all demos are then pooled, by phase, into one locally weighted regression per
     /// basis function and DoF (the paper's `J_i`):
     /// `w_i = sum_t psi_i(x_t) xi_t f_t / (sum_t psi_i(x_t) xi_t^2 + ridge)`, with `xi = x`
@@ -154,8 +158,13 @@ impl Dmp {
                 }
             }
             for d in 0..dof {
-                let y: Vec<f64> = demo.samples().iter().map(|r| r[d] + shift[d]).collect();
-                let (v, a) = finite_differences(&times, &y);
+                let raw: Vec<f64> = demo.samples().iter().map(|r| r[d] + shift[d]).collect();
+                let (y, v, a) = if config.smoothing_window > 0.0 {
+                    smoothed_derivatives(&times, &raw, config.smoothing_window)
+                } else {
+                    let (v, a) = finite_differences(&times, &raw);
+                    (raw, v, a)
+                };
                 let y0 = y[0];
                 let g = y[n - 1];
                 sum_start[d] += y0;

@@ -42,7 +42,8 @@ pub use runner::{
     SUBSTEPS_PER_TAU,
 };
 pub use trajectory::{
-    finite_differences, nearest_equivalent_angle, unwrap_angles, wrap_angle, Trajectory,
+    finite_differences, nearest_equivalent_angle, smoothed_derivatives, unwrap_angles, wrap_angle,
+    Trajectory,
 };
 
 /// Compiles the README's example, so it cannot drift from the API.

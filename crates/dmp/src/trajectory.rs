@@ -455,6 +455,108 @@ pub fn finite_differences(times: &[f64], y: &[f64]) -> (Vec<f64>, Vec<f64>) {
     (v, a)
 }
 
+/// Positions, velocities and accelerations of a noisy sampled signal by local quadratic least
+/// squares (a Savitzky-Golay filter that works on non-uniform grids): at each sample, a parabola
+/// is fitted to the samples within `window / 2` seconds on either side (at least the 5 nearest
+/// samples), and its value, slope and curvature there are returned. Near the ends the window
+/// is one-sided, so the end state is estimated from the data, not assumed at rest. Exact for
+/// quadratics. Returns `(position, velocity, acceleration)`.
+pub fn smoothed_derivatives(
+    times: &[f64],
+    y: &[f64],
+    window: f64,
+) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let n = y.len();
+    let half = 0.5 * window;
+    let min_pts = 5.min(n);
+    let mut pos = vec![0.0; n];
+    let mut vel = vec![0.0; n];
+    let mut acc = vec![0.0; n];
+    let (mut lo, mut hi) = (0usize, 0usize); // window [lo, hi)
+    for k in 0..n {
+        let tk = times[k];
+        while lo < k && tk - times[lo] > half {
+            lo += 1;
+        }
+        if hi < k + 1 {
+            hi = k + 1;
+        }
+        while hi < n && times[hi] - tk <= half {
+            hi += 1;
+        }
+        let (mut a, mut b) = (lo, hi);
+        while b - a < min_pts {
+            // Grow towards the nearer side that still has samples.
+            let left = if a > 0 {
+                tk - times[a - 1]
+            } else {
+                f64::INFINITY
+            };
+            let right = if b < n { times[b] - tk } else { f64::INFINITY };
+            if left <= right {
+                a -= 1;
+            } else {
+                b += 1;
+            }
+        }
+        // Normal equations of y ~ c0 + c1 u + c2 u^2, u = t - tk (scaled for conditioning).
+        let scale = (times[b - 1] - times[a]).max(1e-12);
+        let mut m = [[0.0f64; 3]; 3];
+        let mut r = [0.0f64; 3];
+        for j in a..b {
+            let u = (times[j] - tk) / scale;
+            let p = [1.0, u, u * u];
+            for i in 0..3 {
+                r[i] += p[i] * y[j];
+                for l in 0..3 {
+                    m[i][l] += p[i] * p[l];
+                }
+            }
+        }
+        let c = solve3(m, r);
+        pos[k] = c[0];
+        vel[k] = c[1] / scale;
+        acc[k] = 2.0 * c[2] / (scale * scale);
+    }
+    (pos, vel, acc)
+}
+
+/// Solves a 3x3 linear system by Gaussian elimination with partial pivoting (singular systems,
+/// which need fewer than 3 distinct times, give the zero-curvature solution).
+fn solve3(mut m: [[f64; 3]; 3], mut r: [f64; 3]) -> [f64; 3] {
+    for col in 0..3 {
+        let piv = (col..3)
+            .max_by(|&i, &j| m[i][col].abs().total_cmp(&m[j][col].abs()))
+            .unwrap_or(col);
+        m.swap(col, piv);
+        r.swap(col, piv);
+        if m[col][col].abs() < 1e-300 {
+            continue;
+        }
+        for row in col + 1..3 {
+            let f = m[row][col] / m[col][col];
+            let pivot_row = m[col];
+            for (dst, src) in m[row].iter_mut().zip(pivot_row).skip(col) {
+                *dst -= f * src;
+            }
+            r[row] -= f * r[col];
+        }
+    }
+    let mut x = [0.0; 3];
+    for i in (0..3).rev() {
+        let mut s = r[i];
+        for l in i + 1..3 {
+            s -= m[i][l] * x[l];
+        }
+        x[i] = if m[i][i].abs() < 1e-300 {
+            0.0
+        } else {
+            s / m[i][i]
+        };
+    }
+    x
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -482,6 +584,40 @@ mod tests {
         let (v, a) = finite_differences(&times, &y);
         assert!((v[0] - 2.0).abs() < 1e-12 && (v[9] - 2.0).abs() < 1e-12);
         assert!(a.iter().all(|x| x.abs() < 1e-9));
+    }
+
+    #[test]
+    fn smoothed_derivatives_exact_for_quadratics_and_reduce_noise() {
+        let times: Vec<f64> = (0..200)
+            .map(|k| k as f64 * 0.01 + if k % 3 == 0 { 0.002 } else { 0.0 })
+            .collect();
+        let y: Vec<f64> = times.iter().map(|t| 1.0 - t + 0.5 * t * t).collect();
+        let (p, v, a) = smoothed_derivatives(&times, &y, 0.1);
+        for (k, t) in times.iter().enumerate() {
+            assert!((p[k] - y[k]).abs() < 1e-9);
+            assert!((v[k] - (t - 1.0)).abs() < 1e-7, "v[{k}] {}", v[k]);
+            assert!((a[k] - 1.0).abs() < 1e-5, "a[{k}] {}", a[k]);
+        }
+        // Deterministic +-1 mm alternating noise: exact differences see +-40 m/s^2.
+        let noisy: Vec<f64> = y
+            .iter()
+            .enumerate()
+            .map(|(k, v)| v + if k % 2 == 0 { 1e-3 } else { -1e-3 })
+            .collect();
+        let (_, a_fd) = finite_differences(&times, &noisy);
+        let (_, _, a_sm) = smoothed_derivatives(&times, &noisy, 0.2);
+        let worst = |a: &[f64]| {
+            a[20..180]
+                .iter()
+                .map(|x| (x - 1.0).abs())
+                .fold(0.0, f64::max)
+        };
+        assert!(
+            worst(&a_fd) > 20.0 && worst(&a_sm) < 1.0,
+            "{} {}",
+            worst(&a_fd),
+            worst(&a_sm)
+        );
     }
 
     #[test]

@@ -397,3 +397,38 @@ fn model_file_roundtrip_is_bit_exact_and_bad_files_are_rejected() {
     assert!(e.to_string().contains("shape.json"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn smoothing_window_makes_noisy_demos_fit() {
+    // 1 mm uniform pseudo-noise (fixed LCG seed) on a 4 s demo sampled at 100 Hz.
+    let mut state: u64 = 12345;
+    let mut noise = move || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 3.464e-3
+    };
+    let clean = demo(401, 4.0, 0.0, 0.0);
+    let rows = clean
+        .samples()
+        .iter()
+        .map(|r| r.iter().map(|v| v + noise()).collect())
+        .collect();
+    let noisy = Trajectory::new(clean.names().to_vec(), clean.times().to_vec(), rows).unwrap();
+    let error = |window: f64| {
+        let cfg = DmpConfig::default().with_smoothing_window(window);
+        let dmp = Dmp::fit(&cfg, std::slice::from_ref(&noisy)).unwrap();
+        // Roll out between the clean end points, compare with the clean motion.
+        let spec = RolloutSpec::new()
+            .with_start(clean.samples()[0].clone())
+            .with_goal(clean.samples()[400].clone());
+        let out = dmp.rollout(&spec).unwrap();
+        (0..3)
+            .map(|d| rms(&out, &clean, d) / range(&clean.column(d)))
+            .fold(0.0, f64::max)
+    };
+    let raw = error(0.0);
+    let smoothed = error(0.2);
+    assert!(raw > 0.01, "noise should hurt exact differences: {raw}");
+    assert!(smoothed < 0.01, "smoothed fit error {smoothed}");
+}
