@@ -136,3 +136,22 @@ fn episode_chunks_follow_chunks_size() {
     assert!(dir.join("data/chunk-001/episode_000002.parquet").exists());
     assert!(validate(&dir).is_valid());
 }
+
+/// Regression: a dataset without commands (zero-width `action` lists) lost its row count when
+/// the list column was built from its (empty) values alone.
+#[test]
+fn regression_zero_width_command_list_keeps_row_count() {
+    let dir = tmp("zero-width");
+    let info = DatasetInfo::new("arm", 5.0, vec!["q".into()], Vec::new());
+    let w = DatasetWriter::open_or_create(&dir, info.clone()).unwrap();
+    let mut b = EpisodeBuilder::for_info(&info);
+    for t in 0..4 {
+        b.push(&[t as f32], &[], 0).unwrap();
+    }
+    w.write_episode(&b.finish(EpisodeMeta::default(), 5.0))
+        .unwrap();
+    w.finish().unwrap();
+    let ep = Dataset::open(&dir).unwrap().read_episode(0).unwrap();
+    assert_eq!((ep.len(), ep.command_dim, ep.commands.len()), (4, 0, 0));
+    assert!(validate(&dir).is_valid());
+}
