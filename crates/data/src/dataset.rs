@@ -364,6 +364,17 @@ pub fn validate(dir: impl AsRef<Path>) -> ValidationReport {
                 if ep.meta.kind == crate::episode::EpisodeKind::Demo && ep.meta.verdict.is_none() {
                     r.warning(&path, Some(m.episode_index), "demo without a verdict");
                 }
+                let unlabelled = ep.labels.iter().filter(|&&l| l == UNLABELLED).count();
+                if ep.meta.kind == crate::episode::EpisodeKind::Random && unlabelled > 0 {
+                    r.warning(
+                        &path,
+                        Some(m.episode_index),
+                        format!(
+                            "random execution with {unlabelled} unlabelled steps (D_M should be \
+                             labelled by the supervisor)"
+                        ),
+                    );
+                }
             }
             Err(e) => r.problem(&path, Some(m.episode_index), e),
         }

@@ -155,3 +155,18 @@ fn regression_zero_width_command_list_keeps_row_count() {
     assert_eq!((ep.len(), ep.command_dim, ep.commands.len()), (4, 0, 0));
     assert!(validate(&dir).is_valid());
 }
+
+#[test]
+fn validate_warns_about_gaps_and_unverdicted_demos_but_accepts_them() {
+    let dir = tmp("gaps");
+    let w = DatasetWriter::open_or_create(&dir, info(true)).unwrap();
+    let mut ep = episode(3, 6, true);
+    ep.meta.verdict = None;
+    w.write_episode(&ep).unwrap();
+    w.finish().unwrap();
+    let r = validate(&dir);
+    assert!(r.is_valid(), "{:#?}", r.problems);
+    assert_eq!(r.warnings.len(), 2, "{:#?}", r.warnings);
+    assert!(r.warnings.iter().any(|w| w.message.contains("not 0..1")));
+    assert!(r.warnings.iter().any(|w| w.message.contains("verdict")));
+}
