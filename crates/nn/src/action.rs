@@ -136,20 +136,35 @@ impl Functional for ActionModel {
         let rev: Vec<u32> = (0..s as u32).rev().collect();
         let rev = Tensor::from_vec(rev, s, &Device::Cpu).ctx("BiLSTM")?;
         let x_rev = x.index_select(&rev, 1).ctx("BiLSTM reverse")?;
-        let xw = Tensor::stack(&[x, &x_rev], 0)
-            .and_then(|t| t.reshape((2, b * s, f)))
-            .and_then(|t| t.matmul(&p[0]))
-            .and_then(|t| t.broadcast_add(&p[2]))
-            .and_then(|t| t.reshape((2, b, s, 4 * h)))
-            .ctx("BiLSTM input projection")?;
+        // The inputs are data (not tracked), so slicing them per step is free in the backward
+        // pass; slicing a tracked all-steps projection instead would make every step's backward
+        // materialise a gradient of the full [2, B, S, 4H] projection.
+        // A column of ones appended to the inputs folds the bias into the input matmul (so its
+        // gradient is part of one gemm instead of a strided sum over the batch).
+        let ones = Tensor::ones((b, s, 1), x.dtype(), x.device()).ctx("BiLSTM input")?;
+        let x2 = Tensor::stack(
+            &[
+                Tensor::cat(&[x, &ones], 2).ctx("BiLSTM input")?,
+                Tensor::cat(&[&x_rev, &ones], 2).ctx("BiLSTM input")?,
+            ],
+            0,
+        )
+        .ctx("BiLSTM input")?
+        .detach();
+        let w_in = Tensor::cat(&[&p[0], &p[2]], 1).ctx("BiLSTM weights")?;
         let mut hs: Option<Tensor> = None;
         let mut cs: Option<Tensor> = None;
         let mut sum: Option<Tensor> = None;
         for t in 0..s {
-            let xt = xw.narrow(2, t, 1)?.squeeze(2).ctx("BiLSTM step")?;
+            let xt = x2
+                .narrow(2, t, 1)
+                .and_then(|v| v.squeeze(2))
+                .and_then(|v| v.contiguous())
+                .ctx("BiLSTM step")?;
+            let xg = xt.matmul(&w_in).ctx("BiLSTM gates")?;
             let gates = match &hs {
-                Some(hp) => (xt + hp.matmul(&p[1])?).ctx("BiLSTM gates")?,
-                None => xt,
+                Some(hp) => (xg + hp.matmul(&p[1])?).ctx("BiLSTM gates")?,
+                None => xg,
             };
             let sig = candle_nn::ops::sigmoid(&gates.narrow(2, 0, 3 * h)?).ctx("BiLSTM gates")?;
             let g = gates.narrow(2, 3 * h, h)?.tanh().ctx("BiLSTM gates")?;

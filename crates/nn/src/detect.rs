@@ -1,11 +1,11 @@
 //! The Detect Model (paper section 3.4): a transformer encoder binary classifier over a window.
 //!
 //! Input projection, sinusoidal positional encoding, `layers` pre-norm encoder layers
-//! (multi-head self-attention and a GELU feed-forward block, each with a residual and a
+//! (multi-head self-attention and a GELU (sigmoid form) feed-forward block, each with a residual and a
 //! hand-written layer norm), a final layer norm, mean pooling over steps and a 2-way head.
 
 use crate::error::{CandleContext, NnError, Result};
-use crate::layers::{layer_norm, linear, softmax_last, Functional};
+use crate::layers::{gelu, layer_norm, linear, softmax_last, Functional};
 use crate::params::{Init, ParamSpec};
 use candle_core::{DType, Device, Tensor};
 use serde::{Deserialize, Serialize};
@@ -212,13 +212,18 @@ impl Functional for DetectModel {
             let a = self.attention(&a, &q[2], &q[3], &q[4], &q[5])?;
             h = (h + a).ctx("residual")?;
             let m = layer_norm(&h, &q[6], &q[7], LN_EPS)?;
-            let m = linear(&m, &q[8], &q[9])?.gelu().ctx("feed-forward")?;
+            let m = gelu(&linear(&m, &q[8], &q[9])?)?;
             let m = linear(&m, &q[10], &q[11])?;
             h = (h + m).ctx("residual")?;
         }
         let k = 2 + 12 * c.layers;
         let h = layer_norm(&h, &p[k], &p[k + 1], LN_EPS)?;
-        let pooled = h.mean(1).ctx("mean pooling")?;
+        // Mean over steps as a last-dim reduction (candle's reduction over a middle dim is slow).
+        let pooled = h
+            .transpose(1, 2)
+            .and_then(|t| t.contiguous())
+            .and_then(|t| t.mean(2))
+            .ctx("mean pooling")?;
         linear(&pooled, &p[k + 2], &p[k + 3])
     }
 

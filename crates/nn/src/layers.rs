@@ -33,6 +33,17 @@ impl Loss {
     }
 }
 
+/// `ones[n, 1] @ v[1, d]`: row `v` repeated `n` times, built by a rank-1 matmul.
+///
+/// candle's backward of a broadcast over leading dimensions is a slow strided sum (a divmod per
+/// element); broadcasting a bias or gain through a matmul instead makes its gradient one gemm.
+pub fn repeat_rows(v: &Tensor, n: usize) -> Result<Tensor> {
+    let d = v.elem_count();
+    let ones = Tensor::ones((n, 1), v.dtype(), v.device()).ctx("repeat rows")?;
+    ones.matmul(&v.reshape((1, d)).ctx("repeat rows")?)
+        .ctx("repeat rows")
+}
+
 /// `x @ w + b` for `x` of any rank (the last dim is the input dim), `w` `[in, out]`, `b` `[out]`.
 pub fn linear(x: &Tensor, w: &Tensor, b: &Tensor) -> Result<Tensor> {
     let dims = x.dims().to_vec();
@@ -42,8 +53,8 @@ pub fn linear(x: &Tensor, w: &Tensor, b: &Tensor) -> Result<Tensor> {
     let y = x
         .reshape((rows, inp))
         .and_then(|x| x.matmul(w))
-        .and_then(|y| y.broadcast_add(b))
         .ctx("linear layer")?;
+    let y = (y + repeat_rows(b, rows)?).ctx("linear layer")?;
     let mut od = dims;
     *od.last_mut().unwrap() = out;
     y.reshape(od).ctx("linear layer")
@@ -51,19 +62,34 @@ pub fn linear(x: &Tensor, w: &Tensor, b: &Tensor) -> Result<Tensor> {
 
 /// Layer normalisation over the last dimension, by hand so that it has a backward pass.
 pub fn layer_norm(x: &Tensor, gain: &Tensor, bias: &Tensor, eps: f64) -> Result<Tensor> {
-    let mean = x.mean_keepdim(D::Minus1).ctx("layer norm")?;
-    let xc = x.broadcast_sub(&mean).ctx("layer norm")?;
-    let var = xc.sqr()?.mean_keepdim(D::Minus1).ctx("layer norm")?;
+    let dims = x.dims().to_vec();
+    let d = *dims.last().unwrap_or(&0);
+    let rows: usize = dims[..dims.len() - 1].iter().product();
+    let x2 = x.reshape((rows, d)).ctx("layer norm")?;
+    let mean = x2.mean_keepdim(1).ctx("layer norm")?;
+    let xc = x2.broadcast_sub(&mean).ctx("layer norm")?;
+    let var = xc.sqr()?.mean_keepdim(1).ctx("layer norm")?;
     let denom = var.affine(1.0, eps)?.sqrt().ctx("layer norm")?;
-    xc.broadcast_div(&denom)
-        .and_then(|n| n.broadcast_mul(gain))
-        .and_then(|n| n.broadcast_add(bias))
-        .ctx("layer norm")
+    let n = xc.broadcast_div(&denom).ctx("layer norm")?;
+    let y = ((n * repeat_rows(gain, rows)?)? + repeat_rows(bias, rows)?).ctx("layer norm")?;
+    y.reshape(dims).ctx("layer norm")
 }
 
 /// Softmax probabilities of the last dimension (generic ops, differentiable).
+///
+/// The max subtracted for stability is detached: softmax does not depend on it, so its exact
+/// gradient contribution is zero and candle need not compute it.
 pub fn softmax_last(x: &Tensor) -> Result<Tensor> {
-    candle_nn::ops::softmax(x, D::Minus1).ctx("softmax")
+    let max = x.max_keepdim(D::Minus1).ctx("softmax")?.detach();
+    let e = x.broadcast_sub(&max)?.exp().ctx("softmax")?;
+    let s = e.sum_keepdim(D::Minus1).ctx("softmax")?;
+    e.broadcast_div(&s).ctx("softmax")
+}
+
+/// GELU, sigmoid approximation `x * sigmoid(1.702 x)` (Hendrycks & Gimpel 2016).
+pub fn gelu(x: &Tensor) -> Result<Tensor> {
+    let s = candle_nn::ops::sigmoid(&x.affine(1.702, 0.0).ctx("gelu")?).ctx("gelu")?;
+    (x * s).ctx("gelu")
 }
 
 /// A small fully connected network (the sinusoid benchmark's 1-40-40-1 and the gradient test's
@@ -85,7 +111,8 @@ pub enum Activation {
     Relu,
     /// tanh, smooth (used where second derivatives must be exact).
     Tanh,
-    /// GELU (tanh approximation), smooth.
+    /// GELU in its sigmoid form `x * sigmoid(1.702 x)`: smooth, and several times cheaper to
+    /// differentiate in candle than the tanh form (whose backward uses `powf`).
     Gelu,
 }
 
@@ -95,7 +122,7 @@ impl Activation {
         match self {
             Activation::Relu => x.relu(),
             Activation::Tanh => x.tanh(),
-            Activation::Gelu => x.gelu(),
+            Activation::Gelu => return gelu(x),
         }
         .ctx("activation")
     }

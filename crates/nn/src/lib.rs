@@ -22,6 +22,7 @@ mod metrics;
 mod params;
 mod pretrain;
 mod rng;
+mod runtime;
 mod stages;
 
 pub use action::{
@@ -38,7 +39,7 @@ pub use io::{
     load_action_model, load_detect_model, load_detector, save_action_model, save_detect_model,
     save_detector, write_atomic, MetaDetectModel, CONFIG_FILE, FORMAT_VERSION, WEIGHTS_FILE,
 };
-pub use layers::{layer_norm, linear, softmax_last, Activation, Functional, Loss, Mlp};
+pub use layers::{gelu, layer_norm, linear, softmax_last, Activation, Functional, Loss, Mlp};
 pub use maml::{
     accuracy, adapt, adapt_path, adapted_accuracy, hessian_vector_product, meta_gradient,
     outer_loss, task_loss, MamlConfig, MamlTrainer, MetaGradient, Task,
@@ -53,6 +54,7 @@ pub use params::{
 };
 pub use pretrain::{pretrain_detect_model, MetaValidation, PretrainConfig};
 pub use rng::Rng;
+pub use runtime::{matmul_threads, set_single_threaded, tune_allocator};
 pub use stages::{
     stage_window, stage_windows, windows_tensor, Fragment, Stage, StageCategories, TaskSampler,
 };

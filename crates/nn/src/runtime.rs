@@ -1,0 +1,53 @@
+//! Process-level settings that make small-tensor training several times faster on CPU.
+
+/// Stops glibc's allocator from returning freed memory to the OS after every tensor.
+///
+/// candle allocates a fresh buffer per op; with glibc's defaults, buffers above the dynamic
+/// mmap threshold are mapped and unmapped each time, and page faults then take about a third of
+/// a training step (measured with `perf` on the bench). Raising the mmap and trim thresholds
+/// (to 32 MiB, glibc's maximum) keeps that memory in the heap. Call once at program start; it is
+/// a no-op on other platforms. Returns true if the settings were applied.
+pub fn tune_allocator() -> bool {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        extern "C" {
+            fn mallopt(param: i32, value: i32) -> i32;
+        }
+        const M_TRIM_THRESHOLD: i32 = -1;
+        const M_MMAP_THRESHOLD: i32 = -3;
+        const LIMIT: i32 = 32 * 1024 * 1024;
+        // SAFETY: mallopt only changes allocator tunables; it is safe to call at any time.
+        unsafe { mallopt(M_MMAP_THRESHOLD, LIMIT) == 1 && mallopt(M_TRIM_THRESHOLD, LIMIT) == 1 }
+    }
+    #[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+    {
+        false
+    }
+}
+
+/// The number of threads candle's CPU matmuls will use (candle reads `RAYON_NUM_THREADS` on
+/// every matmul, else uses every core).
+///
+/// On the project's 2 shared cores, one thread is 2-8x faster for these small networks (measured:
+/// the sinusoid MAML step went from 40 ms to 5 ms); binaries should set `RAYON_NUM_THREADS=1` in
+/// their environment, or call [`set_single_threaded`] before starting any thread.
+pub fn matmul_threads() -> usize {
+    std::env::var("RAYON_NUM_THREADS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .filter(|&n| n > 0)
+        .unwrap_or_else(|| {
+            std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1)
+        })
+}
+
+/// Sets `RAYON_NUM_THREADS=1` unless the user set it. Only call this from `main` before any other
+/// thread exists (changing the environment races with threads reading it).
+pub fn set_single_threaded() {
+    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
+        // Edition 2021: set_var is safe; the caller guarantees no other thread is running.
+        std::env::set_var("RAYON_NUM_THREADS", "1");
+    }
+}
