@@ -41,12 +41,14 @@ fn main() -> Result<()> {
     );
     let make = |i: u64| {
         let mut b = EpisodeBuilder::for_info(&info);
-        let mut x = i as f32;
+        // Smooth trajectories with a little sensor noise, like simulated joint and pose readings.
+        let mut noise = i as f32 * 0.37 + 0.1;
         for t in 0..steps {
             let state: Vec<f32> = (0..dim)
                 .map(|k| {
-                    x = (x * 1.618 + k as f32 * 0.1).fract();
-                    x + t as f32 * 0.01
+                    noise = (noise * 1.618 + k as f32 * 0.1).fract();
+                    let phase = t as f32 / steps as f32 * (1.0 + k as f32 * 0.3) + i as f32;
+                    phase.sin() + 1e-3 * (noise - 0.5)
                 })
                 .collect();
             let cmd: Vec<f32> = state[..9.min(dim)]

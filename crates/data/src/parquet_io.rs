@@ -70,11 +70,25 @@ pub fn data_schema(info: &DatasetInfo) -> Schema {
 }
 
 fn props(kv: Vec<KeyValue>) -> WriterProperties {
-    WriterProperties::builder()
+    let mut b = WriterProperties::builder()
         .set_compression(Compression::SNAPPY)
         .set_key_value_metadata(Some(kv))
-        .set_created_by("planguard-data".to_string())
-        .build()
+        .set_created_by("planguard-data".to_string());
+    // Sensor floats rarely repeat, so dictionaries only waste time; splitting their bytes into
+    // streams lets Snappy find the slowly changing exponent and high mantissa bytes.
+    let leaf = |parts: &[&str]| {
+        parquet::schema::types::ColumnPath::new(parts.iter().map(|p| p.to_string()).collect())
+    };
+    for path in [
+        leaf(&[columns::STATE, "list", "item"]),
+        leaf(&[columns::ACTION, "list", "item"]),
+        leaf(&[columns::TIMESTAMP]),
+    ] {
+        b = b
+            .set_column_dictionary_enabled(path.clone(), false)
+            .set_column_encoding(path, parquet::basic::Encoding::BYTE_STREAM_SPLIT);
+    }
+    b.build()
 }
 
 fn write_batch(path: &Path, batch: &RecordBatch, kv: Vec<KeyValue>) -> Result<()> {
