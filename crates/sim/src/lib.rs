@@ -1,8 +1,53 @@
-//! planguard-sim: the simulated world.
+//! planguard-sim: the simulated world of the paper's experiments (section 4.1): a Fetch-like
+//! mobile manipulator that moves to TableA, picks a cube, carries it through a doorway to
+//! TableB and places it, in an embedded rapier3d physics simulation.
+//!
+//! Failures come from physics (slip, miss, drop, topple, collision, localisation drift), never
+//! from a coin flip: randomness enters only through per-episode parameters (friction, mass,
+//! grip-force gain, slip, noise) drawn from a seeded generator written in this crate.
+//!
+//! The flat API:
+//! - files: [`Scenario::load`], [`Task::load`] / [`Task::load_for`], [`RobotModel::load`];
+//! - one episode: [`Scenario::draw`] -> [`EpisodeDraw`] -> [`World::new`], [`World::step`] with a
+//!   [`RobotCommand`], [`World::observe`] -> [`Observation`] (layout [`FeatureLayout`]),
+//!   [`World::truth`] -> [`Truth`] (supervisor only);
+//! - skills: [`ActionController`], [`ScriptedController`], [`SkillParams`], [`ActionTargets`];
+//! - supervisor: [`ActionMonitor`], [`Verdict`], [`FailureReason`];
+//! - episodes: [`run_episode`], [`run_batch`], [`EpisodeRecord`], [`RunSummary`], [`write_map`].
+
 pub mod error;
+pub mod map;
 pub mod math;
 pub mod rng;
 pub mod robot;
+pub mod runner;
 pub mod scenario;
+pub mod sensors;
+pub mod skills;
+pub mod supervisor;
 pub mod task;
-pub use error::{Result, SimError};
+pub mod world;
+
+pub use error::{write_atomic, Result, SimError};
+pub use map::{render_map, write_map};
+pub use math::{Iso3, Mat3, V3};
+pub use rng::{derive_seed, Rng};
+pub use robot::{JointKind, JointSpec, RobotModel, DEFAULT_ROBOT};
+pub use runner::{
+    episode_seed, run_batch, run_draw, run_episode, ActionOutcome, ActionStats, ControllerFactory,
+    EpisodeConfig, EpisodeRecord, RunSummary, ScriptedFactory, StepDecision, StepView,
+};
+pub use scenario::{
+    CubeDraw, Dist, EpisodeDraw, PhysicsDraw, Pose2, Room, Scenario, Side, TableDraw,
+};
+pub use sensors::{Feature, FeatureLayout, Observation, ARM_NAMES};
+pub use skills::{
+    door_route, plan_path, ActionController, ActionTargets, ControlOutput, ScriptedController,
+    SkillParams,
+};
+pub use supervisor::{ActionMonitor, FailureReason, Tolerances, Verdict};
+pub use task::{ActionKind, ActionSpec, Task};
+pub use world::{
+    BaseCollision, CubeTruth, GripperCommand, RobotCommand, Support, Truth, World, WorldConfig,
+    STOW_ARM, WORK_TORSO,
+};

@@ -1,0 +1,457 @@
+//! The episode runner: executes a task's actions with given controllers in a fresh world and
+//! records, per control step, the state vector, the command vector, the active action and
+//! ground-truth traces; per action, the supervisor's verdict.
+
+use crate::error::Result;
+use crate::rng::{derive_seed, Rng};
+use crate::robot::RobotModel;
+use crate::scenario::{EpisodeDraw, Scenario};
+use crate::sensors::{FeatureLayout, Observation};
+use crate::skills::{ActionController, ActionTargets, ScriptedController, SkillParams};
+use crate::supervisor::{ActionMonitor, FailureReason, Tolerances};
+use crate::task::{ActionKind, Task};
+use crate::world::{RobotCommand, Truth, World, WorldConfig};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// How episodes are run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeConfig {
+    /// World settings.
+    pub world: WorldConfig,
+    /// Nominal skill parameters.
+    pub skills: SkillParams,
+    /// Perturbation scale of the skill parameters (0 = nominal; see [`SkillParams::perturbed`]).
+    pub perturb_scale: f64,
+    /// Supervisor tolerances.
+    pub tolerances: Tolerances,
+    /// Stop the episode after the first failed action (else continue with the next action).
+    pub stop_on_failure: bool,
+    /// Record the per-step state and command vectors (off for benchmarks).
+    pub record_steps: bool,
+}
+
+impl Default for EpisodeConfig {
+    fn default() -> Self {
+        Self {
+            world: WorldConfig::default(),
+            skills: SkillParams::default(),
+            perturb_scale: 0.0,
+            tolerances: Tolerances::default(),
+            stop_on_failure: false,
+            record_steps: true,
+        }
+    }
+}
+
+/// The outcome of one action of an episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ActionOutcome {
+    /// Index in the task.
+    pub index: usize,
+    /// Display name (`move`, `pick_2`, ...).
+    pub name: String,
+    /// Kind.
+    pub kind: ActionKind,
+    /// Supervisor verdict.
+    pub success: bool,
+    /// Failure reason.
+    pub reason: Option<FailureReason>,
+    /// First control step of the action (index into the step records).
+    pub start_step: usize,
+    /// One past the last step.
+    pub end_step: usize,
+    /// Simulated time at the start (s).
+    pub start_time: f64,
+    /// Simulated time at the end (s).
+    pub end_time: f64,
+    /// When the cube was lost mid-action (s), if it was.
+    pub lost_at: Option<f64>,
+    /// When the base first collided during the action (s).
+    pub collision_at: Option<f64>,
+    /// The controller timed out.
+    pub timed_out: bool,
+    /// Ended early by the step hook.
+    pub aborted: bool,
+    /// The targets the action was given.
+    pub targets: ActionTargets,
+}
+
+/// Everything recorded about one episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeRecord {
+    /// Episode seed.
+    pub seed: u64,
+    /// Task name.
+    pub task: String,
+    /// The draw (scene and physical parameters).
+    pub draw: EpisodeDraw,
+    /// Feature names of `states`.
+    pub feature_names: Vec<String>,
+    /// Per step: time (s).
+    pub time: Vec<f64>,
+    /// Per step: the state vector (observation before the command).
+    pub states: Vec<Vec<f64>>,
+    /// Per step: the command vector sent (layout [`RobotCommand::NAMES`]).
+    pub commands: Vec<Vec<f64>>,
+    /// Per step: index of the active action.
+    pub action_index: Vec<usize>,
+    /// Per step: true base pose (x, y, yaw) — ground truth, for maps only.
+    pub truth_base: Vec<[f64; 3]>,
+    /// Per step: true centre of each cube — ground truth, for maps only.
+    pub truth_cubes: Vec<Vec<[f64; 3]>>,
+    /// Per step: index of the cube held (ground truth), if any.
+    pub truth_held: Vec<Option<usize>>,
+    /// Per action outcomes (only the actions that ran).
+    pub actions: Vec<ActionOutcome>,
+    /// Set when the episode could not complete (e.g. exploding physics), with the reason.
+    pub invalid: Option<String>,
+    /// Simulated seconds.
+    pub sim_seconds: f64,
+    /// Control steps.
+    pub steps: usize,
+}
+
+impl EpisodeRecord {
+    /// Whether any action failed (or the episode is invalid).
+    pub fn any_failure(&self) -> bool {
+        self.invalid.is_some() || self.actions.iter().any(|a| !a.success)
+    }
+}
+
+/// What the per-step hook sees.
+pub struct StepView<'a> {
+    /// Control step index.
+    pub step: usize,
+    /// Simulated time.
+    pub time: f64,
+    /// Active action index.
+    pub action_index: usize,
+    /// The action's targets.
+    pub targets: &'a ActionTargets,
+    /// The observation of this step.
+    pub observation: &'a Observation,
+    /// The state vector of this step.
+    pub state: &'a [f64],
+    /// The command just computed.
+    pub command: &'a RobotCommand,
+    /// Ground truth (evaluation code only; a detector must not read it).
+    pub truth: &'a Truth,
+}
+
+/// What the hook asks the runner to do.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StepDecision {
+    /// Keep going.
+    Continue,
+    /// End the current action now (it is judged as it stands).
+    EndAction,
+    /// End the episode now (after judging the current action).
+    StopEpisode,
+}
+
+/// Makes the controller for each action.
+pub trait ControllerFactory {
+    /// The controller for action `index` with `targets`.
+    fn make(
+        &mut self,
+        index: usize,
+        targets: &ActionTargets,
+        draw: &EpisodeDraw,
+    ) -> Box<dyn ActionController>;
+}
+
+/// The scripted skills, optionally perturbed per action from a seeded stream.
+pub struct ScriptedFactory {
+    model: RobotModel,
+    params: SkillParams,
+    scale: f64,
+    rng: Rng,
+    dt: f64,
+}
+
+impl ScriptedFactory {
+    /// Scripted skills with `params`, perturbed with `scale` from the episode `seed`.
+    pub fn new(model: RobotModel, params: SkillParams, scale: f64, seed: u64, dt: f64) -> Self {
+        Self {
+            model,
+            params,
+            scale,
+            rng: Rng::new(derive_seed(seed, "skills")),
+            dt,
+        }
+    }
+}
+
+impl ControllerFactory for ScriptedFactory {
+    fn make(
+        &mut self,
+        _index: usize,
+        targets: &ActionTargets,
+        draw: &EpisodeDraw,
+    ) -> Box<dyn ActionController> {
+        let p = self.params.perturbed(&mut self.rng, self.scale);
+        Box::new(ScriptedController::new(
+            targets.kind,
+            p,
+            self.model.clone(),
+            draw.clone(),
+            self.dt,
+        ))
+    }
+}
+
+/// Skill parameters of action `index` as the factory will use them (the targets depend on
+/// the goal offsets).
+fn targets_for(
+    task: &Task,
+    index: usize,
+    draw: &EpisodeDraw,
+    model: &RobotModel,
+    params: &SkillParams,
+) -> ActionTargets {
+    ActionTargets::compute(task, index, draw, model, params)
+}
+
+/// Runs one episode of `task` in the world drawn from `scenario` with `seed`, using
+/// `factory`'s controllers; `hook` (if any) sees every step and may end actions early.
+pub fn run_episode(
+    model: &RobotModel,
+    scenario: &Scenario,
+    task: &Task,
+    seed: u64,
+    cfg: &EpisodeConfig,
+    factory: &mut dyn ControllerFactory,
+    mut hook: Option<&mut dyn FnMut(&StepView) -> StepDecision>,
+) -> Result<EpisodeRecord> {
+    task.validate(scenario)?;
+    let draw = scenario.draw(seed);
+    run_draw(model, draw, task, cfg, factory, hook.as_deref_mut())
+}
+
+/// Like [`run_episode`], for an explicit draw (to replay a recorded episode).
+pub fn run_draw(
+    model: &RobotModel,
+    draw: EpisodeDraw,
+    task: &Task,
+    cfg: &EpisodeConfig,
+    factory: &mut dyn ControllerFactory,
+    mut hook: Option<&mut (dyn FnMut(&StepView) -> StepDecision + '_)>,
+) -> Result<EpisodeRecord> {
+    let mut world = World::new(model.clone(), draw.clone(), cfg.world.clone())?;
+    let layout: FeatureLayout = world.layout().clone();
+    let mut rec = EpisodeRecord {
+        seed: draw.seed,
+        task: task.name.clone(),
+        draw: draw.clone(),
+        feature_names: layout.names(),
+        time: Vec::new(),
+        states: Vec::new(),
+        commands: Vec::new(),
+        action_index: Vec::new(),
+        truth_base: Vec::new(),
+        truth_cubes: Vec::new(),
+        truth_held: Vec::new(),
+        actions: Vec::new(),
+        invalid: None,
+        sim_seconds: 0.0,
+        steps: 0,
+    };
+    let mut obs = world.observe();
+    let mut truth = world.truth();
+    let max_steps = (cfg.skills.timeout * cfg.world.control_hz * 1.5) as usize + 100;
+    'actions: for index in 0..task.actions.len() {
+        let targets = targets_for(task, index, &draw, model, &cfg.skills);
+        let mut ctrl = factory.make(index, &targets, &draw);
+        let mut monitor = ActionMonitor::begin(&targets, &draw, &truth, cfg.tolerances.clone());
+        let start_step = rec.steps;
+        let start_time = world.time();
+        ctrl.start(&obs, &targets);
+        let mut timed_out = false;
+        let mut aborted = false;
+        let mut stop = false;
+        let mut n = 0usize;
+        loop {
+            let out = ctrl.step(&obs);
+            if out.done {
+                break;
+            }
+            n += 1;
+            if n as f64 * cfg.world.control_dt() > cfg.skills.timeout || n > max_steps {
+                timed_out = true;
+                break;
+            }
+            let state = obs.to_vec(&layout);
+            if let Some(h) = hook.as_deref_mut() {
+                let view = StepView {
+                    step: rec.steps,
+                    time: world.time(),
+                    action_index: index,
+                    targets: &targets,
+                    observation: &obs,
+                    state: &state,
+                    command: &out.command,
+                    truth: &truth,
+                };
+                match h(&view) {
+                    StepDecision::Continue => {}
+                    StepDecision::EndAction => {
+                        aborted = true;
+                    }
+                    StepDecision::StopEpisode => {
+                        aborted = true;
+                        stop = true;
+                    }
+                }
+            }
+            if cfg.record_steps {
+                rec.time.push(world.time());
+                rec.states.push(state);
+                rec.commands.push(out.command.to_vec());
+                rec.action_index.push(index);
+                rec.truth_base
+                    .push([truth.base.x, truth.base.y, truth.base.yaw]);
+                rec.truth_cubes
+                    .push(truth.cubes.iter().map(|c| c.pos).collect());
+                rec.truth_held
+                    .push(truth.cubes.iter().position(|c| c.held()));
+            }
+            rec.steps += 1;
+            if aborted {
+                break;
+            }
+            if let Err(e) = world.step(&out.command) {
+                rec.invalid = Some(e.to_string());
+                break 'actions;
+            }
+            obs = world.observe();
+            truth = world.truth();
+            monitor.update(&truth);
+        }
+        let v = monitor.verdict(&truth, timed_out);
+        rec.actions.push(ActionOutcome {
+            index,
+            name: targets.name.clone(),
+            kind: targets.kind,
+            success: v.success,
+            reason: v.reason,
+            start_step,
+            end_step: rec.steps,
+            start_time,
+            end_time: world.time(),
+            lost_at: monitor.lost_at,
+            collision_at: monitor.collision_at,
+            timed_out,
+            aborted,
+            targets,
+        });
+        if stop || (cfg.stop_on_failure && !v.success) {
+            break;
+        }
+    }
+    rec.sim_seconds = world.time();
+    Ok(rec)
+}
+
+/// Per-action failure statistics over many episodes.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ActionStats {
+    /// Action name.
+    pub name: String,
+    /// Times it was attempted.
+    pub attempts: usize,
+    /// Times it failed.
+    pub failures: usize,
+    /// Failures by reason.
+    pub reasons: BTreeMap<String, usize>,
+}
+
+/// Summary of a batch of episodes.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct RunSummary {
+    /// Episodes run.
+    pub episodes: usize,
+    /// Episodes with at least one failed action.
+    pub episodes_with_failure: usize,
+    /// Episodes marked invalid (physics error).
+    pub invalid: usize,
+    /// Per action, in task order.
+    pub actions: Vec<ActionStats>,
+    /// Total simulated seconds.
+    pub sim_seconds: f64,
+    /// Total control steps.
+    pub steps: usize,
+}
+
+impl RunSummary {
+    /// Summarises records (in task order of action names).
+    pub fn from_records(task: &Task, records: &[EpisodeRecord]) -> Self {
+        let mut actions: Vec<ActionStats> = task
+            .labels()
+            .into_iter()
+            .map(|name| ActionStats {
+                name,
+                ..Default::default()
+            })
+            .collect();
+        let mut s = RunSummary {
+            episodes: records.len(),
+            ..Default::default()
+        };
+        for r in records {
+            s.sim_seconds += r.sim_seconds;
+            s.steps += r.steps;
+            if r.any_failure() {
+                s.episodes_with_failure += 1;
+            }
+            if r.invalid.is_some() {
+                s.invalid += 1;
+            }
+            for a in &r.actions {
+                let st = &mut actions[a.index];
+                st.attempts += 1;
+                if !a.success {
+                    st.failures += 1;
+                    let key = a
+                        .reason
+                        .map_or("unknown".to_string(), |r| r.label().to_string());
+                    *st.reasons.entry(key).or_insert(0) += 1;
+                }
+            }
+        }
+        s.actions = actions;
+        s
+    }
+}
+
+/// The seed of episode `i` of a batch started with `seed`.
+pub fn episode_seed(seed: u64, i: usize) -> u64 {
+    seed.wrapping_mul(1_000_003).wrapping_add(i as u64)
+}
+
+/// Runs `episodes` nominal (or perturbed) scripted episodes in parallel (rayon), in seed order.
+pub fn run_batch(
+    model: &RobotModel,
+    scenario: &Scenario,
+    task: &Task,
+    seed: u64,
+    episodes: usize,
+    cfg: &EpisodeConfig,
+) -> Result<Vec<EpisodeRecord>> {
+    use rayon::prelude::*;
+    task.validate(scenario)?;
+    (0..episodes)
+        .into_par_iter()
+        .map(|i| {
+            let s = episode_seed(seed, i);
+            let mut f = ScriptedFactory::new(
+                model.clone(),
+                cfg.skills.clone(),
+                cfg.perturb_scale,
+                s,
+                cfg.world.control_dt(),
+            );
+            run_episode(model, scenario, task, s, cfg, &mut f, None)
+        })
+        .collect()
+}

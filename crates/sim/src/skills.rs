@@ -1,0 +1,888 @@
+//! Nominal scripted controllers for move, pick, transport and place, behind the
+//! [`ActionController`] trait that learned (DMP) controllers implement too.
+//!
+//! Controllers read only the [`Observation`] (localisation, joints, fingers) and the
+//! [`ActionTargets`] computed from the map (the episode draw as planned: where the tables and
+//! cubes were put, not where they are now).
+
+use crate::math::{add, norm, sub, wrap_angle, Iso3, V3};
+use crate::rng::Rng;
+use crate::robot::{top_down, RobotModel};
+use crate::scenario::{EpisodeDraw, Pose2, Side, TableDraw};
+use crate::sensors::Observation;
+use crate::task::{ActionKind, Task};
+use crate::world::{GripperCommand, RobotCommand, STOW_ARM, WORK_TORSO};
+use serde::{Deserialize, Serialize};
+
+/// Parameters of the scripted skills. Perturb them (see [`SkillParams::perturbed`]) for random
+/// executions; every field has a physical meaning.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SkillParams {
+    /// Cruise speed of the base (m/s).
+    pub base_speed: f64,
+    /// Top rotation rate of the base (rad/s).
+    pub base_turn: f64,
+    /// Position tolerance at which the base controller considers itself arrived (m, as
+    /// localised).
+    pub arrive_tol: f64,
+    /// Heading tolerance at arrival (rad).
+    pub arrive_yaw_tol: f64,
+    /// Distance from the base centre to the object or place point at the work pose (m).
+    pub reach: f64,
+    /// Offset added to the base goal (x, y in the goal frame, yaw) (m, m, rad).
+    pub goal_offset: [f64; 3],
+    /// Height above the grasp / place pose where the descent starts (m).
+    pub approach_height: f64,
+    /// Lift after grasping (m).
+    pub lift_height: f64,
+    /// Height of gripper_link above the cube centre when grasping (m).
+    pub grasp_dz: f64,
+    /// Horizontal offset of the grasp from the cube centre (x, y in the base frame) (m).
+    pub grasp_offset: [f64; 2],
+    /// Vertical speed of the descent and the lift (m/s).
+    pub descend_speed: f64,
+    /// Commanded grip force (N, at most 60).
+    pub grip_force: f64,
+    /// Time given to the fingers to close (s).
+    pub close_time: f64,
+    /// Gap between the cube's bottom and the table top at release (m).
+    pub release_clearance: f64,
+    /// Offset of the place point (x, y in the base frame) (m).
+    pub place_offset: [f64; 2],
+    /// Time waited after opening before retreating (s).
+    pub release_time: f64,
+    /// Fraction of the joint velocity limits used for arm motions.
+    pub arm_speed: f64,
+    /// Give up after this many seconds (the action then ends as timed out).
+    pub timeout: f64,
+}
+
+impl Default for SkillParams {
+    fn default() -> Self {
+        Self {
+            base_speed: 0.5,
+            base_turn: 0.8,
+            arrive_tol: 0.012,
+            arrive_yaw_tol: 0.012,
+            reach: 0.62,
+            goal_offset: [0.0; 3],
+            approach_height: 0.12,
+            lift_height: 0.15,
+            grasp_dz: 0.008,
+            grasp_offset: [0.0; 2],
+            descend_speed: 0.06,
+            grip_force: 10.0,
+            close_time: 0.8,
+            release_clearance: 0.008,
+            place_offset: [0.0; 2],
+            release_time: 0.6,
+            arm_speed: 0.4,
+            timeout: 60.0,
+        }
+    }
+}
+
+impl SkillParams {
+    /// A randomly perturbed copy for random executions: `scale` = 1 gives deviations that make
+    /// each action fail often (offsets of a few cm, weaker or stronger grip, faster motions);
+    /// 0 returns the nominal parameters.
+    pub fn perturbed(&self, rng: &mut Rng, scale: f64) -> SkillParams {
+        let mut p = self.clone();
+        let mut g = |s: f64| scale * s * rng.normal();
+        p.base_speed = (p.base_speed * (1.0 + g(0.25))).clamp(0.1, 1.0);
+        p.goal_offset = [g(0.04), g(0.04), g(0.05)];
+        p.grasp_offset = [g(0.015), g(0.015)];
+        p.grasp_dz += g(0.01);
+        p.grip_force = (p.grip_force * (1.0 + g(0.4))).clamp(1.0, 60.0);
+        p.lift_height = (p.lift_height + g(0.04)).max(0.0);
+        p.descend_speed = (p.descend_speed * (1.0 + g(0.4))).clamp(0.01, 0.3);
+        p.release_clearance = (p.release_clearance + g(0.02).abs()).max(0.0);
+        p.place_offset = [g(0.03), g(0.03)];
+        p.arm_speed = (p.arm_speed * (1.0 + g(0.3))).clamp(0.1, 1.0);
+        p
+    }
+}
+
+/// Where an action should go, computed from the map (the episode draw) and the task.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ActionTargets {
+    /// The action kind.
+    pub kind: ActionKind,
+    /// The action's display name (e.g. `move_2`).
+    pub name: String,
+    /// The scene object named by the task.
+    pub target: String,
+    /// The table involved (the target table, or the table the picked cube stands on).
+    pub table: String,
+    /// Base work pose in front of the table (map).
+    pub base_goal: Pose2,
+    /// Intermediate waypoints (map), e.g. through the doorway.
+    pub route: Vec<[f64; 2]>,
+    /// The cube to pick or the cube carried (planned pose: centre).
+    pub cube: Option<String>,
+    /// Planned cube centre (map) for pick.
+    pub cube_pos: Option<V3>,
+    /// Planned cube yaw for pick.
+    pub cube_yaw: f64,
+    /// Cube edge length.
+    pub cube_size: f64,
+    /// Place point on the table top (map; z = table height) for place.
+    pub place_point: Option<V3>,
+}
+
+fn approach_yaw(side: Side) -> f64 {
+    match side {
+        Side::MinusX => 0.0,
+        Side::PlusX => std::f64::consts::PI,
+        Side::MinusY => std::f64::consts::FRAC_PI_2,
+        Side::PlusY => -std::f64::consts::FRAC_PI_2,
+    }
+}
+
+fn half_depth(t: &TableDraw) -> f64 {
+    match t.approach {
+        Side::MinusX | Side::PlusX => t.length / 2.0,
+        _ => t.width / 2.0,
+    }
+}
+
+/// The default place point of a table: 0.15 m in from the approach edge, on its centre line,
+/// plus the task's offset.
+pub fn place_point(t: &TableDraw, offset: [f64; 2]) -> V3 {
+    let yaw = approach_yaw(t.approach);
+    let (c, s) = (yaw.cos(), yaw.sin());
+    let inward = (half_depth(t) - 0.15).max(0.0);
+    [
+        t.x - c * inward + offset[0],
+        t.y - s * inward + offset[1],
+        t.height,
+    ]
+}
+
+/// The base work pose to act on `point` on table `t`: facing the table, `reach` from the point
+/// but keeping the footprint clear of the table edge.
+pub fn work_pose(t: &TableDraw, point: V3, reach: f64, base_radius: f64) -> Pose2 {
+    let yaw = approach_yaw(t.approach);
+    let (c, s) = (yaw.cos(), yaw.sin());
+    let edge = [t.x - c * half_depth(t), t.y - s * half_depth(t)];
+    let along_point = point[0] * c + point[1] * s;
+    let along_edge = edge[0] * c + edge[1] * s;
+    let along = (along_point - reach).min(along_edge - base_radius - 0.06);
+    let lateral = -point[0] * s + point[1] * c;
+    Pose2 {
+        x: along * c - lateral * s,
+        y: along * s + lateral * c,
+        yaw,
+    }
+}
+
+impl ActionTargets {
+    /// Targets of action `index` of `task` in the map `draw`. Move targets look ahead to the next
+    /// pick (to line up with the cube) and transport targets to the next place.
+    pub fn compute(
+        task: &Task,
+        index: usize,
+        draw: &EpisodeDraw,
+        model: &RobotModel,
+        params: &SkillParams,
+    ) -> ActionTargets {
+        let a = &task.actions[index];
+        let r = model.base_radius;
+        let mut t = ActionTargets {
+            kind: a.kind,
+            name: a.display_name(),
+            target: a.target.clone(),
+            table: a.target.clone(),
+            base_goal: Pose2::default(),
+            route: Vec::new(),
+            cube: None,
+            cube_pos: None,
+            cube_yaw: 0.0,
+            cube_size: 0.05,
+            place_point: None,
+        };
+        // The cube involved: the target of a pick, else the last pick before this action.
+        let cube_name = if a.kind == ActionKind::Pick {
+            Some(a.target.clone())
+        } else if a.kind == ActionKind::Move {
+            task.actions[index..]
+                .iter()
+                .find(|b| b.kind == ActionKind::Pick)
+                .map(|b| b.target.clone())
+        } else {
+            task.actions[..index]
+                .iter()
+                .rev()
+                .find(|b| b.kind == ActionKind::Pick)
+                .map(|b| b.target.clone())
+        };
+        if let Some(c) = cube_name.as_ref().and_then(|n| draw.cube(n)) {
+            t.cube = Some(c.name.clone());
+            t.cube_size = c.size;
+            if a.kind == ActionKind::Pick || a.kind == ActionKind::Move {
+                t.cube_pos = Some([c.x, c.y, c.z]);
+                t.cube_yaw = c.yaw;
+            }
+            if a.kind == ActionKind::Pick {
+                t.table = c.table.clone();
+            }
+        }
+        let Some(table) = draw.table(&t.table) else {
+            return t;
+        };
+        let point = match a.kind {
+            ActionKind::Move | ActionKind::Pick => {
+                t.cube_pos.unwrap_or([table.x, table.y, table.height])
+            }
+            ActionKind::Transport | ActionKind::Place => {
+                let off = if a.kind == ActionKind::Place {
+                    a.offset
+                } else {
+                    task.actions[index..]
+                        .iter()
+                        .find(|b| b.kind == ActionKind::Place)
+                        .and_then(|b| b.offset)
+                };
+                place_point(table, off.unwrap_or([0.0; 2]))
+            }
+        };
+        if a.kind == ActionKind::Place {
+            t.place_point = Some(point);
+        }
+        let mut goal = work_pose(table, point, params.reach, r);
+        let (c, s) = (goal.yaw.cos(), goal.yaw.sin());
+        goal.x += params.goal_offset[0] * c - params.goal_offset[1] * s;
+        goal.y += params.goal_offset[0] * s + params.goal_offset[1] * c;
+        goal.yaw = wrap_angle(goal.yaw + params.goal_offset[2]);
+        t.base_goal = goal;
+        t
+    }
+}
+
+/// Waypoints through the doorway when `from` and `to` are on different sides of the room wall.
+pub fn door_route(draw: &EpisodeDraw, from: [f64; 2], to: [f64; 2]) -> Vec<[f64; 2]> {
+    let r = &draw.room;
+    let inside = |p: [f64; 2]| p[0] > r.x_min && p[0] < r.x_max && p[1] > r.y_min && p[1] < r.y_max;
+    if inside(from) == inside(to) {
+        return Vec::new();
+    }
+    let (door, n): ([f64; 2], [f64; 2]) = match r.door_wall.as_str() {
+        "x_min" => ([r.x_min, r.door_center], [1.0, 0.0]),
+        "x_max" => ([r.x_max, r.door_center], [-1.0, 0.0]),
+        "y_min" => ([r.door_center, r.y_min], [0.0, 1.0]),
+        _ => ([r.door_center, r.y_max], [0.0, -1.0]),
+    };
+    let d = 0.7;
+    let outside_pt = [door[0] - n[0] * d, door[1] - n[1] * d];
+    let inside_pt = [door[0] + n[0] * d, door[1] + n[1] * d];
+    if inside(to) {
+        vec![outside_pt, inside_pt]
+    } else {
+        vec![inside_pt, outside_pt]
+    }
+}
+
+/// What a controller returns each control step.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ControlOutput {
+    /// The command to apply.
+    pub command: RobotCommand,
+    /// The controller considers the action finished.
+    pub done: bool,
+}
+
+/// A closed-loop controller for one action. `start` is called once with the first observation
+/// of the action; `step` once per control step until it reports `done`.
+pub trait ActionController: Send {
+    /// Starts the action.
+    fn start(&mut self, obs: &Observation, targets: &ActionTargets);
+    /// One control step.
+    fn step(&mut self, obs: &Observation) -> ControlOutput;
+}
+
+/// Drives the base along waypoints to a goal pose using the localisation estimate.
+#[derive(Debug, Clone)]
+struct BaseDriver {
+    points: Vec<[f64; 2]>,
+    goal: Pose2,
+    idx: usize,
+    phase: u8,
+    settle: usize,
+    filt: Option<[f64; 3]>,
+    backup: f64,
+    backup_from: Option<[f64; 2]>,
+}
+
+impl BaseDriver {
+    fn new(obs: &Observation, t: &ActionTargets, draw_route: Vec<[f64; 2]>, backup: f64) -> Self {
+        let g = t.base_goal;
+        let pre = [g.x - 0.4 * g.yaw.cos(), g.y - 0.4 * g.yaw.sin()];
+        let mut points = draw_route;
+        points.extend(t.route.iter().copied());
+        let here = [obs.loc[0], obs.loc[1]];
+        if norm([pre[0] - here[0], pre[1] - here[1], 0.0]) > 0.1 {
+            points.push(pre);
+        }
+        let _ = here;
+        Self {
+            points,
+            goal: g,
+            idx: 0,
+            phase: 0,
+            settle: 0,
+            filt: None,
+            backup,
+            backup_from: None,
+        }
+    }
+
+    /// Returns (v, omega, arrived).
+    fn step(&mut self, obs: &Observation, p: &SkillParams) -> (f64, f64, bool) {
+        let f = match self.filt {
+            None => obs.loc,
+            Some(f) => {
+                let a = 0.3;
+                [
+                    f[0] + a * (obs.loc[0] - f[0]),
+                    f[1] + a * (obs.loc[1] - f[1]),
+                    wrap_angle(f[2] + a * wrap_angle(obs.loc[2] - f[2])),
+                ]
+            }
+        };
+        self.filt = Some(f);
+        let [x, y, yaw] = f;
+        let turn = |err: f64| (2.0 * err).clamp(-p.base_turn, p.base_turn);
+        if self.backup > 0.0 {
+            // Back away from the table first (straight, slowly).
+            let from = *self.backup_from.get_or_insert([x, y]);
+            if dist2(from, [x, y]) < self.backup {
+                return (-0.2, 0.0, false);
+            }
+            self.backup = 0.0;
+        }
+        if self.idx < self.points.len() {
+            let [tx, ty] = self.points[self.idx];
+            let (dx, dy) = (tx - x, ty - y);
+            let dist = (dx * dx + dy * dy).sqrt();
+            if dist < 0.12 {
+                self.idx += 1;
+                return self.step_again(obs, p);
+            }
+            let err = wrap_angle(dy.atan2(dx) - yaw);
+            if err.abs() > 0.4 {
+                return (0.0, turn(err), false);
+            }
+            let v = p.base_speed.min(0.8 * dist + 0.08) * (1.0 - err.abs() / 0.8);
+            return (v, turn(err), false);
+        }
+        let g = self.goal;
+        let (dx, dy) = (g.x - x, g.y - y);
+        let along = dx * g.yaw.cos() + dy * g.yaw.sin();
+        let dist = (dx * dx + dy * dy).sqrt();
+        match self.phase {
+            0 => {
+                // Final straight approach: steer to the goal point, slow down near it.
+                if along < 0.003 || dist < 0.003 {
+                    self.phase = 1;
+                    return (0.0, 0.0, false);
+                }
+                let err = if dist > 0.05 {
+                    wrap_angle(dy.atan2(dx) - yaw)
+                } else {
+                    0.0
+                };
+                if err.abs() > 0.5 {
+                    return (0.0, turn(err), false);
+                }
+                let v = (0.8 * along).clamp(0.03, p.base_speed.min(0.3));
+                (v, turn(err), false)
+            }
+            1 => {
+                let err = wrap_angle(g.yaw - yaw);
+                if err.abs() < p.arrive_yaw_tol {
+                    self.phase = 2;
+                    return (0.0, 0.0, false);
+                }
+                (
+                    0.0,
+                    (1.5 * err)
+                        .clamp(-p.base_turn, p.base_turn)
+                        .abs()
+                        .max(0.04)
+                        .copysign(err),
+                    false,
+                )
+            }
+            _ => {
+                self.settle += 1;
+                (0.0, 0.0, self.settle > 15)
+            }
+        }
+    }
+
+    fn step_again(&mut self, obs: &Observation, p: &SkillParams) -> (f64, f64, bool) {
+        let saved = self.filt;
+        self.filt = None;
+        let out = self.step(obs, p);
+        if self.filt.is_none() {
+            self.filt = saved;
+        }
+        out
+    }
+}
+
+/// A timed joint-space segment with a settle check.
+#[derive(Debug, Clone)]
+struct Segment {
+    from: [f64; 7],
+    to: [f64; 7],
+    duration: f64,
+    t: f64,
+}
+
+impl Segment {
+    fn new(
+        model: &RobotModel,
+        from: [f64; 7],
+        to: [f64; 7],
+        speed_frac: f64,
+        min_duration: f64,
+    ) -> Self {
+        let mut d: f64 = min_duration;
+        for (k, j) in model.arm_joints().iter().enumerate() {
+            d = d.max((to[k] - from[k]).abs() / (j.velocity * speed_frac));
+        }
+        Self {
+            from,
+            to,
+            duration: d,
+            t: 0.0,
+        }
+    }
+    fn target(&mut self, dt: f64) -> ([f64; 7], bool) {
+        self.t += dt;
+        let s = (self.t / self.duration).min(1.0);
+        let s = s * s * (3.0 - 2.0 * s);
+        let mut q = [0.0; 7];
+        for k in 0..7 {
+            q[k] = self.from[k] + s * (self.to[k] - self.from[k]);
+        }
+        (q, self.t >= self.duration)
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Phase {
+    Drive,
+    Arm(usize),
+    Wait(f64),
+    Done,
+}
+
+/// The nominal scripted controller of one action kind.
+pub struct ScriptedController {
+    kind: ActionKind,
+    params: SkillParams,
+    model: RobotModel,
+    draw: EpisodeDraw,
+    driver: Option<BaseDriver>,
+    segments: Vec<(Segment, GripperCommand, f64)>,
+    seg: usize,
+    phase: Phase,
+    gripper: GripperCommand,
+    hold: [f64; 7],
+    elapsed: f64,
+    dt: f64,
+}
+
+impl ScriptedController {
+    /// A controller for `kind` with `params`, for a robot `model` in the map `draw`, at control
+    /// period `dt` (s).
+    pub fn new(
+        kind: ActionKind,
+        params: SkillParams,
+        model: RobotModel,
+        draw: EpisodeDraw,
+        dt: f64,
+    ) -> Self {
+        Self {
+            kind,
+            params,
+            model,
+            draw,
+            driver: None,
+            segments: Vec::new(),
+            seg: 0,
+            phase: Phase::Done,
+            gripper: GripperCommand::Open,
+            hold: STOW_ARM,
+            elapsed: 0.0,
+            dt,
+        }
+    }
+
+    fn plan_arm(&mut self, obs: &Observation, t: &ActionTargets) {
+        let p = &self.params;
+        let loc = Iso3::planar(obs.loc[0], obs.loc[1], obs.loc[2], 0.0).inverse();
+        let torso = WORK_TORSO;
+        let force = GripperCommand::Close {
+            force: p.grip_force,
+        };
+        let (center, yaw_map, open_first) = match self.kind {
+            ActionKind::Pick => (t.cube_pos.unwrap_or([0.0; 3]), t.cube_yaw, true),
+            _ => {
+                let pp = t.place_point.unwrap_or([0.0; 3]);
+                let z = pp[2] + t.cube_size / 2.0 + p.release_clearance;
+                ([pp[0], pp[1], z], t.cube_yaw, false)
+            }
+        };
+        let mut c = loc.apply(center);
+        let off = if self.kind == ActionKind::Pick {
+            p.grasp_offset
+        } else {
+            p.place_offset
+        };
+        c[0] += off[0];
+        c[1] += off[1];
+        c[2] += p.grasp_dz;
+        // Close the fingers across the cube face closest to the base's y axis.
+        let rel_yaw = wrap_angle(yaw_map - obs.loc[2]);
+        let mut finger_yaw = rel_yaw + std::f64::consts::FRAC_PI_2;
+        while finger_yaw - std::f64::consts::FRAC_PI_2 > std::f64::consts::FRAC_PI_4 {
+            finger_yaw -= std::f64::consts::FRAC_PI_2;
+        }
+        while finger_yaw - std::f64::consts::FRAC_PI_2 < -std::f64::consts::FRAC_PI_4 {
+            finger_yaw += std::f64::consts::FRAC_PI_2;
+        }
+        if self.kind != ActionKind::Pick {
+            finger_yaw = std::f64::consts::FRAC_PI_2;
+        }
+        let rot = top_down(finger_yaw);
+        let ik =
+            |pt: V3, seed: &[f64; 7]| self.model.ik(torso, &Iso3::new(rot, pt), seed, &STOW_ARM).0;
+        let above = add(c, [0.0, 0.0, p.approach_height]);
+        let q_above = ik(above, &obs.q);
+        // Descent in 1 cm steps, solved from the previous solution (a straight vertical line).
+        let steps = (p.approach_height / 0.01).ceil().max(1.0) as usize;
+        let mut path = vec![q_above];
+        for i in 1..=steps {
+            let z = above[2] - p.approach_height * i as f64 / steps as f64;
+            let q = ik([c[0], c[1], z], path.last().expect("non-empty"));
+            path.push(q);
+        }
+        let q_at = *path.last().expect("non-empty");
+        let seg_time = 0.01 / p.descend_speed.max(1e-3);
+        let mut segs = Vec::new();
+        let pre_grip = if open_first {
+            GripperCommand::Open
+        } else {
+            force
+        };
+        segs.push((
+            Segment::new(&self.model, obs.q, q_above, p.arm_speed, 0.5),
+            pre_grip,
+            0.0,
+        ));
+        for w in path.windows(2) {
+            segs.push((
+                Segment::new(&self.model, w[0], w[1], 1.0, seg_time),
+                pre_grip,
+                0.0,
+            ));
+        }
+        let post_grip = if open_first {
+            force
+        } else {
+            GripperCommand::Open
+        };
+        let wait = if open_first {
+            p.close_time
+        } else {
+            p.release_time
+        };
+        segs.push((
+            Segment::new(&self.model, q_at, q_at, 1.0, 0.0),
+            post_grip,
+            wait,
+        ));
+        let lift = if open_first {
+            p.lift_height
+        } else {
+            p.approach_height
+        };
+        let lsteps = (lift / 0.01).ceil().max(1.0) as usize;
+        let mut prev = q_at;
+        for i in 1..=lsteps {
+            let z = c[2] + lift * i as f64 / lsteps as f64;
+            let q = ik([c[0], c[1], z], &prev);
+            segs.push((
+                Segment::new(&self.model, prev, q, 1.0, seg_time),
+                post_grip,
+                0.0,
+            ));
+            prev = q;
+        }
+        segs.push((
+            Segment::new(&self.model, prev, prev, 1.0, 0.0),
+            post_grip,
+            0.3,
+        ));
+        self.segments = segs;
+        self.seg = 0;
+        self.phase = Phase::Arm(0);
+    }
+}
+
+impl ActionController for ScriptedController {
+    fn start(&mut self, obs: &Observation, t: &ActionTargets) {
+        self.elapsed = 0.0;
+        self.hold = obs.q;
+        match self.kind {
+            ActionKind::Move | ActionKind::Transport => {
+                let g = t.base_goal;
+                let pre = [g.x - 0.4 * g.yaw.cos(), g.y - 0.4 * g.yaw.sin()];
+                // Back up first when starting at a table (after a pick or a place).
+                let near_table = self.draw.tables.iter().any(|tb| {
+                    let cx = obs.loc[0].clamp(tb.x - tb.length / 2.0, tb.x + tb.length / 2.0);
+                    let cy = obs.loc[1].clamp(tb.y - tb.width / 2.0, tb.y + tb.width / 2.0);
+                    dist2([cx, cy], [obs.loc[0], obs.loc[1]]) < self.model.base_radius + 0.25
+                });
+                let backup = if near_table { 0.35 } else { 0.0 };
+                // Plan from where the robot will be after backing up.
+                let c = obs.loc[2].cos();
+                let s = obs.loc[2].sin();
+                let start = [obs.loc[0] - backup * c, obs.loc[1] - backup * s];
+                let mut route = plan_path(&self.draw, start, pre, self.model.base_radius, 0.12);
+                route.pop(); // the pre-goal itself is added by the driver
+                self.driver = Some(BaseDriver::new(obs, t, route, backup));
+                self.gripper = if self.kind == ActionKind::Move {
+                    GripperCommand::Open
+                } else {
+                    GripperCommand::Close {
+                        force: self.params.grip_force,
+                    }
+                };
+                // Stow the arm first, then drive.
+                let seg = Segment::new(&self.model, obs.q, STOW_ARM, self.params.arm_speed, 0.3);
+                self.segments = vec![(seg, self.gripper, 0.0)];
+                self.seg = 0;
+                self.phase = Phase::Arm(0);
+            }
+            ActionKind::Pick | ActionKind::Place => self.plan_arm(obs, t),
+        }
+    }
+
+    fn step(&mut self, obs: &Observation) -> ControlOutput {
+        self.elapsed += self.dt;
+        let p = self.params.clone();
+        let mut cmd = RobotCommand::hold(WORK_TORSO, self.hold);
+        cmd.gripper = self.gripper;
+        if self.elapsed > p.timeout {
+            self.phase = Phase::Done;
+        }
+        match self.phase {
+            Phase::Arm(i) => {
+                let (seg, grip, wait) = &mut self.segments[i];
+                let (q, finished) = seg.target(self.dt);
+                self.hold = q;
+                self.gripper = *grip;
+                cmd.arm = q;
+                cmd.gripper = *grip;
+                if finished {
+                    let wait = *wait;
+                    self.phase = if wait > 0.0 {
+                        Phase::Wait(wait)
+                    } else {
+                        self.next_phase(i)
+                    };
+                    if let Phase::Wait(_) = self.phase {
+                        self.seg = i;
+                    }
+                }
+            }
+            Phase::Wait(left) => {
+                let left = left - self.dt;
+                self.phase = if left <= 0.0 {
+                    self.next_phase(self.seg)
+                } else {
+                    Phase::Wait(left)
+                };
+            }
+            Phase::Drive => {
+                if let Some(d) = self.driver.as_mut() {
+                    let (v, w, arrived) = d.step(obs, &p);
+                    cmd.base_v = v;
+                    cmd.base_omega = w;
+                    if arrived {
+                        self.phase = Phase::Done;
+                    }
+                } else {
+                    self.phase = Phase::Done;
+                }
+            }
+            Phase::Done => {}
+        }
+        ControlOutput {
+            command: cmd,
+            done: self.phase == Phase::Done,
+        }
+    }
+}
+
+impl ScriptedController {
+    fn next_phase(&mut self, i: usize) -> Phase {
+        if i + 1 < self.segments.len() {
+            Phase::Arm(i + 1)
+        } else if self.driver.is_some() {
+            Phase::Drive
+        } else {
+            Phase::Done
+        }
+    }
+
+    /// Whether the controller gave up (its timeout elapsed).
+    pub fn timed_out(&self) -> bool {
+        self.elapsed > self.params.timeout
+    }
+}
+
+/// Euclidean distance in the plane.
+pub fn dist2(a: [f64; 2], b: [f64; 2]) -> f64 {
+    norm(sub([a[0], a[1], 0.0], [b[0], b[1], 0.0]))
+}
+
+/// A rectangle obstacle for the base planner: [xmin, ymin, xmax, ymax].
+type Rect = [f64; 4];
+
+fn segment_hits_rect(a: [f64; 2], b: [f64; 2], r: &Rect) -> bool {
+    // Liang-Barsky clipping of the segment against the open rectangle.
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    let d = [b[0] - a[0], b[1] - a[1]];
+    let checks = [
+        (-d[0], a[0] - r[0]),
+        (d[0], r[2] - a[0]),
+        (-d[1], a[1] - r[1]),
+        (d[1], r[3] - a[1]),
+    ];
+    for (p, q) in checks {
+        if p.abs() < 1e-12 {
+            if q <= 0.0 {
+                return false;
+            }
+        } else {
+            let t = q / p;
+            if p < 0.0 {
+                t0 = t0.max(t);
+            } else {
+                t1 = t1.min(t);
+            }
+            if t0 >= t1 {
+                return false;
+            }
+        }
+    }
+    t1 - t0 > 1e-9
+}
+
+/// Plans a collision-free polyline for the base footprint (radius `radius` plus `margin`)
+/// from `from` to `to` around the tables and walls of the map, through the doorway when needed:
+/// a visibility graph over the inflated obstacle corners, searched with Dijkstra. Returns the
+/// intermediate waypoints (not `from`, including `to`). Falls back to the straight line if no
+/// path exists.
+pub fn plan_path(
+    draw: &EpisodeDraw,
+    from: [f64; 2],
+    to: [f64; 2],
+    radius: f64,
+    margin: f64,
+) -> Vec<[f64; 2]> {
+    let inflate = radius + margin;
+    let mut rects: Vec<Rect> = draw
+        .tables
+        .iter()
+        .map(|t| {
+            [
+                t.x - t.length / 2.0 - inflate,
+                t.y - t.width / 2.0 - inflate,
+                t.x + t.length / 2.0 + inflate,
+                t.y + t.width / 2.0 + inflate,
+            ]
+        })
+        .collect();
+    for (_, lo, hi) in crate::world::walls(draw) {
+        rects.push([
+            lo[0] - inflate,
+            lo[1] - inflate,
+            hi[0] + inflate,
+            hi[1] + inflate,
+        ]);
+    }
+    // Rectangles that contain an endpoint are ignored (the robot starts or ends at a table).
+    let free: Vec<Rect> = rects
+        .iter()
+        .filter(|r| {
+            let inside = |p: [f64; 2]| p[0] > r[0] && p[0] < r[2] && p[1] > r[1] && p[1] < r[3];
+            !inside(from) && !inside(to)
+        })
+        .copied()
+        .collect();
+    let visible = |a: [f64; 2], b: [f64; 2]| !free.iter().any(|r| segment_hits_rect(a, b, r));
+    let mut nodes = vec![from, to];
+    let e = 0.05;
+    for r in &free {
+        for c in [
+            [r[0] - e, r[1] - e],
+            [r[2] + e, r[1] - e],
+            [r[0] - e, r[3] + e],
+            [r[2] + e, r[3] + e],
+        ] {
+            let inside_any = free
+                .iter()
+                .any(|o| c[0] > o[0] && c[0] < o[2] && c[1] > o[1] && c[1] < o[3]);
+            if !inside_any {
+                nodes.push(c);
+            }
+        }
+    }
+    // Doorway: the two door waypoints are always nodes.
+    for p in door_route(draw, from, to) {
+        nodes.push(p);
+    }
+    let n = nodes.len();
+    let mut dist = vec![f64::INFINITY; n];
+    let mut prev = vec![usize::MAX; n];
+    let mut done = vec![false; n];
+    dist[0] = 0.0;
+    for _ in 0..n {
+        let mut u = usize::MAX;
+        for i in 0..n {
+            if !done[i] && dist[i].is_finite() && (u == usize::MAX || dist[i] < dist[u]) {
+                u = i;
+            }
+        }
+        if u == usize::MAX || u == 1 {
+            break;
+        }
+        done[u] = true;
+        for v in 0..n {
+            if !done[v] && visible(nodes[u], nodes[v]) {
+                let d = dist[u] + dist2(nodes[u], nodes[v]);
+                if d < dist[v] {
+                    dist[v] = d;
+                    prev[v] = u;
+                }
+            }
+        }
+    }
+    if !dist[1].is_finite() {
+        return vec![to];
+    }
+    let mut path = vec![];
+    let mut cur = 1;
+    while cur != 0 {
+        path.push(nodes[cur]);
+        cur = prev[cur];
+    }
+    path.reverse();
+    path
+}
