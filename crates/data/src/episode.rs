@@ -275,6 +275,11 @@ impl Episode {
         &self.commands[t * self.command_dim..(t + 1) * self.command_dim]
     }
 
+    /// The contiguous runs of the visible labels (the action fragments, once labelled).
+    pub fn fragments(&self) -> Vec<Fragment> {
+        fragments(&self.labels)
+    }
+
     /// Replaces the visible labels (for example with a segmentation) and recomputes the stages.
     pub fn set_labels(&mut self, labels: Vec<i32>) -> Result<()> {
         if labels.len() != self.len() {

@@ -109,6 +109,14 @@ impl DatasetInfo {
         self.action_labels.iter().position(|l| l == name)
     }
 
+    /// The name of a label index (`None` for [`crate::UNLABELLED`] or an index out of range).
+    pub fn label_name(&self, label: i32) -> Option<&str> {
+        usize::try_from(label)
+            .ok()
+            .and_then(|i| self.action_labels.get(i))
+            .map(String::as_str)
+    }
+
     /// The data file of an episode, relative to the dataset folder.
     pub fn episode_path(&self, episode_index: u64) -> std::path::PathBuf {
         let chunk = episode_index / self.chunks_size.max(1);
@@ -277,6 +285,15 @@ mod tests {
         totals.total_frames = 99;
         totals.truth_labels = true;
         assert!(info().compatible_with(&totals, Path::new("out")).is_ok());
+    }
+
+    #[test]
+    fn label_names_round_trip() {
+        let i = info();
+        assert_eq!(i.label_name(2), Some("transport"));
+        assert_eq!(i.label_name(-1), None);
+        assert_eq!(i.label_name(4), None);
+        assert_eq!(i.label_index("place"), Some(3));
     }
 
     #[test]
