@@ -15,6 +15,8 @@
 //!   [`DmpRunner`] that can be re-targeted and fed the measured state;
 //! - angles (yaw) without wrap-around jumps ([`DmpConfig::angular_dofs`]);
 //! - a [`CouplingTerm`] hook (with [`ObstacleAvoidance`] built in);
+//! - a [`UnicycleTracker`] that turns a base-pose DMP's reference into differential-drive
+//!   commands;
 //! - CSV trajectories ([`Trajectory`]), versioned JSON model files, SVG plots ([`plot_svg`]).
 //!
 //! ```
@@ -32,6 +34,7 @@ mod error;
 mod plot;
 mod runner;
 mod trajectory;
+mod unicycle;
 
 pub use config::{Basis, DmpConfig, Formulation, ARM_TORSO_DOFS, BASE_POSE_DOFS, DEFAULT_ALPHA_X};
 pub use dmp::{Dmp, MODEL_FORMAT, MODEL_VERSION};
@@ -44,6 +47,10 @@ pub use runner::{
 pub use trajectory::{
     finite_differences, nearest_equivalent_angle, smoothed_derivatives, unwrap_angles, wrap_angle,
     Trajectory,
+};
+pub use unicycle::{
+    pose_from_frame, pose_to_frame, to_goal_frame, velocity_from_frame, UnicycleCommand,
+    UnicycleTracker,
 };
 
 /// Compiles the README's example, so it cannot drift from the API.

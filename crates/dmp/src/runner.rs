@@ -262,6 +262,8 @@ pub struct DmpRunner {
     dmp: Dmp,
     start: Vec<f64>,
     goal: Vec<f64>,
+    goal_target: Vec<f64>,
+    goal_filter: Option<f64>,
     tau: f64,
     state: DmpState,
     couplings: Vec<Box<dyn CouplingTerm>>,
@@ -276,6 +278,8 @@ impl std::fmt::Debug for DmpRunner {
             .field("names", &self.dmp.names())
             .field("start", &self.start)
             .field("goal", &self.goal)
+            .field("goal_target", &self.goal_target)
+            .field("goal_filter", &self.goal_filter)
             .field("tau", &self.tau)
             .field("state", &self.state)
             .field("couplings", &self.couplings.len())
@@ -335,7 +339,9 @@ impl DmpRunner {
         let mut runner = Self {
             dmp: dmp.clone(),
             start: start.clone(),
+            goal_target: goal.clone(),
             goal,
+            goal_filter: None,
             tau,
             state: DmpState {
                 t: 0.0,
@@ -368,9 +374,16 @@ impl DmpRunner {
         &self.start
     }
 
-    /// The goal being converged to (angular DoFs resolved, see [`Dmp::resolve_goal`]).
+    /// The goal the transformation system currently pulls to (angular DoFs resolved, see
+    /// [`Dmp::resolve_goal`]). Equal to [`DmpRunner::goal_target`] unless a goal filter is
+    /// moving it there.
     pub fn goal(&self) -> &[f64] {
         &self.goal
+    }
+
+    /// The goal last asked for (by the spec or [`DmpRunner::set_goal`]).
+    pub fn goal_target(&self) -> &[f64] {
+        &self.goal_target
     }
 
     /// The duration `tau` in seconds.
@@ -383,9 +396,10 @@ impl DmpRunner {
         self.state.t >= self.tau
     }
 
-    /// Largest absolute difference between the goal and the current position over the DoFs.
+    /// Largest absolute difference between the goal target and the current position over the
+    /// DoFs.
     pub fn distance_to_goal(&self) -> f64 {
-        self.goal
+        self.goal_target
             .iter()
             .zip(&self.state.position)
             .map(|(g, y)| (g - y).abs())
@@ -406,16 +420,37 @@ impl DmpRunner {
 
     /// Moves the goal mid-motion. For angular DoFs the given goal is replaced by its 2 pi
     /// representative nearest the current goal, so a wrapped yaw target never causes a spin.
+    /// Without a goal filter the new goal applies at once (the acceleration jumps, the position
+    /// and velocity stay continuous); with one ([`DmpRunner::set_goal_filter`]) the goal glides
+    /// to it.
     pub fn set_goal(&mut self, goal: &[f64]) -> Result<()> {
         check_vec("goal", goal, self.dmp.dof())?;
         for (d, g) in goal.iter().enumerate() {
-            self.goal[d] = if self.dmp.is_angular(d) {
-                nearest_equivalent_angle(*g, self.goal[d])
+            self.goal_target[d] = if self.dmp.is_angular(d) {
+                nearest_equivalent_angle(*g, self.goal_target[d])
             } else {
                 *g
             };
         }
+        if self.goal_filter.is_none() {
+            self.goal.clone_from(&self.goal_target);
+        }
         self.refresh_acceleration();
+        Ok(())
+    }
+
+    /// Goal filtering (Ijspeert et al. 2013): with `Some(alpha_g)` the goal follows the target
+    /// as `tau g' = alpha_g (g_target - g)` instead of jumping, so a re-target mid-motion gives
+    /// no acceleration step (try `alpha_g = alpha_y / 2`). `None` (the default) turns it off
+    /// and snaps the goal to the target.
+    pub fn set_goal_filter(&mut self, alpha_g: Option<f64>) -> Result<()> {
+        if let Some(a) = alpha_g {
+            check_positive("goal filter alpha_g", a)?;
+        } else {
+            self.goal.clone_from(&self.goal_target);
+            self.refresh_acceleration();
+        }
+        self.goal_filter = alpha_g;
         Ok(())
     }
 
@@ -561,6 +596,12 @@ impl DmpRunner {
             }
             self.state.t = t + h;
             self.state.phase = xe;
+            if let Some(ag) = self.goal_filter {
+                let keep = (-ag * h / self.tau).exp();
+                for (g, target) in self.goal.iter_mut().zip(&self.goal_target) {
+                    *g = target + (*g - target) * keep;
+                }
+            }
         }
         self.refresh_acceleration();
         Ok(&self.state)

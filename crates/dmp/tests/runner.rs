@@ -79,6 +79,32 @@ fn retargeting_mid_way_reaches_the_new_goal_without_a_jump() {
 }
 
 #[test]
+fn goal_filter_removes_the_acceleration_step_of_a_retarget() {
+    let dmp = line_dmp();
+    let peak_accel_after_retarget = |filter: Option<f64>| {
+        let mut run = dmp.runner(&RolloutSpec::new()).unwrap();
+        run.set_goal_filter(filter).unwrap();
+        run_until(&mut run, 1.0, 0.01);
+        let before = run.state().acceleration[1];
+        run.set_goal(&[2.0, 1.0]).unwrap();
+        let mut peak: f64 = (run.state().acceleration[1] - before).abs();
+        while run.state().t < 4.0 - 1e-9 {
+            run.step(0.01).unwrap();
+            peak = peak.max(run.state().acceleration[1].abs());
+        }
+        assert_eq!(run.goal_target(), &[2.0, 1.0]);
+        (peak, run.distance_to_goal())
+    };
+    let (snap, end_snap) = peak_accel_after_retarget(None);
+    let (glide, end_glide) = peak_accel_after_retarget(Some(12.5));
+    assert!(glide < 0.5 * snap, "filtered peak {glide} vs {snap}");
+    assert!(
+        end_snap < 1e-2 && end_glide < 2e-2,
+        "{end_snap} {end_glide}"
+    );
+}
+
+#[test]
 fn measured_state_feedback_continues_from_where_the_robot_is() {
     let dmp = line_dmp();
     let mut run = dmp.runner(&RolloutSpec::new()).unwrap();
