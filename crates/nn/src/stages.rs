@@ -28,12 +28,13 @@ impl Stage {
         self as usize
     }
 
-    /// Steps `start..end` of this stage in a fragment of `len` steps (equal thirds, each at
-    /// least one step; very short fragments give overlapping stages).
+    /// Steps `start..end` of this stage in a fragment of `len` steps: step k is in stage
+    /// `floor(3k / len)` (the dataset crate's `stage` column uses the same rule); each range has
+    /// at least one step, so very short fragments give overlapping stages.
     pub fn range(self, len: usize) -> (usize, usize) {
         let len = len.max(1);
-        let a = len / 3;
-        let b = (2 * len) / 3;
+        let a = len.div_ceil(3);
+        let b = (2 * len).div_ceil(3);
         let (s, e) = match self {
             Stage::Start => (0, a),
             Stage::Middle => (a, b),
@@ -280,6 +281,18 @@ mod tests {
         assert_eq!(Stage::Start.range(9), (0, 3));
         assert_eq!(Stage::Middle.range(9), (3, 6));
         assert_eq!(Stage::End.range(9), (6, 9));
+        assert_eq!(Stage::Start.range(10), (0, 4));
+        assert_eq!(Stage::Middle.range(10), (4, 7));
+        assert_eq!(Stage::End.range(10), (7, 10));
+        for len in 3..40 {
+            for st in Stage::ALL {
+                let (s, e) = st.range(len);
+                assert!(
+                    (s..e).all(|k| (3 * k) / len == st.index()),
+                    "len {len} {st:?}"
+                );
+            }
+        }
         assert_eq!(Stage::Start.range(1), (0, 1));
         assert_eq!(Stage::End.range(2), (1, 2));
     }
