@@ -282,7 +282,11 @@ fn rollout(a: &RolloutArgs) -> anyhow::Result<String> {
         a.out.display()
     );
     if let Some(svg) = &a.plot {
-        let demos = read_all(&a.demos)?;
+        // Demos are drawn unwrapped like the rollout, so a yaw crossing pi does not jump.
+        let demos = read_all(&a.demos)?
+            .iter()
+            .map(|d| d.unwrapped(&dmp.config().angular_dofs))
+            .collect::<Result<Vec<_>, _>>()?;
         let labels: Vec<String> = a.demos.iter().map(|p| label(p)).collect();
         let rollout_label = label(&a.out);
         let mut series: Vec<PlotSeries> = vec![PlotSeries {

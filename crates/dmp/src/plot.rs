@@ -29,7 +29,8 @@ fn escape(s: &str) -> String {
 }
 
 /// Draws the series as an SVG document: one panel per DoF name of the first series (other
-/// series contribute to the panels whose names they share), position against time.
+/// series contribute to the panels whose names they share), position against time since each
+/// series' first sample (so demo fragments cut from later in an episode line up with rollouts).
 /// Returns an empty-panel document if `series` is empty.
 pub fn plot_svg(series: &[PlotSeries<'_>]) -> String {
     let names: Vec<String> = series
@@ -62,14 +63,11 @@ pub fn plot_svg(series: &[PlotSeries<'_>]) -> String {
         );
         lx += 40.0 + 7.0 * ser.label.chars().count() as f64;
     }
-    let t_min = series
-        .iter()
-        .map(|x| x.trajectory.times()[0])
-        .fold(f64::INFINITY, f64::min);
+    let t_min = 0.0;
     let t_max = series
         .iter()
-        .map(|x| *x.trajectory.times().last().unwrap())
-        .fold(f64::NEG_INFINITY, f64::max);
+        .map(|x| x.trajectory.duration())
+        .fold(0.0, f64::max);
     let t_span = if t_max > t_min { t_max - t_min } else { 1.0 };
     let pw = w - left - right;
     for (p, name) in names.iter().enumerate() {
@@ -125,8 +123,9 @@ pub fn plot_svg(series: &[PlotSeries<'_>]) -> String {
                 ""
             };
             let mut pts = String::new();
+            let t0 = ser.trajectory.times()[0];
             for (t, row) in ser.trajectory.times().iter().zip(ser.trajectory.samples()) {
-                let px = left + (t - t_min) / t_span * pw;
+                let px = left + (t - t0 - t_min) / t_span * pw;
                 let py = y_top + (hi - row[d]) / (hi - lo) * ph;
                 let _ = write!(pts, "{px:.2},{py:.2} ");
             }

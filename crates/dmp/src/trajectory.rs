@@ -174,6 +174,47 @@ impl Trajectory {
             .collect()
     }
 
+    /// The samples `range` (by index) as a new trajectory, e.g. one action's fragment of an
+    /// episode. Times are kept (the fit shifts them to start at 0).
+    pub fn slice(&self, range: std::ops::Range<usize>) -> Result<Self> {
+        if range.start >= range.end || range.end > self.len() {
+            return Err(DmpError::InvalidArgument {
+                what: "slice range",
+                message: format!(
+                    "{}..{} is empty or outside the {} samples of `{}`",
+                    range.start,
+                    range.end,
+                    self.len(),
+                    self.source
+                ),
+            });
+        }
+        Self::with_source(
+            self.names.clone(),
+            self.times[range.clone()].to_vec(),
+            self.samples[range.clone()].to_vec(),
+            format!("{}[{}..{}]", self.source, range.start, range.end),
+        )
+    }
+
+    /// The columns `names`, in that order, as a new trajectory (e.g. the base pose or the arm
+    /// joints out of a full observation).
+    pub fn select<S: AsRef<str>>(&self, names: &[S]) -> Result<Self> {
+        let idx = names
+            .iter()
+            .map(|n| self.index_of(n.as_ref()))
+            .collect::<Result<Vec<_>>>()?;
+        Self::with_source(
+            names.iter().map(|n| n.as_ref().to_string()).collect(),
+            self.times.clone(),
+            self.samples
+                .iter()
+                .map(|r| idx.iter().map(|&d| r[d]).collect())
+                .collect(),
+            self.source.clone(),
+        )
+    }
+
     /// Returns a copy whose columns named in `angular` are unwrapped: multiples of 2 pi are added
     /// so that no step between consecutive samples exceeds pi (see [`unwrap_angles`]).
     pub fn unwrapped(&self, angular: &[String]) -> Result<Self> {
@@ -705,6 +746,27 @@ mod tests {
         for (k, v) in yaw.iter().enumerate() {
             assert!((v - (2.8 + 0.05 * k as f64)).abs() < 1e-12);
         }
+    }
+
+    #[test]
+    fn slice_and_select_cut_fragments() {
+        let tr = Trajectory::new(
+            vec!["a".into(), "b".into(), "c".into()],
+            vec![0.0, 1.0, 2.0, 3.0],
+            (0..4)
+                .map(|k| vec![k as f64, 10.0 * k as f64, -(k as f64)])
+                .collect(),
+        )
+        .unwrap();
+        let s = tr.slice(1..3).unwrap().select(&["c", "a"]).unwrap();
+        assert_eq!(s.times(), [1.0, 2.0]);
+        assert_eq!(s.names(), ["c", "a"]);
+        assert_eq!(s.samples(), [vec![-1.0, 1.0], vec![-2.0, 2.0]]);
+        assert!(tr.slice(2..2).is_err() && tr.slice(0..5).is_err());
+        assert!(matches!(
+            tr.select(&["zz"]),
+            Err(DmpError::UnknownDof { .. })
+        ));
     }
 
     #[test]
