@@ -432,3 +432,33 @@ fn smoothing_window_makes_noisy_demos_fit() {
     assert!(raw > 0.01, "noise should hurt exact differences: {raw}");
     assert!(smoothed < 0.01, "smoothed fit error {smoothed}");
 }
+
+/// Regression: with the once-default `alpha_x = 4.6` (phase 0.01 at `tau`), a Park rollout to a
+/// goal moved by 2 m was still 5 cm (2.5% of the move) short at `t = tau`, because the spring
+/// lags the `K x (g - y0)` term's still-moving target. The default is now 25/3.
+#[test]
+fn regression_park_rollout_to_moved_goal_arrives_by_tau() {
+    let times: Vec<f64> = (0..=200).map(|k| k as f64 * 0.02).collect();
+    let rows = times
+        .iter()
+        .map(|t| {
+            let s = t / 4.0;
+            vec![2.0 * min_jerk(s) + 0.3 * (PI * s).sin().powi(3)]
+        })
+        .collect();
+    let demo = Trajectory::new(vec!["x".into()], times, rows).unwrap();
+    let end_error = |cfg: DmpConfig| {
+        let dmp = Dmp::fit(&cfg, std::slice::from_ref(&demo)).unwrap();
+        let out = dmp
+            .rollout(&RolloutSpec::new().with_goal(vec![4.0]))
+            .unwrap();
+        (out.samples().last().unwrap()[0] - 4.0).abs()
+    };
+    let now = end_error(DmpConfig::default());
+    assert!(
+        now < 0.005 * 2.0,
+        "default: {now} short of the moved goal at tau"
+    );
+    let old = end_error(DmpConfig::default().with_alpha_x(4.6));
+    assert!(old > 0.02, "alpha_x 4.6 was {old} short (the bug)");
+}
