@@ -166,15 +166,15 @@ impl Functional for ActionModel {
                 Some(hp) => (xg + hp.matmul(&p[1])?).ctx("BiLSTM gates")?,
                 None => xg,
             };
-            let sig = candle_nn::ops::sigmoid(&gates.narrow(2, 0, 3 * h)?).ctx("BiLSTM gates")?;
-            let g = gates.narrow(2, 3 * h, h)?.tanh().ctx("BiLSTM gates")?;
+            let sig = crate::fastmath::sigmoid(&gates.narrow(2, 0, 3 * h)?).ctx("BiLSTM gates")?;
+            let g = crate::fastmath::tanh(&gates.narrow(2, 3 * h, h)?).ctx("BiLSTM gates")?;
             let i = sig.narrow(2, 0, h)?;
             let o = sig.narrow(2, 2 * h, h)?;
             let c = match &cs {
                 Some(cp) => ((sig.narrow(2, h, h)? * cp)? + (i * g)?).ctx("BiLSTM cell")?,
                 None => (i * g).ctx("BiLSTM cell")?,
             };
-            let hn = (o * c.tanh()?).ctx("BiLSTM hidden")?;
+            let hn = (o * crate::fastmath::tanh(&c)?).ctx("BiLSTM hidden")?;
             sum = Some(match sum {
                 Some(acc) => (acc + &hn).ctx("BiLSTM pooling")?,
                 None => hn.clone(),

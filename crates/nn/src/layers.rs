@@ -81,14 +81,14 @@ pub fn layer_norm(x: &Tensor, gain: &Tensor, bias: &Tensor, eps: f64) -> Result<
 /// gradient contribution is zero and candle need not compute it.
 pub fn softmax_last(x: &Tensor) -> Result<Tensor> {
     let max = x.max_keepdim(D::Minus1).ctx("softmax")?.detach();
-    let e = x.broadcast_sub(&max)?.exp().ctx("softmax")?;
+    let e = crate::fastmath::exp(&x.broadcast_sub(&max)?).ctx("softmax")?;
     let s = e.sum_keepdim(D::Minus1).ctx("softmax")?;
     e.broadcast_div(&s).ctx("softmax")
 }
 
 /// GELU, sigmoid approximation `x * sigmoid(1.702 x)` (Hendrycks & Gimpel 2016).
 pub fn gelu(x: &Tensor) -> Result<Tensor> {
-    let s = candle_nn::ops::sigmoid(&x.affine(1.702, 0.0).ctx("gelu")?).ctx("gelu")?;
+    let s = crate::fastmath::sigmoid(&x.affine(1.702, 0.0).ctx("gelu")?).ctx("gelu")?;
     (x * s).ctx("gelu")
 }
 

@@ -15,6 +15,7 @@ mod data;
 mod detect;
 mod detector;
 mod error;
+mod fastmath;
 mod io;
 mod layers;
 mod maml;

@@ -2,7 +2,7 @@
 //! a BiLSTM training step (hidden 64), a transformer training step (2 layers, d_model 64, 4 heads,
 //! ff 128), each forward + backward + Adam, and a single-window Detector check.
 //!
-//! Example: `RAYON_NUM_THREADS=1 cargo run --release -p planguard-nn --example bench`
+//! Example: `RAYON_NUM_THREADS=1 cargo run --release -p planguard-nn --example nn_bench`
 //! (candle reads RAYON_NUM_THREADS for its matmuls; on 2 shared cores one thread is fastest.)
 //! Options: `--reps N` (default 30), `--only lstm|transformer|check`.
 //! Reports the median wall time and the mean on-CPU time of the (single) compute thread; on a

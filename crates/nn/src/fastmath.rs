@@ -1,0 +1,194 @@
+//! Vectorisable `exp`, `sigmoid` and `tanh` for f32 tensors, as candle custom ops with backward.
+//!
+//! candle's CPU unary ops call the scalar libm functions one element at a time; in the BiLSTM
+//! and the transformer these took about a quarter of a training step (`perf`: `__expm1f`,
+//! `__tanhf`, `__expf`). These kernels use Cody-Waite range reduction and a degree-6 polynomial
+//! written so the compiler can vectorise the loop (relative error below 3e-7). f64 tensors use
+//! the exact std functions, so the f64 gradient tests see exact functions.
+
+use candle_core::{CpuStorage, CustomOp1, Layout, Shape, Tensor};
+
+const LOG2E: f32 = std::f32::consts::LOG2_E;
+const LN2_HI: f32 = 0.693_145_75;
+const LN2_LO: f32 = 1.428_606_8e-6;
+/// 1.5 * 2^23: adding and subtracting it rounds an f32 to the nearest integer with plain SSE2.
+const ROUND: f32 = 12_582_912.0;
+
+/// `e^x` for f32, branch-free (vectorisable); saturates below -87 and above 88.
+#[inline(always)]
+pub fn exp_f32(x: f32) -> f32 {
+    let x = x.clamp(-87.0, 88.0);
+    let n = (x * LOG2E + ROUND) - ROUND;
+    let r = x - n * LN2_HI - n * LN2_LO;
+    let p = 1.0
+        + r * (1.0
+            + r * (0.5
+                + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0))))));
+    let scale = f32::from_bits(((n as i32 + 127) as u32) << 23);
+    p * scale
+}
+
+/// `1 / (1 + e^-x)` for f32.
+#[inline(always)]
+pub fn sigmoid_f32(x: f32) -> f32 {
+    1.0 / (1.0 + exp_f32(-x))
+}
+
+/// `tanh x` for f32: `2 sigmoid(2x) - 1`, with an odd polynomial near 0 for relative accuracy.
+#[inline(always)]
+pub fn tanh_f32(x: f32) -> f32 {
+    let big = 2.0 / (1.0 + exp_f32(-2.0 * x)) - 1.0;
+    let x2 = x * x;
+    let small = x * (1.0 + x2 * (-1.0 / 3.0 + x2 * (2.0 / 15.0 + x2 * (-17.0 / 315.0))));
+    if x.abs() < 0.125 {
+        small
+    } else {
+        big
+    }
+}
+
+#[derive(Clone, Copy)]
+enum Kind {
+    Exp,
+    Sigmoid,
+    Tanh,
+}
+
+struct Fast(Kind);
+
+fn map<T: Copy>(src: &[T], layout: &Layout, f: impl Fn(T) -> T) -> candle_core::Result<Vec<T>> {
+    match layout.contiguous_offsets() {
+        Some((a, b)) => Ok(src[a..b].iter().map(|&v| f(v)).collect()),
+        // The public wrappers make their input contiguous first.
+        None => candle_core::bail!("fast math op on a non-contiguous tensor"),
+    }
+}
+
+impl CustomOp1 for Fast {
+    fn name(&self) -> &'static str {
+        match self.0 {
+            Kind::Exp => "fast-exp",
+            Kind::Sigmoid => "fast-sigmoid",
+            Kind::Tanh => "fast-tanh",
+        }
+    }
+
+    fn cpu_fwd(
+        &self,
+        storage: &CpuStorage,
+        layout: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
+        let out = match (storage, self.0) {
+            (CpuStorage::F32(s), Kind::Exp) => CpuStorage::F32(map(s, layout, exp_f32)?),
+            (CpuStorage::F32(s), Kind::Sigmoid) => CpuStorage::F32(map(s, layout, sigmoid_f32)?),
+            (CpuStorage::F32(s), Kind::Tanh) => CpuStorage::F32(map(s, layout, tanh_f32)?),
+            (CpuStorage::F64(s), Kind::Exp) => CpuStorage::F64(map(s, layout, f64::exp)?),
+            (CpuStorage::F64(s), Kind::Sigmoid) => {
+                CpuStorage::F64(map(s, layout, |v| 1.0 / (1.0 + (-v).exp()))?)
+            }
+            (CpuStorage::F64(s), Kind::Tanh) => CpuStorage::F64(map(s, layout, f64::tanh)?),
+            _ => candle_core::bail!("{}: only f32 and f64 tensors are supported", self.name()),
+        };
+        Ok((out, layout.shape().clone()))
+    }
+
+    fn bwd(
+        &self,
+        _arg: &Tensor,
+        res: &Tensor,
+        grad: &Tensor,
+    ) -> candle_core::Result<Option<Tensor>> {
+        let d = match self.0 {
+            Kind::Exp => res.clone(),
+            Kind::Sigmoid => (res * res.affine(-1.0, 1.0)?)?,
+            Kind::Tanh => res.sqr()?.affine(-1.0, 1.0)?,
+        };
+        Ok(Some((grad * d)?))
+    }
+}
+
+/// Element-wise `e^x` with a backward pass.
+pub fn exp(x: &Tensor) -> candle_core::Result<Tensor> {
+    x.contiguous()?.apply_op1(Fast(Kind::Exp))
+}
+
+/// Element-wise logistic sigmoid with a backward pass.
+pub fn sigmoid(x: &Tensor) -> candle_core::Result<Tensor> {
+    x.contiguous()?.apply_op1(Fast(Kind::Sigmoid))
+}
+
+/// Element-wise tanh with a backward pass.
+pub fn tanh(x: &Tensor) -> candle_core::Result<Tensor> {
+    x.contiguous()?.apply_op1(Fast(Kind::Tanh))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::{DType, Device, Var};
+
+    #[test]
+    fn fast_functions_match_std_within_3e7() {
+        let mut worst = [0f64; 3];
+        for i in -200_000..=200_000 {
+            let x = i as f32 * 1e-4 * 4.0; // [-80, 80]
+            let e = (x as f64).exp();
+            worst[0] = worst[0].max(((exp_f32(x) as f64) - e).abs() / e);
+            let s = 1.0 / (1.0 + (-(x as f64)).exp());
+            worst[1] = worst[1].max(((sigmoid_f32(x) as f64) - s).abs());
+            let t = (x as f64).tanh();
+            worst[2] = worst[2].max(((tanh_f32(x) as f64) - t).abs() / t.abs().max(1e-3));
+        }
+        assert!(worst[0] < 3e-7, "exp rel err {}", worst[0]);
+        assert!(worst[1] < 3e-7, "sigmoid abs err {}", worst[1]);
+        assert!(worst[2] < 1e-6, "tanh rel err {}", worst[2]);
+        assert_eq!(exp_f32(-1000.0), exp_f32(-87.0));
+        assert!(exp_f32(1000.0).is_finite());
+    }
+
+    #[test]
+    fn ops_have_the_right_gradient_and_strided_input_works() {
+        let x = Var::new(&[[-1.0f64, 0.5], [2.0, -0.1]], &Device::Cpu).unwrap();
+        for (f, df) in [
+            (
+                exp as fn(&Tensor) -> candle_core::Result<Tensor>,
+                (|v: f64| v.exp()) as fn(f64) -> f64,
+            ),
+            (sigmoid, |v: f64| {
+                let s = 1.0 / (1.0 + (-v).exp());
+                s * (1.0 - s)
+            }),
+            (tanh, |v: f64| 1.0 - v.tanh() * v.tanh()),
+        ] {
+            let y = f(x.as_tensor()).unwrap().sum_all().unwrap();
+            let g = y.backward().unwrap();
+            let g = g
+                .get(x.as_tensor())
+                .unwrap()
+                .flatten_all()
+                .unwrap()
+                .to_vec1::<f64>()
+                .unwrap();
+            let xs = x
+                .as_tensor()
+                .flatten_all()
+                .unwrap()
+                .to_vec1::<f64>()
+                .unwrap();
+            for (gi, xi) in g.iter().zip(&xs) {
+                assert!((gi - df(*xi)).abs() < 1e-12);
+            }
+        }
+        let t = Tensor::new(&[[1.0f32, 2.0], [3.0, 4.0]], &Device::Cpu)
+            .unwrap()
+            .t()
+            .unwrap();
+        let e = exp(&t)
+            .unwrap()
+            .to_dtype(DType::F64)
+            .unwrap()
+            .to_vec2::<f64>()
+            .unwrap();
+        assert!((e[0][1] - 3f64.exp()).abs() < 1e-5);
+    }
+}
