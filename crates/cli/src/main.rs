@@ -3,6 +3,8 @@
 //! This binary is thin on purpose: argument parsing, progress and error reporting only. Every
 //! subcommand lives in its own module and calls into the library crates.
 
+mod cmd_collect;
+mod cmd_controllers;
 mod cmd_data;
 mod cmd_dmp;
 mod cmd_nn;
@@ -41,6 +43,14 @@ enum Command {
     Dmp(cmd_dmp::DmpArgs),
     /// Train the Action Model or the Detect Model.
     Train(cmd_nn::TrainArgs),
+    /// Collect random robot executions (D_M), labelled per step by the supervisor.
+    Collect(cmd_collect::CollectArgs),
+    /// Record demonstrations with the scripted teleoperator.
+    Demo(cmd_collect::DemoArgs),
+    /// Drive the robot from the keyboard and save the recording as a demonstration.
+    Teleop(cmd_collect::TeleopArgs),
+    /// Learn DMP action controllers from demonstrations and run them in the world.
+    Controllers(cmd_controllers::ControllersArgs),
     /// Segment demonstrations into action fragments with a trained Action Model.
     Segment(cmd_nn::SegmentArgs),
 }
@@ -55,6 +65,10 @@ fn main() {
         Command::Dmp(a) => cmd_dmp::run(a),
         Command::Train(a) => cmd_nn::run_train(a),
         Command::Segment(a) => cmd_nn::run_segment(a),
+        Command::Collect(a) => cmd_collect::run_collect(a),
+        Command::Demo(a) => cmd_collect::run_demo(a),
+        Command::Teleop(a) => cmd_collect::run_teleop(a),
+        Command::Controllers(a) => cmd_controllers::run(a),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");
