@@ -60,6 +60,9 @@ struct RunArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
+    /// Physics substeps per control step (default 10: 1/500 s at 50 Hz).
+    #[arg(long)]
+    substeps: Option<usize>,
     /// Print JSON instead of a table.
     #[arg(long)]
     json: bool,
@@ -92,6 +95,9 @@ struct BenchArgs {
     /// Episodes to run (sequentially, one thread).
     #[arg(long, default_value_t = 4)]
     episodes: usize,
+    /// Physics substeps per control step.
+    #[arg(long)]
+    substeps: Option<usize>,
     /// Print JSON.
     #[arg(long)]
     json: bool,
@@ -170,6 +176,12 @@ fn run_cmd(a: RunArgs) -> anyhow::Result<()> {
         ..Default::default()
     };
     cfg.world.object_perception = a.object_perception;
+    if let Some(n) = a.substeps {
+        if n == 0 {
+            anyhow::bail!("--substeps must be at least 1");
+        }
+        cfg.world.substeps = n;
+    }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(a.threads.unwrap_or(0))
         .build()
@@ -238,10 +250,13 @@ fn features(a: FeaturesArgs) -> anyhow::Result<()> {
 
 fn bench(a: BenchArgs) -> anyhow::Result<()> {
     let (scenario, task, model) = load(&a.scenario, &a.task, &a.robot)?;
-    let cfg = EpisodeConfig {
+    let mut cfg = EpisodeConfig {
         record_steps: false,
         ..Default::default()
     };
+    if let Some(n) = a.substeps {
+        cfg.world.substeps = n.max(1);
+    }
     let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
     let t0 = Instant::now();
     let records =

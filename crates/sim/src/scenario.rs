@@ -193,8 +193,13 @@ pub struct PhysicsSpec {
 /// Sensor and actuator noise levels.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct NoiseSpec {
-    /// Per-episode localisation bias, std per axis (m).
+    /// Per-episode localisation bias, std per axis (m), for a median episode.
     pub loc_bias_xy: f64,
+    /// Spread of the localisation quality between episodes: the bias std of an episode is
+    /// `loc_bias_xy * exp(loc_quality_spread * N(0,1))` (some runs localise worse, as laser
+    /// localisation does when it converges poorly).
+    #[serde(default)]
+    pub loc_quality_spread: f64,
     /// Per-episode localisation heading bias, std (rad).
     pub loc_bias_yaw: f64,
     /// Per-sample localisation noise std (m).
@@ -319,8 +324,11 @@ pub struct PhysicsDraw {
     pub floor_roughness: f64,
     /// Vibration frequency (Hz).
     pub vibration_hz: f64,
-    /// Localisation bias (x, y, yaw).
+    /// Localisation bias (x, y, yaw) outside the room.
     pub loc_bias: [f64; 3],
+    /// Localisation bias inside the room (the scan sees different features there; the bias
+    /// blends between the two across the doorway).
+    pub loc_bias_room: [f64; 3],
     /// Joint calibration offsets (rad).
     pub joint_bias: [f64; 7],
 }
@@ -463,6 +471,7 @@ impl Scenario {
         for (f, v) in [
             ("loc_bias_xy", n.loc_bias_xy),
             ("loc_bias_yaw", n.loc_bias_yaw),
+            ("loc_quality_spread", n.loc_quality_spread),
             ("loc_noise_xy", n.loc_noise_xy),
             ("loc_noise_yaw", n.loc_noise_yaw),
             ("odom_noise", n.odom_noise),
@@ -551,11 +560,22 @@ impl Scenario {
             turn_slip: ph.turn_slip.sample(&mut prng),
             floor_roughness: ph.floor_roughness.sample(&mut prng),
             vibration_hz: ph.vibration_hz.sample(&mut prng),
-            loc_bias: [
-                prng.gauss(0.0, n.loc_bias_xy),
-                prng.gauss(0.0, n.loc_bias_xy),
-                prng.gauss(0.0, n.loc_bias_yaw),
-            ],
+            loc_bias: {
+                let q = (n.loc_quality_spread * prng.normal().clamp(-3.0, 3.0)).exp();
+                [
+                    prng.gauss(0.0, n.loc_bias_xy * q),
+                    prng.gauss(0.0, n.loc_bias_xy * q),
+                    prng.gauss(0.0, n.loc_bias_yaw * q),
+                ]
+            },
+            loc_bias_room: {
+                let q = (n.loc_quality_spread * prng.normal().clamp(-3.0, 3.0)).exp();
+                [
+                    prng.gauss(0.0, n.loc_bias_xy * q),
+                    prng.gauss(0.0, n.loc_bias_xy * q),
+                    prng.gauss(0.0, n.loc_bias_yaw * q),
+                ]
+            },
             joint_bias: std::array::from_fn(|_| prng.gauss(0.0, n.joint_bias)),
         };
         EpisodeDraw {

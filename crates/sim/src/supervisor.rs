@@ -106,7 +106,7 @@ impl Default for Tolerances {
             base_pos: 0.03,
             base_yaw: 0.04,
             lift_clear: 0.03,
-            place_pos: 0.05,
+            place_pos: 0.03,
             rest_speed: 0.05,
         }
     }
@@ -133,6 +133,8 @@ pub struct ActionMonitor {
     pub held_at_start: bool,
     /// Time the cube was first held during the action.
     pub first_held: Option<f64>,
+    /// Time the cube was first pinched between both fingers (held or still on the table).
+    pub first_pinched: Option<f64>,
     /// Time the cube was lost after being held (left both fingers while not placing).
     pub lost_at: Option<f64>,
     /// Time of the first base collision during the action.
@@ -168,6 +170,11 @@ impl ActionMonitor {
             } else {
                 None
             },
+            first_pinched: if held_at_start {
+                Some(truth.time)
+            } else {
+                None
+            },
             lost_at: None,
             collision_at: None,
             collision_with: None,
@@ -187,6 +194,9 @@ impl ActionMonitor {
             let held = c.held();
             if held && self.first_held.is_none() {
                 self.first_held = Some(truth.time);
+            }
+            if c.touch_r && c.touch_l && self.first_pinched.is_none() {
+                self.first_pinched = Some(truth.time);
             }
             let gripping = c.touch_r || c.touch_l;
             if self.first_held.is_some()
@@ -236,7 +246,7 @@ impl ActionMonitor {
                     } else {
                         Verdict::fail(FailureReason::FellOffTable)
                     }
-                } else if self.first_held.is_some() {
+                } else if self.first_held.is_some() || self.first_pinched.is_some() {
                     Verdict::fail(FailureReason::Slipped)
                 } else if !c.upright() {
                     Verdict::fail(FailureReason::Toppled)
@@ -365,6 +375,7 @@ mod tests {
             table_height: 0.72,
             held_at_start: held,
             first_held: if held { Some(0.0) } else { None },
+            first_pinched: if held { Some(0.0) } else { None },
             lost_at: None,
             collision_at: None,
             collision_with: None,

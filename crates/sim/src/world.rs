@@ -27,6 +27,8 @@ pub struct WorldConfig {
     pub substeps: usize,
     /// Contact softness natural frequency (Hz).
     pub contact_hz: f64,
+    /// Solver iterations per physics step (rapier's `num_solver_iterations`).
+    pub solver_iterations: usize,
     /// Base linear acceleration limit (m/s^2).
     pub base_accel: f64,
     /// Base angular acceleration limit (rad/s^2).
@@ -47,8 +49,9 @@ impl Default for WorldConfig {
     fn default() -> Self {
         Self {
             control_hz: 50.0,
-            substeps: 10,
+            substeps: 5,
             contact_hz: 240.0,
+            solver_iterations: 4,
             base_accel: 0.6,
             base_ang_accel: 1.5,
             base_max_v: 1.0,
@@ -283,6 +286,9 @@ pub struct World {
     gripper_cmd: GripperCommand,
     wrist_force: V3,
     cube_vel: Vec<V3>,
+    /// Fingers are kinematic (far from every cube: nothing to touch, no need to solve them).
+    fingers_kinematic: bool,
+    finger_q: [f64; 2],
     finger_force: [f64; 2],
     time: f64,
     step: usize,
@@ -318,7 +324,7 @@ fn from_pose(p: &Pose) -> Iso3 {
 }
 
 /// The arm posture used while driving (gripper above the base front, pointing down).
-pub const STOW_ARM: [f64; 7] = [0.0, -1.1, 0.0, 2.0, 0.0, 0.75, 0.0];
+pub const STOW_ARM: [f64; 7] = [0.0, -1.2, 0.0, 1.7, 0.0, 1.07, 0.0];
 /// Torso height used for manipulation.
 pub const WORK_TORSO: f64 = 0.3;
 
@@ -382,8 +388,7 @@ impl World {
         for c in &draw.cubes {
             let body = phys.insert_body(
                 RigidBodyBuilder::dynamic()
-                    .pose(to_pose(&Iso3::new(Mat3::rot_z(c.yaw), [c.x, c.y, c.z])))
-                    .can_sleep(false),
+                    .pose(to_pose(&Iso3::new(Mat3::rot_z(c.yaw), [c.x, c.y, c.z]))),
             );
             let h = (c.size / 2.0) as Real;
             let collider = phys.insert_collider(
@@ -501,6 +506,8 @@ impl World {
             gripper_cmd: GripperCommand::Open,
             wrist_force: [0.0; 3],
             cube_vel: vec![[0.0; 3]; n_cubes],
+            fingers_kinematic: false,
+            finger_q: [FINGER_MAX; 2],
             finger_force: [0.0; 2],
             time: 0.0,
             step: 0,
@@ -593,6 +600,53 @@ impl World {
             // finger's force.
             d.set_motor_position(JointAxis::LinX, q_r as Real, 8000.0, 300.0);
             d.set_motor_max_force(JointAxis::LinX, 60.0);
+        }
+    }
+
+    /// Switches the fingers between dynamic (near a cube) and kinematic (far from all cubes,
+    /// moving freely at their speed limit); kinematic fingers cost no joint solving. Both modes
+    /// give the same finger motion in free space; contacts only happen in dynamic mode.
+    fn update_finger_mode(&mut self, g: &Iso3, dt: f64) {
+        let near = self.cubes.iter().any(|c| {
+            let p = v3f(self.phys.bodies[c.body].translation());
+            norm(sub(p, g.trans)) < if self.fingers_kinematic { 0.25 } else { 0.3 }
+        });
+        if near && self.fingers_kinematic {
+            let palm_v = self.phys.bodies[self.palm].linvel();
+            for k in 0..2 {
+                let b = &mut self.phys.bodies[self.fingers[k]];
+                b.set_body_type(RigidBodyType::Dynamic, true);
+                b.set_linvel(palm_v, true);
+            }
+            self.fingers_kinematic = false;
+        } else if !near && !self.fingers_kinematic {
+            self.finger_q = self.finger_positions();
+            for k in 0..2 {
+                self.phys.bodies[self.fingers[k]]
+                    .set_body_type(RigidBodyType::KinematicPositionBased, true);
+            }
+            self.fingers_kinematic = true;
+        }
+        if self.fingers_kinematic {
+            let target = match self.gripper_cmd {
+                GripperCommand::Open => FINGER_MAX,
+                GripperCommand::Close { .. } => 0.0,
+            };
+            for k in 0..2 {
+                let q = &mut self.finger_q[k];
+                *q += (target - *q).clamp(-0.05 * dt, 0.05 * dt);
+                let spec = if k == 0 {
+                    &self.model.finger_r
+                } else {
+                    &self.model.finger_l
+                };
+                let local = Iso3::new(
+                    Mat3::IDENTITY,
+                    crate::math::add(spec.origin_xyz, scale(spec.axis, *q)),
+                );
+                let pose = to_pose(&g.mul(&local));
+                self.phys.bodies[self.fingers[k]].set_next_kinematic_position(pose);
+            }
         }
     }
 
@@ -733,7 +787,10 @@ impl World {
             let g =
                 Self::gripper_world(&self.model, &self.draw, &self.base, z, self.torso, &self.q);
             self.phys.bodies[self.palm].set_next_kinematic_position(to_pose(&g));
-            self.apply_gripper();
+            self.update_finger_mode(&g, dt);
+            if !self.fingers_kinematic {
+                self.apply_gripper();
+            }
             self.phys.step();
             // Finger motor forces (the finger effort sensors).
             for k in 0..2 {
@@ -859,7 +916,7 @@ impl World {
     /// exactly once per control step for reproducible records.
     pub fn observe(&mut self) -> Observation {
         let nz = self.draw.noise.clone();
-        let b = self.draw.physics.loc_bias;
+        let b = self.loc_bias_here();
         let loc = [
             self.base.x + b[0] + nz.loc_noise_xy * self.noise.normal(),
             self.base.y + b[1] + nz.loc_noise_xy * self.noise.normal(),
@@ -928,6 +985,24 @@ impl World {
             wrist_ft: ft,
             perception,
         }
+    }
+
+    /// The localisation bias at the robot's true position: the outside bias, the room's bias
+    /// inside, blended over 1 m across the room boundary.
+    fn loc_bias_here(&self) -> [f64; 3] {
+        let r = &self.draw.room;
+        let (x, y) = (self.base.x, self.base.y);
+        let d_in = (x - r.x_min)
+            .min(r.x_max - x)
+            .min(y - r.y_min)
+            .min(r.y_max - y);
+        let w = (0.5 + d_in).clamp(0.0, 1.0);
+        let (a, b) = (self.draw.physics.loc_bias, self.draw.physics.loc_bias_room);
+        [
+            a[0] + w * (b[0] - a[0]),
+            a[1] + w * (b[1] - a[1]),
+            a[2] + w * (b[2] - a[2]),
+        ]
     }
 
     /// Head-camera estimate of the first cube relative to the base: (x, y, z, yaw, visible).
