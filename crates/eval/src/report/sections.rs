@@ -1,0 +1,821 @@
+//! The report's content: which sections, tables and words, built from [`Results`].
+
+use super::doc::{Block, Row};
+use super::Figure;
+use crate::metrics::{wilson_interval, ConfusionCounts, TableRow};
+use crate::paper::{self, PaperRow, PAPER_INCONSISTENCIES};
+use crate::results::{RequestType, Results};
+
+const QUICK_BANNER: &str = "Quick mode: reduced counts. These numbers come from a shortened run \
+     (fewer executions, demos or seeds than the paper's protocol) and are not comparable with \
+     the paper's.";
+const SYNTHETIC_BANNER: &str = "SYNTHETIC RESULTS: every number below is made up to show the \
+     report's layout. Nothing was measured.";
+
+/// The report title: the results' own, prefixed "SYNTHETIC" for synthetic results that do not
+/// say so already.
+pub(crate) fn title(r: &Results) -> String {
+    if r.synthetic && !r.title.to_lowercase().contains("synthetic") {
+        format!("SYNTHETIC: {}", r.title)
+    } else {
+        r.title.clone()
+    }
+}
+
+fn pct(x: f64) -> String {
+    format!("{:.1}%", x * 100.0)
+}
+
+fn opt_pct(x: Option<f64>) -> String {
+    x.map(pct).unwrap_or_else(|| "n/a".into())
+}
+
+fn ci(c: &ConfusionCounts) -> String {
+    c.accuracy_interval()
+        .map(|(lo, hi)| format!("[{:.1}, {:.1}]", lo * 100.0, hi * 100.0))
+        .unwrap_or_else(|| "n/a".into())
+}
+
+/// The numeric columns shared by Tables 1-3 and the ablation.
+const COUNT_HEAD: [&str; 12] = [
+    "cnt",
+    "#TP",
+    "#TN",
+    "#FP",
+    "#FN",
+    "Accuracy",
+    "95% CI",
+    "Fail. precision",
+    "Fail. recall",
+    "#ES",
+    "#EF",
+    "executions",
+];
+
+fn count_cells(row: &TableRow) -> Vec<String> {
+    let c = &row.counts;
+    vec![
+        c.cnt().to_string(),
+        c.tp.to_string(),
+        c.tn.to_string(),
+        c.fp.to_string(),
+        c.fn_.to_string(),
+        opt_pct(c.accuracy()),
+        ci(c),
+        opt_pct(c.failure_precision()),
+        opt_pct(c.failure_recall()),
+        row.es.to_string(),
+        row.ef.to_string(),
+        row.executions.to_string(),
+    ]
+}
+
+fn paper_cells(p: &PaperRow) -> Vec<String> {
+    let c = p.counts();
+    vec![
+        p.cnt.to_string(),
+        p.tp.to_string(),
+        p.tn.to_string(),
+        p.fp.to_string(),
+        p.fn_.to_string(),
+        format!("{:.1}%", p.accuracy_percent),
+        ci(&c),
+        opt_pct(c.failure_precision()),
+        opt_pct(c.failure_recall()),
+        p.es.to_string(),
+        p.ef.to_string(),
+        PaperRow::EXECUTIONS.to_string(),
+    ]
+}
+
+fn not_run_cells() -> Vec<String> {
+    let mut v = vec!["not run".to_string()];
+    v.extend((1..COUNT_HEAD.len()).map(|_| String::new()));
+    v
+}
+
+/// Difference of our accuracy to the paper's printed one, in percentage points.
+fn delta(ours: &TableRow, paper: Option<&PaperRow>) -> String {
+    match (ours.counts.accuracy(), paper) {
+        (Some(a), Some(p)) => format!("{:+.1} pp", a * 100.0 - p.accuracy_percent),
+        _ => String::new(),
+    }
+}
+
+fn head(lead: &[&str]) -> Vec<String> {
+    lead.iter()
+        .chain(COUNT_HEAD.iter())
+        .chain(std::iter::once(&"Δ acc. vs paper"))
+        .map(|s| s.to_string())
+        .collect()
+}
+
+fn ours_row(lead: Vec<String>, row: &TableRow, paper: Option<&PaperRow>) -> Row {
+    let mut cells = lead;
+    cells.extend(count_cells(row));
+    cells.push(delta(row, paper));
+    Row {
+        cells,
+        paper: false,
+    }
+}
+
+fn paper_row(lead: Vec<String>, p: &PaperRow) -> Row {
+    let mut cells = lead;
+    cells.extend(paper_cells(p));
+    cells.push(String::new());
+    Row { cells, paper: true }
+}
+
+fn not_run_row(lead: Vec<String>) -> Row {
+    let mut cells = lead;
+    cells.extend(not_run_cells());
+    cells.push(String::new());
+    Row {
+        cells,
+        paper: false,
+    }
+}
+
+fn quick(r: &Results, blocks: &mut Vec<Block>) {
+    if r.quick {
+        blocks.push(Block::Banner(QUICK_BANNER.into()));
+    }
+}
+
+fn plural(n: usize, one: &str, many: &str) -> String {
+    format!("{n} {}", if n == 1 { one } else { many })
+}
+
+/// Builds every section of the report.
+pub(crate) fn build(r: &Results, figures: &[Figure]) -> Vec<Block> {
+    let mut b = Vec::new();
+    if r.synthetic {
+        b.push(Block::Banner(SYNTHETIC_BANNER.into()));
+    }
+    if r.quick {
+        b.push(Block::Banner(QUICK_BANNER.into()));
+    }
+    what_ran(r, &mut b);
+    table1(r, &mut b);
+    table2(r, &mut b);
+    figure3(r, figures, &mut b);
+    table3(r, &mut b);
+    beyond(r, &mut b);
+    errors(r, figures, &mut b);
+    traces(figures, &mut b);
+    provenance(r, &mut b);
+    rerun(r, &mut b);
+    definitions(&mut b);
+    paper_notes(&mut b);
+    if !r.notes.is_empty() {
+        b.push(Block::Heading(2, "Notes from the run".into()));
+        b.push(Block::List(r.notes.clone()));
+    }
+    b
+}
+
+fn what_ran(r: &Results, b: &mut Vec<Block>) {
+    b.push(Block::Heading(2, "What ran".into()));
+    let mut items = Vec::new();
+    let mut say = |name: &str, n: usize, unit: (&str, &str)| {
+        items.push(if n == 0 {
+            format!("{name}: not run.")
+        } else {
+            format!("{name}: {}.", plural(n, unit.0, unit.1))
+        });
+    };
+    say("Table 1 (RQ1)", r.table1.len(), ("row", "rows"));
+    say("Table 2 (RQ2)", r.table2.len(), ("row", "rows"));
+    say(
+        "Figure 3 (RQ2)",
+        r.figure3.len(),
+        ("fine-tuning curve", "fine-tuning curves"),
+    );
+    say(
+        "Table 3 (RQ3)",
+        usize::from(r.table3.is_some()),
+        ("row", "rows"),
+    );
+    say("Recovery", r.recovery.len(), ("row", "rows"));
+    say("Online monitoring", r.monitoring.len(), ("row", "rows"));
+    say("Feature ablation", r.ablation.len(), ("row", "rows"));
+    let executions: u64 = r
+        .table1
+        .iter()
+        .map(|x| x.row.executions)
+        .chain(r.table2.iter().map(|x| x.row.executions))
+        .chain(r.table3.iter().map(|x| x.row.executions))
+        .chain(r.ablation.iter().map(|x| x.row.executions))
+        .sum();
+    let mut text = format!(
+        "{} of the tables' rows were measured in {:.1} s of wall time on {} cores{}.",
+        plural(executions as usize, "plan execution", "plan executions"),
+        r.provenance.total_wall_seconds,
+        r.provenance.machine_cores,
+        if r.quick { " in quick mode" } else { "" }
+    );
+    if r.synthetic {
+        text = "These are synthetic results: nothing was executed.".into();
+    }
+    b.push(Block::Para(text));
+    b.push(Block::List(items));
+    b.push(Block::Para(
+        "Rows marked \"paper\" are the numbers printed in the paper, shown for comparison; \
+         their intervals are computed here from the printed counts."
+            .into(),
+    ));
+}
+
+fn table1(r: &Results, b: &mut Vec<Block>) {
+    b.push(Block::Heading(
+        2,
+        "Table 1 (RQ1): accuracy of failure detection".into(),
+    ));
+    quick(r, b);
+    b.push(Block::Para(
+        "Each approach on stationary (SeR) and variable (VeR) requests. baseline = the paper's \
+         rule-based baseline (postconditions learned by rules, a network trained from scratch \
+         on the rule-labelled windows); baseline-rules = the bare interval postconditions; \
+         Ours (no-ft) = the pre-trained Detect Model without fine-tuning."
+            .into(),
+    ));
+    let mut approaches: Vec<String> = Vec::new();
+    for p in &paper::TABLE1 {
+        if !approaches.iter().any(|a| a == p.approach) {
+            approaches.push(p.approach.to_string());
+        }
+    }
+    // Other variants go right after the last approach sharing their first word (so
+    // `baseline-rules (5)` sits with the baselines).
+    for row in &r.table1 {
+        if !approaches.contains(&row.approach) {
+            let family = |a: &str| {
+                a.split(|c: char| !c.is_alphanumeric())
+                    .next()
+                    .unwrap_or("")
+                    .to_lowercase()
+            };
+            let f = family(&row.approach);
+            match approaches.iter().rposition(|a| family(a) == f) {
+                Some(k) => approaches.insert(k + 1, row.approach.clone()),
+                None => approaches.push(row.approach.clone()),
+            }
+        }
+    }
+    let mut rows = Vec::new();
+    for a in &approaches {
+        for req in [RequestType::SeR, RequestType::VeR] {
+            let p = paper::table1_row(a, req).map(|p| &p.row);
+            let ours: Vec<_> = r
+                .table1
+                .iter()
+                .filter(|x| &x.approach == a && x.request == req)
+                .collect();
+            if ours.is_empty() && p.is_none() {
+                continue;
+            }
+            let lead = |src: &str| vec![a.clone(), req.label().to_string(), src.to_string()];
+            if ours.is_empty() {
+                rows.push(not_run_row(lead("ours")));
+            }
+            for o in ours {
+                rows.push(ours_row(lead("ours"), &o.row, p));
+            }
+            if let Some(p) = p {
+                rows.push(paper_row(lead("paper"), p));
+            }
+        }
+    }
+    b.push(Block::Table {
+        head: head(&["Approach", "Request", "Source"]),
+        rows,
+        left: 3,
+    });
+}
+
+fn table2(r: &Results, b: &mut Vec<Block>) {
+    b.push(Block::Heading(
+        2,
+        "Table 2 (RQ2): number of demonstrations (SeR)".into(),
+    ));
+    quick(r, b);
+    let mut demos: Vec<u32> = paper::TABLE2.iter().map(|(d, _)| *d).collect();
+    demos.extend(r.table2.iter().map(|x| x.demos));
+    demos.sort_unstable();
+    demos.dedup();
+    let mut rows = Vec::new();
+    for d in demos {
+        let p = paper::table2_row(d);
+        let lead = |src: &str| vec![d.to_string(), src.to_string()];
+        let ours: Vec<_> = r.table2.iter().filter(|x| x.demos == d).collect();
+        if ours.is_empty() {
+            rows.push(not_run_row(lead("ours")));
+        }
+        for o in ours {
+            rows.push(ours_row(lead("ours"), &o.row, p));
+        }
+        if let Some(p) = p {
+            rows.push(paper_row(lead("paper"), p));
+        }
+    }
+    b.push(Block::Table {
+        head: head(&["#demos", "Source"]),
+        rows,
+        left: 2,
+    });
+}
+
+fn table3(r: &Results, b: &mut Vec<Block>) {
+    b.push(Block::Heading(
+        2,
+        "Table 3 (RQ3): the 8-step two-cube task".into(),
+    ));
+    quick(r, b);
+    b.push(Block::Para(
+        "The detectors learned on the 4-step task are reused, without retraining, for \
+         <move1, pick1, transport1, place1, move2, pick2, transport2, place2> (SeR)."
+            .into(),
+    ));
+    let (pd, pr) = paper::TABLE3;
+    let mut rows = Vec::new();
+    match &r.table3 {
+        Some(t) => rows.push(ours_row(
+            vec![t.demos.to_string(), t.task.clone(), "ours".into()],
+            &t.row,
+            paper::table3_row(t.demos),
+        )),
+        None => rows.push(not_run_row(vec![
+            pd.to_string(),
+            "8-step".into(),
+            "ours".into(),
+        ])),
+    }
+    rows.push(paper_row(
+        vec![pd.to_string(), "8-step".into(), "paper".into()],
+        &pr,
+    ));
+    b.push(Block::Table {
+        head: head(&["#demos", "Task", "Source"]),
+        rows,
+        left: 3,
+    });
+}
+
+fn figure3(r: &Results, figures: &[Figure], b: &mut Vec<Block>) {
+    b.push(Block::Heading(
+        2,
+        "Figure 3 (RQ2): fine-tuning convergence".into(),
+    ));
+    quick(r, b);
+    match figures.iter().position(|f| f.file == "figure3.svg") {
+        Some(i) => {
+            b.push(Block::Figure(i));
+            let bands = crate::plots::convergence_bands(&r.figure3);
+            let rows = bands
+                .iter()
+                .map(|band| {
+                    let last = band.mean.len().saturating_sub(1);
+                    let first = |v: &[f64]| v.first().copied().map(pct).unwrap_or_default();
+                    let end = |v: &[f64]| v.get(last).copied().map(pct).unwrap_or_default();
+                    // First step at which the mean is within 1 point of its final value.
+                    let settle = band
+                        .mean
+                        .iter()
+                        .position(|m| (band.mean[last] - m).abs() <= 0.01)
+                        .map(|k| k.to_string())
+                        .unwrap_or_default();
+                    Row {
+                        cells: vec![
+                            band.detector.clone(),
+                            band.demos.to_string(),
+                            band.seeds.to_string(),
+                            last.to_string(),
+                            first(&band.mean),
+                            end(&band.mean),
+                            format!("{} .. {}", end(&band.min), end(&band.max)),
+                            settle,
+                        ],
+                        paper: false,
+                    }
+                })
+                .collect();
+            b.push(Block::Table {
+                head: [
+                    "Detector",
+                    "#demos",
+                    "seeds",
+                    "steps",
+                    "mean acc. at step 0",
+                    "mean acc. at last step",
+                    "min .. max at last step",
+                    "step within 1 pt of final",
+                ]
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
+                rows,
+                left: 1,
+            });
+            b.push(Block::Para(
+                "Paper: move, pick and place converge by about 10 gradient steps, transport by \
+                 about 15; pick and place reach about 90%, move and transport less."
+                    .into(),
+            ));
+        }
+        None => b.push(Block::Para("Not run.".into())),
+    }
+}
+
+fn beyond(r: &Results, b: &mut Vec<Block>) {
+    b.push(Block::Heading(2, "Beyond the paper".into()));
+    b.push(Block::Heading(3, "Recovery (--recover)".into()));
+    if r.recovery.is_empty() {
+        b.push(Block::Para("Not run.".into()));
+    } else {
+        quick(r, b);
+        let rows = r
+            .recovery
+            .iter()
+            .map(|x| {
+                let rate = |k: u64| {
+                    let ci = wilson_interval(k, x.executions, 1.959_963_984_540_054)
+                        .map(|(lo, hi)| format!(" [{:.1}, {:.1}]", lo * 100.0, hi * 100.0))
+                        .unwrap_or_default();
+                    format!(
+                        "{k} ({}{ci})",
+                        opt_pct((x.executions > 0).then(|| k as f64 / x.executions as f64))
+                    )
+                };
+                Row {
+                    cells: vec![
+                        x.request.label().into(),
+                        x.policy.clone(),
+                        x.executions.to_string(),
+                        rate(x.completed_without_recovery),
+                        rate(x.completed_with_recovery),
+                        x.recovery_attempts.to_string(),
+                        x.successful_recoveries.to_string(),
+                    ],
+                    paper: false,
+                }
+            })
+            .collect();
+        b.push(Block::Table {
+            head: [
+                "Request",
+                "Policy",
+                "executions",
+                "completed, no recovery [95% CI]",
+                "completed, with recovery [95% CI]",
+                "recovery attempts",
+                "successful recoveries",
+            ]
+            .iter()
+            .map(|s| s.to_string())
+            .collect(),
+            rows,
+            left: 2,
+        });
+    }
+    b.push(Block::Heading(
+        3,
+        "Online monitoring (--monitor online)".into(),
+    ));
+    if r.monitoring.is_empty() {
+        b.push(Block::Para("Not run.".into()));
+    } else {
+        quick(r, b);
+        let rows = r
+            .monitoring
+            .iter()
+            .map(|m| {
+                let d = m.delay_stats();
+                let f = |g: fn(&crate::results::DelayStats) -> f64| {
+                    d.as_ref()
+                        .map(|s| format!("{:.2}", g(s)))
+                        .unwrap_or("n/a".into())
+                };
+                Row {
+                    cells: vec![
+                        m.request.label().into(),
+                        format!("{:.2}", m.period_s),
+                        m.executions.to_string(),
+                        m.physical_failures.to_string(),
+                        format!(
+                            "{} ({})",
+                            m.detected_failures,
+                            opt_pct((m.physical_failures > 0).then(|| {
+                                m.detected_failures as f64 / m.physical_failures as f64
+                            }))
+                        ),
+                        f(|s| s.mean),
+                        f(|s| s.median),
+                        f(|s| s.p90),
+                        f(|s| s.max),
+                        m.false_alarms.to_string(),
+                        format!("{:.1}", m.action_seconds),
+                        m.false_alarms_per_action_second()
+                            .map(|x| format!("{x:.4}"))
+                            .unwrap_or("n/a".into()),
+                    ],
+                    paper: false,
+                }
+            })
+            .collect();
+        b.push(Block::Table {
+            head: [
+                "Request",
+                "period (s)",
+                "executions",
+                "physical failures",
+                "alarmed online",
+                "delay mean (s)",
+                "median (s)",
+                "p90 (s)",
+                "max (s)",
+                "false alarms",
+                "action-seconds",
+                "false alarms / action-s",
+            ]
+            .iter()
+            .map(|s| s.to_string())
+            .collect(),
+            rows,
+            left: 1,
+        });
+        let end_rows: Vec<Row> = r
+            .monitoring
+            .iter()
+            .filter_map(|m| {
+                m.row
+                    .as_ref()
+                    .map(|row| ours_row(vec![m.request.label().into(), "online".into()], row, None))
+            })
+            .collect();
+        if !end_rows.is_empty() {
+            b.push(Block::Para(
+                "The same executions counted the paper's way (verdicts at the end of each \
+                 action and online alarms):"
+                    .into(),
+            ));
+            b.push(Block::Table {
+                head: head(&["Request", "Monitor"]),
+                rows: end_rows,
+                left: 2,
+            });
+        }
+    }
+    b.push(Block::Heading(3, "Feature-group ablation".into()));
+    if r.ablation.is_empty() {
+        b.push(Block::Para("Not run.".into()));
+    } else {
+        quick(r, b);
+        let rows = r
+            .ablation
+            .iter()
+            .map(|a| {
+                ours_row(
+                    vec![
+                        a.features.clone(),
+                        a.request.label().into(),
+                        a.demos.to_string(),
+                    ],
+                    &a.row,
+                    None,
+                )
+            })
+            .collect();
+        b.push(Block::Table {
+            head: head(&["Features", "Request", "#demos"]),
+            rows,
+            left: 3,
+        });
+    }
+}
+
+fn errors(r: &Results, figures: &[Figure], b: &mut Vec<Block>) {
+    b.push(Block::Heading(2, "Where the errors are".into()));
+    if r.errors.is_empty() {
+        b.push(Block::Para(
+            "No per-detector error breakdown recorded.".into(),
+        ));
+        return;
+    }
+    quick(r, b);
+    let rows = r
+        .errors
+        .iter()
+        .map(|e| Row {
+            cells: vec![
+                e.experiment.clone(),
+                e.detector.clone(),
+                crate::plots::error_category(e),
+                e.fp.to_string(),
+                e.fn_.to_string(),
+            ],
+            paper: false,
+        })
+        .collect();
+    b.push(Block::Table {
+        head: ["Experiment", "Detector", "Case", "#FP", "#FN"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect(),
+        rows,
+        left: 3,
+    });
+    for (i, f) in figures.iter().enumerate() {
+        if f.file.starts_with("errors_") {
+            b.push(Block::Figure(i));
+        }
+    }
+}
+
+fn traces(figures: &[Figure], b: &mut Vec<Block>) {
+    b.push(Block::Heading(2, "Traces".into()));
+    let mut any = false;
+    for (i, f) in figures.iter().enumerate() {
+        if f.file == "segmentation.svg"
+            || f.file.starts_with("probability_")
+            || f.file.starts_with("map_")
+        {
+            b.push(Block::Figure(i));
+            any = true;
+        }
+    }
+    if !any {
+        b.push(Block::Para("No traces recorded.".into()));
+    }
+}
+
+/// Quotes one shell argument when it needs it, so a printed command can be pasted back.
+fn shell_quote(a: &str) -> String {
+    if !a.is_empty()
+        && a.chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_./=:,+@%".contains(c))
+    {
+        a.to_string()
+    } else {
+        format!("'{}'", a.replace('\'', "'\\''"))
+    }
+}
+
+fn provenance(r: &Results, b: &mut Vec<Block>) {
+    let p = &r.provenance;
+    b.push(Block::Heading(2, "Provenance".into()));
+    let kv = |k: &str, v: String| Row {
+        cells: vec![k.to_string(), v],
+        paper: false,
+    };
+    let rows = vec![
+        kv(
+            "command",
+            p.command_line
+                .iter()
+                .map(|a| shell_quote(a))
+                .collect::<Vec<_>>()
+                .join(" "),
+        ),
+        kv("tool version", p.tool_version.clone()),
+        kv(
+            "git commit",
+            p.git_commit.clone().unwrap_or_else(|| "unknown".into()),
+        ),
+        kv("machine cores", p.machine_cores.to_string()),
+        kv("quick mode", if r.quick { "yes" } else { "no" }.into()),
+        kv("synthetic", if r.synthetic { "yes" } else { "no" }.into()),
+        kv("total wall time", format!("{:.1} s", p.total_wall_seconds)),
+        kv("results format", r.format_version.to_string()),
+    ];
+    b.push(Block::Table {
+        head: vec!["Item".into(), "Value".into()],
+        rows,
+        left: 2,
+    });
+    b.push(Block::Heading(3, "Seeds".into()));
+    if p.seeds.is_empty() {
+        b.push(Block::Para("No seeds recorded.".into()));
+    } else {
+        b.push(Block::List(
+            p.seeds
+                .iter()
+                .map(|s| format!("{}: {}", s.name, s.seed))
+                .collect(),
+        ));
+    }
+    b.push(Block::Heading(3, "Wall time per stage".into()));
+    if p.stages.is_empty() {
+        b.push(Block::Para("No stage timings recorded.".into()));
+    } else {
+        let mut rows: Vec<Row> = p
+            .stages
+            .iter()
+            .map(|s| Row {
+                cells: vec![
+                    s.name.clone(),
+                    if s.cached { "cached" } else { "computed" }.into(),
+                    format!("{:.1}", s.wall_seconds),
+                ],
+                paper: false,
+            })
+            .collect();
+        rows.push(Row {
+            cells: vec![
+                "total".into(),
+                String::new(),
+                format!("{:.1}", p.total_wall_seconds),
+            ],
+            paper: false,
+        });
+        b.push(Block::Table {
+            head: vec!["Stage".into(), "".into(), "wall time (s)".into()],
+            rows,
+            left: 2,
+        });
+    }
+}
+
+fn rerun(r: &Results, b: &mut Vec<Block>) {
+    let p = &r.provenance;
+    b.push(Block::Heading(2, "How to rerun".into()));
+    let mut lines: Vec<String> = p.rerun_commands.clone();
+    if lines.is_empty() && !p.command_line.is_empty() {
+        lines.push(
+            p.command_line
+                .iter()
+                .map(|a| shell_quote(a))
+                .collect::<Vec<_>>()
+                .join(" "),
+        );
+    }
+    if lines.is_empty() {
+        b.push(Block::Para("No command recorded.".into()));
+    } else {
+        b.push(Block::Para(
+            "From the repository root; the same seeds give the same numbers, bit for bit. \
+             Intermediate results are cached under the output directory, so a rerun resumes."
+                .into(),
+        ));
+        b.push(Block::Code(lines));
+    }
+    if !p.seeds.is_empty() {
+        b.push(Block::Para(format!(
+            "Seeds used: {}.",
+            p.seeds
+                .iter()
+                .map(|s| format!("{} = {}", s.name, s.seed))
+                .collect::<Vec<_>>()
+                .join(", ")
+        )));
+    }
+}
+
+fn definitions(b: &mut Vec<Block>) {
+    b.push(Block::Heading(2, "How to read the tables".into()));
+    b.push(Block::List(vec![
+        "The paper's meanings (section 4.2): TP = judged success, truly succeeded; TN = judged \
+         failure, truly failed (a failure correctly detected); FP = judged failure, truly \
+         succeeded (a false alarm); FN = judged success, truly failed (a missed failure)."
+            .into(),
+        "cnt = checks over all executions; accuracy = (TP + TN) / cnt; 95% CI = Wilson score \
+         interval of the accuracy over the cnt checks (checks within one execution are not \
+         independent, so the interval is optimistic)."
+            .into(),
+        "Fail. precision = TN / (TN + FP): the share of alarms that were real failures. \
+         Fail. recall = TN / (TN + FN): the share of real failures that raised an alarm."
+            .into(),
+        "#ES = executions in which every action succeeded and was judged so; #EF = executions \
+         stopped by a correctly detected failure (a TN). Δ acc. = our accuracy minus the \
+         paper's printed one, in percentage points."
+            .into(),
+    ]));
+}
+
+fn paper_notes(b: &mut Vec<Block>) {
+    b.push(Block::Heading(2, "Notes on the paper's numbers".into()));
+    b.push(Block::Para(
+        "The paper's rows are copied as printed. Checking them against their own definitions \
+         finds:"
+            .into(),
+    ));
+    b.push(Block::List(
+        PAPER_INCONSISTENCIES
+            .iter()
+            .map(|s| s.to_string())
+            .collect(),
+    ));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shell_quoting() {
+        assert_eq!(shell_quote("--out"), "--out");
+        assert_eq!(shell_quote("a b"), "'a b'");
+        assert_eq!(shell_quote("it's"), "'it'\\''s'");
+        assert_eq!(shell_quote(""), "''");
+    }
+}

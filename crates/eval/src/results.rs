@@ -1,0 +1,805 @@
+//! The results schema: every number the report shows, written as `DIR/results.json`.
+//!
+//! The experiment runner fills a [`Results`]; [`crate::write_report`] turns it into Markdown,
+//! HTML and figures. Scripts read the JSON directly, so the schema is versioned
+//! ([`RESULTS_FORMAT_VERSION`]) and every field is documented here. Lists keep the order in
+//! which they were filled (no maps), so the same run gives the same bytes.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::metrics::TableRow;
+
+/// Version of the `results.json` layout. Bump it when a field changes meaning or is removed;
+/// [`Results::load`] refuses other versions rather than misreading them.
+pub const RESULTS_FORMAT_VERSION: u32 = 1;
+
+/// Errors of the report side of the crate: reading/writing results and reports, and invalid
+/// results. Every variant names the file or field concerned.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum EvalError {
+    /// A file or directory could not be read, written, created or renamed.
+    #[error("{action} {path}: {source}")]
+    Io {
+        /// What was being done ("writing", "reading", "creating directory", ...).
+        action: &'static str,
+        /// The file or directory concerned.
+        path: PathBuf,
+        /// The underlying error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A results file is not valid JSON of the expected shape.
+    #[error("{path}: not a valid results file: {message}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// What the JSON parser said (with line and column).
+        message: String,
+    },
+    /// A results file of a layout version this build does not understand.
+    #[error("{path}: results format_version {found}, this build reads version {expected}")]
+    Version {
+        /// The file.
+        path: PathBuf,
+        /// The version in the file.
+        found: u32,
+        /// The version this build reads.
+        expected: u32,
+    },
+    /// A value inside the results is unusable (NaN, out of range, inconsistent lengths, ...).
+    #[error("invalid results: {field}: {problem}")]
+    Invalid {
+        /// Where, as a path into the results (e.g. `figure3[2].accuracy[5]`).
+        field: String,
+        /// What is wrong with it.
+        problem: String,
+    },
+    /// A figure could not be drawn.
+    #[error("drawing figure {figure}: {message}")]
+    Plot {
+        /// The figure's file name.
+        figure: String,
+        /// The plotting library's message.
+        message: String,
+    },
+}
+
+/// The two request types of the paper's section 4.3.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum RequestType {
+    /// Stationary-environmental request: tables and cube where they were in the demos.
+    SeR,
+    /// Variable-environmental request: tables and cube moved for every execution.
+    VeR,
+}
+
+impl RequestType {
+    /// The paper's abbreviation (`SeR`, `VeR`).
+    pub fn label(self) -> &'static str {
+        match self {
+            RequestType::SeR => "SeR",
+            RequestType::VeR => "VeR",
+        }
+    }
+}
+
+impl fmt::Display for RequestType {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.label())
+    }
+}
+
+/// Everything the report shows. Fill it from real runs (or synthetic data for tests), then
+/// call [`crate::write_report`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Results {
+    /// Layout version, [`RESULTS_FORMAT_VERSION`] when written by this build.
+    pub format_version: u32,
+    /// The report's title. Synthetic results must say so here (the report also shows a banner).
+    pub title: String,
+    /// True when the numbers are made up (tests, layout demos), not measured.
+    pub synthetic: bool,
+    /// True for `--quick` runs: reduced counts, shown as a banner on every table.
+    pub quick: bool,
+    /// How the numbers were produced.
+    pub provenance: Provenance,
+    /// The paper's Table 1 (RQ1): approaches x request types.
+    pub table1: Vec<Table1Row>,
+    /// The paper's Table 2 (RQ2): Ours with different demo counts, SeR.
+    pub table2: Vec<Table2Row>,
+    /// The paper's Table 3 (RQ3): the 8-step two-cube task with the 4-step detectors.
+    pub table3: Option<Table3Row>,
+    /// Beyond the paper: task completion with and without recovery.
+    pub recovery: Vec<RecoveryRow>,
+    /// Beyond the paper: online monitoring (detection delay, false alarms per action-second).
+    pub monitoring: Vec<MonitoringRow>,
+    /// Beyond the paper: feature-group ablation.
+    pub ablation: Vec<AblationRow>,
+    /// The paper's Figure 3: held-out accuracy per fine-tuning step, per detector, demo count
+    /// and seed.
+    pub figure3: Vec<ConvergenceCurve>,
+    /// Which detector erred on which failure reason, per experiment.
+    pub errors: Vec<ErrorCount>,
+    /// Optional per-frame traces for the figures.
+    pub traces: Traces,
+    /// Free-form remarks the runner wants in the report (e.g. known deviations).
+    pub notes: Vec<String>,
+}
+
+impl Results {
+    /// Empty results with the given title and provenance: nothing ran yet.
+    pub fn new(title: impl Into<String>, provenance: Provenance) -> Self {
+        Results {
+            format_version: RESULTS_FORMAT_VERSION,
+            title: title.into(),
+            synthetic: false,
+            quick: false,
+            provenance,
+            table1: Vec::new(),
+            table2: Vec::new(),
+            table3: None,
+            recovery: Vec::new(),
+            monitoring: Vec::new(),
+            ablation: Vec::new(),
+            figure3: Vec::new(),
+            errors: Vec::new(),
+            traces: Traces::default(),
+            notes: Vec::new(),
+        }
+    }
+
+    /// Pretty JSON, newline-terminated; the exact bytes of `results.json`.
+    pub fn to_json(&self) -> String {
+        // Serialising plain data structs cannot fail (no maps with non-string keys).
+        let mut s = serde_json::to_string_pretty(self).unwrap_or_default();
+        s.push('\n');
+        s
+    }
+
+    /// Parses results JSON; `path` only names the source in errors.
+    pub fn from_json(text: &str, path: &Path) -> Result<Self, EvalError> {
+        #[derive(Deserialize)]
+        struct VersionOnly {
+            format_version: u32,
+        }
+        let parse_err = |e: serde_json::Error| EvalError::Parse {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        };
+        let v: VersionOnly = serde_json::from_str(text).map_err(parse_err)?;
+        if v.format_version != RESULTS_FORMAT_VERSION {
+            return Err(EvalError::Version {
+                path: path.to_path_buf(),
+                found: v.format_version,
+                expected: RESULTS_FORMAT_VERSION,
+            });
+        }
+        let r: Results = serde_json::from_str(text).map_err(parse_err)?;
+        r.validate()?;
+        Ok(r)
+    }
+
+    /// Reads and validates a `results.json`.
+    pub fn load(path: &Path) -> Result<Self, EvalError> {
+        let text = std::fs::read_to_string(path).map_err(|source| EvalError::Io {
+            action: "reading",
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_json(&text, path)
+    }
+
+    /// Validates, then writes the JSON atomically (temp file + rename).
+    pub fn save(&self, path: &Path) -> Result<(), EvalError> {
+        self.validate()?;
+        write_atomic(path, self.to_json().as_bytes())
+    }
+
+    /// Checks that every number is usable: finite, inside its range, with consistent lengths.
+    /// [`crate::write_report`] calls this first, so bad results never produce a half report.
+    pub fn validate(&self) -> Result<(), EvalError> {
+        let bad = |field: String, problem: &str| {
+            Err(EvalError::Invalid {
+                field,
+                problem: problem.to_string(),
+            })
+        };
+        if self.format_version != RESULTS_FORMAT_VERSION {
+            return bad(
+                "format_version".into(),
+                &format!(
+                    "is {}, expected {RESULTS_FORMAT_VERSION}",
+                    self.format_version
+                ),
+            );
+        }
+        if self.title.trim().is_empty() {
+            return bad("title".into(), "is empty");
+        }
+        let p = &self.provenance;
+        for (i, s) in p.stages.iter().enumerate() {
+            if !(s.wall_seconds.is_finite() && s.wall_seconds >= 0.0) {
+                return bad(
+                    format!("provenance.stages[{i}].wall_seconds"),
+                    "must be finite and >= 0",
+                );
+            }
+        }
+        if !(p.total_wall_seconds.is_finite() && p.total_wall_seconds >= 0.0) {
+            return bad(
+                "provenance.total_wall_seconds".into(),
+                "must be finite and >= 0",
+            );
+        }
+        for (i, r) in self.table1.iter().enumerate() {
+            check_row(&format!("table1[{i}]"), &r.row)?;
+            if r.approach.trim().is_empty() {
+                return bad(format!("table1[{i}].approach"), "is empty");
+            }
+        }
+        for (i, r) in self.table2.iter().enumerate() {
+            check_row(&format!("table2[{i}]"), &r.row)?;
+        }
+        if let Some(r) = &self.table3 {
+            check_row("table3", &r.row)?;
+        }
+        for (i, r) in self.recovery.iter().enumerate() {
+            let f = format!("recovery[{i}]");
+            if r.completed_without_recovery > r.executions
+                || r.completed_with_recovery > r.executions
+            {
+                return bad(f, "more completed tasks than executions");
+            }
+            if r.successful_recoveries > r.recovery_attempts {
+                return bad(f, "more successful recoveries than attempts");
+            }
+        }
+        for (i, r) in self.monitoring.iter().enumerate() {
+            let f = format!("monitoring[{i}]");
+            if !(r.action_seconds.is_finite() && r.action_seconds >= 0.0) {
+                return bad(f + ".action_seconds", "must be finite and >= 0");
+            }
+            if r.detected_failures > r.physical_failures {
+                return bad(f, "more detected failures than physical failures");
+            }
+            if r.delays_s.len() as u64 != r.detected_failures {
+                return bad(
+                    f + ".delays_s",
+                    "needs one delay per detected failure (detected_failures)",
+                );
+            }
+            if let Some(k) = r.delays_s.iter().position(|d| !d.is_finite()) {
+                return bad(format!("{f}.delays_s[{k}]"), "is not finite");
+            }
+            if let Some(row) = &r.row {
+                check_row(&f, row)?;
+            }
+        }
+        for (i, r) in self.ablation.iter().enumerate() {
+            check_row(&format!("ablation[{i}]"), &r.row)?;
+        }
+        for (i, c) in self.figure3.iter().enumerate() {
+            let f = format!("figure3[{i}]");
+            if c.detector.trim().is_empty() {
+                return bad(f + ".detector", "is empty");
+            }
+            if c.accuracy.is_empty() {
+                return bad(f + ".accuracy", "is empty");
+            }
+            if let Some(k) = c
+                .accuracy
+                .iter()
+                .position(|a| !(a.is_finite() && (0.0..=1.0).contains(a)))
+            {
+                return bad(format!("{f}.accuracy[{k}]"), "must be in [0, 1]");
+            }
+        }
+        let t = &self.traces;
+        if let Some(s) = &t.segmentation {
+            s.check("traces.segmentation")?;
+        }
+        for (i, p) in t.probability.iter().enumerate() {
+            p.check(&format!("traces.probability[{i}]"))?;
+        }
+        for (i, m) in t.maps.iter().enumerate() {
+            if m.path.as_os_str().is_empty() {
+                return bad(format!("traces.maps[{i}].path"), "is empty");
+            }
+        }
+        Ok(())
+    }
+}
+
+fn check_row(field: &str, row: &TableRow) -> Result<(), EvalError> {
+    if row.es + row.ef > row.executions {
+        return Err(EvalError::Invalid {
+            field: field.to_string(),
+            problem: format!(
+                "#ES {} + #EF {} exceed the {} executions",
+                row.es, row.ef, row.executions
+            ),
+        });
+    }
+    if row.ef > row.counts.tn {
+        return Err(EvalError::Invalid {
+            field: field.to_string(),
+            problem: format!(
+                "#EF {} exceeds #TN {}: each execution stopped by a detected failure has one TN",
+                row.ef, row.counts.tn
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// How the numbers were produced: enough to rerun them.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Provenance {
+    /// The command line that produced these results, one argument per entry.
+    pub command_line: Vec<String>,
+    /// Every seed used, by name (e.g. `reproduce`, `table1.ser`).
+    pub seeds: Vec<NamedSeed>,
+    /// planguard's version (`CARGO_PKG_VERSION` of the CLI).
+    pub tool_version: String,
+    /// The git commit of the source tree, if known.
+    pub git_commit: Option<String>,
+    /// Wall time of each pipeline stage, in order.
+    pub stages: Vec<StageTiming>,
+    /// Wall time of the whole run, seconds.
+    pub total_wall_seconds: f64,
+    /// Logical cores of the machine the run used.
+    pub machine_cores: usize,
+    /// Commands that rerun (parts of) the experiment, shown under "How to rerun".
+    pub rerun_commands: Vec<String>,
+}
+
+/// One named seed.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct NamedSeed {
+    /// What the seed drives.
+    pub name: String,
+    /// The seed.
+    pub seed: u64,
+}
+
+/// Wall time of one pipeline stage.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StageTiming {
+    /// The stage (e.g. `collect D_M`, `learn plan (5 demos)`, `table 1`).
+    pub name: String,
+    /// Wall time, seconds.
+    pub wall_seconds: f64,
+    /// True when the stage's output came from the cache (so its time is only the load).
+    pub cached: bool,
+}
+
+/// One row of Table 1.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Table1Row {
+    /// The approach, with the paper's names where the paper has the row: `baseline (5)`,
+    /// `baseline (100)`, `Ours (no-ft)`, `Ours (5)`; other variants free-form (e.g.
+    /// `baseline-rules (5)` for the bare interval postconditions).
+    pub approach: String,
+    /// SeR or VeR.
+    pub request: RequestType,
+    /// The counts.
+    pub row: TableRow,
+}
+
+/// One row of Table 2 (SeR).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Table2Row {
+    /// Demonstrations used to fine-tune the detectors.
+    pub demos: u32,
+    /// The counts.
+    pub row: TableRow,
+}
+
+/// The row of Table 3 (SeR, 8-step task).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Table3Row {
+    /// Demonstrations of the 4-step task the detectors were learned from.
+    pub demos: u32,
+    /// The longer task's name (e.g. `two_cubes_8`).
+    pub task: String,
+    /// The counts.
+    pub row: TableRow,
+}
+
+/// Task completion with and without recovery (`--recover retry:N`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RecoveryRow {
+    /// SeR or VeR.
+    pub request: RequestType,
+    /// The recovery policy as given on the command line (e.g. `retry:2`).
+    pub policy: String,
+    /// Executions in each arm.
+    pub executions: u64,
+    /// Executions whose task truly completed with the paper's stop-on-failure behaviour.
+    pub completed_without_recovery: u64,
+    /// Executions whose task truly completed with recovery.
+    pub completed_with_recovery: u64,
+    /// Recovery attempts made (over all executions).
+    pub recovery_attempts: u64,
+    /// Attempts after which the retried action truly succeeded.
+    pub successful_recoveries: u64,
+}
+
+/// Online monitoring (`--monitor online`): delay from a physical failure to the alarm, and
+/// false alarms.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MonitoringRow {
+    /// SeR or VeR.
+    pub request: RequestType,
+    /// How often the detector was evaluated during an action, seconds (e.g. 0.1).
+    pub period_s: f64,
+    /// Executions.
+    pub executions: u64,
+    /// Physical failures the supervisor saw during actions.
+    pub physical_failures: u64,
+    /// Of those, how many raised an online alarm.
+    pub detected_failures: u64,
+    /// Delay from each detected physical failure to its alarm, seconds (one per detected
+    /// failure; negative if the alarm preceded the supervisor's event).
+    pub delays_s: Vec<f64>,
+    /// Alarms raised while the action was still truly fine.
+    pub false_alarms: u64,
+    /// Total time actions ran under monitoring, seconds (the denominator of the false-alarm
+    /// rate).
+    pub action_seconds: f64,
+    /// The end-of-action table row of the same executions, if measured.
+    pub row: Option<TableRow>,
+}
+
+impl MonitoringRow {
+    /// False alarms per action-second, or `None` when no action time was monitored.
+    pub fn false_alarms_per_action_second(&self) -> Option<f64> {
+        (self.action_seconds > 0.0).then(|| self.false_alarms as f64 / self.action_seconds)
+    }
+
+    /// Summary of [`MonitoringRow::delays_s`].
+    pub fn delay_stats(&self) -> Option<DelayStats> {
+        DelayStats::from_delays(&self.delays_s)
+    }
+}
+
+/// Summary statistics of detection delays, seconds.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DelayStats {
+    /// Number of delays.
+    pub count: usize,
+    /// Mean.
+    pub mean: f64,
+    /// Median (mean of the two middle values for an even count).
+    pub median: f64,
+    /// 90th percentile (nearest rank).
+    pub p90: f64,
+    /// Smallest.
+    pub min: f64,
+    /// Largest.
+    pub max: f64,
+}
+
+impl DelayStats {
+    /// Statistics of `delays`, or `None` if it is empty or holds a non-finite value.
+    pub fn from_delays(delays: &[f64]) -> Option<Self> {
+        if delays.is_empty() || delays.iter().any(|d| !d.is_finite()) {
+            return None;
+        }
+        let mut v = delays.to_vec();
+        v.sort_by(f64::total_cmp);
+        let n = v.len();
+        let median = if n % 2 == 1 {
+            v[n / 2]
+        } else {
+            0.5 * (v[n / 2 - 1] + v[n / 2])
+        };
+        let rank = ((0.9 * n as f64).ceil() as usize).clamp(1, n);
+        Some(DelayStats {
+            count: n,
+            mean: v.iter().sum::<f64>() / n as f64,
+            median,
+            p90: v[rank - 1],
+            min: v[0],
+            max: v[n - 1],
+        })
+    }
+}
+
+/// One row of the feature-group ablation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AblationRow {
+    /// The feature groups the detectors saw (e.g. `proprioception only`,
+    /// `proprioception + object perception`).
+    pub features: String,
+    /// SeR or VeR.
+    pub request: RequestType,
+    /// Demonstrations used.
+    pub demos: u32,
+    /// The counts.
+    pub row: TableRow,
+}
+
+/// One fine-tuning run of Figure 3: held-out accuracy after each gradient step.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ConvergenceCurve {
+    /// The detector (`move`, `pick`, `transport`, `place`).
+    pub detector: String,
+    /// Demonstrations used to fine-tune.
+    pub demos: u32,
+    /// The seed of this run.
+    pub seed: u64,
+    /// Held-out accuracy in [0, 1]; entry `k` is after `k` gradient steps (entry 0 is the
+    /// pre-trained model before fine-tuning).
+    pub accuracy: Vec<f64>,
+}
+
+/// How many errors one detector made on one kind of case, in one experiment.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ErrorCount {
+    /// The experiment (e.g. `Ours (5) SeR`).
+    pub experiment: String,
+    /// The detector (action) that judged.
+    pub detector: String,
+    /// The supervisor's failure reason for missed failures (FN); `None` for false alarms on
+    /// actions that truly succeeded (FP have no failure reason).
+    pub reason: Option<String>,
+    /// False alarms (FP).
+    pub fp: u64,
+    /// Missed failures (FN).
+    pub fn_: u64,
+}
+
+/// Per-frame traces for the figures; all optional.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Traces {
+    /// A segmented demonstration against its true labels.
+    pub segmentation: Option<SegmentationTrace>,
+    /// Detector probability traces (e.g. one failed and one successful execution).
+    pub probability: Vec<ProbabilityTrace>,
+    /// Top-down maps written by the simulator.
+    pub maps: Vec<MapFigure>,
+}
+
+/// A demonstration's predicted action labels per frame beside the truth.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SegmentationTrace {
+    /// Which demonstration (e.g. `demos/episode_000003`).
+    pub episode: String,
+    /// Label names; `truth` and `predicted` index into this.
+    pub labels: Vec<String>,
+    /// True label per frame.
+    pub truth: Vec<u32>,
+    /// Predicted label per frame (same length as `truth`).
+    pub predicted: Vec<u32>,
+    /// Seconds per frame.
+    pub frame_dt: f64,
+}
+
+impl SegmentationTrace {
+    /// Share of frames whose predicted label equals the truth, or `None` for no frames.
+    pub fn frame_accuracy(&self) -> Option<f64> {
+        let n = self.truth.len();
+        (n > 0).then(|| {
+            let ok = self
+                .truth
+                .iter()
+                .zip(&self.predicted)
+                .filter(|(a, b)| a == b)
+                .count();
+            ok as f64 / n as f64
+        })
+    }
+
+    fn check(&self, field: &str) -> Result<(), EvalError> {
+        let bad = |problem: String| {
+            Err(EvalError::Invalid {
+                field: field.to_string(),
+                problem,
+            })
+        };
+        if self.truth.is_empty() {
+            return bad("has no frames".into());
+        }
+        if self.truth.len() != self.predicted.len() {
+            return bad(format!(
+                "truth has {} frames, predicted {}",
+                self.truth.len(),
+                self.predicted.len()
+            ));
+        }
+        let n = self.labels.len() as u32;
+        if let Some(x) = self.truth.iter().chain(&self.predicted).find(|&&x| x >= n) {
+            return bad(format!("label index {x} but only {n} labels"));
+        }
+        if !(self.frame_dt.is_finite() && self.frame_dt > 0.0) {
+            return bad("frame_dt must be finite and > 0".into());
+        }
+        Ok(())
+    }
+}
+
+/// A detector's success probability over one execution.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ProbabilityTrace {
+    /// Caption (e.g. `SeR execution 17: cube slipped in transport`).
+    pub title: String,
+    /// True when the execution truly failed somewhere.
+    pub failed: bool,
+    /// Times at which a detector was evaluated, seconds from the start of the execution.
+    pub times: Vec<f64>,
+    /// The running action's detector's probability of success at each time, in [0, 1].
+    pub probability: Vec<f64>,
+    /// The decision threshold (below it, the verdict is "failure").
+    pub threshold: f64,
+    /// The actions of the execution, in order.
+    pub segments: Vec<ActionSegment>,
+    /// When the supervisor saw the physical failure, if any.
+    pub failure_time: Option<f64>,
+}
+
+impl ProbabilityTrace {
+    fn check(&self, field: &str) -> Result<(), EvalError> {
+        let bad = |problem: String| {
+            Err(EvalError::Invalid {
+                field: field.to_string(),
+                problem,
+            })
+        };
+        if self.times.is_empty() {
+            return bad("has no samples".into());
+        }
+        if self.times.len() != self.probability.len() {
+            return bad(format!(
+                "{} times but {} probabilities",
+                self.times.len(),
+                self.probability.len()
+            ));
+        }
+        if self.times.iter().any(|t| !t.is_finite()) {
+            return bad("a time is not finite".into());
+        }
+        if self.times.windows(2).any(|w| w[1] < w[0]) {
+            return bad("times are not in increasing order".into());
+        }
+        if let Some(k) = self
+            .probability
+            .iter()
+            .position(|p| !(p.is_finite() && (0.0..=1.0).contains(p)))
+        {
+            return bad(format!("probability[{k}] must be in [0, 1]"));
+        }
+        if !(self.threshold.is_finite() && (0.0..=1.0).contains(&self.threshold)) {
+            return bad("threshold must be in [0, 1]".into());
+        }
+        for (k, s) in self.segments.iter().enumerate() {
+            if !(s.start.is_finite() && s.end.is_finite() && s.end >= s.start) {
+                return bad(format!("segments[{k}] needs finite start <= end"));
+            }
+        }
+        if self.failure_time.is_some_and(|t| !t.is_finite()) {
+            return bad("failure_time is not finite".into());
+        }
+        Ok(())
+    }
+}
+
+/// One action inside a [`ProbabilityTrace`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ActionSegment {
+    /// The action (e.g. `transport`).
+    pub action: String,
+    /// Start, seconds.
+    pub start: f64,
+    /// End, seconds.
+    pub end: f64,
+    /// The supervisor's truth for the action.
+    pub truly_succeeded: bool,
+    /// The detector's end-of-action verdict (`None` if it was not judged).
+    pub judged_success: Option<bool>,
+}
+
+/// A top-down map of an execution, drawn by the simulator.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MapFigure {
+    /// Caption (e.g. `typical failure: cube dropped during transport`).
+    pub caption: String,
+    /// Path to the SVG file; relative paths are relative to the report directory.
+    pub path: PathBuf,
+}
+
+/// Writes `bytes` to `path` through a temp file in the same directory and a rename, so readers
+/// never see a half-written file. The temp file is removed if writing fails.
+pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), EvalError> {
+    use std::io::Write as _;
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out".into());
+    let tmp = path.with_file_name(format!(".{name}.tmp"));
+    let io = |action: &'static str, p: &Path| {
+        let p = p.to_path_buf();
+        move |source| EvalError::Io {
+            action,
+            path: p,
+            source,
+        }
+    };
+    let result = (|| {
+        let mut f = std::fs::File::create(&tmp).map_err(io("writing", path))?;
+        f.write_all(bytes).map_err(io("writing", path))?;
+        f.sync_all().map_err(io("writing", path))?;
+        drop(f);
+        std::fs::rename(&tmp, path).map_err(io("renaming temp file onto", path))
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn delay_stats_odd_and_even() {
+        let s = DelayStats::from_delays(&[0.3, 0.1, 0.2]).unwrap();
+        assert_eq!(s.count, 3);
+        assert!((s.mean - 0.2).abs() < 1e-12);
+        assert_eq!(s.median, 0.2);
+        assert_eq!(s.min, 0.1);
+        assert_eq!(s.max, 0.3);
+        assert_eq!(s.p90, 0.3);
+        let s = DelayStats::from_delays(&[0.4, 0.1, 0.2, 0.3]).unwrap();
+        assert!((s.median - 0.25).abs() < 1e-12);
+        assert_eq!(DelayStats::from_delays(&[]), None);
+        assert_eq!(DelayStats::from_delays(&[f64::NAN]), None);
+    }
+
+    #[test]
+    fn false_alarm_rate_needs_time() {
+        let mut m = MonitoringRow {
+            request: RequestType::SeR,
+            period_s: 0.1,
+            executions: 10,
+            physical_failures: 2,
+            detected_failures: 1,
+            delays_s: vec![0.2],
+            false_alarms: 3,
+            action_seconds: 150.0,
+            row: None,
+        };
+        assert!((m.false_alarms_per_action_second().unwrap() - 0.02).abs() < 1e-12);
+        m.action_seconds = 0.0;
+        assert_eq!(m.false_alarms_per_action_second(), None);
+    }
+
+    #[test]
+    fn request_type_serialises_as_the_papers_abbreviation() {
+        assert_eq!(serde_json::to_string(&RequestType::VeR).unwrap(), "\"VeR\"");
+    }
+
+    #[test]
+    fn segmentation_frame_accuracy() {
+        let s = SegmentationTrace {
+            episode: "e".into(),
+            labels: vec!["move".into(), "pick".into()],
+            truth: vec![0, 0, 1, 1],
+            predicted: vec![0, 1, 1, 1],
+            frame_dt: 0.1,
+        };
+        assert_eq!(s.frame_accuracy(), Some(0.75));
+        assert!(s.check("s").is_ok());
+        let mut bad = s.clone();
+        bad.predicted.push(0);
+        assert!(bad.check("s").is_err());
+        let mut bad = s;
+        bad.truth[0] = 2;
+        assert!(bad.check("s").is_err());
+    }
+}
