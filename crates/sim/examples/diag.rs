@@ -1,4 +1,9 @@
-//! Diagnostics: per-episode physical draws and outcomes, for tuning failure rates.
+//! Diagnostics for tuning failure rates: per-episode physical draws (grip friction, cube mass,
+//! force gain, the resulting friction capacity 2·mu·F/(m·g), localisation bias) and each
+//! action's outcome, base error and duration, then the summary.
+//!
+//! `cargo run --release -p planguard-sim --example diag -- assets/scenarios/ser.toml 100`
+//! (set QUIET=1 for the summary only; SUBSTEPS / ITERS override the physics settings).
 use planguard_sim::*;
 
 fn main() {
@@ -11,8 +16,16 @@ fn main() {
     let sc = Scenario::load(&scen).unwrap();
     let task = Task::load_for("assets/tasks/pick_place.toml", &sc).unwrap();
     let model = RobotModel::load("assets/robots/fetch.urdf").unwrap();
-    let mut cfg = EpisodeConfig::default();
-    cfg.stop_on_failure = true;
+    let mut cfg = EpisodeConfig {
+        stop_on_failure: true,
+        ..Default::default()
+    };
+    if let Ok(v) = std::env::var("SUBSTEPS") {
+        cfg.world.substeps = v.parse().unwrap();
+    }
+    if let Ok(v) = std::env::var("ITERS") {
+        cfg.world.solver_iterations = v.parse().unwrap();
+    }
     let t0 = std::time::Instant::now();
     let recs = run_batch(&model, &sc, &task, 0, n, &cfg).unwrap();
     let wall = t0.elapsed().as_secs_f64();

@@ -15,6 +15,9 @@
 //! - supervisor: [`ActionMonitor`], [`Verdict`], [`FailureReason`];
 //! - episodes: [`run_episode`], [`run_batch`], [`EpisodeRecord`], [`RunSummary`], [`write_map`].
 
+// Index loops over small fixed-size arrays read like the maths they implement.
+#![allow(clippy::needless_range_loop)]
+
 pub mod error;
 pub mod map;
 pub mod math;

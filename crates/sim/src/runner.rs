@@ -222,11 +222,11 @@ pub fn run_episode(
     seed: u64,
     cfg: &EpisodeConfig,
     factory: &mut dyn ControllerFactory,
-    mut hook: Option<&mut dyn FnMut(&StepView) -> StepDecision>,
+    hook: Option<&mut dyn FnMut(&StepView) -> StepDecision>,
 ) -> Result<EpisodeRecord> {
     task.validate(scenario)?;
     let draw = scenario.draw(seed);
-    run_draw(model, draw, task, cfg, factory, hook.as_deref_mut())
+    run_draw(model, draw, task, cfg, factory, hook)
 }
 
 /// Like [`run_episode`], for an explicit draw (to replay a recorded episode).

@@ -297,6 +297,7 @@ pub struct World {
 
 const G: f64 = 9.81;
 const FINGER_MAX: f64 = 0.05;
+const EXTRA_FINGER_ITERS: usize = 0;
 
 fn to_pose(t: &Iso3) -> Pose {
     let c = |j: usize| {
@@ -439,7 +440,7 @@ impl World {
                 RigidBodyBuilder::dynamic()
                     .pose(to_pose(&fpose))
                     .can_sleep(false)
-                    .additional_solver_iterations(4),
+                    .additional_solver_iterations(EXTRA_FINGER_ITERS),
             );
             let pad = model.pad;
             let col = phys.insert_collider(
@@ -1019,7 +1020,7 @@ impl World {
         let dist = norm([rel[0], rel[1], 0.0]);
         let drop = self.noise.uniform() < nz.perception_dropout;
         let noise: [f64; 4] = std::array::from_fn(|_| self.noise.normal());
-        if bearing.abs() > 0.8 || dist > 3.0 || dist < 0.2 || drop {
+        if bearing.abs() > 0.8 || !(0.2..=3.0).contains(&dist) || drop {
             return [0.0, 0.0, 0.0, 0.0, 0.0];
         }
         let s = nz.perception_noise * (1.0 + dist);

@@ -1,0 +1,269 @@
+//! Integration tests of the simulated world: determinism, grasp physics, base collisions,
+//! sensors and bad input. Each runs in well under a few seconds in release.
+
+use planguard_sim::*;
+use std::path::{Path, PathBuf};
+
+fn asset(p: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../assets")
+        .join(p)
+}
+
+fn setup() -> (Scenario, Task, RobotModel) {
+    let s = Scenario::load(asset("scenarios/ser.toml")).unwrap();
+    let t = Task::load_for(asset("tasks/pick_place.toml"), &s).unwrap();
+    let m = RobotModel::load(asset("robots/fetch.urdf")).unwrap();
+    (s, t, m)
+}
+
+fn move_pick_task() -> Task {
+    Task::from_toml_str(
+        "name = \"mp\"\n[[actions]]\nkind = \"move\"\ntarget = \"TableA\"\n[[actions]]\nkind = \"pick\"\ntarget = \"cube1\"\n",
+        Path::new("mp.toml"),
+    )
+    .unwrap()
+}
+
+fn run(model: &RobotModel, draw: EpisodeDraw, task: &Task) -> EpisodeRecord {
+    let cfg = EpisodeConfig::default();
+    let mut f = ScriptedFactory::new(
+        model.clone(),
+        cfg.skills.clone(),
+        0.0,
+        draw.seed,
+        cfg.world.control_dt(),
+    );
+    run_draw(model, draw, task, &cfg, &mut f, None).unwrap()
+}
+
+/// A draw with perfect localisation and the given grip friction.
+fn clean_draw(s: &Scenario, friction: f64) -> EpisodeDraw {
+    let mut d = s.draw(5);
+    d.physics.grip_friction = friction;
+    d.physics.grip_force_gain = 1.0;
+    d.physics.loc_bias = [0.0; 3];
+    d.physics.loc_bias_room = [0.0; 3];
+    d.physics.joint_bias = [0.0; 7];
+    d.cubes[0].mass = 0.3;
+    d
+}
+
+#[test]
+fn same_seed_gives_bit_identical_trajectories() {
+    let (s, t, m) = setup();
+    let cfg = EpisodeConfig::default();
+    let go = || {
+        let mut f = ScriptedFactory::new(
+            m.clone(),
+            cfg.skills.clone(),
+            0.3,
+            11,
+            cfg.world.control_dt(),
+        );
+        run_episode(&m, &s, &t, 11, &cfg, &mut f, None).unwrap()
+    };
+    let a = go();
+    let b = go();
+    assert!(a.steps > 1000, "episode too short: {}", a.steps);
+    assert_eq!(a.states.len(), b.states.len());
+    for (x, y) in a.states.iter().zip(&b.states) {
+        assert!(x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits()));
+    }
+    for (x, y) in a.truth_cubes.iter().zip(&b.truth_cubes) {
+        assert!(x
+            .iter()
+            .flatten()
+            .zip(y.iter().flatten())
+            .all(|(p, q)| p.to_bits() == q.to_bits()));
+    }
+    assert_eq!(a.actions, b.actions);
+    // A different seed gives a different trajectory.
+    let mut f = ScriptedFactory::new(
+        m.clone(),
+        cfg.skills.clone(),
+        0.3,
+        12,
+        cfg.world.control_dt(),
+    );
+    let c = run_episode(&m, &s, &t, 12, &cfg, &mut f, None).unwrap();
+    assert_ne!(a.states.last(), c.states.last());
+}
+
+#[test]
+fn high_friction_pick_succeeds_and_the_load_shows_in_the_sensors() {
+    let (s, _, m) = setup();
+    let r = run(&m, clean_draw(&s, 1.0), &move_pick_task());
+    assert!(r.actions[0].success, "move: {:?}", r.actions[0].reason);
+    assert!(r.actions[1].success, "pick: {:?}", r.actions[1].reason);
+    // The held cube (0.3 kg) shows in the wrist force along the gripper's approach axis.
+    let fx = r
+        .feature_names
+        .iter()
+        .position(|n| n == "wrist_fx")
+        .unwrap();
+    let before = r.states[r.actions[1].start_step][fx];
+    let after = r.states[r.actions[1].end_step - 1][fx];
+    assert!(before.abs() < 1.5, "no load before the pick: {before}");
+    assert!(after > 0.5 * 0.3 * 9.81, "held cube load: {after}");
+    // The pair of fingers stays centred on the cube (regression: equal-force mirror finger let
+    // the cube and both fingers drift sideways together).
+    let rp = r
+        .feature_names
+        .iter()
+        .position(|n| n == "finger_r_pos")
+        .unwrap();
+    let last = &r.states[r.actions[1].end_step - 1];
+    assert!(
+        (last[rp] - last[rp + 1]).abs() < 0.005,
+        "fingers off centre: {} {}",
+        last[rp],
+        last[rp + 1]
+    );
+}
+
+#[test]
+fn very_low_friction_pick_slips() {
+    let (s, _, m) = setup();
+    let r = run(&m, clean_draw(&s, 0.05), &move_pick_task());
+    assert!(r.actions[0].success);
+    assert!(!r.actions[1].success);
+    assert_eq!(r.actions[1].reason, Some(FailureReason::Slipped));
+}
+
+#[test]
+fn driving_into_a_table_is_a_collision_that_stalls_the_base() {
+    let (s, _, m) = setup();
+    let draw = s.draw(0);
+    let mut w = World::new(m.clone(), draw, WorldConfig::default()).unwrap();
+    let mut cmd = RobotCommand::hold(WORK_TORSO, STOW_ARM);
+    cmd.base_v = 0.5;
+    let mut xs = Vec::new();
+    for _ in 0..300 {
+        w.step(&cmd).unwrap();
+        xs.push(w.truth().base.x);
+    }
+    let c = w.collisions();
+    assert!(!c.is_empty(), "no collision recorded");
+    assert_eq!(c[0].obstacle, "TableA");
+    let edge = 2.0 - 0.3 - m.base_radius;
+    let last = *xs.last().unwrap();
+    assert!(
+        (last - edge).abs() < 0.01,
+        "base at {last}, table edge contact at {edge}"
+    );
+    assert!(
+        (xs[299] - xs[250]).abs() < 1e-6,
+        "base still moving: stalled expected"
+    );
+    assert_eq!(w.truth().base_contact.as_deref(), Some("TableA"));
+    // The wheels keep turning: odometry runs past the obstacle (drift), localisation does not.
+    let obs = w.observe();
+    assert!(obs.odom[0] > edge + 0.5, "odometry {}", obs.odom[0]);
+    assert!((obs.loc[0] - last).abs() < 0.1);
+}
+
+#[test]
+fn driving_into_a_wall_is_a_collision() {
+    let (s, _, m) = setup();
+    let mut draw = s.draw(0);
+    draw.start = Pose2 {
+        x: 3.0,
+        y: -0.8,
+        yaw: 0.0,
+    };
+    let mut w = World::new(m.clone(), draw, WorldConfig::default()).unwrap();
+    let mut cmd = RobotCommand::hold(WORK_TORSO, STOW_ARM);
+    cmd.base_v = 0.6;
+    for _ in 0..250 {
+        w.step(&cmd).unwrap();
+    }
+    assert_eq!(w.collisions()[0].obstacle, "wall_x_min_a");
+    assert!(w.truth().base.x < 4.0 - 0.05 - m.base_radius + 0.005);
+}
+
+#[test]
+fn non_finite_command_is_an_error_not_a_panic() {
+    let (s, _, m) = setup();
+    let mut w = World::new(m, s.draw(0), WorldConfig::default()).unwrap();
+    let mut cmd = RobotCommand::hold(WORK_TORSO, STOW_ARM);
+    cmd.arm[2] = f64::NAN;
+    assert!(w.step(&cmd).is_err());
+    cmd.arm[2] = 0.0;
+    cmd.gripper = GripperCommand::Close {
+        force: f64::INFINITY,
+    };
+    assert!(w.step(&cmd).is_err());
+}
+
+#[test]
+fn observation_matches_layout_and_perception_is_optional() {
+    let (s, _, m) = setup();
+    let mut w = World::new(m.clone(), s.draw(0), WorldConfig::default()).unwrap();
+    let o = w.observe();
+    assert_eq!(o.to_vec(w.layout()).len(), w.layout().len());
+    assert!(o.perception.is_none());
+    let cfg = WorldConfig {
+        object_perception: true,
+        ..Default::default()
+    };
+    let mut w = World::new(m, s.draw(0), cfg).unwrap();
+    let o = w.observe();
+    assert_eq!(o.to_vec(w.layout()).len(), 45);
+    let p = o.perception.unwrap();
+    // The cube is 1.88 m ahead of the start: visible, roughly there.
+    assert_eq!(p[4], 1.0);
+    assert!((p[0] - 1.88).abs() < 0.2, "perceived x {}", p[0]);
+}
+
+#[test]
+fn regression_transport_route_drove_through_table_a() {
+    let (s, _, m) = setup();
+    let d = s.draw(0);
+    let route = plan_path(&d, [0.9, 0.0], [5.0, 0.2], m.base_radius, 0.12);
+    let mut prev = [0.9, 0.0];
+    let t = d.table("TableA").unwrap();
+    for p in route {
+        // Sample the segment: never within the base radius of TableA.
+        for k in 0..=50 {
+            let a = k as f64 / 50.0;
+            let x = prev[0] + a * (p[0] - prev[0]);
+            let y = prev[1] + a * (p[1] - prev[1]);
+            let cx = x.clamp(t.x - t.length / 2.0, t.x + t.length / 2.0);
+            let cy = y.clamp(t.y - t.width / 2.0, t.y + t.width / 2.0);
+            assert!(
+                ((x - cx).powi(2) + (y - cy).powi(2)).sqrt() > m.base_radius,
+                "route touches TableA at ({x}, {y})"
+            );
+        }
+        prev = p;
+    }
+}
+
+#[test]
+fn summary_and_map_of_a_short_batch() {
+    let (s, _, m) = setup();
+    let task = move_pick_task();
+    let cfg = EpisodeConfig::default();
+    let recs = run_batch(&m, &s, &task, 3, 2, &cfg).unwrap();
+    let sum = RunSummary::from_records(&task, &recs);
+    assert_eq!(sum.episodes, 2);
+    assert_eq!(sum.actions[0].attempts, 2);
+    let svg = render_map(&recs, &m);
+    assert!(svg.starts_with("<svg") && svg.contains("TableA") && svg.contains("<path"));
+    let dir = std::env::temp_dir().join("planguard_sim_map_test.svg");
+    write_map(&recs, &m, &dir).unwrap();
+    assert!(std::fs::read_to_string(&dir).unwrap().ends_with("</svg>\n"));
+}
+
+#[test]
+fn robot_without_finger_joints_is_rejected_with_the_file_name() {
+    let text = std::fs::read_to_string(asset("robots/fetch.urdf")).unwrap();
+    let cut = text.find("<joint name=\"r_gripper_finger_joint\"").unwrap();
+    let end = text.find("</robot>").unwrap();
+    let bad = format!("{}{}", &text[..cut], &text[end..]);
+    let e = RobotModel::from_urdf_str(&bad, Path::new("nofingers.urdf"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("nofingers.urdf") && e.contains("finger"), "{e}");
+}
