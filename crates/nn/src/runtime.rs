@@ -4,8 +4,10 @@
 ///
 /// candle allocates a fresh buffer per op; with glibc's defaults, buffers above the dynamic
 /// mmap threshold are mapped and unmapped each time, and page faults then take about a third of
-/// a training step (measured with `perf` on the bench). Raising the mmap and trim thresholds
-/// (to 32 MiB, glibc's maximum) keeps that memory in the heap. Call once at program start; it is
+/// a training step (measured with `perf` on the bench). Raising the mmap threshold to 32 MiB
+/// (glibc's maximum) and the trim threshold to 1 GiB keeps that memory in the heap (large
+/// fine-tuning batches free a few hundred MB per step, which a lower trim threshold would hand
+/// back to the OS every time). Call once at program start; it is
 /// a no-op on other platforms. Returns true if the settings were applied.
 pub fn tune_allocator() -> bool {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
@@ -15,9 +17,10 @@ pub fn tune_allocator() -> bool {
         }
         const M_TRIM_THRESHOLD: i32 = -1;
         const M_MMAP_THRESHOLD: i32 = -3;
-        const LIMIT: i32 = 32 * 1024 * 1024;
+        const MMAP: i32 = 32 * 1024 * 1024;
+        const TRIM: i32 = 1024 * 1024 * 1024;
         // SAFETY: mallopt only changes allocator tunables; it is safe to call at any time.
-        unsafe { mallopt(M_MMAP_THRESHOLD, LIMIT) == 1 && mallopt(M_TRIM_THRESHOLD, LIMIT) == 1 }
+        unsafe { mallopt(M_MMAP_THRESHOLD, MMAP) == 1 && mallopt(M_TRIM_THRESHOLD, TRIM) == 1 }
     }
     #[cfg(not(all(target_os = "linux", target_env = "gnu")))]
     {
