@@ -22,8 +22,16 @@ fn step(a: usize, u: f64, t: usize, ok: bool, carried: bool, rng: &mut Rng) -> [
     let mut x = [0f32; F];
     let n = |rng: &mut Rng, s: f64| (s * rng.normal()) as f32;
     // base motion (move, transport), arm motion (pick, place)
-    let base_speed = if a == 0 || a == 2 { (std::f64::consts::PI * u).sin() } else { 0.0 };
-    let arm = if a == 1 || a == 3 { (std::f64::consts::PI * u).sin() } else { 0.0 };
+    let base_speed = if a == 0 || a == 2 {
+        (std::f64::consts::PI * u).sin()
+    } else {
+        0.0
+    };
+    let arm = if a == 1 || a == 3 {
+        (std::f64::consts::PI * u).sin()
+    } else {
+        0.0
+    };
     x[0] = (base_speed + n(rng, 0.05) as f64) as f32;
     x[1] = (arm + n(rng, 0.05) as f64) as f32;
     x[2] = ((0.2 * t as f64).sin() * 0.3) as f32 + n(rng, 0.05);
@@ -135,7 +143,10 @@ fn main() -> Result<()> {
         ..Default::default()
     };
     let (am, reports) = train_action_model(acfg, &dm_seqs, &tc, None, &mut |r, _| {
-        eprintln!("action model epoch {} loss {:.4} val frame acc {:.4}", r.epoch, r.train_loss, r.val_frame_accuracy);
+        eprintln!(
+            "action model epoch {} loss {:.4} val frame acc {:.4}",
+            r.epoch, r.train_loss, r.val_frame_accuracy
+        );
     })?;
     let am_secs = t0.elapsed().as_secs_f64();
     let mut pred_all = Vec::new();
@@ -201,7 +212,10 @@ fn main() -> Result<()> {
     };
     let mut meta_curves = serde_json::Map::new();
     let mut metas = Vec::new();
-    for (name, mode) in [("second_order", MetaGradient::SecondOrder), ("first_order", MetaGradient::FirstOrder)] {
+    for (name, mode) in [
+        ("second_order", MetaGradient::SecondOrder),
+        ("first_order", MetaGradient::FirstOrder),
+    ] {
         let maml = MamlConfig {
             inner_steps: 1,
             inner_lr: 0.05,
@@ -212,11 +226,25 @@ fn main() -> Result<()> {
             ..Default::default()
         };
         let t0 = Instant::now();
-        let (meta, hist) = pretrain_detect_model(&cats, Some(&vcats), mcfg.clone(), maml, &pc, None, &mut |v, _| {
-            eprintln!("{name} it {} loss {:.4} acc {:?}", v.iteration, v.train_query_loss, v.accuracy_after_steps);
-            Ok(())
-        })?;
-        meta_curves.insert(name.into(), serde_json::json!({"validation": hist, "train_seconds": t0.elapsed().as_secs_f64()}));
+        let (meta, hist) = pretrain_detect_model(
+            &cats,
+            Some(&vcats),
+            mcfg.clone(),
+            maml,
+            &pc,
+            None,
+            &mut |v, _| {
+                eprintln!(
+                    "{name} it {} loss {:.4} acc {:?}",
+                    v.iteration, v.train_query_loss, v.accuracy_after_steps
+                );
+                Ok(())
+            },
+        )?;
+        meta_curves.insert(
+            name.into(),
+            serde_json::json!({"validation": hist, "train_seconds": t0.elapsed().as_secs_f64()}),
+        );
         metas.push((name, meta));
     }
 
@@ -238,13 +266,41 @@ fn main() -> Result<()> {
         let held = fine_tune_set(&held_frags, a, wl, 1, &mut rng)?;
         let mut per = serde_json::Map::new();
         for (mname, meta) in &metas {
-            let (_, curve) = fine_tune(&meta.model, &meta.params, &meta.norm, &train, &held, &ft, name)?;
-            per.insert(format!("maml_{mname}"), serde_json::to_value(&curve.balanced_accuracy).unwrap());
+            let (_, curve) = fine_tune(
+                &meta.model,
+                &meta.params,
+                &meta.norm,
+                &train,
+                &held,
+                &ft,
+                name,
+            )?;
+            per.insert(
+                format!("maml_{mname}"),
+                serde_json::to_value(&curve.balanced_accuracy).unwrap(),
+            );
         }
-        let (_, curve) = fine_tune(&random.0, &random.1, &metas[0].1.norm, &train, &held, &ft, name)?;
-        per.insert("random_init".into(), serde_json::to_value(&curve.balanced_accuracy).unwrap());
-        per.insert("train_windows".into(), serde_json::json!([train.len(), train.iter().filter(|w| w.success).count()]));
-        per.insert("heldout_windows".into(), serde_json::json!([held.len(), held.iter().filter(|w| w.success).count()]));
+        let (_, curve) = fine_tune(
+            &random.0,
+            &random.1,
+            &metas[0].1.norm,
+            &train,
+            &held,
+            &ft,
+            name,
+        )?;
+        per.insert(
+            "random_init".into(),
+            serde_json::to_value(&curve.balanced_accuracy).unwrap(),
+        );
+        per.insert(
+            "train_windows".into(),
+            serde_json::json!([train.len(), train.iter().filter(|w| w.success).count()]),
+        );
+        per.insert(
+            "heldout_windows".into(),
+            serde_json::json!([held.len(), held.iter().filter(|w| w.success).count()]),
+        );
         fine.insert(name.to_string(), serde_json::Value::Object(per));
     }
     let out = serde_json::json!({
