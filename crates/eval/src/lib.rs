@@ -6,7 +6,30 @@
 //!
 //! The report side: an experiment runner fills a [`Results`] (the schema of `results.json`),
 //! and [`write_report`] writes `report.md`, a self-contained `index.html` and the figures, each
-//! table beside the paper's printed numbers ([`paper`]).
+//! table beside the paper's printed numbers ([`paper`]). The layout and every field of
+//! `results.json` are described in `docs/report.md`.
+//!
+//! ```
+//! use planguard_eval::{write_report, Judgement, Provenance, RequestType, Results, Table1Row, TableRow};
+//! # fn main() -> Result<(), planguard_eval::EvalError> {
+//! let mut results = Results::new("planguard reproduction", Provenance {
+//!     command_line: vec!["planguard".into(), "reproduce".into()],
+//!     machine_cores: 2,
+//!     ..Default::default()
+//! });
+//! let mut row = TableRow::default();
+//! row.add_execution(&[Judgement::Tp; 4], 4); // all four actions succeeded, judged so
+//! row.add_execution(&[Judgement::Tp, Judgement::Tn], 4); // pick failed, detected
+//! results.table1.push(Table1Row { approach: "Ours (5)".into(), request: RequestType::SeR, row });
+//! let dir = std::env::temp_dir().join(format!("planguard-eval-doc-{}", std::process::id()));
+//! let files = write_report(&results, &dir)?;
+//! let md = std::fs::read_to_string(&files.markdown).unwrap();
+//! assert!(md.contains("| Ours (5) | SeR | ours | 6 | 5 | 1 | 0 | 0 | 100.0% |"));
+//! assert!(md.contains("*90.8%*")); // the paper's row beside it
+//! # std::fs::remove_dir_all(&dir).ok();
+//! # Ok(())
+//! # }
+//! ```
 
 mod baseline;
 mod metrics;

@@ -9,6 +9,8 @@ use crate::results::{RequestType, Results};
 const QUICK_BANNER: &str = "Quick mode: reduced counts. These numbers come from a shortened run \
      (fewer executions, demos or seeds than the paper's protocol) and are not comparable with \
      the paper's.";
+const QUICK_TABLE_BANNER: &str =
+    "Quick mode: reduced counts (a shortened run; not comparable with the paper's numbers).";
 const SYNTHETIC_BANNER: &str = "SYNTHETIC RESULTS: every number below is made up to show the \
      report's layout. Nothing was measured.";
 
@@ -127,6 +129,24 @@ fn paper_row(lead: Vec<String>, p: &PaperRow) -> Row {
     Row { cells, paper: true }
 }
 
+/// A count table without the "Δ acc. vs paper" column, for rows the paper does not have.
+fn table_without_delta(lead: &[&str], rows: Vec<Row>) -> Block {
+    let mut h = head(lead);
+    h.pop();
+    let rows = rows
+        .into_iter()
+        .map(|mut r| {
+            r.cells.pop();
+            r
+        })
+        .collect();
+    Block::Table {
+        head: h,
+        rows,
+        left: lead.len(),
+    }
+}
+
 fn not_run_row(lead: Vec<String>) -> Row {
     let mut cells = lead;
     cells.extend(not_run_cells());
@@ -139,7 +159,7 @@ fn not_run_row(lead: Vec<String>) -> Row {
 
 fn quick(r: &Results, blocks: &mut Vec<Block>) {
     if r.quick {
-        blocks.push(Block::Banner(QUICK_BANNER.into()));
+        blocks.push(Block::Banner(QUICK_TABLE_BANNER.into()));
     }
 }
 
@@ -559,11 +579,7 @@ fn beyond(r: &Results, b: &mut Vec<Block>) {
                  action and online alarms):"
                     .into(),
             ));
-            b.push(Block::Table {
-                head: head(&["Request", "Monitor"]),
-                rows: end_rows,
-                left: 2,
-            });
+            b.push(table_without_delta(&["Request", "Monitor"], end_rows));
         }
     }
     b.push(Block::Heading(3, "Feature-group ablation".into()));
@@ -586,11 +602,10 @@ fn beyond(r: &Results, b: &mut Vec<Block>) {
                 )
             })
             .collect();
-        b.push(Block::Table {
-            head: head(&["Features", "Request", "#demos"]),
+        b.push(table_without_delta(
+            &["Features", "Request", "#demos"],
             rows,
-            left: 3,
-        });
+        ));
     }
 }
 
