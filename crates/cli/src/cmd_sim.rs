@@ -51,9 +51,10 @@ struct RunArgs {
     /// Perturbation scale of the skill parameters (0 = nominal skills).
     #[arg(long, default_value_t = 0.0)]
     perturb: f64,
-    /// Stop each episode at its first failed action.
+    /// Keep executing after a failed action (by default an episode stops at its first failure,
+    /// so each action's rate is conditional on the plan having reached it).
     #[arg(long)]
-    stop_on_failure: bool,
+    continue_after_failure: bool,
     /// Include the object_perception feature group.
     #[arg(long)]
     object_perception: bool,
@@ -171,7 +172,7 @@ fn run_cmd(a: RunArgs) -> anyhow::Result<()> {
     }
     let mut cfg = EpisodeConfig {
         perturb_scale: a.perturb,
-        stop_on_failure: a.stop_on_failure,
+        stop_on_failure: !a.continue_after_failure,
         record_steps: a.map.is_some(),
         ..Default::default()
     };
@@ -258,10 +259,15 @@ fn bench(a: BenchArgs) -> anyhow::Result<()> {
         cfg.world.substeps = n.max(1);
     }
     let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+    let cpu0 = process_cpu_seconds();
     let t0 = Instant::now();
     let records =
         pool.install(|| run_batch(&model, &scenario, &task, 0, a.episodes.max(1), &cfg))?;
     let wall = t0.elapsed().as_secs_f64();
+    let cpu = match (cpu0, process_cpu_seconds()) {
+        (Some(a), Some(b)) if b > a => Some(b - a),
+        _ => None,
+    };
     let s = RunSummary::from_records(&task, &records);
     let steps_per_s = s.steps as f64 / wall;
     let physics_steps = s.steps * cfg.world.substeps;
@@ -274,6 +280,7 @@ fn bench(a: BenchArgs) -> anyhow::Result<()> {
                 "sim_seconds": s.sim_seconds, "wall_seconds": wall,
                 "control_steps_per_second": steps_per_s, "physics_steps_per_second": physics_steps as f64 / wall,
                 "real_time_factor": rtf, "threads": 1,
+                "cpu_seconds": cpu, "cpu_real_time_factor": cpu.map(|c| s.sim_seconds / c),
             }))?
         );
     } else {
@@ -282,6 +289,20 @@ fn bench(a: BenchArgs) -> anyhow::Result<()> {
             s.episodes, task.name, s.steps, physics_steps, wall, s.sim_seconds
         );
         println!("{steps_per_s:.0} control steps/s, {:.0} physics steps/s, real-time factor {rtf:.0}x on one core", physics_steps as f64 / wall);
+        if let Some(c) = cpu {
+            println!("process CPU time {c:.2} s: {:.0}x real time per CPU-second (unaffected by other load on the machine)", s.sim_seconds / c);
+        }
     }
     Ok(())
+}
+
+/// User + system CPU seconds of this process (Linux `/proc/self/stat`), to report speed that
+/// does not depend on other load on the machine. `None` elsewhere.
+fn process_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let after = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = after.split_whitespace().collect();
+    let utime: f64 = f.get(11)?.parse().ok()?;
+    let stime: f64 = f.get(12)?.parse().ok()?;
+    Some((utime + stime) / 100.0)
 }

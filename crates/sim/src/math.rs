@@ -85,10 +85,12 @@ impl Mat3 {
 
     /// Matrix product.
     pub fn mul(&self, o: &Mat3) -> Mat3 {
+        let a = &self.0;
+        let b = &o.0;
         let mut m = [[0.0; 3]; 3];
-        for (i, row) in m.iter_mut().enumerate() {
-            for (j, v) in row.iter_mut().enumerate() {
-                *v = (0..3).map(|k| self.0[i][k] * o.0[k][j]).sum();
+        for i in 0..3 {
+            for j in 0..3 {
+                m[i][j] = a[i][0] * b[0][j] + a[i][1] * b[1][j] + a[i][2] * b[2][j];
             }
         }
         Mat3(m)
