@@ -153,6 +153,38 @@ impl Results {
         }
     }
 
+    /// Puts `row` into Table 1, replacing an earlier row of the same approach and request in
+    /// place (so a resumed run that recomputes a row does not list it twice).
+    pub fn upsert_table1(&mut self, row: Table1Row) {
+        match self
+            .table1
+            .iter_mut()
+            .find(|r| r.approach == row.approach && r.request == row.request)
+        {
+            Some(old) => *old = row,
+            None => self.table1.push(row),
+        }
+    }
+
+    /// Puts `row` into Table 2, replacing an earlier row with the same demo count in place.
+    pub fn upsert_table2(&mut self, row: Table2Row) {
+        match self.table2.iter_mut().find(|r| r.demos == row.demos) {
+            Some(old) => *old = row,
+            None => self.table2.push(row),
+        }
+    }
+
+    /// Puts a Figure 3 curve in, replacing an earlier one of the same detector, demo count and
+    /// seed in place.
+    pub fn upsert_curve(&mut self, curve: ConvergenceCurve) {
+        match self.figure3.iter_mut().find(|c| {
+            c.detector == curve.detector && c.demos == curve.demos && c.seed == curve.seed
+        }) {
+            Some(old) => *old = curve,
+            None => self.figure3.push(curve),
+        }
+    }
+
     /// Pretty JSON, newline-terminated; the exact bytes of `results.json`.
     pub fn to_json(&self) -> String {
         // Serialising plain data structs cannot fail (no maps with non-string keys).
@@ -788,6 +820,59 @@ pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), EvalError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn upserts_replace_in_place() {
+        let mut r = Results::new("t", Provenance::default());
+        let row = |tp| Table1Row {
+            approach: "Ours (5)".into(),
+            request: RequestType::SeR,
+            row: TableRow {
+                counts: crate::ConfusionCounts {
+                    tp,
+                    ..Default::default()
+                },
+                ..Default::default()
+            },
+        };
+        r.upsert_table1(row(1));
+        r.upsert_table1(Table1Row {
+            request: RequestType::VeR,
+            ..row(2)
+        });
+        r.upsert_table1(row(3));
+        assert_eq!(r.table1.len(), 2);
+        assert_eq!(r.table1[0].row.counts.tp, 3);
+        assert_eq!(r.table1[1].request, RequestType::VeR);
+        let t2 = |demos, es| Table2Row {
+            demos,
+            row: TableRow {
+                es,
+                ..Default::default()
+            },
+        };
+        r.upsert_table2(t2(5, 1));
+        r.upsert_table2(t2(1, 1));
+        r.upsert_table2(t2(5, 2));
+        assert_eq!(
+            r.table2
+                .iter()
+                .map(|t| (t.demos, t.row.es))
+                .collect::<Vec<_>>(),
+            vec![(5, 2), (1, 1)]
+        );
+        let c = |seed, a| ConvergenceCurve {
+            detector: "move".into(),
+            demos: 5,
+            seed,
+            accuracy: vec![a],
+        };
+        r.upsert_curve(c(0, 0.1));
+        r.upsert_curve(c(1, 0.2));
+        r.upsert_curve(c(0, 0.3));
+        assert_eq!(r.figure3.len(), 2);
+        assert_eq!(r.figure3[0].accuracy, vec![0.3]);
+    }
 
     #[test]
     fn delay_stats_odd_and_even() {

@@ -45,6 +45,7 @@ fn every_section_and_the_papers_numbers_are_present() {
     let html = read(&files.html);
     for h in [
         "What ran",
+        "Summary against the paper",
         "Table 1 (RQ1)",
         "Table 2 (RQ2)",
         "Figure 3 (RQ2)",
@@ -152,8 +153,9 @@ fn quick_banner_on_every_table_only_when_quick() {
     let dir = fresh_dir("quick");
     let r = synthetic::synthetic_results(1, true);
     let md = read(&write_report(&r, &dir).unwrap().markdown);
-    // Top of the report + Tables 1, 2, 3, Figure 3, recovery, monitoring, ablation, errors.
-    assert_eq!(md.matches(banner).count(), 9, "{md}");
+    // Top of the report + summary, Tables 1, 2, 3, Figure 3, recovery, monitoring, ablation,
+    // errors.
+    assert_eq!(md.matches(banner).count(), 10, "{md}");
     // Each table section's heading is followed by the banner before its table.
     for h in ["## Table 1", "## Table 2", "## Table 3", "## Figure 3"] {
         let at = md.find(h).unwrap();
@@ -371,7 +373,18 @@ fn empty_results_say_not_run_and_still_show_the_paper() {
     assert!(md.contains("Table 3 (RQ3): not run."));
     assert!(md.contains("Recovery: not run."));
     // The measured row, with its difference to the paper's 90.8%: 100.0 - 90.8 = +9.2 pp.
-    line_with(&md, &["| Ours (5) | SeR | ours |", "100.0%", "+9.2 pp"]);
+    line_with(
+        &md,
+        &["| Ours (5) | SeR | ours |", "100.0%", "+9.2 pp (matches)"],
+    );
+    // 12 of 12 checks: Wilson [75.8, 100.0] holds the paper's 90.8%, so the summary says so.
+    assert!(
+        md.contains(
+            "Table 1, Ours (5) SeR: accuracy 100.0% [75.8, 100.0] over 12 checks vs the paper's \
+         90.8%: matches the paper; #ES 2 of 4 executions (paper 28 of 50)."
+        ),
+        "{md}"
+    );
     // Rows the run did not produce are marked, not invented.
     line_with(&md, &["| Ours (5) | VeR | ours | not run |"]);
     line_with(&md, &["| baseline (100) | SeR | ours | not run |"]);

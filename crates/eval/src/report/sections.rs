@@ -98,10 +98,101 @@ fn not_run_cells() -> Vec<String> {
 
 /// Difference of our accuracy to the paper's printed one, in percentage points.
 fn delta(ours: &TableRow, paper: Option<&PaperRow>) -> String {
-    match (ours.counts.accuracy(), paper) {
-        (Some(a), Some(p)) => format!("{:+.1} pp", a * 100.0 - p.accuracy_percent),
+    match (ours.counts.accuracy(), paper, comparison(ours, paper)) {
+        (Some(a), Some(p), Some(c)) => {
+            format!("{:+.1} pp ({})", a * 100.0 - p.accuracy_percent, c.word())
+        }
         _ => String::new(),
     }
+}
+
+/// How our accuracy compares with the paper's printed one, judged by our 95% interval.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Comparison {
+    /// The paper's accuracy lies below our interval.
+    Beats,
+    /// The paper's accuracy lies inside our interval.
+    Matches,
+    /// The paper's accuracy lies above our interval.
+    Misses,
+}
+
+impl Comparison {
+    fn word(self) -> &'static str {
+        match self {
+            Comparison::Beats => "beats",
+            Comparison::Matches => "matches",
+            Comparison::Misses => "misses",
+        }
+    }
+}
+
+/// Compares with the paper's printed accuracy: inside our Wilson interval counts as a match
+/// (the difference is within our sampling noise), outside as beating or missing it.
+pub(crate) fn comparison(ours: &TableRow, paper: Option<&PaperRow>) -> Option<Comparison> {
+    let p = paper?.accuracy_percent / 100.0;
+    let (lo, hi) = ours.counts.accuracy_interval()?;
+    Some(if p < lo {
+        Comparison::Beats
+    } else if p > hi {
+        Comparison::Misses
+    } else {
+        Comparison::Matches
+    })
+}
+
+fn summary(r: &Results, b: &mut Vec<Block>) {
+    let mut items = Vec::new();
+    let mut say = |name: String, row: &TableRow, p: Option<&PaperRow>| {
+        if let (Some(p), Some(c), Some(a)) = (p, comparison(row, p), row.counts.accuracy()) {
+            items.push(format!(
+                "{name}: accuracy {} {} over {} checks vs the paper's {:.1}%: {} the paper; \
+                 #ES {} of {} executions (paper {} of 50).",
+                pct(a),
+                ci(&row.counts),
+                row.counts.cnt(),
+                p.accuracy_percent,
+                c.word(),
+                row.es,
+                row.executions,
+                p.es,
+            ));
+        }
+    };
+    for t in &r.table1 {
+        say(
+            format!("Table 1, {} {}", t.approach, t.request),
+            &t.row,
+            paper::table1_row(&t.approach, t.request).map(|p| &p.row),
+        );
+    }
+    for t in &r.table2 {
+        say(
+            format!("Table 2, {} demos", t.demos),
+            &t.row,
+            paper::table2_row(t.demos),
+        );
+    }
+    if let Some(t) = &r.table3 {
+        say(
+            format!("Table 3, {} demos", t.demos),
+            &t.row,
+            paper::table3_row(t.demos),
+        );
+    }
+    if items.is_empty() {
+        return;
+    }
+    b.push(Block::Heading(2, "Summary against the paper".into()));
+    if r.quick {
+        b.push(Block::Banner(QUICK_TABLE_BANNER.into()));
+    }
+    b.push(Block::Para(
+        "\"Matches\" means the paper's printed accuracy lies inside our 95% interval; \
+         \"beats\" or \"misses\" that it lies below or above it."
+            .into(),
+    ));
+    b.push(Block::List(items));
 }
 
 fn head(lead: &[&str]) -> Vec<String> {
@@ -177,6 +268,7 @@ pub(crate) fn build(r: &Results, figures: &[Figure]) -> Vec<Block> {
         b.push(Block::Banner(QUICK_BANNER.into()));
     }
     what_ran(r, &mut b);
+    summary(r, &mut b);
     table1(r, &mut b);
     table2(r, &mut b);
     figure3(r, figures, &mut b);
@@ -825,6 +917,28 @@ fn paper_notes(b: &mut Vec<Block>) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn comparison_uses_our_interval() {
+        let row = |tp, tn, fp, fn_| TableRow {
+            counts: ConfusionCounts { tp, tn, fp, fn_ },
+            executions: 50,
+            es: 0,
+            ef: 0,
+        };
+        let p = paper::table2_row(5); // 90.8%
+                                      // 138 of 152 = 90.8%: inside.
+        assert_eq!(comparison(&row(130, 8, 8, 6), p), Some(Comparison::Matches));
+        // 199 of 200 = 99.5%, interval [97.2, 99.9]: beats.
+        assert_eq!(comparison(&row(190, 9, 1, 0), p), Some(Comparison::Beats));
+        // 150 of 200 = 75%, interval [68.6, 80.5]: misses.
+        assert_eq!(
+            comparison(&row(140, 10, 40, 10), p),
+            Some(Comparison::Misses)
+        );
+        assert_eq!(comparison(&row(0, 0, 0, 0), p), None);
+        assert_eq!(comparison(&row(1, 0, 0, 0), None), None);
+    }
 
     #[test]
     fn shell_quoting() {
