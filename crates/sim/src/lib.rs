@@ -33,12 +33,13 @@ pub mod world;
 
 pub use error::{write_atomic, Result, SimError};
 pub use map::{render_map, write_map};
-pub use math::{Iso3, Mat3, V3};
+pub use math::{wrap_angle, Iso3, Mat3, V3};
 pub use rng::{derive_seed, Rng};
 pub use robot::{JointKind, JointSpec, RobotModel, DEFAULT_ROBOT};
 pub use runner::{
-    episode_seed, run_batch, run_draw, run_episode, ActionOutcome, ActionStats, ControllerFactory,
-    EpisodeConfig, EpisodeRecord, RunSummary, ScriptedFactory, StepDecision, StepView,
+    episode_seed, run_batch, run_draw, run_draw_observed, run_episode, ActionOutcome, ActionStats,
+    AfterAction, ControllerFactory, EpisodeConfig, EpisodeObserver, EpisodeRecord, RunSummary,
+    ScriptedFactory, StepDecision, StepView,
 };
 pub use scenario::{
     CubeDraw, Dist, EpisodeDraw, PhysicsDraw, Pose2, Room, Scenario, Side, TableDraw,

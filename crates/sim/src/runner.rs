@@ -229,6 +229,49 @@ pub fn run_episode(
     run_draw(model, draw, task, cfg, factory, hook)
 }
 
+/// What an [`EpisodeObserver`] asks the runner to do once an action has ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AfterAction {
+    /// Go on with the next action (or stop if [`EpisodeConfig::stop_on_failure`] says so).
+    Continue,
+    /// End the episode here.
+    StopEpisode,
+    /// Run the same action again, with a new controller from the factory (recovery).
+    Retry,
+}
+
+/// Watches an episode as it runs: every control step, and the end of every action.
+///
+/// This is how a failure-aware plan executes: its executor judges each finished action from the
+/// recorded sensor states (never from the truth that [`StepView`] also carries) and decides
+/// whether the plan goes on. Both methods default to "keep going".
+pub trait EpisodeObserver {
+    /// Called every control step, before the command is applied.
+    fn on_step(&mut self, _view: &StepView) -> StepDecision {
+        StepDecision::Continue
+    }
+    /// Called when an action has ended, with its supervisor outcome (for evaluation) and the
+    /// record so far (`record.states[outcome.start_step..outcome.end_step]` are its states when
+    /// steps are recorded).
+    fn on_action_end(&mut self, _outcome: &ActionOutcome, _record: &EpisodeRecord) -> AfterAction {
+        AfterAction::Continue
+    }
+}
+
+/// The plain per-step hook of [`run_draw`] as an observer.
+struct StepHook<'a, 'b>(&'a mut (dyn FnMut(&StepView) -> StepDecision + 'b));
+
+impl EpisodeObserver for StepHook<'_, '_> {
+    fn on_step(&mut self, view: &StepView) -> StepDecision {
+        (self.0)(view)
+    }
+}
+
+/// Observes nothing.
+struct NoObserver;
+
+impl EpisodeObserver for NoObserver {}
+
 /// Like [`run_episode`], for an explicit draw (to replay a recorded episode).
 pub fn run_draw(
     model: &RobotModel,
@@ -236,7 +279,23 @@ pub fn run_draw(
     task: &Task,
     cfg: &EpisodeConfig,
     factory: &mut dyn ControllerFactory,
-    mut hook: Option<&mut (dyn FnMut(&StepView) -> StepDecision + '_)>,
+    hook: Option<&mut (dyn FnMut(&StepView) -> StepDecision + '_)>,
+) -> Result<EpisodeRecord> {
+    match hook {
+        Some(h) => run_draw_observed(model, draw, task, cfg, factory, &mut StepHook(h)),
+        None => run_draw_observed(model, draw, task, cfg, factory, &mut NoObserver),
+    }
+}
+
+/// Like [`run_draw`], with an [`EpisodeObserver`] that sees every step and judges every action's
+/// end (it may stop the episode or retry the action).
+pub fn run_draw_observed(
+    model: &RobotModel,
+    draw: EpisodeDraw,
+    task: &Task,
+    cfg: &EpisodeConfig,
+    factory: &mut dyn ControllerFactory,
+    observer: &mut dyn EpisodeObserver,
 ) -> Result<EpisodeRecord> {
     let mut world = World::new(model.clone(), draw.clone(), cfg.world.clone())?;
     let layout: FeatureLayout = world.layout().clone();
@@ -260,7 +319,8 @@ pub fn run_draw(
     let mut obs = world.observe();
     let mut truth = world.truth();
     let max_steps = (cfg.skills.timeout * cfg.world.control_hz * 1.5) as usize + 100;
-    'actions: for index in 0..task.actions.len() {
+    let mut index = 0usize;
+    'actions: while index < task.actions.len() {
         let targets = targets_for(task, index, &draw, model, &cfg.skills);
         let mut ctrl = factory.make(index, &targets, &draw);
         let mut monitor = ActionMonitor::begin(&targets, &draw, &truth, cfg.tolerances.clone());
@@ -282,26 +342,24 @@ pub fn run_draw(
                 break;
             }
             let state = obs.to_vec(&layout);
-            if let Some(h) = hook.as_deref_mut() {
-                let view = StepView {
-                    step: rec.steps,
-                    time: world.time(),
-                    action_index: index,
-                    targets: &targets,
-                    observation: &obs,
-                    state: &state,
-                    command: &out.command,
-                    truth: &truth,
-                };
-                match h(&view) {
-                    StepDecision::Continue => {}
-                    StepDecision::EndAction => {
-                        aborted = true;
-                    }
-                    StepDecision::StopEpisode => {
-                        aborted = true;
-                        stop = true;
-                    }
+            let view = StepView {
+                step: rec.steps,
+                time: world.time(),
+                action_index: index,
+                targets: &targets,
+                observation: &obs,
+                state: &state,
+                command: &out.command,
+                truth: &truth,
+            };
+            match observer.on_step(&view) {
+                StepDecision::Continue => {}
+                StepDecision::EndAction => {
+                    aborted = true;
+                }
+                StepDecision::StopEpisode => {
+                    aborted = true;
+                    stop = true;
                 }
             }
             if cfg.record_steps {
@@ -345,9 +403,18 @@ pub fn run_draw(
             aborted,
             targets,
         });
-        if stop || (cfg.stop_on_failure && !v.success) {
+        let outcome = rec.actions.last().expect("an outcome was just pushed");
+        let after = observer.on_action_end(outcome, &rec);
+        if stop || after == AfterAction::StopEpisode {
             break;
         }
+        if after == AfterAction::Retry {
+            continue;
+        }
+        if cfg.stop_on_failure && !v.success {
+            break;
+        }
+        index += 1;
     }
     rec.sim_seconds = world.time();
     Ok(rec)
