@@ -8,6 +8,7 @@ mod cmd_controllers;
 mod cmd_data;
 mod cmd_dmp;
 mod cmd_nn;
+mod cmd_plan;
 mod cmd_robot;
 mod cmd_sim;
 
@@ -51,6 +52,12 @@ enum Command {
     Teleop(cmd_collect::TeleopArgs),
     /// Learn DMP action controllers from demonstrations and run them in the world.
     Controllers(cmd_controllers::ControllersArgs),
+    /// Learn a failure-aware plan from random executions and a few demonstrations.
+    Learn(cmd_plan::LearnArgs),
+    /// Inspect or compose failure-aware plan bundles.
+    Plan(cmd_plan::PlanArgs),
+    /// Execute a failure-aware plan in the world, with a check after every action.
+    Run(cmd_plan::RunArgs),
     /// Segment demonstrations into action fragments with a trained Action Model.
     Segment(cmd_nn::SegmentArgs),
 }
@@ -69,6 +76,9 @@ fn main() {
         Command::Demo(a) => cmd_collect::run_demo(a),
         Command::Teleop(a) => cmd_collect::run_teleop(a),
         Command::Controllers(a) => cmd_controllers::run(a),
+        Command::Learn(a) => cmd_plan::run_learn(a),
+        Command::Plan(a) => cmd_plan::run_plan(a),
+        Command::Run(a) => cmd_plan::run_run(a),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");
