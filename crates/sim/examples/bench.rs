@@ -14,7 +14,10 @@ fn cpu_seconds() -> f64 {
 }
 
 fn main() {
-    let n: usize = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(4);
+    let n: usize = std::env::args()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(4);
     let sc = Scenario::load("assets/scenarios/ser.toml").unwrap();
     let task = Task::load_for("assets/tasks/pick_place.toml", &sc).unwrap();
     let model = RobotModel::load("assets/robots/fetch.urdf").unwrap();
@@ -22,10 +25,15 @@ fn main() {
         record_steps: false,
         ..Default::default()
     };
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
     let c0 = cpu_seconds();
     let t0 = std::time::Instant::now();
-    let recs = pool.install(|| run_batch(&model, &sc, &task, 0, n, &cfg)).unwrap();
+    let recs = pool
+        .install(|| run_batch(&model, &sc, &task, 0, n, &cfg))
+        .unwrap();
     let wall = t0.elapsed().as_secs_f64();
     let cpu = cpu_seconds() - c0;
     let s = RunSummary::from_records(&task, &recs);

@@ -23,6 +23,10 @@ fn main() {
     if let Ok(v) = std::env::var("SUBSTEPS") {
         cfg.world.substeps = v.parse().unwrap();
     }
+    if let Ok(v) = std::env::var("PERTURB") {
+        cfg.perturb_scale = v.parse().unwrap();
+        cfg.stop_on_failure = false;
+    }
     if let Ok(v) = std::env::var("ITERS") {
         cfg.world.solver_iterations = v.parse().unwrap();
     }

@@ -84,20 +84,20 @@ impl Default for SkillParams {
 
 impl SkillParams {
     /// A randomly perturbed copy for random executions: `scale` = 1 gives deviations that make
-    /// each action fail often (offsets of a few cm, weaker or stronger grip, faster motions);
-    /// 0 returns the nominal parameters.
+    /// each action fail roughly a third to a half of the time (offsets of 1-2 cm, grip force
+    /// +-40 %, speeds +-25-40 %); 0 returns the nominal parameters.
     pub fn perturbed(&self, rng: &mut Rng, scale: f64) -> SkillParams {
         let mut p = self.clone();
         let mut g = |s: f64| scale * s * rng.normal();
         p.base_speed = (p.base_speed * (1.0 + g(0.25))).clamp(0.1, 1.0);
-        p.goal_offset = [g(0.04), g(0.04), g(0.05)];
+        p.goal_offset = [g(0.02), g(0.02), g(0.02)];
         p.grasp_offset = [g(0.015), g(0.015)];
         p.grasp_dz += g(0.01);
         p.grip_force = (p.grip_force * (1.0 + g(0.4))).clamp(1.0, 60.0);
         p.lift_height = (p.lift_height + g(0.04)).max(0.0);
         p.descend_speed = (p.descend_speed * (1.0 + g(0.4))).clamp(0.01, 0.3);
         p.release_clearance = (p.release_clearance + g(0.02).abs()).max(0.0);
-        p.place_offset = [g(0.03), g(0.03)];
+        p.place_offset = [g(0.02), g(0.02)];
         p.arm_speed = (p.arm_speed * (1.0 + g(0.3))).clamp(0.1, 1.0);
         p
     }
@@ -116,8 +116,6 @@ pub struct ActionTargets {
     pub table: String,
     /// Base work pose in front of the table (map).
     pub base_goal: Pose2,
-    /// Intermediate waypoints (map), e.g. through the doorway.
-    pub route: Vec<[f64; 2]>,
     /// The cube to pick or the cube carried (planned pose: centre).
     pub cube: Option<String>,
     /// Planned cube centre (map) for pick.
@@ -194,7 +192,6 @@ impl ActionTargets {
             target: a.target.clone(),
             table: a.target.clone(),
             base_goal: Pose2::default(),
-            route: Vec::new(),
             cube: None,
             cube_pos: None,
             cube_yaw: 0.0,
@@ -249,13 +246,20 @@ impl ActionTargets {
         if a.kind == ActionKind::Place {
             t.place_point = Some(point);
         }
-        let mut goal = work_pose(table, point, params.reach, r);
-        let (c, s) = (goal.yaw.cos(), goal.yaw.sin());
-        goal.x += params.goal_offset[0] * c - params.goal_offset[1] * s;
-        goal.y += params.goal_offset[0] * s + params.goal_offset[1] * c;
-        goal.yaw = wrap_angle(goal.yaw + params.goal_offset[2]);
-        t.base_goal = goal;
+        // The nominal work pose: what the supervisor judges against. A controller's own
+        // deviations (SkillParams::goal_offset) are applied inside the controller.
+        t.base_goal = work_pose(table, point, params.reach, r);
         t
+    }
+}
+
+/// A goal pose shifted by (x, y) in its own frame and turned by yaw.
+pub fn offset_goal(g: Pose2, off: [f64; 3]) -> Pose2 {
+    let (c, s) = (g.yaw.cos(), g.yaw.sin());
+    Pose2 {
+        x: g.x + off[0] * c - off[1] * s,
+        y: g.y + off[0] * s + off[1] * c,
+        yaw: wrap_angle(g.yaw + off[2]),
     }
 }
 
@@ -314,11 +318,10 @@ struct BaseDriver {
 }
 
 impl BaseDriver {
-    fn new(obs: &Observation, t: &ActionTargets, draw_route: Vec<[f64; 2]>, backup: f64) -> Self {
-        let g = t.base_goal;
+    fn new(obs: &Observation, goal: Pose2, draw_route: Vec<[f64; 2]>, backup: f64) -> Self {
+        let g = goal;
         let pre = [g.x - 0.4 * g.yaw.cos(), g.y - 0.4 * g.yaw.sin()];
         let mut points = draw_route;
-        points.extend(t.route.iter().copied());
         let here = [obs.loc[0], obs.loc[1]];
         if norm([pre[0] - here[0], pre[1] - here[1], 0.0]) > 0.1 {
             points.push(pre);
@@ -639,7 +642,7 @@ impl ActionController for ScriptedController {
         self.hold = obs.q;
         match self.kind {
             ActionKind::Move | ActionKind::Transport => {
-                let g = t.base_goal;
+                let g = offset_goal(t.base_goal, self.params.goal_offset);
                 let pre = [g.x - 0.4 * g.yaw.cos(), g.y - 0.4 * g.yaw.sin()];
                 // Back up first when starting at a table (after a pick or a place).
                 let near_table = self.draw.tables.iter().any(|tb| {
@@ -654,7 +657,7 @@ impl ActionController for ScriptedController {
                 let start = [obs.loc[0] - backup * c, obs.loc[1] - backup * s];
                 let mut route = plan_path(&self.draw, start, pre, self.model.base_radius, 0.12);
                 route.pop(); // the pre-goal itself is added by the driver
-                self.driver = Some(BaseDriver::new(obs, t, route, backup));
+                self.driver = Some(BaseDriver::new(obs, g, route, backup));
                 self.gripper = if self.kind == ActionKind::Move {
                     GripperCommand::Open
                 } else {
