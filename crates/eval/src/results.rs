@@ -390,6 +390,60 @@ pub struct Provenance {
     pub rerun_commands: Vec<String>,
 }
 
+impl Provenance {
+    /// Provenance of the running process: `command_line` and `tool_version` as given, the
+    /// machine's logical cores and the git commit of the enclosing work tree of the current
+    /// directory (read from `.git`, no `git` process; `None` outside a repository).
+    pub fn current(command_line: Vec<String>, tool_version: &str) -> Self {
+        Provenance {
+            command_line,
+            tool_version: tool_version.to_string(),
+            git_commit: std::env::current_dir().ok().and_then(|d| git_commit_of(&d)),
+            machine_cores: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            ..Default::default()
+        }
+    }
+
+    /// Runs `f`, records its wall time as a stage named `name`, adds it to the total and
+    /// returns its result. `cached` says the stage only loaded an earlier result.
+    pub fn record_stage<T>(&mut self, name: &str, cached: bool, f: impl FnOnce() -> T) -> T {
+        let start = std::time::Instant::now();
+        let out = f();
+        let wall_seconds = start.elapsed().as_secs_f64();
+        self.total_wall_seconds += wall_seconds;
+        self.stages.push(StageTiming {
+            name: name.to_string(),
+            wall_seconds,
+            cached,
+        });
+        out
+    }
+}
+
+/// The commit checked out in the git work tree containing `dir` (searching upwards), read
+/// from `.git/HEAD`, the ref file or `packed-refs`; `None` if there is none or it is unreadable.
+pub fn git_commit_of(dir: &Path) -> Option<String> {
+    let is_hash = |s: &str| s.len() == 40 && s.bytes().all(|b| b.is_ascii_hexdigit());
+    let git = dir
+        .ancestors()
+        .map(|d| d.join(".git"))
+        .find(|g| g.is_dir())?;
+    let head = std::fs::read_to_string(git.join("HEAD")).ok()?;
+    let head = head.trim();
+    let Some(reference) = head.strip_prefix("ref: ") else {
+        return is_hash(head).then(|| head.to_string());
+    };
+    if let Ok(h) = std::fs::read_to_string(git.join(reference)) {
+        let h = h.trim();
+        return is_hash(h).then(|| h.to_string());
+    }
+    let packed = std::fs::read_to_string(git.join("packed-refs")).ok()?;
+    packed.lines().find_map(|l| {
+        let (hash, name) = l.split_once(' ')?;
+        (name == reference && is_hash(hash)).then(|| hash.to_string())
+    })
+}
+
 /// One named seed.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct NamedSeed {
@@ -820,6 +874,45 @@ pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), EvalError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn git_commit_from_ref_file_packed_refs_and_detached_head() {
+        let root = std::env::temp_dir().join(format!("planguard-eval-git-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let git = root.join(".git");
+        std::fs::create_dir_all(git.join("refs/heads")).unwrap();
+        std::fs::create_dir_all(root.join("a/b")).unwrap();
+        let h1 = "0123456789abcdef0123456789abcdef01234567";
+        let h2 = "89abcdef0123456789abcdef0123456789abcdef";
+        std::fs::write(git.join("HEAD"), "ref: refs/heads/main\n").unwrap();
+        std::fs::write(git.join("refs/heads/main"), format!("{h1}\n")).unwrap();
+        assert_eq!(git_commit_of(&root.join("a/b")).as_deref(), Some(h1));
+        std::fs::remove_file(git.join("refs/heads/main")).unwrap();
+        std::fs::write(
+            git.join("packed-refs"),
+            format!("# pack-refs with: peeled\n{h2} refs/heads/main\n"),
+        )
+        .unwrap();
+        assert_eq!(git_commit_of(&root).as_deref(), Some(h2));
+        std::fs::write(git.join("HEAD"), format!("{h1}\n")).unwrap();
+        assert_eq!(git_commit_of(&root).as_deref(), Some(h1));
+        std::fs::write(git.join("HEAD"), "garbage").unwrap();
+        assert_eq!(git_commit_of(&root), None);
+        std::fs::remove_dir_all(&root).unwrap();
+    }
+
+    #[test]
+    fn record_stage_adds_up() {
+        let mut p = Provenance::current(vec!["x".into()], "0.1.0");
+        assert!(p.machine_cores >= 1);
+        let v = p.record_stage("a", false, || 41 + 1);
+        p.record_stage("b", true, || ());
+        assert_eq!(v, 42);
+        assert_eq!(p.stages.len(), 2);
+        assert!(p.stages[1].cached && !p.stages[0].cached);
+        let sum: f64 = p.stages.iter().map(|s| s.wall_seconds).sum();
+        assert!((p.total_wall_seconds - sum).abs() < 1e-12);
+    }
 
     #[test]
     fn upserts_replace_in_place() {
