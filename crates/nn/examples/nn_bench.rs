@@ -121,15 +121,31 @@ fn main() {
     };
 
     let params = init_params(&tf.specs(), DType::F32, &mut Rng::new(1)).unwrap();
-    let det = Detector {
-        action: "bench".into(),
-        model: tf,
-        params,
-        norm: Normalizer::identity(F),
-        threshold: 0.5,
-    };
+    let det = Detector::new("bench", tf, params, Normalizer::identity(F), 0.5).unwrap();
     let mut rng = Rng::new(2);
     let w = Window::new((0..S * F).map(|_| rng.normal() as f32).collect(), S, F).unwrap();
+    let batch_ms = if want("check") {
+        let ws = vec![w.clone(); B];
+        median_ms(
+            || {
+                det.check_many(&ws).unwrap();
+            },
+            reps,
+        )
+    } else {
+        skip
+    };
+    let check_candle_ms = if want("check") {
+        let one = [w.clone()];
+        median_ms(
+            || {
+                det.check_many(&one).unwrap();
+            },
+            reps * 20,
+        )
+    } else {
+        skip
+    };
     let check_ms = if want("check") {
         median_ms(
             || {
@@ -147,6 +163,8 @@ fn main() {
         "bilstm_train_step_ms": {"wall_median": lstm_ms.0, "cpu_mean": lstm_ms.1},
         "transformer_train_step_ms": {"wall_median": tf_ms.0, "cpu_mean": tf_ms.1},
         "detector_check_ms": {"wall_median": check_ms.0, "cpu_mean": check_ms.1},
+        "detector_check_one_window_through_candle_ms": {"wall_median": check_candle_ms.0, "cpu_mean": check_candle_ms.1},
+        "detector_check_many_32_ms": {"wall_median": batch_ms.0, "cpu_mean": batch_ms.1},
         "reference_pytorch_2_threads_ms": {"bilstm": 8.6, "transformer": 11.2, "check": 0.40},
     });
     println!("{}", serde_json::to_string_pretty(&out).unwrap());

@@ -232,13 +232,14 @@ impl Normalizer {
     /// Standardises a row-major buffer of width `dim()` into a new buffer.
     pub fn apply(&self, data: &[f32]) -> Vec<f32> {
         let d = self.dim();
-        data.chunks_exact(d)
-            .flat_map(|row| {
-                row.iter()
-                    .zip(self.mean.iter().zip(&self.std))
-                    .map(|(v, (m, s))| (v - m) / s)
-            })
-            .collect()
+        let inv: Vec<f32> = self.std.iter().map(|s| 1.0 / s).collect();
+        let mut out = vec![0f32; data.len() - data.len() % d.max(1)];
+        for (o, row) in out.chunks_exact_mut(d).zip(data.chunks_exact(d)) {
+            for j in 0..d {
+                o[j] = (row[j] - self.mean[j]) * inv[j];
+            }
+        }
+        out
     }
 }
 

@@ -110,6 +110,11 @@ impl DetectModel {
         Ok(Self { config, dtype, pos })
     }
 
+    /// The fixed sinusoidal positional encoding `[window_len, d_model]`.
+    pub fn positions(&self) -> &Tensor {
+        &self.pos
+    }
+
     /// The parameter layout, in order.
     pub fn specs(&self) -> Vec<ParamSpec> {
         let c = &self.config;

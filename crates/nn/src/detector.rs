@@ -3,6 +3,7 @@
 use crate::data::{Normalizer, Window};
 use crate::detect::DetectModel;
 use crate::error::{CandleContext, NnError, Result};
+use crate::infer::FastDetect;
 use crate::layers::{softmax_last, Functional};
 use crate::params::{axpy, value_and_grad, ParamSet};
 use crate::rng::Rng;
@@ -88,48 +89,123 @@ pub struct Verdict {
 }
 
 /// A fine-tuned per-action failure detector: `Detector_a(s)` of the paper.
+///
+/// The weights are fixed at construction (a single-window fast path is built from them); build a
+/// new Detector to change them.
 #[derive(Debug, Clone)]
 pub struct Detector {
     /// The action this detector checks (its name in the plan).
     pub action: String,
-    /// Architecture.
-    pub model: DetectModel,
-    /// Fine-tuned weights.
-    pub params: ParamSet,
-    /// Input normalisation (the meta-model's).
-    pub norm: Normalizer,
     /// Decision threshold on the success probability.
     pub threshold: f64,
+    model: DetectModel,
+    params: ParamSet,
+    norm: Normalizer,
+    fast: Option<FastDetect>,
 }
 
 impl Detector {
-    /// Checks one window (the end stage of an execution, see [`crate::stage_window`]).
-    pub fn check(&self, window: &Window) -> Result<Verdict> {
-        Ok(self.check_many(std::slice::from_ref(window))?[0])
+    /// A detector from fine-tuned weights; checks that the weights and the normalisation fit
+    /// the architecture.
+    pub fn new(
+        action: impl Into<String>,
+        model: DetectModel,
+        params: ParamSet,
+        norm: Normalizer,
+        threshold: f64,
+    ) -> Result<Self> {
+        let specs = model.specs();
+        if specs.len() != params.tensors.len()
+            || specs
+                .iter()
+                .zip(&params.tensors)
+                .any(|(s, t)| s.shape.as_slice() != t.dims())
+        {
+            return Err(NnError::Shape {
+                what: "detector weights".into(),
+                expected: format!("the {} tensors of the Detect Model layout", specs.len()),
+                found: format!("{} tensors of other shapes", params.tensors.len()),
+            });
+        }
+        if norm.dim() != model.config.input_dim {
+            return Err(NnError::Shape {
+                what: "detector normalisation".into(),
+                expected: format!("{} features", model.config.input_dim),
+                found: format!("{}", norm.dim()),
+            });
+        }
+        if !(0.0..=1.0).contains(&threshold) {
+            return Err(NnError::Config {
+                field: "threshold",
+                reason: format!("{threshold} is not in [0, 1]"),
+            });
+        }
+        let fast = if model.dtype() == DType::F32 {
+            Some(FastDetect::new(&model, &params)?)
+        } else {
+            None
+        };
+        Ok(Self {
+            action: action.into(),
+            threshold,
+            model,
+            params,
+            norm,
+            fast,
+        })
     }
 
-    /// Checks several windows in one batch.
-    pub fn check_many(&self, windows: &[Window]) -> Result<Vec<Verdict>> {
+    /// The architecture.
+    pub fn model(&self) -> &DetectModel {
+        &self.model
+    }
+
+    /// The fine-tuned weights.
+    pub fn params(&self) -> &ParamSet {
+        &self.params
+    }
+
+    /// The input normalisation.
+    pub fn norm(&self) -> &Normalizer {
+        &self.norm
+    }
+
+    fn check_window(&self, k: usize, w: &Window) -> Result<()> {
         let c = &self.model.config;
+        if w.len != c.window_len || w.dim != c.input_dim || w.data.len() != w.len * w.dim {
+            return Err(NnError::Shape {
+                what: format!("window {k} given to detector '{}'", self.action),
+                expected: format!("{} x {}", c.window_len, c.input_dim),
+                found: format!("{} x {} ({} values)", w.len, w.dim, w.data.len()),
+            });
+        }
+        crate::data::check_finite(&w.data, "window given to a detector")
+    }
+
+    fn verdict(&self, p: f64) -> Verdict {
+        Verdict {
+            success: p >= self.threshold,
+            probability: p,
+        }
+    }
+
+    /// Checks one window (the end stage of an execution, see [`crate::stage_window`]).
+    pub fn check(&self, window: &Window) -> Result<Verdict> {
+        self.check_window(0, window)?;
+        match &self.fast {
+            Some(f) => Ok(self.verdict(f.probabilities(&self.norm.apply(&window.data))[1] as f64)),
+            None => Ok(self.check_many(std::slice::from_ref(window))?[0]),
+        }
+    }
+
+    /// Checks several windows in one batch (through candle).
+    pub fn check_many(&self, windows: &[Window]) -> Result<Vec<Verdict>> {
         for (k, w) in windows.iter().enumerate() {
-            if w.len != c.window_len || w.dim != c.input_dim || w.data.len() != w.len * w.dim {
-                return Err(NnError::Shape {
-                    what: format!("window {k} given to detector '{}'", self.action),
-                    expected: format!("{} x {}", c.window_len, c.input_dim),
-                    found: format!("{} x {} ({} values)", w.len, w.dim, w.data.len()),
-                });
-            }
-            crate::data::check_finite(&w.data, "window given to a detector")?;
+            self.check_window(k, w)?;
         }
         let refs: Vec<&Window> = windows.iter().collect();
         let probs = success_probabilities(&self.model, &self.params.tensors, &refs, &self.norm)?;
-        Ok(probs
-            .into_iter()
-            .map(|p| Verdict {
-                success: p >= self.threshold,
-                probability: p,
-            })
-            .collect())
+        Ok(probs.into_iter().map(|p| self.verdict(p)).collect())
     }
 }
 
@@ -250,14 +326,12 @@ pub fn fine_tune(
             params = axpy(&params, -cfg.lr, &g)?;
         }
     }
-    Ok((
-        Detector {
-            action: action.to_string(),
-            model: model.clone(),
-            params: meta_params.with_tensors(params),
-            norm: norm.clone(),
-            threshold: cfg.threshold,
-        },
-        curve,
-    ))
+    let det = Detector::new(
+        action,
+        model.clone(),
+        meta_params.with_tensors(params),
+        norm.clone(),
+        cfg.threshold,
+    )?;
+    Ok((det, curve))
 }

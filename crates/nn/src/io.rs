@@ -334,10 +334,10 @@ pub fn save_detector(d: &Detector, dir: &Path) -> Result<()> {
     save(
         dir,
         "detector",
-        to_json(&d.model.config),
-        &d.norm,
+        to_json(&d.model().config),
+        d.norm(),
         extra,
-        &d.params,
+        d.params(),
     )
 }
 
@@ -355,11 +355,12 @@ pub fn load_detector(dir: &Path) -> Result<Detector> {
     let model = DetectModel::new(cfg, DType::F32).map_err(|e| bad(&l.cpath, e.to_string()))?;
     check_norm(&l, model.config.input_dim)?;
     let params = params_from(&l, &model.specs(), DType::F32)?;
-    Ok(Detector {
-        action: extra.action,
+    Detector::new(
+        extra.action,
         model,
         params,
-        norm: l.cfg.norm.clone(),
-        threshold: extra.threshold,
-    })
+        l.cfg.norm.clone(),
+        extra.threshold,
+    )
+    .map_err(|e| bad(&l.cpath, e.to_string()))
 }

@@ -28,16 +28,11 @@ fn detector() -> Detector {
     };
     let model = DetectModel::new(cfg, DType::F32).unwrap();
     let params = init_params(&model.specs(), DType::F32, &mut Rng::new(4)).unwrap();
-    Detector {
-        action: "pick".into(),
-        model,
-        params,
-        norm: Normalizer {
-            mean: vec![0.5, -1.0, 2.0],
-            std: vec![1.0, 2.0, 0.5],
-        },
-        threshold: 0.6,
-    }
+    let norm = Normalizer {
+        mean: vec![0.5, -1.0, 2.0],
+        std: vec![1.0, 2.0, 0.5],
+    };
+    Detector::new("pick", model, params, norm, 0.6).unwrap()
 }
 
 #[test]
@@ -48,13 +43,20 @@ fn detector_round_trips_bit_for_bit() {
     let e = load_detector(&dir).unwrap();
     assert_eq!(e.action, "pick");
     assert_eq!(e.threshold, 0.6);
-    assert_eq!(e.norm, d.norm);
+    assert_eq!(e.norm(), d.norm());
     assert_eq!(
-        flatten(&e.params.tensors).unwrap(),
-        flatten(&d.params.tensors).unwrap()
+        flatten(&e.params().tensors).unwrap(),
+        flatten(&d.params().tensors).unwrap()
     );
     let w = Window::new((0..12).map(|v| v as f32 * 0.1).collect(), 4, 3).unwrap();
     assert_eq!(d.check(&w).unwrap(), e.check(&w).unwrap());
+    // The single-window fast path agrees with the batched candle path.
+    let one = d.check(&w).unwrap().probability;
+    let many = d.check_many(&[w.clone(), w.clone()]).unwrap();
+    assert!(
+        many.iter().all(|v| (v.probability - one).abs() < 1e-5),
+        "{one} vs {many:?}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -89,9 +91,9 @@ fn action_and_meta_models_round_trip() {
 
     let d = detector();
     let meta = MetaDetectModel {
-        model: d.model.clone(),
-        params: d.params.clone(),
-        norm: d.norm.clone(),
+        model: d.model().clone(),
+        params: d.params().clone(),
+        norm: d.norm().clone(),
         maml: MamlConfig::default(),
         iteration: 17,
     };
