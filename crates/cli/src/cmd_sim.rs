@@ -67,7 +67,8 @@ struct RunArgs {
     /// Print JSON instead of a table.
     #[arg(long)]
     json: bool,
-    /// Write a top-down SVG map of the episodes here.
+    /// Write a top-down SVG map of the episodes here (the first episode bold, with a side view of
+    /// the arm at the end of each action).
     #[arg(long)]
     map: Option<PathBuf>,
 }
@@ -163,6 +164,14 @@ fn print_summary(s: &RunSummary, wall: f64) {
 }
 
 fn run_cmd(a: RunArgs) -> anyhow::Result<()> {
+    if let Some(p) = &a.map {
+        if p.extension().and_then(|e| e.to_str()) != Some("svg") {
+            anyhow::bail!(
+                "--map {}: only SVG maps are written; use a .svg file name",
+                p.display()
+            );
+        }
+    }
     let (scenario, task, model) = load(&a.scenario, &a.task, &a.robot)?;
     if a.episodes == 0 {
         anyhow::bail!("--episodes must be at least 1");

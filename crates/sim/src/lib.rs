@@ -46,8 +46,8 @@ pub use scenario::{
 };
 pub use sensors::{Feature, FeatureLayout, Observation, ARM_NAMES};
 pub use skills::{
-    door_route, plan_path, ActionController, ActionTargets, ControlOutput, ScriptedController,
-    SkillParams,
+    door_route, offset_goal, plan_path, unreachable_target, ActionController, ActionTargets,
+    ControlOutput, ScriptedController, SkillParams,
 };
 pub use supervisor::{ActionMonitor, FailureReason, Tolerances, Verdict};
 pub use task::{ActionKind, ActionSpec, Task};

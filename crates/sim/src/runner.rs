@@ -316,6 +316,10 @@ pub fn run_draw_observed(
         sim_seconds: 0.0,
         steps: 0,
     };
+    if let Some(why) = crate::skills::unreachable_target(task, &draw, model, &cfg.skills) {
+        rec.invalid = Some(why);
+        return Ok(rec);
+    }
     let mut obs = world.observe();
     let mut truth = world.truth();
     let max_steps = (cfg.skills.timeout * cfg.world.control_hz * 1.5) as usize + 100;

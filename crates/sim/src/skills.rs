@@ -889,3 +889,48 @@ pub fn plan_path(
     path.reverse();
     path
 }
+
+/// Checks that every pick and place target of `task` can be reached top-down from its nominal
+/// work pose (inverse kinematics within 1 cm, from the grasp height up to the approach height).
+/// Returns a message naming the action and the point when not, so the episode can be marked
+/// invalid instead of producing a meaningless failure.
+pub fn unreachable_target(
+    task: &Task,
+    draw: &EpisodeDraw,
+    model: &RobotModel,
+    params: &SkillParams,
+) -> Option<String> {
+    for i in 0..task.actions.len() {
+        let t = ActionTargets::compute(task, i, draw, model, params);
+        let point = match t.kind {
+            ActionKind::Pick => t.cube_pos,
+            ActionKind::Place => t.place_point.map(|p| {
+                [
+                    p[0],
+                    p[1],
+                    p[2] + t.cube_size / 2.0 + params.release_clearance,
+                ]
+            }),
+            _ => None,
+        };
+        let Some(p) = point else { continue };
+        let g = t.base_goal;
+        let base = Iso3::planar(g.x, g.y, g.yaw, 0.0).inverse();
+        let mut rel = base.apply(p);
+        rel[2] += params.grasp_dz;
+        for dz in [0.0, params.approach_height] {
+            let target = Iso3::new(
+                top_down(std::f64::consts::FRAC_PI_2),
+                [rel[0], rel[1], rel[2] + dz],
+            );
+            let (_, err) = model.ik(WORK_TORSO, &target, &STOW_ARM, &STOW_ARM);
+            if err > 0.01 {
+                return Some(format!(
+                    "action {i} (`{}`): target ({:.3}, {:.3}, {:.3}) in the map is out of reach from the work pose ({:.3}, {:.3}) (IK error {err:.3})",
+                    t.name, p[0], p[1], p[2] + dz, g.x, g.y
+                ));
+            }
+        }
+    }
+    None
+}

@@ -267,3 +267,27 @@ fn robot_without_finger_joints_is_rejected_with_the_file_name() {
         .to_string();
     assert!(e.contains("nofingers.urdf") && e.contains("finger"), "{e}");
 }
+
+#[test]
+fn unreachable_target_marks_the_episode_invalid() {
+    let (s, t, m) = setup();
+    let mut d = s.draw(0);
+    // A cube on a 2 m high table cannot be picked from the floor.
+    for tb in d.tables.iter_mut().filter(|tb| tb.name == "TableA") {
+        tb.height = 2.0;
+    }
+    d.cubes[0].z = 2.025;
+    let msg = unreachable_target(&t, &d, &m, &SkillParams::default()).expect("unreachable");
+    assert!(
+        msg.contains("pick") && msg.contains("out of reach"),
+        "{msg}"
+    );
+    let r = run(&m, d, &t);
+    assert!(r
+        .invalid
+        .as_deref()
+        .is_some_and(|w| w.contains("out of reach")));
+    assert!(r.actions.is_empty());
+    // The shipped scenarios are reachable.
+    assert!(unreachable_target(&t, &s.draw(0), &m, &SkillParams::default()).is_none());
+}
