@@ -1,30 +1,295 @@
-//! `planguard collect`, `planguard demo` and `planguard teleop`: not built yet.
+//! `planguard collect` (random executions, D_M), `planguard demo` (scripted teleoperator) and
+//! `planguard teleop` (keyboard teleoperation in the terminal).
 
+mod tui;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
 use clap::Args;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use planguard_plan::collect::{
+    collect, AfterFailure, CollectConfig, CollectReport, Perturbation, Shard, DEFAULT_PERTURB,
+    DEFAULT_PER_KIND,
+};
+use planguard_plan::teleop::{record_demos, DemoConfig};
+use planguard_sim::{EpisodeConfig, RobotModel, Scenario, Task, DEFAULT_ROBOT};
+
+const COLLECT_EXAMPLES: &str = "\
+Examples:
+  # The default D_M: 300 random executions of the pick-and-place task in SeR, all cores:
+  planguard collect --scenario assets/scenarios/ser.toml --task assets/tasks/pick_place.toml \\
+      --episodes 300 --seed 0 --out runs/dm
+  # Resume or grow it: only the missing episodes are simulated.
+  planguard collect --scenario assets/scenarios/ser.toml --task assets/tasks/pick_place.toml \\
+      --episodes 600 --seed 0 --out runs/dm
+  # Cluster array job k of 4 (then: planguard data merge runs/dm-0 ... runs/dm-3 --out runs/dm):
+  planguard collect --episodes 1000 --seed 0 --shard $k/4 --out runs/dm-$k
+
+Episode i depends only on (--seed, i) and the settings: never on --episodes, --shard or --jobs.";
 
 /// Arguments of `planguard collect`.
 #[derive(Args, Debug)]
-pub struct CollectArgs {}
+#[command(after_help = COLLECT_EXAMPLES)]
+pub struct CollectArgs {
+    /// Scenario file.
+    #[arg(long, default_value = "assets/scenarios/ser.toml")]
+    scenario: PathBuf,
+    /// Task file.
+    #[arg(long, default_value = "assets/tasks/pick_place.toml")]
+    task: PathBuf,
+    /// Robot description.
+    #[arg(long, default_value = DEFAULT_ROBOT)]
+    robot: PathBuf,
+    /// Total episodes of the collection (indices 0..N; a shard makes its part of them).
+    #[arg(long, default_value_t = 300)]
+    episodes: u64,
+    /// Base seed (episode i uses a seed derived from it and i).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output dataset folder (created, or resumed if it holds this collection).
+    #[arg(long)]
+    out: PathBuf,
+    /// Collect only shard i of n (episodes with index % n == i), e.g. 0/4.
+    #[arg(long, default_value = "0/1")]
+    shard: String,
+    /// Global perturbation scale of the skill parameters (0 = nominal skills).
+    #[arg(long, default_value_t = DEFAULT_PERTURB)]
+    perturb: f64,
+    /// Per-action factors of the perturbation: move,pick,transport,place.
+    #[arg(long, value_delimiter = ',')]
+    perturb_per_kind: Option<Vec<f64>>,
+    /// Go on with the next action after a failed one (the default).
+    #[arg(long, conflicts_with = "stop_after_failure")]
+    continue_after_failure: bool,
+    /// End each episode at its first failed action.
+    #[arg(long)]
+    stop_after_failure: bool,
+    /// Worker threads (default: all cores).
+    #[arg(long, default_value_t = 0)]
+    jobs: usize,
+    /// Include the object_perception feature group in the state.
+    #[arg(long)]
+    object_perception: bool,
+    /// Print the report as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+const DEMO_EXAMPLES: &str = "\
+Examples:
+  # Ten demonstrations by the scripted teleoperator (failed demos are kept, with their verdict):
+  planguard demo --scenario assets/scenarios/ser.toml --task assets/tasks/pick_place.toml \\
+      --count 10 --seed 7 --out runs/demos
+  # Demos in the variable environment:
+  planguard demo --scenario assets/scenarios/ver.toml --count 5 --seed 1 --out runs/demos-ver
+
+Demos have no visible action labels (-1); the true labels are kept in truth.action_label for
+scoring segmentation only. Rerunning with a larger --count appends the missing demos.";
 
 /// Arguments of `planguard demo`.
 #[derive(Args, Debug)]
-pub struct DemoArgs {}
+#[command(after_help = DEMO_EXAMPLES)]
+pub struct DemoArgs {
+    /// Scenario file.
+    #[arg(long, default_value = "assets/scenarios/ser.toml")]
+    scenario: PathBuf,
+    /// Task file.
+    #[arg(long, default_value = "assets/tasks/pick_place.toml")]
+    task: PathBuf,
+    /// Robot description.
+    #[arg(long, default_value = DEFAULT_ROBOT)]
+    robot: PathBuf,
+    /// Number of demonstrations.
+    #[arg(long, default_value_t = 10)]
+    count: u64,
+    /// Base seed (demo i uses a seed derived from it and i, for its scene and its operator).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output dataset folder (created, or resumed).
+    #[arg(long)]
+    out: PathBuf,
+    /// Worker threads (default: all cores).
+    #[arg(long, default_value_t = 0)]
+    jobs: usize,
+    /// Include the object_perception feature group in the state.
+    #[arg(long)]
+    object_perception: bool,
+    /// Print the report as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+const TELEOP_EXAMPLES: &str = "\
+Examples:
+  planguard teleop --scenario assets/scenarios/ser.toml --out runs/my-demos
+  planguard teleop --scenario assets/scenarios/ver.toml --task assets/tasks/pick_place.toml --seed 3 --out runs/my-demos
+
+Keys: arrows/WASD base speed and turn levels, space stops the base; 1-7 select an arm joint,
++/- move it (hold to keep moving); u/j torso up/down; o/c open/close the gripper; n marks the
+end of the current action; f finishes and asks for your verdict (y = success, N = failure);
+q or Esc quits without saving. The recording is appended to --out as a demo.";
 
 /// Arguments of `planguard teleop`.
 #[derive(Args, Debug)]
-pub struct TeleopArgs {}
+#[command(after_help = TELEOP_EXAMPLES)]
+pub struct TeleopArgs {
+    /// Scenario file.
+    #[arg(long, default_value = "assets/scenarios/ser.toml")]
+    pub(crate) scenario: PathBuf,
+    /// Task file (its actions are the ones you mark with n).
+    #[arg(long, default_value = "assets/tasks/pick_place.toml")]
+    pub(crate) task: PathBuf,
+    /// Robot description.
+    #[arg(long, default_value = DEFAULT_ROBOT)]
+    pub(crate) robot: PathBuf,
+    /// Scene seed.
+    #[arg(long, default_value_t = 0)]
+    pub(crate) seed: u64,
+    /// Output dataset folder (the demo is appended).
+    #[arg(long)]
+    pub(crate) out: PathBuf,
+    /// Simulation speed relative to real time (1 = real time).
+    #[arg(long, default_value_t = 1.0)]
+    pub(crate) speed: f64,
+}
+
+pub(crate) fn load(
+    scenario: &Path,
+    task: &Path,
+    robot: &Path,
+) -> anyhow::Result<(Scenario, Task, RobotModel)> {
+    let s = Scenario::load(scenario)?;
+    let t = Task::load_for(task, &s)?;
+    let m = RobotModel::load(robot)?;
+    Ok((s, t, m))
+}
+
+/// A progress bar on stderr with episodes/s; hidden when stderr is not a terminal.
+pub(crate) fn episode_bar(len: u64, what: &str) -> ProgressBar {
+    let pb = ProgressBar::with_draw_target(Some(len), ProgressDrawTarget::stderr());
+    pb.set_style(
+        ProgressStyle::with_template(
+            "{prefix} [{bar:30}] {pos}/{len} {per_sec} elapsed {elapsed_precise} eta {eta}",
+        )
+        .expect("valid template")
+        .progress_chars("=> "),
+    );
+    pb.set_prefix(what.to_string());
+    pb
+}
+
+pub(crate) fn print_report(r: &CollectReport, wall: f64, json: bool) -> anyhow::Result<()> {
+    if json {
+        let mut v = serde_json::to_value(r)?;
+        v["wall_seconds"] = serde_json::json!(wall);
+        println!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(());
+    }
+    println!(
+        "{}: wrote {} episodes ({} already there) in {:.1} s wall ({:.2} episodes/s, {:.0} simulated s)",
+        r.out.display(),
+        r.written,
+        r.skipped,
+        wall,
+        r.written as f64 / wall.max(1e-9),
+        r.sim_seconds
+    );
+    println!("dataset: {} episodes, {} frames", r.episodes, r.frames);
+    println!(
+        "{:<10} {:>8} {:>8} {:>7}  reasons",
+        "action", "attempts", "failures", "rate"
+    );
+    for a in &r.actions {
+        let reasons: Vec<String> = a.reasons.iter().map(|(k, v)| format!("{k}={v}")).collect();
+        println!(
+            "{:<10} {:>8} {:>8} {:>6.1}%  {}",
+            a.action,
+            a.attempts,
+            a.failures,
+            100.0 * a.failure_rate(),
+            reasons.join(" ")
+        );
+    }
+    Ok(())
+}
 
 /// Runs `planguard collect`.
-pub fn run_collect(_args: CollectArgs) -> anyhow::Result<()> {
-    anyhow::bail!("`planguard collect` is not implemented yet")
+pub fn run_collect(a: CollectArgs) -> anyhow::Result<()> {
+    let (scenario, task, model) = load(&a.scenario, &a.task, &a.robot)?;
+    let shard: Shard = a.shard.parse()?;
+    let mut episode = EpisodeConfig::default();
+    episode.world.object_perception = a.object_perception;
+    let per_kind = match &a.perturb_per_kind {
+        Some(v) => [v[0], v[1], v[2], v[3]],
+        None => DEFAULT_PER_KIND,
+    };
+    let cfg = CollectConfig {
+        episodes: a.episodes,
+        seed: a.seed,
+        shard,
+        perturb: Perturbation {
+            scale: a.perturb,
+            per_kind,
+        },
+        after_failure: if a.stop_after_failure {
+            AfterFailure::Stop
+        } else {
+            AfterFailure::Continue
+        },
+        episode,
+        jobs: a.jobs,
+        scenario_file: Some(a.scenario.clone()),
+        task_file: Some(a.task.clone()),
+    };
+    let pb = episode_bar(0, "collect");
+    let t0 = Instant::now();
+    let report = collect(&model, &scenario, &task, &a.out, &cfg, &|n, total| {
+        if pb.length() != Some(total) {
+            pb.set_length(total);
+        }
+        pb.set_position(n);
+    })
+    .with_context(|| format!("collecting into {}", a.out.display()))?;
+    pb.finish_and_clear();
+    print_report(&report, t0.elapsed().as_secs_f64(), a.json)
 }
 
 /// Runs `planguard demo`.
-pub fn run_demo(_args: DemoArgs) -> anyhow::Result<()> {
-    anyhow::bail!("`planguard demo` is not implemented yet")
+pub fn run_demo(a: DemoArgs) -> anyhow::Result<()> {
+    let (scenario, task, model) = load(&a.scenario, &a.task, &a.robot)?;
+    let mut episode = EpisodeConfig::default();
+    episode.world.object_perception = a.object_perception;
+    let cfg = DemoConfig {
+        count: a.count,
+        seed: a.seed,
+        episode,
+        jobs: a.jobs,
+        scenario_file: Some(a.scenario.clone()),
+        task_file: Some(a.task.clone()),
+    };
+    let pb = episode_bar(0, "demo");
+    let t0 = Instant::now();
+    let report = record_demos(&model, &scenario, &task, &a.out, &cfg, &|n, total| {
+        if pb.length() != Some(total) {
+            pb.set_length(total);
+        }
+        pb.set_position(n);
+    })
+    .with_context(|| format!("recording demos into {}", a.out.display()))?;
+    pb.finish_and_clear();
+    print_report(&report, t0.elapsed().as_secs_f64(), a.json)?;
+    if !a.json {
+        println!(
+            "demos with a success verdict: {} of {}",
+            report.successful_demos, report.episodes
+        );
+    }
+    Ok(())
 }
 
 /// Runs `planguard teleop`.
-pub fn run_teleop(_args: TeleopArgs) -> anyhow::Result<()> {
-    anyhow::bail!("`planguard teleop` is not implemented yet")
+pub fn run_teleop(a: TeleopArgs) -> anyhow::Result<()> {
+    tui::run(a)
 }
