@@ -1,0 +1,482 @@
+//! Base actions (`move`, `transport`): a base-pose DMP per route segment, tracked by a unicycle
+//! controller, plus an arm DMP and a fixed gripper state.
+
+use super::error::{ControllersError, Result};
+use super::fragments::ActionFragment;
+use super::model::{fit_dmp, ControllersConfig};
+use planguard_dmp::{
+    nearest_equivalent_angle, pose_from_frame, pose_to_frame, unwrap_angles, velocity_from_frame,
+    wrap_angle, Dmp, DmpConfig, DmpRunner, RolloutSpec, Trajectory, UnicycleTracker,
+};
+use planguard_sim::{
+    door_route, ActionController, ActionTargets, ControlOutput, EpisodeDraw, GripperCommand,
+    Observation, Pose2, RobotCommand,
+};
+use serde::{Deserialize, Serialize};
+
+/// The frame a route segment's DMP is expressed in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SegmentFrame {
+    /// At the `index`-th doorway waypoint of the route, x axis towards the next point (the
+    /// next waypoint or the goal): the segment ends where the demos passed that waypoint.
+    Waypoint {
+        /// Index of the waypoint in [`planguard_sim::door_route`]'s list.
+        index: usize,
+    },
+    /// At the action's final pose (the approach pose at the table): the segment ends at
+    /// `(0, 0, 0)` and keeps the demos' final approach.
+    Goal,
+}
+
+/// One route segment: its frame and its DMP over `(x, y, yaw)` in that frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BaseSegment {
+    /// Where the segment's frame is.
+    pub frame: SegmentFrame,
+    /// The segment's motion in that frame.
+    pub dmp: Dmp,
+}
+
+/// A learned base action: route segments (through the doorway when the demos crossed it),
+/// the arm motion during the action and the gripper state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BaseModel {
+    /// Route segments in order; the last one is in the [`SegmentFrame::Goal`] frame.
+    pub segments: Vec<BaseSegment>,
+    /// Torso and arm joints over the whole action (e.g. stowing the arm while carrying).
+    pub arm: Dmp,
+    /// Whether the gripper is closed during the action (carrying a cube).
+    pub gripper_closed: bool,
+    /// The grip force (N) when closed, learned from the demos' commands.
+    pub grip_force: f64,
+}
+
+/// Base pose rows `(x, y, yaw)` of a fragment, yaw unwrapped.
+pub(crate) fn base_poses(f: &ActionFragment, cols: &[usize]) -> Vec<[f64; 3]> {
+    let mut yaw: Vec<f64> = f.rows.iter().map(|r| r[cols[2]]).collect();
+    unwrap_angles(&mut yaw);
+    f.rows
+        .iter()
+        .zip(yaw)
+        .map(|(r, th)| [r[cols[0]], r[cols[1]], th])
+        .collect()
+}
+
+/// The frame of a waypoint: at the point, looking at `next`.
+fn waypoint_frame(wp: [f64; 2], next: [f64; 2]) -> [f64; 3] {
+    [wp[0], wp[1], (next[1] - wp[1]).atan2(next[0] - wp[0])]
+}
+
+/// Frames of a route from `from` to `goal` in `draw`: one per doorway waypoint, then the goal.
+fn route_frames(draw: &EpisodeDraw, from: [f64; 2], goal: [f64; 3]) -> Vec<[f64; 3]> {
+    let wps = door_route(draw, from, [goal[0], goal[1]]);
+    let mut frames = Vec::with_capacity(wps.len() + 1);
+    for (k, wp) in wps.iter().enumerate() {
+        let next = wps.get(k + 1).copied().unwrap_or([goal[0], goal[1]]);
+        frames.push(waypoint_frame(*wp, next));
+    }
+    frames.push(goal);
+    frames
+}
+
+/// The grip force the demos commanded: the median of the grip-force command over the steps
+/// where the gripper was commanded closed (`None` if the fragments carry no such commands).
+pub(crate) fn learned_grip_force(frags: &[ActionFragment], cfg: &ControllersConfig) -> Option<f64> {
+    let mut v = Vec::new();
+    for f in frags {
+        let (Ok(close), Ok(force)) = (
+            f.column(&cfg.gripper_close_command),
+            f.column(&cfg.grip_force_command),
+        ) else {
+            continue;
+        };
+        for r in &f.rows {
+            if r[close] > 0.5 && r[force].is_finite() && r[force] > 0.0 {
+                v.push(r[force]);
+            }
+        }
+    }
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    Some(v[v.len() / 2])
+}
+
+impl BaseModel {
+    /// Fits a base action from its fragments (all must cross the doorway, or none).
+    pub fn fit(action: &str, frags: &[ActionFragment], cfg: &ControllersConfig) -> Result<Self> {
+        if frags.is_empty() {
+            return Err(ControllersError::NoFragments {
+                action: action.to_string(),
+            });
+        }
+        let mut per_segment: Vec<Vec<Trajectory>> = Vec::new();
+        let mut kinds: Vec<SegmentFrame> = Vec::new();
+        let mut arm_demos = Vec::new();
+        let mut closed_votes = 0usize;
+        for f in frags {
+            let bcols = f.columns(&cfg.base_features)?;
+            let acols = f.columns(&cfg.arm_features)?;
+            let fcols = f.columns(&cfg.finger_features)?;
+            let mut used = bcols.clone();
+            used.extend(&acols);
+            used.extend(&fcols);
+            f.check(&used, 3)?;
+            let poses = base_poses(f, &bcols);
+            let n = poses.len();
+            let end = poses[n - 1];
+            let frames = route_frames(&f.draw, [poses[0][0], poses[0][1]], end);
+            // Split at the closest approach to each waypoint, in order.
+            let mut splits = vec![0usize];
+            for fr in &frames[..frames.len() - 1] {
+                let from = splits[splits.len() - 1] + 1;
+                let (best, d) = (from..n.saturating_sub(1))
+                    .map(|i| (i, (poses[i][0] - fr[0]).hypot(poses[i][1] - fr[1])))
+                    .min_by(|a, b| a.1.total_cmp(&b.1))
+                    .ok_or_else(|| ControllersError::MissingEvent {
+                        action: action.to_string(),
+                        source_name: f.source.clone(),
+                        problem: "too few steps to pass the doorway waypoints".into(),
+                    })?;
+                if d > cfg.waypoint_max_distance {
+                    return Err(ControllersError::MissingEvent {
+                        action: action.to_string(),
+                        source_name: f.source.clone(),
+                        problem: format!(
+                            "never comes within {} m of doorway waypoint ({:.2}, {:.2}) (closest {d:.2} m)",
+                            cfg.waypoint_max_distance, fr[0], fr[1]
+                        ),
+                    });
+                }
+                splits.push(best);
+            }
+            splits.push(n - 1);
+            let nseg = frames.len();
+            if per_segment.is_empty() {
+                per_segment = vec![Vec::new(); nseg];
+                kinds = (0..nseg)
+                    .map(|k| {
+                        if k + 1 == nseg {
+                            SegmentFrame::Goal
+                        } else {
+                            SegmentFrame::Waypoint { index: k }
+                        }
+                    })
+                    .collect();
+            } else if per_segment.len() != nseg {
+                return Err(ControllersError::StructureMismatch {
+                    action: action.to_string(),
+                    source_name: f.source.clone(),
+                    what: "route segments",
+                    expected: per_segment.len(),
+                    found: nseg,
+                });
+            }
+            for k in 0..nseg {
+                let (a, b) = (splits[k], splits[k + 1]);
+                if b < a + 2 {
+                    return Err(ControllersError::BadFragment {
+                        source_name: f.source.clone(),
+                        problem: format!("route segment {k} has fewer than 3 steps"),
+                    });
+                }
+                let rows: Vec<Vec<f64>> = poses[a..=b]
+                    .iter()
+                    .map(|p| pose_to_frame(*p, frames[k]).to_vec())
+                    .collect();
+                let traj = Trajectory::with_source(
+                    vec!["x".into(), "y".into(), "yaw".into()],
+                    f.times[a..=b].to_vec(),
+                    rows,
+                    format!("{} segment {k}", f.source),
+                )
+                .map_err(|e| dmp_err(action, format!("segment {k} of {}", f.source), e))?;
+                per_segment[k].push(traj);
+            }
+            let arm_rows: Vec<Vec<f64>> = f
+                .rows
+                .iter()
+                .map(|r| acols.iter().map(|&c| r[c]).collect())
+                .collect();
+            arm_demos.push(
+                Trajectory::with_source(
+                    cfg.arm_features.clone(),
+                    f.times.clone(),
+                    arm_rows,
+                    f.source.clone(),
+                )
+                .map_err(|e| dmp_err(action, format!("arm of {}", f.source), e))?,
+            );
+            let r0 = &f.rows[0];
+            if 0.5 * (r0[fcols[0]] + r0[fcols[1]]) < cfg.open_finger {
+                closed_votes += 1;
+            }
+        }
+        let base_cfg = DmpConfig::base_pose()
+            .with_basis(cfg.n_basis)
+            .with_smoothing_window(cfg.base_smoothing);
+        let mut segments = Vec::with_capacity(per_segment.len());
+        for (k, demos) in per_segment.iter().enumerate() {
+            segments.push(BaseSegment {
+                frame: kinds[k],
+                dmp: fit_dmp(action, &format!("route segment {k}"), &base_cfg, demos)?,
+            });
+        }
+        let arm = fit_dmp(
+            action,
+            "arm",
+            &DmpConfig::arm_torso()
+                .with_basis(cfg.n_basis)
+                .with_smoothing_window(cfg.arm_smoothing),
+            &arm_demos,
+        )?;
+        let grip_force = match cfg.grip_force {
+            Some(f) => f,
+            None => learned_grip_force(frags, cfg).unwrap_or(cfg.default_grip_force),
+        };
+        Ok(BaseModel {
+            segments,
+            arm,
+            gripper_closed: 2 * closed_votes > frags.len(),
+            grip_force,
+        })
+    }
+}
+
+pub(crate) fn dmp_err(
+    action: &str,
+    context: String,
+    e: planguard_dmp::DmpError,
+) -> ControllersError {
+    ControllersError::Dmp {
+        action: action.to_string(),
+        context,
+        source: Box::new(e),
+    }
+}
+
+/// Runs a [`BaseModel`] in the world (see the module docs of `controllers`).
+pub struct BaseController {
+    model: BaseModel,
+    cfg: ControllersConfig,
+    tracker: UnicycleTracker,
+    draw: EpisodeDraw,
+    dt: f64,
+    frames: Vec<[f64; 3]>,
+    /// Index into `model.segments` of each entry of `frames`.
+    seg_of_frame: Vec<usize>,
+    seg: usize,
+    runner: Option<DmpRunner>,
+    arm: Option<DmpRunner>,
+    filt: Option<[f64; 3]>,
+    goal: Pose2,
+    settle: usize,
+    after_end: f64,
+    base_done: bool,
+    hold: (f64, [f64; 7]),
+    failed: bool,
+}
+
+impl BaseController {
+    /// A controller for `model` in the map `draw`, at control period `dt`.
+    pub fn new(model: BaseModel, cfg: ControllersConfig, draw: EpisodeDraw, dt: f64) -> Self {
+        Self {
+            model,
+            cfg,
+            tracker: UnicycleTracker::default(),
+            draw,
+            dt,
+            frames: Vec::new(),
+            seg_of_frame: Vec::new(),
+            seg: 0,
+            runner: None,
+            arm: None,
+            filt: None,
+            goal: Pose2::default(),
+            settle: 0,
+            after_end: 0.0,
+            base_done: false,
+            hold: (0.0, [0.0; 7]),
+            failed: false,
+        }
+    }
+
+    /// Whether the controller could not start (a DMP refused its start state); it then holds
+    /// still and reports done.
+    pub fn failed(&self) -> bool {
+        self.failed
+    }
+
+    fn start_segment(&mut self, k: usize, pose: [f64; 3], vel: [f64; 3]) -> Result<()> {
+        let frame = self.frames[k];
+        let dmp = &self.model.segments[self.seg_of_frame[k]].dmp;
+        let mut local = pose_to_frame(pose, frame);
+        local[2] = nearest_equivalent_angle(wrap_angle(local[2]), dmp.default_start()[2]);
+        let (s, c) = frame[2].sin_cos();
+        let lv = [c * vel[0] + s * vel[1], -s * vel[0] + c * vel[1], vel[2]];
+        let spec = RolloutSpec::new()
+            .with_start(local.to_vec())
+            .with_start_velocity(lv.to_vec())
+            .with_dt(self.dt);
+        let r = dmp
+            .runner(&spec)
+            .map_err(|e| dmp_err("base", format!("segment {k}"), e))?;
+        self.runner = Some(r);
+        self.seg = k;
+        Ok(())
+    }
+
+    fn filter(&mut self, obs: &Observation) -> [f64; 3] {
+        let f = match self.filt {
+            None => obs.loc,
+            Some(f) => {
+                // Predict with odometry's twist, then blend in the localisation estimate.
+                let (v, w) = (obs.odom_twist[0], obs.odom_twist[1]);
+                let p = [
+                    f[0] + v * f[2].cos() * self.dt,
+                    f[1] + v * f[2].sin() * self.dt,
+                    f[2] + w * self.dt,
+                ];
+                let a = self.cfg.loc_filter;
+                [
+                    p[0] + a * (obs.loc[0] - p[0]),
+                    p[1] + a * (obs.loc[1] - p[1]),
+                    wrap_angle(p[2] + a * wrap_angle(obs.loc[2] - p[2])),
+                ]
+            }
+        };
+        self.filt = Some(f);
+        f
+    }
+
+    fn try_start(&mut self, obs: &Observation, t: &ActionTargets) -> Result<()> {
+        self.goal = t.base_goal;
+        let goal = [t.base_goal.x, t.base_goal.y, t.base_goal.yaw];
+        let frames = route_frames(&self.draw, [obs.loc[0], obs.loc[1]], goal);
+        let nseg = self.model.segments.len();
+        if frames.len() == nseg {
+            self.seg_of_frame = (0..nseg).collect();
+            self.frames = frames;
+        } else {
+            // The route needs another number of doorway passes than the demos made: only the
+            // goal segment can be reused (documented limitation).
+            self.seg_of_frame = vec![nseg - 1];
+            self.frames = vec![goal];
+        }
+        self.filt = None;
+        let pose = self.filter(obs);
+        self.start_segment(0, pose, [0.0; 3])?;
+        let mut a0 = vec![obs.torso];
+        a0.extend_from_slice(&obs.q);
+        let arm = self
+            .model
+            .arm
+            .runner(&RolloutSpec::new().with_start(a0).with_dt(self.dt))
+            .map_err(|e| dmp_err("base", "arm".into(), e))?;
+        self.arm = Some(arm);
+        Ok(())
+    }
+}
+
+impl ActionController for BaseController {
+    fn start(&mut self, obs: &Observation, targets: &ActionTargets) {
+        self.hold = (obs.torso, obs.q);
+        self.settle = 0;
+        self.after_end = 0.0;
+        self.base_done = false;
+        self.failed = self.try_start(obs, targets).is_err();
+    }
+
+    fn step(&mut self, obs: &Observation) -> ControlOutput {
+        let mut cmd = RobotCommand::hold(self.hold.0, self.hold.1);
+        cmd.gripper = if self.model.gripper_closed {
+            GripperCommand::Close {
+                force: self.model.grip_force,
+            }
+        } else {
+            GripperCommand::Open
+        };
+        if self.failed {
+            return ControlOutput {
+                command: cmd,
+                done: true,
+            };
+        }
+        let pose = self.filter(obs);
+        let mut arm_done = true;
+        if let Some(arm) = self.arm.as_mut() {
+            if let Ok(s) = arm.step(self.dt) {
+                cmd.torso = s.position[0];
+                cmd.arm.copy_from_slice(&s.position[1..8]);
+                self.hold = (cmd.torso, cmd.arm);
+            }
+            arm_done = arm.state().t >= arm.duration();
+        }
+        if !self.base_done {
+            let frame = self.frames[self.seg];
+            let (reference, velocity, t, tau) = {
+                let r = self.runner.as_mut().expect("started");
+                match r.step(self.dt) {
+                    Ok(s) => {
+                        let p = [s.position[0], s.position[1], s.position[2]];
+                        let v = [s.velocity[0], s.velocity[1], s.velocity[2]];
+                        (
+                            pose_from_frame(p, frame),
+                            velocity_from_frame(v, frame),
+                            s.t,
+                            r.duration(),
+                        )
+                    }
+                    Err(_) => {
+                        self.failed = true;
+                        return ControlOutput {
+                            command: cmd,
+                            done: true,
+                        };
+                    }
+                }
+            };
+            let c = self.tracker.command(reference, velocity, pose);
+            cmd.base_v = c.linear;
+            cmd.base_omega = c.angular;
+            if t >= tau {
+                if self.seg + 1 < self.frames.len() {
+                    if self
+                        .start_segment(self.seg + 1, reference, velocity)
+                        .is_err()
+                    {
+                        self.failed = true;
+                        return ControlOutput {
+                            command: cmd,
+                            done: true,
+                        };
+                    }
+                } else {
+                    self.after_end += self.dt;
+                    let d = (pose[0] - self.goal.x).hypot(pose[1] - self.goal.y);
+                    let e = wrap_angle(pose[2] - self.goal.yaw).abs();
+                    if d < self.cfg.arrive_pos && e < self.cfg.arrive_yaw {
+                        self.settle += 1;
+                    } else {
+                        self.settle = 0;
+                    }
+                    if self.settle >= self.cfg.settle_steps
+                        || self.after_end > self.cfg.settle_timeout
+                    {
+                        self.base_done = true;
+                    }
+                }
+            }
+        }
+        if self.base_done {
+            cmd.base_v = 0.0;
+            cmd.base_omega = 0.0;
+        }
+        ControlOutput {
+            command: cmd,
+            done: self.base_done && arm_done,
+        }
+    }
+}

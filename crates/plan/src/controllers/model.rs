@@ -1,0 +1,484 @@
+//! The learned controllers of a plan: configuration, fitting, the versioned JSON file and the
+//! [`ControllerFactory`] the simulator's runner uses.
+
+use super::arm::{ArmController, ArmModel, ObjectKind};
+use super::base::{dmp_err, BaseController, BaseModel};
+use super::error::{ControllersError, Result};
+use super::fragments::{ActionFragment, FragmentSet};
+use planguard_dmp::{Dmp, DmpConfig, Trajectory};
+use planguard_sim::{
+    ActionController, ActionKind, ActionTargets, ControlOutput, ControllerFactory, EpisodeDraw,
+    Observation, RobotCommand, RobotModel, Task, ARM_NAMES, STOW_ARM, WORK_TORSO,
+};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::Arc;
+
+/// The `format` tag of a controllers file.
+pub const CONTROLLERS_FORMAT: &str = "planguard-controllers";
+/// The version of the controllers file format this code reads and writes.
+pub const CONTROLLERS_VERSION: u64 = 1;
+
+/// How controllers are learned and run. Every threshold has a physical meaning; the defaults
+/// suit the simulated Fetch at 50 Hz. Use struct update syntax from `Default`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ControllersConfig {
+    /// Basis functions per DMP.
+    pub n_basis: usize,
+    /// State features of the base pose `(x, y, yaw)` (the localisation estimate).
+    pub base_features: Vec<String>,
+    /// State features of the torso and the 7 arm joints, torso first.
+    pub arm_features: Vec<String>,
+    /// State features of the two finger positions (m; 0.05 = open).
+    pub finger_features: Vec<String>,
+    /// Mean finger position under which the gripper counts as closed (m).
+    pub open_finger: f64,
+    /// Finger motion that marks the gripper event of an arm action (m).
+    pub gripper_event: f64,
+    /// Horizontal radius of the vertical line the descent follows (m).
+    pub descent_radius: f64,
+    /// Smallest descent that makes a separate `descend` phase (m).
+    pub min_descent: f64,
+    /// Rise of the gripper that marks the start of the lift / retreat (m).
+    pub lift_threshold: f64,
+    /// A base demo must pass this close to each doorway waypoint (m).
+    pub waypoint_max_distance: f64,
+    /// Grip force (N); `None` learns it from the demos' commands (`grip_force_command` while
+    /// `gripper_close_command` is set), or else uses `default_grip_force`.
+    pub grip_force: Option<f64>,
+    /// Command column holding the commanded grip force (N), if the fragments carry commands.
+    pub grip_force_command: String,
+    /// Command column that is 1 while the gripper is commanded closed.
+    pub gripper_close_command: String,
+    /// Smoothing window of the base-pose DMP fits (s): localisation noise would otherwise be
+    /// amplified by the finite differences into the forcing term.
+    pub base_smoothing: f64,
+    /// Smoothing window of the joint DMP fits (s).
+    pub arm_smoothing: f64,
+    /// Grip force when it cannot be learned (no closed-gripper samples) (N).
+    pub default_grip_force: f64,
+    /// Base arrival tolerance on the localised position (m).
+    pub arrive_pos: f64,
+    /// Base arrival tolerance on the heading (rad).
+    pub arrive_yaw: f64,
+    /// Consecutive steps within tolerance that end a base action.
+    pub settle_steps: usize,
+    /// Time after the last DMP's duration after which a base action ends anyway (s).
+    pub settle_timeout: f64,
+    /// Weight of a new localisation sample in the base pose filter (0..1).
+    pub loc_filter: f64,
+    /// Steps over which an arm action averages the localisation before planning.
+    pub loc_average_steps: usize,
+}
+
+impl Default for ControllersConfig {
+    fn default() -> Self {
+        let mut arm = vec!["torso_lift".to_string()];
+        arm.extend(ARM_NAMES.iter().map(|j| format!("{j}_pos")));
+        Self {
+            n_basis: 30,
+            base_features: vec!["loc_x".into(), "loc_y".into(), "loc_yaw".into()],
+            arm_features: arm,
+            finger_features: vec!["finger_r_pos".into(), "finger_l_pos".into()],
+            open_finger: 0.045,
+            gripper_event: 0.004,
+            descent_radius: 0.01,
+            min_descent: 0.02,
+            lift_threshold: 0.005,
+            waypoint_max_distance: 0.3,
+            grip_force: None,
+            grip_force_command: "cmd_grip_force".into(),
+            gripper_close_command: "cmd_gripper_close".into(),
+            base_smoothing: 0.3,
+            arm_smoothing: 0.1,
+            default_grip_force: 10.0,
+            arrive_pos: 0.012,
+            arrive_yaw: 0.012,
+            settle_steps: 10,
+            settle_timeout: 5.0,
+            loc_filter: 0.3,
+            loc_average_steps: 10,
+        }
+    }
+}
+
+impl ControllersConfig {
+    /// Checks the feature lists' lengths and that numbers are finite and positive.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |problem: String| ControllersError::BadFragment {
+            source_name: "controllers config".into(),
+            problem,
+        };
+        for (what, v, n) in [
+            ("base_features", &self.base_features, 3),
+            ("arm_features", &self.arm_features, 8),
+            ("finger_features", &self.finger_features, 2),
+        ] {
+            if v.len() != n {
+                return Err(bad(format!("{what} needs {n} names, got {}", v.len())));
+            }
+        }
+        if self.n_basis < 2 {
+            return Err(bad(format!("n_basis must be >= 2, got {}", self.n_basis)));
+        }
+        for (what, v) in [
+            ("open_finger", self.open_finger),
+            ("gripper_event", self.gripper_event),
+            ("descent_radius", self.descent_radius),
+            ("min_descent", self.min_descent),
+            ("lift_threshold", self.lift_threshold),
+            ("waypoint_max_distance", self.waypoint_max_distance),
+            ("default_grip_force", self.default_grip_force),
+            ("arrive_pos", self.arrive_pos),
+            ("arrive_yaw", self.arrive_yaw),
+            ("settle_timeout", self.settle_timeout),
+            ("loc_filter", self.loc_filter),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(bad(format!("{what} must be finite and > 0, got {v}")));
+            }
+        }
+        for (what, v) in [
+            ("base_smoothing", self.base_smoothing),
+            ("arm_smoothing", self.arm_smoothing),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(bad(format!("{what} must be finite and >= 0, got {v}")));
+            }
+        }
+        if let Some(f) = self.grip_force {
+            if !(f.is_finite() && f > 0.0 && f <= 60.0) {
+                return Err(bad(format!("grip_force must be in (0, 60] N, got {f}")));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Fits one DMP, mapping errors to the action and part.
+pub(crate) fn fit_dmp(
+    action: &str,
+    part: &str,
+    cfg: &DmpConfig,
+    demos: &[Trajectory],
+) -> Result<Dmp> {
+    Dmp::fit(cfg, demos).map_err(|e| dmp_err(action, part.to_string(), e))
+}
+
+/// The learned controller of one action label.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+#[allow(clippy::large_enum_variant)] // one per action label, never in hot collections
+pub enum LearnedController {
+    /// A base action (`move`, `transport`).
+    Base(BaseModel),
+    /// An arm action (`pick`, `place`).
+    Arm(ArmModel),
+}
+
+/// Which kind of controller an action kind gets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ActionModelKind {
+    /// Base-pose DMP segments.
+    Base,
+    /// Joint DMP phases relative to an object.
+    Arm(ObjectKind),
+}
+
+impl ActionModelKind {
+    /// The controller kind of an action label (`move`, `pick`, `transport`, `place`).
+    pub fn of_label(label: &str) -> Option<Self> {
+        match label {
+            "move" | "transport" => Some(Self::Base),
+            "pick" => Some(Self::Arm(ObjectKind::Cube)),
+            "place" => Some(Self::Arm(ObjectKind::PlacePoint)),
+            _ => None,
+        }
+    }
+}
+
+/// One controller per action label, learned from demonstration fragments; saved as versioned
+/// JSON (`{"format": "planguard-controllers", "version": 1, ...}`), embedded in plan bundles.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LearnedControllers {
+    /// The configuration they were learned (and are run) with.
+    pub config: ControllersConfig,
+    /// Controllers by action label.
+    pub actions: BTreeMap<String, LearnedController>,
+    /// Fragments used per label.
+    pub fragments_used: BTreeMap<String, usize>,
+}
+
+#[derive(Serialize)]
+struct FileOut<'a> {
+    format: &'a str,
+    version: u64,
+    #[serde(flatten)]
+    body: &'a LearnedControllers,
+}
+
+impl LearnedControllers {
+    /// Fits a controller for every label of `fragments` (an empty list for a label is an
+    /// error; an unknown label is an error). `model` gives the forward kinematics of the demos.
+    pub fn fit(
+        fragments: &FragmentSet,
+        model: &RobotModel,
+        cfg: &ControllersConfig,
+    ) -> Result<Self> {
+        cfg.validate()?;
+        if fragments.is_empty() {
+            return Err(ControllersError::NoFragments {
+                action: "any".into(),
+            });
+        }
+        let mut actions = BTreeMap::new();
+        let mut used = BTreeMap::new();
+        for (label, frags) in fragments {
+            let c = Self::fit_one(label, frags, model, cfg)?;
+            actions.insert(label.clone(), c);
+            used.insert(label.clone(), frags.len());
+        }
+        Ok(Self {
+            config: cfg.clone(),
+            actions,
+            fragments_used: used,
+        })
+    }
+
+    /// Fits the controller of one label.
+    pub fn fit_one(
+        label: &str,
+        frags: &[ActionFragment],
+        model: &RobotModel,
+        cfg: &ControllersConfig,
+    ) -> Result<LearnedController> {
+        if frags.is_empty() {
+            return Err(ControllersError::NoFragments {
+                action: label.to_string(),
+            });
+        }
+        match ActionModelKind::of_label(label) {
+            Some(ActionModelKind::Base) => {
+                Ok(LearnedController::Base(BaseModel::fit(label, frags, cfg)?))
+            }
+            Some(ActionModelKind::Arm(o)) => Ok(LearnedController::Arm(ArmModel::fit(
+                label, o, frags, model, cfg,
+            )?)),
+            None => Err(ControllersError::UnknownAction {
+                label: label.to_string(),
+                learned: "move, pick, transport, place".into(),
+            }),
+        }
+    }
+
+    /// Errors unless every action of `task` has a controller (and vice versa `fragments` must
+    /// be given for each of its labels when fitting).
+    pub fn check_task(&self, task: &Task) -> Result<()> {
+        for a in &task.actions {
+            let l = a.kind.label();
+            if !self.actions.contains_key(l) {
+                return Err(ControllersError::UnknownAction {
+                    label: l.to_string(),
+                    learned: self.actions.keys().cloned().collect::<Vec<_>>().join(", "),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The file text (pretty JSON; floats in shortest round-trip form, so a load gives the
+    /// same bits back).
+    pub fn to_json_string(&self) -> String {
+        serde_json::to_string_pretty(&FileOut {
+            format: CONTROLLERS_FORMAT,
+            version: CONTROLLERS_VERSION,
+            body: self,
+        })
+        .expect("controllers always serialise")
+    }
+
+    /// Parses file text (`source` names the file in errors) and validates every DMP.
+    pub fn from_json_str(text: &str, source: &Path) -> Result<Self> {
+        let path = source.to_path_buf();
+        let v: serde_json::Value =
+            serde_json::from_str(text).map_err(|e| ControllersError::Parse {
+                path: path.clone(),
+                message: format!("not JSON: {e}"),
+            })?;
+        let fmt = v.get("format").and_then(|f| f.as_str());
+        if fmt != Some(CONTROLLERS_FORMAT) {
+            return Err(ControllersError::Format {
+                path,
+                message: format!(
+                    "format is {}, expected \"{CONTROLLERS_FORMAT}\"",
+                    v.get("format").map_or("missing".into(), |f| f.to_string())
+                ),
+            });
+        }
+        match v.get("version").and_then(|x| x.as_u64()) {
+            Some(CONTROLLERS_VERSION) => {}
+            other => {
+                return Err(ControllersError::Format {
+                    path,
+                    message: format!(
+                        "version {}, this build reads version {CONTROLLERS_VERSION}",
+                        other.map_or("missing".into(), |o| o.to_string())
+                    ),
+                })
+            }
+        }
+        let mut body = v;
+        if let Some(o) = body.as_object_mut() {
+            o.remove("format");
+            o.remove("version");
+        }
+        let c: LearnedControllers =
+            serde_json::from_value(body).map_err(|e| ControllersError::Parse {
+                path: path.clone(),
+                message: e.to_string(),
+            })?;
+        c.config.validate().map_err(|e| ControllersError::Parse {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
+        let src = path.display().to_string();
+        for (label, a) in &c.actions {
+            let dmps: Vec<&Dmp> = match a {
+                LearnedController::Base(b) => b
+                    .segments
+                    .iter()
+                    .map(|s| &s.dmp)
+                    .chain(std::iter::once(&b.arm))
+                    .collect(),
+                LearnedController::Arm(m) => m.phases.iter().map(|p| &p.dmp).collect(),
+            };
+            if dmps.is_empty() {
+                return Err(ControllersError::Parse {
+                    path: path.clone(),
+                    message: format!("action `{label}` has no DMP"),
+                });
+            }
+            for d in dmps {
+                d.validate(&src).map_err(|e| ControllersError::Parse {
+                    path: path.clone(),
+                    message: format!("action `{label}`: {e}"),
+                })?;
+            }
+            match a {
+                LearnedController::Base(b)
+                    if b.arm.dof() != 8 || b.segments.iter().any(|s| s.dmp.dof() != 3) =>
+                {
+                    return Err(ControllersError::Parse {
+                        path: path.clone(),
+                        message: format!(
+                            "action `{label}`: base DMPs need 3 DoFs and the arm DMP 8"
+                        ),
+                    })
+                }
+                LearnedController::Arm(m) if m.phases.iter().any(|p| p.dmp.dof() != 8) => {
+                    return Err(ControllersError::Parse {
+                        path: path.clone(),
+                        message: format!("action `{label}`: arm phase DMPs need 8 DoFs"),
+                    })
+                }
+                _ => {}
+            }
+        }
+        Ok(c)
+    }
+
+    /// Writes the file atomically (temporary file, then rename).
+    pub fn save_json(&self, path: impl AsRef<Path>) -> Result<()> {
+        let path = path.as_ref();
+        let tmp = path.with_extension("json.tmp");
+        let io = |source| ControllersError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        std::fs::write(&tmp, self.to_json_string()).map_err(io)?;
+        std::fs::rename(&tmp, path).map_err(io)
+    }
+
+    /// Reads and validates a file.
+    pub fn load_json(path: impl AsRef<Path>) -> Result<Self> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|source| ControllersError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_json_str(&text, path)
+    }
+
+    /// The controller of action `kind` as a boxed [`ActionController`] (a controller that stops
+    /// at once if the label was not learned; use [`LearnedControllers::check_task`] first).
+    pub fn controller(
+        &self,
+        kind: ActionKind,
+        robot: &RobotModel,
+        draw: &EpisodeDraw,
+        dt: f64,
+    ) -> Box<dyn ActionController> {
+        match self.actions.get(kind.label()) {
+            Some(LearnedController::Base(b)) => Box::new(BaseController::new(
+                b.clone(),
+                self.config.clone(),
+                draw.clone(),
+                dt,
+            )),
+            Some(LearnedController::Arm(a)) => Box::new(ArmController::new(
+                a.clone(),
+                robot.clone(),
+                self.config.clone(),
+                dt,
+            )),
+            None => Box::new(Missing),
+        }
+    }
+}
+
+/// Stands still and reports done at once: the action has no learned controller.
+struct Missing;
+
+impl ActionController for Missing {
+    fn start(&mut self, _obs: &Observation, _targets: &ActionTargets) {}
+    fn step(&mut self, obs: &Observation) -> ControlOutput {
+        let _ = (STOW_ARM, WORK_TORSO);
+        ControlOutput {
+            command: RobotCommand::hold(obs.torso, obs.q),
+            done: true,
+        }
+    }
+}
+
+/// Makes the learned controllers for the simulator's episode runner, in place of
+/// [`planguard_sim::ScriptedFactory`].
+pub struct LearnedFactory {
+    controllers: Arc<LearnedControllers>,
+    robot: RobotModel,
+    dt: f64,
+}
+
+impl LearnedFactory {
+    /// A factory for `controllers` on `robot` at control period `dt` (s).
+    pub fn new(controllers: Arc<LearnedControllers>, robot: RobotModel, dt: f64) -> Self {
+        Self {
+            controllers,
+            robot,
+            dt,
+        }
+    }
+}
+
+impl ControllerFactory for LearnedFactory {
+    fn make(
+        &mut self,
+        _index: usize,
+        targets: &ActionTargets,
+        draw: &EpisodeDraw,
+    ) -> Box<dyn ActionController> {
+        self.controllers
+            .controller(targets.kind, &self.robot, draw, self.dt)
+    }
+}
