@@ -1,1 +1,647 @@
-//! See the crate documentation.
+//! The failure-aware plan as a folder a user keeps, inspects and ships (paper, section 3.1:
+//! `Pi = <a_1..a_K>`, each action with its `Controller_a` and `Detector_a`).
+//!
+//! ```text
+//! PLAN/
+//!   plan.json               format, version, task, actions (kind, controller, detector),
+//!                           feature layout, window length, thresholds, provenance, checksums
+//!   controllers.json        the learned DMP controllers (absent for scripted controllers)
+//!   detectors/<kind>/       one fine-tuned Detector per action kind (planguard-nn files:
+//!                           config.json + weights.safetensors)
+//! ```
+//!
+//! Every file other than `plan.json` has an FNV-1a 64 checksum in `plan.json`. It guards
+//! integrity (a partial copy, an edited or swapped weight file), not security: anyone can
+//! recompute it. [`FailureAwarePlan::load`] checks the format version, the checksums, that the
+//! feature layout is the one the simulated world produces, and that every detector fits it.
+//! [`FailureAwarePlan::save`] writes into a temporary folder and renames it into place, so a
+//! bundle is never half-written.
+
+mod error;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use planguard_nn::{load_detector, save_detector, Detector};
+use planguard_sim::{ActionKind, FeatureLayout, RobotModel, Scenario, SkillParams, Task};
+use serde::{Deserialize, Serialize};
+
+pub use error::{PlanError, Result};
+
+use crate::controllers::LearnedControllers;
+use crate::executor::{execute, Controllers, DetectorSet, ExecuteOptions, ExecutionReport};
+
+/// The `format` tag of plan.json.
+pub const PLAN_FORMAT: &str = "planguard-plan";
+/// The plan.json format version this build reads and writes.
+pub const PLAN_VERSION: u64 = 1;
+/// The manifest file name.
+pub const PLAN_FILE: &str = "plan.json";
+/// The controllers file name.
+pub const CONTROLLERS_FILE: &str = "controllers.json";
+/// The folder of the detectors.
+pub const DETECTORS_DIR: &str = "detectors";
+
+/// FNV-1a 64 of `bytes` as 16 hex digits: an integrity check, not a cryptographic hash.
+pub fn fnv1a64(bytes: &[u8]) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= *b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    format!("{h:016x}")
+}
+
+/// One action of the plan.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlanAction {
+    /// Its name in the task (`move`, `pick_2`, ...).
+    pub name: String,
+    /// Its kind.
+    pub kind: ActionKind,
+    /// The scene object it acts on.
+    pub target: String,
+    /// The controller: `controllers.json#<kind>` or `scripted:<kind>`.
+    pub controller: String,
+    /// The detector folder, relative to the bundle (`detectors/<kind>`).
+    pub detector: String,
+}
+
+/// Where the controllers come from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum ControllerRef {
+    /// Learned DMPs in this file of the bundle.
+    Learned {
+        /// File name in the bundle.
+        file: String,
+    },
+    /// The simulator's scripted skills with these parameters.
+    Scripted {
+        /// Skill parameters.
+        params: SkillParams,
+    },
+}
+
+/// Where a plan came from.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct PlanProvenance {
+    /// Datasets used, by role (`random`, `demos`).
+    pub datasets: BTreeMap<String, String>,
+    /// Seeds used, by stage.
+    pub seeds: BTreeMap<String, u64>,
+    /// planguard version that wrote the plan.
+    pub tool_version: String,
+    /// Wall seconds per stage.
+    pub timings_s: BTreeMap<String, f64>,
+    /// Free notes (e.g. which stages fell back to something simpler, and why).
+    pub notes: Vec<String>,
+    /// Settings and scores of the learning run (segmentation scores, fine-tuning curves).
+    #[serde(default)]
+    pub learning: serde_json::Value,
+    /// The plan this one was composed from (`plan compose`).
+    #[serde(default)]
+    pub composed_from: Option<String>,
+}
+
+/// The content of plan.json.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlanManifest {
+    /// Always [`PLAN_FORMAT`].
+    pub format: String,
+    /// [`PLAN_VERSION`].
+    pub version: u64,
+    /// The task the plan executes.
+    pub task: Task,
+    /// The actions in order.
+    pub actions: Vec<PlanAction>,
+    /// State feature names the detectors read, in order.
+    pub features: Vec<String>,
+    /// Whether the features include the object-perception group (the world's setting).
+    pub object_perception: bool,
+    /// Steps per detector window.
+    pub window_len: usize,
+    /// Decision threshold of each detector, by kind.
+    pub thresholds: BTreeMap<String, f64>,
+    /// The controllers.
+    pub controllers: ControllerRef,
+    /// Provenance.
+    pub provenance: PlanProvenance,
+    /// Checksum (FNV-1a 64, hex) of every other file, by path relative to the bundle.
+    pub files: BTreeMap<String, String>,
+}
+
+/// A failure-aware plan: the task, a controller and a Detector per action kind.
+#[derive(Debug, Clone)]
+pub struct FailureAwarePlan {
+    manifest: PlanManifest,
+    detectors: DetectorSet,
+    controllers: Controllers,
+}
+
+fn kinds_of(task: &Task) -> Vec<ActionKind> {
+    let mut k: Vec<ActionKind> = task.actions.iter().map(|a| a.kind).collect();
+    k.sort();
+    k.dedup();
+    k
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> PlanError + '_ {
+    move |e| PlanError::io(path, e)
+}
+
+fn actions_for(task: &Task, controllers: &ControllerRef) -> Vec<PlanAction> {
+    task.actions
+        .iter()
+        .map(|a| PlanAction {
+            name: a.display_name(),
+            kind: a.kind,
+            target: a.target.clone(),
+            controller: match controllers {
+                ControllerRef::Learned { file } => format!("{file}#{}", a.kind),
+                ControllerRef::Scripted { .. } => format!("scripted:{}", a.kind),
+            },
+            detector: format!("{DETECTORS_DIR}/{}", a.kind),
+        })
+        .collect()
+}
+
+impl FailureAwarePlan {
+    /// Assembles a plan for `task` from detectors and controllers (checks that every action kind
+    /// of the task has both, and that the detectors read the world's feature layout).
+    pub fn new(
+        task: Task,
+        detectors: BTreeMap<ActionKind, Detector>,
+        controllers: Controllers,
+        object_perception: bool,
+        provenance: PlanProvenance,
+    ) -> Result<Self> {
+        let features = FeatureLayout::new(object_perception).names();
+        let set = DetectorSet::new(detectors)?;
+        if set.input_dim() != features.len() {
+            return Err(PlanError::FeatureLayout {
+                context: "detectors".into(),
+                message: format!(
+                    "they read {} features, the world (object perception {}) has {}",
+                    set.input_dim(),
+                    object_perception,
+                    features.len()
+                ),
+            });
+        }
+        let cref = match &controllers {
+            Controllers::Learned(_) => ControllerRef::Learned {
+                file: CONTROLLERS_FILE.into(),
+            },
+            Controllers::Scripted(p) => ControllerRef::Scripted { params: p.clone() },
+        };
+        let manifest = PlanManifest {
+            format: PLAN_FORMAT.into(),
+            version: PLAN_VERSION,
+            actions: actions_for(&task, &cref),
+            task,
+            features,
+            object_perception,
+            window_len: planguard_nn_window(&set),
+            thresholds: set
+                .detectors()
+                .iter()
+                .map(|(k, d)| (k.label().to_string(), d.threshold))
+                .collect(),
+            controllers: cref,
+            provenance,
+            files: BTreeMap::new(),
+        };
+        let plan = Self {
+            manifest,
+            detectors: set,
+            controllers,
+        };
+        plan.check_task(&plan.manifest.task.clone())?;
+        Ok(plan)
+    }
+
+    /// The manifest (what plan.json holds).
+    pub fn manifest(&self) -> &PlanManifest {
+        &self.manifest
+    }
+
+    /// The task.
+    pub fn task(&self) -> &Task {
+        &self.manifest.task
+    }
+
+    /// The Detector of an action kind (`Detector_move` serves every move of the plan).
+    pub fn detector(&self, kind: ActionKind) -> Option<&Detector> {
+        self.detectors.get(kind)
+    }
+
+    /// All detectors, as the executor's checker.
+    pub fn detectors(&self) -> &DetectorSet {
+        &self.detectors
+    }
+
+    /// The controllers.
+    pub fn controllers(&self) -> &Controllers {
+        &self.controllers
+    }
+
+    /// Errors unless every action kind of `task` has a detector and a controller.
+    pub fn check_task(&self, task: &Task) -> Result<()> {
+        for k in kinds_of(task) {
+            if self.detectors.get(k).is_none() {
+                return Err(PlanError::UnknownKind {
+                    context: format!("task `{}`", task.name),
+                    what: "detector".into(),
+                    kind: k.label().into(),
+                    available: self
+                        .detectors
+                        .detectors()
+                        .keys()
+                        .map(|k| k.label())
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                });
+            }
+        }
+        self.controllers.check_task(task)
+    }
+
+    /// A plan for a longer `task` reusing this plan's per-kind controllers and detectors (paper
+    /// section 4.5: `Detector_move` serves `move_1` and `move_2`), without retraining.
+    pub fn compose(&self, task: &Task, source: &str) -> Result<Self> {
+        self.check_task(task)?;
+        let used = kinds_of(task);
+        let detectors: BTreeMap<ActionKind, Detector> = self
+            .detectors
+            .detectors()
+            .iter()
+            .filter(|(k, _)| used.contains(k))
+            .map(|(k, d)| (*k, d.clone()))
+            .collect();
+        let mut prov = self.manifest.provenance.clone();
+        prov.composed_from = Some(source.to_string());
+        prov.notes.push(format!(
+            "composed for task `{}` from the plan of task `{}` without retraining",
+            task.name, self.manifest.task.name
+        ));
+        Self::new(
+            task.clone(),
+            detectors,
+            self.controllers.clone(),
+            self.manifest.object_perception,
+            prov,
+        )
+    }
+
+    /// Executes the plan's own task in worlds drawn from `scenario`.
+    pub fn execute(
+        &self,
+        robot: &RobotModel,
+        scenario: &Scenario,
+        options: &ExecuteOptions,
+    ) -> Result<ExecutionReport> {
+        self.execute_task(robot, scenario, self.task(), options, &|| {})
+    }
+
+    /// Executes `task` (which must only use the plan's action kinds) with progress.
+    pub fn execute_task(
+        &self,
+        robot: &RobotModel,
+        scenario: &Scenario,
+        task: &Task,
+        options: &ExecuteOptions,
+        progress: &(dyn Fn() + Sync),
+    ) -> Result<ExecutionReport> {
+        self.check_task(task)?;
+        if options.episode.world.object_perception != self.manifest.object_perception {
+            return Err(PlanError::FeatureLayout {
+                context: "execute".into(),
+                message: format!(
+                    "the plan's detectors read object perception = {}, the world is set to {}",
+                    self.manifest.object_perception, options.episode.world.object_perception
+                ),
+            });
+        }
+        execute(
+            robot,
+            scenario,
+            task,
+            &self.controllers,
+            &self.detectors,
+            options,
+            progress,
+        )
+    }
+
+    /// Writes the bundle to `dir` atomically (a temporary sibling folder renamed into place).
+    /// An existing `dir` is replaced only if it is a plan bundle (holds plan.json) or empty.
+    pub fn save(&self, dir: &Path) -> Result<()> {
+        if dir.exists() {
+            let is_plan = dir.join(PLAN_FILE).is_file();
+            let empty = std::fs::read_dir(dir).map_err(io(dir))?.next().is_none();
+            if !is_plan && !empty {
+                return Err(PlanError::InvalidArgument {
+                    what: "output folder".into(),
+                    problem: format!(
+                        "{} exists and is not a plan bundle (no {PLAN_FILE}); refusing to replace it",
+                        dir.display()
+                    ),
+                });
+            }
+        }
+        let parent = match dir.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        std::fs::create_dir_all(&parent).map_err(io(&parent))?;
+        let name = dir
+            .file_name()
+            .map(|n| n.to_string_lossy().to_string())
+            .ok_or_else(|| PlanError::InvalidArgument {
+                what: "output folder".into(),
+                problem: format!("{} has no folder name", dir.display()),
+            })?;
+        let tmp = parent.join(format!(".{name}.tmp-{}", std::process::id()));
+        if tmp.exists() {
+            std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
+        }
+        std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
+        let r = self.write_into(&tmp);
+        if let Err(e) = r {
+            let _ = std::fs::remove_dir_all(&tmp);
+            return Err(e);
+        }
+        if dir.exists() {
+            let old = parent.join(format!(".{name}.old-{}", std::process::id()));
+            if old.exists() {
+                std::fs::remove_dir_all(&old).map_err(io(&old))?;
+            }
+            std::fs::rename(dir, &old).map_err(io(dir))?;
+            std::fs::rename(&tmp, dir).map_err(io(dir))?;
+            std::fs::remove_dir_all(&old).map_err(io(&old))?;
+        } else {
+            std::fs::rename(&tmp, dir).map_err(io(dir))?;
+        }
+        Ok(())
+    }
+
+    fn write_into(&self, dir: &Path) -> Result<()> {
+        let mut files = BTreeMap::new();
+        if let Controllers::Learned(c) = &self.controllers {
+            let p = dir.join(CONTROLLERS_FILE);
+            let text = c.to_json_string();
+            std::fs::write(&p, text.as_bytes()).map_err(io(&p))?;
+            files.insert(CONTROLLERS_FILE.to_string(), fnv1a64(text.as_bytes()));
+        }
+        for (k, d) in self.detectors.detectors() {
+            let rel = format!("{DETECTORS_DIR}/{k}");
+            let ddir = dir.join(&rel);
+            save_detector(d, &ddir)
+                .map_err(|e| PlanError::nn(format!("saving detector `{k}`"), e))?;
+            let mut names: Vec<String> = std::fs::read_dir(&ddir)
+                .map_err(io(&ddir))?
+                .filter_map(|e| e.ok())
+                .filter(|e| e.path().is_file())
+                .map(|e| e.file_name().to_string_lossy().to_string())
+                .collect();
+            names.sort();
+            for n in names {
+                let p = ddir.join(&n);
+                let bytes = std::fs::read(&p).map_err(io(&p))?;
+                files.insert(format!("{rel}/{n}"), fnv1a64(&bytes));
+            }
+        }
+        let mut m = self.manifest.clone();
+        m.files = files;
+        let text = serde_json::to_string_pretty(&m).map_err(|e| {
+            PlanError::format(dir.join(PLAN_FILE), format!("cannot serialise: {e}"))
+        })?;
+        let p = dir.join(PLAN_FILE);
+        std::fs::write(&p, text).map_err(io(&p))
+    }
+
+    /// Reads and checks a bundle: format and version, every listed file present with its
+    /// checksum, the feature layout against the world's, the detectors against the layout, the
+    /// controllers against the task.
+    pub fn load(dir: impl AsRef<Path>) -> Result<Self> {
+        let dir = dir.as_ref();
+        let mpath = dir.join(PLAN_FILE);
+        let text = std::fs::read(&mpath).map_err(io(&mpath))?;
+        let v: serde_json::Value = serde_json::from_slice(&text)
+            .map_err(|e| PlanError::format(&mpath, format!("not JSON: {e}")))?;
+        if v.get("format").and_then(|f| f.as_str()) != Some(PLAN_FORMAT) {
+            return Err(PlanError::format(
+                &mpath,
+                format!(
+                    "format is {}, expected \"{PLAN_FORMAT}\"",
+                    v.get("format").map_or("missing".into(), |f| f.to_string())
+                ),
+            ));
+        }
+        match v.get("version").and_then(|x| x.as_u64()) {
+            Some(PLAN_VERSION) => {}
+            Some(found) => {
+                return Err(PlanError::Version {
+                    path: mpath,
+                    found,
+                    expected: PLAN_VERSION,
+                })
+            }
+            None => return Err(PlanError::format(&mpath, "no version")),
+        }
+        let m: PlanManifest =
+            serde_json::from_value(v).map_err(|e| PlanError::format(&mpath, e.to_string()))?;
+        for (rel, sum) in &m.files {
+            if rel.contains("..") || Path::new(rel).is_absolute() {
+                return Err(PlanError::format(
+                    &mpath,
+                    format!("file path `{rel}` leaves the bundle"),
+                ));
+            }
+            let p = dir.join(rel);
+            if !p.is_file() {
+                return Err(PlanError::Missing { path: p });
+            }
+            let bytes = std::fs::read(&p).map_err(io(&p))?;
+            let found = fnv1a64(&bytes);
+            if &found != sum {
+                return Err(PlanError::Checksum {
+                    path: p,
+                    expected: sum.clone(),
+                    found,
+                });
+            }
+        }
+        let world = FeatureLayout::new(m.object_perception).names();
+        if world != m.features {
+            let first = world
+                .iter()
+                .zip(&m.features)
+                .position(|(a, b)| a != b)
+                .unwrap_or(world.len().min(m.features.len()));
+            return Err(PlanError::FeatureLayout {
+                context: mpath.display().to_string(),
+                message: format!(
+                    "the plan lists {} features, the world has {} (first difference at {first}: plan `{}`, world `{}`)",
+                    m.features.len(),
+                    world.len(),
+                    m.features.get(first).map_or("-", |s| s.as_str()),
+                    world.get(first).map_or("-", |s| s.as_str()),
+                ),
+            });
+        }
+        let mut detectors = BTreeMap::new();
+        for a in &m.actions {
+            if detectors.contains_key(&a.kind) {
+                continue;
+            }
+            let ddir = dir.join(&a.detector);
+            let listed = m
+                .files
+                .keys()
+                .any(|f| f.starts_with(&format!("{}/", a.detector)));
+            if !listed {
+                return Err(PlanError::format(
+                    &mpath,
+                    format!(
+                        "action `{}` uses detector {} whose files have no checksum",
+                        a.name, a.detector
+                    ),
+                ));
+            }
+            let d = load_detector(&ddir)
+                .map_err(|e| PlanError::nn(format!("loading {}", ddir.display()), e))?;
+            let c = &d.model().config;
+            if c.input_dim != m.features.len() || c.window_len != m.window_len {
+                return Err(PlanError::FeatureLayout {
+                    context: ddir.display().to_string(),
+                    message: format!(
+                        "detector reads {} x {}, plan.json says {} x {}",
+                        c.window_len,
+                        c.input_dim,
+                        m.window_len,
+                        m.features.len()
+                    ),
+                });
+            }
+            detectors.insert(a.kind, d);
+        }
+        let controllers = match &m.controllers {
+            ControllerRef::Scripted { params } => Controllers::Scripted(params.clone()),
+            ControllerRef::Learned { file } => {
+                if !m.files.contains_key(file) {
+                    return Err(PlanError::format(
+                        &mpath,
+                        format!("controllers file {file} has no checksum"),
+                    ));
+                }
+                let p = dir.join(file);
+                let c = LearnedControllers::load_json(&p)
+                    .map_err(|e| PlanError::controllers(format!("loading {}", p.display()), e))?;
+                Controllers::Learned(Arc::new(c))
+            }
+        };
+        let set = DetectorSet::new(detectors)?;
+        let plan = Self {
+            manifest: m,
+            detectors: set,
+            controllers,
+        };
+        plan.check_task(&plan.manifest.task.clone())?;
+        Ok(plan)
+    }
+
+    /// A readable description (for `planguard plan show`).
+    pub fn describe(&self) -> String {
+        use std::fmt::Write as _;
+        let m = &self.manifest;
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            "failure-aware plan for task `{}` ({} actions, format {} v{})",
+            m.task.name,
+            m.actions.len(),
+            m.format,
+            m.version
+        );
+        let _ = writeln!(s, "\n  #  action        kind       target    controller                detector (threshold)");
+        for (i, a) in m.actions.iter().enumerate() {
+            let _ = writeln!(
+                s,
+                "  {:<2} {:<13} {:<10} {:<9} {:<25} {} ({:.2})",
+                i + 1,
+                a.name,
+                a.kind.label(),
+                a.target,
+                a.controller,
+                a.detector,
+                m.thresholds
+                    .get(a.kind.label())
+                    .copied()
+                    .unwrap_or(f64::NAN)
+            );
+        }
+        let _ = writeln!(
+            s,
+            "\n  detectors read {} state features (object perception: {}), windows of {} steps",
+            m.features.len(),
+            m.object_perception,
+            m.window_len
+        );
+        for (k, d) in self.detectors.detectors() {
+            let c = &d.model().config;
+            let _ = writeln!(
+                s,
+                "    Detector_{k}: transformer d_model {} heads {} layers {} ff {}",
+                c.d_model, c.heads, c.layers, c.ff_dim
+            );
+        }
+        let ctrl = match &m.controllers {
+            ControllerRef::Learned { file } => format!("learned DMPs in {file}"),
+            ControllerRef::Scripted { .. } => "scripted skills (no learned controllers)".into(),
+        };
+        let _ = writeln!(s, "  controllers: {ctrl}");
+        let p = &m.provenance;
+        let _ = writeln!(s, "\n  provenance (planguard {}):", p.tool_version);
+        for (k, v) in &p.datasets {
+            let _ = writeln!(s, "    dataset {k}: {v}");
+        }
+        for (k, v) in &p.seeds {
+            let _ = writeln!(s, "    seed {k}: {v}");
+        }
+        for (k, v) in &p.timings_s {
+            let _ = writeln!(s, "    time {k}: {v:.1} s");
+        }
+        if let Some(c) = &p.composed_from {
+            let _ = writeln!(s, "    composed from: {c}");
+        }
+        for n in &p.notes {
+            let _ = writeln!(s, "    note: {n}");
+        }
+        let _ = writeln!(s, "\n  files ({} checksummed, FNV-1a 64):", m.files.len());
+        for (f, h) in &m.files {
+            let _ = writeln!(s, "    {h}  {f}");
+        }
+        s
+    }
+}
+
+fn planguard_nn_window(set: &DetectorSet) -> usize {
+    use crate::executor::ActionChecker;
+    set.window_len()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fnv1a64_matches_reference_values() {
+        // Published FNV-1a 64 test vectors.
+        assert_eq!(fnv1a64(b""), "cbf29ce484222325");
+        assert_eq!(fnv1a64(b"a"), "af63dc4c8601ec8c");
+        assert_eq!(fnv1a64(b"foobar"), "85944171f73967e8");
+    }
+}

@@ -1,1 +1,968 @@
-//! See the crate documentation.
+//! The executor of a failure-aware plan (paper, sections 3.1 and 4.2): the actions run in order
+//! with their controllers; after each action the Detector of its kind judges the end-stage
+//! window of the action's *sensor* states, and on "failure" the execution stops.
+//!
+//! The supervisor's ground truth (the simulator's [`ActionOutcome`]) is recorded beside every
+//! verdict, for scoring only: the decision to go on, stop or retry is taken from the verdict
+//! alone. Every check becomes a [`Judgement`] with the paper's meanings (TN = a failure
+//! correctly detected), and all executions together give the paper's [`TableRow`].
+//!
+//! Beyond the paper:
+//! - **Recovery** ([`Recovery::Retry`]): a detected failure of a retryable action (by default
+//!   `move` and `pick`) makes the runner start the same action again with a fresh controller
+//!   from the current state, up to N times per action. A failed `transport` or `place` is not
+//!   retried (going back for a dropped cube is not implemented): the execution stops and the
+//!   trace says so.
+//! - **Online monitoring** ([`Monitor::Online`]): every `period_s` during an action, the running
+//!   action's Detector also judges the last `window_s` seconds of states; an alarm ends the
+//!   action at once (then stops the execution, or retries it). The delay from the physical
+//!   failure (the supervisor's `lost_at` / `collision_at`) to the alarm and the false alarms per
+//!   action-second are measured.
+//!
+//! Executions run in parallel over rayon's global pool; each depends only on
+//! `(options.seed, run index)`, so results are the same bit for bit whatever the thread count.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use planguard_eval::{ConfusionCounts, ErrorCount, IntervalPostcondition, Judgement, TableRow};
+use planguard_nn::{resample, stage_window, Detector, Sequence, Stage, Verdict, Window};
+use planguard_sim::{
+    episode_seed, run_draw_observed, ActionKind, ActionOutcome, AfterAction, ControllerFactory,
+    EpisodeConfig, EpisodeObserver, EpisodeRecord, RobotModel, Scenario, ScriptedFactory,
+    SkillParams, StepDecision, StepView, Task,
+};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::bundle::{PlanError, Result};
+use crate::controllers::{LearnedControllers, LearnedFactory};
+
+/// What happens after a detected failure.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Recovery {
+    /// Stop the execution (the paper's behaviour).
+    #[default]
+    None,
+    /// Re-attempt a failed retryable action up to this many times, then stop.
+    Retry(u32),
+}
+
+impl std::str::FromStr for Recovery {
+    type Err = PlanError;
+    /// `none` or `retry:N`.
+    fn from_str(s: &str) -> Result<Self> {
+        let bad = || PlanError::InvalidArgument {
+            what: "recovery".into(),
+            problem: format!("`{s}`: expected `none` or `retry:N` (N >= 1)"),
+        };
+        if s == "none" {
+            return Ok(Recovery::None);
+        }
+        let n = s.strip_prefix("retry:").ok_or_else(bad)?;
+        match n.parse::<u32>() {
+            Ok(n) if n >= 1 => Ok(Recovery::Retry(n)),
+            _ => Err(bad()),
+        }
+    }
+}
+
+impl std::fmt::Display for Recovery {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Recovery::None => f.write_str("none"),
+            Recovery::Retry(n) => write!(f, "retry:{n}"),
+        }
+    }
+}
+
+/// When the detectors judge.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Monitor {
+    /// Once, at the end of each action (the paper).
+    #[default]
+    End,
+    /// Also during each action: every `period_s`, on the last `window_s` seconds of states.
+    Online {
+        /// Seconds between two online checks.
+        period_s: f64,
+        /// Seconds of states in each online window.
+        window_s: f64,
+    },
+}
+
+impl std::str::FromStr for Monitor {
+    type Err = PlanError;
+    /// `end`, `online` (every 0.1 s on the last 1 s) or `online:SECONDS`.
+    fn from_str(s: &str) -> Result<Self> {
+        let bad = || PlanError::InvalidArgument {
+            what: "monitor".into(),
+            problem: format!("`{s}`: expected `end`, `online` or `online:SECONDS` (> 0)"),
+        };
+        match s {
+            "end" => Ok(Monitor::End),
+            "online" => Ok(Monitor::Online {
+                period_s: 0.1,
+                window_s: 1.0,
+            }),
+            _ => {
+                let p = s.strip_prefix("online:").ok_or_else(bad)?;
+                match p.parse::<f64>() {
+                    Ok(p) if p.is_finite() && p > 0.0 => Ok(Monitor::Online {
+                        period_s: p,
+                        window_s: 1.0,
+                    }),
+                    _ => Err(bad()),
+                }
+            }
+        }
+    }
+}
+
+/// How to execute a plan. `Default`: 50 runs, seed 0, no recovery, end-of-action checks, the
+/// default world and skills, `move` and `pick` retryable.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExecuteOptions {
+    /// Number of executions.
+    pub runs: usize,
+    /// Base seed: execution `i` draws its world and controller noise from `episode_seed(seed, i)`.
+    pub seed: u64,
+    /// Recovery policy.
+    pub recover: Recovery,
+    /// When the detectors judge.
+    pub monitor: Monitor,
+    /// World, skills and supervisor settings (`stop_on_failure` is forced off: the detector
+    /// decides, not the truth).
+    pub episode: EpisodeConfig,
+    /// Action kinds that [`Recovery::Retry`] re-attempts.
+    pub retryable: Vec<ActionKind>,
+}
+
+impl Default for ExecuteOptions {
+    fn default() -> Self {
+        Self {
+            runs: 50,
+            seed: 0,
+            recover: Recovery::None,
+            monitor: Monitor::End,
+            episode: EpisodeConfig::default(),
+            retryable: vec![ActionKind::Move, ActionKind::Pick],
+        }
+    }
+}
+
+impl ExecuteOptions {
+    /// Sets the number of executions.
+    pub fn runs(mut self, runs: usize) -> Self {
+        self.runs = runs;
+        self
+    }
+    /// Sets the base seed.
+    pub fn seed(mut self, seed: u64) -> Self {
+        self.seed = seed;
+        self
+    }
+    /// Sets the recovery policy.
+    pub fn recover(mut self, recover: Recovery) -> Self {
+        self.recover = recover;
+        self
+    }
+    /// Sets the monitoring mode.
+    pub fn monitor(mut self, monitor: Monitor) -> Self {
+        self.monitor = monitor;
+        self
+    }
+    /// Sets the world and skill settings.
+    pub fn episode(mut self, episode: EpisodeConfig) -> Self {
+        self.episode = episode;
+        self
+    }
+
+    fn validate(&self) -> Result<()> {
+        if self.runs == 0 {
+            return Err(PlanError::InvalidArgument {
+                what: "runs".into(),
+                problem: "must be at least 1".into(),
+            });
+        }
+        if let Monitor::Online { period_s, window_s } = self.monitor {
+            if !(period_s.is_finite() && period_s > 0.0 && window_s.is_finite() && window_s > 0.0) {
+                return Err(PlanError::InvalidArgument {
+                    what: "monitor".into(),
+                    problem: format!(
+                        "period {period_s} s and window {window_s} s must be positive"
+                    ),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Judges an action from a window of its sensor states: the plan's Detectors, or a baseline.
+///
+/// This is the seam where the paper's detectors, the rule-based baseline and debugging checkers
+/// plug into the same executor.
+pub trait ActionChecker: Send + Sync {
+    /// The steps per window this checker expects.
+    fn window_len(&self) -> usize;
+    /// Judges a window of an action of `kind`.
+    fn check(&self, kind: ActionKind, window: &Window) -> Result<Verdict>;
+    /// The name of the detector that judges `kind` (for the per-detector breakdown).
+    fn detector_name(&self, kind: ActionKind) -> String {
+        kind.label().to_string()
+    }
+}
+
+/// The paper's checker: one fine-tuned [`Detector`] per action kind (`Detector_move` serves
+/// every move action of the plan, and so on).
+#[derive(Debug, Clone)]
+pub struct DetectorSet {
+    detectors: BTreeMap<ActionKind, Detector>,
+    window_len: usize,
+}
+
+impl DetectorSet {
+    /// A set from detectors by kind; all must share one window length and input size.
+    pub fn new(detectors: BTreeMap<ActionKind, Detector>) -> Result<Self> {
+        let mut shape = None;
+        for (k, d) in &detectors {
+            let c = &d.model().config;
+            let s = (c.window_len, c.input_dim);
+            match shape {
+                None => shape = Some(s),
+                Some(s0) if s0 != s => {
+                    return Err(PlanError::FeatureLayout {
+                        context: format!("detector `{k}`"),
+                        message: format!(
+                            "window {} x {} features, other detectors use {} x {}",
+                            s.0, s.1, s0.0, s0.1
+                        ),
+                    })
+                }
+                _ => {}
+            }
+        }
+        let (window_len, _) = shape.ok_or_else(|| PlanError::InvalidArgument {
+            what: "detectors".into(),
+            problem: "a plan needs at least one detector".into(),
+        })?;
+        Ok(Self {
+            detectors,
+            window_len,
+        })
+    }
+
+    /// The detector of `kind`.
+    pub fn get(&self, kind: ActionKind) -> Option<&Detector> {
+        self.detectors.get(&kind)
+    }
+
+    /// All detectors by kind.
+    pub fn detectors(&self) -> &BTreeMap<ActionKind, Detector> {
+        &self.detectors
+    }
+
+    /// The number of state features the detectors read.
+    pub fn input_dim(&self) -> usize {
+        self.detectors
+            .values()
+            .next()
+            .map_or(0, |d| d.model().config.input_dim)
+    }
+}
+
+impl ActionChecker for DetectorSet {
+    fn window_len(&self) -> usize {
+        self.window_len
+    }
+    fn check(&self, kind: ActionKind, window: &Window) -> Result<Verdict> {
+        let d = self
+            .detectors
+            .get(&kind)
+            .ok_or_else(|| PlanError::UnknownKind {
+                context: "plan".into(),
+                what: "detector".into(),
+                kind: kind.label().into(),
+                available: kinds_list(self.detectors.keys()),
+            })?;
+        d.check(window)
+            .map_err(|e| PlanError::nn(format!("detector `{kind}`"), e))
+    }
+}
+
+/// The rule-based baseline (after Konidaris et al. 2018): per kind, an interval postcondition on
+/// the last state of the action.
+#[derive(Debug, Clone)]
+pub struct IntervalChecker {
+    /// The postcondition of each kind.
+    pub rules: BTreeMap<ActionKind, IntervalPostcondition>,
+    /// Window length used to build the windows (only the last row is read).
+    pub window_len: usize,
+}
+
+impl ActionChecker for IntervalChecker {
+    fn window_len(&self) -> usize {
+        self.window_len
+    }
+    fn check(&self, kind: ActionKind, window: &Window) -> Result<Verdict> {
+        let rule = self
+            .rules
+            .get(&kind)
+            .ok_or_else(|| PlanError::UnknownKind {
+                context: "interval baseline".into(),
+                what: "postcondition".into(),
+                kind: kind.label().into(),
+                available: kinds_list(self.rules.keys()),
+            })?;
+        let last = &window.data[(window.len - 1) * window.dim..window.len * window.dim];
+        let ok = rule.holds(last);
+        Ok(Verdict {
+            success: ok,
+            probability: if ok { 1.0 } else { 0.0 },
+        })
+    }
+    fn detector_name(&self, kind: ActionKind) -> String {
+        format!("{kind} (interval)")
+    }
+}
+
+/// Says "success" to everything: for debugging the executor and for measuring what the plan
+/// does without any failure detection.
+#[derive(Debug, Clone, Copy)]
+pub struct AlwaysSuccess {
+    /// Window length to build.
+    pub window_len: usize,
+}
+
+impl ActionChecker for AlwaysSuccess {
+    fn window_len(&self) -> usize {
+        self.window_len
+    }
+    fn check(&self, _kind: ActionKind, _window: &Window) -> Result<Verdict> {
+        Ok(Verdict {
+            success: true,
+            probability: 1.0,
+        })
+    }
+    fn detector_name(&self, kind: ActionKind) -> String {
+        format!("{kind} (always success)")
+    }
+}
+
+fn kinds_list<'a>(k: impl Iterator<Item = &'a ActionKind>) -> String {
+    let v: Vec<&str> = k.map(|k| k.label()).collect();
+    if v.is_empty() {
+        "none".into()
+    } else {
+        v.join(", ")
+    }
+}
+
+/// The controllers of a plan: the learned DMPs, or the scripted skills (debugging, and plans
+/// learned before the controllers existed; the bundle says which).
+#[derive(Debug, Clone)]
+pub enum Controllers {
+    /// The simulator's scripted skills with these parameters, unperturbed.
+    Scripted(SkillParams),
+    /// One learned DMP controller per action kind.
+    Learned(Arc<LearnedControllers>),
+}
+
+impl Controllers {
+    /// The controller factory of one execution.
+    pub fn factory(&self, robot: &RobotModel, seed: u64, dt: f64) -> Box<dyn ControllerFactory> {
+        match self {
+            Controllers::Scripted(p) => Box::new(ScriptedFactory::new(
+                robot.clone(),
+                p.clone(),
+                0.0,
+                seed,
+                dt,
+            )),
+            Controllers::Learned(c) => Box::new(LearnedFactory::new(c.clone(), robot.clone(), dt)),
+        }
+    }
+
+    /// Errors unless every action kind of `task` has a controller.
+    pub fn check_task(&self, task: &Task) -> Result<()> {
+        match self {
+            Controllers::Scripted(_) => Ok(()),
+            Controllers::Learned(c) => {
+                for a in &task.actions {
+                    if !c.actions.contains_key(a.kind.label()) {
+                        return Err(PlanError::UnknownKind {
+                            context: format!("task `{}`", task.name),
+                            what: "controller".into(),
+                            kind: a.kind.label().into(),
+                            available: c.actions.keys().cloned().collect::<Vec<_>>().join(", "),
+                        });
+                    }
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
+/// One verdict beside the truth.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CheckRecord {
+    /// The action's name in the plan (`move`, `pick_2`, ...).
+    pub action: String,
+    /// Its index in the plan.
+    pub index: usize,
+    /// 0 for the first attempt, 1.. for recovery attempts.
+    pub attempt: u32,
+    /// Its kind (which detector judged).
+    pub kind: ActionKind,
+    /// The detector's verdict: true = success.
+    pub verdict: bool,
+    /// The detector's success probability.
+    pub probability: f64,
+    /// The supervisor's truth: did the action succeed? (For an online alarm: had no physical
+    /// failure happened yet.)
+    pub truth_success: bool,
+    /// The supervisor's failure reason, if it failed.
+    pub truth_reason: Option<String>,
+    /// The paper's class of this check.
+    pub judgement: Judgement,
+    /// Whether the verdict came from an online check during the action (an alarm).
+    pub online: bool,
+    /// Simulated time of the verdict (s).
+    pub time: f64,
+    /// Simulated time of the physical failure the supervisor saw in this action, if any.
+    pub physical_failure_at: Option<f64>,
+    /// The action's steps in the record (`start..end`).
+    pub steps: (usize, usize),
+}
+
+/// How one execution ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopReason {
+    /// Every action ran and was judged a success.
+    Completed,
+    /// A detector said "failure" and the execution stopped.
+    DetectedFailure,
+    /// A detector said "failure" on an action kind that cannot be recovered yet.
+    CannotRecover,
+    /// The recovery attempts were used up.
+    RetriesExhausted,
+    /// The physics became invalid (the episode could not continue).
+    Invalid,
+}
+
+/// The trace of one execution.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExecutionTrace {
+    /// Run index.
+    pub run: usize,
+    /// Episode seed (world draw and controller noise).
+    pub seed: u64,
+    /// Every check in order.
+    pub checks: Vec<CheckRecord>,
+    /// How it ended.
+    pub stop: StopReason,
+    /// The task truly completed: every action ran and its last attempt truly succeeded.
+    pub task_completed: bool,
+    /// Recovery attempts made.
+    pub retries: u32,
+    /// Of those, attempts after which the action truly succeeded.
+    pub successful_retries: u32,
+    /// Simulated seconds.
+    pub sim_seconds: f64,
+    /// Seconds of action time under online monitoring.
+    pub monitored_seconds: f64,
+    /// Physical failures (cube lost, collision) the supervisor saw.
+    pub physical_failures: u32,
+    /// Set when the physics became invalid.
+    pub invalid: Option<String>,
+}
+
+impl ExecutionTrace {
+    /// The judgements in order.
+    pub fn judgements(&self) -> Vec<Judgement> {
+        self.checks.iter().map(|c| c.judgement).collect()
+    }
+}
+
+/// Online-monitoring figures over all executions.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct MonitoringStats {
+    /// Seconds between online checks.
+    pub period_s: f64,
+    /// Seconds per online window.
+    pub window_s: f64,
+    /// Physical failures during actions.
+    pub physical_failures: u64,
+    /// Of those, raised an online alarm.
+    pub detected_failures: u64,
+    /// Delay from physical failure to alarm per detected failure (s).
+    pub delays_s: Vec<f64>,
+    /// Alarms while no physical failure had happened.
+    pub false_alarms: u64,
+    /// Action-seconds monitored.
+    pub action_seconds: f64,
+}
+
+impl MonitoringStats {
+    /// False alarms per action-second.
+    pub fn false_alarms_per_action_second(&self) -> Option<f64> {
+        (self.action_seconds > 0.0).then(|| self.false_alarms as f64 / self.action_seconds)
+    }
+}
+
+/// Everything measured over the executions.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExecutionReport {
+    /// The task executed.
+    pub task: String,
+    /// Plan length.
+    pub plan_len: usize,
+    /// The options (minus nothing: enough to reproduce).
+    pub options: ExecuteOptions,
+    /// The paper's table row.
+    pub row: TableRow,
+    /// Counts per detector (by detector name).
+    pub per_detector: BTreeMap<String, ConfusionCounts>,
+    /// Errors per detector and truth reason (FP, FN).
+    pub errors: Vec<ErrorCount>,
+    /// Executions whose task truly completed.
+    pub task_completed: u64,
+    /// Recovery attempts over all executions.
+    pub recovery_attempts: u64,
+    /// Of those, the ones after which the action truly succeeded.
+    pub successful_recoveries: u64,
+    /// Online-monitoring figures (with [`Monitor::Online`]).
+    pub monitoring: Option<MonitoringStats>,
+    /// One trace per execution, in run order.
+    pub traces: Vec<ExecutionTrace>,
+}
+
+/// Converts recorded sensor rows to a sequence.
+fn sequence_of(rows: &[Vec<f64>]) -> Result<Sequence> {
+    let dim = rows.first().map_or(0, |r| r.len());
+    let data: Vec<f32> = rows
+        .iter()
+        .flat_map(|r| r.iter().map(|v| *v as f32))
+        .collect();
+    Sequence::new(data, dim).map_err(|e| PlanError::nn("action states", e))
+}
+
+/// The end-stage window of an action's states, exactly as in fine-tuning
+/// ([`planguard_nn::stage_window`] of the fragment with [`Stage::End`]).
+pub fn end_window(states: &[Vec<f64>], window_len: usize) -> Result<Window> {
+    let seq = sequence_of(states)?;
+    stage_window(&seq, Stage::End, window_len).map_err(|e| PlanError::nn("end-stage window", e))
+}
+
+/// The states of an action for its end check: its recorded steps, or (if it recorded none) the
+/// last state before it.
+fn action_states<'a>(outcome: &ActionOutcome, record: &'a EpisodeRecord) -> &'a [Vec<f64>] {
+    let end = outcome.end_step.min(record.states.len());
+    let start = outcome.start_step.min(end);
+    if end > start {
+        &record.states[start..end]
+    } else if end > 0 {
+        &record.states[end - 1..end]
+    } else {
+        &[]
+    }
+}
+
+struct PlanObserver<'a> {
+    checker: &'a dyn ActionChecker,
+    opts: &'a ExecuteOptions,
+    control_hz: f64,
+    checks: Vec<CheckRecord>,
+    attempts: BTreeMap<usize, u32>,
+    buffer: Vec<Vec<f32>>,
+    alarm: Option<(f64, f64)>,
+    stop: Option<StopReason>,
+    error: Option<PlanError>,
+    retries: u32,
+    successful_retries: u32,
+    monitored: f64,
+    physical: u32,
+    stats: MonitoringStats,
+}
+
+impl PlanObserver<'_> {
+    fn online_check(&mut self, view: &StepView) -> Option<(f64, f64)> {
+        let Monitor::Online { period_s, window_s } = self.opts.monitor else {
+            return None;
+        };
+        let period = ((period_s * self.control_hz).round() as usize).max(1);
+        let width = ((window_s * self.control_hz).round() as usize).max(2);
+        let n = self.buffer.len();
+        if n < width || !n.is_multiple_of(period) {
+            return None;
+        }
+        let dim = view.state.len();
+        let data: Vec<f32> = self.buffer[n - width..].iter().flatten().copied().collect();
+        let seq = Sequence::new(data, dim).ok()?;
+        let w = match resample(&seq, 0, width, self.checker.window_len()) {
+            Ok(w) => w,
+            Err(e) => {
+                self.error = Some(PlanError::nn("online window", e));
+                return None;
+            }
+        };
+        match self.checker.check(view.targets.kind, &w) {
+            Ok(v) if !v.success => Some((view.time, v.probability)),
+            Ok(_) => None,
+            Err(e) => {
+                self.error = Some(e);
+                None
+            }
+        }
+    }
+}
+
+impl EpisodeObserver for PlanObserver<'_> {
+    fn on_step(&mut self, view: &StepView) -> StepDecision {
+        if self.error.is_some() {
+            return StepDecision::StopEpisode;
+        }
+        if matches!(self.opts.monitor, Monitor::Online { .. }) {
+            self.buffer
+                .push(view.state.iter().map(|v| *v as f32).collect());
+            if let Some(alarm) = self.online_check(view) {
+                self.alarm = Some(alarm);
+                return StepDecision::EndAction;
+            }
+        }
+        StepDecision::Continue
+    }
+
+    fn on_action_end(&mut self, outcome: &ActionOutcome, record: &EpisodeRecord) -> AfterAction {
+        self.buffer.clear();
+        let attempt = *self.attempts.get(&outcome.index).unwrap_or(&0);
+        if attempt > 0 && outcome.success {
+            self.successful_retries += 1;
+        }
+        let physical_at = match (outcome.lost_at, outcome.collision_at) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        };
+        if physical_at.is_some() {
+            self.physical += 1;
+        }
+        let online = matches!(self.opts.monitor, Monitor::Online { .. });
+        if online {
+            self.monitored += (outcome.end_time - outcome.start_time).max(0.0);
+        }
+        let (verdict, probability, truth_success, is_online, time) =
+            if let Some((t, p)) = self.alarm.take() {
+                // An alarm: true if a physical failure had happened by now, else a false alarm.
+                let failed = physical_at.is_some_and(|f| f <= t + 1e-9);
+                if failed {
+                    self.stats.detected_failures += 1;
+                    self.stats
+                        .delays_s
+                        .push(t - physical_at.expect("checked above"));
+                } else {
+                    self.stats.false_alarms += 1;
+                }
+                (false, p, !failed, true, t)
+            } else {
+                let states = action_states(outcome, record);
+                if states.is_empty() {
+                    self.error = Some(PlanError::Stage {
+                        stage: "execute".into(),
+                        message: format!("action `{}` ended before any state", outcome.name),
+                    });
+                    return AfterAction::StopEpisode;
+                }
+                let v = end_window(states, self.checker.window_len())
+                    .and_then(|w| self.checker.check(outcome.kind, &w));
+                match v {
+                    Ok(v) => (
+                        v.success,
+                        v.probability,
+                        outcome.success,
+                        false,
+                        outcome.end_time,
+                    ),
+                    Err(e) => {
+                        self.error = Some(e);
+                        return AfterAction::StopEpisode;
+                    }
+                }
+            };
+        let truth_reason = if truth_success {
+            None
+        } else {
+            outcome.reason.map(|r| r.label().to_string()).or_else(|| {
+                Some(if physical_at.is_some() {
+                    "physical".to_string()
+                } else {
+                    "unknown".to_string()
+                })
+            })
+        };
+        self.checks.push(CheckRecord {
+            action: outcome.name.clone(),
+            index: outcome.index,
+            attempt,
+            kind: outcome.kind,
+            verdict,
+            probability,
+            truth_success,
+            truth_reason,
+            judgement: Judgement::classify(verdict, truth_success),
+            online: is_online,
+            time,
+            physical_failure_at: physical_at,
+            steps: (outcome.start_step, outcome.end_step),
+        });
+        if verdict {
+            return AfterAction::Continue;
+        }
+        match self.opts.recover {
+            Recovery::None => {
+                self.stop = Some(StopReason::DetectedFailure);
+                AfterAction::StopEpisode
+            }
+            Recovery::Retry(n) => {
+                if !self.opts.retryable.contains(&outcome.kind) {
+                    self.stop = Some(StopReason::CannotRecover);
+                    AfterAction::StopEpisode
+                } else if attempt >= n {
+                    self.stop = Some(StopReason::RetriesExhausted);
+                    AfterAction::StopEpisode
+                } else {
+                    self.attempts.insert(outcome.index, attempt + 1);
+                    self.retries += 1;
+                    AfterAction::Retry
+                }
+            }
+        }
+    }
+}
+
+/// Runs execution `run` of `task`.
+#[allow(clippy::too_many_arguments)]
+fn execute_one(
+    robot: &RobotModel,
+    scenario: &Scenario,
+    task: &Task,
+    controllers: &Controllers,
+    checker: &dyn ActionChecker,
+    opts: &ExecuteOptions,
+    cfg: &EpisodeConfig,
+    run: usize,
+) -> Result<(ExecutionTrace, MonitoringStats)> {
+    let seed = episode_seed(opts.seed, run);
+    let draw = scenario.draw(seed);
+    let mut factory = controllers.factory(robot, seed, cfg.world.control_dt());
+    let mut obs = PlanObserver {
+        checker,
+        opts,
+        control_hz: cfg.world.control_hz,
+        checks: Vec::new(),
+        attempts: BTreeMap::new(),
+        buffer: Vec::new(),
+        alarm: None,
+        stop: None,
+        error: None,
+        retries: 0,
+        successful_retries: 0,
+        monitored: 0.0,
+        physical: 0,
+        stats: MonitoringStats::default(),
+    };
+    let rec = run_draw_observed(robot, draw, task, cfg, factory.as_mut(), &mut obs)
+        .map_err(|e| PlanError::sim(format!("execution {run} (seed {seed})"), e))?;
+    if let Some(e) = obs.error {
+        return Err(e);
+    }
+    // The last attempt of each action index decides the truth of the task.
+    let mut last: BTreeMap<usize, bool> = BTreeMap::new();
+    for a in &rec.actions {
+        last.insert(a.index, a.success);
+    }
+    let task_completed = rec.invalid.is_none()
+        && last.len() == task.actions.len()
+        && last.values().all(|s| *s)
+        && obs.stop.is_none();
+    let stop = if rec.invalid.is_some() {
+        StopReason::Invalid
+    } else {
+        obs.stop.unwrap_or(StopReason::Completed)
+    };
+    let mut stats = obs.stats;
+    stats.physical_failures = obs.physical as u64;
+    stats.action_seconds = obs.monitored;
+    Ok((
+        ExecutionTrace {
+            run,
+            seed,
+            checks: obs.checks,
+            stop,
+            task_completed,
+            retries: obs.retries,
+            successful_retries: obs.successful_retries,
+            sim_seconds: rec.sim_seconds,
+            monitored_seconds: obs.monitored,
+            physical_failures: obs.physical,
+            invalid: rec.invalid,
+        },
+        stats,
+    ))
+}
+
+/// Executes `task` `options.runs` times in worlds drawn from `scenario`, with `controllers`
+/// acting and `checker` judging every action; `progress` is called once per finished execution.
+pub fn execute(
+    robot: &RobotModel,
+    scenario: &Scenario,
+    task: &Task,
+    controllers: &Controllers,
+    checker: &dyn ActionChecker,
+    options: &ExecuteOptions,
+    progress: &(dyn Fn() + Sync),
+) -> Result<ExecutionReport> {
+    options.validate()?;
+    task.validate(scenario)
+        .map_err(|e| PlanError::sim("checking the task against the scenario", e))?;
+    controllers.check_task(task)?;
+    let mut cfg = options.episode.clone();
+    cfg.stop_on_failure = false;
+    cfg.record_steps = true;
+    let results: Vec<Result<(ExecutionTrace, MonitoringStats)>> = (0..options.runs)
+        .into_par_iter()
+        .map(|run| {
+            let r = execute_one(
+                robot,
+                scenario,
+                task,
+                controllers,
+                checker,
+                options,
+                &cfg,
+                run,
+            );
+            progress();
+            r
+        })
+        .collect();
+    let mut traces = Vec::with_capacity(results.len());
+    let mut mon = MonitoringStats::default();
+    if let Monitor::Online { period_s, window_s } = options.monitor {
+        mon.period_s = period_s;
+        mon.window_s = window_s;
+    }
+    for r in results {
+        let (t, s) = r?;
+        mon.physical_failures += s.physical_failures;
+        mon.detected_failures += s.detected_failures;
+        mon.delays_s.extend(s.delays_s);
+        mon.false_alarms += s.false_alarms;
+        mon.action_seconds += s.action_seconds;
+        traces.push(t);
+    }
+    Ok(summarise(task, options, checker, traces, mon))
+}
+
+fn summarise(
+    task: &Task,
+    options: &ExecuteOptions,
+    checker: &dyn ActionChecker,
+    traces: Vec<ExecutionTrace>,
+    mon: MonitoringStats,
+) -> ExecutionReport {
+    let plan_len = task.actions.len();
+    let mut row = TableRow::default();
+    let mut per_detector: BTreeMap<String, ConfusionCounts> = BTreeMap::new();
+    for t in &traces {
+        row.add_execution(&t.judgements(), plan_len);
+        for c in &t.checks {
+            per_detector
+                .entry(checker.detector_name(c.kind))
+                .or_default()
+                .add(c.judgement);
+        }
+    }
+    let names: Vec<(String, Judgement, Option<String>)> = traces
+        .iter()
+        .flat_map(|t| t.checks.iter())
+        .map(|c| {
+            (
+                c.kind.label().to_string(),
+                c.judgement,
+                c.truth_reason.clone(),
+            )
+        })
+        .collect();
+    let errors = ErrorCount::tally(
+        &task.name,
+        names.iter().map(|(d, j, r)| (d.as_str(), *j, r.as_deref())),
+    );
+    ExecutionReport {
+        task: task.name.clone(),
+        plan_len,
+        options: options.clone(),
+        task_completed: traces.iter().filter(|t| t.task_completed).count() as u64,
+        recovery_attempts: traces.iter().map(|t| t.retries as u64).sum(),
+        successful_recoveries: traces.iter().map(|t| t.successful_retries as u64).sum(),
+        monitoring: matches!(options.monitor, Monitor::Online { .. }).then_some(mon),
+        row,
+        per_detector,
+        errors,
+        traces,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn recovery_and_monitor_parse() {
+        assert_eq!("none".parse::<Recovery>().unwrap(), Recovery::None);
+        assert_eq!("retry:2".parse::<Recovery>().unwrap(), Recovery::Retry(2));
+        assert!("retry:0".parse::<Recovery>().is_err());
+        assert!("again".parse::<Recovery>().is_err());
+        assert_eq!("end".parse::<Monitor>().unwrap(), Monitor::End);
+        assert_eq!(
+            "online:0.2".parse::<Monitor>().unwrap(),
+            Monitor::Online {
+                period_s: 0.2,
+                window_s: 1.0
+            }
+        );
+        assert!("online:-1".parse::<Monitor>().is_err());
+        assert!("online:nan".parse::<Monitor>().is_err());
+    }
+
+    #[test]
+    fn end_window_uses_the_last_third() {
+        // 9 steps of a 1-feature signal 0..9: the end stage is steps 6..9.
+        let states: Vec<Vec<f64>> = (0..9).map(|i| vec![i as f64]).collect();
+        let w = end_window(&states, 3).unwrap();
+        assert_eq!(w.data, vec![6.0, 7.0, 8.0]);
+    }
+
+    #[test]
+    fn interval_checker_reads_the_last_row() {
+        let rule = IntervalPostcondition {
+            features: vec![0],
+            lo: vec![0.0],
+            hi: vec![1.0],
+        };
+        let c = IntervalChecker {
+            rules: [(ActionKind::Pick, rule)].into_iter().collect(),
+            window_len: 2,
+        };
+        let inside = Window::new(vec![5.0, 0.5], 2, 1).unwrap();
+        let outside = Window::new(vec![0.5, 5.0], 2, 1).unwrap();
+        assert!(c.check(ActionKind::Pick, &inside).unwrap().success);
+        assert!(!c.check(ActionKind::Pick, &outside).unwrap().success);
+        let e = c.check(ActionKind::Move, &inside).unwrap_err().to_string();
+        assert!(e.contains("move") && e.contains("pick"), "{e}");
+    }
+}

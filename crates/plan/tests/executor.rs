@@ -1,0 +1,186 @@
+//! Executor semantics: verdicts beside the truth, stop on failure, retry, online alarms,
+//! determinism. Scripted controllers, two short executions each (a few seconds in release).
+
+use std::path::{Path, PathBuf};
+
+use planguard_eval::Judgement;
+use planguard_nn::{Verdict, Window};
+use planguard_plan::bundle::Result;
+use planguard_plan::executor::{
+    execute, ActionChecker, AlwaysSuccess, Controllers, ExecuteOptions, Monitor, Recovery,
+    StopReason,
+};
+use planguard_sim::{ActionKind, RobotModel, Scenario, SkillParams, Task};
+
+fn asset(p: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../assets")
+        .join(p)
+}
+
+fn world() -> (RobotModel, Scenario, Task) {
+    let robot = RobotModel::load(asset("robots/fetch.urdf")).unwrap();
+    let s = Scenario::load(asset("scenarios/ser.toml")).unwrap();
+    let t = Task::load_for(asset("tasks/pick_place.toml"), &s).unwrap();
+    (robot, s, t)
+}
+
+/// Says "failure" for the given kinds, "success" otherwise.
+struct FailOn(Vec<ActionKind>);
+
+impl ActionChecker for FailOn {
+    fn window_len(&self) -> usize {
+        8
+    }
+    fn check(&self, kind: ActionKind, window: &Window) -> Result<Verdict> {
+        assert_eq!(window.len, 8);
+        let fail = self.0.contains(&kind);
+        Ok(Verdict {
+            success: !fail,
+            probability: if fail { 0.1 } else { 0.9 },
+        })
+    }
+}
+
+#[test]
+fn always_success_checks_every_action_and_records_the_truth_beside_it() {
+    let (robot, s, t) = world();
+    let c = Controllers::Scripted(SkillParams::default());
+    let opts = ExecuteOptions::default().runs(2).seed(3);
+    let r = execute(
+        &robot,
+        &s,
+        &t,
+        &c,
+        &AlwaysSuccess { window_len: 8 },
+        &opts,
+        &|| {},
+    )
+    .unwrap();
+    assert_eq!(r.traces.len(), 2);
+    let mut checks = 0;
+    for tr in &r.traces {
+        if tr.invalid.is_none() {
+            assert_eq!(tr.checks.len(), 4, "every action judged: {:?}", tr.checks);
+        }
+        for c in &tr.checks {
+            checks += 1;
+            let expect = if c.truth_success {
+                Judgement::Tp
+            } else {
+                Judgement::Fn
+            };
+            assert_eq!(c.judgement, expect);
+            assert_eq!(c.truth_reason.is_some(), !c.truth_success);
+        }
+        assert_eq!(tr.stop == StopReason::Completed, tr.invalid.is_none());
+    }
+    assert_eq!(r.row.counts.cnt(), checks);
+    assert_eq!(r.row.counts.tn + r.row.counts.fp, 0);
+    // Same seed, same result.
+    let r2 = execute(
+        &robot,
+        &s,
+        &t,
+        &c,
+        &AlwaysSuccess { window_len: 8 },
+        &opts,
+        &|| {},
+    )
+    .unwrap();
+    assert_eq!(r.traces, r2.traces);
+}
+
+#[test]
+fn a_failure_verdict_stops_the_execution_and_retry_reattempts() {
+    let (robot, s, t) = world();
+    let c = Controllers::Scripted(SkillParams::default());
+    let fail_pick = FailOn(vec![ActionKind::Pick]);
+    let opts = ExecuteOptions::default().runs(1).seed(5);
+    let r = execute(&robot, &s, &t, &c, &fail_pick, &opts, &|| {}).unwrap();
+    let tr = &r.traces[0];
+    assert_eq!(tr.checks.len(), 2, "move, then pick judged failed: stop");
+    assert_eq!(tr.checks[1].kind, ActionKind::Pick);
+    assert!(!tr.checks[1].verdict);
+    assert!(matches!(
+        tr.checks[1].judgement,
+        Judgement::Fp | Judgement::Tn
+    ));
+    assert_eq!(tr.stop, StopReason::DetectedFailure);
+    assert!(!tr.task_completed);
+
+    let opts = opts.recover(Recovery::Retry(2));
+    let r = execute(&robot, &s, &t, &c, &fail_pick, &opts, &|| {}).unwrap();
+    let tr = &r.traces[0];
+    let attempts: Vec<u32> = tr.checks.iter().map(|c| c.attempt).collect();
+    assert_eq!(attempts, vec![0, 0, 1, 2], "{:?}", tr.checks);
+    assert_eq!(tr.retries, 2);
+    assert_eq!(tr.stop, StopReason::RetriesExhausted);
+
+    // A failed transport is not retried: the trace says it cannot recover.
+    let r = execute(
+        &robot,
+        &s,
+        &t,
+        &c,
+        &FailOn(vec![ActionKind::Transport]),
+        &opts,
+        &|| {},
+    )
+    .unwrap();
+    let tr = &r.traces[0];
+    if tr.checks.len() == 3 {
+        assert_eq!(tr.stop, StopReason::CannotRecover);
+        assert_eq!(tr.retries, 0);
+    }
+}
+
+#[test]
+fn online_alarm_ends_the_action_early() {
+    let (robot, s, t) = world();
+    let c = Controllers::Scripted(SkillParams::default());
+    let opts = ExecuteOptions::default()
+        .runs(1)
+        .seed(1)
+        .monitor(Monitor::Online {
+            period_s: 0.1,
+            window_s: 0.5,
+        });
+    let r = execute(
+        &robot,
+        &s,
+        &t,
+        &c,
+        &FailOn(vec![ActionKind::Move]),
+        &opts,
+        &|| {},
+    )
+    .unwrap();
+    let tr = &r.traces[0];
+    assert_eq!(tr.checks.len(), 1);
+    let ch = &tr.checks[0];
+    assert!(ch.online && !ch.verdict);
+    // The alarm came at the first online check: 0.5 s into the action.
+    assert!(ch.time < 1.0, "alarm at {}", ch.time);
+    let m = r.monitoring.as_ref().unwrap();
+    assert_eq!(m.false_alarms + m.detected_failures, 1);
+    assert!(m.action_seconds > 0.0 && m.action_seconds < 1.0);
+}
+
+#[test]
+fn bad_options_are_clear_errors() {
+    let (robot, s, t) = world();
+    let c = Controllers::Scripted(SkillParams::default());
+    let e = execute(
+        &robot,
+        &s,
+        &t,
+        &c,
+        &AlwaysSuccess { window_len: 8 },
+        &ExecuteOptions::default().runs(0),
+        &|| {},
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("runs"), "{e}");
+}
