@@ -246,6 +246,7 @@ struct DetectorArgs {
 Examples:
   planguard segment --model models/action --data data/demos
   planguard segment --model models/action --data data/demos --json > fragments.json
+  planguard segment --model models/action --data data/demos --out fragments.json
 
 Each step takes the label most often predicted by the sliding windows covering it; the runs of
 equal labels are the action fragments (D_N). Where the dataset has truth.action_label, each
@@ -262,6 +263,9 @@ pub struct SegmentArgs {
     /// Print fragments and scores as JSON on stdout instead of a table.
     #[arg(long)]
     json: bool,
+    /// Also write the fragments and scores as JSON to this file (atomically).
+    #[arg(long)]
+    out: Option<PathBuf>,
 }
 
 /// Runs `planguard train`.
@@ -774,11 +778,14 @@ fn segment(a: SegmentArgs) -> anyhow::Result<()> {
     } else {
         None
     };
+    let doc = serde_json::json!({
+        "model": a.model, "data": a.data, "labels": names, "episodes": out, "scores": summary,
+    });
+    if let Some(path) = &a.out {
+        write_json(path, &doc)?;
+    }
     if a.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&serde_json::json!({"episodes": out, "scores": summary}))?
-        );
+        println!("{}", serde_json::to_string_pretty(&doc)?);
         return Ok(());
     }
     for e in &out {

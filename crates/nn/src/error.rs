@@ -10,13 +10,12 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum NnError {
     /// A tensor operation inside candle failed (usually a shape bug, reported with its context).
-    #[error("tensor operation failed while {context}: {source}")]
+    #[error("tensor operation failed while {context}: {error}")]
     Candle {
         /// What the crate was doing.
         context: &'static str,
-        /// The underlying candle error.
-        #[source]
-        source: candle_core::Error,
+        /// The underlying candle error (in the message, not chained, so it prints once).
+        error: candle_core::Error,
     },
     /// Data of the wrong shape (window length, feature dimension, label count, ...).
     #[error("shape mismatch in {what}: expected {expected}, found {found}")]
@@ -61,13 +60,12 @@ pub enum NnError {
         reason: String,
     },
     /// Reading or writing a file failed.
-    #[error("I/O error on {}: {source}", path.display())]
+    #[error("I/O error on {}: {error}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
-        /// The OS error.
-        #[source]
-        source: std::io::Error,
+        /// The OS error (in the message, not chained, so it prints once).
+        error: std::io::Error,
     },
     /// A model file is corrupt, truncated, of the wrong kind or does not match its config.
     #[error("invalid model file {}: {reason}", path.display())]
@@ -90,10 +88,10 @@ pub enum NnError {
 }
 
 impl From<candle_core::Error> for NnError {
-    fn from(source: candle_core::Error) -> Self {
+    fn from(error: candle_core::Error) -> Self {
         NnError::Candle {
             context: "running the network",
-            source,
+            error,
         }
     }
 }
@@ -105,7 +103,7 @@ pub(crate) trait CandleContext<T> {
 
 impl<T> CandleContext<T> for Result<T, candle_core::Error> {
     fn ctx(self, context: &'static str) -> Result<T, NnError> {
-        self.map_err(|source| NnError::Candle { context, source })
+        self.map_err(|error| NnError::Candle { context, error })
     }
 }
 

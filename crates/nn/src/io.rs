@@ -79,9 +79,9 @@ fn fnv1a64(bytes: &[u8]) -> u64 {
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> NnError + '_ {
-    move |source| NnError::Io {
+    move |error| NnError::Io {
         path: path.to_path_buf(),
-        source,
+        error,
     }
 }
 

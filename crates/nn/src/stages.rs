@@ -277,7 +277,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn stages_partition_a_fragment() {
+    fn regression_stage_split_matches_the_dataset_floor_rule() {
         assert_eq!(Stage::Start.range(9), (0, 3));
         assert_eq!(Stage::Middle.range(9), (3, 6));
         assert_eq!(Stage::End.range(9), (6, 9));

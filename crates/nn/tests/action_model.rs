@@ -86,3 +86,26 @@ fn bad_labels_and_shapes_are_errors_not_panics() {
     assert!(train_action_model(config(), &[d], &train_cfg(), None, &mut |_, _| {}).is_err());
     assert!(train_action_model(config(), &[], &train_cfg(), None, &mut |_, _| {}).is_err());
 }
+
+#[test]
+fn sequences_shorter_than_a_window_and_bad_values_are_handled() {
+    let mut rng = Rng::new(4);
+    let train: Vec<_> = (0..3).map(|_| common::demo(&mut rng).0).collect();
+    let tc = ActionTrainConfig {
+        epochs: 1,
+        ..train_cfg()
+    };
+    let (m, _) = train_action_model(config(), &train, &tc, None, &mut |_, _| {}).unwrap();
+    // 3 steps with a window of 10: padded internally, one label per real step.
+    let short = train[0].seq.slice(0, 3);
+    assert_eq!(m.label_steps(&short).unwrap().len(), 3);
+    let mut bad = train[0].seq.clone();
+    bad.data[5] = f32::NAN;
+    let err = m.label_steps(&bad).unwrap_err();
+    assert!(
+        matches!(err, planguard_nn::NnError::NonFinite { index: 5, .. }),
+        "{err}"
+    );
+    let wrong = planguard_nn::Sequence::new(vec![0.0; 10], 2).unwrap();
+    assert!(m.label_steps(&wrong).is_err());
+}
