@@ -1,0 +1,214 @@
+//! Plan bundles: round trip, integrity (checksums, partial bundles, versions, feature layout),
+//! composition of the 8-step plan (paper section 4.5) and the refusal of unknown kinds.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use candle_core::DType;
+use planguard_nn::{init_params, DetectModel, DetectModelConfig, Detector, Normalizer, Rng};
+use planguard_plan::bundle::{FailureAwarePlan, PlanError, PlanProvenance, PLAN_FILE};
+use planguard_plan::executor::{end_window, Controllers};
+use planguard_sim::{ActionKind, FeatureLayout, Scenario, SkillParams, Task, WorldConfig};
+
+fn asset(p: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../assets")
+        .join(p)
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("planguard-bundle-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn detector(kind: ActionKind, dim: usize, seed: u64) -> Detector {
+    let cfg = DetectModelConfig {
+        input_dim: dim,
+        window_len: 6,
+        d_model: 8,
+        heads: 2,
+        layers: 1,
+        ff_dim: 16,
+        num_classes: 2,
+    };
+    let m = DetectModel::new(cfg, DType::F32).unwrap();
+    let p = init_params(&m.specs(), DType::F32, &mut Rng::new(seed)).unwrap();
+    Detector::new(kind.label(), m, p, Normalizer::identity(dim), 0.5).unwrap()
+}
+
+fn plan(kinds: &[ActionKind]) -> FailureAwarePlan {
+    let op = WorldConfig::default().object_perception;
+    let dim = FeatureLayout::new(op).len();
+    let s = Scenario::load(asset("scenarios/ser.toml")).unwrap();
+    let t = Task::load_for(asset("tasks/pick_place.toml"), &s).unwrap();
+    let dets: BTreeMap<_, _> = kinds
+        .iter()
+        .enumerate()
+        .map(|(i, k)| (*k, detector(*k, dim, i as u64)))
+        .collect();
+    FailureAwarePlan::new(
+        t,
+        dets,
+        Controllers::Scripted(SkillParams::default()),
+        op,
+        PlanProvenance {
+            tool_version: "test".into(),
+            ..Default::default()
+        },
+    )
+    .unwrap()
+}
+
+#[test]
+fn save_load_round_trip_gives_the_same_verdicts() {
+    let p = plan(&ActionKind::ALL);
+    let dir = tmp("roundtrip");
+    p.save(&dir).unwrap();
+    let q = FailureAwarePlan::load(&dir).unwrap();
+    assert_eq!(p.manifest().actions, q.manifest().actions);
+    assert_eq!(q.manifest().files.len(), 8, "{:?}", q.manifest().files);
+    let dim = p.manifest().features.len();
+    let states: Vec<Vec<f64>> = (0..30)
+        .map(|t| (0..dim).map(|j| ((t * j) as f64 * 0.01).sin()).collect())
+        .collect();
+    let w = end_window(&states, 6).unwrap();
+    for k in ActionKind::ALL {
+        let a = p.detector(k).unwrap().check(&w).unwrap();
+        let b = q.detector(k).unwrap().check(&w).unwrap();
+        assert_eq!(a.probability.to_bits(), b.probability.to_bits());
+    }
+    // Saving again over a bundle replaces it; the text mentions every action.
+    q.save(&dir).unwrap();
+    assert!(q.describe().contains("Detector_transport"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn tampered_partial_and_mismatched_bundles_are_clear_errors() {
+    let p = plan(&ActionKind::ALL);
+    let dir = tmp("tamper");
+    p.save(&dir).unwrap();
+    let w = dir.join("detectors/pick/weights.safetensors");
+    let mut bytes = std::fs::read(&w).unwrap();
+    let n = bytes.len();
+    bytes[n - 3] ^= 0x55;
+    std::fs::write(&w, &bytes).unwrap();
+    let e = FailureAwarePlan::load(&dir).unwrap_err();
+    assert!(matches!(e, PlanError::Checksum { .. }), "{e}");
+    assert!(
+        e.to_string().contains("detectors/pick/weights.safetensors"),
+        "{e}"
+    );
+
+    p.save(&dir).unwrap();
+    std::fs::remove_file(dir.join("detectors/place/config.json")).unwrap();
+    let e = FailureAwarePlan::load(&dir).unwrap_err();
+    assert!(matches!(e, PlanError::Missing { .. }), "{e}");
+
+    p.save(&dir).unwrap();
+    let mpath = dir.join(PLAN_FILE);
+    let text = std::fs::read_to_string(&mpath).unwrap();
+    std::fs::write(&mpath, text.replace("\"version\": 1", "\"version\": 99")).unwrap();
+    let e = FailureAwarePlan::load(&dir).unwrap_err().to_string();
+    assert!(e.contains("99") && e.contains("plan.json"), "{e}");
+
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["features"][0] = serde_json::json!("not_a_feature");
+    std::fs::write(&mpath, serde_json::to_string(&v).unwrap()).unwrap();
+    let e = FailureAwarePlan::load(&dir).unwrap_err();
+    assert!(matches!(e, PlanError::FeatureLayout { .. }), "{e}");
+    assert!(e.to_string().contains("not_a_feature"), "{e}");
+
+    std::fs::write(&mpath, "{ truncated").unwrap();
+    let e = FailureAwarePlan::load(&dir).unwrap_err().to_string();
+    assert!(e.contains("plan.json") && e.contains("JSON"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+
+    let e = FailureAwarePlan::load(tmp("nothing"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("plan.json"), "{e}");
+}
+
+#[test]
+fn save_refuses_to_replace_a_folder_that_is_not_a_plan() {
+    let dir = tmp("notaplan");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("precious.txt"), "keep me").unwrap();
+    let e = plan(&ActionKind::ALL).save(&dir).unwrap_err().to_string();
+    assert!(e.contains("not a plan bundle"), "{e}");
+    assert!(dir.join("precious.txt").exists());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn compose_reuses_per_kind_detectors_for_the_eight_step_task() {
+    let p = plan(&ActionKind::ALL);
+    let s = Scenario::load(asset("scenarios/ser.toml")).unwrap();
+    let t8 = Task::load_for(asset("tasks/two_cubes.toml"), &s).unwrap();
+    let p8 = p.compose(&t8, "plan4").unwrap();
+    assert_eq!(p8.manifest().actions.len(), 8);
+    let moves: Vec<_> = p8
+        .manifest()
+        .actions
+        .iter()
+        .filter(|a| a.kind == ActionKind::Move)
+        .map(|a| a.detector.clone())
+        .collect();
+    assert!(moves.len() >= 2 && moves.iter().all(|d| d == "detectors/move"));
+    assert_eq!(
+        p8.manifest().provenance.composed_from.as_deref(),
+        Some("plan4")
+    );
+    let dir = tmp("compose");
+    p8.save(&dir).unwrap();
+    assert_eq!(
+        FailureAwarePlan::load(&dir)
+            .unwrap()
+            .manifest()
+            .actions
+            .len(),
+        8
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+
+    // A plan without a place detector cannot serve a task with a place.
+    let op = WorldConfig::default().object_perception;
+    let dim = FeatureLayout::new(op).len();
+    let dets: BTreeMap<_, _> = [ActionKind::Move, ActionKind::Pick]
+        .iter()
+        .map(|k| (*k, detector(*k, dim, 0)))
+        .collect();
+    let e = FailureAwarePlan::new(
+        t8,
+        dets,
+        Controllers::Scripted(SkillParams::default()),
+        op,
+        PlanProvenance::default(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("transport") && e.contains("move, pick"), "{e}");
+}
+
+#[test]
+fn detectors_of_the_wrong_width_are_refused() {
+    let op = WorldConfig::default().object_perception;
+    let dim = FeatureLayout::new(op).len();
+    let s = Scenario::load(asset("scenarios/ser.toml")).unwrap();
+    let t = Task::load_for(asset("tasks/pick_place.toml"), &s).unwrap();
+    let dets: BTreeMap<_, _> = ActionKind::ALL
+        .iter()
+        .map(|k| (*k, detector(*k, dim + 1, 0)))
+        .collect();
+    let e = FailureAwarePlan::new(
+        t,
+        dets,
+        Controllers::Scripted(SkillParams::default()),
+        op,
+        PlanProvenance::default(),
+    )
+    .unwrap_err();
+    assert!(matches!(e, PlanError::FeatureLayout { .. }), "{e}");
+}
