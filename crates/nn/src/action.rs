@@ -166,15 +166,15 @@ impl Functional for ActionModel {
                 Some(hp) => (xg + hp.matmul(&p[1])?).ctx("BiLSTM gates")?,
                 None => xg,
             };
-            let sig = crate::fastmath::sigmoid(&gates.narrow(2, 0, 3 * h)?).ctx("BiLSTM gates")?;
-            let g = crate::fastmath::tanh(&gates.narrow(2, 3 * h, h)?).ctx("BiLSTM gates")?;
-            let i = sig.narrow(2, 0, h)?;
-            let o = sig.narrow(2, 2 * h, h)?;
-            let c = match &cs {
-                Some(cp) => ((sig.narrow(2, h, h)? * cp)? + (i * g)?).ctx("BiLSTM cell")?,
-                None => (i * g).ctx("BiLSTM cell")?,
+            let c_prev = match &cs {
+                Some(cp) => cp.clone(),
+                None => {
+                    Tensor::zeros((2, b, h), gates.dtype(), gates.device()).ctx("BiLSTM cell")?
+                }
             };
-            let hn = (o * crate::fastmath::tanh(&c)?).ctx("BiLSTM hidden")?;
+            let hc = crate::lstm_cell::lstm_cell(&gates, &c_prev, h).ctx("BiLSTM cell")?;
+            let hn = hc.narrow(2, 0, h).ctx("BiLSTM cell")?;
+            let c = hc.narrow(2, h, h).ctx("BiLSTM cell")?;
             sum = Some(match sum {
                 Some(acc) => (acc + &hn).ctx("BiLSTM pooling")?,
                 None => hn.clone(),

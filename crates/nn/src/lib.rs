@@ -19,6 +19,7 @@ mod fastmath;
 mod infer;
 mod io;
 mod layers;
+mod lstm_cell;
 mod maml;
 mod metrics;
 mod params;
