@@ -317,6 +317,30 @@ impl TeleopController {
         ops
     }
 
+    /// With a cube in the gripper a person moves the whole arm group together (tilting the
+    /// gripper one joint at a time would let the cube slide along the pads), in two or three
+    /// pieces with a look in between.
+    fn careful_move(&mut self, from: [f64; 7], to: [f64; 7]) -> Vec<Op> {
+        let pieces = if self.rng.uniform() < 0.5 { 2 } else { 3 };
+        let mut ops = Vec::new();
+        for i in 1..=pieces {
+            let f = i as f64 / pieces as f64;
+            let mut q = [0.0; 7];
+            for k in 0..7 {
+                q[k] = from[k] + f * (to[k] - from[k]);
+            }
+            ops.push(Op::Joints {
+                joints: (0..7).collect(),
+                goal: q,
+                speed: self.style.group_speed * self.rng.range(0.9, 1.3),
+                overshoot: 0.0,
+            });
+            let p = self.jitter(self.style.joint_pause);
+            ops.push(Op::Pause(p));
+        }
+        ops
+    }
+
     /// The descent (or lift) through IK postures at the given heights above `c` (base frame).
     fn vertical(
         &mut self,
@@ -352,7 +376,6 @@ impl TeleopController {
             force: self.style.grip_force,
         };
         let mut ops = Vec::new();
-        let hang_held = t.cube_size + 0.01;
         match self.kind {
             ActionKind::Move | ActionKind::Transport => {
                 self.gripper = if self.kind == ActionKind::Move {
@@ -360,13 +383,12 @@ impl TeleopController {
                 } else {
                     force
                 };
-                let hang = if self.kind == ActionKind::Move {
-                    0.0
-                } else {
-                    hang_held
-                };
                 if q0.iter().zip(STOW_ARM).any(|(a, b)| (a - b).abs() > 0.03) {
-                    ops.extend(self.plan_posture(loc, q0, STOW_ARM, hang));
+                    if self.kind == ActionKind::Move {
+                        ops.extend(self.plan_posture(loc, q0, STOW_ARM, 0.0));
+                    } else {
+                        ops.extend(self.careful_move(q0, STOW_ARM));
+                    }
                 }
                 let near_table = self.draw.tables.iter().any(|tb| {
                     let cx = loc[0].clamp(tb.x - tb.length / 2.0, tb.x + tb.length / 2.0);
@@ -409,10 +431,13 @@ impl TeleopController {
                     std::f64::consts::FRAC_PI_2
                 };
                 self.gripper = if pick { GripperCommand::Open } else { force };
-                let hang = if pick { 0.0 } else { hang_held };
                 let h = self.style.approach_height;
                 let q_high = self.ik([c[0], c[1], c[2] + h], finger_yaw, &q0);
-                ops.extend(self.plan_posture(loc, q0, q_high, hang));
+                if pick {
+                    ops.extend(self.plan_posture(loc, q0, q_high, 0.0));
+                } else {
+                    ops.extend(self.careful_move(q0, q_high));
+                }
                 let look = self.jitter(self.style.pause_time);
                 ops.push(Op::Pause(look));
                 let (down, q_at) =

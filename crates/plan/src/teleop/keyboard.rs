@@ -271,13 +271,7 @@ impl KeyboardSession {
             Input::JointPlus | Input::JointMinus => {
                 let s = if input == Input::JointPlus { 1.0 } else { -1.0 };
                 let k = self.joint;
-                // Step from where the joint is now, so a released key stops the joint.
-                let base = if (self.arm[k] - self.obs.q[k]).abs() > 3.0 * JOINT_STEP {
-                    self.obs.q[k]
-                } else {
-                    self.arm[k]
-                };
-                self.arm[k] = joints[k].clamp(base + s * JOINT_STEP);
+                self.arm[k] = joints[k].clamp(self.arm[k] + s * JOINT_STEP);
             }
             Input::TorsoUp | Input::TorsoDown => {
                 let s = if input == Input::TorsoUp { 1.0 } else { -1.0 };
