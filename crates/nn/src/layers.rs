@@ -121,7 +121,7 @@ impl Activation {
     pub fn apply(&self, x: &Tensor) -> Result<Tensor> {
         match self {
             Activation::Relu => x.relu(),
-            Activation::Tanh => x.tanh(),
+            Activation::Tanh => crate::fastmath::tanh(x),
             Activation::Gelu => return gelu(x),
         }
         .ctx("activation")

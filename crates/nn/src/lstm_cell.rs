@@ -14,12 +14,14 @@ trait Act:
     Copy + std::ops::Add<Output = Self> + std::ops::Mul<Output = Self> + std::ops::Sub<Output = Self>
 {
     const ONE: Self;
+    const ZERO: Self;
     fn sig(self) -> Self;
     fn th(self) -> Self;
 }
 
 impl Act for f32 {
     const ONE: f32 = 1.0;
+    const ZERO: f32 = 0.0;
     fn sig(self) -> f32 {
         sigmoid_f32(self)
     }
@@ -30,6 +32,7 @@ impl Act for f32 {
 
 impl Act for f64 {
     const ONE: f64 = 1.0;
+    const ZERO: f64 = 0.0;
     fn sig(self) -> f64 {
         1.0 / (1.0 + (-self).exp())
     }
@@ -54,7 +57,7 @@ enum CacheData {
 /// Per row: activations `[4H]` (sigmoid i, f, o; tanh g), then c `[H]`, then tanh(c) `[H]`.
 fn forward<T: Act>(g: &[T], c_prev: &[T], h: usize) -> (Vec<T>, Vec<T>) {
     let rows = c_prev.len() / h;
-    let zero = T::ONE - T::ONE;
+    let zero = T::ZERO;
     let mut out = vec![zero; rows * 2 * h];
     let mut cache = vec![zero; rows * 6 * h];
     for r in 0..rows {
@@ -87,7 +90,7 @@ fn forward<T: Act>(g: &[T], c_prev: &[T], h: usize) -> (Vec<T>, Vec<T>) {
 fn backward<T: Act>(cache: &[T], c_prev: &[T], grad: &[T], h: usize) -> (Vec<T>, Vec<T>) {
     let rows = c_prev.len() / h;
     let one = T::ONE;
-    let zero = one - one;
+    let zero = T::ZERO;
     let mut dg = vec![zero; rows * 4 * h];
     let mut dcp = vec![zero; rows * h];
     for r in 0..rows {
