@@ -1,1 +1,1099 @@
-//! See the crate documentation.
+//! The learning pipeline (paper, Figure 1): from random executions (D_M) and a few
+//! demonstrations to a [`FailureAwarePlan`].
+//!
+//! Stages, each cached under the cache folder (default `<out>.cache`, next to the bundle so the
+//! bundle itself stays a clean, atomically replaced folder) with a key file recording the
+//! settings and inputs it was made from; a rerun with the same key reuses the stage, an
+//! interrupted training resumes from its last checkpoint:
+//!
+//! 1. `action-model`: train (or load `--action-model`) the BiLSTM Action Model on D_M;
+//! 2. `segment`: label every step of the demos by the Action Model's vote (D_N), scored against
+//!    `truth.action_label` where the demos have it (the truth is never used otherwise);
+//! 3. `controllers`: fit one DMP controller per action kind from the segmented fragments of the
+//!    successful demos (or the scripted skills, when asked, said so in plan.json);
+//! 4. `detect-model`: pre-train (or load `--detect-model`) the Detect Model with MAML on the
+//!    C x 3 stage categories of D_M;
+//! 5. `detectors`: fine-tune one Detector per action kind of the task from D_N (positives: end
+//!    stages of successful fragments of the kind; negatives: its start and middle stages, every
+//!    stage of the other kinds, end stages of failed fragments);
+//! 6. `bundle`: write the plan.
+//!
+//! The dataset -> sequence glue ([`open_dataset`], [`episode_sequence`], [`episode_labels`],
+//! [`episode_fragments`], [`segment_episodes`]) is public so the CLI's `train`/`segment`
+//! commands can share it.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use planguard_data::{Dataset, Episode, Verdict as DemoVerdict, UNLABELLED};
+use planguard_nn as nn;
+use planguard_sim::{ActionKind, FeatureLayout, RobotModel, SkillParams, Task};
+use serde::{Deserialize, Serialize};
+
+use crate::bundle::{FailureAwarePlan, PlanError, PlanProvenance, Result};
+use crate::controllers::{
+    fragments_from_episodes, ControllersConfig, LabelSource, LearnedControllers,
+};
+use crate::executor::Controllers;
+
+/// Action Model settings (defaults as `planguard train action-model`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ActionModelSettings {
+    /// LSTM hidden size per direction.
+    pub hidden: usize,
+    /// Window width l.
+    pub window: usize,
+    /// Stride between training windows.
+    pub stride: usize,
+    /// Maximum epochs.
+    pub epochs: usize,
+    /// Windows per step.
+    pub batch_size: usize,
+    /// Adam rate.
+    pub lr: f64,
+    /// Episodes held out for validation.
+    pub val_fraction: f64,
+    /// Early-stopping patience.
+    pub patience: usize,
+}
+
+impl Default for ActionModelSettings {
+    fn default() -> Self {
+        Self {
+            hidden: 64,
+            window: 30,
+            stride: 5,
+            epochs: 30,
+            batch_size: 32,
+            lr: 3e-3,
+            val_fraction: 0.2,
+            patience: 5,
+        }
+    }
+}
+
+/// Detect Model and MAML settings (defaults as `planguard train detect-model`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DetectModelSettings {
+    /// Steps per window.
+    pub window: usize,
+    /// Transformer width.
+    pub d_model: usize,
+    /// Heads.
+    pub heads: usize,
+    /// Encoder layers.
+    pub layers: usize,
+    /// Feed-forward width.
+    pub ff: usize,
+    /// Outer steps.
+    pub iterations: usize,
+    /// Inner steps K.
+    pub inner_steps: usize,
+    /// Inner rate alpha.
+    pub inner_lr: f64,
+    /// Outer Adam rate.
+    pub outer_lr: f64,
+    /// Tasks per outer step.
+    pub meta_batch: usize,
+    /// Support windows per class.
+    pub shots: usize,
+    /// Query windows per class.
+    pub queries: usize,
+    /// Extra random crops per stage.
+    pub crops: usize,
+    /// First-order MAML instead of second-order.
+    pub first_order: bool,
+    /// Episodes held out for meta-validation.
+    pub val_fraction: f64,
+    /// Fixed meta-validation tasks.
+    pub val_tasks: usize,
+    /// Validate and checkpoint every this many steps.
+    pub val_every: usize,
+}
+
+impl Default for DetectModelSettings {
+    fn default() -> Self {
+        Self {
+            window: 40,
+            d_model: 64,
+            heads: 4,
+            layers: 2,
+            ff: 128,
+            iterations: 2000,
+            inner_steps: 1,
+            inner_lr: 0.05,
+            outer_lr: 1e-3,
+            meta_batch: 4,
+            shots: 5,
+            queries: 5,
+            crops: 0,
+            first_order: false,
+            val_fraction: 0.2,
+            val_tasks: 40,
+            val_every: 100,
+        }
+    }
+}
+
+/// Fine-tuning settings (defaults as `planguard train detector`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FineTuneSettings {
+    /// Gradient steps.
+    pub steps: usize,
+    /// SGD rate (default: the meta-model's inner rate).
+    pub lr: Option<f64>,
+    /// Decision threshold on the success probability.
+    pub threshold: f64,
+    /// Extra random crops per stage of the demos.
+    pub crops: usize,
+}
+
+impl Default for FineTuneSettings {
+    fn default() -> Self {
+        Self {
+            steps: 15,
+            lr: None,
+            threshold: 0.5,
+            crops: 4,
+        }
+    }
+}
+
+/// Which controllers the plan gets.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ControllerChoice {
+    /// DMPs fitted from the segmented demos (the paper).
+    Learned(Box<ControllersConfig>),
+    /// The simulator's scripted skills (for debugging; recorded in plan.json).
+    Scripted,
+}
+
+/// Everything `planguard learn` needs. Build with [`LearnConfig::new`] and struct update.
+#[derive(Debug, Clone)]
+pub struct LearnConfig {
+    /// Random executions (D_M).
+    pub random: PathBuf,
+    /// Demonstrations.
+    pub demos: PathBuf,
+    /// The task the plan executes.
+    pub task: Task,
+    /// Output bundle folder.
+    pub out: PathBuf,
+    /// Cache folder (default `<out>.cache`).
+    pub cache: Option<PathBuf>,
+    /// Use this trained Action Model instead of training one.
+    pub action_model: Option<PathBuf>,
+    /// Use this meta-trained Detect Model instead of pre-training one.
+    pub detect_model: Option<PathBuf>,
+    /// Use only the first N demos (all if `None`); the others, if any, score the fine-tuning.
+    pub demos_used: Option<usize>,
+    /// Seed of every stage.
+    pub seed: u64,
+    /// The robot (forward kinematics of the demos, for the controllers).
+    pub robot: RobotModel,
+    /// Action Model settings.
+    pub action: ActionModelSettings,
+    /// Detect Model settings.
+    pub detect: DetectModelSettings,
+    /// Fine-tuning settings.
+    pub fine_tune: FineTuneSettings,
+    /// Controllers.
+    pub controllers: ControllerChoice,
+}
+
+impl LearnConfig {
+    /// Default settings for these inputs.
+    pub fn new(
+        random: impl Into<PathBuf>,
+        demos: impl Into<PathBuf>,
+        task: Task,
+        out: impl Into<PathBuf>,
+        robot: RobotModel,
+    ) -> Self {
+        Self {
+            random: random.into(),
+            demos: demos.into(),
+            task,
+            out: out.into(),
+            cache: None,
+            action_model: None,
+            detect_model: None,
+            demos_used: None,
+            seed: 0,
+            robot,
+            action: ActionModelSettings::default(),
+            detect: DetectModelSettings::default(),
+            fine_tune: FineTuneSettings::default(),
+            controllers: ControllerChoice::Learned(Box::default()),
+        }
+    }
+
+    /// The cache folder.
+    pub fn cache_dir(&self) -> PathBuf {
+        self.cache.clone().unwrap_or_else(|| {
+            let mut s = self.out.as_os_str().to_owned();
+            s.push(".cache");
+            PathBuf::from(s)
+        })
+    }
+}
+
+/// What the pipeline reports as it goes.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LearnEvent {
+    /// A stage starts (`cached`: it will be reused from the cache).
+    Stage {
+        /// Stage name.
+        name: &'static str,
+        /// Reused from the cache or given on the command line.
+        cached: bool,
+    },
+    /// Progress inside a stage.
+    Progress {
+        /// Stage name.
+        stage: &'static str,
+        /// Done so far.
+        pos: u64,
+        /// Total.
+        len: u64,
+        /// Detail (loss, accuracy).
+        message: String,
+    },
+    /// A stage finished.
+    Done {
+        /// Stage name.
+        stage: &'static str,
+        /// Wall seconds.
+        seconds: f64,
+        /// One-line summary.
+        summary: String,
+    },
+}
+
+/// The result of [`learn`].
+#[derive(Debug, Clone)]
+pub struct LearnReport {
+    /// The plan (also saved to `out`).
+    pub plan: FailureAwarePlan,
+    /// Segmentation scores of the used demos against their truth, if they have it.
+    pub segmentation: Option<nn::SegmentationScores>,
+    /// Fine-tuning curve per detector kind.
+    pub curves: BTreeMap<String, nn::FineTuneCurve>,
+    /// Stages reused from the cache.
+    pub cached: Vec<String>,
+}
+
+/// Opens a dataset and reads all episodes (an empty dataset is an error).
+pub fn open_dataset(dir: &Path) -> Result<(Dataset, Vec<Episode>)> {
+    let ds_err = |e: planguard_data::DataError| PlanError::Dataset {
+        path: dir.to_path_buf(),
+        message: e.to_string(),
+    };
+    let ds = Dataset::open(dir).map_err(ds_err)?;
+    let eps = ds.read_all().map_err(ds_err)?;
+    if eps.is_empty() {
+        return Err(PlanError::Dataset {
+            path: dir.to_path_buf(),
+            message: "no episodes".into(),
+        });
+    }
+    Ok((ds, eps))
+}
+
+/// The network input of an episode: its `observation.state` rows, optionally followed by the
+/// `action` (command) columns.
+pub fn episode_sequence(ep: &Episode, with_commands: bool) -> Result<nn::Sequence> {
+    let dim = ep.state_dim + if with_commands { ep.command_dim } else { 0 };
+    let mut data = Vec::with_capacity(ep.len() * dim);
+    for t in 0..ep.len() {
+        data.extend_from_slice(ep.state(t));
+        if with_commands {
+            data.extend_from_slice(ep.command(t));
+        }
+    }
+    nn::Sequence::new(data, dim)
+        .map_err(|e| PlanError::nn(format!("episode {} features", ep.meta.episode_index), e))
+}
+
+/// The visible per-step labels of an episode as `0..n` (an unlabelled or out-of-range step is
+/// an error).
+pub fn episode_labels(ep: &Episode, n: usize) -> Result<Vec<usize>> {
+    ep.labels
+        .iter()
+        .enumerate()
+        .map(|(t, &l)| {
+            if l == UNLABELLED || l < 0 || l as usize >= n {
+                Err(PlanError::Stage {
+                    stage: "labels".into(),
+                    message: format!(
+                        "episode {} step {t} has label {l}, expected 0..{n}",
+                        ep.meta.episode_index
+                    ),
+                })
+            } else {
+                Ok(l as usize)
+            }
+        })
+        .collect()
+}
+
+/// Whether the action of steps `start..end` succeeded: the supervisor's outcome that overlaps it
+/// most, else the demo's verdict, else success.
+pub fn fragment_success(ep: &Episode, action: &str, start: usize, end: usize) -> bool {
+    let best = ep
+        .meta
+        .outcomes
+        .iter()
+        .filter(|o| o.action == action)
+        .map(|o| (o.end.min(end).saturating_sub(o.start.max(start)), o.success))
+        .filter(|(ov, _)| *ov > 0)
+        .max_by_key(|(ov, _)| *ov);
+    match best {
+        Some((_, s)) => s,
+        None => ep.meta.verdict != Some(DemoVerdict::Failure),
+    }
+}
+
+/// The action fragments of an episode cut by `labels` (runs of equal labels).
+pub fn episode_fragments(
+    ep: &Episode,
+    seq: &nn::Sequence,
+    labels: &[usize],
+    names: &[String],
+) -> Vec<nn::Fragment> {
+    nn::segments(labels)
+        .into_iter()
+        .map(|s| nn::Fragment {
+            action: s.label,
+            seq: seq.slice(s.start, s.end),
+            success: fragment_success(ep, &names[s.label], s.start, s.end),
+        })
+        .collect()
+}
+
+/// Per-step labels of each episode by the Action Model's vote, and the scores over all
+/// episodes that have `truth.action_label` (frame accuracy over all steps, the other scores
+/// averaged per episode).
+pub fn segment_episodes(
+    model: &nn::TrainedActionModel,
+    eps: &[Episode],
+) -> Result<(Vec<Vec<usize>>, Option<nn::SegmentationScores>)> {
+    let mut labels = Vec::with_capacity(eps.len());
+    let (mut all_p, mut all_t) = (Vec::new(), Vec::new());
+    let mut sums = [0.0f64; 4];
+    let mut scored = 0usize;
+    for ep in eps {
+        let seq = episode_sequence(ep, false)?;
+        let pred = model.label_steps(&seq).map_err(|e| {
+            PlanError::nn(format!("segmenting episode {}", ep.meta.episode_index), e)
+        })?;
+        if let Some(truth) = &ep.truth_labels {
+            let truth: Vec<usize> = truth
+                .iter()
+                .map(|&l| if l < 0 { usize::MAX } else { l as usize })
+                .collect();
+            let s = nn::segmentation_scores(&pred, &truth)
+                .map_err(|e| PlanError::nn("segmentation scores", e))?;
+            sums[0] += s.edit;
+            sums[1] += s.f1_10;
+            sums[2] += s.f1_25;
+            sums[3] += s.f1_50;
+            scored += 1;
+            all_p.extend_from_slice(&pred);
+            all_t.extend_from_slice(&truth);
+        }
+        labels.push(pred);
+    }
+    let scores = if scored > 0 {
+        let n = scored as f64;
+        Some(nn::SegmentationScores {
+            frame_accuracy: nn::frame_accuracy(&all_p, &all_t)
+                .map_err(|e| PlanError::nn("frame accuracy", e))?,
+            edit: sums[0] / n,
+            f1_10: sums[1] / n,
+            f1_25: sums[2] / n,
+            f1_50: sums[3] / n,
+        })
+    } else {
+        None
+    };
+    Ok((labels, scores))
+}
+
+fn split<T>(mut items: Vec<T>, fraction: f64, seed: u64) -> (Vec<T>, Vec<T>) {
+    let mut rng = nn::Rng::new(seed);
+    rng.shuffle(&mut items);
+    let n_val =
+        ((items.len() as f64 * fraction).round() as usize).min(items.len().saturating_sub(1));
+    let val = items.split_off(items.len() - n_val);
+    (items, val)
+}
+
+/// The world's object-perception setting whose layout is `names`.
+fn perception_of(names: &[String], what: &Path) -> Result<bool> {
+    for op in [true, false] {
+        if FeatureLayout::new(op).names() == names {
+            return Ok(op);
+        }
+    }
+    Err(PlanError::FeatureLayout {
+        context: what.display().to_string(),
+        message: format!(
+            "its {} state features are not the simulated world's layout (with or without object perception)",
+            names.len()
+        ),
+    })
+}
+
+/// A stage's cache key file.
+struct Cache {
+    dir: PathBuf,
+}
+
+#[derive(Serialize, Deserialize, PartialEq)]
+struct KeyFile {
+    key: serde_json::Value,
+    complete: bool,
+}
+
+impl Cache {
+    fn key_path(&self, stage: &str) -> PathBuf {
+        self.dir.join(format!("{stage}.key.json"))
+    }
+    /// `Some(complete)` if the stage was started with this key.
+    fn status(&self, stage: &str, key: &serde_json::Value) -> Option<bool> {
+        let text = std::fs::read(self.key_path(stage)).ok()?;
+        let k: KeyFile = serde_json::from_slice(&text).ok()?;
+        (k.key == *key).then_some(k.complete)
+    }
+    fn mark(&self, stage: &str, key: &serde_json::Value, complete: bool) -> Result<()> {
+        std::fs::create_dir_all(&self.dir).map_err(|e| PlanError::io(&self.dir, e))?;
+        let p = self.key_path(stage);
+        let text = serde_json::to_vec_pretty(&KeyFile {
+            key: key.clone(),
+            complete,
+        })
+        .expect("plain data");
+        nn::write_atomic(&p, &text)
+            .map_err(|e| PlanError::nn(format!("writing {}", p.display()), e))
+    }
+}
+
+fn json<T: Serialize>(v: &T) -> serde_json::Value {
+    serde_json::to_value(v).expect("plain data serialises")
+}
+
+fn canon(p: &Path) -> String {
+    std::fs::canonicalize(p)
+        .unwrap_or_else(|_| p.to_path_buf())
+        .display()
+        .to_string()
+}
+
+/// Runs the pipeline and writes the plan to `cfg.out`.
+pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<LearnReport> {
+    let cache = Cache {
+        dir: cfg.cache_dir(),
+    };
+    let mut timings = BTreeMap::new();
+    let mut cached = Vec::new();
+    let mut notes = Vec::new();
+
+    // Inputs.
+    let (rds, random) = open_dataset(&cfg.random)?;
+    let (dds, mut demos) = open_dataset(&cfg.demos)?;
+    let names = rds.info().action_labels.clone();
+    if dds.info().action_labels != names {
+        return Err(PlanError::Dataset {
+            path: cfg.demos.clone(),
+            message: format!(
+                "action labels [{}] differ from the random executions' [{}]",
+                dds.info().action_labels.join(", "),
+                names.join(", ")
+            ),
+        });
+    }
+    if dds.info().state_names != rds.info().state_names {
+        return Err(PlanError::FeatureLayout {
+            context: cfg.demos.display().to_string(),
+            message: "its state features differ from the random executions'".into(),
+        });
+    }
+    let op = perception_of(&rds.info().state_names, &cfg.random)?;
+    for a in &cfg.task.actions {
+        if !names.iter().any(|n| n == a.kind.label()) {
+            return Err(PlanError::UnknownKind {
+                context: cfg.random.display().to_string(),
+                what: "action label".into(),
+                kind: a.kind.label().into(),
+                available: names.join(", "),
+            });
+        }
+    }
+    let n_used = cfg.demos_used.unwrap_or(demos.len()).clamp(1, demos.len());
+    let heldout_demos = demos.split_off(n_used);
+    let inputs = serde_json::json!({
+        "random": canon(&cfg.random), "random_episodes": random.len(),
+        "demos": canon(&cfg.demos), "demos_used": n_used, "seed": cfg.seed,
+    });
+
+    // 1. Action Model.
+    let t0 = Instant::now();
+    let akey = serde_json::json!({"inputs": inputs, "settings": json(&cfg.action)});
+    let adir = cache.dir.join("action_model");
+    let action_model = if let Some(p) = &cfg.action_model {
+        on(&LearnEvent::Stage {
+            name: "action-model",
+            cached: true,
+        });
+        cached.push("action-model (given)".into());
+        nn::load_action_model(p)
+            .map_err(|e| PlanError::nn(format!("loading {}", p.display()), e))?
+    } else if cache.status("action_model", &akey) == Some(true) {
+        on(&LearnEvent::Stage {
+            name: "action-model",
+            cached: true,
+        });
+        cached.push("action-model".into());
+        nn::load_action_model(&adir)
+            .map_err(|e| PlanError::nn(format!("loading {}", adir.display()), e))?
+    } else {
+        on(&LearnEvent::Stage {
+            name: "action-model",
+            cached: false,
+        });
+        let resume = cache.status("action_model", &akey) == Some(false);
+        cache.mark("action_model", &akey, false)?;
+        let mut data = Vec::with_capacity(random.len());
+        for ep in &random {
+            data.push(nn::LabeledSequence {
+                seq: episode_sequence(ep, false)?,
+                labels: episode_labels(ep, names.len())?,
+            });
+        }
+        let mc = nn::ActionModelConfig {
+            input_dim: data[0].seq.dim,
+            hidden: cfg.action.hidden,
+            num_classes: names.len(),
+            window_len: cfg.action.window,
+            stride: cfg.action.stride,
+            inference_stride: 1,
+        };
+        let tc = nn::ActionTrainConfig {
+            epochs: cfg.action.epochs,
+            batch_size: cfg.action.batch_size,
+            lr: cfg.action.lr,
+            val_fraction: cfg.action.val_fraction,
+            patience: cfg.action.patience,
+            seed: cfg.seed,
+        };
+        let init = if resume {
+            nn::load_action_model(&adir)
+                .ok()
+                .filter(|m| m.model.config == mc)
+        } else {
+            None
+        };
+        let mut save_err = None;
+        let epochs = cfg.action.epochs as u64;
+        let (model, _) = nn::train_action_model(mc, &data, &tc, init.as_ref(), &mut |r, best| {
+            on(&LearnEvent::Progress {
+                stage: "action-model",
+                pos: r.epoch as u64 + 1,
+                len: epochs,
+                message: format!(
+                    "loss {:.4} val frame acc {:.4}",
+                    r.train_loss, r.val_frame_accuracy
+                ),
+            });
+            if r.improved {
+                if let Err(e) = nn::save_action_model(best, &adir) {
+                    save_err = Some(e);
+                }
+            }
+        })
+        .map_err(|e| PlanError::nn("training the Action Model", e))?;
+        if let Some(e) = save_err {
+            return Err(PlanError::nn("checkpointing the Action Model", e));
+        }
+        nn::save_action_model(&model, &adir)
+            .map_err(|e| PlanError::nn(format!("saving {}", adir.display()), e))?;
+        cache.mark("action_model", &akey, true)?;
+        model
+    };
+    if action_model.model.config.num_classes != names.len() {
+        return Err(PlanError::Stage {
+            stage: "action-model".into(),
+            message: format!(
+                "the Action Model has {} classes, the datasets {} labels",
+                action_model.model.config.num_classes,
+                names.len()
+            ),
+        });
+    }
+    let dt = t0.elapsed().as_secs_f64();
+    timings.insert("action_model".to_string(), dt);
+    on(&LearnEvent::Done {
+        stage: "action-model",
+        seconds: dt,
+        summary: format!("{} classes", names.len()),
+    });
+
+    // 2. Segmentation of the demos (D_N).
+    let t0 = Instant::now();
+    on(&LearnEvent::Stage {
+        name: "segment",
+        cached: false,
+    });
+    let (seg_labels, seg_scores) = segment_episodes(&action_model, &demos)?;
+    let (held_labels, _) = segment_episodes(&action_model, &heldout_demos)?;
+    let seg_path = cache.dir.join("segmentation.json");
+    let seg_json = serde_json::json!({
+        "labels": names, "episodes": demos.iter().zip(&seg_labels).map(|(ep, l)| serde_json::json!({
+            "episode_index": ep.meta.episode_index,
+            "fragments": nn::segments(l).iter().map(|s| serde_json::json!({"label": names[s.label], "start": s.start, "end": s.end})).collect::<Vec<_>>(),
+        })).collect::<Vec<_>>(),
+        "scores": seg_scores,
+    });
+    std::fs::create_dir_all(&cache.dir).map_err(|e| PlanError::io(&cache.dir, e))?;
+    nn::write_atomic(
+        &seg_path,
+        &serde_json::to_vec_pretty(&seg_json).expect("plain data"),
+    )
+    .map_err(|e| PlanError::nn(format!("writing {}", seg_path.display()), e))?;
+    let dt = t0.elapsed().as_secs_f64();
+    timings.insert("segment".to_string(), dt);
+    on(&LearnEvent::Done {
+        stage: "segment",
+        seconds: dt,
+        summary: match &seg_scores {
+            Some(s) => format!(
+                "{} demos: frame accuracy {:.4}, edit {:.4}, F1@10 {:.4}, F1@25 {:.4}, F1@50 {:.4}",
+                demos.len(),
+                s.frame_accuracy,
+                s.edit,
+                s.f1_10,
+                s.f1_25,
+                s.f1_50
+            ),
+            None => format!("{} demos (no truth labels: not scored)", demos.len()),
+        },
+    });
+
+    // 3. Controllers.
+    let t0 = Instant::now();
+    let ckey = serde_json::json!({"inputs": inputs, "segmented_by": json(&action_model.model.config),
+        "segmentation": seg_json, "controllers": json(&cfg.controllers), "task": json(&cfg.task)});
+    let cpath = cache.dir.join("controllers.json");
+    let controllers = match &cfg.controllers {
+        ControllerChoice::Scripted => {
+            on(&LearnEvent::Stage {
+                name: "controllers",
+                cached: false,
+            });
+            notes.push("controllers: the simulator's scripted skills (asked for with --scripted-controllers), not learned DMPs".to_string());
+            Controllers::Scripted(SkillParams::default())
+        }
+        ControllerChoice::Learned(ccfg) => {
+            if cache.status("controllers", &ckey) == Some(true) {
+                on(&LearnEvent::Stage {
+                    name: "controllers",
+                    cached: true,
+                });
+                cached.push("controllers".into());
+                Controllers::Learned(Arc::new(LearnedControllers::load_json(&cpath).map_err(
+                    |e| PlanError::controllers(format!("loading {}", cpath.display()), e),
+                )?))
+            } else {
+                on(&LearnEvent::Stage {
+                    name: "controllers",
+                    cached: false,
+                });
+                let mut eps: Vec<Episode> = Vec::new();
+                for (ep, l) in demos.iter().zip(&seg_labels) {
+                    if ep.meta.verdict == Some(DemoVerdict::Failure) {
+                        continue;
+                    }
+                    let mut e = ep.clone();
+                    e.set_labels(l.iter().map(|&x| x as i32).collect())
+                        .map_err(|e| PlanError::Stage {
+                            stage: "controllers".into(),
+                            message: e.to_string(),
+                        })?;
+                    eps.push(e);
+                }
+                if eps.is_empty() {
+                    return Err(PlanError::Stage {
+                        stage: "controllers".into(),
+                        message: format!(
+                            "none of the {} demos used is a successful demonstration",
+                            demos.len()
+                        ),
+                    });
+                }
+                let info = dds.info();
+                let frags = fragments_from_episodes(
+                    &eps,
+                    &info.state_names,
+                    &info.command_names,
+                    &names,
+                    LabelSource::Visible,
+                    &cfg.task,
+                    &cfg.robot,
+                    &cfg.demos.display().to_string(),
+                )
+                .map_err(|e| PlanError::controllers("cutting the segmented demos", e))?;
+                let c = LearnedControllers::fit(&frags, &cfg.robot, ccfg).map_err(|e| {
+                    PlanError::controllers(
+                        "fitting the DMP controllers (use --scripted-controllers to run with the scripted skills)",
+                        e,
+                    )
+                })?;
+                c.save_json(&cpath).map_err(|e| {
+                    PlanError::controllers(format!("saving {}", cpath.display()), e)
+                })?;
+                cache.mark("controllers", &ckey, true)?;
+                Controllers::Learned(Arc::new(c))
+            }
+        }
+    };
+    controllers.check_task(&cfg.task)?;
+    let dt = t0.elapsed().as_secs_f64();
+    timings.insert("controllers".to_string(), dt);
+    on(&LearnEvent::Done {
+        stage: "controllers",
+        seconds: dt,
+        summary: match &controllers {
+            Controllers::Learned(c) => format!(
+                "learned: {}",
+                c.fragments_used
+                    .iter()
+                    .map(|(k, n)| format!("{k} from {n} fragments"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+            Controllers::Scripted(_) => "scripted skills".into(),
+        },
+    });
+
+    // 4. Detect Model (MAML on D_M).
+    let t0 = Instant::now();
+    let dkey = serde_json::json!({"inputs": inputs, "settings": json(&cfg.detect)});
+    let ddir = cache.dir.join("detect_model");
+    let meta = if let Some(p) = &cfg.detect_model {
+        on(&LearnEvent::Stage {
+            name: "detect-model",
+            cached: true,
+        });
+        cached.push("detect-model (given)".into());
+        nn::load_detect_model(p)
+            .map_err(|e| PlanError::nn(format!("loading {}", p.display()), e))?
+    } else if cache.status("detect_model", &dkey) == Some(true) {
+        on(&LearnEvent::Stage {
+            name: "detect-model",
+            cached: true,
+        });
+        cached.push("detect-model".into());
+        nn::load_detect_model(&ddir)
+            .map_err(|e| PlanError::nn(format!("loading {}", ddir.display()), e))?
+    } else {
+        on(&LearnEvent::Stage {
+            name: "detect-model",
+            cached: false,
+        });
+        let resume = cache.status("detect_model", &dkey) == Some(false);
+        cache.mark("detect_model", &dkey, false)?;
+        let d = &cfg.detect;
+        let (train_eps, val_eps) = split(random.clone(), d.val_fraction, cfg.seed ^ 0xD5);
+        let mut rng = nn::Rng::new(cfg.seed);
+        let mut cats_of = |eps: &[Episode]| -> Result<Option<nn::StageCategories>> {
+            if eps.is_empty() {
+                return Ok(None);
+            }
+            let mut frags = Vec::new();
+            for ep in eps {
+                let seq = episode_sequence(ep, false)?;
+                let labels = episode_labels(ep, names.len())?;
+                frags.extend(episode_fragments(ep, &seq, &labels, &names));
+            }
+            nn::StageCategories::from_fragments(
+                &frags,
+                names.len(),
+                d.window,
+                d.crops + 1,
+                &mut rng,
+            )
+            .map(Some)
+            .map_err(|e| PlanError::nn("stage categories of D_M", e))
+        };
+        let cats = cats_of(&train_eps)?.ok_or_else(|| PlanError::Stage {
+            stage: "detect-model".into(),
+            message: "no training episodes".into(),
+        })?;
+        let val_cats = cats_of(&val_eps)?;
+        let mcfg = nn::DetectModelConfig {
+            input_dim: rds.info().state_names.len(),
+            window_len: d.window,
+            d_model: d.d_model,
+            heads: d.heads,
+            layers: d.layers,
+            ff_dim: d.ff,
+            num_classes: 2,
+        };
+        let maml = nn::MamlConfig {
+            inner_steps: d.inner_steps,
+            inner_lr: d.inner_lr,
+            outer_lr: d.outer_lr,
+            meta_batch: d.meta_batch,
+            mode: if d.first_order {
+                nn::MetaGradient::FirstOrder
+            } else {
+                nn::MetaGradient::SecondOrder
+            },
+            hvp_eps: None,
+            loss: nn::Loss::CrossEntropy,
+            clip_norm: Some(10.0),
+        };
+        let pc = nn::PretrainConfig {
+            iterations: d.iterations,
+            shots: d.shots,
+            queries: d.queries,
+            val_tasks: d.val_tasks,
+            val_every: d.val_every,
+            seed: cfg.seed,
+        };
+        let init = if resume {
+            nn::load_detect_model(&ddir)
+                .ok()
+                .filter(|m| m.model.config == mcfg)
+        } else {
+            None
+        };
+        let iters = d.iterations as u64;
+        let (m, _) = nn::pretrain_detect_model(
+            &cats,
+            val_cats.as_ref(),
+            mcfg,
+            maml,
+            &pc,
+            init,
+            &mut |v, m| {
+                on(&LearnEvent::Progress {
+                    stage: "detect-model",
+                    pos: v.iteration as u64,
+                    len: iters,
+                    message: format!(
+                        "query loss {:.4}, accuracy after adaptation {:.3}",
+                        v.train_query_loss,
+                        v.accuracy_after_steps.last().copied().unwrap_or(f64::NAN)
+                    ),
+                });
+                nn::save_detect_model(m, &ddir)
+            },
+        )
+        .map_err(|e| PlanError::nn("pre-training the Detect Model", e))?;
+        nn::save_detect_model(&m, &ddir)
+            .map_err(|e| PlanError::nn(format!("saving {}", ddir.display()), e))?;
+        cache.mark("detect_model", &dkey, true)?;
+        m
+    };
+    if meta.model.config.input_dim != rds.info().state_names.len() {
+        return Err(PlanError::FeatureLayout {
+            context: "Detect Model".into(),
+            message: format!(
+                "it reads {} features, the datasets have {}",
+                meta.model.config.input_dim,
+                rds.info().state_names.len()
+            ),
+        });
+    }
+    let dt = t0.elapsed().as_secs_f64();
+    timings.insert("detect_model".to_string(), dt);
+    on(&LearnEvent::Done {
+        stage: "detect-model",
+        seconds: dt,
+        summary: format!("{} meta-steps", meta.iteration),
+    });
+
+    // 5. One Detector per action kind of the task, fine-tuned on D_N.
+    let t0 = Instant::now();
+    on(&LearnEvent::Stage {
+        name: "detectors",
+        cached: false,
+    });
+    let wl = meta.model.config.window_len;
+    let to_frags = |eps: &[Episode], labels: &[Vec<usize>]| -> Result<Vec<nn::Fragment>> {
+        let mut out = Vec::new();
+        for (ep, l) in eps.iter().zip(labels) {
+            let seq = episode_sequence(ep, false)?;
+            out.extend(episode_fragments(ep, &seq, l, &names));
+        }
+        Ok(out)
+    };
+    let train_frags = to_frags(&demos, &seg_labels)?;
+    let (held_frags, held_on) = if heldout_demos.is_empty() {
+        (
+            train_frags.clone(),
+            "the training demos (no other demos in the dataset)",
+        )
+    } else {
+        (
+            to_frags(&heldout_demos, &held_labels)?,
+            "the demos beyond --demos-used",
+        )
+    };
+    let ft = nn::FineTuneConfig {
+        steps: cfg.fine_tune.steps,
+        lr: cfg.fine_tune.lr.unwrap_or(meta.maml.inner_lr),
+        threshold: cfg.fine_tune.threshold,
+    };
+    let mut rng = nn::Rng::new(cfg.seed ^ 0xF1);
+    let mut detectors = BTreeMap::new();
+    let mut curves = BTreeMap::new();
+    let mut kinds: Vec<ActionKind> = cfg.task.actions.iter().map(|a| a.kind).collect();
+    kinds.sort();
+    kinds.dedup();
+    let mut summary = Vec::new();
+    for (i, kind) in kinds.iter().enumerate() {
+        let act = names
+            .iter()
+            .position(|n| n == kind.label())
+            .expect("checked against the labels above");
+        let train = nn::fine_tune_set(&train_frags, act, wl, cfg.fine_tune.crops + 1, &mut rng)
+            .map_err(|e| PlanError::nn(format!("fine-tuning set of `{kind}`"), e))?;
+        let held = nn::fine_tune_set(&held_frags, act, wl, 1, &mut rng)
+            .map_err(|e| PlanError::nn(format!("held-out set of `{kind}`"), e))?;
+        if !train.iter().any(|w| w.success) {
+            return Err(PlanError::Stage {
+                stage: "detectors".into(),
+                message: format!(
+                    "no successful `{kind}` fragment in the {} segmented demos: cannot fine-tune Detector_{kind}",
+                    demos.len()
+                ),
+            });
+        }
+        let (det, curve) = nn::fine_tune(
+            &meta.model,
+            &meta.params,
+            &meta.norm,
+            &train,
+            &held,
+            &ft,
+            kind.label(),
+        )
+        .map_err(|e| PlanError::nn(format!("fine-tuning Detector_{kind}"), e))?;
+        on(&LearnEvent::Progress {
+            stage: "detectors",
+            pos: i as u64 + 1,
+            len: kinds.len() as u64,
+            message: format!(
+                "Detector_{kind}: {} windows ({} positive), held-out balanced accuracy {:.3} -> {:.3}",
+                train.len(),
+                train.iter().filter(|w| w.success).count(),
+                curve.balanced_accuracy.first().copied().unwrap_or(f64::NAN),
+                curve.balanced_accuracy.last().copied().unwrap_or(f64::NAN)
+            ),
+        });
+        summary.push(format!(
+            "{kind} {:.3}",
+            curve.balanced_accuracy.last().copied().unwrap_or(f64::NAN)
+        ));
+        detectors.insert(*kind, det);
+        curves.insert(kind.label().to_string(), curve);
+    }
+    let dt = t0.elapsed().as_secs_f64();
+    timings.insert("detectors".to_string(), dt);
+    on(&LearnEvent::Done {
+        stage: "detectors",
+        seconds: dt,
+        summary: format!("held-out balanced accuracy: {}", summary.join(", ")),
+    });
+
+    // 6. The bundle.
+    let t0 = Instant::now();
+    on(&LearnEvent::Stage {
+        name: "bundle",
+        cached: false,
+    });
+    let mut datasets = BTreeMap::new();
+    datasets.insert("random".to_string(), cfg.random.display().to_string());
+    datasets.insert("demos".to_string(), cfg.demos.display().to_string());
+    let mut seeds = BTreeMap::new();
+    seeds.insert("learn".to_string(), cfg.seed);
+    if !cached.is_empty() {
+        notes.push(format!("reused: {}", cached.join(", ")));
+    }
+    let learning = serde_json::json!({
+        "demos_used": n_used,
+        "demo_indices": demos.iter().map(|e| e.meta.episode_index).collect::<Vec<_>>(),
+        "random_episodes": random.len(),
+        "action_model": cfg.action_model.as_ref().map(|p| p.display().to_string()),
+        "detect_model": cfg.detect_model.as_ref().map(|p| p.display().to_string()),
+        "action_settings": json(&cfg.action),
+        "detect_settings": json(&cfg.detect),
+        "fine_tune": json(&ft),
+        "fine_tune_crops": cfg.fine_tune.crops,
+        "segmentation": seg_scores,
+        "curves_on": held_on,
+        "curves": json(&curves),
+    });
+    let plan = FailureAwarePlan::new(
+        cfg.task.clone(),
+        detectors,
+        controllers,
+        op,
+        PlanProvenance {
+            datasets,
+            seeds,
+            tool_version: env!("CARGO_PKG_VERSION").to_string(),
+            timings_s: timings,
+            notes,
+            learning,
+            composed_from: None,
+        },
+    )?;
+    plan.save(&cfg.out)?;
+    on(&LearnEvent::Done {
+        stage: "bundle",
+        seconds: t0.elapsed().as_secs_f64(),
+        summary: format!("wrote {}", cfg.out.display()),
+    });
+    Ok(LearnReport {
+        plan,
+        segmentation: seg_scores,
+        curves,
+        cached,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn split_keeps_at_least_one_training_item() {
+        let (a, b) = split(vec![1, 2], 0.9, 0);
+        assert_eq!(a.len(), 1);
+        assert_eq!(b.len(), 1);
+        let (a, b) = split(vec![1], 0.5, 0);
+        assert_eq!((a.len(), b.len()), (1, 0));
+    }
+
+    #[test]
+    fn cache_dir_is_next_to_the_bundle() {
+        let t = Task {
+            name: "t".into(),
+            actions: vec![],
+            path: PathBuf::new(),
+        };
+        let robot = RobotModel::load(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/robots/fetch.urdf"),
+        )
+        .unwrap();
+        let c = LearnConfig::new("r", "d", t, "out/plan4", robot);
+        assert_eq!(c.cache_dir(), PathBuf::from("out/plan4.cache"));
+    }
+}
