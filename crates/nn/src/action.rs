@@ -152,38 +152,19 @@ impl Functional for ActionModel {
         .ctx("BiLSTM input")?
         .detach();
         let w_in = Tensor::cat(&[&p[0], &p[2]], 1).ctx("BiLSTM weights")?;
-        let mut hs: Option<Tensor> = None;
-        let mut cs: Option<Tensor> = None;
-        let mut sum: Option<Tensor> = None;
-        for t in 0..s {
-            let xt = x2
-                .narrow(2, t, 1)
-                .and_then(|v| v.squeeze(2))
-                .and_then(|v| v.contiguous())
-                .ctx("BiLSTM step")?;
-            let xg = xt.matmul(&w_in).ctx("BiLSTM gates")?;
-            let gates = match &hs {
-                Some(hp) => (xg + hp.matmul(&p[1])?).ctx("BiLSTM gates")?,
-                None => xg,
-            };
-            let c_prev = match &cs {
-                Some(cp) => cp.clone(),
-                None => {
-                    Tensor::zeros((2, b, h), gates.dtype(), gates.device()).ctx("BiLSTM cell")?
-                }
-            };
-            let hc = crate::lstm_cell::lstm_cell(&gates, &c_prev, h).ctx("BiLSTM cell")?;
-            let hn = hc.narrow(2, 0, h).ctx("BiLSTM cell")?;
-            let c = hc.narrow(2, h, h).ctx("BiLSTM cell")?;
-            sum = Some(match sum {
-                Some(acc) => (acc + &hn).ctx("BiLSTM pooling")?,
-                None => hn.clone(),
-            });
-            hs = Some(hn);
-            cs = Some(c);
-        }
+        let sum = if self.dtype == DType::F32 {
+            // One op for the whole recurrence (hand-written BPTT), and the input projection of
+            // every step as one matmul.
+            let xw = x2
+                .reshape((2, b * s, f + 1))
+                .and_then(|t| t.matmul(&w_in))
+                .and_then(|t| t.reshape((2, b, s, 4 * h)))
+                .ctx("BiLSTM input projection")?;
+            crate::lstm_layer::bilstm_sum(&xw, &p[1]).ctx("BiLSTM recurrence")?
+        } else {
+            cell_recurrence(&x2, &w_in, &p[1], b, s, h)?
+        };
         let pooled = sum
-            .expect("s > 0")
             .affine(1.0 / s as f64, 0.0)
             .and_then(|t| t.transpose(0, 1))
             .and_then(|t| t.contiguous())
@@ -195,6 +176,50 @@ impl Functional for ActionModel {
     fn dtype(&self) -> DType {
         self.dtype
     }
+}
+
+/// The recurrence step by step with the fused cell op (any float dtype; the reference the
+/// whole-sequence op is tested against). Returns the sum over steps of the hidden states.
+fn cell_recurrence(
+    x2: &Tensor,
+    w_in: &Tensor,
+    w_hh: &Tensor,
+    b: usize,
+    s: usize,
+    h: usize,
+) -> Result<Tensor> {
+    let p1 = w_hh;
+    let mut hs: Option<Tensor> = None;
+    let mut cs: Option<Tensor> = None;
+    let mut sum: Option<Tensor> = None;
+    for t in 0..s {
+        let xt = x2
+            .narrow(2, t, 1)
+            .and_then(|v| v.squeeze(2))
+            .and_then(|v| v.contiguous())
+            .ctx("BiLSTM step")?;
+        let xg = xt.matmul(w_in).ctx("BiLSTM gates")?;
+        let gates = match &hs {
+            Some(hp) => (xg + hp.matmul(p1)?).ctx("BiLSTM gates")?,
+            None => xg,
+        };
+        let c_prev = match &cs {
+            Some(cp) => cp.clone(),
+            None => Tensor::zeros((2, b, h), gates.dtype(), gates.device()).ctx("BiLSTM cell")?,
+        };
+        let hc = crate::lstm_cell::lstm_cell(&gates, &c_prev, h).ctx("BiLSTM cell")?;
+        let hn = hc.narrow(2, 0, h).ctx("BiLSTM cell")?;
+        let c = hc.narrow(2, h, h).ctx("BiLSTM cell")?;
+        sum = Some(match sum {
+            Some(acc) => (acc + &hn).ctx("BiLSTM pooling")?,
+            None => hn.clone(),
+        });
+        hs = Some(hn);
+        cs = Some(c);
+    }
+    sum.ok_or_else(|| NnError::Empty {
+        what: "BiLSTM input (no steps)".into(),
+    })
 }
 
 /// A trajectory with one action label per step (the Action Model's training data, D_M).

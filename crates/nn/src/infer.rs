@@ -28,7 +28,7 @@ pub(crate) struct FastDetect {
 /// `out[m, n] (+)= a[m, k] @ b[k, n]` with row stride `out_rs` for `out` and explicit row/column
 /// strides for `a` and `b`.
 #[allow(clippy::too_many_arguments)]
-fn mm(
+pub(crate) fn mm(
     out: &mut [f32],
     out_rs: usize,
     accumulate: bool,

@@ -20,6 +20,7 @@ mod infer;
 mod io;
 mod layers;
 mod lstm_cell;
+mod lstm_layer;
 mod maml;
 mod metrics;
 mod params;
