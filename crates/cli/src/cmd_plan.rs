@@ -1,30 +1,494 @@
-//! `planguard learn`, `planguard plan` and `planguard run`: not built yet.
+//! `planguard learn`, `planguard plan show|compose` and `planguard run`: the failure-aware plan
+//! (paper, Figure 1 and section 4.2). Thin wrappers over `planguard_plan::{learn, bundle,
+//! executor}`.
 
-use clap::Args;
+use std::path::PathBuf;
+
+use anyhow::Context as _;
+use clap::{Args, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use planguard_eval::{ConfusionCounts, DelayStats};
+use planguard_plan::bundle::FailureAwarePlan;
+use planguard_plan::executor::{
+    execute, AlwaysSuccess, ExecuteOptions, ExecutionReport, Monitor, Recovery,
+};
+use planguard_plan::learn::{
+    learn, ActionModelSettings, ControllerChoice, DetectModelSettings, FineTuneSettings,
+    LearnConfig, LearnEvent,
+};
+use planguard_sim::{EpisodeConfig, RobotModel, Scenario, Task, DEFAULT_ROBOT};
 
 /// Arguments of `planguard learn`.
 #[derive(Args, Debug)]
-pub struct LearnArgs {}
+#[command(after_help = "\
+Examples:
+  planguard learn --random runs/dm --demos runs/demos --task assets/tasks/pick_place.toml --out runs/plan4
+  planguard learn --random runs/dm --demos runs/demos --task assets/tasks/pick_place.toml --out runs/plan4 \\
+      --demos-used 5 --action-model models/action --detect-model models/detect --seed 1
+  # Small and fast (a smoke test):
+  planguard learn --random runs/dm --demos runs/demos --task assets/tasks/pick_place.toml --out /tmp/p \\
+      --epochs 3 --hidden 16 --iterations 20 --d-model 16 --fine-tune-steps 5
+
+Stages: action-model (train on --random, or load --action-model), segment (the demos into D_N,
+scored against truth.action_label when present), controllers (DMPs from the segmented
+successful demos, or --scripted-controllers), detect-model (MAML on --random, or load
+--detect-model), detectors (one per action kind, fine-tuned on D_N), bundle. Every stage is cached
+in OUT.cache/ with the settings it was made from: a rerun reuses finished stages and resumes an
+interrupted training.")]
+pub struct LearnArgs {
+    /// Random executions (D_M), labelled per step.
+    #[arg(long)]
+    random: PathBuf,
+    /// Demonstrations.
+    #[arg(long)]
+    demos: PathBuf,
+    /// Task file of the plan.
+    #[arg(long, default_value = "assets/tasks/pick_place.toml")]
+    task: PathBuf,
+    /// Output plan bundle folder.
+    #[arg(long)]
+    out: PathBuf,
+    /// Use this trained Action Model (from `planguard train action-model`).
+    #[arg(long)]
+    action_model: Option<PathBuf>,
+    /// Use this meta-trained Detect Model (from `planguard train detect-model`).
+    #[arg(long)]
+    detect_model: Option<PathBuf>,
+    /// Use the first N demos (the rest, if any, score the fine-tuning).
+    #[arg(long)]
+    demos_used: Option<usize>,
+    /// Seed of every stage.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Robot description.
+    #[arg(long, default_value = DEFAULT_ROBOT)]
+    robot: PathBuf,
+    /// Use the scripted skills instead of learned DMP controllers (recorded in plan.json).
+    #[arg(long)]
+    scripted_controllers: bool,
+    /// Action Model: maximum epochs.
+    #[arg(long, default_value_t = 30)]
+    epochs: usize,
+    /// Action Model: LSTM hidden size.
+    #[arg(long, default_value_t = 64)]
+    hidden: usize,
+    /// Detect Model: MAML outer steps.
+    #[arg(long, default_value_t = 2000)]
+    iterations: usize,
+    /// Detect Model: transformer width.
+    #[arg(long, default_value_t = 64)]
+    d_model: usize,
+    /// Detect Model: steps per window.
+    #[arg(long, default_value_t = 40)]
+    window: usize,
+    /// Detect Model: first-order MAML.
+    #[arg(long)]
+    first_order: bool,
+    /// Detectors: fine-tuning gradient steps.
+    #[arg(long, default_value_t = 15)]
+    fine_tune_steps: usize,
+    /// Detectors: decision threshold on the success probability.
+    #[arg(long, default_value_t = 0.5)]
+    threshold: f64,
+    /// Detectors: extra random crops per stage of the demos.
+    #[arg(long, default_value_t = 4)]
+    crops: usize,
+}
 
 /// Arguments of `planguard plan`.
 #[derive(Args, Debug)]
-pub struct PlanArgs {}
+#[command(after_help = "\
+Examples:
+  planguard plan show runs/plan4
+  planguard plan show runs/plan4 --json
+  planguard plan compose --plan runs/plan4 --task assets/tasks/two_cubes.toml --out runs/plan8")]
+pub struct PlanArgs {
+    #[command(subcommand)]
+    command: PlanCommand,
+}
+
+#[derive(Subcommand, Debug)]
+enum PlanCommand {
+    /// Print a plan bundle readably (after checking it).
+    #[command(after_help = "\
+Examples:
+  planguard plan show runs/plan4
+  planguard plan show runs/plan4 --json   # plan.json as loaded")]
+    Show {
+        /// Plan bundle folder.
+        plan: PathBuf,
+        /// Print plan.json instead.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Assemble a plan for a longer task from a plan's per-kind controllers and detectors
+    /// (paper 4.5), without retraining.
+    #[command(after_help = "\
+Examples:
+  planguard plan compose --plan runs/plan4 --task assets/tasks/two_cubes.toml --out runs/plan8
+
+Detector_move serves move_1 and move_2, and so on; a task with an action kind the plan has no
+detector or controller for is refused.")]
+    Compose {
+        /// The source plan.
+        #[arg(long)]
+        plan: PathBuf,
+        /// The longer task.
+        #[arg(long)]
+        task: PathBuf,
+        /// Scenario to check the task's object names against.
+        #[arg(long, default_value = "assets/scenarios/ser.toml")]
+        scenario: PathBuf,
+        /// Output bundle.
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
 
 /// Arguments of `planguard run`.
 #[derive(Args, Debug)]
-pub struct RunArgs {}
+#[command(after_help = "\
+Examples:
+  planguard run --plan runs/plan4 --scenario assets/scenarios/ser.toml --runs 50 --seed 0
+  planguard run --plan runs/plan4 --scenario assets/scenarios/ver.toml --runs 50 --seed 0 --json > ver.json
+  planguard run --plan runs/plan4 --scenario assets/scenarios/ser.toml --recover retry:2
+  planguard run --plan runs/plan4 --scenario assets/scenarios/ser.toml --monitor online:0.1
+  planguard run --plan runs/plan8 --scenario assets/scenarios/ser.toml --task assets/tasks/two_cubes.toml
+
+After every action its kind's Detector judges the end-stage window of the action's sensor
+states; on \"failure\" the execution stops. The supervisor's truth is recorded beside each
+verdict (never used to decide). Counts use the paper's meanings: TP = success judged success,
+TN = failure correctly detected, FP = false alarm, FN = missed failure; accuracy = (TP+TN)/cnt;
+#ES = executions with every action succeeded and judged so; #EF = executions stopped by a TN.
+--recover retry:N re-attempts a failed move or pick up to N times (transport and place are not
+recoverable yet) and reports task completion with and without recovery. --monitor online[:S]
+also judges the last 1 s of states every S seconds (default 0.1) during each action.")]
+pub struct RunArgs {
+    /// Plan bundle folder.
+    #[arg(long)]
+    plan: PathBuf,
+    /// Scenario file (SeR or VeR).
+    #[arg(long, default_value = "assets/scenarios/ser.toml")]
+    scenario: PathBuf,
+    /// Task to execute (default: the plan's own).
+    #[arg(long)]
+    task: Option<PathBuf>,
+    /// Number of executions.
+    #[arg(long, default_value_t = 50)]
+    runs: usize,
+    /// Base seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Print the reports (with every trace) as JSON.
+    #[arg(long)]
+    json: bool,
+    /// Recovery: none or retry:N.
+    #[arg(long, default_value = "none")]
+    recover: String,
+    /// Monitoring: end, online or online:SECONDS.
+    #[arg(long, default_value = "end")]
+    monitor: String,
+    /// Checker: the plan's detectors, or always-success (debugging: no failure detection).
+    #[arg(long, default_value = "detectors")]
+    checker: String,
+    /// Robot description.
+    #[arg(long, default_value = DEFAULT_ROBOT)]
+    robot: PathBuf,
+}
+
+fn bar(len: u64, what: &str) -> ProgressBar {
+    let pb = ProgressBar::new(len);
+    pb.set_style(
+        ProgressStyle::with_template("{prefix:>12} [{bar:30}] {pos}/{len} {elapsed_precise} {msg}")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    pb.set_prefix(what.to_string());
+    pb
+}
 
 /// Runs `planguard learn`.
-pub fn run_learn(_args: LearnArgs) -> anyhow::Result<()> {
-    anyhow::bail!("`planguard learn` is not implemented yet")
+pub fn run_learn(a: LearnArgs) -> anyhow::Result<()> {
+    planguard_nn::set_single_threaded();
+    planguard_nn::tune_allocator();
+    let task = Task::load(&a.task)?;
+    let robot = RobotModel::load(&a.robot)?;
+    let mut cfg = LearnConfig::new(&a.random, &a.demos, task, &a.out, robot);
+    cfg.action_model = a.action_model;
+    cfg.detect_model = a.detect_model;
+    cfg.demos_used = a.demos_used;
+    cfg.seed = a.seed;
+    cfg.action = ActionModelSettings {
+        epochs: a.epochs,
+        hidden: a.hidden,
+        ..Default::default()
+    };
+    cfg.detect = DetectModelSettings {
+        iterations: a.iterations,
+        d_model: a.d_model,
+        window: a.window,
+        first_order: a.first_order,
+        ..Default::default()
+    };
+    cfg.fine_tune = FineTuneSettings {
+        steps: a.fine_tune_steps,
+        threshold: a.threshold,
+        crops: a.crops,
+        ..Default::default()
+    };
+    if a.scripted_controllers {
+        cfg.controllers = ControllerChoice::Scripted;
+    }
+    let mut pb: Option<ProgressBar> = None;
+    let report = learn(&cfg, &mut |e| match e {
+        LearnEvent::Stage { name, cached } => {
+            if let Some(p) = pb.take() {
+                p.finish_and_clear();
+            }
+            if *cached {
+                eprintln!("{name:>12}: reusing the cached/given result");
+            }
+        }
+        LearnEvent::Progress {
+            stage,
+            pos,
+            len,
+            message,
+        } => {
+            let p = pb.get_or_insert_with(|| bar(*len, stage));
+            p.set_length(*len);
+            p.set_position(*pos);
+            p.set_message(message.clone());
+        }
+        LearnEvent::Done {
+            stage,
+            seconds,
+            summary,
+        } => {
+            if let Some(p) = pb.take() {
+                p.finish_and_clear();
+            }
+            eprintln!("{stage:>12}: {summary} ({seconds:.1} s)");
+        }
+    })
+    .with_context(|| format!("learning the plan {}", a.out.display()))?;
+    println!(
+        "wrote {} ({} actions; detectors: {})",
+        a.out.display(),
+        report.plan.manifest().actions.len(),
+        report
+            .plan
+            .detectors()
+            .detectors()
+            .keys()
+            .map(|k| k.label())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    Ok(())
 }
 
 /// Runs `planguard plan`.
-pub fn run_plan(_args: PlanArgs) -> anyhow::Result<()> {
-    anyhow::bail!("`planguard plan` is not implemented yet")
+pub fn run_plan(a: PlanArgs) -> anyhow::Result<()> {
+    match a.command {
+        PlanCommand::Show { plan, json } => {
+            let p = FailureAwarePlan::load(&plan)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(p.manifest())?);
+            } else {
+                print!("{}", p.describe());
+            }
+            Ok(())
+        }
+        PlanCommand::Compose {
+            plan,
+            task,
+            scenario,
+            out,
+        } => {
+            let p = FailureAwarePlan::load(&plan)?;
+            let s = Scenario::load(&scenario)?;
+            let t = Task::load_for(&task, &s)?;
+            let p8 = p
+                .compose(&t, &plan.display().to_string())
+                .with_context(|| format!("composing {} for {}", plan.display(), task.display()))?;
+            p8.save(&out)?;
+            println!(
+                "wrote {} ({} actions from the per-kind controllers and detectors of {})",
+                out.display(),
+                p8.manifest().actions.len(),
+                plan.display()
+            );
+            Ok(())
+        }
+    }
+}
+
+fn pct(x: Option<f64>) -> String {
+    x.map_or("-".into(), |v| format!("{:.1}%", 100.0 * v))
+}
+
+fn counts_line(c: &ConfusionCounts) -> String {
+    format!(
+        "cnt {:>4}  TP {:>4}  TN {:>3}  FP {:>3}  FN {:>3}  accuracy {}",
+        c.cnt(),
+        c.tp,
+        c.tn,
+        c.fp,
+        c.fn_,
+        pct(c.accuracy())
+    )
+}
+
+fn print_report(label: &str, r: &ExecutionReport) {
+    let c = &r.row.counts;
+    let ci = c.accuracy_interval().map_or("-".into(), |(lo, hi)| {
+        format!("[{:.1}%, {:.1}%]", 100.0 * lo, 100.0 * hi)
+    });
+    println!("{label}");
+    println!("  | cnt | #TP | #TN | #FP | #FN | accuracy (95% Wilson) | #ES | #EF |");
+    println!(
+        "  | {} | {} | {} | {} | {} | {} {} | {} | {} |",
+        c.cnt(),
+        c.tp,
+        c.tn,
+        c.fp,
+        c.fn_,
+        pct(c.accuracy()),
+        ci,
+        r.row.es,
+        r.row.ef
+    );
+    println!(
+        "  failure detection: precision {} (TN / (TN+FP)), recall {} (TN / (TN+FN))",
+        pct(c.failure_precision()),
+        pct(c.failure_recall())
+    );
+    println!(
+        "  task truly completed: {}/{}",
+        r.task_completed, r.row.executions
+    );
+    println!("  per detector:");
+    for (d, c) in &r.per_detector {
+        println!("    {d:<24} {}", counts_line(c));
+    }
+    if !r.errors.is_empty() {
+        println!("  errors (detector, truth reason): ");
+        for e in &r.errors {
+            println!(
+                "    {:<10} {:<16} FP {:>3}  FN {:>3}",
+                e.detector,
+                e.reason.as_deref().unwrap_or("(succeeded)"),
+                e.fp,
+                e.fn_
+            );
+        }
+    }
+    if let Some(m) = &r.monitoring {
+        println!(
+            "  online monitoring (every {} s, last {} s): physical failures {}, alarmed {}, false alarms {} over {:.1} action-s ({} per action-s)",
+            m.period_s,
+            m.window_s,
+            m.physical_failures,
+            m.detected_failures,
+            m.false_alarms,
+            m.action_seconds,
+            m.false_alarms_per_action_second()
+                .map_or("-".into(), |x| format!("{x:.4}"))
+        );
+        if let Some(d) = DelayStats::from_delays(&m.delays_s) {
+            println!(
+                "    delay physical failure -> alarm: mean {:.2} s, median {:.2} s, p90 {:.2} s (n = {})",
+                d.mean, d.median, d.p90, d.count
+            );
+        }
+    }
 }
 
 /// Runs `planguard run`.
-pub fn run_run(_args: RunArgs) -> anyhow::Result<()> {
-    anyhow::bail!("`planguard run` is not implemented yet")
+pub fn run_run(a: RunArgs) -> anyhow::Result<()> {
+    let plan = FailureAwarePlan::load(&a.plan)?;
+    let scenario = Scenario::load(&a.scenario)?;
+    let task = match &a.task {
+        Some(t) => Task::load_for(t, &scenario)?,
+        None => plan.task().clone(),
+    };
+    let robot = RobotModel::load(&a.robot)?;
+    let recover: Recovery = a.recover.parse()?;
+    let monitor: Monitor = a.monitor.parse()?;
+    let mut episode = EpisodeConfig::default();
+    episode.world.object_perception = plan.manifest().object_perception;
+    let base = ExecuteOptions::default()
+        .runs(a.runs)
+        .seed(a.seed)
+        .monitor(monitor)
+        .episode(episode);
+    let mut arms = vec![("without recovery", base.clone())];
+    if recover != Recovery::None {
+        arms.push(("with recovery", base.recover(recover.clone())));
+    }
+    let mut reports = Vec::new();
+    for (name, opts) in &arms {
+        let pb = bar(a.runs as u64, "executions");
+        let tick = || pb.inc(1);
+        let r = match a.checker.as_str() {
+            "detectors" => plan.execute_task(&robot, &scenario, &task, opts, &tick)?,
+            "always-success" => execute(
+                &robot,
+                &scenario,
+                &task,
+                plan.controllers(),
+                &AlwaysSuccess {
+                    window_len: plan.manifest().window_len,
+                },
+                opts,
+                &tick,
+            )?,
+            other => {
+                anyhow::bail!("unknown --checker `{other}` (known: detectors, always-success)")
+            }
+        };
+        pb.finish_and_clear();
+        reports.push((*name, r));
+    }
+    if a.json {
+        let v: Vec<serde_json::Value> = reports
+            .iter()
+            .map(|(n, r)| serde_json::json!({"arm": n, "report": r}))
+            .collect();
+        println!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(());
+    }
+    println!(
+        "plan {} | task {} | scenario {} | {} executions, seed {} | checker {} | monitor {}",
+        a.plan.display(),
+        task.name,
+        scenario.name,
+        a.runs,
+        a.seed,
+        a.checker,
+        a.monitor
+    );
+    for (n, r) in &reports {
+        let label = if reports.len() > 1 {
+            format!("{n} ({})", r.options.recover)
+        } else {
+            String::new()
+        };
+        print_report(&label, r);
+    }
+    if reports.len() == 2 {
+        let (a0, a1) = (&reports[0].1, &reports[1].1);
+        println!(
+            "task completion: {}/{} without recovery, {}/{} with {} ({} attempts, {} truly succeeded)",
+            a0.task_completed,
+            a0.row.executions,
+            a1.task_completed,
+            a1.row.executions,
+            a1.options.recover,
+            a1.recovery_attempts,
+            a1.successful_recoveries
+        );
+    }
+    Ok(())
 }

@@ -36,7 +36,7 @@ use crate::bundle::{FailureAwarePlan, PlanError, PlanProvenance, Result};
 use crate::controllers::{
     fragments_from_episodes, ControllersConfig, LabelSource, LearnedControllers,
 };
-use crate::executor::Controllers;
+use crate::executor::{Controllers, IntervalChecker};
 
 /// Action Model settings (defaults as `planguard train action-model`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -278,7 +278,8 @@ pub enum LearnEvent {
 pub struct LearnReport {
     /// The plan (also saved to `out`).
     pub plan: FailureAwarePlan,
-    /// Segmentation scores of the used demos against their truth, if they have it.
+    /// Segmentation scores of the used demos against their truth (after [`align_to_task`]), if
+    /// they have truth labels.
     pub segmentation: Option<nn::SegmentationScores>,
     /// Fine-tuning curve per detector kind.
     pub curves: BTreeMap<String, nn::FineTuneCurve>,
@@ -382,45 +383,154 @@ pub fn segment_episodes(
     eps: &[Episode],
 ) -> Result<(Vec<Vec<usize>>, Option<nn::SegmentationScores>)> {
     let mut labels = Vec::with_capacity(eps.len());
+    for ep in eps {
+        let seq = episode_sequence(ep, false)?;
+        labels.push(model.label_steps(&seq).map_err(|e| {
+            PlanError::nn(format!("segmenting episode {}", ep.meta.episode_index), e)
+        })?);
+    }
+    let scores = score_segmentation(eps, &labels)?;
+    Ok((labels, scores))
+}
+
+/// Scores per-step `labels` (one vector per episode) against the episodes'
+/// `truth.action_label`: frame accuracy over all steps, edit and F1@{10,25,50} averaged per
+/// episode; `None` if no episode has truth labels.
+pub fn score_segmentation(
+    eps: &[Episode],
+    labels: &[Vec<usize>],
+) -> Result<Option<nn::SegmentationScores>> {
     let (mut all_p, mut all_t) = (Vec::new(), Vec::new());
     let mut sums = [0.0f64; 4];
     let mut scored = 0usize;
-    for ep in eps {
-        let seq = episode_sequence(ep, false)?;
-        let pred = model.label_steps(&seq).map_err(|e| {
-            PlanError::nn(format!("segmenting episode {}", ep.meta.episode_index), e)
-        })?;
+    for (ep, pred) in eps.iter().zip(labels) {
         if let Some(truth) = &ep.truth_labels {
             let truth: Vec<usize> = truth
                 .iter()
                 .map(|&l| if l < 0 { usize::MAX } else { l as usize })
                 .collect();
-            let s = nn::segmentation_scores(&pred, &truth)
+            let s = nn::segmentation_scores(pred, &truth)
                 .map_err(|e| PlanError::nn("segmentation scores", e))?;
             sums[0] += s.edit;
             sums[1] += s.f1_10;
             sums[2] += s.f1_25;
             sums[3] += s.f1_50;
             scored += 1;
-            all_p.extend_from_slice(&pred);
+            all_p.extend_from_slice(pred);
             all_t.extend_from_slice(&truth);
         }
-        labels.push(pred);
     }
-    let scores = if scored > 0 {
-        let n = scored as f64;
-        Some(nn::SegmentationScores {
-            frame_accuracy: nn::frame_accuracy(&all_p, &all_t)
-                .map_err(|e| PlanError::nn("frame accuracy", e))?,
-            edit: sums[0] / n,
-            f1_10: sums[1] / n,
-            f1_25: sums[2] / n,
-            f1_50: sums[3] / n,
+    if scored == 0 {
+        return Ok(None);
+    }
+    let n = scored as f64;
+    Ok(Some(nn::SegmentationScores {
+        frame_accuracy: nn::frame_accuracy(&all_p, &all_t)
+            .map_err(|e| PlanError::nn("frame accuracy", e))?,
+        edit: sums[0] / n,
+        f1_10: sums[1] / n,
+        f1_25: sums[2] / n,
+        f1_50: sums[3] / n,
+    }))
+}
+
+/// Aligns per-step labels to the task's action sequence: the labelling with the task's actions
+/// as consecutive (possibly empty) segments, in order, that disagrees with `pred` on the fewest
+/// steps (an exact O(K T) dynamic programme).
+///
+/// The Action Model's vote can leave short stray runs of another label inside an action; the
+/// plan knows its own action order, so fragments are cut from the aligned labels (the raw and
+/// the aligned segmentation are both scored). Ties prefer the earliest boundary.
+pub fn align_to_task(pred: &[usize], task: &[usize]) -> Vec<usize> {
+    let t_len = pred.len();
+    let k_len = task.len();
+    if t_len == 0 || k_len == 0 {
+        return pred.to_vec();
+    }
+    // prefix[k][t]: steps of pred[..t] labelled task[k].
+    let prefix: Vec<Vec<u32>> = task
+        .iter()
+        .map(|&lab| {
+            let mut p = vec![0u32; t_len + 1];
+            for t in 0..t_len {
+                p[t + 1] = p[t] + u32::from(pred[t] == lab);
+            }
+            p
         })
-    } else {
-        None
-    };
-    Ok((labels, scores))
+        .collect();
+    // dp[k][t]: least mismatches covering pred[..t] with the first k segments.
+    let inf = u64::MAX / 4;
+    let mut dp = vec![vec![inf; t_len + 1]; k_len + 1];
+    let mut back = vec![vec![0usize; t_len + 1]; k_len + 1];
+    dp[0][0] = 0;
+    for k in 1..=k_len {
+        let p = &prefix[k - 1];
+        let mut best = inf;
+        let mut arg = 0usize;
+        for t in 0..=t_len {
+            // Candidate start s = t: dp[k-1][s] - s + p[s].
+            if dp[k - 1][t] < inf {
+                let v = dp[k - 1][t] + u64::from(p[t]) + (t_len - t) as u64;
+                if v < best {
+                    best = v;
+                    arg = t;
+                }
+            }
+            if best < inf {
+                // cost(s..t) = (t - s) - (p[t] - p[s]); stored with an offset of t_len.
+                dp[k][t] = best + t as u64 - u64::from(p[t]) - t_len as u64;
+                back[k][t] = arg;
+            }
+        }
+    }
+    let mut out = vec![0usize; t_len];
+    let mut t = t_len;
+    for k in (1..=k_len).rev() {
+        let s = back[k][t];
+        for x in &mut out[s..t] {
+            *x = task[k - 1];
+        }
+        t = s;
+    }
+    out
+}
+
+/// The rule-based baseline of the paper's Table 1 (after Konidaris et al. 2018): per action
+/// kind, an interval postcondition around the last states of the successful fragments of that
+/// kind in `eps` cut by `labels` (one label vector per episode).
+pub fn fit_interval_checker(
+    eps: &[Episode],
+    labels: &[Vec<usize>],
+    names: &[String],
+    opts: &planguard_eval::IntervalOptions,
+    window_len: usize,
+) -> Result<IntervalChecker> {
+    let mut ends: BTreeMap<ActionKind, Vec<Vec<f32>>> = BTreeMap::new();
+    for (ep, l) in eps.iter().zip(labels) {
+        for s in nn::segments(l) {
+            let Some(kind) = ActionKind::ALL
+                .into_iter()
+                .find(|k| k.label() == names[s.label])
+            else {
+                continue;
+            };
+            if fragment_success(ep, &names[s.label], s.start, s.end) {
+                ends.entry(kind)
+                    .or_default()
+                    .push(ep.state(s.end - 1).to_vec());
+            }
+        }
+    }
+    let mut rules = BTreeMap::new();
+    for (k, e) in ends {
+        let r =
+            planguard_eval::IntervalPostcondition::fit(&e, opts).map_err(|e| PlanError::Stage {
+                stage: "baseline".into(),
+                message: format!("postcondition of `{k}`: {e}"),
+            })?;
+        rules.insert(k, r);
+    }
+    Ok(IntervalChecker { rules, window_len })
 }
 
 fn split<T>(mut items: Vec<T>, fraction: f64, seed: u64) -> (Vec<T>, Vec<T>) {
@@ -648,15 +758,36 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         name: "segment",
         cached: false,
     });
-    let (seg_labels, seg_scores) = segment_episodes(&action_model, &demos)?;
-    let (held_labels, _) = segment_episodes(&action_model, &heldout_demos)?;
+    let (raw_labels, raw_scores) = segment_episodes(&action_model, &demos)?;
+    let (held_raw, _) = segment_episodes(&action_model, &heldout_demos)?;
+    let task_labels: Vec<usize> = cfg
+        .task
+        .actions
+        .iter()
+        .map(|a| {
+            names
+                .iter()
+                .position(|n| n == a.kind.label())
+                .expect("checked against the labels above")
+        })
+        .collect();
+    let seg_labels: Vec<Vec<usize>> = raw_labels
+        .iter()
+        .map(|l| align_to_task(l, &task_labels))
+        .collect();
+    let held_labels: Vec<Vec<usize>> = held_raw
+        .iter()
+        .map(|l| align_to_task(l, &task_labels))
+        .collect();
+    let seg_scores = score_segmentation(&demos, &seg_labels)?;
     let seg_path = cache.dir.join("segmentation.json");
     let seg_json = serde_json::json!({
         "labels": names, "episodes": demos.iter().zip(&seg_labels).map(|(ep, l)| serde_json::json!({
             "episode_index": ep.meta.episode_index,
             "fragments": nn::segments(l).iter().map(|s| serde_json::json!({"label": names[s.label], "start": s.start, "end": s.end})).collect::<Vec<_>>(),
         })).collect::<Vec<_>>(),
-        "scores": seg_scores,
+        "scores_vote": raw_scores,
+        "scores_aligned_to_task": seg_scores,
     });
     std::fs::create_dir_all(&cache.dir).map_err(|e| PlanError::io(&cache.dir, e))?;
     nn::write_atomic(
@@ -669,17 +800,20 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
     on(&LearnEvent::Done {
         stage: "segment",
         seconds: dt,
-        summary: match &seg_scores {
-            Some(s) => format!(
-                "{} demos: frame accuracy {:.4}, edit {:.4}, F1@10 {:.4}, F1@25 {:.4}, F1@50 {:.4}",
+        summary: match (&raw_scores, &seg_scores) {
+            (Some(r), Some(s)) => format!(
+                "{} demos: vote frame accuracy {:.4}, edit {:.4}, F1@50 {:.4}; aligned to the task: frame accuracy {:.4}, edit {:.4}, F1@10 {:.4}, F1@25 {:.4}, F1@50 {:.4}",
                 demos.len(),
+                r.frame_accuracy,
+                r.edit,
+                r.f1_50,
                 s.frame_accuracy,
                 s.edit,
                 s.f1_10,
                 s.f1_25,
                 s.f1_50
             ),
-            None => format!("{} demos (no truth labels: not scored)", demos.len()),
+            _ => format!("{} demos (no truth labels: not scored)", demos.len()),
         },
     });
 
@@ -1036,7 +1170,8 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         "detect_settings": json(&cfg.detect),
         "fine_tune": json(&ft),
         "fine_tune_crops": cfg.fine_tune.crops,
-        "segmentation": seg_scores,
+        "segmentation_vote": raw_scores,
+        "segmentation_aligned": seg_scores,
         "curves_on": held_on,
         "curves": json(&curves),
     });
@@ -1072,6 +1207,26 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn align_to_task_removes_stray_runs_and_keeps_the_order() {
+        // move x3, a stray pick, move x2, pick x2, transport x2: the stray step joins `move`.
+        let pred = [0, 0, 0, 1, 0, 0, 1, 1, 2, 2];
+        assert_eq!(
+            align_to_task(&pred, &[0, 1, 2, 3]),
+            [0, 0, 0, 0, 0, 0, 1, 1, 2, 2]
+        );
+        // A stray `move` late in the episode becomes part of the surrounding action.
+        let pred = [0, 0, 1, 1, 0, 1, 2, 2, 3, 3];
+        assert_eq!(
+            align_to_task(&pred, &[0, 1, 2, 3]),
+            [0, 0, 1, 1, 1, 1, 2, 2, 3, 3]
+        );
+        // Repeated kinds (the 8-step task) are separate segments.
+        let pred = [0, 1, 0, 1];
+        assert_eq!(align_to_task(&pred, &[0, 1, 0, 1]), pred);
+        assert_eq!(align_to_task(&[], &[0, 1]), Vec::<usize>::new());
+    }
 
     #[test]
     fn split_keeps_at_least_one_training_item() {
