@@ -1,4 +1,5 @@
-//! Vectorisable `exp`, `sigmoid` and `tanh` for f32 tensors, as candle custom ops with backward.
+//! Vectorisable `exp`, `sigmoid` and `tanh` for f32; sigmoid and tanh as candle custom ops with
+//! backward (the fused softmax uses `exp_f32` directly).
 //!
 //! candle's CPU unary ops call the scalar libm functions one element at a time; in the BiLSTM
 //! and the transformer these took about a quarter of a training step (`perf`: `__expm1f`,
@@ -49,7 +50,6 @@ pub fn tanh_f32(x: f32) -> f32 {
 
 #[derive(Clone, Copy)]
 enum Kind {
-    Exp,
     Sigmoid,
     Tanh,
 }
@@ -67,7 +67,6 @@ fn map<T: Copy>(src: &[T], layout: &Layout, f: impl Fn(T) -> T) -> candle_core::
 impl CustomOp1 for Fast {
     fn name(&self) -> &'static str {
         match self.0 {
-            Kind::Exp => "fast-exp",
             Kind::Sigmoid => "fast-sigmoid",
             Kind::Tanh => "fast-tanh",
         }
@@ -79,10 +78,8 @@ impl CustomOp1 for Fast {
         layout: &Layout,
     ) -> candle_core::Result<(CpuStorage, Shape)> {
         let out = match (storage, self.0) {
-            (CpuStorage::F32(s), Kind::Exp) => CpuStorage::F32(map(s, layout, exp_f32)?),
             (CpuStorage::F32(s), Kind::Sigmoid) => CpuStorage::F32(map(s, layout, sigmoid_f32)?),
             (CpuStorage::F32(s), Kind::Tanh) => CpuStorage::F32(map(s, layout, tanh_f32)?),
-            (CpuStorage::F64(s), Kind::Exp) => CpuStorage::F64(map(s, layout, f64::exp)?),
             (CpuStorage::F64(s), Kind::Sigmoid) => {
                 CpuStorage::F64(map(s, layout, |v| 1.0 / (1.0 + (-v).exp()))?)
             }
@@ -99,17 +96,11 @@ impl CustomOp1 for Fast {
         grad: &Tensor,
     ) -> candle_core::Result<Option<Tensor>> {
         let d = match self.0 {
-            Kind::Exp => res.clone(),
             Kind::Sigmoid => (res * res.affine(-1.0, 1.0)?)?,
             Kind::Tanh => res.sqr()?.affine(-1.0, 1.0)?,
         };
         Ok(Some((grad * d)?))
     }
-}
-
-/// Element-wise `e^x` with a backward pass.
-pub fn exp(x: &Tensor) -> candle_core::Result<Tensor> {
-    x.contiguous()?.apply_op1(Fast(Kind::Exp))
 }
 
 /// Element-wise logistic sigmoid with a backward pass.
@@ -149,17 +140,13 @@ mod tests {
     #[test]
     fn ops_have_the_right_gradient_and_strided_input_works() {
         let x = Var::new(&[[-1.0f64, 0.5], [2.0, -0.1]], &Device::Cpu).unwrap();
-        for (f, df) in [
-            (
-                exp as fn(&Tensor) -> candle_core::Result<Tensor>,
-                (|v: f64| v.exp()) as fn(f64) -> f64,
-            ),
-            (sigmoid, |v: f64| {
-                let s = 1.0 / (1.0 + (-v).exp());
-                s * (1.0 - s)
-            }),
-            (tanh, |v: f64| 1.0 - v.tanh() * v.tanh()),
-        ] {
+        let sig_d: fn(f64) -> f64 = |v| {
+            let s = 1.0 / (1.0 + (-v).exp());
+            s * (1.0 - s)
+        };
+        let tanh_d: fn(f64) -> f64 = |v| 1.0 - v.tanh() * v.tanh();
+        type Op = fn(&Tensor) -> candle_core::Result<Tensor>;
+        for (f, df) in [(sigmoid as Op, sig_d), (tanh as Op, tanh_d)] {
             let y = f(x.as_tensor()).unwrap().sum_all().unwrap();
             let g = y.backward().unwrap();
             let g = g
@@ -183,12 +170,12 @@ mod tests {
             .unwrap()
             .t()
             .unwrap();
-        let e = exp(&t)
+        let e = sigmoid(&t)
             .unwrap()
             .to_dtype(DType::F64)
             .unwrap()
             .to_vec2::<f64>()
             .unwrap();
-        assert!((e[0][1] - 3f64.exp()).abs() < 1e-5);
+        assert!((e[0][1] - 1.0 / (1.0 + (-3f64).exp())).abs() < 1e-6);
     }
 }

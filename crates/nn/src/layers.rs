@@ -2,7 +2,7 @@
 //! pass in candle (no fused `layer_norm` or `softmax_last_dim`).
 
 use crate::error::{CandleContext, Result};
-use candle_core::{DType, Tensor, D};
+use candle_core::{DType, Tensor};
 
 /// A network written as a pure function of its parameters, the form MAML needs.
 pub trait Functional {
@@ -60,30 +60,16 @@ pub fn linear(x: &Tensor, w: &Tensor, b: &Tensor) -> Result<Tensor> {
     y.reshape(od).ctx("linear layer")
 }
 
-/// Layer normalisation over the last dimension, by hand so that it has a backward pass.
+/// Layer normalisation over the last dimension (a fused op with an exact hand-written backward
+/// pass; candle's own `layer_norm` has none).
 pub fn layer_norm(x: &Tensor, gain: &Tensor, bias: &Tensor, eps: f64) -> Result<Tensor> {
-    let dims = x.dims().to_vec();
-    let d = *dims.last().unwrap_or(&0);
-    let rows: usize = dims[..dims.len() - 1].iter().product();
-    let x2 = x.reshape((rows, d)).ctx("layer norm")?;
-    let mean = x2.mean_keepdim(1).ctx("layer norm")?;
-    let xc = x2.broadcast_sub(&mean).ctx("layer norm")?;
-    let var = xc.sqr()?.mean_keepdim(1).ctx("layer norm")?;
-    let denom = var.affine(1.0, eps)?.sqrt().ctx("layer norm")?;
-    let n = xc.broadcast_div(&denom).ctx("layer norm")?;
-    let y = ((n * repeat_rows(gain, rows)?)? + repeat_rows(bias, rows)?).ctx("layer norm")?;
-    y.reshape(dims).ctx("layer norm")
+    crate::fused::layer_norm(x, gain, bias, eps).ctx("layer norm")
 }
 
-/// Softmax probabilities of the last dimension (generic ops, differentiable).
-///
-/// The max subtracted for stability is detached: softmax does not depend on it, so its exact
-/// gradient contribution is zero and candle need not compute it.
+/// Softmax probabilities of the last dimension (a fused op with an exact backward pass; candle's
+/// `softmax_last_dim` has none).
 pub fn softmax_last(x: &Tensor) -> Result<Tensor> {
-    let max = x.max_keepdim(D::Minus1).ctx("softmax")?.detach();
-    let e = crate::fastmath::exp(&x.broadcast_sub(&max)?).ctx("softmax")?;
-    let s = e.sum_keepdim(D::Minus1).ctx("softmax")?;
-    e.broadcast_div(&s).ctx("softmax")
+    crate::fused::softmax_last(x).ctx("softmax")
 }
 
 /// GELU, sigmoid approximation `x * sigmoid(1.702 x)` (Hendrycks & Gimpel 2016).

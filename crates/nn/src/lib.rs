@@ -16,6 +16,7 @@ mod detect;
 mod detector;
 mod error;
 mod fastmath;
+mod fused;
 mod infer;
 mod io;
 mod layers;

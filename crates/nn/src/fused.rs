@@ -1,0 +1,421 @@
+//! Fused layer norm and softmax (last dimension) as candle ops with hand-written backward
+//! passes, f32 and f64.
+//!
+//! Written with generic ops, a layer norm is about a dozen tracked tensors and a softmax five;
+//! with their backward passes they were a large share of a transformer training step. These
+//! ops do one pass each way. Their gradients are exact (first-order autodiff is all that MAML's
+//! finite-difference Hessian-vector products need), checked against finite differences in f64.
+
+use crate::fastmath::exp_f32;
+use candle_core::{CpuStorage, CustomOp1, CustomOp3, Layout, Shape, Tensor};
+
+trait Real:
+    Copy
+    + PartialOrd
+    + std::ops::Add<Output = Self>
+    + std::ops::Sub<Output = Self>
+    + std::ops::Mul<Output = Self>
+    + std::ops::Div<Output = Self>
+    + std::ops::AddAssign
+{
+    const ZERO: Self;
+    const ONE: Self;
+    fn of(v: usize) -> Self;
+    fn of_f64(v: f64) -> Self;
+    fn sqrt(self) -> Self;
+    fn exp(self) -> Self;
+}
+
+impl Real for f32 {
+    const ZERO: f32 = 0.0;
+    const ONE: f32 = 1.0;
+    fn of(v: usize) -> f32 {
+        v as f32
+    }
+    fn of_f64(v: f64) -> f32 {
+        v as f32
+    }
+    fn sqrt(self) -> f32 {
+        f32::sqrt(self)
+    }
+    fn exp(self) -> f32 {
+        exp_f32(self)
+    }
+}
+
+impl Real for f64 {
+    const ZERO: f64 = 0.0;
+    const ONE: f64 = 1.0;
+    fn of(v: usize) -> f64 {
+        v as f64
+    }
+    fn of_f64(v: f64) -> f64 {
+        v
+    }
+    fn sqrt(self) -> f64 {
+        f64::sqrt(self)
+    }
+    fn exp(self) -> f64 {
+        f64::exp(self)
+    }
+}
+
+fn cont<'a, T>(v: &'a [T], l: &Layout) -> candle_core::Result<&'a [T]> {
+    match l.contiguous_offsets() {
+        Some((a, b)) => Ok(&v[a..b]),
+        None => candle_core::bail!("fused op: non-contiguous input"),
+    }
+}
+
+/// Per row: mean and 1/std.
+fn stats<T: Real>(row: &[T], eps: T) -> (T, T) {
+    let d = T::of(row.len());
+    let mut m = T::ZERO;
+    for &v in row {
+        m += v;
+    }
+    let m = m / d;
+    let mut var = T::ZERO;
+    for &v in row {
+        var += (v - m) * (v - m);
+    }
+    (m, T::ONE / (var / d + eps).sqrt())
+}
+
+fn ln_fwd<T: Real>(x: &[T], g: &[T], b: &[T], eps: f64) -> Vec<T> {
+    let d = g.len();
+    let eps = T::of_f64(eps);
+    let mut out = vec![T::ZERO; x.len()];
+    for (row, o) in x.chunks_exact(d).zip(out.chunks_exact_mut(d)) {
+        let (m, r) = stats(row, eps);
+        for j in 0..d {
+            o[j] = (row[j] - m) * r * g[j] + b[j];
+        }
+    }
+    out
+}
+
+fn ln_bwd<T: Real>(x: &[T], g: &[T], dy: &[T], eps: f64) -> (Vec<T>, Vec<T>, Vec<T>) {
+    let d = g.len();
+    let eps = T::of_f64(eps);
+    let mut dx = vec![T::ZERO; x.len()];
+    let mut dg = vec![T::ZERO; d];
+    let mut db = vec![T::ZERO; d];
+    let dn = T::of(d);
+    for ((row, dyr), dxr) in x
+        .chunks_exact(d)
+        .zip(dy.chunks_exact(d))
+        .zip(dx.chunks_exact_mut(d))
+    {
+        let (m, r) = stats(row, eps);
+        let mut s1 = T::ZERO;
+        let mut s2 = T::ZERO;
+        for j in 0..d {
+            let xh = (row[j] - m) * r;
+            let dxh = dyr[j] * g[j];
+            db[j] += dyr[j];
+            dg[j] += dyr[j] * xh;
+            s1 += dxh;
+            s2 += dxh * xh;
+        }
+        let (s1, s2) = (s1 / dn, s2 / dn);
+        for j in 0..d {
+            let xh = (row[j] - m) * r;
+            dxr[j] = r * (dyr[j] * g[j] - s1 - xh * s2);
+        }
+    }
+    (dx, dg, db)
+}
+
+struct LayerNorm {
+    eps: f64,
+}
+
+impl CustomOp3 for LayerNorm {
+    fn name(&self) -> &'static str {
+        "fused-layer-norm"
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+        s3: &CpuStorage,
+        l3: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
+        let out = match (s1, s2, s3) {
+            (CpuStorage::F32(x), CpuStorage::F32(g), CpuStorage::F32(b)) => {
+                CpuStorage::F32(ln_fwd(cont(x, l1)?, cont(g, l2)?, cont(b, l3)?, self.eps))
+            }
+            (CpuStorage::F64(x), CpuStorage::F64(g), CpuStorage::F64(b)) => {
+                CpuStorage::F64(ln_fwd(cont(x, l1)?, cont(g, l2)?, cont(b, l3)?, self.eps))
+            }
+            _ => candle_core::bail!("fused layer norm: f32 or f64 inputs of one dtype"),
+        };
+        Ok((out, l1.shape().clone()))
+    }
+
+    fn bwd(
+        &self,
+        x: &Tensor,
+        g: &Tensor,
+        b: &Tensor,
+        _res: &Tensor,
+        dy: &Tensor,
+    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        let dev = x.device();
+        let (dx, dg, db) = match x.dtype() {
+            candle_core::DType::F32 => {
+                let (a, c, e) = ln_bwd(
+                    &x.flatten_all()?.to_vec1::<f32>()?,
+                    &g.flatten_all()?.to_vec1::<f32>()?,
+                    &dy.contiguous()?.flatten_all()?.to_vec1::<f32>()?,
+                    self.eps,
+                );
+                (
+                    Tensor::from_vec(a, x.dims(), dev)?,
+                    Tensor::from_vec(c, g.dims(), dev)?,
+                    Tensor::from_vec(e, b.dims(), dev)?,
+                )
+            }
+            _ => {
+                let (a, c, e) = ln_bwd(
+                    &x.flatten_all()?.to_vec1::<f64>()?,
+                    &g.flatten_all()?.to_vec1::<f64>()?,
+                    &dy.contiguous()?.flatten_all()?.to_vec1::<f64>()?,
+                    self.eps,
+                );
+                (
+                    Tensor::from_vec(a, x.dims(), dev)?,
+                    Tensor::from_vec(c, g.dims(), dev)?,
+                    Tensor::from_vec(e, b.dims(), dev)?,
+                )
+            }
+        };
+        Ok((Some(dx), Some(dg), Some(db)))
+    }
+}
+
+/// Layer norm over the last dimension: `(x - mean) / sqrt(var + eps) * gain + bias`.
+pub fn layer_norm(
+    x: &Tensor,
+    gain: &Tensor,
+    bias: &Tensor,
+    eps: f64,
+) -> candle_core::Result<Tensor> {
+    let d = gain.elem_count();
+    if x.dims().last() != Some(&d) || bias.elem_count() != d {
+        candle_core::bail!(
+            "layer norm: input {:?}, gain {:?}, bias {:?}",
+            x.dims(),
+            gain.dims(),
+            bias.dims()
+        );
+    }
+    x.contiguous()?
+        .apply_op3(&gain.contiguous()?, &bias.contiguous()?, LayerNorm { eps })
+}
+
+fn sm_fwd<T: Real>(x: &[T], d: usize) -> Vec<T> {
+    let mut out = vec![T::ZERO; x.len()];
+    for (row, o) in x.chunks_exact(d).zip(out.chunks_exact_mut(d)) {
+        let mut mx = row[0];
+        for &v in row {
+            if v > mx {
+                mx = v;
+            }
+        }
+        let mut s = T::ZERO;
+        for j in 0..d {
+            o[j] = (row[j] - mx).exp();
+            s += o[j];
+        }
+        let inv = T::ONE / s;
+        for v in o.iter_mut() {
+            *v = *v * inv;
+        }
+    }
+    out
+}
+
+fn sm_bwd<T: Real>(y: &[T], dy: &[T], d: usize) -> Vec<T> {
+    let mut dx = vec![T::ZERO; y.len()];
+    for ((yr, dyr), dxr) in y
+        .chunks_exact(d)
+        .zip(dy.chunks_exact(d))
+        .zip(dx.chunks_exact_mut(d))
+    {
+        let mut dot = T::ZERO;
+        for j in 0..d {
+            dot += yr[j] * dyr[j];
+        }
+        for j in 0..d {
+            dxr[j] = yr[j] * (dyr[j] - dot);
+        }
+    }
+    dx
+}
+
+struct Softmax;
+
+impl CustomOp1 for Softmax {
+    fn name(&self) -> &'static str {
+        "fused-softmax"
+    }
+
+    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
+        let d = *l.shape().dims().last().unwrap_or(&1);
+        let out = match s {
+            CpuStorage::F32(x) => CpuStorage::F32(sm_fwd(cont(x, l)?, d)),
+            CpuStorage::F64(x) => CpuStorage::F64(sm_fwd(cont(x, l)?, d)),
+            _ => candle_core::bail!("fused softmax: f32 or f64 only"),
+        };
+        Ok((out, l.shape().clone()))
+    }
+
+    fn bwd(&self, _x: &Tensor, y: &Tensor, dy: &Tensor) -> candle_core::Result<Option<Tensor>> {
+        let d = *y.dims().last().unwrap_or(&1);
+        let dev = y.device();
+        let dx = match y.dtype() {
+            candle_core::DType::F32 => Tensor::from_vec(
+                sm_bwd(
+                    &y.flatten_all()?.to_vec1::<f32>()?,
+                    &dy.contiguous()?.flatten_all()?.to_vec1::<f32>()?,
+                    d,
+                ),
+                y.dims(),
+                dev,
+            )?,
+            _ => Tensor::from_vec(
+                sm_bwd(
+                    &y.flatten_all()?.to_vec1::<f64>()?,
+                    &dy.contiguous()?.flatten_all()?.to_vec1::<f64>()?,
+                    d,
+                ),
+                y.dims(),
+                dev,
+            )?,
+        };
+        Ok(Some(dx))
+    }
+}
+
+/// Softmax over the last dimension.
+pub fn softmax_last(x: &Tensor) -> candle_core::Result<Tensor> {
+    x.contiguous()?.apply_op1(Softmax)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+    use candle_core::{Device, Var};
+
+    fn fd_check(f: &dyn Fn(&[Tensor]) -> Tensor, inputs: Vec<Vec<f64>>, shapes: Vec<Vec<usize>>) {
+        let vars: Vec<Var> = inputs
+            .iter()
+            .zip(&shapes)
+            .map(|(v, s)| Var::from_vec(v.clone(), s.as_slice(), &Device::Cpu).unwrap())
+            .collect();
+        let ts: Vec<Tensor> = vars.iter().map(|v| v.as_tensor().clone()).collect();
+        let grads = f(&ts).backward().unwrap();
+        let eps = 1e-6;
+        for (i, v) in inputs.iter().enumerate() {
+            let g = grads
+                .get(&ts[i])
+                .unwrap()
+                .flatten_all()
+                .unwrap()
+                .to_vec1::<f64>()
+                .unwrap();
+            for k in 0..v.len() {
+                let eval = |delta: f64| {
+                    let ts: Vec<Tensor> = inputs
+                        .iter()
+                        .zip(&shapes)
+                        .enumerate()
+                        .map(|(j, (w, s))| {
+                            let mut w = w.clone();
+                            if j == i {
+                                w[k] += delta;
+                            }
+                            Tensor::from_vec(w, s.as_slice(), &Device::Cpu).unwrap()
+                        })
+                        .collect();
+                    f(&ts).to_scalar::<f64>().unwrap()
+                };
+                let fd = (eval(eps) - eval(-eps)) / (2.0 * eps);
+                assert!(
+                    (fd - g[k]).abs() < 1e-7 * (1.0 + fd.abs()),
+                    "input {i} elem {k}: {fd} vs {}",
+                    g[k]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn fused_layer_norm_and_softmax_have_exact_gradients() {
+        let mut rng = Rng::new(5);
+        let mut r = |n: usize| -> Vec<f64> { (0..n).map(|_| rng.normal()).collect() };
+        let mix = Tensor::from_vec(r(12), (3, 4), &Device::Cpu).unwrap();
+        let m2 = mix.clone();
+        fd_check(
+            &move |t| {
+                (layer_norm(&t[0], &t[1], &t[2], 1e-5).unwrap() * &m2)
+                    .unwrap()
+                    .sum_all()
+                    .unwrap()
+            },
+            vec![r(12), r(4), r(4)],
+            vec![vec![3, 4], vec![4], vec![4]],
+        );
+        fd_check(
+            &move |t| {
+                (softmax_last(&t[0]).unwrap() * &mix)
+                    .unwrap()
+                    .sum_all()
+                    .unwrap()
+            },
+            vec![r(12)],
+            vec![vec![3, 4]],
+        );
+    }
+
+    #[test]
+    fn fused_ops_match_the_generic_formulas() {
+        let x = Tensor::new(&[[1.0f32, 2.0, 4.0], [-1.0, 0.0, 3.0]], &Device::Cpu).unwrap();
+        let g = Tensor::new(&[1.0f32, 0.5, 2.0], &Device::Cpu).unwrap();
+        let b = Tensor::new(&[0.0f32, 1.0, -1.0], &Device::Cpu).unwrap();
+        let a = layer_norm(&x, &g, &b, 1e-5)
+            .unwrap()
+            .to_vec2::<f32>()
+            .unwrap();
+        let mean = x.mean_keepdim(1).unwrap();
+        let xc = x.broadcast_sub(&mean).unwrap();
+        let var = xc.sqr().unwrap().mean_keepdim(1).unwrap();
+        let e = xc
+            .broadcast_div(&(var + 1e-5).unwrap().sqrt().unwrap())
+            .unwrap()
+            .broadcast_mul(&g)
+            .unwrap()
+            .broadcast_add(&b)
+            .unwrap()
+            .to_vec2::<f32>()
+            .unwrap();
+        for (u, v) in a.iter().flatten().zip(e.iter().flatten()) {
+            assert!((u - v).abs() < 1e-5);
+        }
+        let s = softmax_last(&x).unwrap().to_vec2::<f32>().unwrap();
+        let t = candle_nn::ops::softmax(&x, 1)
+            .unwrap()
+            .to_vec2::<f32>()
+            .unwrap();
+        for (u, v) in s.iter().flatten().zip(t.iter().flatten()) {
+            assert!((u - v).abs() < 1e-6);
+        }
+    }
+}
