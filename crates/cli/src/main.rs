@@ -9,6 +9,7 @@ mod cmd_data;
 mod cmd_dmp;
 mod cmd_nn;
 mod cmd_plan;
+mod cmd_reproduce;
 mod cmd_robot;
 mod cmd_sim;
 
@@ -34,6 +35,10 @@ Examples:
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Run the paper's experiments from nothing and write the report (Tables 1-3, Figure 3).
+    Reproduce(cmd_reproduce::ReproduceArgs),
+    /// Rebuild a report from a results.json.
+    Report(cmd_reproduce::ReportArgs),
     /// Run, inspect and benchmark the simulated world.
     Sim(cmd_sim::SimArgs),
     /// Inspect a robot description (URDF): joint table and forward kinematics.
@@ -66,6 +71,8 @@ fn main() {
     let cli = Cli::parse();
     init_logging(cli.verbose);
     let result = match cli.command {
+        Command::Reproduce(a) => cmd_reproduce::run_reproduce(a),
+        Command::Report(a) => cmd_reproduce::run_report(a),
         Command::Sim(a) => cmd_sim::run(a),
         Command::Robot(a) => cmd_robot::run(a),
         Command::Data(a) => cmd_data::run(a),

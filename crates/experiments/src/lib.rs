@@ -1,0 +1,1 @@
+//! planguard-experiments: the paper's experiments, from nothing to the report.
