@@ -222,16 +222,14 @@ pub fn layer_norm(
 fn sm_fwd<T: Real>(x: &[T], d: usize) -> Vec<T> {
     let mut out = vec![T::ZERO; x.len()];
     for (row, o) in x.chunks_exact(d).zip(out.chunks_exact_mut(d)) {
-        let mut mx = row[0];
-        for &v in row {
-            if v > mx {
-                mx = v;
-            }
+        let mx = row.iter().fold(row[0], |m, &v| if v > m { v } else { m });
+        // Separate loops so the exponentials vectorise (the sum is a sequential reduction).
+        for (oj, &xj) in o.iter_mut().zip(row) {
+            *oj = (xj - mx).exp();
         }
         let mut s = T::ZERO;
-        for j in 0..d {
-            o[j] = (row[j] - mx).exp();
-            s += o[j];
+        for &v in o.iter() {
+            s += v;
         }
         let inv = T::ONE / s;
         for v in o.iter_mut() {
@@ -239,6 +237,69 @@ fn sm_fwd<T: Real>(x: &[T], d: usize) -> Vec<T> {
         }
     }
     out
+}
+
+fn gelu_fwd<T: Real>(x: &[T]) -> Vec<T> {
+    let k = T::of_f64(1.702);
+    x.iter()
+        .map(|&v| v * (T::ONE / (T::ONE + (T::ZERO - k * v).exp())))
+        .collect()
+}
+
+fn gelu_bwd<T: Real>(x: &[T], dy: &[T]) -> Vec<T> {
+    let k = T::of_f64(1.702);
+    x.iter()
+        .zip(dy)
+        .map(|(&v, &g)| {
+            let s = T::ONE / (T::ONE + (T::ZERO - k * v).exp());
+            g * (s + v * k * s * (T::ONE - s))
+        })
+        .collect()
+}
+
+struct Gelu;
+
+impl CustomOp1 for Gelu {
+    fn name(&self) -> &'static str {
+        "fused-gelu"
+    }
+
+    fn cpu_fwd(&self, s: &CpuStorage, l: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
+        let out = match s {
+            CpuStorage::F32(x) => CpuStorage::F32(gelu_fwd(cont(x, l)?)),
+            CpuStorage::F64(x) => CpuStorage::F64(gelu_fwd(cont(x, l)?)),
+            _ => candle_core::bail!("fused gelu: f32 or f64 only"),
+        };
+        Ok((out, l.shape().clone()))
+    }
+
+    fn bwd(&self, x: &Tensor, _y: &Tensor, dy: &Tensor) -> candle_core::Result<Option<Tensor>> {
+        let dev = x.device();
+        let dx = match x.dtype() {
+            candle_core::DType::F32 => Tensor::from_vec(
+                gelu_bwd(
+                    &x.flatten_all()?.to_vec1::<f32>()?,
+                    &dy.contiguous()?.flatten_all()?.to_vec1::<f32>()?,
+                ),
+                x.dims(),
+                dev,
+            )?,
+            _ => Tensor::from_vec(
+                gelu_bwd(
+                    &x.flatten_all()?.to_vec1::<f64>()?,
+                    &dy.contiguous()?.flatten_all()?.to_vec1::<f64>()?,
+                ),
+                x.dims(),
+                dev,
+            )?,
+        };
+        Ok(Some(dx))
+    }
+}
+
+/// GELU in its sigmoid form, `x * sigmoid(1.702 x)`, as one op.
+pub fn gelu(x: &Tensor) -> candle_core::Result<Tensor> {
+    x.contiguous()?.apply_op1(Gelu)
 }
 
 fn sm_bwd<T: Real>(y: &[T], dy: &[T], d: usize) -> Vec<T> {

@@ -72,10 +72,10 @@ pub fn softmax_last(x: &Tensor) -> Result<Tensor> {
     crate::fused::softmax_last(x).ctx("softmax")
 }
 
-/// GELU, sigmoid approximation `x * sigmoid(1.702 x)` (Hendrycks & Gimpel 2016).
+/// GELU, sigmoid approximation `x * sigmoid(1.702 x)` (Hendrycks & Gimpel 2016), as one fused
+/// op with an exact backward pass (candle's tanh-form GELU backward uses slow `powf`).
 pub fn gelu(x: &Tensor) -> Result<Tensor> {
-    let s = crate::fastmath::sigmoid(&x.affine(1.702, 0.0).ctx("gelu")?).ctx("gelu")?;
-    (x * s).ctx("gelu")
+    crate::fused::gelu(x).ctx("gelu")
 }
 
 /// A small fully connected network (the sinusoid benchmark's 1-40-40-1 and the gradient test's
