@@ -1,12 +1,285 @@
-//! `planguard controllers`: not built yet.
+//! `planguard controllers`: learn DMP action controllers from demonstrations and run them in
+//! the world, next to the scripted skills on the same seeds.
 
-use clap::Args;
+use anyhow::Context;
+use clap::{Args, Subcommand, ValueEnum};
+use planguard_plan::controllers::{
+    fragments_from_dataset, fragments_from_records, ControllersConfig, LabelSource,
+    LearnedControllers, LearnedFactory,
+};
+use planguard_sim::{
+    episode_seed, run_episode, ActionStats, EpisodeConfig, EpisodeRecord, RobotModel, RunSummary,
+    Scenario, ScriptedFactory, Task, DEFAULT_ROBOT,
+};
+use std::path::PathBuf;
+use std::sync::Arc;
 
 /// Arguments of `planguard controllers`.
 #[derive(Args, Debug)]
-pub struct ControllersArgs {}
+pub struct ControllersArgs {
+    #[command(subcommand)]
+    command: ControllersCommand,
+}
+
+#[derive(Subcommand, Debug)]
+enum ControllersCommand {
+    /// Learn one DMP controller per action from demonstration fragments and save them as JSON.
+    #[command(
+        after_help = "Examples:\n  planguard controllers fit --demos demos/ --out controllers.json --demos-used 5\n  planguard controllers fit --scripted-demos 5 --scenario assets/scenarios/ser.toml --out controllers.json"
+    )]
+    Fit(FitArgs),
+    /// Run the learned controllers on a task and print per-action failures and completions.
+    #[command(
+        after_help = "Example:\n  planguard controllers run --controllers controllers.json --scenario assets/scenarios/ver.toml --task assets/tasks/pick_place.toml --episodes 50 --seed 0 --compare-scripted"
+    )]
+    Run(RunArgs),
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum Labels {
+    /// The hidden ground truth `truth.action_label` (teleoperated demos).
+    Truth,
+    /// The visible `action_label` (e.g. after `planguard segment`).
+    Visible,
+}
+
+#[derive(Args, Debug)]
+struct FitArgs {
+    /// Demonstration dataset folder (planguard-data format).
+    #[arg(long, conflicts_with = "scripted_demos")]
+    demos: Option<PathBuf>,
+    /// Instead of a dataset: record this many successful nominal scripted-skill episodes in
+    /// `--scenario` (seeds from 10000 on) and learn from them.
+    #[arg(long)]
+    scripted_demos: Option<usize>,
+    /// Use only the first N episodes of the dataset.
+    #[arg(long)]
+    demos_used: Option<usize>,
+    /// Which labels cut the demos into fragments.
+    #[arg(long, value_enum, default_value = "truth")]
+    labels: Labels,
+    /// The task the demos perform (matches fragments to actions and targets).
+    #[arg(long, default_value = "assets/tasks/pick_place.toml")]
+    task: PathBuf,
+    /// Scenario (for `--scripted-demos`, and to check the task).
+    #[arg(long, default_value = "assets/scenarios/ser.toml")]
+    scenario: PathBuf,
+    /// Robot description.
+    #[arg(long, default_value = DEFAULT_ROBOT)]
+    robot: PathBuf,
+    /// DMP basis functions.
+    #[arg(long, default_value_t = 30)]
+    basis: usize,
+    /// Output file.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+#[derive(Args, Debug)]
+struct RunArgs {
+    /// Controllers file from `planguard controllers fit`.
+    #[arg(long)]
+    controllers: PathBuf,
+    /// Scenario file.
+    #[arg(long, default_value = "assets/scenarios/ser.toml")]
+    scenario: PathBuf,
+    /// Task file.
+    #[arg(long, default_value = "assets/tasks/pick_place.toml")]
+    task: PathBuf,
+    /// Robot description.
+    #[arg(long, default_value = DEFAULT_ROBOT)]
+    robot: PathBuf,
+    /// Number of episodes.
+    #[arg(long, default_value_t = 10)]
+    episodes: usize,
+    /// Base seed (episode i uses the same seed as `planguard sim run`).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Also run the nominal scripted skills on the same seeds.
+    #[arg(long)]
+    compare_scripted: bool,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    json: bool,
+}
 
 /// Runs `planguard controllers`.
-pub fn run(_args: ControllersArgs) -> anyhow::Result<()> {
-    anyhow::bail!("`planguard controllers` is not implemented yet")
+pub fn run(args: ControllersArgs) -> anyhow::Result<()> {
+    match args.command {
+        ControllersCommand::Fit(a) => fit(a),
+        ControllersCommand::Run(a) => run_cmd(a),
+    }
+}
+
+fn fit(a: FitArgs) -> anyhow::Result<()> {
+    let scenario = Scenario::load(&a.scenario)?;
+    let task = Task::load_for(&a.task, &scenario)?;
+    let model = RobotModel::load(&a.robot)?;
+    let (frags, source) = match (&a.demos, a.scripted_demos) {
+        (Some(dir), _) => {
+            let labels = match a.labels {
+                Labels::Truth => LabelSource::Truth,
+                Labels::Visible => LabelSource::Visible,
+            };
+            let f = fragments_from_dataset(dir, labels, &task, &model, a.demos_used)?;
+            (f, dir.display().to_string())
+        }
+        (None, Some(n)) => {
+            if n == 0 {
+                anyhow::bail!("--scripted-demos must be at least 1");
+            }
+            let cfg = EpisodeConfig::default();
+            let dt = cfg.world.control_dt();
+            let mut recs = Vec::new();
+            let mut s = 10_000u64;
+            while recs.len() < n && s < 10_000 + 20 * n as u64 {
+                let mut f = ScriptedFactory::new(model.clone(), cfg.skills.clone(), 0.0, s, dt);
+                let r = run_episode(&model, &scenario, &task, s, &cfg, &mut f, None)?;
+                if !r.any_failure() {
+                    recs.push(r);
+                }
+                s += 1;
+            }
+            (
+                fragments_from_records(&recs, true),
+                format!("{} scripted demos in {}", recs.len(), scenario.name),
+            )
+        }
+        (None, None) => anyhow::bail!("give --demos DIR or --scripted-demos N"),
+    };
+    let cfg = ControllersConfig {
+        n_basis: a.basis,
+        ..ControllersConfig::default()
+    };
+    let learned = LearnedControllers::fit(&frags, &model, &cfg)
+        .with_context(|| format!("learning controllers from {source}"))?;
+    learned.check_task(&task)?;
+    learned.save_json(&a.out)?;
+    println!("learned from {source}:");
+    for (label, n) in &learned.fragments_used {
+        println!("  {label:<10} {n} fragments");
+    }
+    println!("written to {}", a.out.display());
+    Ok(())
+}
+
+fn print_summary(title: &str, s: &RunSummary, completed: usize) {
+    println!("{title}");
+    println!(
+        "  {:<12} {:>8} {:>8} {:>7}  reasons",
+        "action", "attempts", "failures", "rate"
+    );
+    for a in &s.actions {
+        print_action(a);
+    }
+    println!(
+        "  task completed {completed}/{} episodes  invalid {}",
+        s.episodes, s.invalid
+    );
+}
+
+fn print_action(a: &ActionStats) {
+    let rate = if a.attempts > 0 {
+        100.0 * a.failures as f64 / a.attempts as f64
+    } else {
+        0.0
+    };
+    let reasons: Vec<String> = a.reasons.iter().map(|(k, v)| format!("{k}={v}")).collect();
+    println!(
+        "  {:<12} {:>8} {:>8} {:>6.1}%  {}",
+        a.name,
+        a.attempts,
+        a.failures,
+        rate,
+        reasons.join(" ")
+    );
+}
+
+fn run_cmd(a: RunArgs) -> anyhow::Result<()> {
+    if a.episodes == 0 {
+        anyhow::bail!("--episodes must be at least 1");
+    }
+    let scenario = Scenario::load(&a.scenario)?;
+    let task = Task::load_for(&a.task, &scenario)?;
+    let model = RobotModel::load(&a.robot)?;
+    let learned = Arc::new(LearnedControllers::load_json(&a.controllers)?);
+    learned.check_task(&task)?;
+    let cfg = EpisodeConfig {
+        record_steps: false,
+        ..EpisodeConfig::default()
+    };
+    let dt = cfg.world.control_dt();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(a.threads.unwrap_or(0))
+        .build()
+        .context("cannot start the worker pool")?;
+    let run_all = |scripted: bool| -> anyhow::Result<Vec<EpisodeRecord>> {
+        use rayon::prelude::*;
+        let recs: Result<Vec<_>, _> = pool.install(|| {
+            (0..a.episodes)
+                .into_par_iter()
+                .map(|i| {
+                    let s = episode_seed(a.seed, i);
+                    if scripted {
+                        let mut f =
+                            ScriptedFactory::new(model.clone(), cfg.skills.clone(), 0.0, s, dt);
+                        run_episode(&model, &scenario, &task, s, &cfg, &mut f, None)
+                    } else {
+                        let mut f = LearnedFactory::new(learned.clone(), model.clone(), dt);
+                        run_episode(&model, &scenario, &task, s, &cfg, &mut f, None)
+                    }
+                })
+                .collect()
+        });
+        Ok(recs?)
+    };
+    let mut results = vec![("learned", run_all(false)?)];
+    if a.compare_scripted {
+        results.push(("scripted", run_all(true)?));
+    }
+    let completed = |r: &[EpisodeRecord]| r.iter().filter(|e| !e.any_failure()).count();
+    if a.json {
+        let v: Vec<serde_json::Value> = results
+            .iter()
+            .map(|(name, recs)| {
+                serde_json::json!({
+                    "controllers": name,
+                    "summary": RunSummary::from_records(&task, recs),
+                    "completed": completed(recs),
+                    "episodes": recs.iter().map(|r| serde_json::json!({
+                        "seed": r.seed,
+                        "completed": !r.any_failure(),
+                        "actions": r.actions.iter().map(|x| serde_json::json!({
+                            "name": x.name, "success": x.success, "reason": x.reason,
+                        })).collect::<Vec<_>>(),
+                    })).collect::<Vec<_>>(),
+                })
+            })
+            .collect();
+        let out = serde_json::json!({
+            "scenario": scenario.name,
+            "task": task.name,
+            "seed": a.seed,
+            "controllers_file": a.controllers,
+            "runs": v,
+        });
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        println!(
+            "scenario {} ({})  task {}  seed {}  episodes {}",
+            scenario.name,
+            a.scenario.display(),
+            task.name,
+            a.seed,
+            a.episodes
+        );
+        for (name, recs) in &results {
+            let s = RunSummary::from_records(&task, recs);
+            print_summary(&format!("{name} controllers"), &s, completed(recs));
+        }
+    }
+    Ok(())
 }

@@ -75,9 +75,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let tb = r.truth_base[a.end_step.saturating_sub(1).min(r.truth_base.len() - 1)];
         let g = a.targets.base_goal;
         println!(
-            "{} {:?} {:.1}..{:.1} s, base end ({:.3},{:.3},{:.3}) goal ({:.3},{:.3},{:.3})",
-            a.name, a.reason, a.start_time, a.end_time, tb[0], tb[1], tb[2], g.x, g.y, g.yaw
+            "{} {:?} {:.1}..{:.1} s, base end ({:.3},{:.3},{:.3}) goal ({:.3},{:.3},{:.3}) lost {:?} collision {:?}",
+            a.name, a.reason, a.start_time, a.end_time, tb[0], tb[1], tb[2], g.x, g.y, g.yaw, a.lost_at, a.collision_at
         );
+        if std::env::var_os("PG_QUIET").is_some() {
+            continue;
+        }
         for k in (a.start_step..a.end_step).step_by(25) {
             let s = &r.states[k];
             let c = &r.commands[k];

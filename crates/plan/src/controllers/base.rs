@@ -257,6 +257,29 @@ pub(crate) fn dmp_err(
     }
 }
 
+/// Makes a base-pose reference drivable by a differential drive: where the reference moves
+/// (faster than about 0.1 m/s), its heading is blended towards the direction of motion (forwards
+/// or backwards, whichever is closer to the DMP's heading), and its turn rate towards the
+/// path's. In the demos heading and direction of motion agree; a DMP generalised to a new
+/// start adds a sideways displacement with the heading unchanged, which a unicycle tracker
+/// would only correct through its cross-track gain, arriving offset.
+pub(crate) fn tangent_reference(p: [f64; 3], v: [f64; 3], a: [f64; 3]) -> ([f64; 3], [f64; 3]) {
+    let speed2 = v[0] * v[0] + v[1] * v[1];
+    let speed = speed2.sqrt();
+    let w = ((speed - 0.08) / 0.12).clamp(0.0, 1.0);
+    if w <= 0.0 {
+        return (p, v);
+    }
+    let mut th = v[1].atan2(v[0]);
+    if wrap_angle(th - p[2]).abs() > std::f64::consts::FRAC_PI_2 {
+        th += std::f64::consts::PI;
+    }
+    let th_rate = ((v[0] * a[1] - v[1] * a[0]) / speed2.max(1e-9)).clamp(-1.5, 1.5);
+    let yaw = p[2] + w * wrap_angle(th - p[2]);
+    let rate = (1.0 - w) * v[2] + w * th_rate;
+    ([p[0], p[1], yaw], [v[0], v[1], rate])
+}
+
 /// Runs a [`BaseModel`] in the world (see the module docs of `controllers`).
 pub struct BaseController {
     model: BaseModel,
@@ -282,10 +305,15 @@ pub struct BaseController {
 impl BaseController {
     /// A controller for `model` in the map `draw`, at control period `dt`.
     pub fn new(model: BaseModel, cfg: ControllersConfig, draw: EpisodeDraw, dt: f64) -> Self {
+        let tracker = UnicycleTracker {
+            max_linear: cfg.max_linear,
+            max_angular: cfg.max_angular,
+            ..UnicycleTracker::default()
+        };
         Self {
             model,
             cfg,
-            tracker: UnicycleTracker::default(),
+            tracker,
             draw,
             dt,
             frames: Vec::new(),
@@ -316,8 +344,19 @@ impl BaseController {
         local[2] = nearest_equivalent_angle(wrap_angle(local[2]), dmp.default_start()[2]);
         let (s, c) = frame[2].sin_cos();
         let lv = [c * vel[0] + s * vel[1], -s * vel[0] + c * vel[1], vel[2]];
+        // Temporal scaling: a longer way than the demos' takes proportionally longer, so the
+        // speeds (and the swing of a carried cube) stay those of the demos.
+        let (d0, g) = (dmp.default_start(), dmp.default_goal());
+        let demo_len = (d0[0] - g[0]).hypot(d0[1] - g[1]);
+        let new_len = (local[0] - g[0]).hypot(local[1] - g[1]);
+        let scale = if demo_len > 0.05 {
+            (new_len / demo_len).clamp(1.0, 3.0)
+        } else {
+            1.0
+        };
         let spec = RolloutSpec::new()
             .with_start(local.to_vec())
+            .with_duration(dmp.default_duration() * scale)
             .with_start_velocity(lv.to_vec())
             .with_dt(self.dt);
         let r = dmp
@@ -422,12 +461,11 @@ impl ActionController for BaseController {
                     Ok(s) => {
                         let p = [s.position[0], s.position[1], s.position[2]];
                         let v = [s.velocity[0], s.velocity[1], s.velocity[2]];
-                        (
-                            pose_from_frame(p, frame),
-                            velocity_from_frame(v, frame),
-                            s.t,
-                            r.duration(),
-                        )
+                        let a = [s.acceleration[0], s.acceleration[1], 0.0];
+                        let (pm, vm) = (pose_from_frame(p, frame), velocity_from_frame(v, frame));
+                        let am = velocity_from_frame(a, frame);
+                        let (pm, vm) = tangent_reference(pm, vm, am);
+                        (pm, vm, s.t, r.duration())
                     }
                     Err(_) => {
                         self.failed = true;
@@ -439,6 +477,12 @@ impl ActionController for BaseController {
                 }
             };
             let c = self.tracker.command(reference, velocity, pose);
+            if std::env::var_os("PG_DEBUG").is_some() && (t * 50.0).round() as usize % 10 == 0 {
+                eprintln!(
+                    "seg {} t {t:.2}/{tau:.2} ref ({:.3},{:.3},{:.3}) v ({:.2},{:.2},{:.2}) pose ({:.3},{:.3},{:.3}) cmd {:.2} {:.2}",
+                    self.seg, reference[0], reference[1], reference[2], velocity[0], velocity[1], velocity[2], pose[0], pose[1], pose[2], c.linear, c.angular
+                );
+            }
             cmd.base_v = c.linear;
             cmd.base_omega = c.angular;
             if t >= tau {

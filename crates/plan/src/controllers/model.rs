@@ -67,6 +67,10 @@ pub struct ControllersConfig {
     pub settle_steps: usize,
     /// Time after the last DMP's duration after which a base action ends anyway (s).
     pub settle_timeout: f64,
+    /// Speed limit of the base tracker (m/s).
+    pub max_linear: f64,
+    /// Turn-rate limit of the base tracker (rad/s).
+    pub max_angular: f64,
     /// Weight of a new localisation sample in the base pose filter (0..1).
     pub loc_filter: f64,
     /// Steps over which an arm action averages the localisation before planning.
@@ -98,6 +102,8 @@ impl Default for ControllersConfig {
             arrive_yaw: 0.012,
             settle_steps: 10,
             settle_timeout: 5.0,
+            max_linear: 0.6,
+            max_angular: 0.8,
             loc_filter: 0.3,
             loc_average_steps: 10,
         }
@@ -135,6 +141,8 @@ impl ControllersConfig {
             ("arrive_yaw", self.arrive_yaw),
             ("settle_timeout", self.settle_timeout),
             ("loc_filter", self.loc_filter),
+            ("max_linear", self.max_linear),
+            ("max_angular", self.max_angular),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(bad(format!("{what} must be finite and > 0, got {v}")));
