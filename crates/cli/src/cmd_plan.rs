@@ -14,7 +14,7 @@ use planguard_plan::executor::{
 };
 use planguard_plan::learn::{
     learn, ActionModelSettings, ControllerChoice, DetectModelSettings, FineTuneSettings,
-    LearnConfig, LearnEvent,
+    LearnConfig, LearnEvent, MonitorSettings,
 };
 use planguard_sim::{EpisodeConfig, RobotModel, Scenario, Task, DEFAULT_ROBOT};
 
@@ -93,6 +93,12 @@ pub struct LearnArgs {
     /// Detectors: extra random crops per stage of the demos.
     #[arg(long, default_value_t = 4)]
     crops: usize,
+    /// Do not train online monitors (beyond the paper).
+    #[arg(long)]
+    no_monitors: bool,
+    /// Online monitors: seconds of states per window.
+    #[arg(long, default_value_t = 1.0)]
+    monitor_window: f64,
 }
 
 /// Arguments of `planguard plan`.
@@ -162,7 +168,10 @@ TN = failure correctly detected, FP = false alarm, FN = missed failure; accuracy
 #ES = executions with every action succeeded and judged so; #EF = executions stopped by a TN.
 --recover retry:N re-attempts a failed move or pick up to N times (transport and place are not
 recoverable yet) and reports task completion with and without recovery. --monitor online[:S]
-also judges the last 1 s of states every S seconds (default 0.1) during each action.")]
+also judges the last seconds of states every S seconds (default 0.1) during each action, with
+the plan's online monitors (trained by `planguard learn` on healthy vs physically failed
+running actions; window length from the plan), or with the end-stage detectors if the plan has
+no monitors (these also flag an action that is merely unfinished).")]
 pub struct RunArgs {
     /// Plan bundle folder.
     #[arg(long)]
@@ -239,6 +248,11 @@ pub fn run_learn(a: LearnArgs) -> anyhow::Result<()> {
     if a.scripted_controllers {
         cfg.controllers = ControllerChoice::Scripted;
     }
+    cfg.monitors = MonitorSettings {
+        enabled: !a.no_monitors,
+        window_s: a.monitor_window,
+        ..Default::default()
+    };
     let mut pb: Option<ProgressBar> = None;
     let report = learn(&cfg, &mut |e| match e {
         LearnEvent::Stage { name, cached } => {

@@ -30,7 +30,9 @@ use serde::{Deserialize, Serialize};
 pub use error::{PlanError, Result};
 
 use crate::controllers::LearnedControllers;
-use crate::executor::{execute, Controllers, DetectorSet, ExecuteOptions, ExecutionReport};
+use crate::executor::{
+    execute, Controllers, DetectorSet, ExecuteOptions, ExecutionReport, Monitor,
+};
 
 /// The `format` tag of plan.json.
 pub const PLAN_FORMAT: &str = "planguard-plan";
@@ -42,6 +44,8 @@ pub const PLAN_FILE: &str = "plan.json";
 pub const CONTROLLERS_FILE: &str = "controllers.json";
 /// The folder of the detectors.
 pub const DETECTORS_DIR: &str = "detectors";
+/// The folder of the online monitors.
+pub const MONITORS_DIR: &str = "monitors";
 
 /// FNV-1a 64 of `bytes` as 16 hex digits: an integrity check, not a cryptographic hash.
 pub fn fnv1a64(bytes: &[u8]) -> String {
@@ -128,6 +132,12 @@ pub struct PlanManifest {
     pub controllers: ControllerRef,
     /// Provenance.
     pub provenance: PlanProvenance,
+    /// Online monitors (beyond the paper), by kind: folder relative to the bundle.
+    #[serde(default)]
+    pub monitors: BTreeMap<String, String>,
+    /// Seconds of states in each online-monitor window (what the monitors were trained on).
+    #[serde(default)]
+    pub monitor_window_s: Option<f64>,
     /// Checksum (FNV-1a 64, hex) of every other file, by path relative to the bundle.
     pub files: BTreeMap<String, String>,
 }
@@ -211,6 +221,8 @@ impl FailureAwarePlan {
                 .collect(),
             controllers: cref,
             provenance,
+            monitors: BTreeMap::new(),
+            monitor_window_s: None,
             files: BTreeMap::new(),
         };
         let plan = Self {
@@ -220,6 +232,33 @@ impl FailureAwarePlan {
         };
         plan.check_task(&plan.manifest.task.clone())?;
         Ok(plan)
+    }
+
+    /// Adds online monitors (one Detector per kind, trained on `window_s`-second windows of
+    /// running actions) to the plan.
+    pub fn with_monitors(
+        mut self,
+        monitors: BTreeMap<ActionKind, Detector>,
+        window_s: f64,
+    ) -> Result<Self> {
+        if !(window_s.is_finite() && window_s > 0.0) {
+            return Err(PlanError::InvalidArgument {
+                what: "monitor window".into(),
+                problem: format!("{window_s} s must be positive"),
+            });
+        }
+        self.manifest.monitors = monitors
+            .keys()
+            .map(|k| (k.label().to_string(), format!("{MONITORS_DIR}/{k}")))
+            .collect();
+        self.manifest.monitor_window_s = (!monitors.is_empty()).then_some(window_s);
+        self.detectors = self.detectors.with_monitors(monitors)?;
+        Ok(self)
+    }
+
+    /// The online monitor of a kind, if the plan has one.
+    pub fn monitor(&self, kind: ActionKind) -> Option<&Detector> {
+        self.detectors.monitors().get(&kind)
     }
 
     /// The manifest (what plan.json holds).
@@ -286,13 +325,24 @@ impl FailureAwarePlan {
             "composed for task `{}` from the plan of task `{}` without retraining",
             task.name, self.manifest.task.name
         ));
-        Self::new(
+        let plan = Self::new(
             task.clone(),
             detectors,
             self.controllers.clone(),
             self.manifest.object_perception,
             prov,
-        )
+        )?;
+        let monitors: BTreeMap<ActionKind, Detector> = self
+            .detectors
+            .monitors()
+            .iter()
+            .filter(|(k, _)| used.contains(k))
+            .map(|(k, d)| (*k, d.clone()))
+            .collect();
+        match self.manifest.monitor_window_s {
+            Some(w) if !monitors.is_empty() => plan.with_monitors(monitors, w),
+            _ => Ok(plan),
+        }
     }
 
     /// Executes the plan's own task in worlds drawn from `scenario`.
@@ -324,13 +374,20 @@ impl FailureAwarePlan {
                 ),
             });
         }
+        // Online windows must span what the monitors were trained on.
+        let mut opts = options.clone();
+        if let (Monitor::Online { window_s, .. }, Some(w)) =
+            (&mut opts.monitor, self.manifest.monitor_window_s)
+        {
+            *window_s = w;
+        }
         execute(
             robot,
             scenario,
             task,
             &self.controllers,
             &self.detectors,
-            options,
+            &opts,
             progress,
         )
     }
@@ -395,8 +452,19 @@ impl FailureAwarePlan {
             std::fs::write(&p, text.as_bytes()).map_err(io(&p))?;
             files.insert(CONTROLLERS_FILE.to_string(), fnv1a64(text.as_bytes()));
         }
-        for (k, d) in self.detectors.detectors() {
-            let rel = format!("{DETECTORS_DIR}/{k}");
+        let all = self
+            .detectors
+            .detectors()
+            .iter()
+            .map(|(k, d)| (DETECTORS_DIR, k, d))
+            .chain(
+                self.detectors
+                    .monitors()
+                    .iter()
+                    .map(|(k, d)| (MONITORS_DIR, k, d)),
+            );
+        for (folder, k, d) in all {
+            let rel = format!("{folder}/{k}");
             let ddir = dir.join(&rel);
             save_detector(d, &ddir)
                 .map_err(|e| PlanError::nn(format!("saving detector `{k}`"), e))?;
@@ -543,7 +611,26 @@ impl FailureAwarePlan {
                 Controllers::Learned(Arc::new(c))
             }
         };
-        let set = DetectorSet::new(detectors)?;
+        let mut monitors = BTreeMap::new();
+        for (kind, rel) in &m.monitors {
+            let k = ActionKind::ALL
+                .into_iter()
+                .find(|k| k.label() == kind)
+                .ok_or_else(|| {
+                    PlanError::format(&mpath, format!("monitor for unknown action kind `{kind}`"))
+                })?;
+            if !m.files.keys().any(|f| f.starts_with(&format!("{rel}/"))) {
+                return Err(PlanError::format(
+                    &mpath,
+                    format!("monitor {rel} has no checksummed files"),
+                ));
+            }
+            let p = dir.join(rel);
+            let d = load_detector(&p)
+                .map_err(|e| PlanError::nn(format!("loading {}", p.display()), e))?;
+            monitors.insert(k, d);
+        }
+        let set = DetectorSet::new(detectors)?.with_monitors(monitors)?;
         let plan = Self {
             manifest: m,
             detectors: set,
@@ -596,6 +683,14 @@ impl FailureAwarePlan {
                 s,
                 "    Detector_{k}: transformer d_model {} heads {} layers {} ff {}",
                 c.d_model, c.heads, c.layers, c.ff_dim
+            );
+        }
+        for (k, d) in self.detectors.monitors() {
+            let _ = writeln!(
+                s,
+                "    online monitor {k}: threshold {:.2}, windows of the last {} s",
+                d.threshold,
+                m.monitor_window_s.unwrap_or(f64::NAN)
             );
         }
         let ctrl = match &m.controllers {

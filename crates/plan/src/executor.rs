@@ -210,6 +210,11 @@ pub trait ActionChecker: Send + Sync {
     fn window_len(&self) -> usize;
     /// Judges a window of an action of `kind`.
     fn check(&self, kind: ActionKind, window: &Window) -> Result<Verdict>;
+    /// Judges a window taken *during* an action of `kind` (online monitoring); `None` when
+    /// this checker does not monitor `kind` online. Defaults to [`ActionChecker::check`].
+    fn check_online(&self, kind: ActionKind, window: &Window) -> Result<Option<Verdict>> {
+        self.check(kind, window).map(Some)
+    }
     /// The name of the detector that judges `kind` (for the per-detector breakdown).
     fn detector_name(&self, kind: ActionKind) -> String {
         kind.label().to_string()
@@ -221,6 +226,7 @@ pub trait ActionChecker: Send + Sync {
 #[derive(Debug, Clone)]
 pub struct DetectorSet {
     detectors: BTreeMap<ActionKind, Detector>,
+    monitors: BTreeMap<ActionKind, Detector>,
     window_len: usize,
 }
 
@@ -251,8 +257,36 @@ impl DetectorSet {
         })?;
         Ok(Self {
             detectors,
+            monitors: BTreeMap::new(),
             window_len,
         })
+    }
+
+    /// Adds online monitors: per kind, a Detector fine-tuned to tell a healthy running action
+    /// from one that has physically failed (see `learn`). With monitors, online checks use them
+    /// (kinds without a monitor are not checked online); without, online checks use the
+    /// end-stage detectors, which also flag an action that is simply not finished yet.
+    pub fn with_monitors(mut self, monitors: BTreeMap<ActionKind, Detector>) -> Result<Self> {
+        let dim = self.input_dim();
+        for (k, d) in &monitors {
+            let c = &d.model().config;
+            if c.window_len != self.window_len || c.input_dim != dim {
+                return Err(PlanError::FeatureLayout {
+                    context: format!("online monitor `{k}`"),
+                    message: format!(
+                        "window {} x {} features, the detectors use {} x {}",
+                        c.window_len, c.input_dim, self.window_len, dim
+                    ),
+                });
+            }
+        }
+        self.monitors = monitors;
+        Ok(self)
+    }
+
+    /// The online monitors by kind.
+    pub fn monitors(&self) -> &BTreeMap<ActionKind, Detector> {
+        &self.monitors
     }
 
     /// The detector of `kind`.
@@ -290,6 +324,18 @@ impl ActionChecker for DetectorSet {
             })?;
         d.check(window)
             .map_err(|e| PlanError::nn(format!("detector `{kind}`"), e))
+    }
+    fn check_online(&self, kind: ActionKind, window: &Window) -> Result<Option<Verdict>> {
+        if self.monitors.is_empty() {
+            return self.check(kind, window).map(Some);
+        }
+        match self.monitors.get(&kind) {
+            Some(m) => m
+                .check(window)
+                .map(Some)
+                .map_err(|e| PlanError::nn(format!("online monitor `{kind}`"), e)),
+            None => Ok(None),
+        }
     }
 }
 
@@ -611,8 +657,8 @@ impl PlanObserver<'_> {
                 return None;
             }
         };
-        match self.checker.check(view.targets.kind, &w) {
-            Ok(v) if !v.success => Some((view.time, v.probability)),
+        match self.checker.check_online(view.targets.kind, &w) {
+            Ok(Some(v)) if !v.success => Some((view.time, v.probability)),
             Ok(_) => None,
             Err(e) => {
                 self.error = Some(e);

@@ -161,6 +161,44 @@ impl Default for FineTuneSettings {
     }
 }
 
+/// Online-monitor settings (beyond the paper). A monitor of action kind `a` is fine-tuned from
+/// the meta-learned Detect Model to tell the last `window_s` seconds of a *healthy running*
+/// `a` (sliding windows over successful fragments of `a` in the demos and in D_M) from the
+/// last seconds of an `a` that has physically failed (failed fragments of `a` in D_M and the
+/// demos with a physical reason: slipped, dropped, missed, not held, collision, ...). The
+/// end-stage Detectors cannot do this: they are trained to call anything before the end stage
+/// "not yet successful".
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MonitorSettings {
+    /// Train monitors at all.
+    pub enabled: bool,
+    /// Seconds of states per window.
+    pub window_s: f64,
+    /// At most this many windows per class and kind (seeded subsample).
+    pub max_windows: usize,
+}
+
+impl Default for MonitorSettings {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            window_s: 1.0,
+            max_windows: 300,
+        }
+    }
+}
+
+/// The failure reasons a monitor learns to alarm on: the action has physically gone wrong.
+pub const PHYSICAL_REASONS: [&str; 7] = [
+    "slipped",
+    "dropped",
+    "missed",
+    "not_held",
+    "collision",
+    "fell_off_table",
+    "toppled",
+];
+
 /// Which controllers the plan gets.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -202,6 +240,8 @@ pub struct LearnConfig {
     pub fine_tune: FineTuneSettings,
     /// Controllers.
     pub controllers: ControllerChoice,
+    /// Online monitors.
+    pub monitors: MonitorSettings,
 }
 
 impl LearnConfig {
@@ -228,6 +268,7 @@ impl LearnConfig {
             detect: DetectModelSettings::default(),
             fine_tune: FineTuneSettings::default(),
             controllers: ControllerChoice::Learned(Box::default()),
+            monitors: MonitorSettings::default(),
         }
     }
 
@@ -356,6 +397,24 @@ pub fn fragment_success(ep: &Episode, action: &str, start: usize, end: usize) ->
         Some((_, s)) => s,
         None => ep.meta.verdict != Some(DemoVerdict::Failure),
     }
+}
+
+/// The supervisor's failure reason of the outcome of `action` overlapping steps `start..end`
+/// most, if that outcome failed.
+pub fn fragment_reason<'a>(
+    ep: &'a Episode,
+    action: &str,
+    start: usize,
+    end: usize,
+) -> Option<&'a str> {
+    ep.meta
+        .outcomes
+        .iter()
+        .filter(|o| o.action == action)
+        .map(|o| (o.end.min(end).saturating_sub(o.start.max(start)), o))
+        .filter(|(ov, _)| *ov > 0)
+        .max_by_key(|(ov, _)| *ov)
+        .and_then(|(_, o)| if o.success { None } else { o.reason.as_deref() })
 }
 
 /// The action fragments of an episode cut by `labels` (runs of equal labels).
@@ -1146,6 +1205,115 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         summary: format!("held-out balanced accuracy: {}", summary.join(", ")),
     });
 
+    // 5b. Online monitors (beyond the paper).
+    let mut monitors = BTreeMap::new();
+    if cfg.monitors.enabled {
+        let t0 = Instant::now();
+        on(&LearnEvent::Stage {
+            name: "monitors",
+            cached: false,
+        });
+        let fps = rds.info().fps;
+        let width = ((cfg.monitors.window_s * fps).round() as usize).max(2);
+        let mut pools: BTreeMap<ActionKind, (Vec<nn::Window>, Vec<nn::Window>)> = BTreeMap::new();
+        let mut add = |ep: &Episode, labels: &[usize]| -> Result<()> {
+            let seq = episode_sequence(ep, false)?;
+            for sgm in nn::segments(labels) {
+                let Some(kind) = kinds
+                    .iter()
+                    .copied()
+                    .find(|k| k.label() == names[sgm.label])
+                else {
+                    continue;
+                };
+                let (pos, neg) = pools.entry(kind).or_default();
+                let len = sgm.end - sgm.start;
+                let win = |a: usize, b: usize| {
+                    nn::resample(&seq, a, b, wl).map_err(|e| PlanError::nn("monitor window", e))
+                };
+                if fragment_success(ep, kind.label(), sgm.start, sgm.end) {
+                    if len <= width {
+                        pos.push(win(sgm.start, sgm.end)?);
+                    } else {
+                        let mut a = sgm.start;
+                        while a + width <= sgm.end {
+                            pos.push(win(a, a + width)?);
+                            a += (width / 2).max(1);
+                        }
+                    }
+                } else if fragment_reason(ep, kind.label(), sgm.start, sgm.end)
+                    .is_some_and(|r| PHYSICAL_REASONS.contains(&r))
+                {
+                    let b = sgm.end;
+                    for back in [0, width / 4, width / 2] {
+                        let e = b.saturating_sub(back).max(sgm.start + 1);
+                        let s0 = e.saturating_sub(width).max(sgm.start);
+                        neg.push(win(s0, e)?);
+                    }
+                }
+            }
+            Ok(())
+        };
+        for (ep, l) in demos.iter().zip(&seg_labels) {
+            add(ep, l)?;
+        }
+        for ep in &random {
+            add(ep, &episode_labels(ep, names.len())?)?;
+        }
+        let mut mrng = nn::Rng::new(cfg.seed ^ 0x3017);
+        let mut msum = Vec::new();
+        for (kind, (mut pos, mut neg)) in pools {
+            if pos.is_empty() || neg.is_empty() {
+                notes.push(format!(
+                    "no online monitor for `{kind}`: {} healthy and {} physically failed windows",
+                    pos.len(),
+                    neg.len()
+                ));
+                continue;
+            }
+            mrng.shuffle(&mut pos);
+            mrng.shuffle(&mut neg);
+            pos.truncate(cfg.monitors.max_windows);
+            neg.truncate(cfg.monitors.max_windows);
+            let mut set: Vec<nn::LabeledWindow> = pos
+                .into_iter()
+                .map(|w| nn::LabeledWindow {
+                    window: w,
+                    success: true,
+                })
+                .chain(neg.into_iter().map(|w| nn::LabeledWindow {
+                    window: w,
+                    success: false,
+                }))
+                .collect();
+            mrng.shuffle(&mut set);
+            let n_held = (set.len() / 5).max(1).min(set.len() - 1);
+            let held = set.split_off(set.len() - n_held);
+            let (m, curve) = nn::fine_tune(
+                &meta.model,
+                &meta.params,
+                &meta.norm,
+                &set,
+                &held,
+                &ft,
+                &format!("monitor_{kind}"),
+            )
+            .map_err(|e| PlanError::nn(format!("fine-tuning the online monitor of `{kind}`"), e))?;
+            msum.push(format!(
+                "{kind} {:.3}",
+                curve.balanced_accuracy.last().copied().unwrap_or(f64::NAN)
+            ));
+            monitors.insert(kind, m);
+        }
+        let dt = t0.elapsed().as_secs_f64();
+        timings.insert("monitors".to_string(), dt);
+        on(&LearnEvent::Done {
+            stage: "monitors",
+            seconds: dt,
+            summary: format!("held-out balanced accuracy: {}", msum.join(", ")),
+        });
+    }
+
     // 6. The bundle.
     let t0 = Instant::now();
     on(&LearnEvent::Stage {
@@ -1190,6 +1358,11 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
             composed_from: None,
         },
     )?;
+    let plan = if monitors.is_empty() {
+        plan
+    } else {
+        plan.with_monitors(monitors, cfg.monitors.window_s)?
+    };
     plan.save(&cfg.out)?;
     on(&LearnEvent::Done {
         stage: "bundle",

@@ -98,6 +98,7 @@ fn tiny_pipeline_writes_a_plan_and_resumes_from_the_cache() {
             "controllers",
             "detect-model",
             "detectors",
+            "monitors",
             "bundle"
         ]
     );
