@@ -35,7 +35,10 @@ pub struct SkillParams {
     pub approach_height: f64,
     /// Lift after grasping (m).
     pub lift_height: f64,
-    /// Height of gripper_link above the cube centre when grasping (m).
+    /// Gap kept between the cube's top and the palm when grasping (m): sets how deep the
+    /// fingers go (gripper_link ends `size/2 - palm_offset + palm_gap` above the cube centre).
+    pub palm_gap: f64,
+    /// Extra height of the grasp (m; perturbations).
     pub grasp_dz: f64,
     /// Horizontal offset of the grasp from the cube centre (x, y in the base frame) (m).
     pub grasp_offset: [f64; 2],
@@ -68,7 +71,8 @@ impl Default for SkillParams {
             goal_offset: [0.0; 3],
             approach_height: 0.12,
             lift_height: 0.15,
-            grasp_dz: 0.008,
+            palm_gap: 0.010,
+            grasp_dz: 0.0,
             grasp_offset: [0.0; 2],
             descend_speed: 0.06,
             grip_force: 10.0,
@@ -547,7 +551,7 @@ impl ScriptedController {
         };
         c[0] += off[0];
         c[1] += off[1];
-        c[2] += p.grasp_dz;
+        c[2] += grasp_height(&self.model, t.cube_size, p);
         // Close the fingers across the cube face closest to the base's y axis.
         let rel_yaw = wrap_angle(yaw_map - obs.loc[2]);
         let mut finger_yaw = rel_yaw + std::f64::consts::FRAC_PI_2;
@@ -890,6 +894,14 @@ pub fn plan_path(
     path
 }
 
+/// Height of gripper_link above the cube centre for a grasp: the palm's front face (distance
+/// from gripper_link along the approach axis, from the robot description) stays `palm_gap`
+/// above the cube's top.
+pub fn grasp_height(model: &RobotModel, cube_size: f64, p: &SkillParams) -> f64 {
+    let palm_face = -(model.palm.center[0] + model.palm.half[0]);
+    cube_size / 2.0 - palm_face + p.palm_gap + p.grasp_dz
+}
+
 /// Checks that every pick and place target of `task` can be reached top-down from its nominal
 /// work pose (inverse kinematics within 1 cm, from the grasp height up to the approach height).
 /// Returns a message naming the action and the point when not, so the episode can be marked
@@ -917,7 +929,7 @@ pub fn unreachable_target(
         let g = t.base_goal;
         let base = Iso3::planar(g.x, g.y, g.yaw, 0.0).inverse();
         let mut rel = base.apply(p);
-        rel[2] += params.grasp_dz;
+        rel[2] += grasp_height(model, t.cube_size, params);
         for dz in [0.0, params.approach_height] {
             let target = Iso3::new(
                 top_down(std::f64::consts::FRAC_PI_2),

@@ -195,7 +195,7 @@ impl ActionMonitor {
             if held && self.first_held.is_none() {
                 self.first_held = Some(truth.time);
             }
-            if c.touch_r && c.touch_l && self.first_pinched.is_none() {
+            if c.pinched() && self.first_pinched.is_none() {
                 self.first_pinched = Some(truth.time);
             }
             let gripping = c.touch_r || c.touch_l;
@@ -286,7 +286,7 @@ impl ActionMonitor {
                     return Verdict::fail(FailureReason::NotHeld);
                 }
                 let on_table = c.support == Support::Table(self.table.clone());
-                if c.touch_r && c.touch_l {
+                if c.pinched() {
                     return Verdict::fail(FailureReason::NotReleased);
                 }
                 if c.support == Support::Floor {
@@ -344,6 +344,7 @@ mod tests {
             touch_r: r,
             touch_l: l,
             touch_palm: false,
+            grip_dist: if r || l { 0.01 } else { 0.3 },
             support,
         }
     }

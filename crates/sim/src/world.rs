@@ -173,14 +173,22 @@ pub struct CubeTruth {
     pub touch_l: bool,
     /// Touching the palm.
     pub touch_palm: bool,
+    /// Distance from the cube centre to gripper_link (m).
+    pub grip_dist: f64,
     /// What it rests on.
     pub support: Support,
 }
 
 impl CubeTruth {
-    /// Held: pinched between both pads and resting on nothing.
+    /// Held: resting on nothing, touching a finger pad, and between the fingers (centre within
+    /// 5 cm of gripper_link). A cube carried by the gripper counts even when the contact
+    /// solver keeps only one pad in exact contact.
     pub fn held(&self) -> bool {
-        self.touch_r && self.touch_l && self.support == Support::None
+        self.support == Support::None && (self.touch_r || self.touch_l) && self.grip_dist < 0.05
+    }
+    /// Pinched: touching both pads.
+    pub fn pinched(&self) -> bool {
+        self.touch_r && self.touch_l
     }
     /// Upright: one face within 15 degrees of horizontal (any face down counts for a cube).
     pub fn upright(&self) -> bool {
@@ -298,6 +306,8 @@ pub struct World {
 const G: f64 = 9.81;
 const FINGER_MAX: f64 = 0.05;
 const EXTRA_FINGER_ITERS: usize = 0;
+/// Contact distance under which two shapes count as touching (m).
+const TOUCH_DIST: Real = 0.002;
 
 fn to_pose(t: &Iso3) -> Pose {
     let c = |j: usize| {
@@ -584,7 +594,7 @@ impl World {
         {
             let d = &mut j.data;
             if mode_r.is_some() {
-                d.set_motor_velocity(JointAxis::LinX, -0.05, 4000.0);
+                d.set_motor(JointAxis::LinX, 0.0, -0.05, 0.0, 4000.0);
             } else {
                 d.set_motor_position(JointAxis::LinX, FINGER_MAX as Real, 4000.0, 200.0);
             }
@@ -649,6 +659,13 @@ impl World {
                 self.phys.bodies[self.fingers[k]].set_next_kinematic_position(pose);
             }
         }
+    }
+
+    /// Poses of the two finger bodies in the palm (gripper_link) frame, for checking that the
+    /// fingers stay parallel and on their axis.
+    pub fn finger_frames(&self) -> [Iso3; 2] {
+        let inv = from_pose(self.phys.bodies[self.palm].position()).inverse();
+        [0, 1].map(|k| inv.mul(&from_pose(self.phys.bodies[self.fingers[k]].position())))
     }
 
     /// Finger joint positions (m), measured from the bodies.
@@ -852,11 +869,13 @@ impl World {
         Ok(())
     }
 
+    /// Whether two colliders touch: their exact shape distance (parry) is under 2 mm. (Rapier's
+    /// `has_any_active_contact` also counts speculative contact points centimetres apart, and
+    /// recycled contact points keep stale distances.)
     fn touching(&self, a: ColliderHandle, b: ColliderHandle) -> bool {
-        self.phys
-            .narrow_phase
-            .contact_pair(a, b)
-            .is_some_and(|p| p.has_any_active_contact())
+        let (ca, cb) = (&self.phys.colliders[a], &self.phys.colliders[b]);
+        rapier3d::parry::query::distance(ca.position(), ca.shape(), cb.position(), cb.shape())
+            .is_ok_and(|d| d.distance < TOUCH_DIST)
     }
 
     /// Ground truth now (supervisor and evaluation only).
@@ -896,6 +915,10 @@ impl World {
                     touch_r: self.touching(c.collider, self.pads[0]),
                     touch_l: self.touching(c.collider, self.pads[1]),
                     touch_palm: self.touching(c.collider, self.palm_col),
+                    grip_dist: norm(sub(
+                        pose.trans,
+                        from_pose(self.phys.bodies[self.palm].position()).trans,
+                    )),
                     support,
                 }
             })
