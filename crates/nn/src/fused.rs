@@ -7,6 +7,7 @@
 //! finite-difference Hessian-vector products need), checked against finite differences in f64.
 
 use crate::fastmath::exp_f32;
+use crate::infer::{mm, Unit};
 use candle_core::{CpuStorage, CustomOp1, CustomOp3, Layout, Shape, Tensor};
 
 trait Real:
@@ -217,6 +218,122 @@ pub fn layer_norm(
     }
     x.contiguous()?
         .apply_op3(&gain.contiguous()?, &bias.contiguous()?, LayerNorm { eps })
+}
+
+fn lin_fwd<T: Real + Unit>(x: &[T], w: &[T], b: &[T], rows: usize, inp: usize) -> Vec<T> {
+    let out = b.len();
+    let mut y = Vec::with_capacity(rows * out);
+    for _ in 0..rows {
+        y.extend_from_slice(b);
+    }
+    mm(&mut y, out, true, rows, out, inp, x, inp, 1, w, out, 1);
+    y
+}
+
+fn lin_bwd<T: Real + Unit>(
+    x: &[T],
+    w: &[T],
+    dy: &[T],
+    rows: usize,
+    inp: usize,
+    out: usize,
+) -> (Vec<T>, Vec<T>, Vec<T>) {
+    let mut dx = vec![T::ZERO; rows * inp];
+    let mut dw = vec![T::ZERO; inp * out];
+    let mut db = vec![T::ZERO; out];
+    mm(&mut dx, inp, false, rows, inp, out, dy, out, 1, w, 1, out);
+    mm(&mut dw, out, false, inp, out, rows, x, 1, inp, dy, out, 1);
+    for row in dy.chunks_exact(out) {
+        for (d, &v) in db.iter_mut().zip(row) {
+            *d += v;
+        }
+    }
+    (dx, dw, db)
+}
+
+struct Linear;
+
+impl CustomOp3 for Linear {
+    fn name(&self) -> &'static str {
+        "fused-linear"
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+        s3: &CpuStorage,
+        l3: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
+        let (rows, inp) = l1.shape().dims2()?;
+        let out = l3.shape().elem_count();
+        let y = match (s1, s2, s3) {
+            (CpuStorage::F32(x), CpuStorage::F32(w), CpuStorage::F32(b)) => {
+                CpuStorage::F32(lin_fwd(cont(x, l1)?, cont(w, l2)?, cont(b, l3)?, rows, inp))
+            }
+            (CpuStorage::F64(x), CpuStorage::F64(w), CpuStorage::F64(b)) => {
+                CpuStorage::F64(lin_fwd(cont(x, l1)?, cont(w, l2)?, cont(b, l3)?, rows, inp))
+            }
+            _ => candle_core::bail!("fused linear: f32 or f64 inputs of one dtype"),
+        };
+        Ok((y, Shape::from((rows, out))))
+    }
+
+    fn bwd(
+        &self,
+        x: &Tensor,
+        w: &Tensor,
+        b: &Tensor,
+        _res: &Tensor,
+        dy: &Tensor,
+    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        let (rows, inp) = x.dims2()?;
+        let out = b.elem_count();
+        let dev = x.device();
+        macro_rules! go {
+            ($t:ty) => {{
+                let (a, c, e) = lin_bwd(
+                    &x.flatten_all()?.to_vec1::<$t>()?,
+                    &w.flatten_all()?.to_vec1::<$t>()?,
+                    &dy.contiguous()?.flatten_all()?.to_vec1::<$t>()?,
+                    rows,
+                    inp,
+                    out,
+                );
+                (
+                    Tensor::from_vec(a, x.dims(), dev)?,
+                    Tensor::from_vec(c, w.dims(), dev)?,
+                    Tensor::from_vec(e, b.dims(), dev)?,
+                )
+            }};
+        }
+        let (dx, dw, db) = match x.dtype() {
+            candle_core::DType::F32 => go!(f32),
+            candle_core::DType::F64 => go!(f64),
+            d => candle_core::bail!("fused linear: unsupported dtype {d:?}"),
+        };
+        Ok((Some(dx), Some(dw), Some(db)))
+    }
+}
+
+/// `x @ w + b` for `x` `[rows, in]`, `w` `[in, out]`, `b` `[out]`, as one op (one gemm forward,
+/// two backward, and a column sum for the bias).
+pub fn linear2d(x: &Tensor, w: &Tensor, b: &Tensor) -> candle_core::Result<Tensor> {
+    let (_, inp) = x.dims2()?;
+    let (wi, wo) = w.dims2()?;
+    if wi != inp || b.elem_count() != wo {
+        candle_core::bail!(
+            "linear: input {:?}, weight {:?}, bias {:?}",
+            x.dims(),
+            w.dims(),
+            b.dims()
+        );
+    }
+    x.contiguous()?
+        .apply_op3(&w.contiguous()?, &b.contiguous()?, Linear)
 }
 
 fn sm_fwd<T: Real>(x: &[T], d: usize) -> Vec<T> {

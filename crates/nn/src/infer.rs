@@ -25,20 +25,33 @@ pub(crate) struct FastDetect {
     w: Vec<Vec<f32>>,
 }
 
+/// Element types `mm` supports (those gemm has kernels for), with their unit.
+pub(crate) trait Unit: Copy + 'static {
+    const ONE: Self;
+}
+
+impl Unit for f32 {
+    const ONE: f32 = 1.0;
+}
+
+impl Unit for f64 {
+    const ONE: f64 = 1.0;
+}
+
 /// `out[m, n] (+)= a[m, k] @ b[k, n]` with row stride `out_rs` for `out` and explicit row/column
 /// strides for `a` and `b`.
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn mm(
-    out: &mut [f32],
+pub(crate) fn mm<T: Unit>(
+    out: &mut [T],
     out_rs: usize,
     accumulate: bool,
     m: usize,
     n: usize,
     k: usize,
-    a: &[f32],
+    a: &[T],
     a_rs: usize,
     a_cs: usize,
-    b: &[f32],
+    b: &[T],
     b_rs: usize,
     b_cs: usize,
 ) {
@@ -62,8 +75,8 @@ pub(crate) fn mm(
             b.as_ptr(),
             b_cs as isize,
             b_rs as isize,
-            1.0,
-            1.0,
+            T::ONE,
+            T::ONE,
             false,
             false,
             false,

@@ -33,18 +33,8 @@ impl Loss {
     }
 }
 
-/// `ones[n, 1] @ v[1, d]`: row `v` repeated `n` times, built by a rank-1 matmul.
-///
-/// candle's backward of a broadcast over leading dimensions is a slow strided sum (a divmod per
-/// element); broadcasting a bias or gain through a matmul instead makes its gradient one gemm.
-pub fn repeat_rows(v: &Tensor, n: usize) -> Result<Tensor> {
-    let d = v.elem_count();
-    let ones = Tensor::ones((n, 1), v.dtype(), v.device()).ctx("repeat rows")?;
-    ones.matmul(&v.reshape((1, d)).ctx("repeat rows")?)
-        .ctx("repeat rows")
-}
-
-/// `x @ w + b` for `x` of any rank (the last dim is the input dim), `w` `[in, out]`, `b` `[out]`.
+/// `x @ w + b` for `x` of any rank (the last dim is the input dim), `w` `[in, out]`, `b` `[out]`,
+/// through one fused op (candle's backward of a broadcast bias is a slow strided sum).
 pub fn linear(x: &Tensor, w: &Tensor, b: &Tensor) -> Result<Tensor> {
     let dims = x.dims().to_vec();
     let inp = *dims.last().unwrap_or(&0);
@@ -52,9 +42,8 @@ pub fn linear(x: &Tensor, w: &Tensor, b: &Tensor) -> Result<Tensor> {
     let out = w.dim(1).ctx("linear layer")?;
     let y = x
         .reshape((rows, inp))
-        .and_then(|x| x.matmul(w))
+        .and_then(|x| crate::fused::linear2d(&x, w, b))
         .ctx("linear layer")?;
-    let y = (y + repeat_rows(b, rows)?).ctx("linear layer")?;
     let mut od = dims;
     *od.last_mut().unwrap() = out;
     y.reshape(od).ctx("linear layer")
