@@ -291,3 +291,50 @@ fn unreachable_target_marks_the_episode_invalid() {
     // The shipped scenarios are reachable.
     assert!(unreachable_target(&t, &s.draw(0), &m, &SkillParams::default()).is_none());
 }
+
+#[test]
+fn regression_speculative_contacts_counted_as_touching() {
+    // Open fingers hovering 1.5 cm from the sides of a 7 cm cube: rapier reports speculative
+    // contacts for the pads, but nothing touches until the fingers close.
+    let (s, _, m) = setup();
+    let mut d = clean_draw(&s, 0.8);
+    d.cubes[0].size = 0.07;
+    d.cubes[0].z = 0.72 + 0.035;
+    d.start = Pose2 {
+        x: 1.26,
+        y: 0.0,
+        yaw: 0.0,
+    };
+    let mut w = World::new(m.clone(), d.clone(), WorldConfig::default()).unwrap();
+    let c = &d.cubes[0];
+    let target = Iso3::new(
+        robot::top_down(std::f64::consts::FRAC_PI_2),
+        [c.x - 1.26, 0.0, c.z + 0.01],
+    );
+    let (q, err) = m.ik(WORK_TORSO, &target, &STOW_ARM, &STOW_ARM);
+    assert!(err < 1e-3);
+    // Arrive from above: first hover high, then descend.
+    let mut above = target;
+    above.trans[2] += 0.15;
+    let (qa, _) = m.ik(WORK_TORSO, &above, &STOW_ARM, &STOW_ARM);
+    for (goal, n) in [(qa, 200), (q, 150)] {
+        for _ in 0..n {
+            w.step(&RobotCommand::hold(WORK_TORSO, goal)).unwrap();
+        }
+    }
+    let t = w.truth();
+    let cube = t.cube("cube1").unwrap();
+    assert!(
+        !cube.touch_r && !cube.touch_l,
+        "open pads 1.5 cm away reported as touching"
+    );
+    assert_eq!(cube.support, Support::Table("TableA".into()));
+    let mut cmd = RobotCommand::hold(WORK_TORSO, q);
+    cmd.gripper = GripperCommand::Close { force: 20.0 };
+    for _ in 0..75 {
+        w.step(&cmd).unwrap();
+    }
+    let t = w.truth();
+    let cube = t.cube("cube1").unwrap();
+    assert!(cube.pinched(), "closed fingers should touch the cube");
+}
