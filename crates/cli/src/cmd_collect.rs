@@ -198,17 +198,25 @@ pub(crate) fn print_report(r: &CollectReport, wall: f64, json: bool) -> anyhow::
     );
     println!("dataset: {} episodes, {} frames", r.episodes, r.frames);
     println!(
-        "{:<10} {:>8} {:>8} {:>7}  reasons",
-        "action", "attempts", "failures", "rate"
+        "{:<10} {:>8} {:>8} {:>7} {:>9}  reasons",
+        "action", "attempts", "failures", "rate", "own rate"
     );
     for a in &r.actions {
         let reasons: Vec<String> = a.reasons.iter().map(|(k, v)| format!("{k}={v}")).collect();
+        // "own": leaving out the actions that started without the cube (an earlier failure).
+        let inherited = a.reasons.get("not_held").copied().unwrap_or(0);
+        let own = if a.attempts > inherited {
+            100.0 * (a.failures - inherited) as f64 / (a.attempts - inherited) as f64
+        } else {
+            0.0
+        };
         println!(
-            "{:<10} {:>8} {:>8} {:>6.1}%  {}",
+            "{:<10} {:>8} {:>8} {:>6.1}% {:>8.1}%  {}",
             a.action,
             a.attempts,
             a.failures,
             100.0 * a.failure_rate(),
+            own,
             reasons.join(" ")
         );
     }

@@ -21,9 +21,8 @@ use planguard_data::{
 };
 use planguard_sim::{
     derive_seed, episode_seed, run_episode, ActionController, ActionKind, ActionTargets,
-    ControlOutput, ControllerFactory, EpisodeConfig, EpisodeDraw, EpisodeRecord, FeatureLayout,
-    Observation, Rng, RobotCommand, RobotModel, Scenario, ScriptedController, SimError,
-    SkillParams, Task,
+    ControllerFactory, EpisodeConfig, EpisodeDraw, EpisodeRecord, FeatureLayout, Rng, RobotCommand,
+    RobotModel, Scenario, ScriptedController, SimError, SkillParams, Task,
 };
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -325,7 +324,7 @@ pub struct Perturbation {
 pub const DEFAULT_PERTURB: f64 = 1.0;
 
 /// Default per-kind factors (tuned so each action fails 15-40% of the time in D_M).
-pub const DEFAULT_PER_KIND: [f64; 4] = [0.6, 0.8, 0.6, 0.6];
+pub const DEFAULT_PER_KIND: [f64; 4] = [0.7, 0.8, 0.45, 0.3];
 
 impl Default for Perturbation {
     fn default() -> Self {
@@ -360,8 +359,9 @@ impl Perturbation {
 }
 
 /// The random-execution skills: scripted controllers with parameters perturbed per action from
-/// a stream seeded by the episode seed, including the base goal offset and timing (close and
-/// release waits, approach height) on top of [`SkillParams::perturbed`]. The grip force is drawn
+/// a stream seeded by the episode seed: [`SkillParams::perturbed`] (including the base goal
+/// offset, which the scripted skill applies itself while the supervisor judges the nominal
+/// goal) plus timing (close and release waits) and the approach height. The grip force is drawn
 /// once per episode (by the first action that grips) and kept by the later actions.
 pub struct RandomExecutionFactory {
     model: RobotModel,
@@ -413,43 +413,13 @@ impl ControllerFactory for RandomExecutionFactory {
         ) {
             p.grip_force = *self.grip_force.get_or_insert(p.grip_force);
         }
-        let offset = p.goal_offset;
-        Box::new(OffsetGoal {
-            inner: ScriptedController::new(
-                targets.kind,
-                p,
-                self.model.clone(),
-                draw.clone(),
-                self.dt,
-            ),
-            offset,
-        })
-    }
-}
-
-/// Drives a scripted controller towards a base goal shifted by `offset` (x, y in the goal
-/// frame, yaw): the runner's targets are the nominal ones (what the supervisor judges), the
-/// perturbed skill aims elsewhere.
-struct OffsetGoal {
-    inner: ScriptedController,
-    offset: [f64; 3],
-}
-
-impl ActionController for OffsetGoal {
-    fn start(&mut self, obs: &Observation, targets: &ActionTargets) {
-        let mut t = targets.clone();
-        if matches!(t.kind, ActionKind::Move | ActionKind::Transport) {
-            let g = &mut t.base_goal;
-            let (c, s) = (g.yaw.cos(), g.yaw.sin());
-            g.x += self.offset[0] * c - self.offset[1] * s;
-            g.y += self.offset[0] * s + self.offset[1] * c;
-            g.yaw = planguard_sim::math::wrap_angle(g.yaw + self.offset[2]);
-        }
-        self.inner.start(obs, &t);
-    }
-
-    fn step(&mut self, obs: &Observation) -> ControlOutput {
-        self.inner.step(obs)
+        Box::new(ScriptedController::new(
+            targets.kind,
+            p,
+            self.model.clone(),
+            draw.clone(),
+            self.dt,
+        ))
     }
 }
 

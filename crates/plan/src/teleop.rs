@@ -645,13 +645,16 @@ impl TeleopController {
                 }
                 let err = wrap_angle(dy.atan2(dx) - yaw);
                 if err.abs() > 0.35 {
-                    let w = if err.abs() > 0.9 {
-                        st.turn_levels[1]
-                    } else {
-                        st.turn_levels[0]
-                    };
+                    // Far off: turn in place; moderately off and with room ahead: turn while
+                    // creeping forward, as people do.
+                    let w = st.turn_levels[1];
                     let hold = (err.abs() / w * 0.6).clamp(0.1, react);
-                    return set(&mut d, 0.0, w.copysign(err), hold, 0.0);
+                    let v = if err.abs() < 0.9 && dist > 0.6 {
+                        st.speed_levels[0]
+                    } else {
+                        0.0
+                    };
+                    return set(&mut d, v, w.copysign(err), hold, 0.0);
                 }
                 let v = if dist > 1.2 && err.abs() < 0.15 {
                     st.speed_levels[2]

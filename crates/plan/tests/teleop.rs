@@ -146,8 +146,8 @@ fn demos_send_remote_commands_unlike_the_smooth_random_skills() {
     let truth = d.truth_labels.as_ref().unwrap();
     let mut pauses = 0;
     let mut run = 0;
-    for t in 1..d.len() {
-        if still(t) && (truth[t] == 0 || truth[t] == 2) {
+    for (t, &label) in truth.iter().enumerate().skip(1) {
+        if still(t) && (label == 0 || label == 2) {
             run += 1;
         } else {
             if run >= 15 {
