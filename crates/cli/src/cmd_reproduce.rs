@@ -1,21 +1,95 @@
-//! `planguard reproduce` and `planguard report`: not built yet.
+//! `planguard reproduce` (the paper's experiments from nothing to the report) and
+//! `planguard report` (rebuild a report from results.json). Thin wrappers over
+//! `planguard_experiments`.
 
+use std::path::PathBuf;
+
+use anyhow::Context as _;
 use clap::Args;
+use planguard_experiments::{rebuild_report, reproduce, ReproduceConfig};
 
 /// Arguments of `planguard reproduce`.
 #[derive(Args, Debug)]
-pub struct ReproduceArgs {}
+#[command(after_help = "\
+Examples:
+  planguard reproduce --out report                # the paper's protocol (about 20-30 min on 2 cores)
+  planguard reproduce --out report-quick --quick  # the same pipeline, reduced counts (< 5 min)
+  planguard reproduce --out report --seed 1 --jobs 2
+
+Stages: collect D_M (DIR/data/random), record demos (DIR/data/demos, DIR/data/demos-baseline),
+learn Ours (N) for every demo count (DIR/plans/ours-N, with the Action Model and the Detect
+Model in DIR/plans/ours-5.cache), baselines (DIR/plans/baseline-N), every table row
+(DIR/rows/<row>.json), Figure 3 (DIR/rows/figure3.json), report (DIR/report.md, DIR/index.html,
+DIR/results.json). A rerun reuses everything whose settings did not change; delete a row's JSON
+to rerun that row. See docs/reproduce.md.")]
+pub struct ReproduceArgs {
+    /// Output folder (created): caches, results.json and the report.
+    #[arg(long)]
+    out: PathBuf,
+    /// Reduced counts (10 executions per row, fewer demos and seeds, small models); every table
+    /// says so.
+    #[arg(long)]
+    quick: bool,
+    /// Base seed of every stage.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Worker threads (0 = all cores). Results do not depend on it.
+    #[arg(long, default_value_t = 0)]
+    jobs: usize,
+}
 
 /// Arguments of `planguard report`.
 #[derive(Args, Debug)]
-pub struct ReportArgs {}
+#[command(after_help = "\
+Examples:
+  planguard report --results report/results.json --out report
+  planguard report --results report/results.json --out /tmp/report-copy
+
+Writes report.md, index.html, results.json and figures/ into --out from the numbers in
+--results, without rerunning anything.")]
+pub struct ReportArgs {
+    /// A results.json written by `planguard reproduce`.
+    #[arg(long)]
+    results: PathBuf,
+    /// Output folder of the report.
+    #[arg(long)]
+    out: PathBuf,
+}
 
 /// Runs `planguard reproduce`.
-pub fn run_reproduce(_args: ReproduceArgs) -> anyhow::Result<()> {
-    anyhow::bail!("`planguard reproduce` is not implemented yet")
+pub fn run_reproduce(a: ReproduceArgs) -> anyhow::Result<()> {
+    planguard_nn::set_single_threaded();
+    planguard_nn::tune_allocator();
+    let mut cfg = if a.quick {
+        ReproduceConfig::quick(&a.out)
+    } else {
+        ReproduceConfig::full(&a.out)
+    };
+    cfg.seed = a.seed;
+    cfg.jobs = a.jobs;
+    let cmd: Vec<String> = std::env::args().collect();
+    let (results, files) = reproduce(&cfg, cmd, &mut |line| eprintln!("{line}"))
+        .with_context(|| format!("reproducing into {}", a.out.display()))?;
+    println!(
+        "wrote {} and {} ({} Table 1 rows, {} Table 2 rows, {} Figure 3 curves; {:.0} s)",
+        files.markdown.display(),
+        files.html.display(),
+        results.table1.len(),
+        results.table2.len(),
+        results.figure3.len(),
+        results.provenance.total_wall_seconds
+    );
+    Ok(())
 }
 
 /// Runs `planguard report`.
-pub fn run_report(_args: ReportArgs) -> anyhow::Result<()> {
-    anyhow::bail!("`planguard report` is not implemented yet")
+pub fn run_report(a: ReportArgs) -> anyhow::Result<()> {
+    let files = rebuild_report(&a.results, &a.out)
+        .with_context(|| format!("rebuilding the report from {}", a.results.display()))?;
+    println!(
+        "wrote {} and {}",
+        files.markdown.display(),
+        files.html.display()
+    );
+    Ok(())
 }

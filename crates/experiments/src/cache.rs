@@ -1,0 +1,116 @@
+//! The cache under the output folder: JSON files keyed by the settings they were made from.
+
+use std::path::{Path, PathBuf};
+
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{ExperimentError, Result};
+
+/// A cached value with the key (settings) it was computed from.
+#[derive(Serialize, Deserialize)]
+struct Entry<T> {
+    key: serde_json::Value,
+    value: T,
+}
+
+/// Reads the cached value at `path` if it was made with `key`. A missing file or another key
+/// gives `None` (recompute); a file that does not parse is a [`ExperimentError::CorruptCache`]
+/// naming it (never silently recomputed: the user may want to look at it).
+pub(crate) fn load<T: DeserializeOwned>(path: &Path, key: &serde_json::Value) -> Result<Option<T>> {
+    let text = match std::fs::read(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(source) => {
+            return Err(ExperimentError::Io {
+                action: "reading",
+                path: path.to_path_buf(),
+                source,
+            })
+        }
+    };
+    #[derive(Deserialize)]
+    struct KeyOnly {
+        key: serde_json::Value,
+    }
+    let corrupt = |e: serde_json::Error| ExperimentError::CorruptCache {
+        path: path.to_path_buf(),
+        problem: e.to_string(),
+    };
+    let k: KeyOnly = serde_json::from_slice(&text).map_err(corrupt)?;
+    if k.key != *key {
+        return Ok(None);
+    }
+    let e: Entry<T> = serde_json::from_slice(&text).map_err(corrupt)?;
+    Ok(Some(e.value))
+}
+
+/// Writes `value` with its `key` to `path` atomically (temp file + rename).
+pub(crate) fn store<T: Serialize>(path: &Path, key: &serde_json::Value, value: &T) -> Result<()> {
+    let bytes = serde_json::to_vec_pretty(&Entry {
+        key: key.clone(),
+        value,
+    })
+    .map_err(|e| ExperimentError::Stage {
+        stage: format!("serialising {}", path.display()),
+        message: e.to_string(),
+    })?;
+    write_atomic(path, &bytes)
+}
+
+/// Writes through a temporary sibling and a rename, creating the parent folder.
+pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    if let Some(parent) = path.parent() {
+        mkdir(parent)?;
+    }
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = path.with_file_name(format!(".{name}.tmp"));
+    std::fs::write(&tmp, bytes).map_err(|source| ExperimentError::Io {
+        action: "writing",
+        path: tmp.clone(),
+        source,
+    })?;
+    std::fs::rename(&tmp, path).map_err(|source| ExperimentError::Io {
+        action: "renaming onto",
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// Creates a folder and its parents.
+pub(crate) fn mkdir(dir: &Path) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|source| ExperimentError::Io {
+        action: "creating folder",
+        path: dir.to_path_buf(),
+        source,
+    })
+}
+
+/// A dataset folder with a key file beside it (`<dir>.key.json`): when the key differs (the
+/// settings changed), the folder is removed so the collector starts afresh; when it matches,
+/// the collector resumes (it skips the episodes already there).
+pub(crate) fn keyed_dir(dir: &Path, key: &serde_json::Value) -> Result<PathBuf> {
+    let key_path = key_file(dir);
+    let same = load::<()>(&key_path, key)?.is_some();
+    if !same {
+        if dir.exists() {
+            std::fs::remove_dir_all(dir).map_err(|source| ExperimentError::Io {
+                action: "removing stale cache folder",
+                path: dir.to_path_buf(),
+                source,
+            })?;
+        }
+        store(&key_path, key, &())?;
+    }
+    Ok(dir.to_path_buf())
+}
+
+/// `<dir>.key.json`.
+pub(crate) fn key_file(dir: &Path) -> PathBuf {
+    let mut s = dir.as_os_str().to_owned();
+    s.push(".key.json");
+    PathBuf::from(s)
+}

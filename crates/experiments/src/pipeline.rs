@@ -1,0 +1,1057 @@
+//! The reproduction pipeline: data, plans, baselines, every table row, Figure 3, the report.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use planguard_eval::{
+    write_report, ActionSegment, ConvergenceCurve, ErrorCount, MonitoringRow, NamedSeed,
+    ProbabilityTrace, Provenance, RecoveryRow, ReportFiles, RequestType, Results,
+    SegmentationTrace, StageTiming, Table1Row, Table2Row, Table3Row, TableRow,
+};
+use planguard_nn::{self as nn, Functional as _};
+use planguard_plan::bundle::FailureAwarePlan;
+use planguard_plan::collect::{collect, CollectConfig};
+use planguard_plan::executor::{
+    execute, ActionChecker, Controllers, DetectorSet, ExecuteOptions, ExecutionTrace,
+    IntervalChecker, Monitor, MonitoringStats, Recovery,
+};
+use planguard_plan::learn::{
+    align_to_task, episode_fragments, episode_sequence, fit_interval_checker, learn, open_dataset,
+    segment_episodes, ControllerChoice, LearnConfig,
+};
+use planguard_plan::teleop::{record_demos, DemoConfig};
+use planguard_sim::{ActionKind, EpisodeConfig, RobotModel, Scenario, Task};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::cache;
+use crate::config::ReproduceConfig;
+use crate::error::{stage, ExperimentError, Result};
+
+/// What one table row measured, as cached in `DIR/rows/<id>.json`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RowResult {
+    /// The paper's counts.
+    pub row: TableRow,
+    /// Errors per detector and failure reason.
+    pub errors: Vec<ErrorCount>,
+    /// Executions whose task truly completed.
+    pub task_completed: u64,
+    /// Recovery attempts (recovery rows).
+    pub recovery_attempts: u64,
+    /// Attempts after which the retried action truly succeeded.
+    pub successful_recoveries: u64,
+    /// Online-monitoring figures (monitoring rows).
+    pub monitoring: Option<MonitoringStats>,
+    /// Probability traces of a failed and a successful execution (monitoring rows).
+    pub probability: Vec<ProbabilityTrace>,
+}
+
+struct Ctx<'a> {
+    cfg: &'a ReproduceConfig,
+    out: PathBuf,
+    key: serde_json::Value,
+    robot: RobotModel,
+    stages: Vec<StageTiming>,
+    notes: Vec<String>,
+    on: &'a mut (dyn FnMut(&str) + Send),
+}
+
+impl Ctx<'_> {
+    fn say(&mut self, msg: &str) {
+        (self.on)(msg);
+    }
+    /// Records a stage's wall time and says it is done.
+    fn done(&mut self, name: &str, t0: Instant, cached: bool, summary: &str) {
+        let s = t0.elapsed().as_secs_f64();
+        self.stages.push(StageTiming {
+            name: name.to_string(),
+            wall_seconds: s,
+            cached,
+        });
+        let c = if cached { " (cached)" } else { "" };
+        (self.on)(&format!("[{name}] {summary}{c} in {s:.1} s"));
+    }
+
+    fn episode_cfg(&self, object_perception: bool) -> EpisodeConfig {
+        let mut e = EpisodeConfig::default();
+        e.world.object_perception = object_perception;
+        e
+    }
+
+    /// Runs (or reuses) one row: `runs` executions of `task` in `scenario`.
+    #[allow(clippy::too_many_arguments)]
+    fn row(
+        &mut self,
+        id: &str,
+        scenario: &(PathBuf, Scenario),
+        task: &Task,
+        controllers: &Controllers,
+        checker: &dyn ActionChecker,
+        opts: ExecuteOptions,
+        experiment: &str,
+    ) -> Result<RowResult> {
+        let t0 = Instant::now();
+        let path = self.out.join("rows").join(format!("{id}.json"));
+        let key = serde_json::json!({
+            "upstream": self.key, "row": id, "scenario": scenario.0, "task": task,
+            "options": opts,
+        });
+        let name = format!("run {id}");
+        if let Some(r) = cache::load::<RowResult>(&path, &key)? {
+            self.done(&name, t0, true, &row_summary(&r.row));
+            return Ok(r);
+        }
+        self.say(&format!("[{name}] {} executions ...", opts.runs));
+        let dt = opts.episode.world.control_dt();
+        let threshold = self.cfg.fine_tune.threshold;
+        let rep = execute(
+            &self.robot,
+            &scenario.1,
+            task,
+            controllers,
+            checker,
+            &opts,
+            &|| {},
+        )
+        .map_err(stage(name.clone()))?;
+        let mut errors = rep.errors.clone();
+        for e in &mut errors {
+            e.experiment = experiment.to_string();
+        }
+        let probability = if rep.monitoring.is_some() {
+            probability_traces(&rep.traces, dt, threshold)
+        } else {
+            Vec::new()
+        };
+        let r = RowResult {
+            row: rep.row.clone(),
+            errors,
+            task_completed: rep.task_completed,
+            recovery_attempts: rep.recovery_attempts,
+            successful_recoveries: rep.successful_recoveries,
+            monitoring: rep.monitoring.clone(),
+            probability,
+        };
+        cache::store(&path, &key, &r)?;
+        self.done(&name, t0, false, &row_summary(&r.row));
+        Ok(r)
+    }
+}
+
+fn row_summary(r: &TableRow) -> String {
+    let c = &r.counts;
+    format!(
+        "cnt {} TP {} TN {} FP {} FN {} accuracy {} #ES {} #EF {}",
+        c.cnt(),
+        c.tp,
+        c.tn,
+        c.fp,
+        c.fn_,
+        c.accuracy()
+            .map_or("-".into(), |a| format!("{:.1}%", 100.0 * a)),
+        r.es,
+        r.ef
+    )
+}
+
+/// Probability traces of the first execution with a physical failure and the first completed
+/// one (online checks plus the end checks, in time order).
+fn probability_traces(traces: &[ExecutionTrace], dt: f64, threshold: f64) -> Vec<ProbabilityTrace> {
+    let mut out = Vec::new();
+    let failed = traces
+        .iter()
+        .find(|t| t.physical_failures > 0 && !t.checks.is_empty());
+    let ok = traces
+        .iter()
+        .find(|t| t.task_completed && !t.checks.is_empty());
+    for (t, is_failed) in [(failed, true), (ok, false)] {
+        let Some(t) = t else { continue };
+        let mut checks: Vec<_> = t.checks.iter().collect();
+        checks.sort_by(|a, b| a.time.total_cmp(&b.time));
+        let segments = t
+            .checks
+            .iter()
+            .filter(|c| !c.online)
+            .map(|c| ActionSegment {
+                action: c.action.clone(),
+                start: c.steps.0 as f64 * dt,
+                end: (c.steps.1 as f64 * dt).max(c.steps.0 as f64 * dt),
+                truly_succeeded: c.truth_success,
+                judged_success: Some(c.verdict),
+            })
+            .collect();
+        out.push(ProbabilityTrace {
+            title: format!(
+                "execution {} ({})",
+                t.run,
+                if is_failed {
+                    "a physical failure"
+                } else {
+                    "task completed"
+                }
+            ),
+            failed: is_failed,
+            times: checks.iter().map(|c| c.time).collect(),
+            probability: checks
+                .iter()
+                .map(|c| c.probability.clamp(0.0, 1.0))
+                .collect(),
+            threshold,
+            segments,
+            failure_time: t.checks.iter().find_map(|c| c.physical_failure_at),
+        });
+    }
+    out
+}
+
+fn load_scenario(p: &Path) -> Result<(PathBuf, Scenario)> {
+    let s = Scenario::load(p).map_err(stage(format!("loading scenario {}", p.display())))?;
+    Ok((p.to_path_buf(), s))
+}
+
+fn kinds_of(task: &Task) -> Vec<ActionKind> {
+    let mut k: Vec<ActionKind> = task.actions.iter().map(|a| a.kind).collect();
+    k.sort();
+    k.dedup();
+    k
+}
+
+/// Runs the whole reproduction into `cfg.out` and writes the report; returns the results and
+/// the report's files. Progress lines go to `on`. `command_line` is recorded in provenance.
+pub fn reproduce(
+    cfg: &ReproduceConfig,
+    command_line: Vec<String>,
+    on: &mut (dyn FnMut(&str) + Send),
+) -> Result<(Results, ReportFiles)> {
+    cfg.validate()?;
+    let out = cfg.out.clone();
+    if out.exists() && !out.is_dir() {
+        return Err(ExperimentError::OutDir {
+            path: out,
+            problem: "exists and is not a folder".into(),
+        });
+    }
+    cache::mkdir(&out)?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(cfg.jobs)
+        .build()
+        .map_err(stage("starting the worker threads"))?;
+    pool.install(|| run(cfg, out, command_line, on))
+}
+
+fn run(
+    cfg: &ReproduceConfig,
+    out: PathBuf,
+    command_line: Vec<String>,
+    on: &mut (dyn FnMut(&str) + Send),
+) -> Result<(Results, ReportFiles)> {
+    let total0 = Instant::now();
+    let robot = RobotModel::load(&cfg.assets.robot).map_err(stage(format!(
+        "loading robot {}",
+        cfg.assets.robot.display()
+    )))?;
+    let ser = load_scenario(&cfg.assets.ser)?;
+    let ver = load_scenario(&cfg.assets.ver)?;
+    let task = Task::load_for(&cfg.assets.task, &ser.1)
+        .map_err(stage(format!("loading task {}", cfg.assets.task.display())))?;
+    let task8 = Task::load_for(&cfg.assets.task8, &ser.1).map_err(stage(format!(
+        "loading task {}",
+        cfg.assets.task8.display()
+    )))?;
+    let key = serde_json::to_value(cfg).map_err(stage("settings key"))?;
+    let mut cx = Ctx {
+        cfg,
+        out: out.clone(),
+        key: key.clone(),
+        robot,
+        stages: Vec::new(),
+        notes: Vec::new(),
+        on,
+    };
+    let seeds = Seeds::new(cfg.seed);
+
+    // 1. D_M.
+    let t0 = Instant::now();
+    let random_dir = out.join("data").join("random");
+    let rkey = serde_json::json!({"episodes": cfg.random_episodes, "seed": seeds.random,
+        "scenario": cfg.assets.ser, "task": cfg.assets.task});
+    cache::keyed_dir(&random_dir, &rkey)?;
+    cx.say(&format!(
+        "[collect D_M] {} random executions ...",
+        cfg.random_episodes
+    ));
+    let ccfg = CollectConfig {
+        episodes: cfg.random_episodes,
+        seed: seeds.random,
+        jobs: cfg.jobs,
+        scenario_file: Some(cfg.assets.ser.clone()),
+        task_file: Some(cfg.assets.task.clone()),
+        ..CollectConfig::default()
+    };
+    let rep = collect(&cx.robot, &ser.1, &task, &random_dir, &ccfg, &|_, _| {})
+        .map_err(stage("collect D_M"))?;
+    cx.done(
+        "collect D_M",
+        t0,
+        rep.written == 0,
+        &format!("{} episodes, {} frames", rep.episodes, rep.frames),
+    );
+
+    // 2. Demonstrations: the plans' pool (+ held out) and the baselines' set (same seed, so
+    // its first demos are the same demos).
+    let t0 = Instant::now();
+    let n_plan = cfg.plan_demo_pool() + cfg.heldout_demos;
+    let n_base = cfg.baseline_demos.iter().copied().max().unwrap_or(0);
+    let demos_dir = out.join("data").join("demos");
+    let base_dir = out.join("data").join("demos-baseline");
+    let mut written = 0;
+    let mut demo_summary = Vec::new();
+    for (dir, count) in [(&demos_dir, n_plan), (&base_dir, n_base)] {
+        if count == 0 {
+            continue;
+        }
+        let dkey = serde_json::json!({"count": count, "seed": seeds.demos,
+            "scenario": cfg.assets.ser, "task": cfg.assets.task});
+        cache::keyed_dir(dir, &dkey)?;
+        let dcfg = DemoConfig {
+            count: count as u64,
+            seed: seeds.demos,
+            jobs: cfg.jobs,
+            scenario_file: Some(cfg.assets.ser.clone()),
+            task_file: Some(cfg.assets.task.clone()),
+            ..DemoConfig::default()
+        };
+        let r = record_demos(&cx.robot, &ser.1, &task, dir, &dcfg, &|_, _| {})
+            .map_err(stage(format!("record demos into {}", dir.display())))?;
+        written += r.written;
+        demo_summary.push(format!(
+            "{}: {} demos ({} successful)",
+            dir.file_name().unwrap_or_default().to_string_lossy(),
+            r.episodes,
+            r.successful_demos
+        ));
+    }
+    cx.done("record demos", t0, written == 0, &demo_summary.join("; "));
+
+    // 3. Plans: Ours(main) trains the Action Model and the Detect Model; the others reuse them.
+    let main_n = cfg.main_demos;
+    let main_plan = learn_plan(&mut cx, &random_dir, &demos_dir, &task, main_n, None)?
+        .expect("the main plan either learns or errors");
+    let main_cache = out.join("plans").join(format!("ours-{main_n}.cache"));
+    let am_dir = main_cache.join("action_model");
+    let dm_dir = main_cache.join("detect_model");
+    let mut plans: BTreeMap<usize, FailureAwarePlan> = BTreeMap::new();
+    for &n in &cfg.demo_counts {
+        if n == main_n {
+            continue;
+        }
+        if let Some(p) = learn_plan(
+            &mut cx,
+            &random_dir,
+            &demos_dir,
+            &task,
+            n,
+            Some((&am_dir, &dm_dir)),
+        )? {
+            plans.insert(n, p);
+        }
+    }
+    let action_model =
+        nn::load_action_model(&am_dir).map_err(stage(format!("loading {}", am_dir.display())))?;
+    let meta =
+        nn::load_detect_model(&dm_dir).map_err(stage(format!("loading {}", dm_dir.display())))?;
+    let op = main_plan.manifest().object_perception;
+    let (_, plan_demos) = open_dataset(&demos_dir).map_err(stage("reading the demos"))?;
+    let (rds, _) =
+        planguard_plan::learn::open_dataset(&random_dir).map_err(stage("reading D_M"))?;
+    let names = rds.info().action_labels.clone();
+    let task_labels: Vec<usize> = task
+        .actions
+        .iter()
+        .filter_map(|a| names.iter().position(|n| n == a.kind.label()))
+        .collect();
+
+    // 4. Baselines and Ours(no-ft).
+    let mut baselines: Vec<(usize, DetectorSet, IntervalChecker)> = Vec::new();
+    for &n in &cfg.baseline_demos {
+        match baseline(
+            &mut cx,
+            &base_dir,
+            n,
+            &action_model,
+            &meta,
+            &names,
+            &task,
+            &task_labels,
+        ) {
+            Ok(b) => baselines.push((n, b.0, b.1)),
+            Err(e) => {
+                let msg = format!("baseline ({n}) not run: {e}");
+                cx.say(&msg);
+                cx.notes.push(msg);
+            }
+        }
+    }
+    let noft = {
+        let mut d = BTreeMap::new();
+        for k in kinds_of(&task) {
+            d.insert(
+                k,
+                nn::Detector::new(
+                    k.label(),
+                    meta.model.clone(),
+                    meta.params.clone(),
+                    meta.norm.clone(),
+                    cfg.fine_tune.threshold,
+                )
+                .map_err(stage("Ours (no-ft) detectors"))?,
+            );
+        }
+        DetectorSet::new(d).map_err(stage("Ours (no-ft) detectors"))?
+    };
+
+    // 5. Table 1 (and the shared rows of Table 2, recovery and monitoring).
+    let controllers = main_plan.controllers().clone();
+    let base_opts = ExecuteOptions::default()
+        .runs(cfg.executions)
+        .episode(cx.episode_cfg(op));
+    let mut results = Results::new(
+        if cfg.quick {
+            "planguard reproduction (quick mode: reduced counts)"
+        } else {
+            "planguard reproduction of the paper's experiments"
+        },
+        Provenance::current(command_line, env!("CARGO_PKG_VERSION")),
+    );
+    results.quick = cfg.quick;
+    let mut errors: Vec<ErrorCount> = Vec::new();
+    let mut main_ser: Option<RowResult> = None;
+    for (req, scen, seed) in [
+        (RequestType::SeR, &ser, seeds.ser),
+        (RequestType::VeR, &ver, seeds.ver),
+    ] {
+        let opts = base_opts.clone().seed(seed);
+        let mut rows: Vec<(String, String, &dyn ActionChecker)> = Vec::new();
+        for (i, (n, net, rules)) in baselines.iter().enumerate() {
+            rows.push((format!("baseline ({n})"), format!("baseline-{n}"), net));
+            if i == 0 {
+                rows.push((
+                    format!("baseline-rules ({n})"),
+                    format!("baseline-rules-{n}"),
+                    rules,
+                ));
+            }
+        }
+        rows.push(("Ours (no-ft)".into(), "ours-noft".into(), &noft));
+        rows.push((
+            format!("Ours ({main_n})"),
+            format!("ours-{main_n}"),
+            main_plan.detectors(),
+        ));
+        for (approach, id, checker) in rows {
+            let experiment = format!("Table 1 {approach} {req}");
+            let r = cx.row(
+                &format!("table1-{id}-{}", req.label().to_lowercase()),
+                scen,
+                &task,
+                &controllers,
+                checker,
+                opts.clone(),
+                &experiment,
+            )?;
+            errors.extend(r.errors.iter().cloned());
+            if req == RequestType::SeR && approach == format!("Ours ({main_n})") {
+                main_ser = Some(r.clone());
+            }
+            results.upsert_table1(Table1Row {
+                approach,
+                request: req,
+                row: r.row,
+            });
+        }
+    }
+    let main_ser = main_ser.expect("the main SeR row always runs");
+
+    // 6. Table 2: Ours(N), SeR, same controllers and executions as Ours(main).
+    for &n in &cfg.demo_counts {
+        let row = if n == main_n {
+            main_ser.row.clone()
+        } else if let Some(p) = plans.get(&n) {
+            let r = cx.row(
+                &format!("table2-ours-{n}-ser"),
+                &ser,
+                &task,
+                &controllers,
+                p.detectors(),
+                base_opts.clone().seed(seeds.ser),
+                &format!("Table 2 Ours ({n}) SeR"),
+            )?;
+            errors.extend(r.errors.iter().cloned());
+            r.row
+        } else {
+            continue;
+        };
+        results.upsert_table2(Table2Row {
+            demos: n as u32,
+            row,
+        });
+    }
+
+    // 7. Table 3: the 8-step task with the 4-step plan's detectors and controllers.
+    let plan8_dir = out
+        .join("plans")
+        .join(format!("ours-{main_n}-{}", task8.name));
+    let plan8 = main_plan
+        .compose(&task8, &format!("plans/ours-{main_n}"))
+        .map_err(stage("composing the 8-step plan"))?;
+    plan8
+        .save(&plan8_dir)
+        .map_err(stage(format!("saving {}", plan8_dir.display())))?;
+    let r = cx.row(
+        &format!("table3-ours-{main_n}-{}-ser", task8.name),
+        &ser,
+        &task8,
+        plan8.controllers(),
+        plan8.detectors(),
+        base_opts.clone().seed(seeds.task8),
+        &format!("Table 3 Ours ({main_n}) {}", task8.name),
+    )?;
+    errors.extend(r.errors.iter().cloned());
+    results.table3 = Some(Table3Row {
+        demos: main_n as u32,
+        task: task8.name.clone(),
+        row: r.row,
+    });
+
+    // 8. Beyond the paper: recovery and online monitoring.
+    if let Some(n) = cfg.recovery_retries {
+        let rec = Recovery::Retry(n);
+        let r = cx.row(
+            &format!("recovery-retry{n}-ours-{main_n}-ser"),
+            &ser,
+            &task,
+            &controllers,
+            main_plan.detectors(),
+            base_opts.clone().seed(seeds.ser).recover(rec.clone()),
+            &format!("Recovery {rec} Ours ({main_n}) SeR"),
+        )?;
+        results.recovery.push(RecoveryRow {
+            request: RequestType::SeR,
+            policy: rec.to_string(),
+            executions: r.row.executions,
+            completed_without_recovery: main_ser.task_completed,
+            completed_with_recovery: r.task_completed,
+            recovery_attempts: r.recovery_attempts,
+            successful_recoveries: r.successful_recoveries,
+        });
+    }
+    if let Some(period_s) = cfg.monitor_period_s {
+        let r = cx.row(
+            &format!("monitor-online-ours-{main_n}-ser"),
+            &ser,
+            &task,
+            &controllers,
+            main_plan.detectors(),
+            base_opts.clone().seed(seeds.ser).monitor(Monitor::Online {
+                period_s,
+                window_s: 1.0,
+            }),
+            &format!("Online monitoring Ours ({main_n}) SeR"),
+        )?;
+        if let Some(m) = &r.monitoring {
+            results.monitoring.push(MonitoringRow {
+                request: RequestType::SeR,
+                period_s: m.period_s,
+                executions: r.row.executions,
+                physical_failures: m.physical_failures,
+                detected_failures: m.detected_failures,
+                delays_s: m.delays_s.clone(),
+                false_alarms: m.false_alarms,
+                action_seconds: m.action_seconds,
+                row: Some(r.row.clone()),
+            });
+        }
+        results.traces.probability = r.probability.clone();
+    }
+
+    // 9. Figure 3.
+    results.figure3 = figure3(
+        &mut cx,
+        &plan_demos,
+        &action_model,
+        &meta,
+        &names,
+        &task,
+        &task_labels,
+    )?;
+
+    // 10. A segmented demo against its truth.
+    if let Some(ep) = plan_demos.first() {
+        let (labels, _) = segment_episodes(&action_model, std::slice::from_ref(ep))
+            .map_err(stage("segmenting demo 0"))?;
+        if let (Some(pred), Some(truth)) = (labels.first(), &ep.truth_labels) {
+            let pred = align_to_task(pred, &task_labels);
+            if truth.iter().all(|&t| t >= 0 && (t as usize) < names.len()) {
+                results.traces.segmentation = Some(SegmentationTrace {
+                    episode: format!("demo {}", ep.meta.episode_index),
+                    labels: names.clone(),
+                    truth: truth.iter().map(|&t| t as u32).collect(),
+                    predicted: pred.iter().map(|&p| p as u32).collect(),
+                    frame_dt: cx.episode_cfg(op).world.control_dt(),
+                });
+            }
+        }
+    }
+
+    // Provenance and notes.
+    results.errors = errors;
+    let p = &mut results.provenance;
+    p.seeds = seeds.named();
+    let q = if cfg.quick { " --quick" } else { "" };
+    let d = out.display();
+    p.rerun_commands = vec![
+        format!("planguard reproduce --out {d} --seed {}{q}", cfg.seed),
+        format!("rm {d}/rows/table1-ours-{main_n}-ser.json && planguard reproduce --out {d} --seed {}{q}   # rerun one row", cfg.seed),
+        format!(
+            "planguard run --plan {d}/plans/ours-{main_n} --scenario {} --runs {} --seed {}",
+            cfg.assets.ser.display(),
+            cfg.executions,
+            seeds.ser
+        ),
+        format!("planguard report --results {d}/results.json --out {d}"),
+    ];
+    results.notes = notes(cfg, main_n);
+    results.notes.append(&mut cx.notes);
+    let t0 = Instant::now();
+    results.provenance.stages = std::mem::take(&mut cx.stages);
+    let files = write_report(&results, &out)?;
+    results.provenance.stages.push(StageTiming {
+        name: "report".into(),
+        wall_seconds: t0.elapsed().as_secs_f64(),
+        cached: false,
+    });
+    results.provenance.total_wall_seconds = total0.elapsed().as_secs_f64();
+    let files2 = write_report(&results, &out)?;
+    debug_assert_eq!(files.markdown, files2.markdown);
+    (cx.on)(&format!(
+        "[report] {} and {} ({:.1} s in all)",
+        files2.markdown.display(),
+        files2.html.display(),
+        results.provenance.total_wall_seconds
+    ));
+    Ok((results, files2))
+}
+
+fn notes(cfg: &ReproduceConfig, main_n: usize) -> Vec<String> {
+    let mut v = Vec::new();
+    if cfg.quick {
+        v.push(format!(
+            "Quick mode: {} random executions, {} executions per row, demo counts {:?}, baselines on {:?} demos, {} seed(s) per Figure 3 curve, small models. Not the paper's protocol.",
+            cfg.random_episodes, cfg.executions, cfg.demo_counts, cfg.baseline_demos, cfg.figure3_seeds
+        ));
+    }
+    v.push(format!(
+        "Every row of Tables 1 and 2 executes the controllers learned from the {main_n} demos with the same execution seeds per request type, so the rows differ only by their detectors (a paired comparison); Table 3 composes the same plan for the 8-step task."
+    ));
+    v.push("baseline (N): the Detect Model's architecture trained from freshly initialised weights (no meta-learning, no D_M) with full-batch SGD on windows of the N demos labelled by the rule-based interval postconditions (positive: end stage of a fragment of the action whose last state satisfies the action's postcondition). baseline-rules (N): those interval postconditions used directly as detectors.".into());
+    v.push("Ours (no-ft): the pre-trained (meta-learned) Detect Model used as every action's detector, without fine-tuning.".into());
+    v.push(format!(
+        "Figure 3: per seed, N demos are drawn at random from the first {} demos and the detectors fine-tuned from the meta-learned weights; accuracy is measured on the stage windows of {} held-out demos.",
+        cfg.plan_demo_pool(),
+        cfg.heldout_demos
+    ));
+    v.push("Feature-group ablation (proprioception only vs with object perception): not run by `planguard reproduce` (it needs a second D_M and a second set of models).".into());
+    v
+}
+
+/// The seeds of every stage, derived from the base seed.
+struct Seeds {
+    base: u64,
+    random: u64,
+    demos: u64,
+    ser: u64,
+    ver: u64,
+    task8: u64,
+}
+
+impl Seeds {
+    fn new(base: u64) -> Self {
+        Seeds {
+            base,
+            random: base,
+            demos: base.wrapping_add(10),
+            ser: base.wrapping_add(100),
+            ver: base.wrapping_add(200),
+            task8: base.wrapping_add(300),
+        }
+    }
+    fn named(&self) -> Vec<NamedSeed> {
+        [
+            ("reproduce (learning, figure 3)", self.base),
+            ("collect D_M", self.random),
+            ("demos", self.demos),
+            ("executions SeR", self.ser),
+            ("executions VeR", self.ver),
+            ("executions two_cubes", self.task8),
+        ]
+        .into_iter()
+        .map(|(n, s)| NamedSeed {
+            name: n.into(),
+            seed: s,
+        })
+        .collect()
+    }
+}
+
+/// Learns (or reuses) the plan from the first `n` demos. `shared`: the Action Model and Detect
+/// Model to reuse (then the controllers are the scripted skills, unused: every row executes the
+/// main plan's controllers); `None` learns everything (the main plan). Returns `None` (with a
+/// note) when a non-main plan cannot be learned (e.g. its single demo failed).
+fn learn_plan(
+    cx: &mut Ctx<'_>,
+    random: &Path,
+    demos: &Path,
+    task: &Task,
+    n: usize,
+    shared: Option<(&Path, &Path)>,
+) -> Result<Option<FailureAwarePlan>> {
+    let t0 = Instant::now();
+    let name = format!("learn Ours ({n})");
+    let dir = cx.out.join("plans").join(format!("ours-{n}"));
+    let key_path = cache::key_file(&dir);
+    let key = serde_json::json!({"upstream": cx.key, "demos": n, "shared": shared.is_some()});
+    if cache::load::<()>(&key_path, &key)?.is_some() {
+        if let Ok(p) = FailureAwarePlan::load(&dir) {
+            cx.done(&name, t0, true, &format!("{}", dir.display()));
+            return Ok(Some(p));
+        }
+    }
+    cx.say(&format!("[{name}] learning from {n} demos ..."));
+    let mut lc = LearnConfig::new(random, demos, task.clone(), &dir, cx.robot.clone());
+    lc.demos_used = Some(n);
+    lc.seed = cx.cfg.seed;
+    lc.action = cx.cfg.action.clone();
+    lc.detect = cx.cfg.detect.clone();
+    lc.fine_tune = cx.cfg.fine_tune.clone();
+    if let Some((am, dm)) = shared {
+        lc.action_model = Some(am.to_path_buf());
+        lc.detect_model = Some(dm.to_path_buf());
+        lc.controllers = ControllerChoice::Scripted;
+    }
+    let mut lines = Vec::new();
+    let res = learn(&lc, &mut |e| {
+        if let planguard_plan::learn::LearnEvent::Done {
+            stage,
+            seconds,
+            summary,
+        } = e
+        {
+            lines.push(format!("  {stage}: {summary} ({seconds:.1} s)"));
+        }
+    });
+    for l in &lines {
+        cx.say(l);
+    }
+    match res {
+        Ok(r) => {
+            cache::store(&key_path, &key, &())?;
+            cx.done(&name, t0, false, &format!("{}", dir.display()));
+            Ok(Some(r.plan))
+        }
+        Err(e) if shared.is_some() => {
+            let msg = format!("Ours ({n}) not run: learning failed: {e}");
+            cx.say(&msg);
+            cx.notes.push(msg);
+            cx.done(&name, t0, false, "failed");
+            Ok(None)
+        }
+        Err(e) => Err(stage(name)(e)),
+    }
+}
+
+/// Labels and fragments of demos, segmented by the Action Model and aligned to the task.
+fn demo_fragments(
+    eps: &[planguard_data::Episode],
+    am: &nn::TrainedActionModel,
+    names: &[String],
+    task_labels: &[usize],
+) -> Result<(Vec<Vec<usize>>, Vec<Vec<nn::Fragment>>)> {
+    let (raw, _) = segment_episodes(am, eps).map_err(stage("segmenting demos"))?;
+    let labels: Vec<Vec<usize>> = raw.iter().map(|l| align_to_task(l, task_labels)).collect();
+    let mut frags = Vec::new();
+    for (ep, l) in eps.iter().zip(&labels) {
+        let seq = episode_sequence(ep, false).map_err(stage("demo features"))?;
+        frags.push(episode_fragments(ep, &seq, l, names));
+    }
+    Ok((labels, frags))
+}
+
+#[derive(Serialize, Deserialize)]
+struct BaselineCache {
+    rules: BTreeMap<ActionKind, planguard_eval::IntervalPostcondition>,
+    window_len: usize,
+}
+
+/// The paper's baseline from the first `n` demos of `dir`: interval postconditions fitted on
+/// the segmented demos (after Konidaris et al. 2018) and the Detect Model's network trained from
+/// scratch on windows labelled by them.
+#[allow(clippy::too_many_arguments)]
+fn baseline(
+    cx: &mut Ctx<'_>,
+    dir: &Path,
+    n: usize,
+    am: &nn::TrainedActionModel,
+    meta: &nn::MetaDetectModel,
+    names: &[String],
+    task: &Task,
+    task_labels: &[usize],
+) -> Result<(DetectorSet, IntervalChecker)> {
+    let t0 = Instant::now();
+    let name = format!("baseline ({n})");
+    let bdir = cx.out.join("plans").join(format!("baseline-{n}"));
+    let rules_path = bdir.join("rules.json");
+    let key = serde_json::json!({"upstream": cx.key, "demos": n});
+    let kinds = kinds_of(task);
+    let wl = meta.model.config.window_len;
+    if let Some(c) = cache::load::<BaselineCache>(&rules_path, &key)? {
+        let mut d = BTreeMap::new();
+        for k in &kinds {
+            let p = bdir.join(k.label());
+            let det = nn::load_detector(&p).map_err(|e| ExperimentError::CorruptCache {
+                path: p.clone(),
+                problem: e.to_string(),
+            })?;
+            d.insert(*k, det);
+        }
+        let set = DetectorSet::new(d).map_err(stage(name.clone()))?;
+        cx.done(&name, t0, true, &format!("{}", bdir.display()));
+        return Ok((
+            set,
+            IntervalChecker {
+                rules: c.rules,
+                window_len: c.window_len,
+            },
+        ));
+    }
+    cx.say(&format!(
+        "[{name}] rules and from-scratch networks from {n} demos ..."
+    ));
+    let (_, mut eps) = open_dataset(dir).map_err(stage(name.clone()))?;
+    if eps.len() < n {
+        return Err(ExperimentError::Stage {
+            stage: name,
+            message: format!("{} has {} demos, {n} needed", dir.display(), eps.len()),
+        });
+    }
+    eps.truncate(n);
+    let (labels, frags) = demo_fragments(&eps, am, names, task_labels)?;
+    let rules = fit_interval_checker(
+        &eps,
+        &labels,
+        names,
+        &planguard_eval::IntervalOptions::default(),
+        wl,
+    )
+    .map_err(stage(name.clone()))?;
+    let all: Vec<&nn::Fragment> = frags.iter().flatten().collect();
+    let cfg = cx.cfg;
+    let trained: Vec<Result<(ActionKind, nn::Detector)>> = kinds
+        .par_iter()
+        .enumerate()
+        .map(|(i, k)| {
+            let act = names.iter().position(|x| x == k.label()).ok_or_else(|| {
+                ExperimentError::Stage {
+                    stage: format!("baseline ({n})"),
+                    message: format!("no action label `{k}` in D_M"),
+                }
+            })?;
+            let rule = rules.rules.get(k).ok_or_else(|| ExperimentError::Stage {
+                stage: format!("baseline ({n})"),
+                message: format!("no successful `{k}` fragment in the {n} demos: no postcondition"),
+            })?;
+            let mut rng = nn::Rng::new(cfg.seed ^ (0xBA5E_0000 + 16 * n as u64 + i as u64));
+            let mut train = Vec::new();
+            for f in &all {
+                let last = f.seq.row(f.seq.len().saturating_sub(1));
+                for st in nn::Stage::ALL {
+                    let positive = f.action == act && st == nn::Stage::End && rule.holds(last);
+                    for w in nn::stage_windows(&f.seq, st, wl, 1, &mut rng)
+                        .map_err(stage(format!("baseline ({n}) windows")))?
+                    {
+                        train.push(nn::LabeledWindow {
+                            window: w,
+                            success: positive,
+                        });
+                    }
+                }
+            }
+            let dim = meta.model.config.input_dim;
+            let norm = nn::Normalizer::fit(
+                train
+                    .iter()
+                    .flat_map(|w| w.window.data.chunks(w.window.dim)),
+                dim,
+            )
+            .map_err(stage(format!("baseline ({n}) normalisation")))?;
+            let params = nn::init_params(&meta.model.specs(), meta.model.dtype(), &mut rng)
+                .map_err(stage(format!("baseline ({n}) init")))?;
+            let ft = nn::FineTuneConfig {
+                steps: cfg.baseline_steps,
+                lr: cfg.baseline_lr,
+                threshold: cfg.fine_tune.threshold,
+            };
+            let (det, _) = nn::fine_tune(&meta.model, &params, &norm, &train, &[], &ft, k.label())
+                .map_err(stage(format!("baseline ({n}) Detector_{k}")))?;
+            Ok((*k, det))
+        })
+        .collect();
+    let mut d = BTreeMap::new();
+    for t in trained {
+        let (k, det) = t?;
+        let p = bdir.join(k.label());
+        cache::mkdir(&p)?;
+        nn::save_detector(&det, &p).map_err(stage(format!("saving {}", p.display())))?;
+        d.insert(k, det);
+    }
+    let set = DetectorSet::new(d).map_err(stage(name.clone()))?;
+    cache::store(
+        &rules_path,
+        &key,
+        &BaselineCache {
+            rules: rules.rules.clone(),
+            window_len: rules.window_len,
+        },
+    )?;
+    cx.done(&name, t0, false, &format!("{}", bdir.display()));
+    Ok((set, rules))
+}
+
+/// Figure 3: held-out accuracy per fine-tuning step, per detector, demo count and seed.
+#[allow(clippy::too_many_arguments)]
+fn figure3(
+    cx: &mut Ctx<'_>,
+    demos: &[planguard_data::Episode],
+    am: &nn::TrainedActionModel,
+    meta: &nn::MetaDetectModel,
+    names: &[String],
+    task: &Task,
+    task_labels: &[usize],
+) -> Result<Vec<ConvergenceCurve>> {
+    let t0 = Instant::now();
+    let path = cx.out.join("rows").join("figure3.json");
+    let key = serde_json::json!({"upstream": cx.key, "figure3": true});
+    if let Some((c, notes)) = cache::load::<(Vec<ConvergenceCurve>, Vec<String>)>(&path, &key)? {
+        cx.done("figure 3", t0, true, &format!("{} curves", c.len()));
+        cx.notes.extend(notes);
+        return Ok(c);
+    }
+    let cfg = cx.cfg;
+    let pool = cfg.plan_demo_pool().min(demos.len());
+    cx.say(&format!(
+        "[figure 3] fine-tuning {} detectors x {:?} demos x {} seeds ...",
+        kinds_of(task).len(),
+        cfg.demo_counts,
+        cfg.figure3_seeds
+    ));
+    let (_, frags) = demo_fragments(demos, am, names, task_labels)?;
+    let held: Vec<nn::Fragment> = frags[pool..].iter().flatten().cloned().collect();
+    let wl = meta.model.config.window_len;
+    let ft = nn::FineTuneConfig {
+        steps: cfg.fine_tune.steps,
+        lr: cfg.fine_tune.lr.unwrap_or(meta.maml.inner_lr),
+        threshold: cfg.fine_tune.threshold,
+    };
+    let mut jobs = Vec::new();
+    for k in planguard_eval::DETECTOR_ORDER {
+        let Some(kind) = kinds_of(task).into_iter().find(|x| x.label() == k) else {
+            continue;
+        };
+        for &n in &cfg.demo_counts {
+            for seed in 0..cfg.figure3_seeds {
+                jobs.push((kind, n, seed));
+            }
+        }
+    }
+    let curves: Vec<Result<Option<ConvergenceCurve>>> = jobs
+        .par_iter()
+        .map(|&(kind, n, seed)| {
+            let act = names
+                .iter()
+                .position(|x| x == kind.label())
+                .unwrap_or(usize::MAX);
+            let mut rng = nn::Rng::new(
+                cfg.seed
+                    ^ (seed.wrapping_mul(0x9E37_79B9_7F4A_7C15))
+                    ^ ((n as u64) << 40)
+                    ^ (act as u64) << 56,
+            );
+            let mut idx: Vec<usize> = (0..pool).collect();
+            rng.shuffle(&mut idx);
+            let train_frags: Vec<nn::Fragment> = idx
+                .iter()
+                .take(n)
+                .flat_map(|&i| frags[i].iter().cloned())
+                .collect();
+            let st = |e| stage(format!("figure 3 {kind} {n} demos seed {seed}"))(e);
+            let train = nn::fine_tune_set(&train_frags, act, wl, cfg.figure3_crops + 1, &mut rng)
+                .map_err(st)?;
+            if !train.iter().any(|w| w.success) {
+                return Ok(None);
+            }
+            let heldout = nn::fine_tune_set(&held, act, wl, 1, &mut rng).map_err(st)?;
+            if heldout.is_empty() {
+                return Ok(None);
+            }
+            let (_, curve) = nn::fine_tune(
+                &meta.model,
+                &meta.params,
+                &meta.norm,
+                &train,
+                &heldout,
+                &ft,
+                kind.label(),
+            )
+            .map_err(st)?;
+            Ok(Some(ConvergenceCurve {
+                detector: kind.label().to_string(),
+                demos: n as u32,
+                seed,
+                accuracy: curve.accuracy,
+            }))
+        })
+        .collect();
+    let mut out = Vec::new();
+    let mut skipped = 0;
+    let mut notes = Vec::new();
+    for c in curves {
+        match c? {
+            Some(c) => out.push(c),
+            None => skipped += 1,
+        }
+    }
+    if skipped > 0 {
+        notes.push(format!(
+            "Figure 3: {skipped} of {} (detector, demos, seed) runs skipped: their drawn demos hold no successful fragment of the action.",
+            jobs.len()
+        ));
+    }
+    cache::store(&path, &key, &(&out, &notes))?;
+    cx.notes.extend(notes);
+    cx.done("figure 3", t0, false, &format!("{} curves", out.len()));
+    Ok(out)
+}
+
+/// Rebuilds the report in `out` from a `results.json` without rerunning anything.
+pub fn rebuild_report(results: &Path, out: &Path) -> Result<ReportFiles> {
+    if out.exists() && !out.is_dir() {
+        return Err(ExperimentError::OutDir {
+            path: out.to_path_buf(),
+            problem: "exists and is not a folder".into(),
+        });
+    }
+    let r = Results::load(results)?;
+    cache::mkdir(out)?;
+    Ok(write_report(&r, out)?)
+}
