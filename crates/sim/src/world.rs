@@ -874,6 +874,12 @@ impl World {
     /// recycled contact points keep stale distances.)
     fn touching(&self, a: ColliderHandle, b: ColliderHandle) -> bool {
         let (ca, cb) = (&self.phys.colliders[a], &self.phys.colliders[b]);
+        // Cheap reject: bounding boxes further apart than the touch distance.
+        let (ba, bb) = (ca.compute_aabb(), cb.compute_aabb());
+        let gap = (ba.mins - bb.maxs).max(bb.mins - ba.maxs);
+        if gap.max_element() > TOUCH_DIST {
+            return false;
+        }
         rapier3d::parry::query::distance(ca.position(), ca.shape(), cb.position(), cb.shape())
             .is_ok_and(|d| d.distance < TOUCH_DIST)
     }
