@@ -39,11 +39,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let frags = fragments_from_records(&records, true);
     let t0 = std::time::Instant::now();
-    let learned = Arc::new(LearnedControllers::fit(
-        &frags,
-        &model,
-        &ControllersConfig::default(),
-    )?);
+    // Optional overrides for experiments: PG_APPROACH (approach_distance, m).
+    let mut ccfg = ControllersConfig::default();
+    if let Some(v) = std::env::var("PG_APPROACH")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
+        ccfg.approach_distance = v;
+    }
+    let learned = Arc::new(LearnedControllers::fit(&frags, &model, &ccfg)?);
     println!(
         "fitted from {demos} demos in {:.2} s",
         t0.elapsed().as_secs_f64()
@@ -53,7 +57,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ..EpisodeConfig::default()
     };
     for (name, sc) in [("SeR", &ser), ("VeR", &ver)] {
-        for which in ["learned", "scripted"] {
+        let kinds: &[&str] = if std::env::var_os("PG_ONLY_LEARNED").is_some() {
+            &["learned"]
+        } else {
+            &["learned", "scripted"]
+        };
+        for &which in kinds {
             let recs: Vec<_> = (0..episodes)
                 .into_par_iter()
                 .map(|i| {

@@ -78,6 +78,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "{} {:?} {:.1}..{:.1} s, base end ({:.3},{:.3},{:.3}) goal ({:.3},{:.3},{:.3}) lost {:?} collision {:?}",
             a.name, a.reason, a.start_time, a.end_time, tb[0], tb[1], tb[2], g.x, g.y, g.yaw, a.lost_at, a.collision_at
         );
+        if let Some(tc) = a.collision_at {
+            if let Some(k) = r.time.iter().position(|&t| t >= tc) {
+                let b = r.truth_base[k];
+                println!(
+                    "   collision at t {tc:.1}: base ({:.3},{:.3},{:.3})",
+                    b[0], b[1], b[2]
+                );
+            }
+        }
         if std::env::var_os("PG_QUIET").is_some() {
             continue;
         }

@@ -15,7 +15,7 @@ use planguard_sim::{
 use serde::{Deserialize, Serialize};
 
 /// The frame a route segment's DMP is expressed in.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SegmentFrame {
     /// At the `index`-th doorway waypoint of the route, x axis towards the next point (the
@@ -23,6 +23,14 @@ pub enum SegmentFrame {
     Waypoint {
         /// Index of the waypoint in [`planguard_sim::door_route`]'s list.
         index: usize,
+    },
+    /// At the start of the final approach: the demos' last pose `approach_distance` (straight
+    /// line) from their end, as a mean pose `pose` in the goal frame. Ending the previous segment
+    /// there gives the robot a straight final approach in which the tracker removes any
+    /// sideways error, as in the demos.
+    Approach {
+        /// The approach pose in the goal frame (x, y, yaw).
+        pose: [f64; 3],
     },
     /// At the action's final pose (the approach pose at the table): the segment ends at
     /// `(0, 0, 0)` and keeps the demos' final approach.
@@ -68,16 +76,40 @@ fn waypoint_frame(wp: [f64; 2], next: [f64; 2]) -> [f64; 3] {
     [wp[0], wp[1], (next[1] - wp[1]).atan2(next[0] - wp[0])]
 }
 
-/// Frames of a route from `from` to `goal` in `draw`: one per doorway waypoint, then the goal.
-fn route_frames(draw: &EpisodeDraw, from: [f64; 2], goal: [f64; 3]) -> Vec<[f64; 3]> {
+/// Frames of a route from `from` to `goal` in `draw`: one per doorway waypoint, then the
+/// approach pose (`approach`, in the goal frame) if any, then the goal.
+fn route_frames(
+    draw: &EpisodeDraw,
+    from: [f64; 2],
+    goal: [f64; 3],
+    approach: Option<[f64; 3]>,
+) -> Vec<[f64; 3]> {
     let wps = door_route(draw, from, [goal[0], goal[1]]);
-    let mut frames = Vec::with_capacity(wps.len() + 1);
+    let ap = approach.map(|rel| pose_from_frame(rel, goal));
+    let target = ap.map_or([goal[0], goal[1]], |a| [a[0], a[1]]);
+    let mut frames = Vec::with_capacity(wps.len() + 2);
     for (k, wp) in wps.iter().enumerate() {
-        let next = wps.get(k + 1).copied().unwrap_or([goal[0], goal[1]]);
+        let next = wps.get(k + 1).copied().unwrap_or(target);
         frames.push(waypoint_frame(*wp, next));
     }
+    frames.extend(ap);
     frames.push(goal);
     frames
+}
+
+/// The last sample at least `distance` (straight line; path length would add up the
+/// localisation noise while standing) before the end, if it leaves at least 3 samples on each
+/// side after `after`.
+fn approach_split(poses: &[[f64; 3]], after: usize, distance: f64) -> Option<usize> {
+    if distance <= 0.0 {
+        return None;
+    }
+    let n = poses.len();
+    let end = poses[n - 1];
+    let i = (after + 1..n - 1)
+        .rev()
+        .find(|&i| (poses[i][0] - end[0]).hypot(poses[i][1] - end[1]) >= distance)?;
+    (i >= after + 2 && i + 2 < n).then_some(i)
 }
 
 /// The grip force the demos commanded: the median of the grip-force command over the steps
@@ -114,6 +146,7 @@ impl BaseModel {
         }
         let mut per_segment: Vec<Vec<Trajectory>> = Vec::new();
         let mut kinds: Vec<SegmentFrame> = Vec::new();
+        let mut approach_sum = [0.0f64; 3];
         let mut arm_demos = Vec::new();
         let mut closed_votes = 0usize;
         for f in frags {
@@ -127,13 +160,13 @@ impl BaseModel {
             let poses = base_poses(f, &bcols);
             let n = poses.len();
             let end = poses[n - 1];
-            let frames = route_frames(&f.draw, [poses[0][0], poses[0][1]], end);
+            let wps = door_route(&f.draw, [poses[0][0], poses[0][1]], [end[0], end[1]]);
             // Split at the closest approach to each waypoint, in order.
             let mut splits = vec![0usize];
-            for fr in &frames[..frames.len() - 1] {
+            for wp in &wps {
                 let from = splits[splits.len() - 1] + 1;
                 let (best, d) = (from..n.saturating_sub(1))
-                    .map(|i| (i, (poses[i][0] - fr[0]).hypot(poses[i][1] - fr[1])))
+                    .map(|i| (i, (poses[i][0] - wp[0]).hypot(poses[i][1] - wp[1])))
                     .min_by(|a, b| a.1.total_cmp(&b.1))
                     .ok_or_else(|| ControllersError::MissingEvent {
                         action: action.to_string(),
@@ -146,11 +179,28 @@ impl BaseModel {
                         source_name: f.source.clone(),
                         problem: format!(
                             "never comes within {} m of doorway waypoint ({:.2}, {:.2}) (closest {d:.2} m)",
-                            cfg.waypoint_max_distance, fr[0], fr[1]
+                            cfg.waypoint_max_distance, wp[0], wp[1]
                         ),
                     });
                 }
                 splits.push(best);
+            }
+            let last = splits[splits.len() - 1];
+            // Only after a doorway: measured in VeR (20 episodes), the split removes most of the
+            // final sideways error of transport but makes move (one goal-frame segment from the
+            // start) worse.
+            let approach = if wps.is_empty() {
+                None
+            } else {
+                approach_split(&poses, last, cfg.approach_distance)
+            };
+            let rel = approach.map(|a| pose_to_frame(poses[a], end));
+            let frames = route_frames(&f.draw, [poses[0][0], poses[0][1]], end, rel);
+            if let (Some(a), Some(r)) = (approach, rel) {
+                splits.push(a);
+                for k in 0..3 {
+                    approach_sum[k] += r[k];
+                }
             }
             splits.push(n - 1);
             let nseg = frames.len();
@@ -160,12 +210,20 @@ impl BaseModel {
                     .map(|k| {
                         if k + 1 == nseg {
                             SegmentFrame::Goal
-                        } else {
+                        } else if k < wps.len() {
                             SegmentFrame::Waypoint { index: k }
+                        } else {
+                            SegmentFrame::Approach { pose: [0.0; 3] }
                         }
                     })
                     .collect();
-            } else if per_segment.len() != nseg {
+            } else if per_segment.len() != nseg
+                || kinds
+                    .iter()
+                    .filter(|k| matches!(k, SegmentFrame::Approach { .. }))
+                    .count()
+                    != usize::from(approach.is_some())
+            {
                 return Err(ControllersError::StructureMismatch {
                     action: action.to_string(),
                     source_name: f.source.clone(),
@@ -217,6 +275,16 @@ impl BaseModel {
         let base_cfg = DmpConfig::base_pose()
             .with_basis(cfg.n_basis)
             .with_smoothing_window(cfg.base_smoothing);
+        let m = frags.len() as f64;
+        for k in kinds.iter_mut() {
+            if let SegmentFrame::Approach { pose } = k {
+                *pose = [
+                    approach_sum[0] / m,
+                    approach_sum[1] / m,
+                    approach_sum[2] / m,
+                ];
+            }
+        }
         let mut segments = Vec::with_capacity(per_segment.len());
         for (k, demos) in per_segment.iter().enumerate() {
             segments.push(BaseSegment {
@@ -280,6 +348,50 @@ pub(crate) fn tangent_reference(p: [f64; 3], v: [f64; 3], a: [f64; 3]) -> ([f64;
     ([p[0], p[1], yaw], [v[0], v[1], rate])
 }
 
+/// Keeps a base-pose DMP's reference clear of the tables of the map: within `clearance` of a
+/// table's footprint the reference is pushed away (`gain` per metre of intrusion, m/s^2) and
+/// its velocity towards the table is damped (`damping`, 1/s). The DMP runs in a segment frame,
+/// so positions are mapped to the map and the acceleration back. Why: the demos' route around
+/// the table the robot leaves is reproduced relative to the route's frames; when the tables
+/// move (VeR) that route can cut a table corner.
+pub(crate) struct TableAvoidance {
+    /// The segment frame (map pose).
+    pub frame: [f64; 3],
+    /// Table footprints `[x_min, y_min, x_max, y_max]` (map).
+    pub rects: Vec<[f64; 4]>,
+    /// Distance from a footprint within which the reference is pushed (m).
+    pub clearance: f64,
+    /// Push per metre of intrusion (1/s^2).
+    pub gain: f64,
+    /// Damping of the velocity towards the table (1/s).
+    pub damping: f64,
+}
+
+impl planguard_dmp::CouplingTerm for TableAvoidance {
+    fn add_acceleration(&self, ctx: &planguard_dmp::CouplingContext<'_>, out: &mut [f64]) {
+        let p = pose_from_frame([ctx.position[0], ctx.position[1], 0.0], self.frame);
+        let v = velocity_from_frame([ctx.velocity[0], ctx.velocity[1], 0.0], self.frame);
+        let mut acc = [0.0f64; 2];
+        for r in &self.rects {
+            let cx = p[0].clamp(r[0], r[2]);
+            let cy = p[1].clamp(r[1], r[3]);
+            let (dx, dy) = (p[0] - cx, p[1] - cy);
+            let d = dx.hypot(dy);
+            if d >= self.clearance || d < 1e-9 {
+                continue;
+            }
+            let n = [dx / d, dy / d];
+            let towards = -(v[0] * n[0] + v[1] * n[1]);
+            let push = self.gain * (self.clearance - d) + self.damping * towards.max(0.0);
+            acc[0] += push * n[0];
+            acc[1] += push * n[1];
+        }
+        let (s, c) = self.frame[2].sin_cos();
+        out[0] += c * acc[0] + s * acc[1];
+        out[1] += -s * acc[0] + c * acc[1];
+    }
+}
+
 /// Runs a [`BaseModel`] in the world (see the module docs of `controllers`).
 pub struct BaseController {
     model: BaseModel,
@@ -295,6 +407,7 @@ pub struct BaseController {
     arm: Option<DmpRunner>,
     filt: Option<[f64; 3]>,
     goal: Pose2,
+    target_table: String,
     settle: usize,
     after_end: f64,
     base_done: bool,
@@ -323,6 +436,7 @@ impl BaseController {
             arm: None,
             filt: None,
             goal: Pose2::default(),
+            target_table: String::new(),
             settle: 0,
             after_end: 0.0,
             base_done: false,
@@ -359,9 +473,33 @@ impl BaseController {
             .with_duration(dmp.default_duration() * scale)
             .with_start_velocity(lv.to_vec())
             .with_dt(self.dt);
-        let r = dmp
+        let mut r = dmp
             .runner(&spec)
             .map_err(|e| dmp_err("base", format!("segment {k}"), e))?;
+        if self.cfg.table_clearance > 0.0 {
+            // Every table but the one the action ends at (its work pose is close to it).
+            let rects = self
+                .draw
+                .tables
+                .iter()
+                .filter(|t| t.name != self.target_table)
+                .map(|t| {
+                    [
+                        t.x - t.length / 2.0,
+                        t.y - t.width / 2.0,
+                        t.x + t.length / 2.0,
+                        t.y + t.width / 2.0,
+                    ]
+                })
+                .collect();
+            r.add_coupling(TableAvoidance {
+                frame,
+                rects,
+                clearance: self.cfg.table_clearance,
+                gain: self.cfg.table_gain,
+                damping: self.cfg.table_damping,
+            });
+        }
         self.runner = Some(r);
         self.seg = k;
         Ok(())
@@ -392,17 +530,23 @@ impl BaseController {
 
     fn try_start(&mut self, obs: &Observation, t: &ActionTargets) -> Result<()> {
         self.goal = t.base_goal;
+        self.target_table = t.table.clone();
         let goal = [t.base_goal.x, t.base_goal.y, t.base_goal.yaw];
-        let frames = route_frames(&self.draw, [obs.loc[0], obs.loc[1]], goal);
+        let approach = self.model.segments.iter().find_map(|s| match s.frame {
+            SegmentFrame::Approach { pose } => Some(pose),
+            _ => None,
+        });
+        let frames = route_frames(&self.draw, [obs.loc[0], obs.loc[1]], goal, approach);
         let nseg = self.model.segments.len();
         if frames.len() == nseg {
             self.seg_of_frame = (0..nseg).collect();
             self.frames = frames;
         } else {
             // The route needs another number of doorway passes than the demos made: only the
-            // goal segment can be reused (documented limitation).
-            self.seg_of_frame = vec![nseg - 1];
-            self.frames = vec![goal];
+            // approach and goal segments can be reused (documented limitation).
+            let tail = usize::from(approach.is_some()) + 1;
+            self.seg_of_frame = (nseg - tail..nseg).collect();
+            self.frames = frames[frames.len() - tail..].to_vec();
         }
         self.filt = None;
         let pose = self.filter(obs);
@@ -477,12 +621,6 @@ impl ActionController for BaseController {
                 }
             };
             let c = self.tracker.command(reference, velocity, pose);
-            if std::env::var_os("PG_DEBUG").is_some() && (t * 50.0).round() as usize % 10 == 0 {
-                eprintln!(
-                    "seg {} t {t:.2}/{tau:.2} ref ({:.3},{:.3},{:.3}) v ({:.2},{:.2},{:.2}) pose ({:.3},{:.3},{:.3}) cmd {:.2} {:.2}",
-                    self.seg, reference[0], reference[1], reference[2], velocity[0], velocity[1], velocity[2], pose[0], pose[1], pose[2], c.linear, c.angular
-                );
-            }
             cmd.base_v = c.linear;
             cmd.base_omega = c.angular;
             if t >= tau {

@@ -43,6 +43,9 @@ pub struct ControllersConfig {
     pub min_descent: f64,
     /// Rise of the gripper that marks the start of the lift / retreat (m).
     pub lift_threshold: f64,
+    /// Length of the final approach of base actions that pass the doorway (m): the route is
+    /// split where the demos were last this far (straight line) from their end (0: none).
+    pub approach_distance: f64,
     /// A base demo must pass this close to each doorway waypoint (m).
     pub waypoint_max_distance: f64,
     /// Grip force (N); `None` learns it from the demos' commands (`grip_force_command` while
@@ -67,6 +70,13 @@ pub struct ControllersConfig {
     pub settle_steps: usize,
     /// Time after the last DMP's duration after which a base action ends anyway (s).
     pub settle_timeout: f64,
+    /// Distance from a table's footprint within which the base reference is pushed away (m;
+    /// robot radius plus a margin; 0 turns table avoidance off).
+    pub table_clearance: f64,
+    /// Push of the table avoidance per metre of intrusion (1/s^2).
+    pub table_gain: f64,
+    /// Damping of the reference's velocity towards a table (1/s).
+    pub table_damping: f64,
     /// Speed limit of the base tracker (m/s).
     pub max_linear: f64,
     /// Turn-rate limit of the base tracker (rad/s).
@@ -91,6 +101,7 @@ impl Default for ControllersConfig {
             descent_radius: 0.01,
             min_descent: 0.02,
             lift_threshold: 0.005,
+            approach_distance: 0.4,
             waypoint_max_distance: 0.3,
             grip_force: None,
             grip_force_command: "cmd_grip_force".into(),
@@ -102,6 +113,9 @@ impl Default for ControllersConfig {
             arrive_yaw: 0.012,
             settle_steps: 10,
             settle_timeout: 5.0,
+            table_clearance: 0.45,
+            table_gain: 6.0,
+            table_damping: 4.0,
             max_linear: 0.6,
             max_angular: 0.8,
             loc_filter: 0.3,
@@ -150,6 +164,10 @@ impl ControllersConfig {
         }
         for (what, v) in [
             ("base_smoothing", self.base_smoothing),
+            ("approach_distance", self.approach_distance),
+            ("table_clearance", self.table_clearance),
+            ("table_gain", self.table_gain),
+            ("table_damping", self.table_damping),
             ("arm_smoothing", self.arm_smoothing),
         ] {
             if !(v.is_finite() && v >= 0.0) {
