@@ -57,7 +57,8 @@ Each task draws two stage categories at random and labels them 0/1 (--shots supp
 --queries query windows per class). The meta-gradient is second order unless --first-order.
 Every --val-every steps the query accuracy after 0..K adaptation steps on fixed tasks from the
 held-out episodes is logged and the model is checkpointed to --out; --resume continues from it
-(same task stream; Adam's moments restart). The log is written to OUT/meta_log.json.")]
+(checkpoints hold Adam's state and tasks are seeded per step, so a resumed run gives the same
+weights as an uninterrupted one). The log is written to OUT/meta_log.json.")]
     DetectModel(DetectArgs),
     /// Fine-tune the meta-learned Detect Model into one Detector per action from demos (D_N).
     #[command(after_help = "\

@@ -11,7 +11,7 @@ use crate::detect::{DetectModel, DetectModelConfig};
 use crate::detector::Detector;
 use crate::error::{NnError, Result};
 use crate::maml::MamlConfig;
-use crate::params::{ParamSet, ParamSpec};
+use crate::params::{AdamState, ParamSet, ParamSpec};
 use candle_core::{DType, Device, Tensor};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
@@ -55,12 +55,17 @@ pub struct MetaDetectModel {
     pub maml: MamlConfig,
     /// Outer iterations done (for resuming).
     pub iteration: usize,
+    /// The outer Adam state at `iteration` (saved with the model so resuming is exact).
+    pub optimizer: Option<AdamState>,
 }
 
 #[derive(Debug, Serialize, Deserialize)]
 struct MetaExtra {
     maml: MamlConfig,
     iteration: usize,
+    /// Adam step count when the optimiser state is stored (tensors `adam.m.*`, `adam.v.*`).
+    #[serde(default)]
+    adam_steps: Option<u64>,
 }
 
 #[derive(Debug, Serialize, Deserialize)]
@@ -191,6 +196,11 @@ fn load(dir: &Path, kind: &str) -> Result<Loaded> {
 }
 
 fn params_from(l: &Loaded, specs: &[ParamSpec], dtype: DType) -> Result<ParamSet> {
+    params_from_n(l, specs, dtype, specs.len())
+}
+
+/// The tensors of `specs` (checked), when the file holds `total` tensors in all.
+fn params_from_n(l: &Loaded, specs: &[ParamSpec], dtype: DType, total: usize) -> Result<ParamSet> {
     let mut names = Vec::new();
     let mut tensors = Vec::new();
     for s in specs {
@@ -225,10 +235,10 @@ fn params_from(l: &Loaded, specs: &[ParamSpec], dtype: DType) -> Result<ParamSet
                 .map_err(|e| bad(&l.wpath, e.to_string()))?,
         );
     }
-    if l.tensors.len() != specs.len() {
+    if l.tensors.len() != total {
         return Err(bad(
             &l.wpath,
-            format!("{} tensors, the model has {}", l.tensors.len(), specs.len()),
+            format!("{} tensors, expected {total}", l.tensors.len()),
         ));
     }
     Ok(ParamSet { names, tensors })
@@ -292,11 +302,25 @@ pub fn load_action_model(dir: &Path) -> Result<TrainedActionModel> {
     })
 }
 
-/// Saves a meta-learned Detect Model to `dir`.
+/// Saves a meta-learned Detect Model (and its optimiser state, if any) to `dir`.
 pub fn save_detect_model(m: &MetaDetectModel, dir: &Path) -> Result<()> {
+    let mut all = m.params.clone();
+    let adam_steps = match &m.optimizer {
+        Some(st) if !st.m.is_empty() => {
+            for (prefix, ts) in [("adam.m.", &st.m), ("adam.v.", &st.v)] {
+                for (n, t) in m.params.names.iter().zip(ts.iter()) {
+                    all.names.push(format!("{prefix}{n}"));
+                    all.tensors.push(t.clone());
+                }
+            }
+            Some(st.t)
+        }
+        _ => None,
+    };
     let extra = to_json(&MetaExtra {
         maml: m.maml.clone(),
         iteration: m.iteration,
+        adam_steps,
     });
     save(
         dir,
@@ -304,7 +328,7 @@ pub fn save_detect_model(m: &MetaDetectModel, dir: &Path) -> Result<()> {
         to_json(&m.model.config),
         &m.norm,
         extra,
-        &m.params,
+        &all,
     )
 }
 
@@ -315,13 +339,40 @@ pub fn load_detect_model(dir: &Path) -> Result<MetaDetectModel> {
     let extra: MetaExtra = parse(&l, &l.cfg.extra, "MAML settings")?;
     let model = DetectModel::new(cfg, DType::F32).map_err(|e| bad(&l.cpath, e.to_string()))?;
     check_norm(&l, model.config.input_dim)?;
-    let params = params_from(&l, &model.specs(), DType::F32)?;
+    let specs = model.specs();
+    let total = if extra.adam_steps.is_some() {
+        3 * specs.len()
+    } else {
+        specs.len()
+    };
+    let params = params_from_n(&l, &specs, DType::F32, total)?;
+    let optimizer = match extra.adam_steps {
+        Some(t) => {
+            let moments = |prefix: &str| -> Result<Vec<Tensor>> {
+                let named: Vec<ParamSpec> = specs
+                    .iter()
+                    .map(|s| ParamSpec {
+                        name: format!("{prefix}{}", s.name),
+                        ..s.clone()
+                    })
+                    .collect();
+                Ok(params_from_n(&l, &named, DType::F32, total)?.tensors)
+            };
+            Some(AdamState {
+                m: moments("adam.m.")?,
+                v: moments("adam.v.")?,
+                t,
+            })
+        }
+        None => None,
+    };
     Ok(MetaDetectModel {
         model,
         params,
         norm: l.cfg.norm.clone(),
         maml: extra.maml,
         iteration: extra.iteration,
+        optimizer,
     })
 }
 

@@ -55,8 +55,8 @@ pub use metrics::{
     SegmentationScores,
 };
 pub use params::{
-    axpy, dot, flatten, global_norm, init_params, scale, value_and_grad, Adam, Init, ParamSet,
-    ParamSpec,
+    axpy, dot, flatten, global_norm, init_params, scale, value_and_grad, Adam, AdamState, Init,
+    ParamSet, ParamSpec,
 };
 pub use pretrain::{pretrain_detect_model, MetaValidation, PretrainConfig};
 pub use rng::Rng;

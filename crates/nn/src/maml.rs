@@ -13,7 +13,7 @@
 
 use crate::error::{CandleContext, NnError, Result};
 use crate::layers::{Functional, Loss};
-use crate::params::{axpy, global_norm, scale, value_and_grad, Adam};
+use crate::params::{axpy, global_norm, scale, value_and_grad, Adam, AdamState};
 use candle_core::{DType, Tensor};
 use serde::{Deserialize, Serialize};
 
@@ -256,6 +256,24 @@ impl MamlTrainer {
     /// Outer steps taken (including those before a resume).
     pub fn iteration(&self) -> usize {
         self.iteration
+    }
+
+    /// The outer optimiser's state (for checkpoints).
+    pub fn optimizer_state(&self) -> AdamState {
+        self.adam.state()
+    }
+
+    /// Restores the outer optimiser's state from a checkpoint.
+    pub fn restore_optimizer(&mut self, state: AdamState) -> Result<()> {
+        if !state.m.is_empty() && state.m.len() != self.params.len() {
+            return Err(NnError::Shape {
+                what: "optimiser state".into(),
+                expected: format!("{} moment tensors", self.params.len()),
+                found: format!("{}", state.m.len()),
+            });
+        }
+        self.adam.restore(state);
+        Ok(())
     }
 
     /// One outer Adam step on the mean meta-gradient of `tasks`; returns the mean query loss

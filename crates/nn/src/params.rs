@@ -182,10 +182,21 @@ pub fn flatten(a: &[Tensor]) -> Result<Vec<f64>> {
     Ok(out)
 }
 
+/// Adam's moment estimates and step count (saved in checkpoints for exact resuming).
+#[derive(Debug, Clone)]
+pub struct AdamState {
+    /// First moments, one per parameter (empty before the first step).
+    pub m: Vec<Tensor>,
+    /// Second moments.
+    pub v: Vec<Tensor>,
+    /// Steps taken.
+    pub t: u64,
+}
+
 /// Adam (Kingma & Ba), the outer optimiser of MAML and the optimiser of supervised training.
 ///
 /// Kept by hand rather than candle-nn's because the parameters here are plain tensors, not
-/// `Var`s tied to one graph; its state can be saved with the model for resuming.
+/// `Var`s tied to one graph; its state ([`AdamState`]) is saved with the model for resuming.
 #[derive(Debug, Clone)]
 pub struct Adam {
     /// Learning rate.
@@ -221,6 +232,22 @@ impl Adam {
     /// Number of steps taken.
     pub fn steps(&self) -> u64 {
         self.t
+    }
+
+    /// The moment estimates and step count, for checkpoints (empty before the first step).
+    pub fn state(&self) -> AdamState {
+        AdamState {
+            m: self.m.clone(),
+            v: self.v.clone(),
+            t: self.t,
+        }
+    }
+
+    /// Restores a state saved by [`Adam::state`], so a resumed run continues exactly.
+    pub fn restore(&mut self, state: AdamState) {
+        self.m = state.m;
+        self.v = state.v;
+        self.t = state.t;
     }
 
     /// One update of `params` in place from `grads`.

@@ -55,9 +55,9 @@ pub struct MetaValidation {
 
 /// Meta-trains a Detect Model with MAML.
 ///
-/// Tasks of step `i` come from a generator seeded by `(seed, i)`, so a run resumed from a
-/// checkpoint (`init`) draws the same tasks as an uninterrupted one (Adam's moments restart,
-/// though). Validation tasks come from `val_categories` (held-out fragments) or, if `None`, from
+/// Tasks of step `i` come from a generator seeded by `(seed, i)`, and checkpoints carry Adam's
+/// state, so a run resumed from a checkpoint (`init`) gives bit for bit the weights of an
+/// uninterrupted one (tested). Validation tasks come from `val_categories` (held-out fragments) or, if `None`, from
 /// the training categories. `on_validation` sees each validation point and the current model.
 pub fn pretrain_detect_model(
     categories: &StageCategories,
@@ -75,7 +75,7 @@ pub fn pretrain_detect_model(
         });
     }
     let model = DetectModel::new(model_config, DType::F32)?;
-    let (norm, params, start) = match init {
+    let (norm, params, start, optimizer) = match init {
         Some(m) => {
             if m.model.config != model.config {
                 return Err(NnError::Config {
@@ -83,12 +83,12 @@ pub fn pretrain_detect_model(
                     reason: "differs from the checkpoint being resumed".into(),
                 });
             }
-            (m.norm, m.params, m.iteration)
+            (m.norm, m.params, m.iteration, m.optimizer)
         }
         None => {
             let norm = categories.normalizer()?;
             let params = init_params(&model.specs(), DType::F32, &mut Rng::new(cfg.seed))?;
-            (norm, params, 0)
+            (norm, params, 0, None)
         }
     };
     let names = params.names.clone();
@@ -108,6 +108,9 @@ pub fn pretrain_detect_model(
         .map(|_| vsampler.sample(&mut vrng))
         .collect::<Result<_>>()?;
     let mut trainer = MamlTrainer::new(params.tensors, maml.clone(), start)?;
+    if let Some(st) = optimizer {
+        trainer.restore_optimizer(st)?;
+    }
     let mut history = Vec::new();
     let mut loss_acc = 0.0;
     let mut loss_n = 0usize;
@@ -120,6 +123,7 @@ pub fn pretrain_detect_model(
         norm: norm.clone(),
         maml: maml.clone(),
         iteration: t.iteration(),
+        optimizer: Some(t.optimizer_state()),
     };
     while trainer.iteration() < cfg.iterations {
         let i = trainer.iteration();

@@ -107,3 +107,57 @@ fn pretrain_then_fine_tune_gives_an_accurate_detector() {
     assert!(det.check(&short).is_err());
     let _ = DType::F32;
 }
+
+#[test]
+fn resumed_pretraining_equals_an_uninterrupted_run_bit_for_bit() {
+    let mut rng = Rng::new(12);
+    let dm: Vec<_> = (0..12)
+        .map(|i| common::fragment(i % 3, 15 + rng.below(10), i % 4 != 0, &mut rng))
+        .collect();
+    let cats = StageCategories::from_fragments(&dm, 3, 8, 1, &mut rng).unwrap();
+    let maml = MamlConfig {
+        inner_lr: 0.1,
+        outer_lr: 3e-3,
+        meta_batch: 2,
+        ..Default::default()
+    };
+    let pc = |iterations| PretrainConfig {
+        iterations,
+        shots: 2,
+        queries: 2,
+        val_tasks: 2,
+        val_every: 3,
+        seed: 3,
+    };
+    let run = |iters, init| {
+        pretrain_detect_model(
+            &cats,
+            None,
+            tiny(),
+            maml.clone(),
+            &pc(iters),
+            init,
+            &mut |_, _| Ok(()),
+        )
+        .unwrap()
+    };
+    let (full, _) = run(6, None);
+    let (half, _) = run(3, None);
+    let dir = std::env::temp_dir().join(format!("planguard-nn-resume-{}", std::process::id()));
+    planguard_nn::save_detect_model(&half, &dir).unwrap();
+    let loaded = planguard_nn::load_detect_model(&dir).unwrap();
+    assert_eq!(loaded.optimizer.as_ref().unwrap().t, 3);
+    let (resumed, hist) = run(6, Some(loaded));
+    // It really continued from step 3 (one validation, at step 6), not from scratch.
+    assert_eq!(
+        hist.iter().map(|v| v.iteration).collect::<Vec<_>>(),
+        vec![6]
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+    let a = planguard_nn::flatten(&full.params.tensors).unwrap();
+    let b = planguard_nn::flatten(&resumed.params.tensors).unwrap();
+    assert!(
+        a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()),
+        "resumed run differs"
+    );
+}

@@ -96,6 +96,7 @@ fn action_and_meta_models_round_trip() {
         norm: d.norm().clone(),
         maml: MamlConfig::default(),
         iteration: 17,
+        optimizer: None,
     };
     let mdir = tmp("meta");
     save_detect_model(&meta, &mdir).unwrap();
