@@ -8,12 +8,12 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
     /// A file could not be read.
-    #[error("cannot read {path}: {source}")]
+    #[error("cannot read {path}: {err}")]
     Io {
         /// The file.
         path: PathBuf,
-        /// The OS error.
-        source: std::io::Error,
+        /// The OS error (in the message; not a `source`, so error chains do not repeat it).
+        err: std::io::Error,
     },
     /// A TOML file is malformed or misses fields.
     #[error("{path}: malformed TOML: {message}")]
@@ -82,12 +82,12 @@ pub enum SimError {
         message: String,
     },
     /// An output file could not be written.
-    #[error("cannot write {path}: {source}")]
+    #[error("cannot write {path}: {err}")]
     Write {
         /// The file.
         path: PathBuf,
-        /// The OS error.
-        source: std::io::Error,
+        /// The OS error (in the message).
+        err: std::io::Error,
     },
 }
 
@@ -101,9 +101,9 @@ pub fn write_atomic(path: &std::path::Path, contents: &[u8]) -> Result<()> {
         "{}.tmp",
         path.extension().and_then(|e| e.to_str()).unwrap_or("out")
     ));
-    let werr = |source| SimError::Write {
+    let werr = |err| SimError::Write {
         path: path.to_path_buf(),
-        source,
+        err,
     };
     std::fs::write(&tmp, contents).map_err(werr)?;
     std::fs::rename(&tmp, path).map_err(werr)

@@ -135,9 +135,9 @@ impl RobotModel {
     /// exactly one prismatic torso plus seven revolute joints, missing finger joints, ...).
     pub fn load(path: impl AsRef<Path>) -> Result<RobotModel> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| SimError::Io {
+        let text = std::fs::read_to_string(path).map_err(|err| SimError::Io {
             path: path.to_path_buf(),
-            source,
+            err,
         })?;
         Self::from_urdf_str(&text, path)
     }

@@ -376,9 +376,9 @@ impl Scenario {
     /// Reads and validates a scenario file.
     pub fn load(path: impl AsRef<Path>) -> Result<Scenario> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| SimError::Io {
+        let text = std::fs::read_to_string(path).map_err(|err| SimError::Io {
             path: path.to_path_buf(),
-            source,
+            err,
         })?;
         Self::from_toml_str(&text, path)
     }

@@ -93,9 +93,9 @@ impl Task {
     /// object names against a scenario).
     pub fn load(path: impl AsRef<Path>) -> Result<Task> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| SimError::Io {
+        let text = std::fs::read_to_string(path).map_err(|err| SimError::Io {
             path: path.to_path_buf(),
-            source,
+            err,
         })?;
         Self::from_toml_str(&text, path)
     }
