@@ -115,7 +115,7 @@ impl ReproduceConfig {
             baseline_demos: vec![5, 100],
             executions: 50,
             figure3_seeds: 10,
-            figure3_crops: 1,
+            figure3_crops: 0,
             action: ActionModelSettings {
                 hidden: 32,
                 window: 30,
@@ -142,7 +142,7 @@ impl ReproduceConfig {
                 crops: 4,
                 ..FineTuneSettings::default()
             },
-            baseline_steps: 100,
+            baseline_steps: 50,
             baseline_lr: 0.05,
             recovery_retries: Some(2),
             monitor_period_s: Some(0.1),

@@ -160,14 +160,30 @@ fn row_summary(r: &TableRow) -> String {
 /// one (online checks plus the end checks, in time order).
 fn probability_traces(traces: &[ExecutionTrace], dt: f64, threshold: f64) -> Vec<ProbabilityTrace> {
     let mut out = Vec::new();
+    // An execution with a true failure (physical, or an action the supervisor failed); a
+    // completed one, else one without any true failure (stopped by a false alarm).
+    let has_failure =
+        |t: &ExecutionTrace| t.physical_failures > 0 || t.checks.iter().any(|c| !c.truth_success);
     let failed = traces
         .iter()
-        .find(|t| t.physical_failures > 0 && !t.checks.is_empty());
+        .find(|t| has_failure(t) && !t.checks.is_empty());
     let ok = traces
         .iter()
-        .find(|t| t.task_completed && !t.checks.is_empty());
+        .find(|t| t.task_completed && !t.checks.is_empty())
+        .or_else(|| {
+            traces
+                .iter()
+                .find(|t| !has_failure(t) && !t.checks.is_empty())
+        });
     for (t, is_failed) in [(failed, true), (ok, false)] {
         let Some(t) = t else { continue };
+        let what = if is_failed {
+            "an action truly failed"
+        } else if t.task_completed {
+            "task completed"
+        } else {
+            "no true failure; stopped by a false alarm"
+        };
         let mut checks: Vec<_> = t.checks.iter().collect();
         checks.sort_by(|a, b| a.time.total_cmp(&b.time));
         let segments = t
@@ -183,15 +199,7 @@ fn probability_traces(traces: &[ExecutionTrace], dt: f64, threshold: f64) -> Vec
             })
             .collect();
         out.push(ProbabilityTrace {
-            title: format!(
-                "execution {} ({})",
-                t.run,
-                if is_failed {
-                    "a physical failure"
-                } else {
-                    "task completed"
-                }
-            ),
+            title: format!("execution {} ({what})", t.run),
             failed: is_failed,
             times: checks.iter().map(|c| c.time).collect(),
             probability: checks
@@ -771,13 +779,16 @@ fn learn_plan(
     }
 }
 
+/// The action fragments of each demo.
+type DemoFragments = Vec<Vec<nn::Fragment>>;
+
 /// Labels and fragments of demos, segmented by the Action Model and aligned to the task.
 fn demo_fragments(
     eps: &[planguard_data::Episode],
     am: &nn::TrainedActionModel,
     names: &[String],
     task_labels: &[usize],
-) -> Result<(Vec<Vec<usize>>, Vec<Vec<nn::Fragment>>)> {
+) -> Result<(Vec<Vec<usize>>, DemoFragments)> {
     let (raw, _) = segment_episodes(am, eps).map_err(stage("segmenting demos"))?;
     let labels: Vec<Vec<usize>> = raw.iter().map(|l| align_to_task(l, task_labels)).collect();
     let mut frags = Vec::new();
