@@ -54,6 +54,9 @@ pub struct LearnArgs {
     /// Use this meta-trained Detect Model (from `planguard train detect-model`).
     #[arg(long)]
     detect_model: Option<PathBuf>,
+    /// Cache folder of the stages (default: OUT.cache).
+    #[arg(long)]
+    cache: Option<PathBuf>,
     /// Use the first N demos (the rest, if any, score the fine-tuning).
     #[arg(long)]
     demos_used: Option<usize>,
@@ -93,6 +96,10 @@ pub struct LearnArgs {
     /// Detectors: extra random crops per stage of the demos.
     #[arg(long, default_value_t = 4)]
     crops: usize,
+    /// Detectors, beyond the paper: also fine-tune on up to N successful and N failed fragments
+    /// of each kind from the random executions (0 = the paper: demos only).
+    #[arg(long, default_value_t = 0)]
+    dm_fragments: usize,
     /// Do not train online monitors (beyond the paper).
     #[arg(long)]
     no_monitors: bool,
@@ -223,6 +230,7 @@ pub fn run_learn(a: LearnArgs) -> anyhow::Result<()> {
     let task = Task::load(&a.task)?;
     let robot = RobotModel::load(&a.robot)?;
     let mut cfg = LearnConfig::new(&a.random, &a.demos, task, &a.out, robot);
+    cfg.cache = a.cache;
     cfg.action_model = a.action_model;
     cfg.detect_model = a.detect_model;
     cfg.demos_used = a.demos_used;
@@ -243,6 +251,7 @@ pub fn run_learn(a: LearnArgs) -> anyhow::Result<()> {
         steps: a.fine_tune_steps,
         threshold: a.threshold,
         crops: a.crops,
+        dm_fragments: a.dm_fragments,
         ..Default::default()
     };
     if a.scripted_controllers {

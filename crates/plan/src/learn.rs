@@ -148,6 +148,12 @@ pub struct FineTuneSettings {
     pub threshold: f64,
     /// Extra random crops per stage of the demos.
     pub crops: usize,
+    /// Beyond the paper: also fine-tune on up to this many successful and this many failed
+    /// fragments of each kind from D_M (seeded pick; same positive/negative rule). 0 = the
+    /// paper (D_N only). Five demos rarely contain a failed transport, so without D_M the
+    /// detectors never see, e.g., a transport that ends without the cube.
+    #[serde(default)]
+    pub dm_fragments: usize,
 }
 
 impl Default for FineTuneSettings {
@@ -157,6 +163,7 @@ impl Default for FineTuneSettings {
             lr: None,
             threshold: 0.5,
             crops: 4,
+            dm_fragments: 0,
         }
     }
 }
@@ -1127,6 +1134,31 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         Ok(out)
     };
     let train_frags = to_frags(&demos, &seg_labels)?;
+    let mut dm_frags = Vec::new();
+    let mut dm_added = 0usize;
+    if cfg.fine_tune.dm_fragments > 0 {
+        let mut pool = Vec::new();
+        for ep in &random {
+            let seq = episode_sequence(ep, false)?;
+            let l = episode_labels(ep, names.len())?;
+            pool.extend(episode_fragments(ep, &seq, &l, &names));
+        }
+        let mut prng = nn::Rng::new(cfg.seed ^ 0xD3);
+        prng.shuffle(&mut pool);
+        let mut taken: BTreeMap<(usize, bool), usize> = BTreeMap::new();
+        for f in pool {
+            let n = taken.entry((f.action, f.success)).or_insert(0);
+            if *n < cfg.fine_tune.dm_fragments {
+                *n += 1;
+                dm_added += 1;
+                dm_frags.push(f);
+            }
+        }
+        notes.push(format!(
+            "detectors fine-tuned on the demos plus {dm_added} fragments of D_M (up to {} successful and {} failed per kind)",
+            cfg.fine_tune.dm_fragments, cfg.fine_tune.dm_fragments
+        ));
+    }
     let (held_frags, held_on) = if heldout_demos.is_empty() {
         (
             train_frags.clone(),
@@ -1155,8 +1187,13 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
             .iter()
             .position(|n| n == kind.label())
             .expect("checked against the labels above");
-        let train = nn::fine_tune_set(&train_frags, act, wl, cfg.fine_tune.crops + 1, &mut rng)
+        let mut train = nn::fine_tune_set(&train_frags, act, wl, cfg.fine_tune.crops + 1, &mut rng)
             .map_err(|e| PlanError::nn(format!("fine-tuning set of `{kind}`"), e))?;
+        // D_M fragments (if asked for) without extra crops: they are many already.
+        train.extend(
+            nn::fine_tune_set(&dm_frags, act, wl, 1, &mut rng)
+                .map_err(|e| PlanError::nn(format!("D_M fine-tuning set of `{kind}`"), e))?,
+        );
         let held = nn::fine_tune_set(&held_frags, act, wl, 1, &mut rng)
             .map_err(|e| PlanError::nn(format!("held-out set of `{kind}`"), e))?;
         if !train.iter().any(|w| w.success) {
