@@ -550,3 +550,46 @@ impl ActionController for ArmController {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cube_frame_yaw_is_reduced_to_the_face_nearest_the_base_heading() {
+        let mut t = ActionTargets {
+            kind: planguard_sim::ActionKind::Pick,
+            name: "pick".into(),
+            target: "cube1".into(),
+            table: "TableA".into(),
+            base_goal: planguard_sim::Pose2::default(),
+            cube: Some("cube1".into()),
+            cube_pos: Some([1.0, 0.0, 0.745]),
+            cube_yaw: 1.4,
+            cube_size: 0.05,
+            place_point: None,
+        };
+        let f = object_frame(ObjectKind::Cube, &t, 0.0).expect("frame");
+        // 1.4 rad is 1.4 - pi/2 = -0.17 rad from a face.
+        assert!((f.rot.yaw() - (1.4 - FRAC_PI_2)).abs() < 1e-9);
+        t.cube_pos = None;
+        assert!(object_frame(ObjectKind::Cube, &t, 0.0).is_none());
+        assert!(object_frame(ObjectKind::PlacePoint, &t, 0.0).is_none());
+    }
+
+    #[test]
+    fn orthonormalise_restores_a_rotation() {
+        let r = Mat3::rot_z(0.3);
+        let mut m = r;
+        m.0[0][1] += 0.01;
+        let o = orthonormalise(m);
+        let i = o.mul(&o.transpose());
+        for a in 0..3 {
+            for b in 0..3 {
+                let want = if a == b { 1.0 } else { 0.0 };
+                assert!((i.0[a][b] - want).abs() < 1e-12);
+            }
+        }
+        assert!((o.yaw() - 0.3).abs() < 0.01);
+    }
+}

@@ -662,3 +662,68 @@ impl ActionController for BaseController {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tangent_reference_heads_along_sideways_motion() {
+        // Moving along +y at 0.3 m/s with the DMP heading 0: the reference turns to +y.
+        let (p, _) = tangent_reference([0.0, 0.0, 0.0], [0.0, 0.3, 0.0], [0.0; 3]);
+        assert!((p[2] - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        // Backing up keeps the heading (the tangent is flipped to the closer direction).
+        let (p, _) = tangent_reference([0.0, 0.0, 0.1], [-0.3, 0.0, 0.0], [0.0; 3]);
+        assert!(p[2].abs() < 1e-12);
+        // Standing (turning in place): the DMP's heading and turn rate are kept.
+        let (p, v) = tangent_reference([1.0, 2.0, 0.4], [0.01, 0.0, 0.7], [0.0; 3]);
+        assert_eq!((p[2], v[2]), (0.4, 0.7));
+    }
+
+    #[test]
+    fn approach_split_ignores_standing_noise() {
+        // 1 m straight at 1 cm per sample, then 100 samples of 5 mm jitter at the end.
+        let mut poses: Vec<[f64; 3]> = (0..=100).map(|i| [i as f64 * 0.01, 0.0, 0.0]).collect();
+        for k in 0..100 {
+            let j = if k % 2 == 0 { 0.005 } else { -0.005 };
+            poses.push([1.0, j, 0.0]);
+        }
+        let i = approach_split(&poses, 0, 0.4).expect("split");
+        assert_eq!(i, 60, "the last sample 0.4 m before the end");
+        assert_eq!(approach_split(&poses, 0, 0.0), None);
+        assert_eq!(approach_split(&poses, 0, 5.0), None);
+    }
+
+    #[test]
+    fn table_avoidance_pushes_away_only_near_a_table() {
+        let t = TableAvoidance {
+            frame: [0.0, 0.0, std::f64::consts::FRAC_PI_2],
+            rects: vec![[1.0, -0.5, 2.0, 0.5]],
+            clearance: 0.45,
+            gain: 6.0,
+            damping: 4.0,
+        };
+        let ctx = |p: [f64; 3], v: [f64; 3]| -> [f64; 3] {
+            let mut out = [0.0; 3];
+            let pos = p.to_vec();
+            let vel = v.to_vec();
+            let c = planguard_dmp::CouplingContext {
+                t: 0.0,
+                phase: 1.0,
+                tau: 1.0,
+                position: &pos,
+                velocity: &vel,
+                start: &pos,
+                goal: &pos,
+            };
+            planguard_dmp::CouplingTerm::add_acceleration(&t, &c, &mut out);
+            out
+        };
+        // Frame turned by 90 degrees: local (0, -0.8) is map (0.8, 0), 0.2 m from the table.
+        let a = ctx([0.0, -0.8, 0.0], [0.0; 3]);
+        // Pushed towards map -x, i.e. local +y.
+        assert!(a[1] > 1.0 && a[0].abs() < 1e-9, "{a:?}");
+        // Far away: nothing.
+        assert_eq!(ctx([0.0, 2.0, 0.0], [0.0; 3]), [0.0; 3]);
+    }
+}

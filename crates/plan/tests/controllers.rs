@@ -1,0 +1,267 @@
+//! Learned DMP controllers in the world: a base controller reaches a moved goal, a learned pick
+//! picks the cube, the file round-trips, bad input is refused with a clear error.
+//!
+//! Demonstrations are successful nominal scripted-skill episodes in SeR (recorded once and
+//! shared by the tests); the 4-step counts are measured by the `controllers_check` example.
+
+use planguard_plan::controllers::{
+    fragments_from_records, ControllersConfig, ControllersError, FragmentSet, LearnedController,
+    LearnedControllers, LearnedFactory,
+};
+use planguard_sim::{
+    run_episode, EpisodeConfig, EpisodeRecord, RobotModel, Scenario, ScriptedFactory, Task,
+    DEFAULT_ROBOT,
+};
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, OnceLock};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+struct Fixture {
+    model: RobotModel,
+    records: Vec<EpisodeRecord>,
+    frags: FragmentSet,
+    learned: Arc<LearnedControllers>,
+}
+
+fn fixture() -> &'static Fixture {
+    static F: OnceLock<Fixture> = OnceLock::new();
+    F.get_or_init(|| {
+        let model = RobotModel::load(root().join(DEFAULT_ROBOT)).expect("robot");
+        let ser = Scenario::load(root().join("assets/scenarios/ser.toml")).expect("ser");
+        let task = Task::load_for(root().join("assets/tasks/pick_place.toml"), &ser).expect("task");
+        let cfg = EpisodeConfig::default();
+        let dt = cfg.world.control_dt();
+        let mut records = Vec::new();
+        let mut s = 10_000u64;
+        while records.len() < 3 && s < 10_030 {
+            let mut f = ScriptedFactory::new(model.clone(), cfg.skills.clone(), 0.0, s, dt);
+            let r = run_episode(&model, &ser, &task, s, &cfg, &mut f, None).expect("episode");
+            if !r.any_failure() {
+                records.push(r);
+            }
+            s += 1;
+        }
+        assert_eq!(records.len(), 3, "not enough successful scripted demos");
+        let frags = fragments_from_records(&records, true);
+        let learned =
+            LearnedControllers::fit(&frags, &model, &ControllersConfig::default()).expect("fit");
+        Fixture {
+            model,
+            records,
+            frags,
+            learned: Arc::new(learned),
+        }
+    })
+}
+
+fn task(text: &str) -> Task {
+    Task::from_toml_str(text, Path::new("test-task.toml")).expect("task")
+}
+
+/// SeR with the physical parameters fixed at their nominal values (median friction, nominal
+/// grip gain, mean mass): a pick that fails here is the controller's fault.
+fn nominal_ser() -> Scenario {
+    let text = std::fs::read_to_string(root().join("assets/scenarios/ser.toml")).expect("read");
+    let mut out = String::new();
+    for line in text.lines() {
+        let l = if line.starts_with("grip_friction") {
+            "grip_friction = 0.35".to_string()
+        } else if line.starts_with("grip_force_gain") {
+            "grip_force_gain = 1.0".to_string()
+        } else if line.starts_with("cube_mass") {
+            "cube_mass = 0.3".to_string()
+        } else {
+            line.to_string()
+        };
+        out.push_str(&l);
+        out.push('\n');
+    }
+    Scenario::from_toml_str(&out, Path::new("nominal-ser.toml")).expect("scenario")
+}
+
+#[test]
+fn learned_base_controller_reaches_a_moved_goal() {
+    let fx = fixture();
+    let ver = Scenario::load(root().join("assets/scenarios/ver.toml")).expect("ver");
+    let t = task("name = \"m\"\n[[actions]]\nkind = \"move\"\ntarget = \"TableA\"\n");
+    let demo_goal = fx.records[0].actions[0].targets.base_goal;
+    let cfg = EpisodeConfig::default();
+    for seed in [1u64, 2] {
+        let mut f =
+            LearnedFactory::new(fx.learned.clone(), fx.model.clone(), cfg.world.control_dt());
+        let r = run_episode(&fx.model, &ver, &t, seed, &cfg, &mut f, None).expect("episode");
+        let a = &r.actions[0];
+        let g = a.targets.base_goal;
+        let moved = (g.x - demo_goal.x).hypot(g.y - demo_goal.y);
+        assert!(
+            moved > 0.05,
+            "seed {seed}: goal only {moved:.3} m from the demos'"
+        );
+        let end = r.truth_base.last().expect("steps");
+        let err = (end[0] - g.x).hypot(end[1] - g.y);
+        assert!(
+            a.success,
+            "seed {seed}: move failed ({:?}), ends {err:.3} m from a goal moved by {moved:.2} m",
+            a.reason
+        );
+        assert!(err <= cfg.tolerances.base_pos);
+    }
+}
+
+#[test]
+fn learned_pick_picks_the_cube_in_ser_with_nominal_friction() {
+    let fx = fixture();
+    let t = task(
+        "name = \"mp\"\n[[actions]]\nkind = \"move\"\ntarget = \"TableA\"\n\
+         [[actions]]\nkind = \"pick\"\ntarget = \"cube1\"\n",
+    );
+    let cfg = EpisodeConfig::default();
+    let mut f = LearnedFactory::new(fx.learned.clone(), fx.model.clone(), cfg.world.control_dt());
+    let r = run_episode(&fx.model, &nominal_ser(), &t, 3, &cfg, &mut f, None).expect("episode");
+    assert!(r.actions[0].success, "move: {:?}", r.actions[0].reason);
+    assert!(r.actions[1].success, "pick: {:?}", r.actions[1].reason);
+    // The cube is held at the end (ground truth).
+    assert!(r.truth_held.last().expect("steps").is_some());
+}
+
+#[test]
+fn learned_structure_follows_the_demos() {
+    let fx = fixture();
+    match &fx.learned.actions["transport"] {
+        LearnedController::Base(b) => {
+            // Two doorway waypoints, the approach, the goal.
+            assert_eq!(b.segments.len(), 4);
+            assert!(b.gripper_closed);
+            assert!(
+                (b.grip_force - 10.0).abs() < 1e-9,
+                "commanded force of the demos"
+            );
+        }
+        _ => panic!("transport is a base action"),
+    }
+    match &fx.learned.actions["pick"] {
+        LearnedController::Arm(a) => {
+            let names: Vec<&str> = a.phases.iter().map(|p| p.name.as_str()).collect();
+            assert_eq!(names, ["reach", "descend", "grip", "lift"]);
+            let closed: Vec<bool> = a.phases.iter().map(|p| p.gripper_closed).collect();
+            assert_eq!(closed, [false, false, true, true]);
+        }
+        _ => panic!("pick is an arm action"),
+    }
+}
+
+#[test]
+fn controllers_file_round_trips() {
+    let fx = fixture();
+    let dir = std::env::temp_dir().join(format!("planguard-controllers-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let path = dir.join("controllers.json");
+    fx.learned.save_json(&path).expect("save");
+    let back = LearnedControllers::load_json(&path).expect("load");
+    assert_eq!(&back, fx.learned.as_ref());
+    assert_eq!(back.to_json_string(), fx.learned.to_json_string());
+    assert!(!dir.join("controllers.json.tmp").exists());
+
+    let text = fx.learned.to_json_string();
+    let bad_version = text.replacen("\"version\": 1", "\"version\": 99", 1);
+    let e = LearnedControllers::from_json_str(&bad_version, &path).unwrap_err();
+    assert!(matches!(e, ControllersError::Format { .. }), "{e}");
+    assert!(e.to_string().contains("version 99"), "{e}");
+    let bad_format = text.replacen("planguard-controllers", "planguard-dmp", 1);
+    let e = LearnedControllers::from_json_str(&bad_format, &path).unwrap_err();
+    assert!(matches!(e, ControllersError::Format { .. }), "{e}");
+    let e = LearnedControllers::from_json_str(&text[..text.len() / 2], &path).unwrap_err();
+    assert!(matches!(e, ControllersError::Parse { .. }), "{e}");
+    assert!(e.to_string().contains("controllers.json"), "{e}");
+    let e = LearnedControllers::load_json(dir.join("missing.json")).unwrap_err();
+    assert!(matches!(e, ControllersError::Io { .. }), "{e}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn no_fragments_for_an_action_is_an_error() {
+    let fx = fixture();
+    let mut frags = fx.frags.clone();
+    frags.insert("pick".into(), Vec::new());
+    let e = LearnedControllers::fit(&frags, &fx.model, &ControllersConfig::default()).unwrap_err();
+    assert!(
+        matches!(&e, ControllersError::NoFragments { action } if action == "pick"),
+        "{e}"
+    );
+    let e = LearnedControllers::fit(
+        &FragmentSet::new(),
+        &fx.model,
+        &ControllersConfig::default(),
+    )
+    .unwrap_err();
+    assert!(matches!(e, ControllersError::NoFragments { .. }), "{e}");
+}
+
+#[test]
+fn nan_in_a_fragment_is_an_error_naming_row_and_feature() {
+    let fx = fixture();
+    let mut frags = fx.frags.clone();
+    let f = &mut frags.get_mut("move").expect("move")[0];
+    let c = f.column("loc_y").expect("loc_y");
+    f.rows[7][c] = f64::NAN;
+    let e = LearnedControllers::fit(&frags, &fx.model, &ControllersConfig::default()).unwrap_err();
+    match &e {
+        ControllersError::NonFinite { row, column, .. } => {
+            assert_eq!(*row, 7);
+            assert_eq!(column, "loc_y");
+        }
+        other => panic!("expected NonFinite, got {other}"),
+    }
+}
+
+#[test]
+fn unknown_feature_names_are_an_error() {
+    let fx = fixture();
+    let cfg = ControllersConfig {
+        base_features: vec!["amcl_x".into(), "loc_y".into(), "loc_yaw".into()],
+        ..ControllersConfig::default()
+    };
+    let e = LearnedControllers::fit(&fx.frags, &fx.model, &cfg).unwrap_err();
+    assert!(
+        matches!(&e, ControllersError::UnknownFeature { name, .. } if name == "amcl_x"),
+        "{e}"
+    );
+    assert!(e.to_string().contains("amcl_x"), "{e}");
+}
+
+#[test]
+fn unknown_labels_and_uncovered_tasks_are_errors() {
+    let fx = fixture();
+    let mut frags = FragmentSet::new();
+    frags.insert("wave".into(), fx.frags["move"].clone());
+    let e = LearnedControllers::fit(&frags, &fx.model, &ControllersConfig::default()).unwrap_err();
+    assert!(matches!(e, ControllersError::UnknownAction { .. }), "{e}");
+
+    let mut only_move = FragmentSet::new();
+    only_move.insert("move".into(), fx.frags["move"].clone());
+    let learned =
+        LearnedControllers::fit(&only_move, &fx.model, &ControllersConfig::default()).expect("fit");
+    let t = Task::load(root().join("assets/tasks/pick_place.toml")).expect("task");
+    let e = learned.check_task(&t).unwrap_err();
+    assert!(
+        matches!(&e, ControllersError::UnknownAction { label, .. } if label == "pick"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_pick_without_a_gripper_event_is_an_error() {
+    let fx = fixture();
+    let mut frags = FragmentSet::new();
+    // A move fragment labelled pick: the fingers never move.
+    let mut f = fx.frags["move"].clone();
+    for x in f.iter_mut() {
+        x.label = "pick".into();
+    }
+    frags.insert("pick".into(), f);
+    let e = LearnedControllers::fit(&frags, &fx.model, &ControllersConfig::default()).unwrap_err();
+    assert!(matches!(e, ControllersError::MissingEvent { .. }), "{e}");
+}
