@@ -229,8 +229,12 @@ pub fn run_collect(a: CollectArgs) -> anyhow::Result<()> {
     let shard: Shard = a.shard.parse()?;
     let mut episode = EpisodeConfig::default();
     episode.world.object_perception = a.object_perception;
-    let per_kind = match &a.perturb_per_kind {
-        Some(v) => [v[0], v[1], v[2], v[3]],
+    let per_kind = match a.perturb_per_kind.as_deref() {
+        Some(&[m, p, t, pl]) => [m, p, t, pl],
+        Some(v) => anyhow::bail!(
+            "--perturb-per-kind needs 4 values (move,pick,transport,place), got {}",
+            v.len()
+        ),
         None => DEFAULT_PER_KIND,
     };
     let cfg = CollectConfig {

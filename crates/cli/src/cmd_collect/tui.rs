@@ -81,8 +81,16 @@ pub(crate) fn run(a: TeleopArgs) -> anyhow::Result<()> {
     if !(a.speed.is_finite() && a.speed > 0.0) {
         anyhow::bail!("--speed must be a positive number, got {}", a.speed);
     }
+    use std::io::IsTerminal;
+    if !(std::io::stdin().is_terminal() && std::io::stdout().is_terminal()) {
+        anyhow::bail!(
+            "planguard teleop needs an interactive terminal (stdin and stdout); \
+             for scripted demonstrations use planguard demo"
+        );
+    }
     let (scenario, task, model) = load(&a.scenario, &a.task, &a.robot)?;
     let cfg = EpisodeConfig::default();
+    let existed = a.out.exists();
     // Open the dataset first: a wrong --out is reported before the person starts driving.
     let info = dataset_info(
         &FeatureLayout::new(cfg.world.object_perception),
@@ -119,7 +127,15 @@ pub(crate) fn run(a: TeleopArgs) -> anyhow::Result<()> {
                 a.out.display()
             );
         }
-        _ => println!("discarded: nothing saved"),
+        _ => {
+            let empty = writer.existing_indices().is_empty();
+            drop(writer);
+            if !existed && empty {
+                // The folder was made for this session only: leave no empty dataset behind.
+                let _ = std::fs::remove_dir_all(&a.out);
+            }
+            println!("discarded: nothing saved");
+        }
     }
     Ok(())
 }
