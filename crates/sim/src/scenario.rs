@@ -362,6 +362,67 @@ impl PartialEq for NoiseSpec {
 }
 
 impl EpisodeDraw {
+    /// Checks a draw (e.g. one read back from a dataset): every number finite, sizes and masses
+    /// positive, every cube on a known table. The error names the offending field.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |field: String, message: &str| {
+            Err(SimError::Invalid {
+                path: format!("<episode draw, seed {}>", self.seed).into(),
+                field,
+                message: message.to_string(),
+            })
+        };
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        if !finite(&[self.start.x, self.start.y, self.start.yaw]) {
+            return bad("start".into(), "not finite");
+        }
+        for t in &self.tables {
+            if !finite(&[t.x, t.y, t.length, t.width, t.height]) {
+                return bad(format!("tables.{}", t.name), "not finite");
+            }
+            if t.length <= 0.0 || t.width <= 0.0 || t.height <= 0.0 {
+                return bad(format!("tables.{}", t.name), "sizes must be positive");
+            }
+        }
+        for c in &self.cubes {
+            if !finite(&[c.x, c.y, c.z, c.yaw, c.size, c.mass]) {
+                return bad(format!("cubes.{}", c.name), "not finite");
+            }
+            if c.size <= 0.0 || c.mass <= 0.0 {
+                return bad(
+                    format!("cubes.{}", c.name),
+                    "size and mass must be positive",
+                );
+            }
+            if self.table(&c.table).is_none() {
+                return bad(
+                    format!("cubes.{}.table", c.name),
+                    "names no table of the draw",
+                );
+            }
+        }
+        let p = &self.physics;
+        let mut all = vec![
+            p.grip_friction,
+            p.table_friction,
+            p.grip_force_gain,
+            p.wheel_slip,
+            p.turn_slip,
+            p.floor_roughness,
+            p.vibration_hz,
+        ];
+        all.extend_from_slice(&p.loc_bias);
+        all.extend_from_slice(&p.loc_bias_room);
+        all.extend_from_slice(&p.joint_bias);
+        if !finite(&all) {
+            return bad("physics".into(), "not finite");
+        }
+        if p.grip_friction < 0.0 || p.table_friction < 0.0 {
+            return bad("physics".into(), "friction must be >= 0");
+        }
+        Ok(())
+    }
+
     /// The table with this name.
     pub fn table(&self, name: &str) -> Option<&TableDraw> {
         self.tables.iter().find(|t| t.name == name)

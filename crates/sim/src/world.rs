@@ -350,6 +350,7 @@ impl World {
                 message: "must be positive".into(),
             });
         }
+        draw.validate()?;
         let mut phys = PhysicsWorld::new();
         phys.gravity = Vec3::new(0.0, 0.0, -G as f32);
         let dt = 1.0 / (cfg.control_hz * cfg.substeps as f64);

@@ -338,3 +338,18 @@ fn regression_speculative_contacts_counted_as_touching() {
     let cube = t.cube("cube1").unwrap();
     assert!(cube.pinched(), "closed fingers should touch the cube");
 }
+
+#[test]
+fn corrupt_draw_is_an_error_naming_the_field() {
+    let (s, _, m) = setup();
+    let mut d = s.draw(0);
+    d.cubes[0].mass = f64::NAN;
+    let e = World::new(m.clone(), d, WorldConfig::default())
+        .err()
+        .expect("NaN mass rejected")
+        .to_string();
+    assert!(e.contains("cubes.cube1") && e.contains("finite"), "{e}");
+    let mut d = s.draw(0);
+    d.tables[1].width = -1.0;
+    assert!(World::new(m, d, WorldConfig::default()).is_err());
+}
