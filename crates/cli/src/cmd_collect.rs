@@ -197,6 +197,9 @@ pub(crate) fn print_report(r: &CollectReport, wall: f64, json: bool) -> anyhow::
         r.sim_seconds
     );
     println!("dataset: {} episodes, {} frames", r.episodes, r.frames);
+    for n in &r.not_written {
+        println!("not written: episode {}: {}", n.episode, n.reason);
+    }
     println!(
         "{:<10} {:>8} {:>8} {:>7} {:>9}  reasons",
         "action", "attempts", "failures", "rate", "own rate"

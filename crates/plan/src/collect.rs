@@ -496,6 +496,8 @@ pub struct CollectReport {
     pub written: u64,
     /// Episodes of this shard that were already present (resume).
     pub skipped: u64,
+    /// Episodes simulated but not written (impossible scenes with no step).
+    pub not_written: Vec<NotWritten>,
     /// Episodes in the dataset now.
     pub episodes: u64,
     /// Frames in the dataset now.
@@ -534,16 +536,30 @@ pub fn outcome_counts(dataset: &Dataset) -> Vec<ActionCounts> {
     out
 }
 
+/// An episode that was simulated but not written: the scene made the task impossible before the
+/// first step (the sim marks it invalid, e.g. a cube out of the arm's reach), so there is no step
+/// to record. Rerunning simulates it again (instantly) and skips it again.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct NotWritten {
+    /// The episode index.
+    pub episode: u64,
+    /// Why (the sim's message).
+    pub reason: String,
+}
+
+/// What `make` returns for one index: the episode and its simulated seconds, or why none.
+pub(crate) type Made = std::result::Result<(Episode, f64), NotWritten>;
+
 /// Runs `make(i)` for every index in parallel on a pool of `jobs` threads and writes each
-/// episode as soon as it is made; `progress` is called with the count of episodes written.
-/// Returns the simulated seconds of the episodes written.
+/// episode as soon as it is made; `progress` is called with the count of indices done.
+/// Returns the simulated seconds of the episodes written and the ones not written.
 pub(crate) fn run_parallel(
     writer: &DatasetWriter,
     indices: &[u64],
     jobs: usize,
     progress: &(dyn Fn(u64) + Sync),
-    make: &(dyn Fn(u64) -> Result<(Episode, f64)> + Sync),
-) -> Result<f64> {
+    make: &(dyn Fn(u64) -> Result<Made> + Sync),
+) -> Result<(f64, Vec<NotWritten>)> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs)
         .build()
@@ -553,17 +569,42 @@ pub(crate) fn run_parallel(
         })?;
     let done = AtomicU64::new(0);
     let sim_ms = AtomicU64::new(0);
+    let skipped = std::sync::Mutex::new(Vec::new());
     pool.install(|| {
         indices.par_iter().with_max_len(1).try_for_each(|&i| {
-            let (ep, sim) = make(i)?;
-            writer.write_episode(&ep)?;
-            sim_ms.fetch_add((sim * 1000.0).round() as u64, Ordering::Relaxed);
+            match make(i)? {
+                Ok((ep, sim)) => {
+                    writer.write_episode(&ep)?;
+                    sim_ms.fetch_add((sim * 1000.0).round() as u64, Ordering::Relaxed);
+                }
+                Err(nw) => skipped.lock().unwrap_or_else(|p| p.into_inner()).push(nw),
+            }
             let n = done.fetch_add(1, Ordering::Relaxed) + 1;
             progress(n);
             Ok::<(), CollectError>(())
         })
     })?;
-    Ok(sim_ms.load(Ordering::Relaxed) as f64 / 1000.0)
+    let mut skipped = skipped.into_inner().unwrap_or_else(|p| p.into_inner());
+    skipped.sort_by_key(|n| n.episode);
+    Ok((sim_ms.load(Ordering::Relaxed) as f64 / 1000.0, skipped))
+}
+
+/// The episode of a record, or why it cannot be one (no step recorded).
+pub(crate) fn made(
+    rec: &EpisodeRecord,
+    index: u64,
+    convert: impl FnOnce() -> Result<Episode>,
+) -> Result<Made> {
+    if rec.states.is_empty() {
+        return Ok(Err(NotWritten {
+            episode: index,
+            reason: rec
+                .invalid
+                .clone()
+                .unwrap_or_else(|| "no step was recorded".into()),
+        }));
+    }
+    Ok(Ok((convert()?, rec.sim_seconds)))
 }
 
 pub(crate) fn check_count(what: &str, n: u64) -> Result<()> {
@@ -595,7 +636,7 @@ pub(crate) fn file_extra(
     }
 }
 
-/// The settings of episode `i` of a collection: its seed and episode configuration.
+/// Simulates and converts random episode `i` of a collection.
 fn random_episode(
     model: &RobotModel,
     scenario: &Scenario,
@@ -604,7 +645,7 @@ fn random_episode(
     cfg: &CollectConfig,
     ecfg: &EpisodeConfig,
     i: u64,
-) -> Result<(Episode, f64)> {
+) -> Result<Made> {
     let seed = episode_seed(cfg.seed, i as usize);
     let mut factory = RandomExecutionFactory::new(
         model.clone(),
@@ -614,24 +655,25 @@ fn random_episode(
         ecfg.world.control_dt(),
     );
     let rec = run_episode(model, scenario, task, seed, ecfg, &mut factory, None)?;
-    let mut extra = serde_json::Map::new();
-    extra.insert("collector".into(), serde_json::json!("random"));
-    extra.insert("base_seed".into(), serde_json::json!(cfg.seed));
-    extra.insert("perturbation".into(), serde_json::json!(cfg.perturb));
-    extra.insert("after_failure".into(), serde_json::json!(cfg.after_failure));
-    file_extra(&mut extra, &cfg.scenario_file, &cfg.task_file);
-    let ep = record_to_episode(
-        &rec,
-        task,
-        info,
-        RecordSource {
-            episode_index: i,
-            kind: EpisodeKind::Random,
-            scenario: scenario.name.clone(),
-            extra,
-        },
-    )?;
-    Ok((ep, rec.sim_seconds))
+    made(&rec, i, || {
+        let mut extra = serde_json::Map::new();
+        extra.insert("collector".into(), serde_json::json!("random"));
+        extra.insert("base_seed".into(), serde_json::json!(cfg.seed));
+        extra.insert("perturbation".into(), serde_json::json!(cfg.perturb));
+        extra.insert("after_failure".into(), serde_json::json!(cfg.after_failure));
+        file_extra(&mut extra, &cfg.scenario_file, &cfg.task_file);
+        record_to_episode(
+            &rec,
+            task,
+            info,
+            RecordSource {
+                episode_index: i,
+                kind: EpisodeKind::Random,
+                scenario: scenario.name.clone(),
+                extra,
+            },
+        )
+    })
 }
 
 /// Collects the random executions of `cfg.shard` among episodes `0..cfg.episodes` into the
@@ -663,14 +705,21 @@ pub fn collect(
         .filter(|i| !writer.contains(*i))
         .collect();
     let total = todo.len() as u64;
-    let sim = run_parallel(&writer, &todo, cfg.jobs, &|n| progress(n, total), &|i| {
-        random_episode(model, scenario, task, &info, cfg, &ecfg, i)
-    })?;
+    let (sim, not_written) =
+        run_parallel(&writer, &todo, cfg.jobs, &|n| progress(n, total), &|i| {
+            random_episode(model, scenario, task, &info, cfg, &ecfg, i)
+        })?;
     writer.finish()?;
-    report(out, total, mine.len() as u64 - total, sim)
+    report(out, total, mine.len() as u64 - total, sim, not_written)
 }
 
-pub(crate) fn report(out: &Path, written: u64, skipped: u64, sim: f64) -> Result<CollectReport> {
+pub(crate) fn report(
+    out: &Path,
+    simulated: u64,
+    skipped: u64,
+    sim: f64,
+    not_written: Vec<NotWritten>,
+) -> Result<CollectReport> {
     let ds = Dataset::open(out)?;
     let successful_demos = ds
         .episodes()
@@ -679,8 +728,9 @@ pub(crate) fn report(out: &Path, written: u64, skipped: u64, sim: f64) -> Result
         .count() as u64;
     Ok(CollectReport {
         out: out.to_path_buf(),
-        written,
+        written: simulated - not_written.len() as u64,
         skipped,
+        not_written,
         episodes: ds.len() as u64,
         frames: ds.total_frames(),
         sim_seconds: sim,

@@ -26,8 +26,8 @@ use planguard_sim::{
 use serde::{Deserialize, Serialize};
 
 use crate::collect::{
-    check_count, dataset_info, file_extra, record_to_episode, report, run_parallel, CollectReport,
-    RecordSource, Result,
+    check_count, dataset_info, file_extra, made, record_to_episode, report, run_parallel,
+    CollectReport, RecordSource, Result,
 };
 
 /// How one simulated person operates the remote in one demo: drawn from the demo's seed, so
@@ -899,33 +899,35 @@ pub fn record_demos(
     let writer = DatasetWriter::open_or_create(out, info.clone())?;
     let todo = writer.missing_indices(0..cfg.count);
     let total = todo.len() as u64;
-    let sim = run_parallel(&writer, &todo, cfg.jobs, &|n| progress(n, total), &|i| {
-        let seed = episode_seed(cfg.seed, i as usize);
-        let mut f = TeleopFactory::new(model.clone(), seed, ecfg.world.control_dt());
-        let style = serde_json::to_value(f.style()).unwrap_or_default();
-        let rec = run_episode(model, scenario, task, seed, &ecfg, &mut f, None)?;
-        let mut extra = serde_json::Map::new();
-        extra.insert(
-            "collector".into(),
-            serde_json::json!("scripted_teleoperator"),
-        );
-        extra.insert("base_seed".into(), serde_json::json!(cfg.seed));
-        extra.insert("teleop_style".into(), style);
-        extra.insert("verdict_source".into(), serde_json::json!("supervisor"));
-        file_extra(&mut extra, &cfg.scenario_file, &cfg.task_file);
-        let ep = record_to_episode(
-            &rec,
-            task,
-            &info,
-            RecordSource {
-                episode_index: i,
-                kind: EpisodeKind::Demo,
-                scenario: scenario.name.clone(),
-                extra,
-            },
-        )?;
-        Ok((ep, rec.sim_seconds))
-    })?;
+    let (sim, not_written) =
+        run_parallel(&writer, &todo, cfg.jobs, &|n| progress(n, total), &|i| {
+            let seed = episode_seed(cfg.seed, i as usize);
+            let mut f = TeleopFactory::new(model.clone(), seed, ecfg.world.control_dt());
+            let style = serde_json::to_value(f.style()).unwrap_or_default();
+            let rec = run_episode(model, scenario, task, seed, &ecfg, &mut f, None)?;
+            made(&rec, i, || {
+                let mut extra = serde_json::Map::new();
+                extra.insert(
+                    "collector".into(),
+                    serde_json::json!("scripted_teleoperator"),
+                );
+                extra.insert("base_seed".into(), serde_json::json!(cfg.seed));
+                extra.insert("teleop_style".into(), style);
+                extra.insert("verdict_source".into(), serde_json::json!("supervisor"));
+                file_extra(&mut extra, &cfg.scenario_file, &cfg.task_file);
+                record_to_episode(
+                    &rec,
+                    task,
+                    &info,
+                    RecordSource {
+                        episode_index: i,
+                        kind: EpisodeKind::Demo,
+                        scenario: scenario.name.clone(),
+                        extra,
+                    },
+                )
+            })
+        })?;
     writer.finish()?;
-    report(out, total, cfg.count - total, sim)
+    report(out, total, cfg.count - total, sim, not_written)
 }

@@ -300,3 +300,25 @@ fn bad_input_is_a_clear_error() {
         let _ = std::fs::remove_dir_all(d);
     }
 }
+
+#[test]
+fn regression_unreachable_scene_is_reported_not_fatal() {
+    // A scene whose cube the arm cannot reach has no step to record: the collection goes on
+    // and reports the episode instead of failing on an empty episode.
+    let (model, _, task) = setup();
+    let text = std::fs::read_to_string(root().join("assets/scenarios/ser.toml")).unwrap();
+    let high = text.replacen("height = 0.72", "height = 1.9", 1);
+    assert_ne!(high, text);
+    let scenario = Scenario::from_toml_str(&high, Path::new("high.toml")).unwrap();
+    let out = tmp("unreachable");
+    let r = collect(&model, &scenario, &task, &out, &cfg(2, 1), &|_, _| {}).unwrap();
+    assert_eq!(r.written, 0);
+    assert_eq!(r.not_written.len(), 2);
+    assert!(
+        r.not_written[0].reason.contains("reach"),
+        "{:?}",
+        r.not_written
+    );
+    assert_eq!(Dataset::open(&out).unwrap().len(), 0);
+    let _ = std::fs::remove_dir_all(&out);
+}
