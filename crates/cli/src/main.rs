@@ -17,7 +17,12 @@ use clap::{Parser, Subcommand};
 
 /// Learn a failure-aware plan from a few demonstrations and run it with a check after every action.
 #[derive(Parser, Debug)]
-#[command(name = "planguard", version, about, long_about = None, after_help = EXAMPLES)]
+#[command(
+    name = "planguard",
+    version,
+    about = "Learn a failure-aware plan from a few demonstrations and run it with a check after every action",
+    after_help = EXAMPLES
+)]
 struct Cli {
     /// More log output (-v info, -vv debug). Logs go to stderr.
     #[arg(short, long, action = clap::ArgAction::Count, global = true)]
@@ -28,6 +33,9 @@ struct Cli {
 
 const EXAMPLES: &str = "\
 Examples:
+  planguard reproduce --out report --quick
+  planguard collect --scenario assets/scenarios/ser.toml --task assets/tasks/pick_place.toml --episodes 200 --seed 0 --out data/random
+  planguard demo --scenario assets/scenarios/ser.toml --task assets/tasks/pick_place.toml --count 5 --seed 1 --out data/demos
   planguard sim run --scenario assets/scenarios/ser.toml --task assets/tasks/pick_place.toml --episodes 100 --seed 0
   planguard robot check assets/robots/fetch.urdf --joints 0,0,0,0,0,0,0
   planguard sim features
@@ -68,6 +76,7 @@ enum Command {
 }
 
 fn main() {
+    restore_sigpipe();
     let cli = Cli::parse();
     init_logging(cli.verbose);
     let result = match cli.command {
@@ -90,6 +99,16 @@ fn main() {
     if let Err(err) = result {
         eprintln!("error: {err:#}");
         std::process::exit(1);
+    }
+}
+
+/// Rust ignores SIGPIPE, so `planguard data info DIR | head` would end in a "broken pipe" panic;
+/// restoring the default makes such a pipeline end quietly, as other Unix tools do.
+fn restore_sigpipe() {
+    #[cfg(unix)]
+    // SAFETY: called first thing in main, before any thread exists; SIG_DFL is a valid handler.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }
 
