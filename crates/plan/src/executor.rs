@@ -14,8 +14,8 @@
 //!   retried (going back for a dropped cube is not implemented): the execution stops and the
 //!   trace says so.
 //! - **Online monitoring** ([`Monitor::Online`]): every `period_s` during an action, the running
-//!   action's Detector also judges the last `window_s` seconds of states; an alarm ends the
-//!   action at once (then stops the execution, or retries it). The delay from the physical
+//!   action's Detector also judges the last `window_s` seconds of states; `online_confirm`
+//!   consecutive failing checks raise an alarm, which ends the action at once (then stops the execution, or retries it). The delay from the physical
 //!   failure (the supervisor's `lost_at` / `collision_at`) to the alarm and the false alarms per
 //!   action-second are measured.
 //!
@@ -138,6 +138,17 @@ pub struct ExecuteOptions {
     pub episode: EpisodeConfig,
     /// Action kinds that [`Recovery::Retry`] re-attempts.
     pub retryable: Vec<ActionKind>,
+    /// Online monitoring raises an alarm after this many consecutive failing checks (>= 1):
+    /// a debounce against single noisy windows, at the cost of `(n - 1) * period_s` delay.
+    #[serde(default = "default_confirm")]
+    pub online_confirm: u32,
+    /// Monitor only these kinds online (`None`: every kind the checker monitors).
+    #[serde(default)]
+    pub online_kinds: Option<Vec<ActionKind>>,
+}
+
+fn default_confirm() -> u32 {
+    3
 }
 
 impl Default for ExecuteOptions {
@@ -149,6 +160,8 @@ impl Default for ExecuteOptions {
             monitor: Monitor::End,
             episode: EpisodeConfig::default(),
             retryable: vec![ActionKind::Move, ActionKind::Pick],
+            online_confirm: default_confirm(),
+            online_kinds: None,
         }
     }
 }
@@ -174,6 +187,11 @@ impl ExecuteOptions {
         self.monitor = monitor;
         self
     }
+    /// Sets how many consecutive failing online checks raise an alarm.
+    pub fn online_confirm(mut self, n: u32) -> Self {
+        self.online_confirm = n;
+        self
+    }
     /// Sets the world and skill settings.
     pub fn episode(mut self, episode: EpisodeConfig) -> Self {
         self.episode = episode;
@@ -181,6 +199,12 @@ impl ExecuteOptions {
     }
 
     fn validate(&self) -> Result<()> {
+        if self.online_confirm == 0 {
+            return Err(PlanError::InvalidArgument {
+                what: "online_confirm".into(),
+                problem: "must be at least 1".into(),
+            });
+        }
         if self.runs == 0 {
             return Err(PlanError::InvalidArgument {
                 what: "runs".into(),
@@ -627,6 +651,7 @@ struct PlanObserver<'a> {
     attempts: BTreeMap<usize, u32>,
     buffer: Vec<Vec<f32>>,
     alarm: Option<(f64, f64)>,
+    failing: u32,
     stop: Option<StopReason>,
     error: Option<PlanError>,
     retries: u32,
@@ -647,6 +672,11 @@ impl PlanObserver<'_> {
         if n < width || !n.is_multiple_of(period) {
             return None;
         }
+        if let Some(kinds) = &self.opts.online_kinds {
+            if !kinds.contains(&view.targets.kind) {
+                return None;
+            }
+        }
         let dim = view.state.len();
         let data: Vec<f32> = self.buffer[n - width..].iter().flatten().copied().collect();
         let seq = Sequence::new(data, dim).ok()?;
@@ -658,8 +688,14 @@ impl PlanObserver<'_> {
             }
         };
         match self.checker.check_online(view.targets.kind, &w) {
-            Ok(Some(v)) if !v.success => Some((view.time, v.probability)),
-            Ok(_) => None,
+            Ok(Some(v)) if !v.success => {
+                self.failing += 1;
+                (self.failing >= self.opts.online_confirm).then_some((view.time, v.probability))
+            }
+            Ok(_) => {
+                self.failing = 0;
+                None
+            }
             Err(e) => {
                 self.error = Some(e);
                 None
@@ -686,6 +722,7 @@ impl EpisodeObserver for PlanObserver<'_> {
 
     fn on_action_end(&mut self, outcome: &ActionOutcome, record: &EpisodeRecord) -> AfterAction {
         self.buffer.clear();
+        self.failing = 0;
         let attempt = *self.attempts.get(&outcome.index).unwrap_or(&0);
         if attempt > 0 && outcome.success {
             self.successful_retries += 1;
@@ -813,6 +850,7 @@ fn execute_one(
         attempts: BTreeMap::new(),
         buffer: Vec::new(),
         alarm: None,
+        failing: 0,
         stop: None,
         error: None,
         retries: 0,

@@ -160,7 +160,7 @@ fn online_alarm_ends_the_action_early() {
     assert_eq!(tr.checks.len(), 1);
     let ch = &tr.checks[0];
     assert!(ch.online && !ch.verdict);
-    // The alarm came at the first online check: 0.5 s into the action.
+    // The alarm came at the third failing online check (debounce): 0.7 s into the action.
     assert!(ch.time < 1.0, "alarm at {}", ch.time);
     let m = r.monitoring.as_ref().unwrap();
     assert_eq!(m.false_alarms + m.detected_failures, 1);
