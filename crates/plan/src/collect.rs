@@ -71,6 +71,19 @@ pub enum CollectError {
         /// The record's width.
         found: usize,
     },
+    /// `--out` holds episodes of another collection (other seed, perturbation, task, ...):
+    /// resuming into it would mix two collections.
+    #[error("{path} holds another collection: its {field} is {found}, this run's is {expected} (use another --out)")]
+    OtherCollection {
+        /// The dataset folder.
+        path: PathBuf,
+        /// The setting that differs.
+        field: String,
+        /// This run's value.
+        expected: String,
+        /// The dataset's value.
+        found: String,
+    },
     /// The worker pool could not be started.
     #[error("cannot start {jobs} worker threads: {message}")]
     Pool {
@@ -607,6 +620,47 @@ pub(crate) fn made(
     Ok(Ok((convert()?, rec.sim_seconds)))
 }
 
+/// Refuses to resume into a dataset whose episodes were made with other settings: `settings` are
+/// `(field, value)` pairs compared with the first episode's `extra` (and `task`, `scenario`).
+pub(crate) fn check_same_collection(
+    out: &Path,
+    writer: &DatasetWriter,
+    task: &str,
+    scenario: &str,
+    settings: &[(&str, serde_json::Value)],
+) -> Result<()> {
+    let Some(&first) = writer.existing_indices().first() else {
+        return Ok(());
+    };
+    let ds = Dataset::open(out)?;
+    let Some(m) = ds.episode_meta(first) else {
+        return Ok(());
+    };
+    let differ = |field: &str, expected: String, found: String| CollectError::OtherCollection {
+        path: out.to_path_buf(),
+        field: field.to_string(),
+        expected,
+        found,
+    };
+    if m.task != task {
+        return Err(differ("task", task.into(), m.task.clone()));
+    }
+    if m.scenario != scenario {
+        return Err(differ("scenario", scenario.into(), m.scenario.clone()));
+    }
+    for (field, value) in settings {
+        let found = m
+            .extra
+            .get(*field)
+            .cloned()
+            .unwrap_or(serde_json::Value::Null);
+        if &found != value {
+            return Err(differ(field, value.to_string(), found.to_string()));
+        }
+    }
+    Ok(())
+}
+
 pub(crate) fn check_count(what: &str, n: u64) -> Result<()> {
     if n == 0 {
         return Err(CollectError::InvalidArgument {
@@ -698,6 +752,18 @@ pub fn collect(
     let layout = FeatureLayout::new(ecfg.world.object_perception);
     let info = dataset_info(&layout, ecfg.world.control_hz, false);
     let writer = DatasetWriter::open_or_create(out, info.clone())?;
+    check_same_collection(
+        out,
+        &writer,
+        &task.name,
+        &scenario.name,
+        &[
+            ("collector", serde_json::json!("random")),
+            ("base_seed", serde_json::json!(cfg.seed)),
+            ("perturbation", serde_json::json!(cfg.perturb)),
+            ("after_failure", serde_json::json!(cfg.after_failure)),
+        ],
+    )?;
     let mine = cfg.shard.indices(cfg.episodes);
     let todo: Vec<u64> = mine
         .iter()

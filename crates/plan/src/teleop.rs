@@ -26,8 +26,8 @@ use planguard_sim::{
 use serde::{Deserialize, Serialize};
 
 use crate::collect::{
-    check_count, dataset_info, file_extra, made, record_to_episode, report, run_parallel,
-    CollectReport, RecordSource, Result,
+    check_count, check_same_collection, dataset_info, file_extra, made, record_to_episode, report,
+    run_parallel, CollectReport, RecordSource, Result,
 };
 
 /// How one simulated person operates the remote in one demo: drawn from the demo's seed, so
@@ -897,6 +897,16 @@ pub fn record_demos(
     let layout = FeatureLayout::new(ecfg.world.object_perception);
     let info = dataset_info(&layout, ecfg.world.control_hz, true);
     let writer = DatasetWriter::open_or_create(out, info.clone())?;
+    check_same_collection(
+        out,
+        &writer,
+        &task.name,
+        &scenario.name,
+        &[
+            ("collector", serde_json::json!("scripted_teleoperator")),
+            ("base_seed", serde_json::json!(cfg.seed)),
+        ],
+    )?;
     let todo = writer.missing_indices(0..cfg.count);
     let total = todo.len() as u64;
     let (sim, not_written) =

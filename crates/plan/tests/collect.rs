@@ -322,3 +322,28 @@ fn regression_unreachable_scene_is_reported_not_fatal() {
     assert_eq!(Dataset::open(&out).unwrap().len(), 0);
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn resuming_with_other_settings_is_refused() {
+    let (model, scenario, _) = setup();
+    let task = move_task(&scenario);
+    let out = tmp("other-settings");
+    collect(&model, &scenario, &task, &out, &cfg(1, 1), &|_, _| {}).unwrap();
+    let other_seed = CollectConfig {
+        seed: 12,
+        ..cfg(2, 1)
+    };
+    let e = collect(&model, &scenario, &task, &out, &other_seed, &|_, _| {}).unwrap_err();
+    assert!(
+        matches!(e, CollectError::OtherCollection { ref field, .. } if field == "base_seed"),
+        "{e}"
+    );
+    let stop = CollectConfig {
+        after_failure: AfterFailure::Stop,
+        ..cfg(2, 1)
+    };
+    let e = collect(&model, &scenario, &task, &out, &stop, &|_, _| {}).unwrap_err();
+    assert!(e.to_string().contains("after_failure"), "{e}");
+    assert_eq!(Dataset::open(&out).unwrap().len(), 1, "nothing was added");
+    let _ = std::fs::remove_dir_all(&out);
+}
