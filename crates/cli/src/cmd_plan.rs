@@ -16,7 +16,7 @@ use planguard_plan::learn::{
     learn, ActionModelSettings, ControllerChoice, DetectModelSettings, FineTuneSettings,
     LearnConfig, LearnEvent, MonitorSettings,
 };
-use planguard_sim::{EpisodeConfig, RobotModel, Scenario, Task, DEFAULT_ROBOT};
+use planguard_sim::{ActionKind, EpisodeConfig, RobotModel, Scenario, Task, DEFAULT_ROBOT};
 
 /// Arguments of `planguard learn`.
 #[derive(Args, Debug)]
@@ -175,7 +175,8 @@ TN = failure correctly detected, FP = false alarm, FN = missed failure; accuracy
 #ES = executions with every action succeeded and judged so; #EF = executions stopped by a TN.
 --recover retry:N re-attempts a failed move or pick up to N times (transport and place are not
 recoverable yet) and reports task completion with and without recovery. --monitor online[:S]
-also judges the last seconds of states every S seconds (default 0.1) during each action, with
+also judges the last seconds of states every S seconds (default 0.1) during each action
+(--confirm N consecutive failing checks raise an alarm, default 3), with
 the plan's online monitors (trained by `planguard learn` on healthy vs physically failed
 running actions; window length from the plan), or with the end-stage detectors if the plan has
 no monitors (these also flag an action that is merely unfinished).")]
@@ -204,6 +205,12 @@ pub struct RunArgs {
     /// Monitoring: end, online or online:SECONDS.
     #[arg(long, default_value = "end")]
     monitor: String,
+    /// Online monitoring: consecutive failing checks that raise an alarm.
+    #[arg(long, default_value_t = 3)]
+    confirm: u32,
+    /// Online monitoring: only these action kinds (comma-separated; default: all monitored).
+    #[arg(long, value_delimiter = ',')]
+    online_kinds: Vec<String>,
     /// Checker: the plan's detectors, or always-success (debugging: no failure detection).
     #[arg(long, default_value = "detectors")]
     checker: String,
@@ -441,11 +448,32 @@ pub fn run_run(a: RunArgs) -> anyhow::Result<()> {
     let monitor: Monitor = a.monitor.parse()?;
     let mut episode = EpisodeConfig::default();
     episode.world.object_perception = plan.manifest().object_perception;
-    let base = ExecuteOptions::default()
+    let online_kinds = if a.online_kinds.is_empty() {
+        None
+    } else {
+        Some(
+            a.online_kinds
+                .iter()
+                .map(|n| {
+                    ActionKind::ALL
+                        .into_iter()
+                        .find(|k| k.label() == n)
+                        .with_context(|| {
+                            format!(
+                                "unknown action kind `{n}` (known: move, pick, transport, place)"
+                            )
+                        })
+                })
+                .collect::<anyhow::Result<Vec<_>>>()?,
+        )
+    };
+    let mut base = ExecuteOptions::default()
         .runs(a.runs)
         .seed(a.seed)
         .monitor(monitor)
+        .online_confirm(a.confirm)
         .episode(episode);
+    base.online_kinds = online_kinds;
     let mut arms = vec![("without recovery", base.clone())];
     if recover != Recovery::None {
         arms.push(("with recovery", base.recover(recover.clone())));
