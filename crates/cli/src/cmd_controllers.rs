@@ -67,6 +67,9 @@ struct FitArgs {
     /// Robot description.
     #[arg(long, default_value = DEFAULT_ROBOT)]
     robot: PathBuf,
+    /// Also learn from action fragments the demos' metadata marks as failed.
+    #[arg(long)]
+    keep_failed: bool,
     /// DMP basis functions.
     #[arg(long, default_value_t = 30)]
     basis: usize,
@@ -124,7 +127,8 @@ fn fit(a: FitArgs) -> anyhow::Result<()> {
                 Labels::Truth => LabelSource::Truth,
                 Labels::Visible => LabelSource::Visible,
             };
-            let f = fragments_from_dataset(dir, labels, &task, &model, a.demos_used)?;
+            let f =
+                fragments_from_dataset(dir, labels, &task, &model, a.demos_used, !a.keep_failed)?;
             (f, dir.display().to_string())
         }
         (None, Some(n)) => {

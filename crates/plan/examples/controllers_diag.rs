@@ -36,11 +36,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         println!("demo {} {:.1}..{:.1} s", a.name, a.start_time, a.end_time);
     }
     let frags = fragments_from_records(&records, true);
-    let learned = Arc::new(LearnedControllers::fit(
-        &frags,
-        &model,
-        &ControllersConfig::default(),
-    )?);
+    let learned = Arc::new(if let Some(p) = std::env::var_os("PG_CTL") {
+        LearnedControllers::load_json(p)?
+    } else {
+        LearnedControllers::fit(&frags, &model, &ControllersConfig::default())?
+    });
     for (l, c) in &learned.actions {
         match c {
             planguard_plan::controllers::LearnedController::Base(b) => println!(

@@ -36,8 +36,8 @@ pub use arm::{ArmController, ArmModel, ArmPhase, ObjectKind, RelativePose};
 pub use base::{BaseController, BaseModel, BaseSegment, SegmentFrame};
 pub use error::{ControllersError, Result};
 pub use fragments::{
-    fragments_from_dataset, fragments_from_episodes, fragments_from_records, ActionFragment,
-    FragmentSet, LabelSource,
+    fragments_from_dataset, fragments_from_episodes, fragments_from_episodes_filtered,
+    fragments_from_records, ActionFragment, FragmentSet, LabelSource,
 };
 pub use model::{
     ActionModelKind, ControllersConfig, LearnedController, LearnedControllers, LearnedFactory,

@@ -599,24 +599,34 @@ impl ActionController for BaseController {
         }
         if !self.base_done {
             let frame = self.frames[self.seg];
+            let last = self.seg + 1 == self.frames.len();
             let (reference, velocity, t, tau) = {
                 let r = self.runner.as_mut().expect("started");
-                match r.step(self.dt) {
-                    Ok(s) => {
-                        let p = [s.position[0], s.position[1], s.position[2]];
-                        let v = [s.velocity[0], s.velocity[1], s.velocity[2]];
-                        let a = [s.acceleration[0], s.acceleration[1], 0.0];
-                        let (pm, vm) = (pose_from_frame(p, frame), velocity_from_frame(v, frame));
-                        let am = velocity_from_frame(a, frame);
-                        let (pm, vm) = tangent_reference(pm, vm, am);
-                        (pm, vm, s.t, r.duration())
-                    }
-                    Err(_) => {
-                        self.failed = true;
-                        return ControlOutput {
-                            command: cmd,
-                            done: true,
-                        };
+                if last && r.state().t >= r.duration() {
+                    // Past the last DMP's duration the reference is the goal itself, at rest:
+                    // a DMP stepped past its duration can wander off by centimetres when the
+                    // demos end with small noisy motions (measured on teleoperated demos).
+                    let (t, tau) = (r.state().t + self.dt, r.duration());
+                    (frame, [0.0; 3], t, tau)
+                } else {
+                    match r.step(self.dt) {
+                        Ok(s) => {
+                            let p = [s.position[0], s.position[1], s.position[2]];
+                            let v = [s.velocity[0], s.velocity[1], s.velocity[2]];
+                            let a = [s.acceleration[0], s.acceleration[1], 0.0];
+                            let (pm, vm) =
+                                (pose_from_frame(p, frame), velocity_from_frame(v, frame));
+                            let am = velocity_from_frame(a, frame);
+                            let (pm, vm) = tangent_reference(pm, vm, am);
+                            (pm, vm, s.t, r.duration())
+                        }
+                        Err(_) => {
+                            self.failed = true;
+                            return ControlOutput {
+                                command: cmd,
+                                done: true,
+                            };
+                        }
                     }
                 }
             };

@@ -169,7 +169,8 @@ const MIN_SEGMENT_STEPS: usize = 10;
 /// to the task action of the same kind in order of appearance (the k-th `pick` fragment is the
 /// task's k-th pick), whose targets are computed from the episode's recorded map
 /// (`scenario_draw`). `state_names`, `command_names` and `label_names` are the dataset's;
-/// `source` names it.
+/// `source` names it. Every fragment is kept, failed actions included; see
+/// [`fragments_from_episodes_filtered`] to leave those out.
 #[allow(clippy::too_many_arguments)]
 pub fn fragments_from_episodes(
     episodes: &[Episode],
@@ -180,6 +181,34 @@ pub fn fragments_from_episodes(
     task: &Task,
     model: &RobotModel,
     source: &str,
+) -> Result<FragmentSet> {
+    fragments_from_episodes_filtered(
+        episodes,
+        state_names,
+        command_names,
+        label_names,
+        labels,
+        task,
+        model,
+        source,
+        false,
+    )
+}
+
+/// [`fragments_from_episodes`], but with `only_successful` a fragment that overlaps an action
+/// outcome the episode's metadata records as failed is left out (the paper's demonstrations
+/// are labelled success or failure; a failed place is no example of placing).
+#[allow(clippy::too_many_arguments)]
+pub fn fragments_from_episodes_filtered(
+    episodes: &[Episode],
+    state_names: &[String],
+    command_names: &[String],
+    label_names: &[String],
+    labels: LabelSource,
+    task: &Task,
+    model: &RobotModel,
+    source: &str,
+    only_successful: bool,
 ) -> Result<FragmentSet> {
     let mut out = FragmentSet::new();
     let params = SkillParams::default();
@@ -247,6 +276,14 @@ pub fn fragments_from_episodes(
                     ),
                 })?;
             *k += 1;
+            let failed = ep
+                .meta
+                .outcomes
+                .iter()
+                .any(|o| !o.success && o.start < f.end && f.start < o.end.max(o.start + 1));
+            if only_successful && failed {
+                continue;
+            }
             let targets = ActionTargets::compute(task, index, &draw, model, &params);
             let rows = (f.start..f.end)
                 .map(|t| {
@@ -288,6 +325,7 @@ pub fn fragments_from_dataset(
     task: &Task,
     model: &RobotModel,
     max_episodes: Option<usize>,
+    only_successful: bool,
 ) -> Result<FragmentSet> {
     let ds = Dataset::open(dir)?;
     let n = max_episodes.unwrap_or(ds.len()).min(ds.len());
@@ -295,7 +333,7 @@ pub fn fragments_from_dataset(
     for meta in ds.episodes().iter().take(n) {
         episodes.push(ds.read_episode(meta.episode_index)?);
     }
-    fragments_from_episodes(
+    fragments_from_episodes_filtered(
         &episodes,
         &ds.info().state_names,
         &ds.info().command_names,
@@ -304,5 +342,6 @@ pub fn fragments_from_dataset(
         task,
         model,
         &dir.display().to_string(),
+        only_successful,
     )
 }
