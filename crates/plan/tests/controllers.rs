@@ -265,3 +265,45 @@ fn a_pick_without_a_gripper_event_is_an_error() {
     let e = LearnedControllers::fit(&frags, &fx.model, &ControllersConfig::default()).unwrap_err();
     assert!(matches!(e, ControllersError::MissingEvent { .. }), "{e}");
 }
+
+#[test]
+fn controllers_from_teleoperated_demos_complete_the_task_in_ser() {
+    use planguard_plan::controllers::{fragments_from_dataset, LabelSource};
+    use planguard_plan::teleop::{record_demos, DemoConfig};
+    let fx = fixture();
+    let ser = Scenario::load(root().join("assets/scenarios/ser.toml")).expect("ser");
+    let t = Task::load_for(root().join("assets/tasks/pick_place.toml"), &ser).expect("task");
+    let dir = std::env::temp_dir().join(format!("planguard-ctl-demos-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    let cfg = DemoConfig {
+        count: 5,
+        seed: 0,
+        jobs: 1,
+        ..DemoConfig::default()
+    };
+    record_demos(&fx.model, &ser, &t, &dir, &cfg, &|_, _| {}).expect("demos");
+    let frags = fragments_from_dataset(&dir, LabelSource::Truth, &t, &fx.model, Some(5), true)
+        .expect("frags");
+    assert_eq!(frags["move"].len(), 5);
+    let learned = Arc::new(
+        LearnedControllers::fit(&frags, &fx.model, &ControllersConfig::default()).expect("fit"),
+    );
+    let ecfg = EpisodeConfig::default();
+    // Four nominal episodes: the measured SeR completion of such controllers is about 90%
+    // (docs/controllers.md), so at least three must complete.
+    let mut failed = Vec::new();
+    for seed in 1u64..=4 {
+        let mut f = LearnedFactory::new(learned.clone(), fx.model.clone(), ecfg.world.control_dt());
+        let r = run_episode(&fx.model, &nominal_ser(), &t, seed, &ecfg, &mut f, None).expect("run");
+        if r.any_failure() {
+            let reasons: Vec<_> = r
+                .actions
+                .iter()
+                .map(|a| (a.name.clone(), a.reason))
+                .collect();
+            failed.push((seed, reasons));
+        }
+    }
+    assert!(failed.len() <= 1, "failed episodes: {failed:?}");
+    std::fs::remove_dir_all(&dir).ok();
+}

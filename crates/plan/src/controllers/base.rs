@@ -392,6 +392,32 @@ impl planguard_dmp::CouplingTerm for TableAvoidance {
     }
 }
 
+/// Tracks the point `lookahead` ahead of the base centre (feedback linearisation of the
+/// unicycle): that point can move in any direction at any speed, so a sideways error is
+/// corrected while creeping (the Kanayama law corrects it only in proportion to the reference
+/// speed, which left slow teleoperated approaches 16 cm to the side of the goal). Returns
+/// `(linear, angular)`.
+pub(crate) fn point_tracking(
+    reference: [f64; 3],
+    velocity: [f64; 3],
+    pose: [f64; 3],
+    lookahead: f64,
+    gain: f64,
+) -> (f64, f64) {
+    let (sr, cr) = reference[2].sin_cos();
+    let (s, c) = pose[2].sin_cos();
+    let pr = [reference[0] + lookahead * cr, reference[1] + lookahead * sr];
+    let vr = [
+        velocity[0] - lookahead * velocity[2] * sr,
+        velocity[1] + lookahead * velocity[2] * cr,
+    ];
+    let p = [pose[0] + lookahead * c, pose[1] + lookahead * s];
+    let u = [vr[0] + gain * (pr[0] - p[0]), vr[1] + gain * (pr[1] - p[1])];
+    let v = c * u[0] + s * u[1];
+    let w = (-s * u[0] + c * u[1]) / lookahead;
+    (v, w)
+}
+
 /// Runs a [`BaseModel`] in the world (see the module docs of `controllers`).
 pub struct BaseController {
     model: BaseModel,
@@ -630,9 +656,21 @@ impl ActionController for BaseController {
                     }
                 }
             };
-            let c = self.tracker.command(reference, velocity, pose);
-            cmd.base_v = c.linear;
-            cmd.base_omega = c.angular;
+            let at_rest = last && t >= tau;
+            let (v, w) = if self.cfg.lookahead > 0.0 && !at_rest {
+                point_tracking(
+                    reference,
+                    velocity,
+                    pose,
+                    self.cfg.lookahead,
+                    self.cfg.point_gain,
+                )
+            } else {
+                let c = self.tracker.command(reference, velocity, pose);
+                (c.linear, c.angular)
+            };
+            cmd.base_v = v.clamp(-self.cfg.max_linear, self.cfg.max_linear);
+            cmd.base_omega = w.clamp(-self.cfg.max_angular, self.cfg.max_angular);
             if t >= tau {
                 if self.seg + 1 < self.frames.len() {
                     if self
@@ -688,6 +726,23 @@ mod tests {
         // Standing (turning in place): the DMP's heading and turn rate are kept.
         let (p, v) = tangent_reference([1.0, 2.0, 0.4], [0.01, 0.0, 0.7], [0.0; 3]);
         assert_eq!((p[2], v[2]), (0.4, 0.7));
+    }
+
+    #[test]
+    fn point_tracking_corrects_a_sideways_error_at_rest() {
+        // Reference 5 cm to the left of a robot at rest, same heading: the robot turns left
+        // (a Kanayama law with zero reference speed would not react to the sideways error).
+        let (v, w) = point_tracking([0.0, 0.05, 0.0], [0.0; 3], [0.0; 3], 0.15, 2.0);
+        assert!(v.abs() < 1e-12 && w > 0.5, "v {v} w {w}");
+        // On the reference and moving with it: feed-forward only.
+        let (v, w) = point_tracking(
+            [1.0, 2.0, 0.3],
+            [0.3 * 0.3f64.cos(), 0.3 * 0.3f64.sin(), 0.0],
+            [1.0, 2.0, 0.3],
+            0.15,
+            2.0,
+        );
+        assert!((v - 0.3).abs() < 1e-12 && w.abs() < 1e-12);
     }
 
     #[test]

@@ -77,6 +77,11 @@ pub struct ControllersConfig {
     pub table_gain: f64,
     /// Damping of the reference's velocity towards a table (1/s).
     pub table_damping: f64,
+    /// Distance ahead of the base centre of the tracked point while a base DMP runs (m; 0 uses
+    /// the Kanayama law throughout). At rest on the goal the Kanayama law finishes the heading.
+    pub lookahead: f64,
+    /// Gain of the point tracking (1/s).
+    pub point_gain: f64,
     /// Speed limit of the base tracker (m/s).
     pub max_linear: f64,
     /// Turn-rate limit of the base tracker (rad/s).
@@ -116,6 +121,8 @@ impl Default for ControllersConfig {
             table_clearance: 0.45,
             table_gain: 6.0,
             table_damping: 4.0,
+            lookahead: 0.15,
+            point_gain: 2.0,
             max_linear: 0.6,
             max_angular: 0.8,
             loc_filter: 0.3,
@@ -156,6 +163,7 @@ impl ControllersConfig {
             ("settle_timeout", self.settle_timeout),
             ("loc_filter", self.loc_filter),
             ("max_linear", self.max_linear),
+            ("point_gain", self.point_gain),
             ("max_angular", self.max_angular),
         ] {
             if !(v.is_finite() && v > 0.0) {
@@ -164,6 +172,7 @@ impl ControllersConfig {
         }
         for (what, v) in [
             ("base_smoothing", self.base_smoothing),
+            ("lookahead", self.lookahead),
             ("approach_distance", self.approach_distance),
             ("table_clearance", self.table_clearance),
             ("table_gain", self.table_gain),
