@@ -87,6 +87,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 );
             }
         }
+        if std::env::var_os("PG_CUBE").is_some() && a.name == "transport" {
+            for k in (a.start_step..a.end_step.min(a.start_step + 600)).step_by(10) {
+                let c = r.truth_cubes[k][0];
+                let b = r.truth_base[k];
+                let cm = &r.commands[k];
+                println!(
+                    "   t {:.1} cube ({:.3},{:.3},{:.3}) held {:?} base ({:.2},{:.2},{:.2}) v {:.2} w {:.2} arm [{:.2},{:.2},{:.2},{:.2},{:.2}]",
+                    r.time[k], c[0], c[1], c[2], r.truth_held[k], b[0], b[1], b[2], cm[0], cm[1], cm[3], cm[4], cm[5], cm[6], cm[8]
+                );
+            }
+        }
         if std::env::var_os("PG_QUIET").is_some() {
             continue;
         }
