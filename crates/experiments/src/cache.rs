@@ -114,3 +114,53 @@ pub(crate) fn key_file(dir: &Path) -> PathBuf {
     s.push(".key.json");
     PathBuf::from(s)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tmp(name: &str) -> PathBuf {
+        let d =
+            std::env::temp_dir().join(format!("planguard-exp-cache-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        d
+    }
+
+    #[test]
+    fn a_value_is_reused_only_with_its_key() {
+        let d = tmp("key");
+        let p = d.join("row.json");
+        let k1 = serde_json::json!({"runs": 50});
+        let k2 = serde_json::json!({"runs": 10});
+        assert_eq!(load::<u32>(&p, &k1).unwrap(), None);
+        store(&p, &k1, &7u32).unwrap();
+        assert_eq!(load::<u32>(&p, &k1).unwrap(), Some(7));
+        assert_eq!(
+            load::<u32>(&p, &k2).unwrap(),
+            None,
+            "another key recomputes"
+        );
+        std::fs::write(&p, "{\"key\": ").unwrap();
+        let e = load::<u32>(&p, &k1).unwrap_err().to_string();
+        assert!(e.contains("row.json") && e.contains("corrupt"), "{e}");
+        std::fs::remove_dir_all(&d).ok();
+    }
+
+    #[test]
+    fn a_dataset_folder_made_with_other_settings_is_removed() {
+        let d = tmp("dir");
+        let ds = d.join("random");
+        let k1 = serde_json::json!({"episodes": 3});
+        keyed_dir(&ds, &k1).unwrap();
+        std::fs::create_dir_all(&ds).unwrap();
+        std::fs::write(ds.join("episode"), "x").unwrap();
+        keyed_dir(&ds, &k1).unwrap();
+        assert!(
+            ds.join("episode").exists(),
+            "same settings: resumed, not removed"
+        );
+        keyed_dir(&ds, &serde_json::json!({"episodes": 4})).unwrap();
+        assert!(!ds.exists(), "other settings: removed");
+        std::fs::remove_dir_all(&d).ok();
+    }
+}

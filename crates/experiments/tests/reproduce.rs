@@ -18,10 +18,11 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
-/// Results without what legitimately differs between a run and its rerun: wall times and
-/// whether a stage came from the cache.
+/// Results without what legitimately differs between a run and its rerun: wall times, whether
+/// a stage came from the cache, and the git commit (other work may be committed in between).
 fn without_timings(mut r: Results) -> Results {
     r.provenance.total_wall_seconds = 0.0;
+    r.provenance.git_commit = None;
     for s in &mut r.provenance.stages {
         s.wall_seconds = 0.0;
         s.cached = false;
@@ -67,7 +68,6 @@ fn tiny_run_writes_every_table_and_a_rerun_reuses_the_cache() {
     assert!(lines.iter().any(|l| l.starts_with("[collect D_M]")));
 
     // Rerun: everything from the cache, identical results apart from timings.
-    let json1 = std::fs::read_to_string(&files.results_json).unwrap();
     let (r2, _) = reproduce(&cfg, vec!["test".into()], &mut |_| {}).expect("rerun");
     assert!(
         r2.provenance
@@ -86,7 +86,6 @@ fn tiny_run_writes_every_table_and_a_rerun_reuses_the_cache() {
         let d = a.lines().zip(b.lines()).find(|(x, y)| x != y);
         panic!("rerun differs: {d:?}");
     }
-    let _ = json1;
 
     // `planguard report` rebuilds the same report elsewhere.
     let out2 = tmp("tiny-report");
