@@ -67,7 +67,7 @@ Examples:
 
 Labels may be names from --labels or 0-based indices; empty or -1 means unlabelled.
 Appends to --out if it holds a compatible dataset; refuses a different one.")]
-    Import(ImportArgs),
+    Import(Box<ImportArgs>),
     /// Export a dataset (or one episode) to CSV: one row per step, states and commands by name.
     #[command(
         after_help = "Examples:\n  planguard data export runs/demos --out demos.csv\n  planguard data export runs/dm --episode 3 --out ep3.csv"
@@ -184,7 +184,7 @@ pub fn run(args: DataArgs) -> anyhow::Result<()> {
     match args.command {
         DataCommand::Info(a) => info(a),
         DataCommand::Validate(a) => run_validate(a),
-        DataCommand::Import(a) => import(a),
+        DataCommand::Import(a) => import(*a),
         DataCommand::Export(a) => {
             let ds = Dataset::open(&a.dir)?;
             let rows = export_csv(&ds, &a.out, a.episode)?;

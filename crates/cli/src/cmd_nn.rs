@@ -10,8 +10,9 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context as _};
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
-use planguard_data::{Dataset, Episode, Verdict as DemoVerdict, UNLABELLED};
+use planguard_data::{Dataset, Episode};
 use planguard_nn as nn;
+use planguard_plan::learn;
 
 /// Arguments of `planguard train`.
 #[derive(Args, Debug)]
@@ -292,77 +293,18 @@ fn prepare_runtime() {
     nn::tune_allocator();
 }
 
+/// The dataset -> sequence glue lives in the library (`planguard_plan::learn`), shared with
+/// `planguard learn`; these wrappers only adapt it to this module's options.
 fn open(dir: &Path) -> anyhow::Result<(Dataset, Vec<Episode>)> {
-    let ds = Dataset::open(dir).with_context(|| format!("opening dataset {}", dir.display()))?;
-    let eps = ds
-        .read_all()
-        .with_context(|| format!("reading episodes of {}", dir.display()))?;
-    if eps.is_empty() {
-        bail!("dataset {} has no episodes", dir.display());
-    }
-    Ok((ds, eps))
+    Ok(learn::open_dataset(dir)?)
 }
 
 fn sequence(ep: &Episode, f: &FeatureArgs) -> anyhow::Result<nn::Sequence> {
-    let dim = ep.state_dim + if f.with_commands { ep.command_dim } else { 0 };
-    let mut data = Vec::with_capacity(ep.len() * dim);
-    for t in 0..ep.len() {
-        data.extend_from_slice(ep.state(t));
-        if f.with_commands {
-            data.extend_from_slice(ep.command(t));
-        }
-    }
-    nn::Sequence::new(data, dim)
-        .with_context(|| format!("episode {} features", ep.meta.episode_index))
+    Ok(learn::episode_sequence(ep, f.with_commands)?)
 }
 
 fn labels_of(ep: &Episode, n: usize) -> anyhow::Result<Vec<usize>> {
-    ep.labels
-        .iter()
-        .enumerate()
-        .map(|(t, &l)| {
-            if l == UNLABELLED || l < 0 || l as usize >= n {
-                bail!(
-                    "episode {} step {t} has label {l}, expected 0..{n}",
-                    ep.meta.episode_index
-                )
-            }
-            Ok(l as usize)
-        })
-        .collect()
-}
-
-/// Whether the action of steps `start..end` succeeded: the supervisor's outcome that overlaps it
-/// most, else the demo's verdict, else success.
-fn fragment_success(ep: &Episode, action: &str, start: usize, end: usize) -> bool {
-    let best = ep
-        .meta
-        .outcomes
-        .iter()
-        .filter(|o| o.action == action)
-        .map(|o| (o.end.min(end).saturating_sub(o.start.max(start)), o.success))
-        .filter(|(ov, _)| *ov > 0)
-        .max_by_key(|(ov, _)| *ov);
-    match best {
-        Some((_, s)) => s,
-        None => ep.meta.verdict != Some(DemoVerdict::Failure),
-    }
-}
-
-fn fragments_of(
-    ep: &Episode,
-    seq: &nn::Sequence,
-    labels: &[usize],
-    names: &[String],
-) -> Vec<nn::Fragment> {
-    nn::segments(labels)
-        .into_iter()
-        .map(|s| nn::Fragment {
-            action: s.label,
-            seq: seq.slice(s.start, s.end),
-            success: fragment_success(ep, &names[s.label], s.start, s.end),
-        })
-        .collect()
+    Ok(learn::episode_labels(ep, n)?)
 }
 
 fn bar(len: u64, what: &str) -> ProgressBar {
@@ -485,7 +427,7 @@ fn train_detect(a: DetectArgs) -> anyhow::Result<()> {
         for ep in eps {
             let seq = sequence(ep, &a.features)?;
             let labels = labels_of(ep, names.len())?;
-            frags.extend(fragments_of(ep, &seq, &labels, &names));
+            frags.extend(learn::episode_fragments(ep, &seq, &labels, &names));
         }
         Ok(Some(nn::StageCategories::from_fragments(
             &frags,
@@ -645,7 +587,7 @@ fn train_detector(a: DetectorArgs) -> anyhow::Result<()> {
         Ok(eps
             .iter()
             .zip(&lab)
-            .flat_map(|(ep, (seq, labels))| fragments_of(ep, seq, labels, &names))
+            .flat_map(|(ep, (seq, labels))| learn::episode_fragments(ep, seq, labels, &names))
             .collect())
     };
     let train_frags = to_frags(&train_eps)?;
