@@ -238,6 +238,25 @@ fn table_without_delta(lead: &[&str], rows: Vec<Row>) -> Block {
     }
 }
 
+/// Our rows for one table entry (or a "not run" row when there are none), then the paper's
+/// row for the same entry when the paper has one; `lead` gives the leading cells for a source.
+fn push_comparison(
+    rows: &mut Vec<Row>,
+    lead: impl Fn(&str) -> Vec<String>,
+    ours: &[&TableRow],
+    paper: Option<&PaperRow>,
+) {
+    if ours.is_empty() {
+        rows.push(not_run_row(lead("ours")));
+    }
+    for row in ours {
+        rows.push(ours_row(lead("ours"), row, paper));
+    }
+    if let Some(p) = paper {
+        rows.push(paper_row(lead("paper"), p));
+    }
+}
+
 fn not_run_row(lead: Vec<String>) -> Row {
     let mut cells = lead;
     cells.extend(not_run_cells());
@@ -388,15 +407,8 @@ fn table1(r: &Results, b: &mut Vec<Block>) {
                 continue;
             }
             let lead = |src: &str| vec![a.clone(), req.label().to_string(), src.to_string()];
-            if ours.is_empty() {
-                rows.push(not_run_row(lead("ours")));
-            }
-            for o in ours {
-                rows.push(ours_row(lead("ours"), &o.row, p));
-            }
-            if let Some(p) = p {
-                rows.push(paper_row(lead("paper"), p));
-            }
+            let ours: Vec<&TableRow> = ours.iter().map(|o| &o.row).collect();
+            push_comparison(&mut rows, lead, &ours, p);
         }
     }
     b.push(Block::Table {
@@ -420,16 +432,13 @@ fn table2(r: &Results, b: &mut Vec<Block>) {
     for d in demos {
         let p = paper::table2_row(d);
         let lead = |src: &str| vec![d.to_string(), src.to_string()];
-        let ours: Vec<_> = r.table2.iter().filter(|x| x.demos == d).collect();
-        if ours.is_empty() {
-            rows.push(not_run_row(lead("ours")));
-        }
-        for o in ours {
-            rows.push(ours_row(lead("ours"), &o.row, p));
-        }
-        if let Some(p) = p {
-            rows.push(paper_row(lead("paper"), p));
-        }
+        let ours: Vec<&TableRow> = r
+            .table2
+            .iter()
+            .filter(|x| x.demos == d)
+            .map(|x| &x.row)
+            .collect();
+        push_comparison(&mut rows, lead, &ours, p);
     }
     b.push(Block::Table {
         head: head(&["#demos", "Source"]),
