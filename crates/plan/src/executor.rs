@@ -145,6 +145,11 @@ pub struct ExecuteOptions {
     /// Monitor only these kinds online (`None`: every kind the checker monitors).
     #[serde(default)]
     pub online_kinds: Option<Vec<ActionKind>>,
+    /// Keep the simulator's record of every execution in [`ExecutionReport::records`], so a
+    /// caller can draw maps of chosen executions (`planguard_sim::render_map`) without running
+    /// them again. Off by default: a record holds every step's state (about 1-2 MB each).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub keep_records: bool,
 }
 
 fn default_confirm() -> u32 {
@@ -162,6 +167,7 @@ impl Default for ExecuteOptions {
             retryable: vec![ActionKind::Move, ActionKind::Pick],
             online_confirm: default_confirm(),
             online_kinds: None,
+            keep_records: false,
         }
     }
 }
@@ -195,6 +201,11 @@ impl ExecuteOptions {
     /// Sets the world and skill settings.
     pub fn episode(mut self, episode: EpisodeConfig) -> Self {
         self.episode = episode;
+        self
+    }
+    /// Keeps (or not) every execution's simulator record in [`ExecutionReport::records`].
+    pub fn keep_records(mut self, keep: bool) -> Self {
+        self.keep_records = keep;
         self
     }
 
@@ -610,6 +621,11 @@ pub struct ExecutionReport {
     pub monitoring: Option<MonitoringStats>,
     /// One trace per execution, in run order.
     pub traces: Vec<ExecutionTrace>,
+    /// With [`ExecuteOptions::keep_records`]: the simulator's record of each execution, in run
+    /// order (`records[i]` belongs to `traces[i]`); empty otherwise. Ground truth (true base and
+    /// cube paths, the drawn scene), for maps and debugging only. Not serialised.
+    #[serde(skip)]
+    pub records: Vec<EpisodeRecord>,
 }
 
 /// Converts recorded sensor rows to a sequence.
@@ -838,7 +854,7 @@ fn execute_one(
     opts: &ExecuteOptions,
     cfg: &EpisodeConfig,
     run: usize,
-) -> Result<(ExecutionTrace, MonitoringStats)> {
+) -> Result<(ExecutionTrace, MonitoringStats, Option<EpisodeRecord>)> {
     let seed = episode_seed(opts.seed, run);
     let draw = scenario.draw(seed);
     let mut factory = controllers.factory(robot, seed, cfg.world.control_dt());
@@ -893,9 +909,10 @@ fn execute_one(
             sim_seconds: rec.sim_seconds,
             monitored_seconds: obs.monitored,
             physical_failures: obs.physical,
-            invalid: rec.invalid,
+            invalid: rec.invalid.clone(),
         },
         stats,
+        opts.keep_records.then_some(rec),
     ))
 }
 
@@ -917,7 +934,8 @@ pub fn execute(
     let mut cfg = options.episode.clone();
     cfg.stop_on_failure = false;
     cfg.record_steps = true;
-    let results: Vec<Result<(ExecutionTrace, MonitoringStats)>> = (0..options.runs)
+    type One = (ExecutionTrace, MonitoringStats, Option<EpisodeRecord>);
+    let results: Vec<Result<One>> = (0..options.runs)
         .into_par_iter()
         .map(|run| {
             let r = execute_one(
@@ -935,13 +953,15 @@ pub fn execute(
         })
         .collect();
     let mut traces = Vec::with_capacity(results.len());
+    let mut records = Vec::new();
     let mut mon = MonitoringStats::default();
     if let Monitor::Online { period_s, window_s } = options.monitor {
         mon.period_s = period_s;
         mon.window_s = window_s;
     }
     for r in results {
-        let (t, s) = r?;
+        let (t, s, rec) = r?;
+        records.extend(rec);
         mon.physical_failures += s.physical_failures;
         mon.detected_failures += s.detected_failures;
         mon.delays_s.extend(s.delays_s);
@@ -949,7 +969,9 @@ pub fn execute(
         mon.action_seconds += s.action_seconds;
         traces.push(t);
     }
-    Ok(summarise(task, options, checker, traces, mon))
+    let mut report = summarise(task, options, checker, traces, mon);
+    report.records = records;
+    Ok(report)
 }
 
 fn summarise(
@@ -998,6 +1020,7 @@ fn summarise(
         per_detector,
         errors,
         traces,
+        records: Vec::new(),
     }
 }
 

@@ -184,3 +184,47 @@ fn bad_options_are_clear_errors() {
     .to_string();
     assert!(e.contains("runs"), "{e}");
 }
+
+#[test]
+fn kept_records_belong_to_their_traces_and_change_nothing_else() {
+    let (robot, s, t) = world();
+    let c = Controllers::Scripted(SkillParams::default());
+    let fail_pick = FailOn(vec![ActionKind::Pick]);
+    let opts = ExecuteOptions::default().runs(2).seed(7);
+    let plain = execute(&robot, &s, &t, &c, &fail_pick, &opts, &|| {}).unwrap();
+    assert!(plain.records.is_empty(), "records are kept only on request");
+    let kept = execute(
+        &robot,
+        &s,
+        &t,
+        &c,
+        &fail_pick,
+        &opts.clone().keep_records(true),
+        &|| {},
+    )
+    .unwrap();
+    assert_eq!(
+        kept.traces, plain.traces,
+        "keeping records changes no verdict"
+    );
+    assert_eq!(kept.row, plain.row);
+    assert_eq!(kept.records.len(), kept.traces.len());
+    for (rec, tr) in kept.records.iter().zip(&kept.traces) {
+        assert_eq!(rec.seed, tr.seed);
+        // The execution stopped after the failed pick: the record holds move and pick only,
+        // with the true paths a map draws.
+        let names: Vec<&str> = rec.actions.iter().map(|a| a.name.as_str()).collect();
+        let checked: Vec<&str> = tr.checks.iter().map(|c| c.action.as_str()).collect();
+        assert_eq!(names, checked);
+        assert_eq!(rec.truth_base.len(), rec.states.len());
+        assert!(!rec.truth_cubes.is_empty());
+        let svg = planguard_sim::render_map(std::slice::from_ref(rec), &robot);
+        assert!(svg.starts_with("<svg") && svg.contains("pick"), "{svg}");
+    }
+    // Not serialised: a report read back has no records, and the options keep their old form.
+    let json = serde_json::to_string(&kept).unwrap();
+    assert!(!json.contains("truth_base"));
+    assert!(!serde_json::to_string(&opts)
+        .unwrap()
+        .contains("keep_records"));
+}
