@@ -9,6 +9,7 @@ mod cmd_data;
 mod cmd_dmp;
 mod cmd_nn;
 mod cmd_plan;
+mod cmd_replay;
 mod cmd_reproduce;
 mod cmd_robot;
 mod cmd_sim;
@@ -73,6 +74,8 @@ enum Command {
     Run(cmd_plan::RunArgs),
     /// Segment demonstrations into action fragments with a trained Action Model.
     Segment(cmd_nn::SegmentArgs),
+    /// Write an episode or plan execution as a rerun recording (.rrd) to scrub through.
+    Replay(cmd_replay::ReplayArgs),
 }
 
 fn main() {
@@ -95,6 +98,7 @@ fn main() {
         Command::Learn(a) => cmd_plan::run_learn(a),
         Command::Plan(a) => cmd_plan::run_plan(a),
         Command::Run(a) => cmd_plan::run_run(a),
+        Command::Replay(a) => cmd_replay::run(a),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

@@ -1,0 +1,461 @@
+//! The rerun recording (`.rrd`) of a [`Replay`], and a reader that summarises one.
+//!
+//! Everything is logged column-wise (`send_columns`) on two timelines, `step` (control step)
+//! and `time` (simulated seconds), so the same replay gives the same chunks. Entity paths:
+//!
+//! | path | what |
+//! | --- | --- |
+//! | `world` | view coordinates (right-handed, z up), static |
+//! | `world/scene/tables`, `world/scene/walls` | the drawn scene as boxes, static |
+//! | `world/robot` | the robot's boxes at every step |
+//! | `world/cubes/NAME` | each cube at every step (green while held) |
+//! | `state/GROUP/FEATURE` | every state feature as a time series |
+//! | `segments/TRACK/action` | the action kind per step (0 move, 1 pick, 2 transport, 3 place, -1 none) |
+//! | `segments/TRACK/success` | 1 inside a successful action, 0 inside a failed one (tracks with verdicts) |
+//! | `events/TRACK` | a log line at every action start and end, failures as warnings |
+//! | `detector/KIND/probability`, `detector/KIND/threshold` | detector success probabilities |
+//! | `events/checks` | every detector verdict beside the truth |
+//! | `notes` | title and remarks (what is estimated, what is missing), static |
+//!
+//! The rerun SDK stamps every row with a time-based id, so two writes of the same replay have
+//! the same entities, rows and values but not the same bytes.
+
+use crate::error::{ReplayError, Result};
+use crate::replay::Replay;
+use std::path::Path;
+
+/// What a recording holds, read back from its bytes.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct RrdSummary {
+    /// Size of the file (bytes).
+    pub bytes: u64,
+    /// Log messages (store info and data chunks).
+    pub messages: usize,
+    /// Data chunks.
+    pub chunks: usize,
+    /// Rows over all chunks.
+    pub rows: usize,
+    /// Every entity path with data, sorted.
+    pub entity_paths: Vec<String>,
+    /// Every timeline used, sorted.
+    pub timelines: Vec<String>,
+}
+
+/// The action kind index the `segments/*/action` series use.
+pub fn kind_index(action: &str) -> f64 {
+    ["move", "pick", "transport", "place"]
+        .iter()
+        .position(|k| action.starts_with(k))
+        .map_or(4.0, |i| i as f64)
+}
+
+#[cfg(feature = "rerun")]
+mod imp {
+    use super::*;
+    use crate::error::io;
+    use re_sdk::log::TimeColumn;
+    use re_sdk::RecordingStreamBuilder;
+    use re_sdk_types::archetypes::{
+        Boxes3D, Scalars, SeriesLines, TextDocument, TextLog, ViewCoordinates,
+    };
+    use re_sdk_types::components::{Color, FillMode};
+    use std::collections::BTreeSet;
+
+    fn rr(path: &Path) -> impl Fn(String) -> ReplayError + '_ {
+        move |message| ReplayError::Rerun {
+            path: path.to_path_buf(),
+            message,
+        }
+    }
+
+    fn colour_of(name: &str) -> Color {
+        match name {
+            "base" => Color::from_rgb(90, 90, 110),
+            "torso" => Color::from_rgb(140, 140, 160),
+            "palm" | "finger_r" | "finger_l" => Color::from_rgb(230, 160, 40),
+            _ if name.starts_with("wall") => Color::from_unmultiplied_rgba(160, 160, 160, 120),
+            _ if name.starts_with("link_") => Color::from_rgb(190, 190, 205),
+            _ => Color::from_rgb(150, 110, 70),
+        }
+    }
+
+    /// Writes `replay` to `path` (through a temp file and a rename, after decoding the bytes
+    /// back) and returns what the file holds.
+    pub fn write_rrd(replay: &Replay, path: &Path) -> Result<RrdSummary> {
+        let bytes = encode(replay, path)?;
+        let summary = summarize_bytes(&bytes, path)?;
+        let dir = path
+            .parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
+        let name = path
+            .file_name()
+            .ok_or_else(|| crate::error::invalid(path, "not a file name"))?;
+        let tmp = dir.join(format!(
+            ".{}.tmp.{}",
+            name.to_string_lossy(),
+            std::process::id()
+        ));
+        std::fs::write(&tmp, &bytes).map_err(io(&tmp))?;
+        std::fs::rename(&tmp, path).map_err(|e| {
+            let _ = std::fs::remove_file(&tmp);
+            ReplayError::Io {
+                path: path.to_path_buf(),
+                source: e,
+            }
+        })?;
+        Ok(summary)
+    }
+
+    fn encode(replay: &Replay, path: &Path) -> Result<Vec<u8>> {
+        let err = rr(path);
+        let (rec, storage) = RecordingStreamBuilder::new("planguard")
+            .recording_id(replay.recording_id.clone())
+            .recording_name(replay.title.clone())
+            .memory()
+            .map_err(|e| err(e.to_string()))?;
+        let n = replay.times.len();
+        let steps = |idx: &[usize]| TimeColumn::new_sequence("step", idx.iter().map(|&i| i as i64));
+        let secs = |idx: &[usize]| {
+            TimeColumn::new_duration_secs("time", idx.iter().map(|&i| replay.times[i]))
+        };
+        let all: Vec<usize> = (0..n).collect();
+        let send = |entity: &str, idx: &[usize], cols: Vec<re_sdk::SerializedComponentColumn>| {
+            rec.send_columns(entity, [steps(idx), secs(idx)], cols)
+                .map_err(|e| err(format!("{entity}: {e}")))
+        };
+        let ser = |what: &str, e: re_sdk::SerializationError| err(format!("{what}: {e}"));
+
+        rec.log_static("world", &ViewCoordinates::RIGHT_HAND_Z_UP())
+            .map_err(|e| err(e.to_string()))?;
+        let mut md = format!("# {}\n\n", replay.title);
+        for note in &replay.notes {
+            md.push_str(&format!("- {note}\n"));
+        }
+        rec.log_static("notes", &TextDocument::from_markdown(md))
+            .map_err(|e| err(e.to_string()))?;
+
+        // The scene.
+        for (entity, walls) in [("world/scene/tables", false), ("world/scene/walls", true)] {
+            let boxes: Vec<_> = replay
+                .scene
+                .iter()
+                .filter(|b| b.name.starts_with("wall") == walls)
+                .collect();
+            if boxes.is_empty() {
+                continue;
+            }
+            let arch = Boxes3D::from_centers_and_half_sizes(
+                boxes.iter().map(|b| b.center.map(|v| v as f32)),
+                boxes.iter().map(|b| b.half.map(|v| v as f32)),
+            )
+            .with_quaternions(boxes.iter().map(|b| b.quaternion()))
+            .with_colors(boxes.iter().map(|b| colour_of(&b.name)))
+            .with_labels(boxes.iter().map(|b| b.name.clone()))
+            .with_fill_mode(FillMode::Solid);
+            rec.log_static(entity, &arch)
+                .map_err(|e| err(e.to_string()))?;
+        }
+
+        // The robot: boxes per step; names and colours are static.
+        if let Some(first) = replay.robot.first().filter(|b| !b.is_empty()) {
+            let k = first.len();
+            if replay.robot.len() != n || replay.robot.iter().any(|b| b.len() != k) {
+                return Err(crate::error::invalid(
+                    path,
+                    "the robot's box count changes between steps",
+                ));
+            }
+            rec.log_static(
+                "world/robot",
+                &Boxes3D::update_fields()
+                    .with_labels(first.iter().map(|b| b.name.clone()))
+                    .with_colors(first.iter().map(|b| colour_of(&b.name)))
+                    .with_fill_mode(FillMode::Solid),
+            )
+            .map_err(|e| err(e.to_string()))?;
+            let flat = replay.robot.iter().flatten();
+            let cols = Boxes3D::update_fields()
+                .with_centers(flat.clone().map(|b| b.center.map(|v| v as f32)))
+                .with_half_sizes(flat.clone().map(|b| b.half.map(|v| v as f32)))
+                .with_quaternions(flat.map(|b| b.quaternion()))
+                .columns(std::iter::repeat_n(k, n))
+                .map_err(|e| ser("world/robot", e))?;
+            send("world/robot", &all, cols.collect())?;
+        }
+
+        // The cubes.
+        for c in &replay.cubes {
+            if c.positions.len() != n {
+                return Err(crate::error::invalid(
+                    path,
+                    format!(
+                        "cube `{}`: {} positions for {n} steps",
+                        c.name,
+                        c.positions.len()
+                    ),
+                ));
+            }
+            let entity = format!("world/cubes/{}", c.name);
+            let h = (c.size / 2.0) as f32;
+            let yaw = planguard_sim::Mat3::rot_z(c.yaw);
+            rec.log_static(
+                entity.as_str(),
+                &Boxes3D::update_fields()
+                    .with_half_sizes([[h, h, h]])
+                    .with_quaternions([crate::scene::quaternion(&yaw)])
+                    .with_labels([c.name.clone()])
+                    .with_fill_mode(FillMode::Solid),
+            )
+            .map_err(|e| err(e.to_string()))?;
+            let ci = replay.cubes.iter().position(|x| x.name == c.name);
+            let colours = (0..n).map(|t| {
+                let held = replay
+                    .held
+                    .as_ref()
+                    .is_some_and(|h| h[t].is_some() && h[t] == ci);
+                if held {
+                    Color::from_rgb(40, 200, 80)
+                } else {
+                    Color::from_rgb(220, 60, 50)
+                }
+            });
+            let cols = Boxes3D::update_fields()
+                .with_centers(c.positions.iter().map(|p| p.map(|v| v as f32)))
+                .with_colors(colours)
+                .columns_of_unit_batches()
+                .map_err(|e| ser(&entity, e))?;
+            send(&entity, &all, cols.collect())?;
+        }
+
+        // State features.
+        for (j, name) in replay.state_names.iter().enumerate() {
+            let entity = format!("state/{}/{}", replay.state_groups[j], name);
+            let cols = Scalars::new(replay.states.iter().map(|s| s[j]))
+                .columns_of_unit_batches()
+                .map_err(|e| ser(&entity, e))?;
+            send(&entity, &all, cols.collect())?;
+        }
+
+        // Segments per track.
+        let tracks: BTreeSet<&str> = replay.segments.iter().map(|s| s.track.as_str()).collect();
+        for track in tracks {
+            let key = track.split(' ').next().unwrap_or(track);
+            let segs: Vec<_> = replay
+                .segments
+                .iter()
+                .filter(|s| s.track == track)
+                .collect();
+            let mut kind = vec![-1.0; n];
+            let mut ok: Vec<Option<f64>> = vec![None; n];
+            let mut events: Vec<(usize, String, &str)> = Vec::new();
+            for s in &segs {
+                for t in s.start..s.end.min(n) {
+                    kind[t] = kind_index(&s.action);
+                    ok[t] = s.success.map(|v| if v { 1.0 } else { 0.0 });
+                }
+                if s.start < n {
+                    events.push((s.start, format!("{track}: {} starts", s.action), "INFO"));
+                }
+                let last = s.end.clamp(s.start + 1, n.max(1)) - 1;
+                match s.success {
+                    Some(true) => {
+                        events.push((last, format!("{track}: {} succeeded", s.action), "INFO"))
+                    }
+                    Some(false) => events.push((
+                        last,
+                        format!(
+                            "{track}: {} FAILED{}",
+                            s.action,
+                            s.reason
+                                .as_ref()
+                                .map_or(String::new(), |r| format!(" ({r})"))
+                        ),
+                        "WARN",
+                    )),
+                    None => events.push((last, format!("{track}: {} ends", s.action), "INFO")),
+                }
+            }
+            let entity = format!("segments/{key}/action");
+            rec.log_static(
+                entity.as_str(),
+                &SeriesLines::new()
+                    .with_names([format!("{track} (0 move, 1 pick, 2 transport, 3 place)")]),
+            )
+            .map_err(|e| err(e.to_string()))?;
+            let cols = Scalars::new(kind.iter().copied())
+                .columns_of_unit_batches()
+                .map_err(|e| ser(&entity, e))?;
+            send(&entity, &all, cols.collect())?;
+            let idx: Vec<usize> = (0..n).filter(|&t| ok[t].is_some()).collect();
+            if !idx.is_empty() {
+                let entity = format!("segments/{key}/success");
+                let cols = Scalars::new(idx.iter().map(|&t| ok[t].unwrap_or(0.0)))
+                    .columns_of_unit_batches()
+                    .map_err(|e| ser(&entity, e))?;
+                send(&entity, &idx, cols.collect())?;
+            }
+            events.sort_by_key(|e| e.0);
+            let entity = format!("events/{key}");
+            let idx: Vec<usize> = events.iter().map(|e| e.0).collect();
+            let cols = TextLog::update_fields()
+                .with_many_text(events.iter().map(|e| e.1.clone()))
+                .with_many_level(events.iter().map(|e| e.2))
+                .columns_of_unit_batches()
+                .map_err(|e| ser(&entity, e))?;
+            send(&entity, &idx, cols.collect())?;
+        }
+
+        // Detector probabilities and verdicts.
+        let step_of = |time: f64| -> usize {
+            replay
+                .times
+                .partition_point(|t| *t < time - 1e-9)
+                .min(n.saturating_sub(1))
+        };
+        let detectors: BTreeSet<&str> = replay
+            .probabilities
+            .iter()
+            .map(|p| p.detector.as_str())
+            .collect();
+        for d in detectors {
+            let mut pts: Vec<_> = replay
+                .probabilities
+                .iter()
+                .filter(|p| p.detector == d)
+                .collect();
+            pts.sort_by(|a, b| a.time.total_cmp(&b.time));
+            let idx: Vec<usize> = pts.iter().map(|p| step_of(p.time)).collect();
+            let entity = format!("detector/{d}/probability");
+            let cols = Scalars::new(pts.iter().map(|p| p.probability))
+                .columns_of_unit_batches()
+                .map_err(|e| ser(&entity, e))?;
+            send(&entity, &idx, cols.collect())?;
+            if let Some(th) = replay
+                .checks
+                .iter()
+                .find(|c| c.detector == d)
+                .map(|c| c.threshold)
+            {
+                let entity = format!("detector/{d}/threshold");
+                let cols = Scalars::new(idx.iter().map(|_| th))
+                    .columns_of_unit_batches()
+                    .map_err(|e| ser(&entity, e))?;
+                send(&entity, &idx, cols.collect())?;
+            }
+        }
+        if !replay.checks.is_empty() {
+            let mut checks: Vec<_> = replay.checks.iter().collect();
+            checks.sort_by(|a, b| a.time.total_cmp(&b.time));
+            let idx: Vec<usize> = checks.iter().map(|c| step_of(c.time)).collect();
+            let text = checks.iter().map(|c| {
+                let truth = match c.truth_success {
+                    Some(true) => "truly succeeded",
+                    Some(false) => "truly failed",
+                    None => "truth unknown",
+                };
+                format!(
+                    "{}{}: Detector_{} says {} (p = {:.3}, threshold {}); {truth}",
+                    c.action,
+                    if c.online { " (online alarm)" } else { "" },
+                    c.detector,
+                    if c.verdict { "success" } else { "FAILURE" },
+                    c.probability,
+                    c.threshold
+                )
+            });
+            let level = checks.iter().map(|c| {
+                if Some(c.verdict) != c.truth_success && c.truth_success.is_some() {
+                    "ERROR"
+                } else if !c.verdict {
+                    "WARN"
+                } else {
+                    "INFO"
+                }
+            });
+            let cols = TextLog::update_fields()
+                .with_many_text(text)
+                .with_many_level(level)
+                .columns_of_unit_batches()
+                .map_err(|e| ser("events/checks", e))?;
+            send("events/checks", &idx, cols.collect())?;
+        }
+        rec.flush_blocking().map_err(|e| err(e.to_string()))?;
+        let bytes = storage.drain_as_bytes().map_err(|e| err(e.to_string()))?;
+        drop(rec);
+        Ok(bytes)
+    }
+
+    /// Decodes a recording's bytes and summarises them.
+    pub fn summarize_bytes(bytes: &[u8], path: &Path) -> Result<RrdSummary> {
+        use re_log_encoding::DecoderApp;
+        use re_sdk::log::{Chunk, LogMsg};
+        let err = rr(path);
+        let mut s = RrdSummary {
+            bytes: bytes.len() as u64,
+            ..Default::default()
+        };
+        let mut entities = BTreeSet::new();
+        let mut timelines = BTreeSet::new();
+        for msg in DecoderApp::decode_lazy(std::io::BufReader::new(bytes)) {
+            let msg = msg.map_err(|e| err(format!("decoding: {e}")))?;
+            s.messages += 1;
+            if let LogMsg::ArrowMsg(_, arrow) = &msg {
+                let chunk = Chunk::from_arrow_msg(arrow).map_err(|e| err(format!("chunk: {e}")))?;
+                s.chunks += 1;
+                s.rows += chunk.num_rows();
+                entities.insert(chunk.entity_path().to_string());
+                for t in chunk.timelines().keys() {
+                    timelines.insert(t.to_string());
+                }
+            }
+        }
+        if s.messages == 0 {
+            return Err(err("no rerun messages (not an .rrd file?)".into()));
+        }
+        s.entity_paths = entities.into_iter().collect();
+        s.timelines = timelines.into_iter().collect();
+        Ok(s)
+    }
+
+    /// Reads a recording and summarises it.
+    pub fn read_rrd_summary(path: &Path) -> Result<RrdSummary> {
+        let bytes = std::fs::read(path).map_err(io(path))?;
+        summarize_bytes(&bytes, path)
+    }
+}
+
+#[cfg(feature = "rerun")]
+pub use imp::{read_rrd_summary, write_rrd};
+
+/// Whether this build can write rerun recordings (the `rerun` feature).
+pub const RERUN_ENABLED: bool = cfg!(feature = "rerun");
+
+/// `Ok` if this build can write `path` ([`RERUN_ENABLED`]), else
+/// [`ReplayError::RerunDisabled`], which says how to enable the feature: for a caller to fail
+/// before any expensive work.
+pub fn require_rerun(path: &Path) -> Result<()> {
+    if RERUN_ENABLED {
+        Ok(())
+    } else {
+        Err(ReplayError::RerunDisabled {
+            path: path.to_path_buf(),
+        })
+    }
+}
+
+/// Without the `rerun` feature: says how to enable it.
+#[cfg(not(feature = "rerun"))]
+pub fn write_rrd(_replay: &Replay, path: &Path) -> Result<RrdSummary> {
+    Err(ReplayError::RerunDisabled {
+        path: path.to_path_buf(),
+    })
+}
+
+/// Without the `rerun` feature: says how to enable it.
+#[cfg(not(feature = "rerun"))]
+pub fn read_rrd_summary(path: &Path) -> Result<RrdSummary> {
+    Err(ReplayError::RerunDisabled {
+        path: path.to_path_buf(),
+    })
+}
