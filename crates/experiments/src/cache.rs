@@ -7,6 +7,23 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{ExperimentError, Result};
 
+/// The revision of the reproduction pipeline's code, part of every cache key beside the crate
+/// version. Bump it whenever a change to planguard's code changes what a cached stage would
+/// compute (the simulator, the collectors, learning, the executor, the rows' protocol), so an
+/// output folder made by older code is recomputed instead of silently reused.
+///
+/// History: 1 = session 1's pipeline (keys without a code version); 2 = code version in the
+/// keys, maps of typical failures in the rows, the feature-group ablation.
+pub const PIPELINE_REVISION: u32 = 2;
+
+/// The code version that every cache key holds: `{"crate_version": .., "pipeline_revision": ..}`.
+pub(crate) fn code_version() -> serde_json::Value {
+    serde_json::json!({
+        "crate_version": env!("CARGO_PKG_VERSION"),
+        "pipeline_revision": PIPELINE_REVISION,
+    })
+}
+
 /// A cached value with the key (settings) it was computed from.
 #[derive(Serialize, Deserialize)]
 struct Entry<T> {

@@ -95,6 +95,10 @@ pub struct ReproduceConfig {
     pub recovery_retries: Option<u32>,
     /// Beyond the paper: online monitoring period in seconds (None: not run).
     pub monitor_period_s: Option<f64>,
+    /// Beyond the paper: the feature-group ablation. Ours (`main_demos`) learned again, from
+    /// a D_M and demos recorded with the other feature layout (with object perception when the
+    /// main plans read proprioception only), and run on the Table 1 executions of SeR and VeR.
+    pub feature_ablation: bool,
 }
 
 impl ReproduceConfig {
@@ -146,6 +150,7 @@ impl ReproduceConfig {
             baseline_lr: 0.05,
             recovery_retries: Some(2),
             monitor_period_s: Some(0.1),
+            feature_ablation: true,
         }
     }
 

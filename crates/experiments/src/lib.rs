@@ -22,6 +22,7 @@ mod config;
 mod error;
 mod pipeline;
 
+pub use cache::PIPELINE_REVISION;
 pub use config::{AssetPaths, ReproduceConfig};
 pub use error::{ExperimentError, Result};
 pub use pipeline::{rebuild_report, reproduce, RowResult};

@@ -5,9 +5,9 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use planguard_eval::{
-    write_report, ActionSegment, ConvergenceCurve, ErrorCount, MonitoringRow, NamedSeed,
-    ProbabilityTrace, Provenance, RecoveryRow, ReportFiles, RequestType, Results,
-    SegmentationTrace, StageTiming, Table1Row, Table2Row, Table3Row, TableRow,
+    write_report, AblationRow, ActionSegment, ConvergenceCurve, ErrorCount, MapFigure,
+    MonitoringRow, NamedSeed, ProbabilityTrace, Provenance, RecoveryRow, ReportFiles, RequestType,
+    Results, SegmentationTrace, StageTiming, Table1Row, Table2Row, Table3Row, TableRow,
 };
 use planguard_nn::{self as nn, Functional as _};
 use planguard_plan::bundle::FailureAwarePlan;
@@ -21,11 +21,11 @@ use planguard_plan::learn::{
     segment_episodes, ControllerChoice, LearnConfig,
 };
 use planguard_plan::teleop::{record_demos, DemoConfig};
-use planguard_sim::{ActionKind, EpisodeConfig, RobotModel, Scenario, Task};
+use planguard_sim::{ActionKind, EpisodeConfig, EpisodeRecord, RobotModel, Scenario, Task};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::cache;
+use crate::cache::{self, code_version, PIPELINE_REVISION};
 use crate::config::ReproduceConfig;
 use crate::error::{stage, ExperimentError, Result};
 
@@ -46,7 +46,17 @@ pub struct RowResult {
     pub monitoring: Option<MonitoringStats>,
     /// Probability traces of a failed and a successful execution (monitoring rows).
     pub probability: Vec<ProbabilityTrace>,
+    /// Top-down maps of typical failures (per failure reason) and of one success, drawn by the
+    /// simulator into `DIR/maps/` (rows run with maps); paths relative to `DIR`.
+    #[serde(default)]
+    pub maps: Vec<MapFigure>,
+    /// Remarks for the report's notes (e.g. why a row has no success map).
+    #[serde(default)]
+    pub notes: Vec<String>,
 }
+
+/// Executions drawn per failure reason in a row's maps.
+const MAPS_PER_REASON: usize = 2;
 
 struct Ctx<'a> {
     cfg: &'a ReproduceConfig,
@@ -91,18 +101,24 @@ impl Ctx<'_> {
         checker: &dyn ActionChecker,
         opts: ExecuteOptions,
         experiment: &str,
+        maps: bool,
     ) -> Result<RowResult> {
         let t0 = Instant::now();
         let path = self.out.join("rows").join(format!("{id}.json"));
         let key = serde_json::json!({
             "upstream": self.key, "row": id, "scenario": scenario.0, "task": task,
-            "options": opts,
+            "options": opts, "maps": maps,
         });
         let name = format!("run {id}");
         if let Some(r) = cache::load::<RowResult>(&path, &key)? {
-            self.done(&name, t0, true, &row_summary(&r.row));
-            return Ok(r);
+            // A row whose map files were deleted is run again (its maps need its records).
+            if r.maps.iter().all(|m| self.out.join(&m.path).is_file()) {
+                self.notes.extend(r.notes.iter().cloned());
+                self.done(&name, t0, true, &row_summary(&r.row));
+                return Ok(r);
+            }
         }
+        let opts = opts.keep_records(maps);
         self.say(&format!("[{name}] {} executions ...", opts.runs));
         let dt = opts.episode.world.control_dt();
         let threshold = self.cfg.fine_tune.threshold;
@@ -125,6 +141,13 @@ impl Ctx<'_> {
         } else {
             Vec::new()
         };
+        let (maps, notes) = if maps {
+            let (maps, note) =
+                self.draw_maps(id, experiment, &rep.traces, &rep.records, MAPS_PER_REASON)?;
+            (maps, note.into_iter().collect())
+        } else {
+            (Vec::new(), Vec::new())
+        };
         let r = RowResult {
             row: rep.row.clone(),
             errors,
@@ -133,11 +156,115 @@ impl Ctx<'_> {
             successful_recoveries: rep.successful_recoveries,
             monitoring: rep.monitoring.clone(),
             probability,
+            maps,
+            notes,
         };
         cache::store(&path, &key, &r)?;
+        self.notes.extend(r.notes.iter().cloned());
         self.done(&name, t0, false, &row_summary(&r.row));
         Ok(r)
     }
+}
+
+impl Ctx<'_> {
+    /// Draws the maps of a row's typical executions into `DIR/maps/<id>-<k>.svg`; returns the
+    /// figures and, when no execution could serve as the success map, a note saying so.
+    fn draw_maps(
+        &self,
+        id: &str,
+        experiment: &str,
+        traces: &[ExecutionTrace],
+        records: &[EpisodeRecord],
+        per_reason: usize,
+    ) -> Result<(Vec<MapFigure>, Option<String>)> {
+        let (picks, note) = typical_executions(traces, per_reason);
+        let mut maps = Vec::new();
+        for (k, (i, what)) in picks.into_iter().enumerate() {
+            let (t, rec) = (&traces[i], &records[i]);
+            let rel = PathBuf::from("maps").join(format!("{id}-{k}.svg"));
+            let path = self.out.join(&rel);
+            cache::mkdir(&self.out.join("maps"))?;
+            planguard_sim::write_map(std::slice::from_ref(rec), &self.robot, &path)
+                .map_err(stage(format!("writing map {}", path.display())))?;
+            maps.push(MapFigure {
+                caption: format!(
+                    "{experiment}, execution {} (seed {}): {what}",
+                    t.run, t.seed
+                ),
+                path: rel,
+            });
+        }
+        Ok((maps, note.map(|n| format!("{experiment}: {n}"))))
+    }
+}
+
+/// The executions a row's maps show: per supervisor failure reason of the executions' first
+/// true failure (most frequent reason first), the first `per_reason` executions; then one
+/// execution that completed the task (else one with no true failure, stopped by a false
+/// alarm). Returns (trace index, what it shows) and a note when no success could be shown.
+fn typical_executions(
+    traces: &[ExecutionTrace],
+    per_reason: usize,
+) -> (Vec<(usize, String)>, Option<String>) {
+    // reason -> per execution: (trace index, first truly failed action, its verdict)
+    type Firsts = Vec<(usize, String, bool)>;
+    let mut by_reason: BTreeMap<String, Firsts> = BTreeMap::new();
+    for (i, t) in traces.iter().enumerate() {
+        if let Some(c) = t.checks.iter().find(|c| !c.truth_success) {
+            let reason = c.truth_reason.clone().unwrap_or_else(|| "unknown".into());
+            by_reason
+                .entry(reason)
+                .or_default()
+                .push((i, c.action.clone(), c.verdict));
+        }
+    }
+    let mut reasons: Vec<(String, Firsts)> = by_reason.into_iter().collect();
+    // Most frequent first; ties by name (the map's order is already by name: deterministic).
+    reasons.sort_by(|a, b| b.1.len().cmp(&a.1.len()).then_with(|| a.0.cmp(&b.0)));
+    let n = traces.len();
+    let mut out = Vec::new();
+    for (reason, execs) in &reasons {
+        for (i, action, verdict) in execs.iter().take(per_reason) {
+            let judged = if *verdict {
+                "its detector judged it a success (missed failure, FN)"
+            } else {
+                "its detector caught it (TN)"
+            };
+            out.push((
+                *i,
+                format!(
+                    "typical failure `{reason}` (the first true failure in {} of {n} executions): `{action}` truly failed, {judged}.",
+                    execs.len()
+                ),
+            ));
+        }
+    }
+    let has_failure =
+        |t: &ExecutionTrace| t.physical_failures > 0 || t.checks.iter().any(|c| !c.truth_success);
+    let completed = traces.iter().position(|t| t.task_completed);
+    let clean = traces
+        .iter()
+        .position(|t| !has_failure(t) && !t.checks.is_empty());
+    let mut note = None;
+    match (completed, clean) {
+        (Some(i), _) => out.push((
+            i,
+            "success: every action truly succeeded and was judged so; the task completed.".into(),
+        )),
+        (None, Some(i)) => {
+            out.push((
+                i,
+                "no true failure, but a detector stopped it (false alarm, FP).".into(),
+            ));
+            note = Some(format!("no execution of {n} completed the task: the success map shows one stopped by a false alarm instead."));
+        }
+        (None, None) => {
+            note = Some(format!(
+                "every one of the {n} executions had a true failure: no success map."
+            ))
+        }
+    }
+    (out, note)
 }
 
 fn row_summary(r: &TableRow) -> String {
@@ -268,7 +395,12 @@ fn run(
         "loading task {}",
         cfg.assets.task8.display()
     )))?;
-    let key = serde_json::to_value(cfg).map_err(stage("settings key"))?;
+    // Every cache key holds the settings and the code version (crate version and pipeline
+    // revision), so folders made by other settings or older code are recomputed.
+    let key = serde_json::json!({
+        "settings": serde_json::to_value(cfg).map_err(stage("settings key"))?,
+        "code": code_version(),
+    });
     let mut cx = Ctx {
         cfg,
         out: out.clone(),
@@ -284,7 +416,7 @@ fn run(
     let t0 = Instant::now();
     let random_dir = out.join("data").join("random");
     let rkey = serde_json::json!({"episodes": cfg.random_episodes, "seed": seeds.random,
-        "scenario": cfg.assets.ser, "task": cfg.assets.task});
+        "scenario": cfg.assets.ser, "task": cfg.assets.task, "code": code_version()});
     cache::keyed_dir(&random_dir, &rkey)?;
     cx.say(&format!(
         "[collect D_M] {} random executions ...",
@@ -321,7 +453,7 @@ fn run(
             continue;
         }
         let dkey = serde_json::json!({"count": count, "seed": seeds.demos,
-            "scenario": cfg.assets.ser, "task": cfg.assets.task});
+            "scenario": cfg.assets.ser, "task": cfg.assets.task, "code": code_version()});
         cache::keyed_dir(dir, &dkey)?;
         let dcfg = DemoConfig {
             count: count as u64,
@@ -345,8 +477,20 @@ fn run(
 
     // 3. Plans: Ours(main) trains the Action Model and the Detect Model; the others reuse them.
     let main_n = cfg.main_demos;
-    let main_plan = learn_plan(&mut cx, &random_dir, &demos_dir, &task, main_n, None)?
-        .expect("the main plan either learns or errors");
+    let main_plan = learn_plan(
+        &mut cx,
+        &random_dir,
+        &demos_dir,
+        &task,
+        PlanSpec {
+            n: main_n,
+            id: format!("ours-{main_n}"),
+            name: format!("learn Ours ({main_n})"),
+            shared: None,
+            main: true,
+        },
+    )?
+    .expect("the main plan either learns or errors");
     let main_cache = out.join("plans").join(format!("ours-{main_n}.cache"));
     let am_dir = main_cache.join("action_model");
     let dm_dir = main_cache.join("detect_model");
@@ -360,8 +504,13 @@ fn run(
             &random_dir,
             &demos_dir,
             &task,
-            n,
-            Some((&am_dir, &dm_dir)),
+            PlanSpec {
+                n,
+                id: format!("ours-{n}"),
+                name: format!("learn Ours ({n})"),
+                shared: Some((&am_dir, &dm_dir)),
+                main: false,
+            },
         )? {
             plans.insert(n, p);
         }
@@ -431,11 +580,18 @@ fn run(
         } else {
             "planguard reproduction of the paper's experiments"
         },
-        Provenance::current(command_line, env!("CARGO_PKG_VERSION")),
+        Provenance::current(
+            command_line,
+            &format!(
+                "{} (pipeline revision {PIPELINE_REVISION})",
+                env!("CARGO_PKG_VERSION")
+            ),
+        ),
     );
     results.quick = cfg.quick;
     let mut errors: Vec<ErrorCount> = Vec::new();
     let mut main_ser: Option<RowResult> = None;
+    let mut main_rows: Vec<(RequestType, TableRow)> = Vec::new();
     for (req, scen, seed) in [
         (RequestType::SeR, &ser, seeds.ser),
         (RequestType::VeR, &ver, seeds.ver),
@@ -468,10 +624,15 @@ fn run(
                 checker,
                 opts.clone(),
                 &experiment,
+                approach == format!("Ours ({main_n})"),
             )?;
             errors.extend(r.errors.iter().cloned());
-            if req == RequestType::SeR && approach == format!("Ours ({main_n})") {
-                main_ser = Some(r.clone());
+            if approach == format!("Ours ({main_n})") {
+                results.traces.maps.extend(r.maps.iter().cloned());
+                main_rows.push((req, r.row.clone()));
+                if req == RequestType::SeR {
+                    main_ser = Some(r.clone());
+                }
             }
             results.upsert_table1(Table1Row {
                 approach,
@@ -495,6 +656,7 @@ fn run(
                 p.detectors(),
                 base_opts.clone().seed(seeds.ser),
                 &format!("Table 2 Ours ({n}) SeR"),
+                false,
             )?;
             errors.extend(r.errors.iter().cloned());
             r.row
@@ -525,6 +687,7 @@ fn run(
         plan8.detectors(),
         base_opts.clone().seed(seeds.task8),
         &format!("Table 3 Ours ({main_n}) {}", task8.name),
+        false,
     )?;
     errors.extend(r.errors.iter().cloned());
     results.table3 = Some(Table3Row {
@@ -544,6 +707,7 @@ fn run(
             main_plan.detectors(),
             base_opts.clone().seed(seeds.ser).recover(rec.clone()),
             &format!("Recovery {rec} Ours ({main_n}) SeR"),
+            false,
         )?;
         results.recovery.push(RecoveryRow {
             request: RequestType::SeR,
@@ -567,6 +731,7 @@ fn run(
                 window_s: 1.0,
             }),
             &format!("Online monitoring Ours ({main_n}) SeR"),
+            false,
         )?;
         if let Some(m) = &r.monitoring {
             results.monitoring.push(MonitoringRow {
@@ -582,6 +747,19 @@ fn run(
             });
         }
         results.traces.probability = r.probability.clone();
+    }
+    if cfg.feature_ablation {
+        let runs = AblationRuns {
+            ser: &ser,
+            ver: &ver,
+            task: &task,
+            controllers: &controllers,
+            base_opts: &base_opts,
+            seeds: &seeds,
+            op,
+            main_rows: &main_rows,
+        };
+        results.ablation = ablation(&mut cx, runs)?;
     }
 
     // 9. Figure 3.
@@ -670,7 +848,11 @@ fn notes(cfg: &ReproduceConfig, main_n: usize) -> Vec<String> {
         cfg.plan_demo_pool(),
         cfg.heldout_demos
     ));
-    v.push("Feature-group ablation (proprioception only vs with object perception): not run by `planguard reproduce` (it needs a second D_M and a second set of models).".into());
+    if cfg.feature_ablation {
+        v.push(format!("Feature-group ablation (beyond the paper): the Ours ({main_n}) rows of Table 1 against Ours ({main_n}) learned again, with its own Action Model and Detect Model, from a D_M and {main_n} demos recorded with the other feature layout (same seeds, so the same worlds); its detectors judge executions with the same controllers and execution seeds, in a world whose state vector has that layout."));
+    } else {
+        v.push("Feature-group ablation (proprioception only vs with object perception): not run (`feature_ablation` is off).".into());
+    }
     v
 }
 
@@ -713,23 +895,42 @@ impl Seeds {
     }
 }
 
-/// Learns (or reuses) the plan from the first `n` demos. `shared`: the Action Model and Detect
-/// Model to reuse (then the controllers are the scripted skills, unused: every row executes the
-/// main plan's controllers); `None` learns everything (the main plan). Returns `None` (with a
-/// note) when a non-main plan cannot be learned (e.g. its single demo failed).
+/// Which plan [`learn_plan`] learns.
+struct PlanSpec<'a> {
+    /// Demos used (the first `n`).
+    n: usize,
+    /// Folder name under `DIR/plans/` (`ours-5`, `ours-5-objects`).
+    id: String,
+    /// Stage name (`learn Ours (5)`).
+    name: String,
+    /// The Action Model and Detect Model to reuse; `None` trains both.
+    shared: Option<(&'a Path, &'a Path)>,
+    /// The main plan: its DMP controllers are learned (every row executes them) and a failure
+    /// is an error. Other plans get the scripted skills (unused) and a failure becomes a note.
+    main: bool,
+}
+
+/// Learns (or reuses) a plan from the first `spec.n` demos. Returns `None` (with a note) when a
+/// non-main plan cannot be learned (e.g. its single demo failed).
 fn learn_plan(
     cx: &mut Ctx<'_>,
     random: &Path,
     demos: &Path,
     task: &Task,
-    n: usize,
-    shared: Option<(&Path, &Path)>,
+    spec: PlanSpec<'_>,
 ) -> Result<Option<FailureAwarePlan>> {
+    let PlanSpec {
+        n,
+        id,
+        name,
+        shared,
+        main,
+    } = spec;
     let t0 = Instant::now();
-    let name = format!("learn Ours ({n})");
-    let dir = cx.out.join("plans").join(format!("ours-{n}"));
+    let dir = cx.out.join("plans").join(&id);
     let key_path = cache::key_file(&dir);
-    let key = serde_json::json!({"upstream": cx.key, "demos": n, "shared": shared.is_some()});
+    let key = serde_json::json!({"upstream": cx.key, "demos": n, "shared": shared.is_some(),
+        "main": main, "random": random, "demo_dir": demos});
     if cache::load::<()>(&key_path, &key)?.is_some() {
         if let Ok(p) = FailureAwarePlan::load(&dir) {
             cx.done(&name, t0, true, &format!("{}", dir.display()));
@@ -738,6 +939,9 @@ fn learn_plan(
     }
     cx.say(&format!("[{name}] learning from {n} demos ..."));
     let mut lc = LearnConfig::new(random, demos, task.clone(), &dir, cx.robot.clone());
+    // The learning checkpoints of other settings or older code are removed (an interrupted
+    // run with the same key resumes from them).
+    cache::keyed_dir(&lc.cache_dir(), &key)?;
     lc.demos_used = Some(n);
     lc.seed = cx.cfg.seed;
     lc.action = cx.cfg.action.clone();
@@ -746,6 +950,8 @@ fn learn_plan(
     if let Some((am, dm)) = shared {
         lc.action_model = Some(am.to_path_buf());
         lc.detect_model = Some(dm.to_path_buf());
+    }
+    if !main {
         lc.controllers = ControllerChoice::Scripted;
     }
     let mut lines = Vec::new();
@@ -768,8 +974,8 @@ fn learn_plan(
             cx.done(&name, t0, false, &format!("{}", dir.display()));
             Ok(Some(r.plan))
         }
-        Err(e) if shared.is_some() => {
-            let msg = format!("Ours ({n}) not run: learning failed: {e}");
+        Err(e) if !main => {
+            let msg = format!("{name}: not run: learning failed: {e}");
             cx.say(&msg);
             cx.notes.push(msg);
             cx.done(&name, t0, false, "failed");
@@ -777,6 +983,150 @@ fn learn_plan(
         }
         Err(e) => Err(stage(name)(e)),
     }
+}
+
+/// What the feature-group ablation runs on: the main plan's world, controllers and rows.
+struct AblationRuns<'a> {
+    ser: &'a (PathBuf, Scenario),
+    ver: &'a (PathBuf, Scenario),
+    task: &'a Task,
+    controllers: &'a Controllers,
+    base_opts: &'a ExecuteOptions,
+    seeds: &'a Seeds,
+    /// The main plans' object-perception setting.
+    op: bool,
+    /// The main plan's Table 1 rows per request type.
+    main_rows: &'a [(RequestType, TableRow)],
+}
+
+/// The feature groups a plan with object perception `op` reads, as the report names them.
+fn features_label(op: bool) -> &'static str {
+    if op {
+        "proprioception + object perception"
+    } else {
+        "proprioception only"
+    }
+}
+
+/// Beyond the paper: the feature-group ablation. D_M and the main plan's demos are recorded
+/// again with the other feature layout (same seeds, so the same worlds), Ours (main) is learned
+/// from them (its own Action Model and Detect Model), and its detectors judge the Table 1
+/// executions (same controllers, same execution seeds). Returns the main rows and the
+/// ablation rows, per request type; a plan that cannot be learned leaves a note.
+fn ablation(cx: &mut Ctx<'_>, a: AblationRuns<'_>) -> Result<Vec<AblationRow>> {
+    let cfg = cx.cfg;
+    let main_n = cfg.main_demos;
+    let other = !a.op;
+    let tag = if other { "objects" } else { "proprio" };
+    let label = features_label(other);
+    let t0 = Instant::now();
+    let ecfg = cx.episode_cfg(other);
+    let data = cx.out.join("data");
+    let random_dir = data.join(format!("random-{tag}"));
+    let demos_dir = data.join(format!("demos-{tag}"));
+    cx.say(&format!(
+        "[ablation data] {} random executions and {main_n} demos with {label} ...",
+        cfg.random_episodes
+    ));
+    let rkey = serde_json::json!({"episodes": cfg.random_episodes, "seed": a.seeds.random,
+        "scenario": cfg.assets.ser, "task": cfg.assets.task, "object_perception": other,
+        "code": code_version()});
+    cache::keyed_dir(&random_dir, &rkey)?;
+    let ccfg = CollectConfig {
+        episodes: cfg.random_episodes,
+        seed: a.seeds.random,
+        jobs: cfg.jobs,
+        episode: ecfg.clone(),
+        scenario_file: Some(cfg.assets.ser.clone()),
+        task_file: Some(cfg.assets.task.clone()),
+        ..CollectConfig::default()
+    };
+    let rep = collect(&cx.robot, &a.ser.1, a.task, &random_dir, &ccfg, &|_, _| {})
+        .map_err(stage(format!("ablation: collect D_M with {label}")))?;
+    let dkey = serde_json::json!({"count": main_n, "seed": a.seeds.demos,
+        "scenario": cfg.assets.ser, "task": cfg.assets.task, "object_perception": other,
+        "code": code_version()});
+    cache::keyed_dir(&demos_dir, &dkey)?;
+    let dcfg = DemoConfig {
+        count: main_n as u64,
+        seed: a.seeds.demos,
+        jobs: cfg.jobs,
+        episode: ecfg.clone(),
+        scenario_file: Some(cfg.assets.ser.clone()),
+        task_file: Some(cfg.assets.task.clone()),
+    };
+    let d = record_demos(&cx.robot, &a.ser.1, a.task, &demos_dir, &dcfg, &|_, _| {})
+        .map_err(stage(format!("ablation: record demos with {label}")))?;
+    cx.done(
+        "ablation data",
+        t0,
+        rep.written == 0 && d.written == 0,
+        &format!(
+            "{} random executions, {} demos ({} successful), {label}",
+            rep.episodes, d.episodes, d.successful_demos
+        ),
+    );
+    let Some(plan) = learn_plan(
+        cx,
+        &random_dir,
+        &demos_dir,
+        a.task,
+        PlanSpec {
+            n: main_n,
+            id: format!("ours-{main_n}-{tag}"),
+            name: format!("learn Ours ({main_n}) {label}"),
+            shared: None,
+            main: false,
+        },
+    )?
+    else {
+        return Ok(Vec::new());
+    };
+    if plan.manifest().object_perception != other {
+        return Err(ExperimentError::Stage {
+            stage: "ablation".into(),
+            message: format!(
+                "the plan learned from {} reads object perception {}, expected {other}",
+                demos_dir.display(),
+                plan.manifest().object_perception
+            ),
+        });
+    }
+    let mut rows = Vec::new();
+    for (req, scen, seed) in [
+        (RequestType::SeR, a.ser, a.seeds.ser),
+        (RequestType::VeR, a.ver, a.seeds.ver),
+    ] {
+        let Some((_, main_row)) = a.main_rows.iter().find(|(r, _)| *r == req) else {
+            continue;
+        };
+        let r = cx.row(
+            &format!(
+                "ablation-ours-{main_n}-{tag}-{}",
+                req.label().to_lowercase()
+            ),
+            scen,
+            a.task,
+            a.controllers,
+            plan.detectors(),
+            a.base_opts.clone().seed(seed).episode(ecfg.clone()),
+            &format!("Ablation Ours ({main_n}) {label} {req}"),
+            false,
+        )?;
+        rows.push(AblationRow {
+            features: features_label(a.op).into(),
+            request: req,
+            demos: main_n as u32,
+            row: main_row.clone(),
+        });
+        rows.push(AblationRow {
+            features: label.into(),
+            request: req,
+            demos: main_n as u32,
+            row: r.row,
+        });
+    }
+    Ok(rows)
 }
 
 /// The action fragments of each demo.
@@ -1064,5 +1414,23 @@ pub fn rebuild_report(results: &Path, out: &Path) -> Result<ReportFiles> {
     }
     let r = Results::load(results)?;
     cache::mkdir(out)?;
+    // Relative map paths are relative to the results' folder: copy those maps into `out`, so
+    // the report there (and a later rebuild in it) finds them.
+    let from = results.parent().unwrap_or(Path::new(""));
+    let same = |a: &Path, b: &Path| match (a.canonicalize(), b.canonicalize()) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => false,
+    };
+    if !same(from, out) {
+        for m in r.traces.maps.iter().filter(|m| m.path.is_relative()) {
+            let src = from.join(&m.path);
+            let bytes = std::fs::read(&src).map_err(|source| ExperimentError::Io {
+                action: "reading map",
+                path: src.clone(),
+                source,
+            })?;
+            cache::write_atomic(&out.join(&m.path), &bytes)?;
+        }
+    }
     Ok(write_report(&r, out)?)
 }

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use planguard_eval::Results;
 use planguard_experiments::{
-    rebuild_report, reproduce, AssetPaths, ExperimentError, ReproduceConfig,
+    rebuild_report, reproduce, AssetPaths, ExperimentError, ReproduceConfig, PIPELINE_REVISION,
 };
 
 fn root() -> PathBuf {
@@ -67,6 +67,48 @@ fn tiny_run_writes_every_table_and_a_rerun_reuses_the_cache() {
     assert!(files.html.is_file());
     assert!(lines.iter().any(|l| l.starts_with("[collect D_M]")));
 
+    // Maps of typical failures (and one success) of the main rows, drawn by the simulator.
+    assert!(!r1.traces.maps.is_empty(), "no maps: {:?}", r1.notes);
+    for m in &r1.traces.maps {
+        let p = out.join(&m.path);
+        let svg = std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+        assert!(
+            svg.starts_with("<svg") && svg.contains("start"),
+            "{}",
+            p.display()
+        );
+        assert!(m.caption.starts_with("Table 1 Ours (2)"), "{}", m.caption);
+    }
+    assert!(files.figures.iter().any(|f| f.ends_with("map_0.svg")));
+    assert!(md.contains("Top-down map: Table 1 Ours (2)"));
+
+    // The feature-group ablation: Ours (2) proprioception only (the Table 1 rows) against
+    // Ours (2) learned with object perception, SeR and VeR.
+    let feats: Vec<(&str, &str)> = r1
+        .ablation
+        .iter()
+        .map(|a| (a.features.as_str(), a.request.label()))
+        .collect();
+    assert_eq!(
+        feats,
+        vec![
+            ("proprioception only", "SeR"),
+            ("proprioception + object perception", "SeR"),
+            ("proprioception only", "VeR"),
+            ("proprioception + object perception", "VeR"),
+        ],
+        "{:?}",
+        r1.notes
+    );
+    let main_ser = r1
+        .table1
+        .iter()
+        .find(|t| t.approach == "Ours (2)" && t.request.label() == "SeR")
+        .unwrap();
+    assert_eq!(r1.ablation[0].row, main_ser.row);
+    assert_eq!(r1.ablation[1].row.executions, 2);
+    assert!(out.join("plans/ours-2-objects/plan.json").is_file());
+
     // Rerun: everything from the cache, identical results apart from timings.
     let (r2, _) = reproduce(&cfg, vec!["test".into()], &mut |_| {}).expect("rerun");
     assert!(
@@ -87,12 +129,45 @@ fn tiny_run_writes_every_table_and_a_rerun_reuses_the_cache() {
         panic!("rerun differs: {d:?}");
     }
 
-    // `planguard report` rebuilds the same report elsewhere.
+    // `planguard report` rebuilds the same report elsewhere (the maps are copied along).
     let out2 = tmp("tiny-report");
     let f2 = rebuild_report(&files.results_json, &out2).unwrap();
     assert_eq!(
         std::fs::read_to_string(&f2.results_json).unwrap(),
         std::fs::read_to_string(&files.results_json).unwrap()
+    );
+    assert_eq!(
+        std::fs::read_to_string(&f2.html).unwrap(),
+        std::fs::read_to_string(&files.html).unwrap()
+    );
+    assert!(out2.join(&r1.traces.maps[0].path).is_file());
+
+    // A row cached by another pipeline revision (older code) is recomputed, not reused; so is
+    // a row whose map files were deleted. Everything else still comes from the cache.
+    let noft = out.join("rows").join("table1-ours-noft-ser.json");
+    let text = std::fs::read_to_string(&noft).unwrap();
+    let rev = format!("\"pipeline_revision\": {PIPELINE_REVISION}");
+    assert!(text.contains(&rev), "the key holds the code version");
+    std::fs::write(&noft, text.replace(&rev, "\"pipeline_revision\": 0")).unwrap();
+    std::fs::remove_file(out.join(&r1.traces.maps[0].path)).unwrap();
+    let (r3, _) = reproduce(&cfg, vec!["test".into()], &mut |_| {}).expect("rerun");
+    let recomputed: Vec<&str> = r3
+        .provenance
+        .stages
+        .iter()
+        .filter(|s| !s.cached && s.name != "report")
+        .map(|s| s.name.as_str())
+        .collect();
+    assert_eq!(
+        recomputed,
+        vec!["run table1-ours-noft-ser", "run table1-ours-2-ser"],
+        "only the stale row and the row with a missing map"
+    );
+    assert!(out.join(&r1.traces.maps[0].path).is_file());
+    assert_eq!(
+        without_timings(r3).to_json(),
+        a,
+        "same results after recomputing"
     );
 
     // A corrupt cached row is a clear error naming the file.
