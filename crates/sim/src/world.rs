@@ -321,6 +321,27 @@ fn to_pose(t: &Iso3) -> Pose {
     )
 }
 
+/// `next` with its rotation quaternion on the same side as `current`'s (q and -q are the same
+/// rotation). Why: rapier derives a kinematic body's velocity from `next * current^-1` through
+/// `to_scaled_axis`, which does not take the shortest way: when [`to_pose`]'s matrix-to-quaternion
+/// conversion switches branch between two nearly equal rotations (it does at some headings of
+/// a top-down gripper), the palm was given a spurious ~2 pi turn in one substep (~1500 rad/s),
+/// which threw a held cube out of the fingers at 2-4 m/s (measured: most drops of the learned
+/// transport in SeR happened at one heading of the turn away from TableA).
+fn continuous_pose(current: &Pose, mut next: Pose) -> Pose {
+    if current.rotation.dot(next.rotation) < 0.0 {
+        next.rotation = -next.rotation;
+    }
+    next
+}
+
+/// Sets a kinematic body's next pose, keeping its rotation quaternion continuous
+/// (see [`continuous_pose`]).
+fn set_kinematic_target(body: &mut RigidBody, next: Pose) {
+    let next = continuous_pose(body.position(), next);
+    body.set_next_kinematic_position(next);
+}
+
 fn v3f(v: Vec3) -> V3 {
     [f64::from(v.x), f64::from(v.y), f64::from(v.z)]
 }
@@ -657,7 +678,7 @@ impl World {
                     crate::math::add(spec.origin_xyz, scale(spec.axis, *q)),
                 );
                 let pose = to_pose(&g.mul(&local));
-                self.phys.bodies[self.fingers[k]].set_next_kinematic_position(pose);
+                set_kinematic_target(&mut self.phys.bodies[self.fingers[k]], pose);
             }
         }
     }
@@ -805,7 +826,7 @@ impl World {
                 * (2.0 * std::f64::consts::PI * ph.vibration_hz * self.time).sin();
             let g =
                 Self::gripper_world(&self.model, &self.draw, &self.base, z, self.torso, &self.q);
-            self.phys.bodies[self.palm].set_next_kinematic_position(to_pose(&g));
+            set_kinematic_target(&mut self.phys.bodies[self.palm], to_pose(&g));
             self.update_finger_mode(&g, dt);
             if !self.fingers_kinematic {
                 self.apply_gripper();

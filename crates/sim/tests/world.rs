@@ -353,3 +353,67 @@ fn corrupt_draw_is_an_error_naming_the_field() {
     d.tables[1].width = -1.0;
     assert!(World::new(m, d, WorldConfig::default()).is_err());
 }
+
+#[test]
+fn regression_palm_quaternion_flip_threw_the_held_cube() {
+    // A held cube carried through a full in-place turn of the base. Over a full turn the palm's
+    // rotation quaternion, converted afresh from its matrix every substep, must change sign at
+    // least once; rapier then gave the kinematic palm a spurious ~2 pi turn in one substep and
+    // the cube was thrown out of the fingers at 2-4 m/s (most drops of the learned transport).
+    let (s, _, m) = setup();
+    let mut d = clean_draw(&s, 1.0);
+    d.start = Pose2 {
+        x: 1.26,
+        y: 0.0,
+        yaw: 0.0,
+    };
+    let mut w = World::new(m.clone(), d.clone(), WorldConfig::default()).unwrap();
+    let c = &d.cubes[0];
+    let grasp = |dz: f64| {
+        let target = Iso3::new(
+            robot::top_down(std::f64::consts::FRAC_PI_2),
+            [c.x - 1.26, c.y, c.z + 0.005 + dz],
+        );
+        let (q, err) = m.ik(WORK_TORSO, &target, &STOW_ARM, &STOW_ARM);
+        assert!(err < 1e-3, "ik error {err}");
+        q
+    };
+    let (above, at, lifted) = (grasp(0.15), grasp(0.0), grasp(0.15));
+    let close = GripperCommand::Close { force: 20.0 };
+    for (goal, gripper, n) in [
+        (above, GripperCommand::Open, 200),
+        (at, GripperCommand::Open, 150),
+        (at, close, 60),
+        (lifted, close, 150),
+    ] {
+        let mut cmd = RobotCommand::hold(WORK_TORSO, goal);
+        cmd.gripper = gripper;
+        for _ in 0..n {
+            w.step(&cmd).unwrap();
+        }
+    }
+    assert!(w.truth().cube("cube1").unwrap().held(), "cube not lifted");
+    // One full turn at 0.5 rad/s (about 12.6 s), then stop.
+    let mut cmd = RobotCommand::hold(WORK_TORSO, lifted);
+    cmd.gripper = close;
+    cmd.base_omega = 0.5;
+    let (mut top_speed, mut turned) = (0.0f64, 0.0f64);
+    for k in 0..760 {
+        if k == 660 {
+            cmd.base_omega = 0.0;
+        }
+        w.step(&cmd).unwrap();
+        let t = w.truth();
+        turned += t.base_twist[1] * w.config().control_dt();
+        top_speed = top_speed.max(t.cube("cube1").unwrap().speed());
+    }
+    assert!(
+        turned > std::f64::consts::TAU,
+        "turned only {turned:.2} rad"
+    );
+    let t = w.truth();
+    let cube = t.cube("cube1").unwrap();
+    // 0.5 rad/s at about 0.6 m gives 0.3 m/s; a thrown cube flies at metres per second.
+    assert!(top_speed < 0.6, "cube thrown at {top_speed:.2} m/s");
+    assert!(cube.held(), "cube lost during the turn: {cube:?}");
+}
