@@ -126,9 +126,13 @@ fn make_figures(results: &Results, dir: &Path) -> Result<Vec<Figure>, EvalError>
         let file = format!("probability_{i}.svg");
         figs.push(Figure {
             caption: format!(
-                "Detector probability trace ({} execution): {}. Background green/red = the \
-                 action truly succeeded/failed; dashed red = threshold.",
-                if p.failed { "failed" } else { "successful" },
+                "Detector probability trace ({}): {}. Background green/red = the action \
+                 truly succeeded/failed; dashed red = threshold.",
+                if p.failed {
+                    "an execution with a true failure"
+                } else {
+                    "an execution without a true failure"
+                },
                 p.title
             ),
             svg: plots::probability_svg(p, &file)?,

@@ -137,7 +137,11 @@ impl Ctx<'_> {
             e.experiment = experiment.to_string();
         }
         let probability = if rep.monitoring.is_some() {
-            probability_traces(&rep.traces, dt, threshold)
+            probability_traces(experiment, &rep.traces, dt, threshold, false)
+        } else if maps {
+            // A completed execution's end checks: the report's success trace when the
+            // monitoring row has no completed execution.
+            probability_traces(experiment, &rep.traces, dt, threshold, true)
         } else {
             Vec::new()
         };
@@ -283,9 +287,19 @@ fn row_summary(r: &TableRow) -> String {
     )
 }
 
-/// Probability traces of the first execution with a physical failure and the first completed
-/// one (online checks plus the end checks, in time order).
-fn probability_traces(traces: &[ExecutionTrace], dt: f64, threshold: f64) -> Vec<ProbabilityTrace> {
+/// Marks the title of a probability trace whose execution completed the task.
+const COMPLETED: &str = "task completed";
+
+/// Probability traces of the first execution with a true failure and the first completed one
+/// (else one without a true failure, stopped by a false alarm): online checks plus the end
+/// checks, in time order. With `completed_only`, just the completed one, if any.
+fn probability_traces(
+    experiment: &str,
+    traces: &[ExecutionTrace],
+    dt: f64,
+    threshold: f64,
+    completed_only: bool,
+) -> Vec<ProbabilityTrace> {
     let mut out = Vec::new();
     // An execution with a true failure (physical, or an action the supervisor failed); a
     // completed one, else one without any true failure (stopped by a false alarm).
@@ -293,21 +307,23 @@ fn probability_traces(traces: &[ExecutionTrace], dt: f64, threshold: f64) -> Vec
         |t: &ExecutionTrace| t.physical_failures > 0 || t.checks.iter().any(|c| !c.truth_success);
     let failed = traces
         .iter()
-        .find(|t| has_failure(t) && !t.checks.is_empty());
+        .find(|t| !completed_only && has_failure(t) && !t.checks.is_empty());
     let ok = traces
         .iter()
         .find(|t| t.task_completed && !t.checks.is_empty())
         .or_else(|| {
             traces
                 .iter()
-                .find(|t| !has_failure(t) && !t.checks.is_empty())
+                .find(|t| !completed_only && !has_failure(t) && !t.checks.is_empty())
         });
     for (t, is_failed) in [(failed, true), (ok, false)] {
         let Some(t) = t else { continue };
         let what = if is_failed {
             "an action truly failed"
+        } else if t.task_completed && completed_only {
+            "task completed; end-of-action checks only"
         } else if t.task_completed {
-            "task completed"
+            COMPLETED
         } else {
             "no true failure; stopped by a false alarm"
         };
@@ -326,7 +342,7 @@ fn probability_traces(traces: &[ExecutionTrace], dt: f64, threshold: f64) -> Vec
             })
             .collect();
         out.push(ProbabilityTrace {
-            title: format!("execution {} ({what})", t.run),
+            title: format!("{experiment}, execution {} ({what})", t.run),
             failed: is_failed,
             times: checks.iter().map(|c| c.time).collect(),
             probability: checks
@@ -592,6 +608,7 @@ fn run(
     let mut errors: Vec<ErrorCount> = Vec::new();
     let mut main_ser: Option<RowResult> = None;
     let mut main_rows: Vec<(RequestType, TableRow)> = Vec::new();
+    let mut main_completed: Vec<ProbabilityTrace> = Vec::new();
     for (req, scen, seed) in [
         (RequestType::SeR, &ser, seeds.ser),
         (RequestType::VeR, &ver, seeds.ver),
@@ -629,6 +646,7 @@ fn run(
             errors.extend(r.errors.iter().cloned());
             if approach == format!("Ours ({main_n})") {
                 results.traces.maps.extend(r.maps.iter().cloned());
+                main_completed.extend(r.probability.iter().cloned());
                 main_rows.push((req, r.row.clone()));
                 if req == RequestType::SeR {
                     main_ser = Some(r.clone());
@@ -747,6 +765,18 @@ fn run(
             });
         }
         results.traces.probability = r.probability.clone();
+    }
+    // A successful execution's trace: the monitoring row's completed one, else the end checks
+    // of a completed Table 1 execution of the main plan (the false-alarm trace, if any, stays).
+    if !results
+        .traces
+        .probability
+        .iter()
+        .any(|p| !p.failed && p.title.contains(COMPLETED))
+    {
+        if let Some(p) = main_completed.first() {
+            results.traces.probability.push(p.clone());
+        }
     }
     if cfg.feature_ablation {
         let runs = AblationRuns {
@@ -1433,4 +1463,135 @@ pub fn rebuild_report(results: &Path, out: &Path) -> Result<ReportFiles> {
         }
     }
     Ok(write_report(&r, out)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use planguard_eval::Judgement;
+    use planguard_plan::executor::{CheckRecord, StopReason};
+
+    fn check(action: &str, i: usize, verdict: bool, truth: Option<&str>) -> CheckRecord {
+        CheckRecord {
+            action: action.into(),
+            index: i,
+            attempt: 0,
+            kind: [
+                ActionKind::Move,
+                ActionKind::Pick,
+                ActionKind::Transport,
+                ActionKind::Place,
+            ][i],
+            verdict,
+            probability: if verdict { 0.9 } else { 0.1 },
+            truth_success: truth.is_none(),
+            truth_reason: truth.map(str::to_string),
+            judgement: Judgement::classify(verdict, truth.is_none()),
+            online: false,
+            time: 10.0 * (i + 1) as f64,
+            physical_failure_at: None,
+            steps: (500 * i, 500 * (i + 1)),
+        }
+    }
+
+    fn trace(run: usize, checks: Vec<CheckRecord>, completed: bool) -> ExecutionTrace {
+        ExecutionTrace {
+            run,
+            seed: 100 + run as u64,
+            physical_failures: checks.iter().filter(|c| !c.truth_success).count() as u32,
+            checks,
+            stop: if completed {
+                StopReason::Completed
+            } else {
+                StopReason::DetectedFailure
+            },
+            task_completed: completed,
+            retries: 0,
+            successful_retries: 0,
+            sim_seconds: 40.0,
+            monitored_seconds: 0.0,
+            invalid: None,
+        }
+    }
+
+    fn traces() -> Vec<ExecutionTrace> {
+        let ok = |a, i| check(a, i, true, None);
+        vec![
+            // slipped in transport, missed by the detector (FN), stopped later
+            trace(
+                0,
+                vec![
+                    ok("move", 0),
+                    ok("pick", 1),
+                    check("transport", 2, true, Some("slipped")),
+                    check("place", 3, false, Some("not_held")),
+                ],
+                false,
+            ),
+            // missed grasp, caught (TN)
+            trace(
+                1,
+                vec![ok("move", 0), check("pick", 1, false, Some("missed"))],
+                false,
+            ),
+            // slipped again, caught
+            trace(
+                2,
+                vec![
+                    ok("move", 0),
+                    ok("pick", 1),
+                    check("transport", 2, false, Some("slipped")),
+                ],
+                false,
+            ),
+            // completed
+            trace(
+                3,
+                vec![
+                    ok("move", 0),
+                    ok("pick", 1),
+                    ok("transport", 2),
+                    ok("place", 3),
+                ],
+                true,
+            ),
+        ]
+    }
+
+    #[test]
+    fn typical_executions_are_per_first_failure_reason_most_frequent_first_then_a_success() {
+        let t = traces();
+        let (picks, note) = typical_executions(&t, 1);
+        let idx: Vec<usize> = picks.iter().map(|p| p.0).collect();
+        assert_eq!(idx, vec![0, 1, 3], "{picks:?}");
+        assert!(picks[0].1.contains("`slipped`") && picks[0].1.contains("2 of 4"));
+        assert!(picks[0].1.contains("FN"), "{}", picks[0].1);
+        assert!(picks[1].1.contains("`missed`") && picks[1].1.contains("TN"));
+        assert!(picks[2].1.starts_with("success"));
+        assert_eq!(note, None);
+        let (picks, _) = typical_executions(&t, 2);
+        let idx: Vec<usize> = picks.iter().map(|p| p.0).collect();
+        assert_eq!(idx, vec![0, 2, 1, 3]);
+        // Without any success: the note says so.
+        let (picks, note) = typical_executions(&t[..3], 1);
+        assert_eq!(picks.len(), 2);
+        assert!(note.unwrap().contains("no success map"));
+    }
+
+    #[test]
+    fn probability_traces_show_a_failure_and_a_completed_execution() {
+        let t = traces();
+        let p = probability_traces("Row", &t, 0.02, 0.5, false);
+        assert_eq!(p.len(), 2);
+        assert!(p[0].failed && p[0].title.starts_with("Row, execution 0"));
+        assert!(!p[1].failed && p[1].title.contains(COMPLETED));
+        assert_eq!(p[1].times, vec![10.0, 20.0, 30.0, 40.0]);
+        assert_eq!(p[1].segments.len(), 4);
+        assert_eq!(p[1].segments[1].start, 10.0);
+        // Completed only: just execution 3; none when nothing completed.
+        let c = probability_traces("Row", &t, 0.02, 0.5, true);
+        assert_eq!(c.len(), 1);
+        assert!(c[0].title.contains("execution 3") && c[0].title.contains(COMPLETED));
+        assert!(probability_traces("Row", &t[..3], 0.02, 0.5, true).is_empty());
+    }
 }

@@ -80,6 +80,30 @@ fn tiny_run_writes_every_table_and_a_rerun_reuses_the_cache() {
         assert!(m.caption.starts_with("Table 1 Ours (2)"), "{}", m.caption);
     }
     assert!(files.figures.iter().any(|f| f.ends_with("map_0.svg")));
+
+    // The HTML page stands alone: every figure embedded as a data: URI, no external
+    // reference, every table there.
+    let html = std::fs::read_to_string(&files.html).unwrap();
+    for f in &files.figures {
+        let name = f.file_name().unwrap().to_string_lossy();
+        assert!(
+            html.contains(&format!("alt=\"{name}\" src=\"data:image/svg+xml;base64,")),
+            "{name} not embedded"
+        );
+    }
+    let lower = html.to_lowercase();
+    for bad in ["http://", "https://", "<script", "<link", "url(", "@import"] {
+        assert!(!lower.contains(bad), "index.html contains {bad}");
+    }
+    for h in [
+        "Table 1 (RQ1)",
+        "Table 2 (RQ2)",
+        "Table 3 (RQ3)",
+        "Feature-group ablation",
+    ] {
+        assert!(html.contains(h), "index.html lacks {h}");
+    }
+    assert!(html.matches("<table").count() >= 8, "tables missing");
     assert!(md.contains("Top-down map: Table 1 Ours (2)"));
 
     // The feature-group ablation: Ours (2) proprioception only (the Table 1 rows) against
