@@ -19,6 +19,10 @@
 //!   failure (the supervisor's `lost_at` / `collision_at`) to the alarm and the false alarms per
 //!   action-second are measured.
 //!
+//! For maps and debugging, [`ExecuteOptions::keep_records`] keeps each execution's simulator
+//! record (true base and cube paths, the drawn scene) in [`ExecutionReport::records`]; keeping
+//! them changes no verdict.
+//!
 //! Executions run in parallel over rayon's global pool; each depends only on
 //! `(options.seed, run index)`, so results are the same bit for bit whatever the thread count.
 
