@@ -100,6 +100,19 @@ pub struct LearnArgs {
     /// of each kind from the random executions (0 = the paper: demos only).
     #[arg(long, default_value_t = 0)]
     dm_fragments: usize,
+    /// Detectors, beyond the paper: what they see of the state. `raw` = the paper; `relative` =
+    /// localisation and odometry poses relative to the window's last row (so where the tables
+    /// stand does not matter); `no-pose` = those poses not seen at all. Also used by the MAML
+    /// pre-training this command runs.
+    #[arg(long, default_value = "raw")]
+    detector_view: planguard_plan::learn::DetectorView,
+    /// Detectors, beyond the paper: share of the negatives' loss given to the end stages of
+    /// failed fragments of the detector's action (0 = plain class balance, the paper).
+    #[arg(long, default_value_t = 0.0)]
+    failed_share: f64,
+    /// Detectors: fine-tuning SGD rate (default: the Detect Model's MAML inner rate).
+    #[arg(long)]
+    fine_tune_lr: Option<f64>,
     /// Do not train online monitors (beyond the paper).
     #[arg(long)]
     no_monitors: bool,
@@ -259,7 +272,9 @@ pub fn run_learn(a: LearnArgs) -> anyhow::Result<()> {
         threshold: a.threshold,
         crops: a.crops,
         dm_fragments: a.dm_fragments,
-        ..Default::default()
+        view: a.detector_view,
+        failed_share: a.failed_share,
+        lr: a.fine_tune_lr,
     };
     if a.scripted_controllers {
         cfg.controllers = ControllerChoice::Scripted;

@@ -8,6 +8,7 @@ use crate::layers::{softmax_last, Functional};
 use crate::params::{axpy, value_and_grad, ParamSet};
 use crate::rng::Rng;
 use crate::stages::{stage_windows, windows_tensor, Fragment, Stage};
+use crate::view::InputView;
 use candle_core::{DType, Device, Tensor};
 use serde::{Deserialize, Serialize};
 
@@ -44,6 +45,74 @@ pub fn fine_tune_set(
         }
     }
     Ok(out)
+}
+
+/// Which part of a fine-tuning set a window belongs to (see [`fine_tune_set_grouped`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum WindowGroup {
+    /// End stage of a successful fragment of the detector's action.
+    Positive,
+    /// End stage of a *failed* fragment of the detector's action: the negatives a detector
+    /// exists for, and the rarest.
+    FailedEnd,
+    /// Every other negative (start and middle stages, other actions).
+    Other,
+}
+
+/// [`fine_tune_set`] with each window's [`WindowGroup`] (same windows, same order, same
+/// random draws).
+pub fn fine_tune_set_grouped(
+    fragments: &[Fragment],
+    action: usize,
+    window_len: usize,
+    crops: usize,
+    rng: &mut Rng,
+) -> Result<Vec<(LabeledWindow, WindowGroup)>> {
+    let mut out = Vec::new();
+    for f in fragments {
+        for st in Stage::ALL {
+            let group = match (f.action == action && st == Stage::End, f.success) {
+                (true, true) => WindowGroup::Positive,
+                (true, false) => WindowGroup::FailedEnd,
+                _ => WindowGroup::Other,
+            };
+            for w in stage_windows(&f.seq, st, window_len, crops.max(1), rng)? {
+                out.push((
+                    LabeledWindow {
+                        window: w,
+                        success: group == WindowGroup::Positive,
+                    },
+                    group,
+                ));
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Per-window loss weights: positives share half of the loss; the negatives the other half, of
+/// which the [`WindowGroup::FailedEnd`] windows get `failed_share` (if there are any; 0 gives
+/// the plain class-balanced weights of [`fine_tune`]).
+pub fn group_weights(groups: &[WindowGroup], failed_share: f64) -> Vec<f64> {
+    let count = |g: WindowGroup| groups.iter().filter(|&&x| x == g).count();
+    let (np, nf, no) = (
+        count(WindowGroup::Positive),
+        count(WindowGroup::FailedEnd),
+        count(WindowGroup::Other),
+    );
+    let has_neg = nf + no > 0;
+    let pos_total = if np > 0 && has_neg { 0.5 } else { 1.0 };
+    let neg_total = 1.0 - if np > 0 { pos_total } else { 0.0 };
+    let share = failed_share.clamp(0.0, 1.0);
+    groups
+        .iter()
+        .map(|g| match g {
+            WindowGroup::Positive => pos_total / np as f64,
+            WindowGroup::FailedEnd if share > 0.0 && no > 0 => neg_total * share / nf as f64,
+            WindowGroup::Other if share > 0.0 && nf > 0 => neg_total * (1.0 - share) / no as f64,
+            _ => neg_total / (nf + no) as f64,
+        })
+        .collect()
 }
 
 /// Fine-tuning settings. `Default`: 15 full-batch SGD steps of rate 0.05, threshold 0.5.
@@ -101,6 +170,7 @@ pub struct Detector {
     model: DetectModel,
     params: ParamSet,
     norm: Normalizer,
+    view: InputView,
     fast: Option<FastDetect>,
 }
 
@@ -151,8 +221,23 @@ impl Detector {
             model,
             params,
             norm,
+            view: InputView::identity(),
             fast,
         })
+    }
+
+    /// The same detector reading its windows through `view` (applied before the
+    /// normalisation, in [`Detector::check`] and [`Detector::check_many`]); the weights must
+    /// have been fine-tuned on windows seen through the same view.
+    pub fn with_view(mut self, view: InputView) -> Result<Self> {
+        view.validate(self.model.config.input_dim)?;
+        self.view = view;
+        Ok(self)
+    }
+
+    /// The input view (identity unless set with [`Detector::with_view`]).
+    pub fn view(&self) -> &InputView {
+        &self.view
     }
 
     /// The architecture.
@@ -193,17 +278,22 @@ impl Detector {
     pub fn check(&self, window: &Window) -> Result<Verdict> {
         self.check_window(0, window)?;
         match &self.fast {
-            Some(f) => Ok(self.verdict(f.probabilities(&self.norm.apply(&window.data))[1] as f64)),
+            Some(f) => {
+                let seen = self.view.apply(window)?;
+                Ok(self.verdict(f.probabilities(&self.norm.apply(&seen.data))[1] as f64))
+            }
             None => Ok(self.check_many(std::slice::from_ref(window))?[0]),
         }
     }
 
     /// Checks several windows in one batch (through candle).
     pub fn check_many(&self, windows: &[Window]) -> Result<Vec<Verdict>> {
+        let mut seen = Vec::with_capacity(windows.len());
         for (k, w) in windows.iter().enumerate() {
             self.check_window(k, w)?;
+            seen.push(self.view.apply(w)?);
         }
-        let refs: Vec<&Window> = windows.iter().collect();
+        let refs: Vec<&Window> = seen.iter().collect();
         let probs = success_probabilities(&self.model, &self.params.tensors, &refs, &self.norm)?;
         Ok(probs.into_iter().map(|p| self.verdict(p)).collect())
     }
@@ -305,9 +395,68 @@ pub fn fine_tune(
             what: format!("positive (successful end-stage) windows for detector '{action}'"),
         });
     }
+    let (y, w) = labels_and_weights(train, model.dtype())?;
+    fine_tune_inner(model, meta_params, norm, train, y, w, heldout, cfg, action)
+}
+
+/// [`fine_tune`] with explicit per-window loss weights (e.g. [`group_weights`]); they must be
+/// finite, non-negative and one per training window.
+#[allow(clippy::too_many_arguments)]
+pub fn fine_tune_weighted(
+    model: &DetectModel,
+    meta_params: &ParamSet,
+    norm: &Normalizer,
+    train: &[LabeledWindow],
+    weights: &[f64],
+    heldout: &[LabeledWindow],
+    cfg: &FineTuneConfig,
+    action: &str,
+) -> Result<(Detector, FineTuneCurve)> {
+    if weights.len() != train.len() {
+        return Err(NnError::Shape {
+            what: format!("loss weights of detector '{action}'"),
+            expected: format!("{} (one per training window)", train.len()),
+            found: format!("{}", weights.len()),
+        });
+    }
+    if let Some(i) = weights.iter().position(|w| !w.is_finite() || *w < 0.0) {
+        return Err(NnError::Config {
+            field: "weights",
+            reason: format!("weight {i} is {}", weights[i]),
+        });
+    }
+    let (y, _) = labels_and_weights(train, model.dtype())?;
+    let n = weights.len();
+    let w = Tensor::from_vec(weights.to_vec(), n, &Device::Cpu)
+        .and_then(|t| t.to_dtype(model.dtype()))
+        .ctx("weights")?;
+    fine_tune_inner(model, meta_params, norm, train, y, w, heldout, cfg, action)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn fine_tune_inner(
+    model: &DetectModel,
+    meta_params: &ParamSet,
+    norm: &Normalizer,
+    train: &[LabeledWindow],
+    y: Tensor,
+    w: Tensor,
+    heldout: &[LabeledWindow],
+    cfg: &FineTuneConfig,
+    action: &str,
+) -> Result<(Detector, FineTuneCurve)> {
+    if train.is_empty() {
+        return Err(NnError::Empty {
+            what: format!("fine-tuning set of detector '{action}'"),
+        });
+    }
+    if !train.iter().any(|d| d.success) {
+        return Err(NnError::Empty {
+            what: format!("positive (successful end-stage) windows for detector '{action}'"),
+        });
+    }
     let refs: Vec<&Window> = train.iter().map(|d| &d.window).collect();
     let x = windows_tensor(&refs, norm, model.dtype())?;
-    let (y, w) = labels_and_weights(train, model.dtype())?;
     let mut params = meta_params.tensors.clone();
     let mut curve = FineTuneCurve {
         accuracy: Vec::new(),
@@ -334,4 +483,27 @@ pub fn fine_tune(
         cfg.threshold,
     )?;
     Ok((det, curve))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn group_weights_balance_classes_and_give_failed_ends_their_share() {
+        use WindowGroup::*;
+        let g = [Positive, Positive, FailedEnd, Other, Other, Other, Other];
+        // Plain class balance: each class half the loss, negatives alike.
+        let w = group_weights(&g, 0.0);
+        assert!((w[0] - 0.25).abs() < 1e-12);
+        assert!(w[2..].iter().all(|x| (x - 0.1).abs() < 1e-12));
+        // A share of 0.4: the one failed end gets 0.5 * 0.4, the others 0.5 * 0.6 / 4.
+        let w = group_weights(&g, 0.4);
+        assert!((w[2] - 0.2).abs() < 1e-12);
+        assert!(w[3..].iter().all(|x| (x - 0.075).abs() < 1e-12));
+        assert!((w.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+        // No failed ends: the share has nothing to go to, plain balance.
+        let w = group_weights(&[Positive, Other, Other], 0.4);
+        assert_eq!(w, vec![0.5, 0.25, 0.25]);
+    }
 }

@@ -12,6 +12,7 @@ use crate::detector::Detector;
 use crate::error::{NnError, Result};
 use crate::maml::MamlConfig;
 use crate::params::{AdamState, ParamSet, ParamSpec};
+use crate::view::InputView;
 use candle_core::{DType, Device, Tensor};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
@@ -72,6 +73,9 @@ struct MetaExtra {
 struct DetectorExtra {
     action: String,
     threshold: f64,
+    /// The detector's input view (absent in files written before views existed: identity).
+    #[serde(default, skip_serializing_if = "InputView::is_identity")]
+    view: InputView,
 }
 
 fn fnv1a64(bytes: &[u8]) -> u64 {
@@ -381,6 +385,7 @@ pub fn save_detector(d: &Detector, dir: &Path) -> Result<()> {
     let extra = to_json(&DetectorExtra {
         action: d.action.clone(),
         threshold: d.threshold,
+        view: d.view().clone(),
     });
     save(
         dir,
@@ -413,5 +418,6 @@ pub fn load_detector(dir: &Path) -> Result<Detector> {
         l.cfg.norm.clone(),
         extra.threshold,
     )
+    .and_then(|d| d.with_view(extra.view))
     .map_err(|e| bad(&l.cpath, e.to_string()))
 }

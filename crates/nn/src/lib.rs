@@ -29,6 +29,7 @@ mod pretrain;
 mod rng;
 mod runtime;
 mod stages;
+mod view;
 
 pub use action::{
     train_action_model, vote, ActionModel, ActionModelConfig, ActionTrainConfig, EpochReport,
@@ -37,7 +38,8 @@ pub use action::{
 pub use data::{check_finite, pad_to, resample, window_starts, Normalizer, Sequence, Window};
 pub use detect::{DetectModel, DetectModelConfig};
 pub use detector::{
-    fine_tune, fine_tune_set, Detector, FineTuneConfig, FineTuneCurve, LabeledWindow, Verdict,
+    fine_tune, fine_tune_set, fine_tune_set_grouped, fine_tune_weighted, group_weights, Detector,
+    FineTuneConfig, FineTuneCurve, LabeledWindow, Verdict, WindowGroup,
 };
 pub use error::{NnError, Result};
 pub use fastmath::{exp_f32, sigmoid as fast_sigmoid, sigmoid_f32, tanh as fast_tanh, tanh_f32};
@@ -64,3 +66,4 @@ pub use runtime::{matmul_threads, set_single_threaded, tune_allocator};
 pub use stages::{
     stage_window, stage_windows, windows_tensor, Fragment, Stage, StageCategories, TaskSampler,
 };
+pub use view::InputView;

@@ -5,7 +5,7 @@ use candle_core::DType;
 use planguard_nn::{
     flatten, init_params, load_action_model, load_detect_model, load_detector, save_action_model,
     save_detect_model, save_detector, ActionModel, ActionModelConfig, DetectModel,
-    DetectModelConfig, Detector, MamlConfig, MetaDetectModel, NnError, Normalizer, Rng,
+    DetectModelConfig, Detector, InputView, MamlConfig, MetaDetectModel, NnError, Normalizer, Rng,
     TrainedActionModel, Window, CONFIG_FILE, WEIGHTS_FILE,
 };
 use std::path::PathBuf;
@@ -57,6 +57,43 @@ fn detector_round_trips_bit_for_bit() {
         many.iter().all(|v| (v.probability - one).abs() < 1e-5),
         "{one} vs {many:?}"
     );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn detector_view_is_saved_applied_and_translation_invariant() {
+    let dir = tmp("det-view");
+    // Feature 0 relative to the window's end, feature 2 not seen.
+    let view = InputView {
+        dropped: vec![2],
+        ..InputView::relative(vec![0], vec![])
+    };
+    let d = detector().with_view(view.clone()).unwrap();
+    save_detector(&d, &dir).unwrap();
+    let e = load_detector(&dir).unwrap();
+    assert_eq!(e.view(), &view);
+    let w = Window::new((0..12).map(|v| v as f32 * 0.1).collect(), 4, 3).unwrap();
+    assert_eq!(d.check(&w).unwrap(), e.check(&w).unwrap());
+    // Shifting feature 0 and changing feature 2 do not change the verdict of the viewed
+    // detector, but they do change the raw detector's.
+    let moved = Window::new(
+        w.data
+            .chunks(3)
+            .flat_map(|r| [r[0] + 3.0, r[1], r[2] * -7.0 + 1.0])
+            .collect(),
+        4,
+        3,
+    )
+    .unwrap();
+    let (a, b) = (e.check(&w).unwrap(), e.check(&moved).unwrap());
+    assert!((a.probability - b.probability).abs() < 1e-5, "{a:?} {b:?}");
+    let raw = detector();
+    assert_ne!(raw.check(&w).unwrap(), raw.check(&moved).unwrap());
+    // The batched path applies the view too.
+    let many = e.check_many(&[moved]).unwrap();
+    assert!((many[0].probability - a.probability).abs() < 1e-5);
+    // A view naming a feature the detector does not have is refused.
+    assert!(detector().with_view(InputView::dropping(vec![3])).is_err());
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -23,7 +23,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use planguard_nn::{load_detector, save_detector, Detector};
+use planguard_nn::{load_detector, save_detector, Detector, InputView};
 use planguard_sim::{ActionKind, FeatureLayout, RobotModel, Scenario, SkillParams, Task};
 use serde::{Deserialize, Serialize};
 
@@ -138,8 +138,83 @@ pub struct PlanManifest {
     /// Seconds of states in each online-monitor window (what the monitors were trained on).
     #[serde(default)]
     pub monitor_window_s: Option<f64>,
+    /// The detectors' view of `features` (beyond the paper): the features each window makes
+    /// relative to its last row. Empty (absent in older bundles) = the raw state, as in the
+    /// paper. Loading checks every detector and monitor against it.
+    #[serde(default, skip_serializing_if = "DetectorViewSpec::is_raw")]
+    pub detector_view: DetectorViewSpec,
     /// Checksum (FNV-1a 64, hex) of every other file, by path relative to the bundle.
     pub files: BTreeMap<String, String>,
+}
+
+/// The detectors' input view by feature name, as plan.json records it (see
+/// [`planguard_nn::InputView`]): a reader can tell what the detectors see without opening the
+/// weight folders, and loading refuses a detector whose view differs.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct DetectorViewSpec {
+    /// Features replaced by their change relative to the window's last row.
+    #[serde(default)]
+    pub relative_to_window_end: Vec<String>,
+    /// Of those, the angles (differences wrapped into [-pi, pi)).
+    #[serde(default)]
+    pub angles: Vec<String>,
+    /// Features the detectors do not see (set to 0).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub dropped: Vec<String>,
+}
+
+impl DetectorViewSpec {
+    /// True for the raw state (no transform).
+    pub fn is_raw(&self) -> bool {
+        self.relative_to_window_end.is_empty() && self.dropped.is_empty()
+    }
+
+    /// The spec of `view` over the feature names `features`.
+    pub fn of(view: &InputView, features: &[String]) -> Result<Self> {
+        let name = |i: &usize| {
+            features
+                .get(*i)
+                .cloned()
+                .ok_or_else(|| PlanError::FeatureLayout {
+                    context: "detector view".into(),
+                    message: format!(
+                        "feature index {i} is outside the {} features",
+                        features.len()
+                    ),
+                })
+        };
+        Ok(Self {
+            relative_to_window_end: view.relative.iter().map(name).collect::<Result<_>>()?,
+            angles: view.angles.iter().map(name).collect::<Result<_>>()?,
+            dropped: view.dropped.iter().map(name).collect::<Result<_>>()?,
+        })
+    }
+
+    /// The view over the feature names `features` (an unknown name is an error naming it).
+    pub fn to_view(&self, features: &[String], context: &str) -> Result<InputView> {
+        let index = |n: &String| {
+            features
+                .iter()
+                .position(|f| f == n)
+                .ok_or_else(|| PlanError::FeatureLayout {
+                    context: context.to_string(),
+                    message: format!("the detector view names `{n}`, which is not a state feature"),
+                })
+        };
+        let mut dropped: Vec<usize> = self.dropped.iter().map(index).collect::<Result<_>>()?;
+        dropped.sort_unstable();
+        dropped.dedup();
+        Ok(InputView {
+            dropped,
+            ..InputView::relative(
+                self.relative_to_window_end
+                    .iter()
+                    .map(index)
+                    .collect::<Result<_>>()?,
+                self.angles.iter().map(index).collect::<Result<_>>()?,
+            )
+        })
+    }
 }
 
 /// A failure-aware plan: the task, a controller and a Detector per action kind.
@@ -200,6 +275,7 @@ impl FailureAwarePlan {
                 ),
             });
         }
+        let detector_view = common_view(set.detectors().iter(), &features)?;
         let cref = match &controllers {
             Controllers::Learned(_) => ControllerRef::Learned {
                 file: CONTROLLERS_FILE.into(),
@@ -223,6 +299,7 @@ impl FailureAwarePlan {
             provenance,
             monitors: BTreeMap::new(),
             monitor_window_s: None,
+            detector_view,
             files: BTreeMap::new(),
         };
         let plan = Self {
@@ -246,6 +323,19 @@ impl FailureAwarePlan {
                 what: "monitor window".into(),
                 problem: format!("{window_s} s must be positive"),
             });
+        }
+        for (k, d) in &monitors {
+            let spec = DetectorViewSpec::of(d.view(), &self.manifest.features)?;
+            if spec != self.manifest.detector_view {
+                return Err(PlanError::FeatureLayout {
+                    context: format!("online monitor `{k}`"),
+                    message: format!(
+                        "it reads the view {}, the plan's detectors {}",
+                        describe_view(&spec),
+                        describe_view(&self.manifest.detector_view)
+                    ),
+                });
+            }
         }
         self.manifest.monitors = monitors
             .keys()
@@ -594,6 +684,7 @@ impl FailureAwarePlan {
                     ),
                 });
             }
+            check_view(&d, &m, &ddir)?;
             detectors.insert(a.kind, d);
         }
         let controllers = match &m.controllers {
@@ -628,6 +719,7 @@ impl FailureAwarePlan {
             let p = dir.join(rel);
             let d = load_detector(&p)
                 .map_err(|e| PlanError::nn(format!("loading {}", p.display()), e))?;
+            check_view(&d, &m, &p)?;
             monitors.insert(k, d);
         }
         let set = DetectorSet::new(detectors)?.with_monitors(monitors)?;
@@ -677,6 +769,7 @@ impl FailureAwarePlan {
             m.object_perception,
             m.window_len
         );
+        let _ = writeln!(s, "  detector view: {}", describe_view(&m.detector_view));
         for (k, d) in self.detectors.detectors() {
             let c = &d.model().config;
             let _ = writeln!(
@@ -721,6 +814,66 @@ impl FailureAwarePlan {
         }
         s
     }
+}
+
+/// The one view all `detectors` share, by feature name.
+fn common_view<'a>(
+    detectors: impl Iterator<Item = (&'a ActionKind, &'a Detector)>,
+    features: &[String],
+) -> Result<DetectorViewSpec> {
+    let mut first: Option<(ActionKind, DetectorViewSpec)> = None;
+    for (k, d) in detectors {
+        let spec = DetectorViewSpec::of(d.view(), features)?;
+        match &first {
+            None => first = Some((*k, spec)),
+            Some((k0, s0)) if *s0 != spec => {
+                return Err(PlanError::FeatureLayout {
+                    context: format!("detector `{k}`"),
+                    message: format!(
+                        "it reads the view {}, detector `{k0}` {}",
+                        describe_view(&spec),
+                        describe_view(s0)
+                    ),
+                })
+            }
+            _ => {}
+        }
+    }
+    Ok(first.map(|(_, s)| s).unwrap_or_default())
+}
+
+/// Errors unless the loaded detector in `dir` reads the view plan.json records.
+fn check_view(d: &Detector, m: &PlanManifest, dir: &Path) -> Result<()> {
+    let found = DetectorViewSpec::of(d.view(), &m.features)?;
+    if found != m.detector_view {
+        return Err(PlanError::FeatureLayout {
+            context: dir.display().to_string(),
+            message: format!(
+                "the detector reads the view {}, plan.json says {}",
+                describe_view(&found),
+                describe_view(&m.detector_view)
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// `raw` or `relative to the window's end: a, b, c`.
+fn describe_view(v: &DetectorViewSpec) -> String {
+    if v.is_raw() {
+        return "raw (absolute features)".into();
+    }
+    let mut parts = Vec::new();
+    if !v.relative_to_window_end.is_empty() {
+        parts.push(format!(
+            "relative to the window's end: {}",
+            v.relative_to_window_end.join(", ")
+        ));
+    }
+    if !v.dropped.is_empty() {
+        parts.push(format!("not seen: {}", v.dropped.join(", ")));
+    }
+    parts.join("; ")
 }
 
 fn planguard_nn_window(set: &DetectorSet) -> usize {

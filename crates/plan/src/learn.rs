@@ -154,6 +154,16 @@ pub struct FineTuneSettings {
     /// detectors never see, e.g., a transport that ends without the cube.
     #[serde(default)]
     pub dm_fragments: usize,
+    /// Beyond the paper: what the detectors (and the MAML pre-training, when this pipeline
+    /// runs it) see of the state. [`DetectorView::Raw`] = the paper.
+    #[serde(default)]
+    pub view: DetectorView,
+    /// Beyond the paper: the share of the negatives' half of the loss given to the end stages
+    /// of *failed* fragments of the detector's action (0 = plain class balance, the paper's
+    /// setting). They are the negatives a detector exists for, yet a few dozen among
+    /// thousands of start/middle/other-action windows, so with plain balance they barely count.
+    #[serde(default)]
+    pub failed_share: f64,
 }
 
 impl Default for FineTuneSettings {
@@ -164,8 +174,109 @@ impl Default for FineTuneSettings {
             threshold: 0.5,
             crops: 4,
             dm_fragments: 0,
+            view: DetectorView::Raw,
+            failed_share: 0.0,
         }
     }
+}
+
+/// The detectors' view of the state features (beyond the paper; see [`planguard_nn::InputView`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DetectorView {
+    /// The raw state, absolute localisation and odometry included (the paper).
+    #[default]
+    Raw,
+    /// Localisation and odometry poses (`loc_x`, `loc_y`, `loc_yaw`, `odom_x`, `odom_y`,
+    /// `odom_yaw`) relative to the window's last row: a detector then judges how the action
+    /// ended, not where in the room it happened, so moved tables (VeR) and a second table
+    /// (`move_2` of the 8-step task) do not look like failures.
+    Relative,
+    /// The same six pose features not seen at all (only the speeds `odom_v`, `odom_omega` of
+    /// the base remain): the detectors judge the arm, the gripper and the forces, and whether
+    /// the base has stopped, not the path that led there (`move_2` of the 8-step task arrives
+    /// from the other table, turning).
+    NoPose,
+}
+
+/// The pose features [`DetectorView::Relative`] makes relative, and which of them are angles.
+pub const RELATIVE_POSE_FEATURES: [(&str, bool); 6] = [
+    ("odom_x", false),
+    ("odom_y", false),
+    ("odom_yaw", true),
+    ("loc_x", false),
+    ("loc_y", false),
+    ("loc_yaw", true),
+];
+
+impl std::str::FromStr for DetectorView {
+    type Err = PlanError;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "raw" => Ok(Self::Raw),
+            "relative" => Ok(Self::Relative),
+            "no-pose" | "no_pose" => Ok(Self::NoPose),
+            other => Err(PlanError::InvalidArgument {
+                what: "detector view".into(),
+                problem: format!("`{other}` is not one of: raw, relative, no-pose"),
+            }),
+        }
+    }
+}
+
+impl DetectorView {
+    /// The view over the state features `names` (a pose feature missing from `names` is an
+    /// error naming it).
+    pub fn input_view(self, names: &[String]) -> Result<nn::InputView> {
+        match self {
+            Self::Raw => Ok(nn::InputView::identity()),
+            Self::Relative | Self::NoPose => {
+                let (mut rel, mut ang) = (Vec::new(), Vec::new());
+                for (f, is_angle) in RELATIVE_POSE_FEATURES {
+                    let i = names.iter().position(|n| n == f).ok_or_else(|| {
+                        PlanError::FeatureLayout {
+                            context: "detector view".into(),
+                            message: format!("the state has no feature `{f}`"),
+                        }
+                    })?;
+                    rel.push(i);
+                    if is_angle {
+                        ang.push(i);
+                    }
+                }
+                if self == Self::NoPose {
+                    return Ok(nn::InputView::dropping(rel));
+                }
+                Ok(nn::InputView::relative(rel, ang))
+            }
+        }
+    }
+}
+
+/// The normalisation of a detector reading `view`: the meta-model's if it was pre-trained on
+/// the same view, else the meta-model's with the view's features refitted on `train`.
+fn view_norm(
+    view: &nn::InputView,
+    meta_saw_view: bool,
+    meta: &nn::Normalizer,
+    train: &[nn::LabeledWindow],
+) -> Result<nn::Normalizer> {
+    if meta_saw_view {
+        return Ok(meta.clone());
+    }
+    let refs: Vec<&nn::Window> = train.iter().map(|w| &w.window).collect();
+    view.refit_normalizer(meta, &refs)
+        .map_err(|e| PlanError::nn("detector view normalisation", e))
+}
+
+/// `windows` seen through `view`.
+fn view_all(view: &nn::InputView, windows: &mut [nn::LabeledWindow]) -> Result<()> {
+    for w in windows {
+        w.window = view
+            .apply(&w.window)
+            .map_err(|e| PlanError::nn("detector view", e))?;
+    }
+    Ok(())
 }
 
 /// Online-monitor settings (beyond the paper). A monitor of action kind `a` is fine-tuned from
@@ -981,7 +1092,14 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
 
     // 4. Detect Model (MAML on D_M).
     let t0 = Instant::now();
-    let dkey = serde_json::json!({"inputs": inputs, "settings": json(&cfg.detect)});
+    let view = cfg.fine_tune.view.input_view(&rds.info().state_names)?;
+    let mut dkey = serde_json::json!({"inputs": inputs, "settings": json(&cfg.detect)});
+    if cfg.fine_tune.view != DetectorView::Raw {
+        // Only a non-raw view enters the key, so caches of raw runs stay valid.
+        dkey["view"] = json(&cfg.fine_tune.view);
+    }
+    // Whether the meta-model's normalisation was fitted on windows seen through `view`.
+    let mut meta_saw_view = cfg.fine_tune.view == DetectorView::Raw;
     let ddir = cache.dir.join("detect_model");
     let meta = if let Some(p) = &cfg.detect_model {
         on(&LearnEvent::Stage {
@@ -997,6 +1115,7 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
             cached: true,
         });
         cached.push("detect-model".into());
+        meta_saw_view = true;
         nn::load_detect_model(&ddir)
             .map_err(|e| PlanError::nn(format!("loading {}", ddir.display()), e))?
     } else {
@@ -1019,15 +1138,20 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
                 let labels = episode_labels(ep, names.len())?;
                 frags.extend(episode_fragments(ep, &seq, &labels, &names));
             }
-            nn::StageCategories::from_fragments(
+            let mut c = nn::StageCategories::from_fragments(
                 &frags,
                 names.len(),
                 d.window,
                 d.crops + 1,
                 &mut rng,
             )
-            .map(Some)
-            .map_err(|e| PlanError::nn("stage categories of D_M", e))
+            .map_err(|e| PlanError::nn("stage categories of D_M", e))?;
+            for w in c.windows.iter_mut().flatten() {
+                *w = view
+                    .apply(w)
+                    .map_err(|e| PlanError::nn("detector view of D_M", e))?;
+            }
+            Ok(Some(c))
         };
         let cats = cats_of(&train_eps)?.ok_or_else(|| PlanError::Stage {
             stage: "detect-model".into(),
@@ -1098,6 +1222,7 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         nn::save_detect_model(&m, &ddir)
             .map_err(|e| PlanError::nn(format!("saving {}", ddir.display()), e))?;
         cache.mark("detect_model", &dkey, true)?;
+        meta_saw_view = true;
         m
     };
     if meta.model.config.input_dim != rds.info().state_names.len() {
@@ -1187,15 +1312,21 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
             .iter()
             .position(|n| n == kind.label())
             .expect("checked against the labels above");
-        let mut train = nn::fine_tune_set(&train_frags, act, wl, cfg.fine_tune.crops + 1, &mut rng)
-            .map_err(|e| PlanError::nn(format!("fine-tuning set of `{kind}`"), e))?;
+        let mut grouped =
+            nn::fine_tune_set_grouped(&train_frags, act, wl, cfg.fine_tune.crops + 1, &mut rng)
+                .map_err(|e| PlanError::nn(format!("fine-tuning set of `{kind}`"), e))?;
         // D_M fragments (if asked for) without extra crops: they are many already.
-        train.extend(
-            nn::fine_tune_set(&dm_frags, act, wl, 1, &mut rng)
+        grouped.extend(
+            nn::fine_tune_set_grouped(&dm_frags, act, wl, 1, &mut rng)
                 .map_err(|e| PlanError::nn(format!("D_M fine-tuning set of `{kind}`"), e))?,
         );
-        let held = nn::fine_tune_set(&held_frags, act, wl, 1, &mut rng)
+        let groups: Vec<nn::WindowGroup> = grouped.iter().map(|(_, g)| *g).collect();
+        let mut train: Vec<nn::LabeledWindow> = grouped.into_iter().map(|(w, _)| w).collect();
+        let mut held = nn::fine_tune_set(&held_frags, act, wl, 1, &mut rng)
             .map_err(|e| PlanError::nn(format!("held-out set of `{kind}`"), e))?;
+        view_all(&view, &mut train)?;
+        view_all(&view, &mut held)?;
+        let norm = view_norm(&view, meta_saw_view, &meta.norm, &train)?;
         if !train.iter().any(|w| w.success) {
             return Err(PlanError::Stage {
                 stage: "detectors".into(),
@@ -1205,16 +1336,32 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
                 ),
             });
         }
-        let (det, curve) = nn::fine_tune(
-            &meta.model,
-            &meta.params,
-            &meta.norm,
-            &train,
-            &held,
-            &ft,
-            kind.label(),
-        )
-        .map_err(|e| PlanError::nn(format!("fine-tuning Detector_{kind}"), e))?;
+        let tuned = if cfg.fine_tune.failed_share > 0.0 {
+            let weights = nn::group_weights(&groups, cfg.fine_tune.failed_share);
+            nn::fine_tune_weighted(
+                &meta.model,
+                &meta.params,
+                &norm,
+                &train,
+                &weights,
+                &held,
+                &ft,
+                kind.label(),
+            )
+        } else {
+            nn::fine_tune(
+                &meta.model,
+                &meta.params,
+                &norm,
+                &train,
+                &held,
+                &ft,
+                kind.label(),
+            )
+        };
+        let (det, curve) = tuned
+            .and_then(|(d, c)| Ok((d.with_view(view.clone())?, c)))
+            .map_err(|e| PlanError::nn(format!("fine-tuning Detector_{kind}"), e))?;
         on(&LearnEvent::Progress {
             stage: "detectors",
             pos: i as u64 + 1,
@@ -1325,16 +1472,20 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
                 .collect();
             mrng.shuffle(&mut set);
             let n_held = (set.len() / 5).max(1).min(set.len() - 1);
-            let held = set.split_off(set.len() - n_held);
+            let mut held = set.split_off(set.len() - n_held);
+            view_all(&view, &mut set)?;
+            view_all(&view, &mut held)?;
+            let norm = view_norm(&view, meta_saw_view, &meta.norm, &set)?;
             let (m, curve) = nn::fine_tune(
                 &meta.model,
                 &meta.params,
-                &meta.norm,
+                &norm,
                 &set,
                 &held,
                 &ft,
                 &format!("monitor_{kind}"),
             )
+            .and_then(|(d, c)| Ok((d.with_view(view.clone())?, c)))
             .map_err(|e| PlanError::nn(format!("fine-tuning the online monitor of `{kind}`"), e))?;
             msum.push(format!(
                 "{kind} {:.3}",
@@ -1365,8 +1516,25 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
     if !cached.is_empty() {
         notes.push(format!("reused: {}", cached.join(", ")));
     }
+    if cfg.fine_tune.view != DetectorView::Raw {
+        notes.push(format!(
+            "detectors read the state through the `{}` view (beyond the paper): {}",
+            serde_json::to_value(cfg.fine_tune.view)
+                .ok()
+                .and_then(|v| v.as_str().map(str::to_string))
+                .unwrap_or_default(),
+            RELATIVE_POSE_FEATURES
+                .iter()
+                .map(|(f, _)| *f)
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
     let learning = serde_json::json!({
         "demos_used": n_used,
+        "detector_view": json(&cfg.fine_tune.view),
+        "dm_fragments": cfg.fine_tune.dm_fragments,
+        "failed_share": cfg.fine_tune.failed_share,
         "demo_indices": demos.iter().map(|e| e.meta.episode_index).collect::<Vec<_>>(),
         "random_episodes": random.len(),
         "action_model": cfg.action_model.as_ref().map(|p| p.display().to_string()),

@@ -212,3 +212,76 @@ fn detectors_of_the_wrong_width_are_refused() {
     .unwrap_err();
     assert!(matches!(e, PlanError::FeatureLayout { .. }), "{e}");
 }
+
+#[test]
+fn detector_view_is_recorded_and_a_mismatch_is_refused() {
+    use planguard_nn::{load_detector, save_detector, InputView};
+    let op = WorldConfig::default().object_perception;
+    let layout = FeatureLayout::new(op);
+    let dim = layout.len();
+    let (lx, ly) = (
+        layout.index("loc_x").unwrap(),
+        layout.index("loc_y").unwrap(),
+    );
+    let view = InputView::relative(vec![lx, ly], vec![]);
+    let s = Scenario::load(asset("scenarios/ser.toml")).unwrap();
+    let t = Task::load_for(asset("tasks/pick_place.toml"), &s).unwrap();
+    let dets = |v: &InputView| -> BTreeMap<ActionKind, Detector> {
+        ActionKind::ALL
+            .iter()
+            .enumerate()
+            .map(|(i, k)| {
+                (
+                    *k,
+                    detector(*k, dim, i as u64).with_view(v.clone()).unwrap(),
+                )
+            })
+            .collect()
+    };
+    let prov = PlanProvenance {
+        tool_version: "test".into(),
+        ..Default::default()
+    };
+    let ctl = Controllers::Scripted(SkillParams::default());
+    let p = FailureAwarePlan::new(t.clone(), dets(&view), ctl.clone(), op, prov.clone()).unwrap();
+    assert_eq!(
+        p.manifest().detector_view.relative_to_window_end,
+        vec!["loc_x".to_string(), "loc_y".to_string()]
+    );
+    assert!(p
+        .describe()
+        .contains("relative to the window's end: loc_x, loc_y"));
+    let dir = tmp("view");
+    p.save(&dir).unwrap();
+    let q = FailureAwarePlan::load(&dir).unwrap();
+    assert_eq!(q.detector(ActionKind::Move).unwrap().view(), &view);
+    assert_eq!(q.manifest().detector_view, p.manifest().detector_view);
+
+    // Detectors with different views cannot form one plan.
+    let mut mixed = dets(&view);
+    mixed.insert(ActionKind::Pick, detector(ActionKind::Pick, dim, 9));
+    let e = FailureAwarePlan::new(t, mixed, ctl, op, prov).unwrap_err();
+    assert!(matches!(e, PlanError::FeatureLayout { .. }), "{e}");
+
+    // A detector folder swapped for one with another view (checksums updated, as a careless
+    // copy would) is refused with the folder named.
+    let ddir = dir.join("detectors/pick");
+    let raw = load_detector(&ddir)
+        .unwrap()
+        .with_view(InputView::identity())
+        .unwrap();
+    save_detector(&raw, &ddir).unwrap();
+    let mpath = dir.join(PLAN_FILE);
+    let mut m: serde_json::Value = serde_json::from_slice(&std::fs::read(&mpath).unwrap()).unwrap();
+    for f in ["config.json", "weights.safetensors"] {
+        let bytes = std::fs::read(ddir.join(f)).unwrap();
+        m["files"][format!("detectors/pick/{f}")] =
+            serde_json::Value::String(planguard_plan::bundle::fnv1a64(&bytes));
+    }
+    std::fs::write(&mpath, serde_json::to_vec_pretty(&m).unwrap()).unwrap();
+    let e = FailureAwarePlan::load(&dir).unwrap_err();
+    let msg = e.to_string();
+    assert!(matches!(e, PlanError::FeatureLayout { .. }), "{msg}");
+    assert!(msg.contains("detectors/pick"), "{msg}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
