@@ -395,7 +395,8 @@ impl planguard_dmp::CouplingTerm for TableAvoidance {
 /// Tracks the point `lookahead` ahead of the base centre (feedback linearisation of the
 /// unicycle): that point can move in any direction at any speed, so a sideways error is
 /// corrected while creeping (the Kanayama law corrects it only in proportion to the reference
-/// speed, which left slow teleoperated approaches 16 cm to the side of the goal). Returns
+/// speed, which left slow teleoperated approaches 16 cm to the side of the goal). A negative
+/// `lookahead` tracks a point behind the centre (for reversing, see [`reversing`]). Returns
 /// `(linear, angular)`.
 pub(crate) fn point_tracking(
     reference: [f64; 3],
@@ -416,6 +417,26 @@ pub(crate) fn point_tracking(
     let v = c * u[0] + s * u[1];
     let w = (-s * u[0] + c * u[1]) / lookahead;
     (v, w)
+}
+
+/// Whether the tracked point should sit behind the base centre: while the reference backs up
+/// (longitudinal speed below `-threshold`), until it drives forwards again (above
+/// `+threshold`); in between the previous choice is kept (hysteresis, so creeping does not
+/// toggle it). Why: a point ahead of the axle has stable internal (heading) dynamics only when
+/// driving forwards; reversing after it, the heading diverges like a jackknifing trailer
+/// (measured: backing away from TableA, the learned transport turned the base half round and
+/// drove the rest of the route the wrong way round). Tracking a point behind the axle while
+/// reversing is the mirror image and stable.
+pub(crate) fn reversing(reference: [f64; 3], velocity: [f64; 3], previous: bool) -> bool {
+    const THRESHOLD: f64 = 0.01;
+    let long = velocity[0] * reference[2].cos() + velocity[1] * reference[2].sin();
+    if long < -THRESHOLD {
+        true
+    } else if long > THRESHOLD {
+        false
+    } else {
+        previous
+    }
 }
 
 /// Runs a [`BaseModel`] in the world (see the module docs of `controllers`).
@@ -439,6 +460,8 @@ pub struct BaseController {
     base_done: bool,
     hold: (f64, [f64; 7]),
     failed: bool,
+    /// Tracking a point behind the base (the reference backs up); see [`reversing`].
+    reverse: bool,
 }
 
 impl BaseController {
@@ -468,6 +491,7 @@ impl BaseController {
             base_done: false,
             hold: (0.0, [0.0; 7]),
             failed: false,
+            reverse: false,
         }
     }
 
@@ -595,6 +619,7 @@ impl ActionController for BaseController {
         self.settle = 0;
         self.after_end = 0.0;
         self.base_done = false;
+        self.reverse = false;
         self.failed = self.try_start(obs, targets).is_err();
     }
 
@@ -657,14 +682,14 @@ impl ActionController for BaseController {
                 }
             };
             let at_rest = last && t >= tau;
+            self.reverse = reversing(reference, velocity, self.reverse);
             let (v, w) = if self.cfg.lookahead > 0.0 && !at_rest {
-                point_tracking(
-                    reference,
-                    velocity,
-                    pose,
-                    self.cfg.lookahead,
-                    self.cfg.point_gain,
-                )
+                let l = if self.reverse {
+                    -self.cfg.lookahead
+                } else {
+                    self.cfg.lookahead
+                };
+                point_tracking(reference, velocity, pose, l, self.cfg.point_gain)
             } else {
                 let c = self.tracker.command(reference, velocity, pose);
                 (c.linear, c.angular)
@@ -726,6 +751,45 @@ mod tests {
         // Standing (turning in place): the DMP's heading and turn rate are kept.
         let (p, v) = tangent_reference([1.0, 2.0, 0.4], [0.01, 0.0, 0.7], [0.0; 3]);
         assert_eq!((p[2], v[2]), (0.4, 0.7));
+    }
+
+    /// Backs a unicycle along -x at 0.12 m/s for 6 s after a reference with heading 0, from a
+    /// 0.05 rad heading error; returns the final heading and position error.
+    fn back_up(choose: impl Fn([f64; 3], [f64; 3], bool) -> bool) -> (f64, f64) {
+        let dt = 0.02;
+        let mut pose = [0.0, 0.0, 0.05];
+        let mut rev = false;
+        for k in 1..=300 {
+            let t = k as f64 * dt;
+            let (r, v) = ([-0.12 * t, 0.0, 0.0], [-0.12, 0.0, 0.0]);
+            rev = choose(r, v, rev);
+            let l = if rev { -0.15 } else { 0.15 };
+            let (lin, ang) = point_tracking(r, v, pose, l, 2.0);
+            pose = [
+                pose[0] + lin * pose[2].cos() * dt,
+                pose[1] + lin * pose[2].sin() * dt,
+                pose[2] + ang * dt,
+            ];
+        }
+        let err = (pose[0] + 0.12 * 6.0).hypot(pose[1]);
+        (wrap_angle(pose[2]), err)
+    }
+
+    #[test]
+    fn regression_reversing_after_a_point_ahead_jackknifed() {
+        // The bug: the point ahead, tracked while reversing, lets the heading run away.
+        let (yaw, _) = back_up(|_, _, _| false);
+        assert!(
+            yaw.abs() > 0.5,
+            "expected the heading to diverge, got {yaw}"
+        );
+        // The fix: a point behind while the reference backs up.
+        let (yaw, err) = back_up(reversing);
+        assert!(yaw.abs() < 0.01 && err < 0.01, "yaw {yaw} err {err}");
+        // Hysteresis: creeping keeps the previous choice.
+        assert!(reversing([0.0; 3], [-0.005, 0.0, 0.0], true));
+        assert!(!reversing([0.0; 3], [-0.005, 0.0, 0.0], false));
+        assert!(!reversing([0.0, 0.0, 3.0], [-0.3, 0.0, 0.0], true));
     }
 
     #[test]
