@@ -38,7 +38,8 @@ pub struct Segment {
     pub reason: Option<String>,
 }
 
-/// One detector probability on the timeline.
+/// One detector probability on the timeline while an action runs: what the detector of the
+/// action's kind says about the action so far (the verdicts themselves are [`Check`]s).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ProbabilityPoint {
     /// The detector (`move`, `pick`, ...: the action kind it checks).
@@ -99,7 +100,7 @@ pub struct Replay {
     pub scene: Vec<Box3>,
     /// Action segments on every track.
     pub segments: Vec<Segment>,
-    /// Detector probabilities over time.
+    /// Detector probabilities while the actions run.
     pub probabilities: Vec<ProbabilityPoint>,
     /// Detector verdicts.
     pub checks: Vec<Check>,
@@ -439,7 +440,6 @@ impl Replay {
             })
             .collect();
         let mut checks = Vec::new();
-        let mut probabilities = Vec::new();
         for c in &trace.checks {
             let threshold = thresholds(c.kind);
             checks.push(Check {
@@ -451,11 +451,6 @@ impl Replay {
                 threshold,
                 truth_success: Some(c.truth_success),
                 online: c.online,
-            });
-            probabilities.push(ProbabilityPoint {
-                detector: c.kind.label().into(),
-                time: c.time,
-                probability: c.probability,
             });
             segments.push(Segment {
                 track: "plan".into(),
@@ -487,7 +482,7 @@ impl Replay {
             held: Some(record.truth_held.clone()),
             scene: scene_boxes(&record.draw),
             segments,
-            probabilities,
+            probabilities: Vec::new(),
             checks,
             notes,
         })
@@ -499,8 +494,10 @@ impl Replay {
     /// and at the fragment's last step the end-of-action verdict the executor would make.
     ///
     /// Fragments come from the `truth` track if there is one (demos), else from the visible
-    /// labels; fragments of kinds the plan has no detector for are skipped. The truth of each
-    /// verdict is the supervisor outcome spanning the same steps, if any.
+    /// labels, else from the supervisor's actions (a plan execution); fragments of kinds the
+    /// plan has no detector for are skipped. The truth of each verdict is the supervisor
+    /// outcome spanning the same steps, if any. A replay that already has verdicts (a plan
+    /// execution: the executor's own) gets the running probabilities only.
     pub fn add_detector_probabilities(
         &mut self,
         plan: &FailureAwarePlan,
@@ -539,6 +536,7 @@ impl Replay {
             .cloned()
             .collect();
         let window_len = planguard_plan::ActionChecker::window_len(set);
+        let add_checks = self.checks.is_empty();
         for f in fragments {
             let Some(kind) = ActionKind::ALL
                 .into_iter()
@@ -568,7 +566,7 @@ impl Replay {
                     time: self.times[t],
                     probability: v.probability,
                 });
-                if t == f.end - 1 {
+                if add_checks && t == f.end - 1 {
                     let truth = self
                         .segments
                         .iter()

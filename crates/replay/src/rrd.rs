@@ -10,12 +10,16 @@
 //! | `world/robot` | the robot's boxes at every step |
 //! | `world/cubes/NAME` | each cube at every step (green while held) |
 //! | `state/GROUP/FEATURE` | every state feature as a time series |
-//! | `segments/TRACK/action` | the action kind per step (0 move, 1 pick, 2 transport, 3 place, -1 none) |
-//! | `segments/TRACK/success` | 1 inside a successful action, 0 inside a failed one (tracks with verdicts) |
+//! | `segments/TRACK` | the action segments as state lanes (`pick`, `pick: FAILED (missed)`, ...) |
 //! | `events/TRACK` | a log line at every action start and end, failures as warnings |
-//! | `detector/KIND/probability`, `detector/KIND/threshold` | detector success probabilities |
+//! | `detector/KIND/running` | the detector's success probability of the action so far, while it runs |
+//! | `detector/KIND/verdict`, `detector/KIND/threshold` | the probability of each verdict, and the threshold |
 //! | `events/checks` | every detector verdict beside the truth |
 //! | `notes` | title and remarks (what is estimated, what is missing), static |
+//!
+//! A blueprint lays the viewer out: the 3-D world, the segment lanes and the event log on the
+//! left; the detector probabilities and one tab per state group on the right; the `time`
+//! timeline selected, the cursor at the end (where an execution stopped).
 //!
 //! The rerun SDK stamps every row with a time-based id, so two writes of the same replay have
 //! the same entities, rows and values but not the same bytes.
@@ -29,8 +33,11 @@ use std::path::Path;
 pub struct RrdSummary {
     /// Size of the file (bytes).
     pub bytes: u64,
-    /// Log messages (store info and data chunks).
+    /// Log messages of the recording (store info and data chunks; the blueprint's are not
+    /// counted).
     pub messages: usize,
+    /// Log messages of the viewer layout (the blueprint).
+    pub blueprint_messages: usize,
     /// Data chunks.
     pub chunks: usize,
     /// Rows over all chunks.
@@ -41,24 +48,31 @@ pub struct RrdSummary {
     pub timelines: Vec<String>,
 }
 
-/// The action kind index the `segments/*/action` series use.
-pub fn kind_index(action: &str) -> f64 {
-    ["move", "pick", "transport", "place"]
-        .iter()
-        .position(|k| action.starts_with(k))
-        .map_or(4.0, |i| i as f64)
+/// The text of a segment's state lane: the action, and the verdict where the track has one.
+pub fn segment_label(s: &crate::replay::Segment) -> String {
+    match (s.success, &s.reason) {
+        (Some(true), _) => format!("{}: ok", s.action),
+        (Some(false), Some(r)) => format!("{}: FAILED ({r})", s.action),
+        (Some(false), None) => format!("{}: FAILED", s.action),
+        (None, _) => s.action.clone(),
+    }
 }
 
 #[cfg(feature = "rerun")]
 mod imp {
     use super::*;
     use crate::error::io;
+    use re_sdk::blueprint::{
+        Blueprint, Horizontal, Spatial3DView, StateTimelineView, Tabs, TextDocumentView,
+        TextLogView, TimePanel, TimeSeriesView, Vertical,
+    };
     use re_sdk::log::TimeColumn;
     use re_sdk::RecordingStreamBuilder;
     use re_sdk_types::archetypes::{
-        Boxes3D, Scalars, SeriesLines, TextDocument, TextLog, ViewCoordinates,
+        Boxes3D, Scalars, SeriesLines, SeriesPoints, StateChange, TextDocument, TextLog,
+        ViewCoordinates,
     };
-    use re_sdk_types::components::{Color, FillMode};
+    use re_sdk_types::components::{Color, FillMode, MarkerShape};
     use std::collections::BTreeSet;
 
     fn rr(path: &Path) -> impl Fn(String) -> ReplayError + '_ {
@@ -77,6 +91,41 @@ mod imp {
             _ if name.starts_with("link_") => Color::from_rgb(190, 190, 205),
             _ => Color::from_rgb(150, 110, 70),
         }
+    }
+
+    /// The viewer layout: world, segment lanes and events on the left; detector probabilities
+    /// and one tab per state group on the right.
+    fn blueprint(replay: &Replay) -> Blueprint {
+        let groups: BTreeSet<&str> = replay.state_groups.iter().map(String::as_str).collect();
+        let mut tabs: Vec<re_sdk::blueprint::ContainerLike> = groups
+            .into_iter()
+            .map(|g| {
+                TimeSeriesView::new(g)
+                    .with_origin(format!("/state/{g}"))
+                    .into()
+            })
+            .collect();
+        tabs.push(TextDocumentView::new("notes").with_origin("/notes").into());
+        let left = Vertical::new([
+            Spatial3DView::new("world").with_origin("/world").into(),
+            StateTimelineView::new("action segments")
+                .with_origin("/segments")
+                .into(),
+            TextLogView::new("events").with_origin("/events").into(),
+        ])
+        .with_row_shares([3.0, 1.2, 1.5]);
+        let right = Vertical::new([
+            TimeSeriesView::new("detector success probability")
+                .with_origin("/detector")
+                .into(),
+            Tabs::new(tabs).into(),
+        ]);
+        Blueprint::new(Horizontal::new([left.into(), right.into()])).with_time_panel(
+            // Open at the end, where an execution stopped (a failure); scrub back from there.
+            TimePanel::new()
+                .with_timeline("time")
+                .with_play_state(re_sdk::blueprint::components::PlayState::Following),
+        )
     }
 
     /// Writes `replay` to `path` (through a temp file and a rename, after decoding the bytes
@@ -112,6 +161,7 @@ mod imp {
         let (rec, storage) = RecordingStreamBuilder::new("planguard")
             .recording_id(replay.recording_id.clone())
             .recording_name(replay.title.clone())
+            .with_blueprint(blueprint(replay))
             .memory()
             .map_err(|e| err(e.to_string()))?;
         let n = replay.times.len();
@@ -152,6 +202,7 @@ mod imp {
             .with_quaternions(boxes.iter().map(|b| b.quaternion()))
             .with_colors(boxes.iter().map(|b| colour_of(&b.name)))
             .with_labels(boxes.iter().map(|b| b.name.clone()))
+            .with_show_labels(!walls)
             .with_fill_mode(FillMode::Solid);
             rec.log_static(entity, &arch)
                 .map_err(|e| err(e.to_string()))?;
@@ -170,6 +221,7 @@ mod imp {
                 "world/robot",
                 &Boxes3D::update_fields()
                     .with_labels(first.iter().map(|b| b.name.clone()))
+                    .with_show_labels(false)
                     .with_colors(first.iter().map(|b| colour_of(&b.name)))
                     .with_fill_mode(FillMode::Solid),
             )
@@ -237,64 +289,50 @@ mod imp {
             send(&entity, &all, cols.collect())?;
         }
 
-        // Segments per track.
+        // Segments per track: state lanes, and a log line at every start and end.
         let tracks: BTreeSet<&str> = replay.segments.iter().map(|s| s.track.as_str()).collect();
         for track in tracks {
             let key = track.split(' ').next().unwrap_or(track);
-            let segs: Vec<_> = replay
+            let mut segs: Vec<_> = replay
                 .segments
                 .iter()
                 .filter(|s| s.track == track)
                 .collect();
-            let mut kind = vec![-1.0; n];
-            let mut ok: Vec<Option<f64>> = vec![None; n];
+            segs.sort_by_key(|s| (s.start, s.end));
+            // The lane: the segment's label from its start, a reset where nothing follows.
+            let mut lane: Vec<(usize, Option<String>)> = Vec::new();
             let mut events: Vec<(usize, String, &str)> = Vec::new();
-            for s in &segs {
-                for t in s.start..s.end.min(n) {
-                    kind[t] = kind_index(&s.action);
-                    ok[t] = s.success.map(|v| if v { 1.0 } else { 0.0 });
+            for (i, s) in segs.iter().enumerate() {
+                if s.start >= n {
+                    continue;
                 }
-                if s.start < n {
-                    events.push((s.start, format!("{track}: {} starts", s.action), "INFO"));
+                if lane.last().is_some_and(|(t, _)| *t == s.start) {
+                    lane.pop();
                 }
-                let last = s.end.clamp(s.start + 1, n.max(1)) - 1;
-                match s.success {
-                    Some(true) => {
-                        events.push((last, format!("{track}: {} succeeded", s.action), "INFO"))
-                    }
-                    Some(false) => events.push((
-                        last,
-                        format!(
-                            "{track}: {} FAILED{}",
-                            s.action,
-                            s.reason
-                                .as_ref()
-                                .map_or(String::new(), |r| format!(" ({r})"))
-                        ),
-                        "WARN",
-                    )),
-                    None => events.push((last, format!("{track}: {} ends", s.action), "INFO")),
+                lane.push((s.start, Some(segment_label(s))));
+                let next_starts_here = segs.get(i + 1).is_some_and(|x| x.start == s.end);
+                if s.end < n && !next_starts_here {
+                    lane.push((s.end, None));
                 }
+                events.push((s.start, format!("{track}: {} starts", s.action), "INFO"));
+                let last = s.end.clamp(s.start + 1, n) - 1;
+                let level = if s.success == Some(false) {
+                    "WARN"
+                } else {
+                    "INFO"
+                };
+                events.push((last, format!("{track}: {}", segment_label(s)), level));
             }
-            let entity = format!("segments/{key}/action");
-            rec.log_static(
-                entity.as_str(),
-                &SeriesLines::new()
-                    .with_names([format!("{track} (0 move, 1 pick, 2 transport, 3 place)")]),
-            )
-            .map_err(|e| err(e.to_string()))?;
-            let cols = Scalars::new(kind.iter().copied())
+            if lane.is_empty() {
+                continue;
+            }
+            let entity = format!("segments/{key}");
+            let idx: Vec<usize> = lane.iter().map(|l| l.0).collect();
+            let cols = StateChange::new()
+                .with_state_opt(lane.iter().map(|l| l.1.clone()))
                 .columns_of_unit_batches()
                 .map_err(|e| ser(&entity, e))?;
-            send(&entity, &all, cols.collect())?;
-            let idx: Vec<usize> = (0..n).filter(|&t| ok[t].is_some()).collect();
-            if !idx.is_empty() {
-                let entity = format!("segments/{key}/success");
-                let cols = Scalars::new(idx.iter().map(|&t| ok[t].unwrap_or(0.0)))
-                    .columns_of_unit_batches()
-                    .map_err(|e| ser(&entity, e))?;
-                send(&entity, &idx, cols.collect())?;
-            }
+            send(&entity, &idx, cols.collect())?;
             events.sort_by_key(|e| e.0);
             let entity = format!("events/{key}");
             let idx: Vec<usize> = events.iter().map(|e| e.0).collect();
@@ -317,6 +355,7 @@ mod imp {
             .probabilities
             .iter()
             .map(|p| p.detector.as_str())
+            .chain(replay.checks.iter().map(|c| c.detector.as_str()))
             .collect();
         for d in detectors {
             let mut pts: Vec<_> = replay
@@ -325,20 +364,40 @@ mod imp {
                 .filter(|p| p.detector == d)
                 .collect();
             pts.sort_by(|a, b| a.time.total_cmp(&b.time));
-            let idx: Vec<usize> = pts.iter().map(|p| step_of(p.time)).collect();
-            let entity = format!("detector/{d}/probability");
-            let cols = Scalars::new(pts.iter().map(|p| p.probability))
-                .columns_of_unit_batches()
-                .map_err(|e| ser(&entity, e))?;
-            send(&entity, &idx, cols.collect())?;
-            if let Some(th) = replay
-                .checks
-                .iter()
-                .find(|c| c.detector == d)
-                .map(|c| c.threshold)
-            {
+            if !pts.is_empty() {
+                let entity = format!("detector/{d}/running");
+                rec.log_static(
+                    entity.as_str(),
+                    &SeriesLines::new().with_names([format!("Detector_{d}, action so far")]),
+                )
+                .map_err(|e| err(e.to_string()))?;
+                let idx: Vec<usize> = pts.iter().map(|p| step_of(p.time)).collect();
+                let cols = Scalars::new(pts.iter().map(|p| p.probability))
+                    .columns_of_unit_batches()
+                    .map_err(|e| ser(&entity, e))?;
+                send(&entity, &idx, cols.collect())?;
+            }
+            let mut checks: Vec<_> = replay.checks.iter().filter(|c| c.detector == d).collect();
+            checks.sort_by(|a, b| a.time.total_cmp(&b.time));
+            if let Some(th) = checks.first().map(|c| c.threshold) {
+                let entity = format!("detector/{d}/verdict");
+                rec.log_static(
+                    entity.as_str(),
+                    &SeriesPoints::new()
+                        .with_names([format!("Detector_{d} verdict")])
+                        .with_markers([MarkerShape::Circle])
+                        .with_marker_sizes([5.0]),
+                )
+                .map_err(|e| err(e.to_string()))?;
+                let idx: Vec<usize> = checks.iter().map(|c| step_of(c.time)).collect();
+                let cols = Scalars::new(checks.iter().map(|c| c.probability))
+                    .columns_of_unit_batches()
+                    .map_err(|e| ser(&entity, e))?;
+                send(&entity, &idx, cols.collect())?;
+                // The threshold as a line across the whole episode.
                 let entity = format!("detector/{d}/threshold");
-                let cols = Scalars::new(idx.iter().map(|_| th))
+                let idx = [0, n.saturating_sub(1)];
+                let cols = Scalars::new([th, th])
                     .columns_of_unit_batches()
                     .map_err(|e| ser(&entity, e))?;
                 send(&entity, &idx, cols.collect())?;
@@ -399,6 +458,10 @@ mod imp {
         let mut timelines = BTreeSet::new();
         for msg in DecoderApp::decode_lazy(std::io::BufReader::new(bytes)) {
             let msg = msg.map_err(|e| err(format!("decoding: {e}")))?;
+            if msg.store_id().kind() == re_sdk::StoreKind::Blueprint {
+                s.blueprint_messages += 1;
+                continue;
+            }
             s.messages += 1;
             if let LogMsg::ArrowMsg(_, arrow) = &msg {
                 let chunk = Chunk::from_arrow_msg(arrow).map_err(|e| err(format!("chunk: {e}")))?;

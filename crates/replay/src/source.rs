@@ -135,6 +135,18 @@ pub fn build_replay(req: &ReplayRequest) -> Result<Replay> {
             &robot,
         )
     };
+    // A recording's running probabilities come from --plan or, if it is still there, the plan
+    // that ran.
+    let with_running = |mut r: Replay, rec: &ExecutionRecording| -> Result<Replay> {
+        let plan = req.plan.clone().or_else(|| {
+            let p = PathBuf::from(&rec.plan);
+            p.join("plan.json").is_file().then_some(p)
+        });
+        if let Some(p) = plan.filter(|_| !req.no_detectors) {
+            r.add_detector_probabilities(&load_plan(&p)?, &p, req.every)?;
+        }
+        Ok(r)
+    };
     match Input::classify(&req.input)? {
         Input::Dataset(dir) => from_dataset(&dir, req.plan.clone()),
         Input::Report(dir) => {
@@ -185,11 +197,16 @@ pub fn build_replay(req: &ReplayRequest) -> Result<Replay> {
                 "{name} execution {run} ({}, seed {})",
                 scenario.name, req.execute.seed
             );
-            from_recording(&title, &rec)
+            let mut r = from_recording(&title, &rec)?;
+            if !req.no_detectors {
+                r.add_detector_probabilities(&plan, &dir, req.every)?;
+            }
+            Ok(r)
         }
         Input::Recording(file) => {
             let rec = ExecutionRecording::load(&file)?;
-            from_recording(&file.display().to_string(), &rec)
+            let r = from_recording(&file.display().to_string(), &rec)?;
+            with_running(r, &rec)
         }
         Input::Recordings(dir) => {
             let run = usize::try_from(req.episode).unwrap_or(usize::MAX);
@@ -215,7 +232,8 @@ pub fn build_replay(req: &ReplayRequest) -> Result<Replay> {
                 });
             }
             let rec = ExecutionRecording::load(&file)?;
-            from_recording(&file.display().to_string(), &rec)
+            let r = from_recording(&file.display().to_string(), &rec)?;
+            with_running(r, &rec)
         }
     }
 }

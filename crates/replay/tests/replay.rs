@@ -25,6 +25,17 @@ fn scenario() -> Scenario {
     Scenario::load(root().join("assets/scenarios/ser.toml")).unwrap()
 }
 
+/// With `PLANGUARD_REPLAY_KEEP=DIR`, a copy of `file` goes to DIR (CI checks the copies with
+/// rerun's own `rerun rrd verify`).
+#[cfg(feature = "rerun")]
+fn keep(file: &Path) {
+    if let Some(dir) = std::env::var_os("PLANGUARD_REPLAY_KEEP") {
+        let dir = PathBuf::from(dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::copy(file, dir.join(file.file_name().unwrap())).unwrap();
+    }
+}
+
 /// A fresh, empty folder for one test.
 fn temp_dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("pg-replay-{}-{name}", std::process::id()));
@@ -302,7 +313,9 @@ fn recordings_read_back_with_every_entity() {
     let r = Replay::from_dataset(&ds, 4, &robot()).unwrap();
     let out = dir.join("demo.rrd");
     let s = write_rrd(&r, &out).unwrap();
+    keep(&out);
     assert_eq!(read_rrd_summary(&out).unwrap(), s);
+    assert!(s.blueprint_messages > 0, "the viewer layout is in the file");
     assert_eq!(s.bytes, std::fs::metadata(&out).unwrap().len());
     for e in [
         "world",
@@ -312,9 +325,8 @@ fn recordings_read_back_with_every_entity() {
         "world/cubes/cube1",
         "state/localization/loc_x",
         "state/arm_position/shoulder_pan_pos",
-        "segments/truth/action",
-        "segments/supervisor/action",
-        "segments/supervisor/success",
+        "segments/truth",
+        "segments/supervisor",
         "events/supervisor",
         "notes",
     ] {
@@ -368,11 +380,12 @@ fn execution_recording_has_detector_probabilities_and_checks() {
     .unwrap();
     let out = dir.join("exec.rrd");
     let s = write_rrd(&r, &out).unwrap();
+    keep(&out);
     for e in [
-        "detector/move/probability",
+        "detector/move/verdict",
         "detector/move/threshold",
         "events/checks",
-        "segments/plan/action",
+        "segments/plan",
     ] {
         assert!(
             s.entity_paths
@@ -382,4 +395,90 @@ fn execution_recording_has_detector_probabilities_and_checks() {
             s.entity_paths
         );
     }
+}
+
+/// A plan with scripted controllers and tiny random-weight detectors (window 6) for every kind.
+fn tiny_plan() -> planguard_plan::FailureAwarePlan {
+    use candle_core::DType;
+    use planguard_nn::{init_params, DetectModel, DetectModelConfig, Detector, Normalizer, Rng};
+    let op = planguard_sim::WorldConfig::default().object_perception;
+    let dim = FeatureLayout::new(op).len();
+    let task = Task::load_for(root().join("assets/tasks/pick_place.toml"), &scenario()).unwrap();
+    let dets = ActionKind::ALL
+        .iter()
+        .enumerate()
+        .map(|(i, k)| {
+            let cfg = DetectModelConfig {
+                input_dim: dim,
+                window_len: 6,
+                d_model: 8,
+                heads: 2,
+                layers: 1,
+                ff_dim: 16,
+                num_classes: 2,
+            };
+            let m = DetectModel::new(cfg, DType::F32).unwrap();
+            let p = init_params(&m.specs(), DType::F32, &mut Rng::new(i as u64)).unwrap();
+            let d = Detector::new(k.label(), m, p, Normalizer::identity(dim), 0.5).unwrap();
+            (*k, d)
+        })
+        .collect();
+    planguard_plan::FailureAwarePlan::new(
+        task,
+        dets,
+        planguard_plan::Controllers::Scripted(planguard_sim::SkillParams::default()),
+        op,
+        planguard_plan::bundle::PlanProvenance {
+            tool_version: "test".into(),
+            ..Default::default()
+        },
+    )
+    .unwrap()
+}
+
+#[test]
+fn detector_probabilities_end_in_the_verdict_of_each_fragment() {
+    let dir = temp_dir("detprob");
+    let ds = tiny_dataset(&dir.join("demos"));
+    let mut r = Replay::from_dataset(&ds, 4, &robot()).unwrap();
+    let plan = tiny_plan();
+    r.add_detector_probabilities(&plan, Path::new("tiny"), 3)
+        .unwrap();
+    // Three truth fragments of 10 steps: probabilities at steps 2, 5, 8 and the last (9).
+    assert_eq!(r.checks.len(), 3);
+    assert_eq!(r.probabilities.len(), 3 * 4);
+    for c in &r.checks {
+        let last = r
+            .probabilities
+            .iter()
+            .rfind(|p| p.detector == c.detector)
+            .unwrap();
+        assert_eq!((last.time, last.probability), (c.time, c.probability));
+        assert_eq!(c.verdict, c.probability >= c.threshold);
+        assert!((0.0..=1.0).contains(&c.probability));
+    }
+    // The truth of a verdict is the supervisor outcome over the same steps.
+    assert_eq!(r.checks[0].truth_success, Some(true));
+    assert_eq!(r.checks[1].truth_success, Some(false));
+    assert_eq!(r.checks[2].truth_success, None);
+    // A plan reading another state width is refused, naming the plan.
+    let mut narrow = r.clone();
+    narrow.state_names.pop();
+    let e = narrow
+        .add_detector_probabilities(&plan, Path::new("tiny"), 3)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("tiny") && e.contains("state features"), "{e}");
+}
+
+#[test]
+fn execute_run_repeats_execution_n_of_planguard_run() {
+    let plan = tiny_plan();
+    let opts = planguard_plan::ExecuteOptions::default().seed(11).runs(2);
+    let all = plan.execute(&robot(), &scenario(), &opts).unwrap();
+    let one = execute_run("tiny", &plan, &robot(), &scenario(), &opts, 1).unwrap();
+    assert_eq!(one.trace, all.traces[1]);
+    assert_eq!(one.record.states.len(), one.record.time.len());
+    assert!(!one.record.states.is_empty());
+    assert_eq!(one.thresholds.len(), 4);
 }
