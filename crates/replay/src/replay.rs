@@ -524,6 +524,8 @@ impl Replay {
             .find(|s| s.track.starts_with("visible"))
         {
             s.track.clone()
+        } else if self.segments.iter().any(|s| s.track == "supervisor") {
+            "supervisor".to_string()
         } else {
             self.notes
                 .push("no labelled fragments: no detector probabilities".into());

@@ -481,4 +481,30 @@ fn execute_run_repeats_execution_n_of_planguard_run() {
     assert_eq!(one.record.states.len(), one.record.time.len());
     assert!(!one.record.states.is_empty());
     assert_eq!(one.thresholds.len(), 4);
+    // Its replay gets the running probabilities of the supervisor's actions, and keeps the
+    // executor's verdicts as they are.
+    let mut r = Replay::from_execution(
+        "tiny",
+        &one.record,
+        &one.trace,
+        &|k| one.threshold(k),
+        &robot(),
+    )
+    .unwrap();
+    let checks = r.checks.clone();
+    r.add_detector_probabilities(&plan, Path::new("tiny"), 5)
+        .unwrap();
+    assert_eq!(r.checks, checks);
+    assert!(!r.probabilities.is_empty());
+    let first = &one.record.actions[0];
+    let steps = first.end_step - first.start_step;
+    let of_move = r
+        .probabilities
+        .iter()
+        .filter(|p| p.detector == "move")
+        .count();
+    assert!(
+        of_move >= steps / 5,
+        "{of_move} probabilities for {steps} steps"
+    );
 }
