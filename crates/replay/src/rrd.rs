@@ -145,7 +145,11 @@ mod imp {
             name.to_string_lossy(),
             std::process::id()
         ));
-        std::fs::write(&tmp, &bytes).map_err(io(&tmp))?;
+        // A failed write names the file asked for (the temp file is an implementation detail).
+        if let Err(e) = std::fs::write(&tmp, &bytes) {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(io(path)(e));
+        }
         std::fs::rename(&tmp, path).map_err(|e| {
             let _ = std::fs::remove_file(&tmp);
             ReplayError::Io {
@@ -300,7 +304,8 @@ mod imp {
                 .collect();
             segs.sort_by_key(|s| (s.start, s.end));
             // The lane: the segment's label from its start, a reset where nothing follows.
-            let mut lane: Vec<(usize, Option<String>)> = Vec::new();
+            // (An empty state is a reset; rerun's verifier refuses null states.)
+            let mut lane: Vec<(usize, String)> = Vec::new();
             let mut events: Vec<(usize, String, &str)> = Vec::new();
             for (i, s) in segs.iter().enumerate() {
                 if s.start >= n {
@@ -309,10 +314,10 @@ mod imp {
                 if lane.last().is_some_and(|(t, _)| *t == s.start) {
                     lane.pop();
                 }
-                lane.push((s.start, Some(segment_label(s))));
+                lane.push((s.start, segment_label(s)));
                 let next_starts_here = segs.get(i + 1).is_some_and(|x| x.start == s.end);
                 if s.end < n && !next_starts_here {
-                    lane.push((s.end, None));
+                    lane.push((s.end, String::new()));
                 }
                 events.push((s.start, format!("{track}: {} starts", s.action), "INFO"));
                 let last = s.end.clamp(s.start + 1, n) - 1;
@@ -329,7 +334,7 @@ mod imp {
             let entity = format!("segments/{key}");
             let idx: Vec<usize> = lane.iter().map(|l| l.0).collect();
             let cols = StateChange::new()
-                .with_state_opt(lane.iter().map(|l| l.1.clone()))
+                .with_state(lane.iter().map(|l| l.1.clone()))
                 .columns_of_unit_batches()
                 .map_err(|e| ser(&entity, e))?;
             send(&entity, &idx, cols.collect())?;

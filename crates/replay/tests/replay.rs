@@ -357,6 +357,11 @@ fn recordings_read_back_with_every_entity() {
         (s2.entity_paths, s2.rows, s2.chunks),
         (s.entity_paths.clone(), s.rows, s.chunks)
     );
+    // An output folder that does not exist is an error naming the file asked for.
+    let e = write_rrd(&r, &dir.join("no/such/dir/x.rrd"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("no/such/dir/x.rrd"), "{e}");
     // A file that is not a recording is an error naming it.
     std::fs::write(dir.join("bad.rrd"), b"not a recording").unwrap();
     let e = read_rrd_summary(&dir.join("bad.rrd"))
