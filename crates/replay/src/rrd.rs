@@ -46,6 +46,9 @@ pub struct RrdSummary {
     pub entity_paths: Vec<String>,
     /// Every timeline used, sorted.
     pub timelines: Vec<String>,
+    /// Null values inside component lists over all chunks: 0 in a good recording (the
+    /// viewer's verifier refuses null values of non-nullable components).
+    pub null_values: usize,
 }
 
 /// The text of a segment's state lane: the action, and the verdict where the track has one.
@@ -472,6 +475,14 @@ mod imp {
                 let chunk = Chunk::from_arrow_msg(arrow).map_err(|e| err(format!("chunk: {e}")))?;
                 s.chunks += 1;
                 s.rows += chunk.num_rows();
+                {
+                    use re_sdk::external::arrow::array::Array as _;
+                    s.null_values += chunk
+                        .components()
+                        .list_arrays()
+                        .map(|a| a.values().null_count())
+                        .sum::<usize>();
+                }
                 entities.insert(chunk.entity_path().to_string());
                 for t in chunk.timelines().keys() {
                     timelines.insert(t.to_string());

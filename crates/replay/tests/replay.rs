@@ -316,6 +316,9 @@ fn recordings_read_back_with_every_entity() {
     keep(&out);
     assert_eq!(read_rrd_summary(&out).unwrap(), s);
     assert!(s.blueprint_messages > 0, "the viewer layout is in the file");
+    // Regression (segment lane resets were null states, which `rerun rrd verify` refuses): the
+    // supervisor's outcomes end before the episode does, so its lane has a reset.
+    assert_eq!(s.null_values, 0);
     assert_eq!(s.bytes, std::fs::metadata(&out).unwrap().len());
     for e in [
         "world",
