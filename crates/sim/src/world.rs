@@ -306,6 +306,14 @@ pub struct World {
 const G: f64 = 9.81;
 const FINGER_MAX: f64 = 0.05;
 const EXTRA_FINGER_ITERS: usize = 0;
+/// Physics hooks of the gripper's colliders (pads and palm). Rapier never recycles the
+/// contacts of a pair with active hooks, and the default hooks (`()`) keep every contact, so
+/// the only effect is that grip contacts are recomputed every substep. Why: a recycled pair
+/// keeps its solver arms and normal frozen in world space until a body has turned by about 11
+/// degrees; a cube carried while the base turns then crept out of the fingers (measured with
+/// the `grip_creep` example: 3 cm in 20 s of turning at 0.8 rad/s, more with more friction, for
+/// a grip that holds it with a wide margin).
+const FRESH_CONTACTS: ActiveHooks = ActiveHooks::FILTER_CONTACT_PAIRS;
 /// Contact distance under which two shapes count as touching (m).
 const TOUCH_DIST: Real = 0.002;
 
@@ -455,6 +463,7 @@ impl World {
                     pb.center[2] as Real,
                 ))
                 .collision_groups(robot_group)
+                .active_hooks(FRESH_CONTACTS)
                 .friction(0.5),
             Some(palm),
         );
@@ -489,7 +498,8 @@ impl World {
                 .mass(spec.child_mass.max(0.05) as Real)
                 .friction(ph.grip_friction as Real)
                 .friction_combine_rule(CoefficientCombineRule::Multiply)
-                .collision_groups(robot_group),
+                .collision_groups(robot_group)
+                .active_hooks(FRESH_CONTACTS),
                 Some(fb),
             );
             let a = spec.axis;

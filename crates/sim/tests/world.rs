@@ -354,14 +354,11 @@ fn corrupt_draw_is_an_error_naming_the_field() {
     assert!(World::new(m, d, WorldConfig::default()).is_err());
 }
 
-#[test]
-fn regression_palm_quaternion_flip_threw_the_held_cube() {
-    // A held cube carried through a full in-place turn of the base. Over a full turn the palm's
-    // rotation quaternion, converted afresh from its matrix every substep, must change sign at
-    // least once; rapier then gave the kinematic palm a spurious ~2 pi turn in one substep and
-    // the cube was thrown out of the fingers at 2-4 m/s (most drops of the learned transport).
+/// A world with the SeR cube grasped top-down (20 N) and lifted 15 cm, the robot at its work
+/// pose in front of TableA; returns the world and the lifted arm posture.
+fn holding_a_cube(friction: f64) -> (World, [f64; 7]) {
     let (s, _, m) = setup();
-    let mut d = clean_draw(&s, 1.0);
+    let mut d = clean_draw(&s, friction);
     d.start = Pose2 {
         x: 1.26,
         y: 0.0,
@@ -378,13 +375,13 @@ fn regression_palm_quaternion_flip_threw_the_held_cube() {
         assert!(err < 1e-3, "ik error {err}");
         q
     };
-    let (above, at, lifted) = (grasp(0.15), grasp(0.0), grasp(0.15));
+    let (above, at) = (grasp(0.15), grasp(0.0));
     let close = GripperCommand::Close { force: 20.0 };
     for (goal, gripper, n) in [
         (above, GripperCommand::Open, 200),
         (at, GripperCommand::Open, 150),
         (at, close, 60),
-        (lifted, close, 150),
+        (above, close, 150),
     ] {
         let mut cmd = RobotCommand::hold(WORK_TORSO, goal);
         cmd.gripper = gripper;
@@ -393,6 +390,49 @@ fn regression_palm_quaternion_flip_threw_the_held_cube() {
         }
     }
     assert!(w.truth().cube("cube1").unwrap().held(), "cube not lifted");
+    (w, above)
+}
+
+/// The held cube's centre in the gripper frame.
+fn cube_in_gripper(w: &World) -> [f64; 3] {
+    let t = w.truth();
+    t.gripper.inverse().apply(t.cube("cube1").unwrap().pos)
+}
+
+#[test]
+fn regression_recycled_grip_contacts_let_the_cube_creep_out() {
+    // 20 s of turning in place at 0.8 rad/s, the direction reversed every 4 s, with a grip
+    // (20 N, friction 1) that holds the 0.3 kg cube with a wide margin. Rapier's recycled
+    // contacts kept the pads' solver arms frozen in world space while the cube turned with the
+    // gripper: it crept 3 cm in 20 s (with friction 1 it was lost).
+    let (mut w, lifted) = holding_a_cube(1.0);
+    let before = cube_in_gripper(&w);
+    let mut cmd = RobotCommand::hold(WORK_TORSO, lifted);
+    cmd.gripper = GripperCommand::Close { force: 20.0 };
+    cmd.base_omega = 0.8;
+    for k in 1..=1000 {
+        if k % 200 == 0 {
+            cmd.base_omega = -cmd.base_omega;
+        }
+        w.step(&cmd).unwrap();
+    }
+    let after = cube_in_gripper(&w);
+    let moved = (0..3)
+        .map(|i| (after[i] - before[i]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(w.truth().cube("cube1").unwrap().held(), "cube lost");
+    assert!(moved < 0.003, "cube crept {moved:.4} m in the grip");
+}
+
+#[test]
+fn regression_palm_quaternion_flip_threw_the_held_cube() {
+    // A held cube carried through a full in-place turn of the base. Over a full turn the palm's
+    // rotation quaternion, converted afresh from its matrix every substep, must change sign at
+    // least once; rapier then gave the kinematic palm a spurious ~2 pi turn in one substep and
+    // the cube was thrown out of the fingers at 2-4 m/s (most drops of the learned transport).
+    let (mut w, lifted) = holding_a_cube(1.0);
+    let close = GripperCommand::Close { force: 20.0 };
     // One full turn at 0.5 rad/s (about 12.6 s), then stop.
     let mut cmd = RobotCommand::hold(WORK_TORSO, lifted);
     cmd.gripper = close;
