@@ -13,8 +13,10 @@ use crate::error::{ExperimentError, Result};
 /// output folder made by older code is recomputed instead of silently reused.
 ///
 /// History: 1 = session 1's pipeline (keys without a code version); 2 = code version in the
-/// keys, maps of typical failures in the rows, the feature-group ablation.
-pub const PIPELINE_REVISION: u32 = 2;
+/// keys, maps of typical failures in the rows, the feature-group ablation; 3 = the main rows
+/// also keep probability traces (the report's fallback when the monitoring row has no failed
+/// or no completed execution).
+pub const PIPELINE_REVISION: u32 = 3;
 
 /// The code version that every cache key holds: `{"crate_version": .., "pipeline_revision": ..}`.
 pub(crate) fn code_version() -> serde_json::Value {

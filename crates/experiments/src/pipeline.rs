@@ -139,8 +139,8 @@ impl Ctx<'_> {
         let probability = if rep.monitoring.is_some() {
             probability_traces(experiment, &rep.traces, dt, threshold, false)
         } else if maps {
-            // A completed execution's end checks: the report's success trace when the
-            // monitoring row has no completed execution.
+            // End checks of a failed and a completed execution: the report's traces when the
+            // monitoring row has none of that kind.
             probability_traces(experiment, &rep.traces, dt, threshold, true)
         } else {
             Vec::new()
@@ -292,13 +292,13 @@ const COMPLETED: &str = "task completed";
 
 /// Probability traces of the first execution with a true failure and the first completed one
 /// (else one without a true failure, stopped by a false alarm): online checks plus the end
-/// checks, in time order. With `completed_only`, just the completed one, if any.
+/// checks, in time order. `end_only`: the row has no online checks (the titles say so).
 fn probability_traces(
     experiment: &str,
     traces: &[ExecutionTrace],
     dt: f64,
     threshold: f64,
-    completed_only: bool,
+    end_only: bool,
 ) -> Vec<ProbabilityTrace> {
     let mut out = Vec::new();
     // An execution with a true failure (physical, or an action the supervisor failed); a
@@ -307,25 +307,28 @@ fn probability_traces(
         |t: &ExecutionTrace| t.physical_failures > 0 || t.checks.iter().any(|c| !c.truth_success);
     let failed = traces
         .iter()
-        .find(|t| !completed_only && has_failure(t) && !t.checks.is_empty());
+        .find(|t| has_failure(t) && !t.checks.is_empty());
     let ok = traces
         .iter()
         .find(|t| t.task_completed && !t.checks.is_empty())
         .or_else(|| {
             traces
                 .iter()
-                .find(|t| !completed_only && !has_failure(t) && !t.checks.is_empty())
+                .find(|t| !has_failure(t) && !t.checks.is_empty())
         });
     for (t, is_failed) in [(failed, true), (ok, false)] {
         let Some(t) = t else { continue };
         let what = if is_failed {
             "an action truly failed"
-        } else if t.task_completed && completed_only {
-            "task completed; end-of-action checks only"
         } else if t.task_completed {
             COMPLETED
         } else {
             "no true failure; stopped by a false alarm"
+        };
+        let what = if end_only {
+            format!("{what}; end-of-action checks only")
+        } else {
+            what.to_string()
         };
         let mut checks: Vec<_> = t.checks.iter().collect();
         checks.sort_by(|a, b| a.time.total_cmp(&b.time));
@@ -608,7 +611,7 @@ fn run(
     let mut errors: Vec<ErrorCount> = Vec::new();
     let mut main_ser: Option<RowResult> = None;
     let mut main_rows: Vec<(RequestType, TableRow)> = Vec::new();
-    let mut main_completed: Vec<ProbabilityTrace> = Vec::new();
+    let mut main_traces: Vec<ProbabilityTrace> = Vec::new();
     for (req, scen, seed) in [
         (RequestType::SeR, &ser, seeds.ser),
         (RequestType::VeR, &ver, seeds.ver),
@@ -646,7 +649,7 @@ fn run(
             errors.extend(r.errors.iter().cloned());
             if approach == format!("Ours ({main_n})") {
                 results.traces.maps.extend(r.maps.iter().cloned());
-                main_completed.extend(r.probability.iter().cloned());
+                main_traces.extend(r.probability.iter().cloned());
                 main_rows.push((req, r.row.clone()));
                 if req == RequestType::SeR {
                     main_ser = Some(r.clone());
@@ -766,16 +769,23 @@ fn run(
         }
         results.traces.probability = r.probability.clone();
     }
-    // A successful execution's trace: the monitoring row's completed one, else the end checks
-    // of a completed Table 1 execution of the main plan (the false-alarm trace, if any, stays).
-    if !results
-        .traces
-        .probability
+    // A failed and a completed execution's traces: the monitoring row's, else the end checks
+    // of such a Table 1 execution of the main plan (a false-alarm trace, if any, stays).
+    let probs = &mut results.traces.probability;
+    if !probs.iter().any(|p| p.failed) {
+        if let Some(p) = main_traces.iter().find(|p| p.failed) {
+            probs.insert(0, p.clone());
+        }
+    }
+    if !probs
         .iter()
         .any(|p| !p.failed && p.title.contains(COMPLETED))
     {
-        if let Some(p) = main_completed.first() {
-            results.traces.probability.push(p.clone());
+        if let Some(p) = main_traces
+            .iter()
+            .find(|p| !p.failed && p.title.contains(COMPLETED))
+        {
+            probs.push(p.clone());
         }
     }
     if cfg.feature_ablation {
@@ -1588,10 +1598,17 @@ mod tests {
         assert_eq!(p[1].times, vec![10.0, 20.0, 30.0, 40.0]);
         assert_eq!(p[1].segments.len(), 4);
         assert_eq!(p[1].segments[1].start, 10.0);
-        // Completed only: just execution 3; none when nothing completed.
+        // End checks only: the titles say so.
         let c = probability_traces("Row", &t, 0.02, 0.5, true);
-        assert_eq!(c.len(), 1);
-        assert!(c[0].title.contains("execution 3") && c[0].title.contains(COMPLETED));
-        assert!(probability_traces("Row", &t[..3], 0.02, 0.5, true).is_empty());
+        assert!(c[1].title.contains("execution 3") && c[1].title.contains(COMPLETED));
+        assert!(
+            c[1].title.contains("end-of-action checks only"),
+            "{}",
+            c[1].title
+        );
+        // Nothing completed, nothing without a true failure: the failed one only.
+        let f = probability_traces("Row", &t[..3], 0.02, 0.5, false);
+        assert_eq!(f.len(), 1);
+        assert!(f[0].failed);
     }
 }
