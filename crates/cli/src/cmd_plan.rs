@@ -110,6 +110,11 @@ pub struct LearnArgs {
     /// failed fragments of the detector's action (0 = plain class balance, the paper).
     #[arg(long, default_value_t = 0.0)]
     failed_share: f64,
+    /// Detectors, beyond the paper: calibrate each threshold on up to N successful and N failed
+    /// end windows of its kind from the random executions, not used in fine-tuning (0 = keep
+    /// --threshold).
+    #[arg(long, default_value_t = 0)]
+    calibrate: usize,
     /// Detectors: fine-tuning SGD rate (default: the Detect Model's MAML inner rate).
     #[arg(long)]
     fine_tune_lr: Option<f64>,
@@ -274,6 +279,7 @@ pub fn run_learn(a: LearnArgs) -> anyhow::Result<()> {
         dm_fragments: a.dm_fragments,
         view: a.detector_view,
         failed_share: a.failed_share,
+        calibrate: a.calibrate,
         lr: a.fine_tune_lr,
     };
     if a.scripted_controllers {

@@ -164,6 +164,59 @@ pub struct FineTuneSettings {
     /// thousands of start/middle/other-action windows, so with plain balance they barely count.
     #[serde(default)]
     pub failed_share: f64,
+    /// Beyond the paper: calibrate each detector's threshold on up to this many successful and
+    /// this many failed fragments of its kind from D_M, disjoint from those fine-tuned on
+    /// (0 = keep `threshold`). At run time a detector only ever judges the end of its own
+    /// action, so the threshold is chosen to separate those two groups (see
+    /// [`calibrate_threshold`]), not the start/middle/other-action negatives of training.
+    #[serde(default)]
+    pub calibrate: usize,
+}
+
+/// The threshold on the success probability that maximises the balanced accuracy of
+/// successful (`pos`) against failed (`neg`) end windows: the midpoint of the best gap between
+/// consecutive probabilities (the widest one among equally good gaps). `None` if either
+/// group is empty.
+pub fn calibrate_threshold(pos: &[f64], neg: &[f64]) -> Option<f64> {
+    if pos.is_empty() || neg.is_empty() {
+        return None;
+    }
+    let mut all: Vec<(f64, bool)> = pos
+        .iter()
+        .map(|&p| (p, true))
+        .chain(neg.iter().map(|&p| (p, false)))
+        .collect();
+    all.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let (np, nn_) = (pos.len() as f64, neg.len() as f64);
+    // Threshold between all[i-1] and all[i]: everything from i on is judged a success.
+    let mut best: Option<(f64, f64, f64)> = None; // (balanced accuracy, gap, threshold)
+    let mut neg_below = 0usize;
+    let mut pos_below = 0usize;
+    for i in 0..=all.len() {
+        if i > 0 {
+            if all[i - 1].1 {
+                pos_below += 1;
+            } else {
+                neg_below += 1;
+            }
+        }
+        let lo = if i == 0 { 0.0 } else { all[i - 1].0 };
+        let hi = if i == all.len() { 1.0 } else { all[i].0 };
+        if hi <= lo && i > 0 && i < all.len() {
+            continue;
+        }
+        let bal = 0.5 * (neg_below as f64 / nn_ + (np - pos_below as f64) / np);
+        let gap = hi - lo;
+        let t = 0.5 * (lo + hi);
+        let better = match best {
+            None => true,
+            Some((b, g, _)) => bal > b + 1e-12 || ((bal - b).abs() <= 1e-12 && gap > g),
+        };
+        if better {
+            best = Some((bal, gap, t));
+        }
+    }
+    best.map(|(_, _, t)| t)
 }
 
 impl Default for FineTuneSettings {
@@ -176,6 +229,7 @@ impl Default for FineTuneSettings {
             dm_fragments: 0,
             view: DetectorView::Raw,
             failed_share: 0.0,
+            calibrate: 0,
         }
     }
 }
@@ -1260,8 +1314,9 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
     };
     let train_frags = to_frags(&demos, &seg_labels)?;
     let mut dm_frags = Vec::new();
+    let mut calib_frags: Vec<nn::Fragment> = Vec::new();
     let mut dm_added = 0usize;
-    if cfg.fine_tune.dm_fragments > 0 {
+    if cfg.fine_tune.dm_fragments > 0 || cfg.fine_tune.calibrate > 0 {
         let mut pool = Vec::new();
         for ep in &random {
             let seq = episode_sequence(ep, false)?;
@@ -1277,8 +1332,22 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
                 *n += 1;
                 dm_added += 1;
                 dm_frags.push(f);
+            } else if *n < cfg.fine_tune.dm_fragments + cfg.fine_tune.calibrate {
+                // Disjoint from the fine-tuning fragments: the calibration set.
+                *n += 1;
+                calib_frags.push(f);
             }
         }
+        if cfg.fine_tune.calibrate > 0 {
+            notes.push(format!(
+                "detector thresholds calibrated on {} other fragments of D_M (up to {} successful and {} failed per kind; end stages only)",
+                calib_frags.len(),
+                cfg.fine_tune.calibrate,
+                cfg.fine_tune.calibrate
+            ));
+        }
+    }
+    if cfg.fine_tune.dm_fragments > 0 {
         notes.push(format!(
             "detectors fine-tuned on the demos plus {dm_added} fragments of D_M (up to {} successful and {} failed per kind)",
             cfg.fine_tune.dm_fragments, cfg.fine_tune.dm_fragments
@@ -1307,6 +1376,7 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
     kinds.sort();
     kinds.dedup();
     let mut summary = Vec::new();
+    let mut calibration = serde_json::Map::new();
     for (i, kind) in kinds.iter().enumerate() {
         let act = names
             .iter()
@@ -1359,9 +1429,40 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
                 kind.label(),
             )
         };
-        let (det, curve) = tuned
+        let (mut det, curve) = tuned
             .and_then(|(d, c)| Ok((d.with_view(view.clone())?, c)))
             .map_err(|e| PlanError::nn(format!("fine-tuning Detector_{kind}"), e))?;
+        if cfg.fine_tune.calibrate > 0 {
+            let (mut pos, mut neg) = (Vec::new(), Vec::new());
+            for f in calib_frags.iter().filter(|f| f.action == act) {
+                let w = nn::stage_window(&f.seq, nn::Stage::End, wl)
+                    .map_err(|e| PlanError::nn(format!("calibration window of `{kind}`"), e))?;
+                if f.success {
+                    pos.push(w);
+                } else {
+                    neg.push(w);
+                }
+            }
+            let prob = |ws: &[nn::Window]| -> Result<Vec<f64>> {
+                if ws.is_empty() {
+                    return Ok(Vec::new());
+                }
+                Ok(det
+                    .check_many(ws)
+                    .map_err(|e| PlanError::nn(format!("calibrating Detector_{kind}"), e))?
+                    .iter()
+                    .map(|v| v.probability)
+                    .collect())
+            };
+            let (pp, pn) = (prob(&pos)?, prob(&neg)?);
+            if let Some(t) = calibrate_threshold(&pp, &pn) {
+                calibration.insert(
+                    kind.label().to_string(),
+                    serde_json::json!({"threshold": t, "successful": pp.len(), "failed": pn.len()}),
+                );
+                det.threshold = t;
+            }
+        }
         on(&LearnEvent::Progress {
             stage: "detectors",
             pos: i as u64 + 1,
@@ -1535,6 +1636,7 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         "detector_view": json(&cfg.fine_tune.view),
         "dm_fragments": cfg.fine_tune.dm_fragments,
         "failed_share": cfg.fine_tune.failed_share,
+        "calibration": calibration,
         "demo_indices": demos.iter().map(|e| e.meta.episode_index).collect::<Vec<_>>(),
         "random_episodes": random.len(),
         "action_model": cfg.action_model.as_ref().map(|p| p.display().to_string()),
@@ -1604,6 +1706,19 @@ mod tests {
         let pred = [0, 1, 0, 1];
         assert_eq!(align_to_task(&pred, &[0, 1, 0, 1]), pred);
         assert_eq!(align_to_task(&[], &[0, 1]), Vec::<usize>::new());
+    }
+
+    #[test]
+    fn calibrate_threshold_separates_successes_from_failures() {
+        // Separable: the midpoint of the gap between the highest failure and lowest success.
+        let t = calibrate_threshold(&[0.4, 0.6, 0.9], &[0.05, 0.2]).unwrap();
+        assert!((t - 0.3).abs() < 1e-12, "{t}");
+        // Overlap: the best balanced accuracy wins (all failures caught, one success lost:
+        // 0.875), not the plain 0.5 (0.75) nor the widest gap.
+        let t = calibrate_threshold(&[0.3, 0.35, 0.8, 0.9], &[0.1, 0.32]).unwrap();
+        assert!((t - 0.335).abs() < 1e-12, "{t}");
+        assert_eq!(calibrate_threshold(&[], &[0.1]), None);
+        assert_eq!(calibrate_threshold(&[0.9], &[]), None);
     }
 
     #[test]

@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 use planguard_plan::bundle::FailureAwarePlan;
 use planguard_plan::collect::{collect, CollectConfig};
 use planguard_plan::learn::{
-    learn, ActionModelSettings, ControllerChoice, DetectModelSettings, FineTuneSettings,
-    LearnConfig, LearnEvent,
+    learn, ActionModelSettings, ControllerChoice, DetectModelSettings, DetectorView,
+    FineTuneSettings, LearnConfig, LearnEvent,
 };
 use planguard_plan::teleop::{record_demos, DemoConfig};
 use planguard_sim::{ActionKind, RobotModel, Scenario, Task};
@@ -144,6 +144,56 @@ fn tiny_pipeline_writes_a_plan_and_resumes_from_the_cache() {
                 .get(&format!("detectors/{k}/weights.safetensors")),
         );
     }
+
+    // Beyond the paper: the no-pose view, D_M fragments with failed ends weighted, thresholds
+    // calibrated on other D_M fragments. Recorded in plan.json and the detectors; same
+    // settings, same bits.
+    let out_v = root.join("plan4-view");
+    let mut cv = cfg.clone();
+    cv.out = out_v.clone();
+    cv.fine_tune = FineTuneSettings {
+        steps: 2,
+        crops: 1,
+        dm_fragments: 2,
+        view: DetectorView::NoPose,
+        failed_share: 0.5,
+        calibrate: 2,
+        ..Default::default()
+    };
+    cv.monitors.enabled = false;
+    let rv = learn(&cv, &mut |_| {}).unwrap();
+    assert!(
+        !rv.cached.iter().any(|c| c == "detect-model"),
+        "another view pre-trains again: {:?}",
+        rv.cached
+    );
+    let pv = FailureAwarePlan::load(&out_v).unwrap();
+    assert!(pv
+        .manifest()
+        .detector_view
+        .dropped
+        .contains(&"loc_x".to_string()));
+    let loc_x = pv
+        .manifest()
+        .features
+        .iter()
+        .position(|f| f == "loc_x")
+        .unwrap();
+    for k in ActionKind::ALL {
+        assert!(
+            pv.detector(k).unwrap().view().dropped.contains(&loc_x),
+            "{k}"
+        );
+    }
+    let learning = &pv.manifest().provenance.learning;
+    assert_eq!(learning["detector_view"], "no_pose");
+    assert!(learning["calibration"].is_object());
+    let files_v = pv.manifest().files.clone();
+    learn(&cv, &mut |_| {}).unwrap();
+    assert_eq!(
+        FailureAwarePlan::load(&out_v).unwrap().manifest().files,
+        files_v
+    );
     std::fs::remove_dir_all(&root).unwrap();
 }
 
