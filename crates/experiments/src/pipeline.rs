@@ -137,11 +137,18 @@ impl Ctx<'_> {
             e.experiment = experiment.to_string();
         }
         let probability = if rep.monitoring.is_some() {
-            probability_traces(experiment, &rep.traces, dt, threshold, false)
+            probability_traces(
+                experiment,
+                &rep.traces,
+                &rep.online_probability,
+                dt,
+                threshold,
+                false,
+            )
         } else if maps {
             // End checks of a failed and a completed execution: the report's traces when the
             // monitoring row has none of that kind.
-            probability_traces(experiment, &rep.traces, dt, threshold, true)
+            probability_traces(experiment, &rep.traces, &[], dt, threshold, true)
         } else {
             Vec::new()
         };
@@ -292,10 +299,13 @@ const COMPLETED: &str = "task completed";
 
 /// Probability traces of the first execution with a true failure and the first completed one
 /// (else one without a true failure, stopped by a false alarm): online checks plus the end
-/// checks, in time order. `end_only`: the row has no online checks (the titles say so).
+/// checks, in time order. `online[i]`: every online check of `traces[i]` (`[time,
+/// probability]`; empty or missing without online monitoring). `end_only`: the row has no
+/// online checks (the titles say so).
 fn probability_traces(
     experiment: &str,
     traces: &[ExecutionTrace],
+    online: &[Vec<[f64; 2]>],
     dt: f64,
     threshold: f64,
     end_only: bool,
@@ -318,6 +328,10 @@ fn probability_traces(
         });
     for (t, is_failed) in [(failed, true), (ok, false)] {
         let Some(t) = t else { continue };
+        let idx = traces.iter().position(|x| std::ptr::eq(x, t));
+        let on: &[[f64; 2]] = idx
+            .and_then(|i| online.get(i))
+            .map_or(&[], |v| v.as_slice());
         let what = if is_failed {
             "an action truly failed"
         } else if t.task_completed {
@@ -330,8 +344,15 @@ fn probability_traces(
         } else {
             what.to_string()
         };
-        let mut checks: Vec<_> = t.checks.iter().collect();
-        checks.sort_by(|a, b| a.time.total_cmp(&b.time));
+        // End checks plus every online check (which include the alarms), in time order.
+        let mut points: Vec<[f64; 2]> = t
+            .checks
+            .iter()
+            .filter(|c| on.is_empty() || !c.online)
+            .map(|c| [c.time, c.probability])
+            .chain(on.iter().copied())
+            .collect();
+        points.sort_by(|a, b| a[0].total_cmp(&b[0]));
         let segments = t
             .checks
             .iter()
@@ -347,11 +368,8 @@ fn probability_traces(
         out.push(ProbabilityTrace {
             title: format!("{experiment}, execution {} ({what})", t.run),
             failed: is_failed,
-            times: checks.iter().map(|c| c.time).collect(),
-            probability: checks
-                .iter()
-                .map(|c| c.probability.clamp(0.0, 1.0))
-                .collect(),
+            times: points.iter().map(|p| p[0]).collect(),
+            probability: points.iter().map(|p| p[1].clamp(0.0, 1.0)).collect(),
             threshold,
             segments,
             failure_time: t.checks.iter().find_map(|c| c.physical_failure_at),
@@ -1591,7 +1609,7 @@ mod tests {
     #[test]
     fn probability_traces_show_a_failure_and_a_completed_execution() {
         let t = traces();
-        let p = probability_traces("Row", &t, 0.02, 0.5, false);
+        let p = probability_traces("Row", &t, &[], 0.02, 0.5, false);
         assert_eq!(p.len(), 2);
         assert!(p[0].failed && p[0].title.starts_with("Row, execution 0"));
         assert!(!p[1].failed && p[1].title.contains(COMPLETED));
@@ -1599,7 +1617,7 @@ mod tests {
         assert_eq!(p[1].segments.len(), 4);
         assert_eq!(p[1].segments[1].start, 10.0);
         // End checks only: the titles say so.
-        let c = probability_traces("Row", &t, 0.02, 0.5, true);
+        let c = probability_traces("Row", &t, &[], 0.02, 0.5, true);
         assert!(c[1].title.contains("execution 3") && c[1].title.contains(COMPLETED));
         assert!(
             c[1].title.contains("end-of-action checks only"),
@@ -1607,8 +1625,17 @@ mod tests {
             c[1].title
         );
         // Nothing completed, nothing without a true failure: the failed one only.
-        let f = probability_traces("Row", &t[..3], 0.02, 0.5, false);
+        let f = probability_traces("Row", &t[..3], &[], 0.02, 0.5, false);
         assert_eq!(f.len(), 1);
         assert!(f[0].failed);
+        // Online checks are merged in time order (the alarm, an online check record, once).
+        let mut t2 = traces();
+        t2[0].checks[3].online = true;
+        t2[0].checks[3].time = 35.0;
+        let on = vec![vec![[5.0, 0.8], [33.0, 0.4], [35.0, 0.1]]];
+        let p = probability_traces("Row", &t2, &on, 0.02, 0.5, false);
+        assert_eq!(p[0].times, vec![5.0, 10.0, 20.0, 30.0, 33.0, 35.0]);
+        assert_eq!(p[0].probability[4], 0.4);
+        assert_eq!(p[0].segments.len(), 3, "the alarm is no end check");
     }
 }

@@ -630,6 +630,12 @@ pub struct ExecutionReport {
     /// cube paths, the drawn scene), for maps and debugging only. Not serialised.
     #[serde(skip)]
     pub records: Vec<EpisodeRecord>,
+    /// With [`Monitor::Online`]: per execution (`online_probability[i]` belongs to
+    /// `traces[i]`), every online check's `[time (s), success probability]` in time order; the
+    /// alarms among them are also [`CheckRecord`]s. What a probability trace draws between
+    /// the end-of-action checks. Empty without online monitoring.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub online_probability: Vec<Vec<[f64; 2]>>,
 }
 
 /// Converts recorded sensor rows to a sequence.
@@ -679,6 +685,7 @@ struct PlanObserver<'a> {
     monitored: f64,
     physical: u32,
     stats: MonitoringStats,
+    online_probability: Vec<[f64; 2]>,
 }
 
 impl PlanObserver<'_> {
@@ -707,7 +714,11 @@ impl PlanObserver<'_> {
                 return None;
             }
         };
-        match self.checker.check_online(view.targets.kind, &w) {
+        let verdict = self.checker.check_online(view.targets.kind, &w);
+        if let Ok(Some(v)) = &verdict {
+            self.online_probability.push([view.time, v.probability]);
+        }
+        match verdict {
             Ok(Some(v)) if !v.success => {
                 self.failing += 1;
                 (self.failing >= self.opts.online_confirm).then_some((view.time, v.probability))
@@ -847,6 +858,14 @@ impl EpisodeObserver for PlanObserver<'_> {
     }
 }
 
+/// One execution's trace, monitoring figures, record (if kept) and online probabilities.
+type One = (
+    ExecutionTrace,
+    MonitoringStats,
+    Option<EpisodeRecord>,
+    Vec<[f64; 2]>,
+);
+
 /// Runs execution `run` of `task`.
 #[allow(clippy::too_many_arguments)]
 fn execute_one(
@@ -858,7 +877,7 @@ fn execute_one(
     opts: &ExecuteOptions,
     cfg: &EpisodeConfig,
     run: usize,
-) -> Result<(ExecutionTrace, MonitoringStats, Option<EpisodeRecord>)> {
+) -> Result<One> {
     let seed = episode_seed(opts.seed, run);
     let draw = scenario.draw(seed);
     let mut factory = controllers.factory(robot, seed, cfg.world.control_dt());
@@ -878,6 +897,7 @@ fn execute_one(
         monitored: 0.0,
         physical: 0,
         stats: MonitoringStats::default(),
+        online_probability: Vec::new(),
     };
     let rec = run_draw_observed(robot, draw, task, cfg, factory.as_mut(), &mut obs)
         .map_err(|e| PlanError::sim(format!("execution {run} (seed {seed})"), e))?;
@@ -917,6 +937,7 @@ fn execute_one(
         },
         stats,
         opts.keep_records.then_some(rec),
+        obs.online_probability,
     ))
 }
 
@@ -938,7 +959,6 @@ pub fn execute(
     let mut cfg = options.episode.clone();
     cfg.stop_on_failure = false;
     cfg.record_steps = true;
-    type One = (ExecutionTrace, MonitoringStats, Option<EpisodeRecord>);
     let results: Vec<Result<One>> = (0..options.runs)
         .into_par_iter()
         .map(|run| {
@@ -958,14 +978,16 @@ pub fn execute(
         .collect();
     let mut traces = Vec::with_capacity(results.len());
     let mut records = Vec::new();
+    let mut online = Vec::new();
     let mut mon = MonitoringStats::default();
     if let Monitor::Online { period_s, window_s } = options.monitor {
         mon.period_s = period_s;
         mon.window_s = window_s;
     }
     for r in results {
-        let (t, s, rec) = r?;
+        let (t, s, rec, p) = r?;
         records.extend(rec);
+        online.push(p);
         mon.physical_failures += s.physical_failures;
         mon.detected_failures += s.detected_failures;
         mon.delays_s.extend(s.delays_s);
@@ -975,6 +997,9 @@ pub fn execute(
     }
     let mut report = summarise(task, options, checker, traces, mon);
     report.records = records;
+    if matches!(options.monitor, Monitor::Online { .. }) {
+        report.online_probability = online;
+    }
     Ok(report)
 }
 
@@ -1025,6 +1050,7 @@ fn summarise(
         errors,
         traces,
         records: Vec::new(),
+        online_probability: Vec::new(),
     }
 }
 

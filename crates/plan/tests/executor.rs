@@ -165,6 +165,12 @@ fn online_alarm_ends_the_action_early() {
     let m = r.monitoring.as_ref().unwrap();
     assert_eq!(m.false_alarms + m.detected_failures, 1);
     assert!(m.action_seconds > 0.0 && m.action_seconds < 1.0);
+    // Every online check's probability is kept, in time order, the last one the alarm's.
+    let p = &r.online_probability[0];
+    assert_eq!(p.len(), 3, "three failing checks raise the alarm: {p:?}");
+    assert!(p.windows(2).all(|w| w[0][0] < w[1][0]));
+    assert_eq!(p[2], [ch.time, ch.probability]);
+    assert!(p.iter().all(|x| x[1] == 0.1), "FailOn's probability");
 }
 
 #[test]
