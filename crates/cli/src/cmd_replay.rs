@@ -46,6 +46,9 @@ pub struct ReplayArgs {
     /// Dataset: a detector probability every this many steps of a fragment.
     #[arg(long, default_value_t = 5)]
     every: usize,
+    /// Dataset: do not re-simulate a random execution for its true base and cube paths.
+    #[arg(long)]
+    no_resimulate: bool,
     /// Plan bundle: the scenario it is executed in.
     #[arg(long)]
     scenario: Option<PathBuf>,
@@ -82,6 +85,7 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<()> {
             .recover(recover)
             .monitor(monitor),
         every: a.every,
+        resimulate: !a.no_resimulate,
     };
     let replay = build_replay(&req)?;
     let summary =

@@ -27,7 +27,9 @@ pub mod source;
 
 pub use error::{ReplayError, Result};
 pub use recording::{execute_run, single_run_seed, ExecutionRecording, RECORDING_FORMAT};
-pub use replay::{Check, CubeTrack, PoseSource, ProbabilityPoint, Replay, Segment};
+pub use replay::{
+    resimulate_random, Check, CubeTrack, PoseSource, ProbabilityPoint, Replay, Segment,
+};
 pub use rrd::{read_rrd_summary, require_rerun, write_rrd, RrdSummary, RERUN_ENABLED};
 pub use scene::{quaternion, robot_boxes, scene_boxes, Box3, RobotPose};
 pub use source::{build_replay, Input, ReplayRequest};

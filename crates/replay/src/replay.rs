@@ -6,7 +6,10 @@ use crate::scene::{robot_boxes, scene_boxes, Box3, RobotPose};
 use planguard_data::{Dataset, EpisodeKind, UNLABELLED};
 use planguard_plan::executor::{end_window, ExecutionTrace};
 use planguard_plan::FailureAwarePlan;
-use planguard_sim::{ActionKind, EpisodeDraw, EpisodeRecord, FeatureLayout, RobotModel, ARM_NAMES};
+use planguard_sim::{
+    run_draw, ActionKind, EpisodeConfig, EpisodeDraw, EpisodeRecord, FeatureLayout, RobotModel,
+    Task, ARM_NAMES,
+};
 use std::path::Path;
 
 /// Where the 3-D poses of the robot base and the cubes come from.
@@ -216,11 +219,83 @@ fn label_segments(track: &str, labels: &[i32], names: &[String]) -> Vec<Segment>
         .collect()
 }
 
+/// Runs a random execution of D_M again from what its episode records (seed, scene draw,
+/// perturbation, after-failure policy, task file) and returns the simulator's record if it
+/// reproduces every recorded state bit for bit (as float32), else why not. Only the
+/// `planguard collect` episodes (`extra.collector = "random"`) can be re-simulated.
+pub fn resimulate_random(
+    meta: &planguard_data::EpisodeMeta,
+    states: &[Vec<f64>],
+    draw: &EpisodeDraw,
+    robot: &RobotModel,
+) -> std::result::Result<EpisodeRecord, String> {
+    use planguard_plan::collect::{AfterFailure, Perturbation, RandomExecutionFactory};
+    let extra = &meta.extra;
+    if extra.get("collector").and_then(|v| v.as_str()) != Some("random") {
+        return Err("not a random execution of `planguard collect`".into());
+    }
+    let get = |k: &str| {
+        extra
+            .get(k)
+            .cloned()
+            .ok_or_else(|| format!("no `{k}` in extra"))
+    };
+    let perturb: Perturbation =
+        serde_json::from_value(get("perturbation")?).map_err(|e| format!("perturbation: {e}"))?;
+    let after: AfterFailure =
+        serde_json::from_value(get("after_failure")?).map_err(|e| format!("after_failure: {e}"))?;
+    let task_file = get("task_file")?;
+    let task_file = task_file.as_str().ok_or("task_file is not a string")?;
+    let task = Task::load(task_file).map_err(|e| e.to_string())?;
+    // As `planguard collect` runs its episodes.
+    let mut cfg = EpisodeConfig {
+        record_steps: true,
+        perturb_scale: 0.0,
+        stop_on_failure: after == AfterFailure::Stop,
+        ..Default::default()
+    };
+    let dim = states.first().map_or(0, Vec::len);
+    cfg.world.object_perception = dim == FeatureLayout::new(true).len();
+    let mut factory = RandomExecutionFactory::new(
+        robot.clone(),
+        cfg.skills.clone(),
+        perturb,
+        meta.seed,
+        cfg.world.control_dt(),
+    );
+    let rec = run_draw(robot, draw.clone(), &task, &cfg, &mut factory, None)
+        .map_err(|e| e.to_string())?;
+    if rec.states.len() != states.len() {
+        return Err(format!(
+            "the re-simulation has {} steps, the episode {}",
+            rec.states.len(),
+            states.len()
+        ));
+    }
+    for (t, (a, b)) in rec.states.iter().zip(states).enumerate() {
+        if a.len() != b.len() || a.iter().zip(b).any(|(x, y)| (*x as f32) != (*y as f32)) {
+            return Err(format!(
+                "the re-simulation departs from the recorded states at step {t}"
+            ));
+        }
+    }
+    Ok(rec)
+}
+
 impl Replay {
     /// Episode `episode` of a dataset (D_M or demonstrations): the state features, the visible
     /// and true labels, the supervisor's outcomes, the drawn scene, and the robot drawn from
     /// its joint positions at its localisation estimate.
-    pub fn from_dataset(dataset: &Dataset, episode: u64, robot: &RobotModel) -> Result<Replay> {
+    ///
+    /// With `resimulate`, a random execution of `planguard collect` is run again from its seed
+    /// and settings ([`resimulate_random`]); if that reproduces the recorded states bit for bit,
+    /// the base and the cubes are drawn at the simulator's truth instead.
+    pub fn from_dataset(
+        dataset: &Dataset,
+        episode: u64,
+        robot: &RobotModel,
+        resimulate: bool,
+    ) -> Result<Replay> {
         let dir = dataset.dir();
         if dataset.episode_meta(episode).is_none() {
             let have: Vec<u64> = dataset.episodes().iter().map(|m| m.episode_index).collect();
@@ -258,11 +333,36 @@ impl Replay {
             Some(d)
         };
         let names = info.state_names.clone();
+        let n = states.len();
+        // The truth, if the episode can be re-simulated exactly.
+        let truth: Option<EpisodeRecord> = match (&draw, resimulate) {
+            (Some(d), true) if ep.meta.kind == EpisodeKind::Random => {
+                match resimulate_random(&ep.meta, &states, d, robot) {
+                    Ok(rec) => {
+                        notes.push(
+                            "re-simulated from the episode's seed and collector settings (every \
+                             recorded state reproduced bit for bit): base and cubes are the \
+                             simulator's truth; the arm is drawn from the measured joint \
+                             positions"
+                                .into(),
+                        );
+                        Some(rec)
+                    }
+                    Err(why) => {
+                        notes.push(format!("not re-simulated: {why}"));
+                        None
+                    }
+                }
+            }
+            _ => None,
+        };
         let robot_boxes_per_step = match PoseColumns::find(&names) {
-            Ok(cols) if cols.base.is_some() => states
+            Ok(cols) if cols.base.is_some() || truth.is_some() => states
                 .iter()
-                .map(|s| {
-                    cols.pose(s, None)
+                .enumerate()
+                .map(|(t, s)| {
+                    let base = truth.as_ref().map(|r| r.truth_base[t]);
+                    cols.pose(s, base)
                         .map_or_else(Vec::new, |p| robot_boxes(robot, &p))
                 })
                 .collect(),
@@ -275,26 +375,29 @@ impl Replay {
                 Vec::new()
             }
         };
-        if !robot_boxes_per_step.is_empty() {
+        if !robot_boxes_per_step.is_empty() && truth.is_none() {
             notes.push(
                 "the robot base is drawn at its localisation estimate (a dataset keeps no true \
                  pose)"
                     .into(),
             );
         }
-        let n = states.len();
         let cubes = draw.as_ref().map_or_else(Vec::new, |d| {
             d.cubes
                 .iter()
-                .map(|c| CubeTrack {
+                .enumerate()
+                .map(|(k, c)| CubeTrack {
                     name: c.name.clone(),
                     size: c.size,
                     yaw: c.yaw,
-                    positions: vec![[c.x, c.y, c.z]; n],
+                    positions: match &truth {
+                        Some(r) => r.truth_cubes.iter().map(|row| row[k]).collect(),
+                        None => vec![[c.x, c.y, c.z]; n],
+                    },
                 })
                 .collect()
         });
-        if !cubes.is_empty() {
+        if !cubes.is_empty() && truth.is_none() {
             notes.push(
                 "cubes are drawn at their start pose: a dataset keeps no cube path (replay a \
                  plan execution for true cube paths)"
@@ -333,10 +436,14 @@ impl Replay {
             state_groups: groups_of(&names),
             state_names: names,
             states,
-            poses: PoseSource::Estimated,
+            poses: if truth.is_some() {
+                PoseSource::Truth
+            } else {
+                PoseSource::Estimated
+            },
             robot: robot_boxes_per_step,
             cubes,
-            held: None,
+            held: truth.map(|r| r.truth_held),
             scene: draw.as_ref().map_or_else(Vec::new, scene_boxes),
             segments,
             probabilities: Vec::new(),

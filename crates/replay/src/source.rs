@@ -67,7 +67,8 @@ impl Input {
 }
 
 /// Everything `planguard replay` needs besides the output file. `Default`: episode 0, the
-/// default robot, the `random` dataset of a report, detector probabilities every 5 steps.
+/// default robot, the `random` dataset of a report, detector probabilities every 5 steps,
+/// random executions re-simulated for their truth.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReplayRequest {
     /// The input path (see [`Input`]).
@@ -89,6 +90,9 @@ pub struct ReplayRequest {
     pub execute: ExecuteOptions,
     /// Detector probabilities of a dataset episode every this many steps.
     pub every: usize,
+    /// Re-simulate a random execution of D_M for the true base and cube paths (see
+    /// [`crate::replay::resimulate_random`]).
+    pub resimulate: bool,
 }
 
 impl Default for ReplayRequest {
@@ -103,6 +107,7 @@ impl Default for ReplayRequest {
             scenario: None,
             execute: ExecuteOptions::default(),
             every: 5,
+            resimulate: true,
         }
     }
 }
@@ -119,7 +124,7 @@ pub fn build_replay(req: &ReplayRequest) -> Result<Replay> {
     let robot = RobotModel::load(&req.robot)?;
     let from_dataset = |dir: &Path, plan: Option<PathBuf>| -> Result<Replay> {
         let ds = Dataset::open(dir)?;
-        let mut r = Replay::from_dataset(&ds, req.episode, &robot)?;
+        let mut r = Replay::from_dataset(&ds, req.episode, &robot, req.resimulate)?;
         if let Some(p) = plan.filter(|_| !req.no_detectors) {
             let plan = load_plan(&p)?;
             r.add_detector_probabilities(&plan, &p, req.every)?;

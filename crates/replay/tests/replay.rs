@@ -100,7 +100,7 @@ fn tiny_dataset(dir: &Path) -> Dataset {
 fn dataset_episode_has_scene_robot_labels_and_outcomes() {
     let dir = temp_dir("dataset");
     let ds = tiny_dataset(&dir.join("demos"));
-    let r = Replay::from_dataset(&ds, 4, &robot()).unwrap();
+    let r = Replay::from_dataset(&ds, 4, &robot(), true).unwrap();
     assert_eq!(r.times.len(), 30);
     assert_eq!(r.poses, PoseSource::Estimated);
     assert_eq!(r.robot.len(), 30);
@@ -147,7 +147,7 @@ fn dataset_episode_has_scene_robot_labels_and_outcomes() {
 fn unknown_episode_and_unknown_input_name_the_path() {
     let dir = temp_dir("bad");
     let ds = tiny_dataset(&dir.join("demos"));
-    let e = Replay::from_dataset(&ds, 9, &robot())
+    let e = Replay::from_dataset(&ds, 9, &robot(), true)
         .unwrap_err()
         .to_string();
     assert!(
@@ -297,7 +297,7 @@ fn execution_replay_uses_the_truth_and_the_verdicts() {
 fn without_the_feature_writing_says_how_to_enable_it() {
     let dir = temp_dir("nofeature");
     let ds = tiny_dataset(&dir.join("demos"));
-    let r = Replay::from_dataset(&ds, 4, &robot()).unwrap();
+    let r = Replay::from_dataset(&ds, 4, &robot(), true).unwrap();
     let out = dir.join("x.rrd");
     let e = write_rrd(&r, &out).unwrap_err().to_string();
     assert!(e.contains("--features rerun") && e.contains("x.rrd"), "{e}");
@@ -310,7 +310,7 @@ fn without_the_feature_writing_says_how_to_enable_it() {
 fn recordings_read_back_with_every_entity() {
     let dir = temp_dir("rrd");
     let ds = tiny_dataset(&dir.join("demos"));
-    let r = Replay::from_dataset(&ds, 4, &robot()).unwrap();
+    let r = Replay::from_dataset(&ds, 4, &robot(), true).unwrap();
     let out = dir.join("demo.rrd");
     let s = write_rrd(&r, &out).unwrap();
     keep(&out);
@@ -448,7 +448,7 @@ fn tiny_plan() -> planguard_plan::FailureAwarePlan {
 fn detector_probabilities_end_in_the_verdict_of_each_fragment() {
     let dir = temp_dir("detprob");
     let ds = tiny_dataset(&dir.join("demos"));
-    let mut r = Replay::from_dataset(&ds, 4, &robot()).unwrap();
+    let mut r = Replay::from_dataset(&ds, 4, &robot(), true).unwrap();
     let plan = tiny_plan();
     r.add_detector_probabilities(&plan, Path::new("tiny"), 3)
         .unwrap();
@@ -515,4 +515,50 @@ fn execute_run_repeats_execution_n_of_planguard_run() {
         of_move >= steps / 5,
         "{of_move} probabilities for {steps} steps"
     );
+}
+
+#[test]
+fn a_random_execution_is_re_simulated_for_its_truth() {
+    use planguard_plan::collect::{collect, CollectConfig};
+    let dir = temp_dir("resim");
+    let task_file = root().join("assets/tasks/pick_place.toml");
+    let task = Task::load_for(&task_file, &scenario()).unwrap();
+    let cfg = CollectConfig {
+        episodes: 1,
+        seed: 4,
+        jobs: 1,
+        task_file: Some(task_file),
+        ..Default::default()
+    };
+    collect(
+        &robot(),
+        &scenario(),
+        &task,
+        &dir.join("random"),
+        &cfg,
+        &|_, _| {},
+    )
+    .unwrap();
+    let ds = Dataset::open(dir.join("random")).unwrap();
+    let r = Replay::from_dataset(&ds, 0, &robot(), true).unwrap();
+    assert_eq!(r.poses, PoseSource::Truth, "{:?}", r.notes);
+    assert!(r.notes.iter().any(|n| n.contains("bit for bit")));
+    assert!(r.held.is_some());
+    // The truth is the simulator's: the same run gives the same cube path and base poses.
+    let ep = ds.read_episode(0).unwrap();
+    let draw: planguard_sim::EpisodeDraw =
+        serde_json::from_value(ep.meta.scenario_draw.clone()).unwrap();
+    let states: Vec<Vec<f64>> = r.states.clone();
+    let rec = resimulate_random(&ep.meta, &states, &draw, &robot()).unwrap();
+    assert_eq!(
+        r.cubes[0].positions,
+        rec.truth_cubes.iter().map(|c| c[0]).collect::<Vec<_>>()
+    );
+    // Without re-simulation, or when the states do not match, the estimate is shown.
+    let est = Replay::from_dataset(&ds, 0, &robot(), false).unwrap();
+    assert_eq!(est.poses, PoseSource::Estimated);
+    let mut bent = states.clone();
+    bent[10][0] += 1.0;
+    let e = resimulate_random(&ep.meta, &bent, &draw, &robot()).unwrap_err();
+    assert!(e.contains("step 10"), "{e}");
 }
