@@ -31,6 +31,9 @@ pub struct ExecutionRecording {
     pub trace: ExecutionTrace,
     /// The simulator's record.
     pub record: EpisodeRecord,
+    /// With online monitoring: every online check's `[time (s), success probability]`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub online_probability: Vec<[f64; 2]>,
 }
 
 impl ExecutionRecording {
@@ -54,6 +57,7 @@ impl ExecutionRecording {
             thresholds,
             trace,
             record,
+            online_probability: Vec::new(),
         }
     }
 
@@ -142,7 +146,9 @@ pub fn execute_run(
     };
     debug_assert_eq!(trace.seed, episode_seed(options.seed, run));
     trace.run = run;
-    Ok(ExecutionRecording::new(plan_name, plan, trace, record))
+    let mut rec = ExecutionRecording::new(plan_name, plan, trace, record);
+    rec.online_probability = report.online_probability.pop().unwrap_or_default();
+    Ok(rec)
 }
 
 #[cfg(test)]

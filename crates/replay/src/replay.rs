@@ -105,6 +105,9 @@ pub struct Replay {
     pub segments: Vec<Segment>,
     /// Detector probabilities while the actions run.
     pub probabilities: Vec<ProbabilityPoint>,
+    /// The executor's own online checks (`--monitor online`), by the kind of the action then
+    /// running (the plan's online monitors where it has them).
+    pub online: Vec<ProbabilityPoint>,
     /// Detector verdicts.
     pub checks: Vec<Check>,
     /// Remarks the viewer shows with the recording (what is estimated, what is missing).
@@ -447,6 +450,7 @@ impl Replay {
             scene: draw.as_ref().map_or_else(Vec::new, scene_boxes),
             segments,
             probabilities: Vec::new(),
+            online: Vec::new(),
             checks: Vec::new(),
             notes,
         })
@@ -590,9 +594,35 @@ impl Replay {
             scene: scene_boxes(&record.draw),
             segments,
             probabilities: Vec::new(),
+            online: Vec::new(),
             checks,
             notes,
         })
+    }
+
+    /// Adds the executor's online checks (`[time, probability]`, as
+    /// [`ExecutionRecording::online_probability`](crate::ExecutionRecording)), each under the
+    /// kind of the supervisor's action running at its time.
+    pub fn add_online_probabilities(&mut self, points: &[[f64; 2]]) {
+        for &[time, probability] in points {
+            let step = self.times.partition_point(|t| *t < time - 1e-9);
+            let kind = self
+                .segments
+                .iter()
+                .find(|s| s.track == "supervisor" && s.start <= step && step < s.end)
+                .and_then(|s| {
+                    ActionKind::ALL
+                        .into_iter()
+                        .find(|k| s.action.starts_with(k.label()))
+                });
+            if let Some(k) = kind {
+                self.online.push(ProbabilityPoint {
+                    detector: k.label().into(),
+                    time,
+                    probability,
+                });
+            }
+        }
     }
 
     /// Adds what `plan`'s detectors say about this episode's action fragments: at every

@@ -14,6 +14,7 @@
 //! | `events/TRACK` | a log line at every action start and end, failures as warnings |
 //! | `detector/KIND/running` | the detector's success probability of the action so far, while it runs |
 //! | `detector/KIND/verdict`, `detector/KIND/threshold` | the probability of each verdict, and the threshold |
+//! | `detector/KIND/online` | the executor's online checks (`--monitor online`) |
 //! | `events/checks` | every detector verdict beside the truth |
 //! | `notes` | title and remarks (what is estimated, what is missing), static |
 //!
@@ -364,6 +365,7 @@ mod imp {
             .iter()
             .map(|p| p.detector.as_str())
             .chain(replay.checks.iter().map(|c| c.detector.as_str()))
+            .chain(replay.online.iter().map(|p| p.detector.as_str()))
             .collect();
         for d in detectors {
             let mut pts: Vec<_> = replay
@@ -381,6 +383,24 @@ mod imp {
                 .map_err(|e| err(e.to_string()))?;
                 let idx: Vec<usize> = pts.iter().map(|p| step_of(p.time)).collect();
                 let cols = Scalars::new(pts.iter().map(|p| p.probability))
+                    .columns_of_unit_batches()
+                    .map_err(|e| ser(&entity, e))?;
+                send(&entity, &idx, cols.collect())?;
+            }
+            let mut online: Vec<_> = replay.online.iter().filter(|p| p.detector == d).collect();
+            online.sort_by(|a, b| a.time.total_cmp(&b.time));
+            if !online.is_empty() {
+                let entity = format!("detector/{d}/online");
+                rec.log_static(
+                    entity.as_str(),
+                    &SeriesPoints::new()
+                        .with_names([format!("{d}: the executor's online checks")])
+                        .with_markers([MarkerShape::Plus])
+                        .with_marker_sizes([2.0]),
+                )
+                .map_err(|e| err(e.to_string()))?;
+                let idx: Vec<usize> = online.iter().map(|p| step_of(p.time)).collect();
+                let cols = Scalars::new(online.iter().map(|p| p.probability))
                     .columns_of_unit_batches()
                     .map_err(|e| ser(&entity, e))?;
                 send(&entity, &idx, cols.collect())?;

@@ -143,6 +143,7 @@ pub fn build_replay(req: &ReplayRequest) -> Result<Replay> {
     // A recording's running probabilities come from --plan or, if it is still there, the plan
     // that ran.
     let with_running = |mut r: Replay, rec: &ExecutionRecording| -> Result<Replay> {
+        r.add_online_probabilities(&rec.online_probability);
         let plan = req.plan.clone().or_else(|| {
             let p = PathBuf::from(&rec.plan);
             p.join("plan.json").is_file().then_some(p)
@@ -203,6 +204,7 @@ pub fn build_replay(req: &ReplayRequest) -> Result<Replay> {
                 scenario.name, req.execute.seed
             );
             let mut r = from_recording(&title, &rec)?;
+            r.add_online_probabilities(&rec.online_probability);
             if !req.no_detectors {
                 r.add_detector_probabilities(&plan, &dir, req.every)?;
             }

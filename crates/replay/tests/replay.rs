@@ -242,6 +242,7 @@ fn short_execution() -> ExecutionRecording {
         thresholds: [("move".to_string(), 0.5)].into_iter().collect(),
         trace,
         record: rec,
+        online_probability: vec![[1.0, 0.75], [2.0, 0.5]],
     }
 }
 
@@ -278,6 +279,9 @@ fn execution_replay_uses_the_truth_and_the_verdicts() {
     );
     assert_eq!(r.checks.len(), 1);
     assert_eq!(r.checks[0].threshold, 0.5);
+    // The recorded online checks land under the kind of the action then running (move).
+    assert_eq!(r.online.len(), 2);
+    assert!(r.online.iter().all(|p| p.detector == "move"));
     assert!(r
         .segments
         .iter()
@@ -378,7 +382,7 @@ fn recordings_read_back_with_every_entity() {
 fn execution_recording_has_detector_probabilities_and_checks() {
     let dir = temp_dir("rrd-exec");
     let rec = short_execution();
-    let r = Replay::from_execution(
+    let mut r = Replay::from_execution(
         "exec",
         &rec.record,
         &rec.trace,
@@ -386,12 +390,14 @@ fn execution_recording_has_detector_probabilities_and_checks() {
         &robot(),
     )
     .unwrap();
+    r.add_online_probabilities(&rec.online_probability);
     let out = dir.join("exec.rrd");
     let s = write_rrd(&r, &out).unwrap();
     keep(&out);
     for e in [
         "detector/move/verdict",
         "detector/move/threshold",
+        "detector/move/online",
         "events/checks",
         "segments/plan",
     ] {
@@ -561,4 +567,31 @@ fn a_random_execution_is_re_simulated_for_its_truth() {
     bent[10][0] += 1.0;
     let e = resimulate_random(&ep.meta, &bent, &draw, &robot()).unwrap_err();
     assert!(e.contains("step 10"), "{e}");
+}
+
+#[test]
+fn online_monitoring_keeps_the_executors_online_probabilities() {
+    let plan = tiny_plan();
+    let opts = planguard_plan::ExecuteOptions::default().seed(2).monitor(
+        planguard_plan::Monitor::Online {
+            period_s: 0.1,
+            window_s: 0.5,
+        },
+    );
+    let one = execute_run("tiny", &plan, &robot(), &scenario(), &opts, 0).unwrap();
+    assert!(!one.online_probability.is_empty());
+    let mut r = Replay::from_execution(
+        "tiny",
+        &one.record,
+        &one.trace,
+        &|k| one.threshold(k),
+        &robot(),
+    )
+    .unwrap();
+    r.add_online_probabilities(&one.online_probability);
+    assert_eq!(r.online.len(), one.online_probability.len());
+    let dir = temp_dir("online");
+    let back = dir.join("run.json");
+    one.save(&back).unwrap();
+    assert_eq!(ExecutionRecording::load(&back).unwrap(), one);
 }
