@@ -25,6 +25,10 @@ Examples:
   planguard learn --random runs/dm --demos runs/demos --task assets/tasks/pick_place.toml --out runs/plan4
   planguard learn --random runs/dm --demos runs/demos --task assets/tasks/pick_place.toml --out runs/plan4 \\
       --demos-used 5 --action-model models/action --detect-model models/detect --seed 1
+  # Beyond the paper: detectors blind to where the tables are, D_M failures weighted, thresholds
+  # calibrated on other D_M fragments (docs/plan.md, \"Detector accuracy\"):
+  planguard learn --random runs/dm --demos runs/demos --out runs/plan4g --demos-used 5 \\
+      --detector-view no-pose --dm-fragments 50 --failed-share 0.5 --calibrate 50
   # Small and fast (a smoke test):
   planguard learn --random runs/dm --demos runs/demos --task assets/tasks/pick_place.toml --out /tmp/p \\
       --epochs 3 --hidden 16 --iterations 20 --d-model 16 --fine-tune-steps 5
