@@ -6,12 +6,62 @@
 //! `cargo run --release -p planguard-plan --example controllers_drop -- CONTROLLERS|scripted SCENARIO SEED [ACTION] [EVERY]`
 //! e.g. `... -- /tmp/c1.json assets/scenarios/ser.toml 0 transport 5`
 
-use planguard_plan::controllers::{LearnedControllers, LearnedFactory};
-use planguard_sim::{
-    run_episode, ControllerFactory, EpisodeConfig, RobotModel, Scenario, ScriptedFactory,
-    StepDecision, StepView, Task, DEFAULT_ROBOT,
+use planguard_plan::controllers::{
+    BaseController, BaseProgress, LearnedController, LearnedControllers, LearnedFactory,
 };
-use std::sync::Arc;
+use planguard_sim::{
+    run_episode, ActionController, ActionTargets, ControlOutput, ControllerFactory, EpisodeConfig,
+    EpisodeDraw, Observation, RobotModel, Scenario, ScriptedFactory, StepDecision, StepView, Task,
+    DEFAULT_ROBOT,
+};
+use std::sync::{Arc, Mutex};
+
+/// The learned controllers, with the base controllers shared so the hook can read their
+/// progress.
+struct Watched {
+    inner: LearnedFactory,
+    controllers: Arc<LearnedControllers>,
+    dt: f64,
+    base: Arc<Mutex<Option<BaseProgress>>>,
+}
+
+struct Shared(BaseController, Arc<Mutex<Option<BaseProgress>>>);
+
+impl ActionController for Shared {
+    fn start(&mut self, obs: &Observation, targets: &ActionTargets) {
+        self.0.start(obs, targets);
+    }
+    fn step(&mut self, obs: &Observation) -> ControlOutput {
+        let out = self.0.step(obs);
+        *self.1.lock().expect("lock") = Some(self.0.progress());
+        out
+    }
+}
+
+impl ControllerFactory for Watched {
+    fn make(
+        &mut self,
+        index: usize,
+        targets: &ActionTargets,
+        draw: &EpisodeDraw,
+    ) -> Box<dyn ActionController> {
+        match self.controllers.actions.get(targets.kind.label()) {
+            Some(LearnedController::Base(b)) => {
+                *self.base.lock().expect("lock") = None;
+                Box::new(Shared(
+                    BaseController::new(
+                        b.clone(),
+                        self.controllers.config.clone(),
+                        draw.clone(),
+                        self.dt,
+                    ),
+                    self.base.clone(),
+                ))
+            }
+            _ => self.inner.make(index, targets, draw),
+        }
+    }
+}
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let a: Vec<String> = std::env::args().collect();
@@ -30,6 +80,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let task = Task::load_for(&task_file, &sc)?;
     let cfg = EpisodeConfig::default();
     let dt = cfg.world.control_dt();
+    let progress: Arc<Mutex<Option<BaseProgress>>> = Arc::new(Mutex::new(None));
     let mut factory: Box<dyn ControllerFactory> = if a[1] == "scripted" {
         Box::new(ScriptedFactory::new(
             model.clone(),
@@ -39,15 +90,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             dt,
         ))
     } else {
-        Box::new(LearnedFactory::new(
-            Arc::new(LearnedControllers::load_json(&a[1])?),
-            model.clone(),
+        let c = Arc::new(LearnedControllers::load_json(&a[1])?);
+        Box::new(Watched {
+            inner: LearnedFactory::new(c.clone(), model.clone(), dt),
+            controllers: c,
             dt,
-        ))
+            base: progress.clone(),
+        })
     };
     let mut prev_g: Option<[f64; 3]> = None;
     let mut held_before = false;
+    let mut contacts: Vec<(f64, String)> = Vec::new();
+    let mut touching: Option<String> = None;
     let mut hook = |v: &StepView| {
+        if v.truth.base_contact != touching {
+            touching = v.truth.base_contact.clone();
+            if let Some(o) = &touching {
+                contacts.push((v.time, o.clone()));
+            }
+        }
         let g = v.truth.gripper;
         let gv = prev_g.map_or([0.0; 3], |p| {
             [
@@ -75,6 +136,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let changed = held != held_before;
         held_before = held;
         if v.step.is_multiple_of(every) || changed {
+            if let Some(p) = *progress.lock().expect("lock") {
+                let b = v.truth.base;
+                let (dx, dy) = (p.reference[0] - b.x, p.reference[1] - b.y);
+                let (s, c) = b.yaw.sin_cos();
+                println!(
+                    "   ref seg {}/{} t {:.1}/{:.1} ref ({:.3},{:.3},{:.2}) vel ({:+.2},{:+.2},{:+.2}) base ({:.3},{:.3},{:.2}) err along {:+.3} side {:+.3} yaw {:+.3} rev {} done {}",
+                    p.segment, p.segments, p.t, p.duration, p.reference[0], p.reference[1], p.reference[2],
+                    p.velocity[0], p.velocity[1], p.velocity[2], b.x, b.y, b.yaw,
+                    c * dx + s * dy, -s * dx + c * dy,
+                    planguard_sim::wrap_angle(p.reference[2] - b.yaw), p.reversing as u8, p.done as u8
+                );
+            }
             let o = v.observation;
             println!(
                 "t {:6.2} base v {:+.3} w {:+.3} | grip v ({:+.2},{:+.2},{:+.2}) | cube in grip ({:+.4},{:+.4},{:+.4}) align ({:.3},{:.3},{:.3}) speed {:.3} angvel ({:+.2},{:+.2},{:+.2}) | fingers {:.4} {:.4} eff {:5.1} {:5.1} touch r{} l{} palm{} | held {} {:?} cmd {:?}",
@@ -122,10 +195,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "cube size {:.4} mass {:.3}; grip friction {:.3}, grip force gain {:.3}",
         c.size, c.mass, r.draw.physics.grip_friction, r.draw.physics.grip_force_gain
     );
+    let cols = contacts.iter().map(|(t, o)| format!("{o} at {t:.1} s"));
+    println!("collisions: {}", cols.collect::<Vec<_>>().join(", "));
     for x in &r.actions {
+        let b = r.truth_base[x.end_step.saturating_sub(1).min(r.truth_base.len() - 1)];
+        let g = x.targets.base_goal;
         println!(
-            "{} {:?} {:.1}..{:.1} s lost {:?}",
-            x.name, x.reason, x.start_time, x.end_time, x.lost_at
+            "{} {:?} {:.1}..{:.1} s lost {:?} collision {:?} end off goal {:.3} m {:.3} rad",
+            x.name,
+            x.reason,
+            x.start_time,
+            x.end_time,
+            x.lost_at,
+            x.collision_at,
+            (b[0] - g.x).hypot(b[1] - g.y),
+            planguard_sim::wrap_angle(b[2] - g.yaw)
         );
     }
     Ok(())

@@ -33,7 +33,7 @@ mod fragments;
 mod model;
 
 pub use arm::{ArmController, ArmModel, ArmPhase, ObjectKind, RelativePose};
-pub use base::{BaseController, BaseModel, BaseSegment, SegmentFrame};
+pub use base::{BaseController, BaseModel, BaseProgress, BaseSegment, SegmentFrame};
 pub use error::{ControllersError, Result};
 pub use fragments::{
     fragments_from_dataset, fragments_from_episodes, fragments_from_episodes_filtered,

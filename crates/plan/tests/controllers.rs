@@ -6,7 +6,7 @@
 
 use planguard_plan::controllers::{
     fragments_from_records, ControllersConfig, ControllersError, FragmentSet, LearnedController,
-    LearnedControllers, LearnedFactory,
+    LearnedControllers, LearnedFactory, CONTROLLERS_VERSION,
 };
 use planguard_sim::{
     run_episode, EpisodeConfig, EpisodeRecord, RobotModel, Scenario, ScriptedFactory, Task,
@@ -166,7 +166,11 @@ fn controllers_file_round_trips() {
     assert!(!dir.join("controllers.json.tmp").exists());
 
     let text = fx.learned.to_json_string();
-    let bad_version = text.replacen("\"version\": 1", "\"version\": 99", 1);
+    let bad_version = text.replacen(
+        &format!("\"version\": {CONTROLLERS_VERSION}"),
+        "\"version\": 99",
+        1,
+    );
     let e = LearnedControllers::from_json_str(&bad_version, &path).unwrap_err();
     assert!(matches!(e, ControllersError::Format { .. }), "{e}");
     assert!(e.to_string().contains("version 99"), "{e}");

@@ -18,8 +18,9 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SegmentFrame {
-    /// At the `index`-th doorway waypoint of the route, x axis towards the next point (the
-    /// next waypoint or the goal): the segment ends where the demos passed that waypoint.
+    /// At the `index`-th doorway waypoint of the route, x axis along the crossing (from the
+    /// outside waypoint to the inside one, or the reverse), fixed in the room: the segment ends
+    /// where the demos passed that waypoint.
     Waypoint {
         /// Index of the waypoint in [`planguard_sim::door_route`]'s list.
         index: usize,
@@ -89,8 +90,20 @@ fn route_frames(
     let target = ap.map_or([goal[0], goal[1]], |a| [a[0], a[1]]);
     let mut frames = Vec::with_capacity(wps.len() + 2);
     for (k, wp) in wps.iter().enumerate() {
-        let next = wps.get(k + 1).copied().unwrap_or(target);
-        frames.push(waypoint_frame(*wp, next));
+        // Every doorway frame looks along the crossing (the line through the waypoints), so
+        // the frames stay fixed in the room. Why: the last waypoint's frame used to look at the
+        // approach pose, which moves with the target table in VeR; the doorway segment (fitted
+        // in that frame) then swung about the waypoint and the base hit the door jamb (12 of
+        // 50 VeR transports).
+        let frame = match (wps.get(k + 1), k.checked_sub(1).map(|j| wps[j])) {
+            (Some(next), _) => waypoint_frame(*wp, *next),
+            (None, Some(prev)) => {
+                let f = waypoint_frame(prev, *wp);
+                [wp[0], wp[1], f[2]]
+            }
+            (None, None) => waypoint_frame(*wp, target),
+        };
+        frames.push(frame);
     }
     frames.extend(ap);
     frames.push(goal);
@@ -439,6 +452,27 @@ pub(crate) fn reversing(reference: [f64; 3], velocity: [f64; 3], previous: bool)
     }
 }
 
+/// A snapshot of a [`BaseController`] (see [`BaseController::progress`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BaseProgress {
+    /// Index of the running route segment.
+    pub segment: usize,
+    /// Number of route segments of this run.
+    pub segments: usize,
+    /// Time into the segment's DMP (s).
+    pub t: f64,
+    /// The segment DMP's (scaled) duration (s).
+    pub duration: f64,
+    /// The last reference pose (map).
+    pub reference: [f64; 3],
+    /// The last reference velocity (map).
+    pub velocity: [f64; 3],
+    /// Whether a point behind the base is tracked.
+    pub reversing: bool,
+    /// Whether the base part has finished.
+    pub done: bool,
+}
+
 /// Runs a [`BaseModel`] in the world (see the module docs of `controllers`).
 pub struct BaseController {
     model: BaseModel,
@@ -462,6 +496,8 @@ pub struct BaseController {
     failed: bool,
     /// Tracking a point behind the base (the reference backs up); see [`reversing`].
     reverse: bool,
+    /// The last reference (pose, velocity), for [`BaseController::progress`].
+    last_ref: ([f64; 3], [f64; 3]),
 }
 
 impl BaseController {
@@ -492,6 +528,7 @@ impl BaseController {
             hold: (0.0, [0.0; 7]),
             failed: false,
             reverse: false,
+            last_ref: ([0.0; 3], [0.0; 3]),
         }
     }
 
@@ -499,6 +536,25 @@ impl BaseController {
     /// still and reports done.
     pub fn failed(&self) -> bool {
         self.failed
+    }
+
+    /// Where the controller is (diagnostics: the segment, its DMP time and duration, the last
+    /// reference and the tracked point's side), to compare the reference with the robot.
+    pub fn progress(&self) -> BaseProgress {
+        let (t, duration) = self
+            .runner
+            .as_ref()
+            .map_or((0.0, 0.0), |r| (r.state().t, r.duration()));
+        BaseProgress {
+            segment: self.seg,
+            segments: self.frames.len(),
+            t,
+            duration,
+            reference: self.last_ref.0,
+            velocity: self.last_ref.1,
+            reversing: self.reverse,
+            done: self.base_done,
+        }
     }
 
     fn start_segment(&mut self, k: usize, pose: [f64; 3], vel: [f64; 3]) -> Result<()> {
@@ -683,6 +739,7 @@ impl ActionController for BaseController {
             };
             let at_rest = last && t >= tau;
             self.reverse = reversing(reference, velocity, self.reverse);
+            self.last_ref = (reference, velocity);
             let (v, w) = if self.cfg.lookahead > 0.0 && !at_rest {
                 let l = if self.reverse {
                     -self.cfg.lookahead
@@ -790,6 +847,28 @@ mod tests {
         assert!(reversing([0.0; 3], [-0.005, 0.0, 0.0], true));
         assert!(!reversing([0.0; 3], [-0.005, 0.0, 0.0], false));
         assert!(!reversing([0.0, 0.0, 3.0], [-0.3, 0.0, 0.0], true));
+    }
+
+    #[test]
+    fn regression_doorway_frames_swung_with_the_target_table() {
+        // The inside waypoint's frame looked at the approach pose, which moves with the target
+        // table in VeR: the doorway segment swung about the waypoint into the door jamb.
+        let sc = planguard_sim::Scenario::load(
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../../assets/scenarios/ser.toml"),
+        )
+        .expect("scenario");
+        let draw = sc.draw(0);
+        let from = [1.26, 0.0];
+        let a = route_frames(&draw, from, [5.5, 0.2, 0.0], Some([-0.4, 0.0, 0.0]));
+        let b = route_frames(&draw, from, [5.6, -0.6, 0.0], Some([-0.4, 0.0, 0.0]));
+        assert_eq!(a.len(), 4, "two doorway waypoints, approach, goal: {a:?}");
+        assert_eq!(a[..2], b[..2], "doorway frames must not depend on the goal");
+        // Both look along the crossing (the door is in the x_min wall: +x).
+        for f in &a[..2] {
+            assert!(f[2].abs() < 1e-12, "{f:?}");
+        }
+        assert_ne!(a[2], b[2]);
     }
 
     #[test]

@@ -17,8 +17,11 @@ use std::sync::Arc;
 
 /// The `format` tag of a controllers file.
 pub const CONTROLLERS_FORMAT: &str = "planguard-controllers";
-/// The version of the controllers file format this code reads and writes.
-pub const CONTROLLERS_VERSION: u64 = 1;
+/// The version of the controllers file format this code reads and writes. Version 2: the
+/// doorway segments are fitted in frames along the crossing (version 1 fitted the inside
+/// waypoint's segment in a frame looking at the approach pose; such files would run wrongly,
+/// so they are refused: refit them).
+pub const CONTROLLERS_VERSION: u64 = 2;
 
 /// How controllers are learned and run. Every threshold has a physical meaning; the defaults
 /// suit the simulated Fetch at 50 Hz. Use struct update syntax from `Default`.
