@@ -311,3 +311,32 @@ fn controllers_from_teleoperated_demos_complete_the_task_in_ser() {
     assert!(failed.len() <= 1, "failed episodes: {failed:?}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn time_budget_speeds_up_a_base_action_that_would_take_too_long() {
+    // The learned move takes its demos' time; with a budget of half of it, every segment is
+    // played faster together and the move still arrives.
+    let fx = fixture();
+    let ser = nominal_ser();
+    let t = task("name = \"m\"\n[[actions]]\nkind = \"move\"\ntarget = \"TableA\"\n");
+    let cfg = EpisodeConfig::default();
+    let Some(LearnedController::Base(b)) = fx.learned.actions.get("move") else {
+        panic!("no learned move");
+    };
+    let planned: f64 = b.segments.iter().map(|s| s.dmp.default_duration()).sum();
+    let run = |budget: f64| {
+        let mut c = (*fx.learned).clone();
+        c.config.time_budget = budget;
+        let mut f = LearnedFactory::new(Arc::new(c), fx.model.clone(), cfg.world.control_dt());
+        let r = run_episode(&fx.model, &ser, &t, 3, &cfg, &mut f, None).expect("episode");
+        let a = r.actions[0].clone();
+        assert!(a.success, "budget {budget}: move failed ({:?})", a.reason);
+        a.end_time - a.start_time
+    };
+    let free = run(0.0);
+    let fast = run(0.5 * planned);
+    assert!(
+        fast < free - 0.15 * planned,
+        "budgeted move took {fast:.1} s, unbudgeted {free:.1} s (planned {planned:.1} s)"
+    );
+}

@@ -452,6 +452,23 @@ pub(crate) fn reversing(reference: [f64; 3], velocity: [f64; 3], previous: bool)
     }
 }
 
+/// The fastest the time budget may play the demos' motion: twice their speed.
+const MIN_BUDGET_FACTOR: f64 = 0.5;
+
+/// Temporal scaling of a segment DMP started at `local` (its frame): a longer way than the
+/// demos' takes proportionally longer (at most 3x), so the speeds (and the swing of a carried
+/// cube) stay those of the demos.
+fn length_scale(dmp: &Dmp, local: [f64; 3]) -> f64 {
+    let (d0, g) = (dmp.default_start(), dmp.default_goal());
+    let demo_len = (d0[0] - g[0]).hypot(d0[1] - g[1]);
+    let new_len = (local[0] - g[0]).hypot(local[1] - g[1]);
+    if demo_len > 0.05 {
+        (new_len / demo_len).clamp(1.0, 3.0)
+    } else {
+        1.0
+    }
+}
+
 /// A snapshot of a [`BaseController`] (see [`BaseController::progress`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BaseProgress {
@@ -498,6 +515,8 @@ pub struct BaseController {
     reverse: bool,
     /// The last reference (pose, velocity), for [`BaseController::progress`].
     last_ref: ([f64; 3], [f64; 3]),
+    /// Factor (<= 1) on every segment's duration so the route fits the time budget.
+    budget_factor: f64,
 }
 
 impl BaseController {
@@ -529,6 +548,7 @@ impl BaseController {
             failed: false,
             reverse: false,
             last_ref: ([0.0; 3], [0.0; 3]),
+            budget_factor: 1.0,
         }
     }
 
@@ -564,16 +584,7 @@ impl BaseController {
         local[2] = nearest_equivalent_angle(wrap_angle(local[2]), dmp.default_start()[2]);
         let (s, c) = frame[2].sin_cos();
         let lv = [c * vel[0] + s * vel[1], -s * vel[0] + c * vel[1], vel[2]];
-        // Temporal scaling: a longer way than the demos' takes proportionally longer, so the
-        // speeds (and the swing of a carried cube) stay those of the demos.
-        let (d0, g) = (dmp.default_start(), dmp.default_goal());
-        let demo_len = (d0[0] - g[0]).hypot(d0[1] - g[1]);
-        let new_len = (local[0] - g[0]).hypot(local[1] - g[1]);
-        let scale = if demo_len > 0.05 {
-            (new_len / demo_len).clamp(1.0, 3.0)
-        } else {
-            1.0
-        };
+        let scale = length_scale(dmp, local) * self.budget_factor;
         let spec = RolloutSpec::new()
             .with_start(local.to_vec())
             .with_duration(dmp.default_duration() * scale)
@@ -656,6 +667,20 @@ impl BaseController {
         }
         self.filt = None;
         let pose = self.filter(obs);
+        // The time budget: the planned segment durations (each segment starts where the
+        // previous one ends, at its frame's origin) are compressed together when they add up
+        // to more than the budget.
+        self.budget_factor = 1.0;
+        let planned: f64 = (0..self.frames.len())
+            .map(|k| {
+                let dmp = &self.model.segments[self.seg_of_frame[k]].dmp;
+                let from = if k == 0 { pose } else { self.frames[k - 1] };
+                dmp.default_duration() * length_scale(dmp, pose_to_frame(from, self.frames[k]))
+            })
+            .sum();
+        if self.cfg.time_budget > 0.0 && planned > self.cfg.time_budget {
+            self.budget_factor = (self.cfg.time_budget / planned).max(MIN_BUDGET_FACTOR);
+        }
         self.start_segment(0, pose, [0.0; 3])?;
         let mut a0 = vec![obs.torso];
         a0.extend_from_slice(&obs.q);

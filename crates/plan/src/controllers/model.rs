@@ -73,6 +73,12 @@ pub struct ControllersConfig {
     pub settle_steps: usize,
     /// Time after the last DMP's duration after which a base action ends anyway (s).
     pub settle_timeout: f64,
+    /// Longest a base action's route may take (s; 0 = no limit): when the segments, slowed
+    /// for a longer way, add up to more, they are all sped up together (at most to twice the
+    /// demos' speed). Why: the simulator gives an action 60 s (`SkillParams::timeout`); the
+    /// teleoperated transports took 47-60 s, so in VeR, where the way to the moved table is
+    /// longer, the learned transport ran out of time (12-17 of 50 stalled).
+    pub time_budget: f64,
     /// Distance from a table's footprint within which the base reference is pushed away (m;
     /// robot radius plus a margin; 0 turns table avoidance off).
     pub table_clearance: f64,
@@ -121,6 +127,7 @@ impl Default for ControllersConfig {
             arrive_yaw: 0.012,
             settle_steps: 10,
             settle_timeout: 5.0,
+            time_budget: 50.0,
             table_clearance: 0.45,
             table_gain: 6.0,
             table_damping: 4.0,
@@ -178,6 +185,7 @@ impl ControllersConfig {
             ("lookahead", self.lookahead),
             ("approach_distance", self.approach_distance),
             ("table_clearance", self.table_clearance),
+            ("time_budget", self.time_budget),
             ("table_gain", self.table_gain),
             ("table_damping", self.table_damping),
             ("arm_smoothing", self.arm_smoothing),
