@@ -7,25 +7,23 @@ use std::path::PathBuf;
 #[non_exhaustive]
 pub enum ReplayError {
     /// The operating system refused a read, write or rename.
-    #[error("{path}: {source}")]
+    #[error("{path}: {err}")]
     Io {
         /// The file or folder involved.
         path: PathBuf,
-        /// The underlying error.
-        #[source]
-        source: std::io::Error,
+        /// The OS error (in the message; not a `source`, so error chains do not repeat it).
+        err: std::io::Error,
     },
     /// A dataset could not be read (its own error names the file).
     #[error(transparent)]
     Data(#[from] planguard_data::DataError),
     /// A plan bundle could not be read or executed.
-    #[error("{context}: {source}")]
+    #[error("{context}: {err}")]
     Plan {
         /// What was being done (`load plan`, `execute run 3`, ...).
         context: String,
-        /// The plan crate's error.
-        #[source]
-        source: planguard_plan::PlanError,
+        /// The plan crate's error (in the message, not a `source`: chains do not repeat it).
+        err: planguard_plan::PlanError,
     },
     /// The simulator's files (robot, scenario) could not be read.
     #[error(transparent)]
@@ -87,7 +85,7 @@ pub type Result<T> = std::result::Result<T, ReplayError>;
 /// Maps an io error to [`ReplayError::Io`] for `path`.
 pub(crate) fn io(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> ReplayError {
     let path = path.into();
-    move |source| ReplayError::Io { path, source }
+    move |err| ReplayError::Io { path, err }
 }
 
 /// A [`ReplayError::Invalid`] for `path`.

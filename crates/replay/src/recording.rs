@@ -136,7 +136,7 @@ pub fn execute_run(
         .execute(robot, scenario, &opts)
         .map_err(|e| ReplayError::Plan {
             context: format!("{plan_name}: execution {run}"),
-            source: e,
+            err: e,
         })?;
     let (Some(mut trace), Some(record)) = (report.traces.pop(), report.records.pop()) else {
         return Err(invalid(

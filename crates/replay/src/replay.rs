@@ -693,12 +693,12 @@ impl Replay {
                 let w = end_window(&self.states[f.start..=t], window_len).map_err(|e| {
                     ReplayError::Plan {
                         context: format!("{}: window of `{}`", plan_dir.display(), f.action),
-                        source: e,
+                        err: e,
                     }
                 })?;
                 let v = det.check(&w).map_err(|e| ReplayError::Plan {
                     context: format!("{}: detector `{kind}`", plan_dir.display()),
-                    source: planguard_plan::PlanError::nn(format!("detector `{kind}`"), e),
+                    err: planguard_plan::PlanError::nn(format!("detector `{kind}`"), e),
                 })?;
                 self.probabilities.push(ProbabilityPoint {
                     detector: kind.label().into(),

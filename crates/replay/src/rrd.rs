@@ -158,7 +158,7 @@ mod imp {
             let _ = std::fs::remove_file(&tmp);
             ReplayError::Io {
                 path: path.to_path_buf(),
-                source: e,
+                err: e,
             }
         })?;
         Ok(summary)

@@ -115,7 +115,7 @@ impl Default for ReplayRequest {
 fn load_plan(dir: &Path) -> Result<FailureAwarePlan> {
     FailureAwarePlan::load(dir).map_err(|e| ReplayError::Plan {
         context: format!("{}: load plan", dir.display()),
-        source: e,
+        err: e,
     })
 }
 
