@@ -297,7 +297,8 @@ fn row_summary(r: &TableRow) -> String {
 /// Marks the title of a probability trace whose execution completed the task.
 const COMPLETED: &str = "task completed";
 
-/// Probability traces of the first execution with a true failure and the first completed one
+/// Probability traces of the execution with a true failure that has the most checks and of the
+/// first completed one
 /// (else one without a true failure, stopped by a false alarm): online checks plus the end
 /// checks, in time order. `online[i]`: every online check of `traces[i]` (`[time,
 /// probability]`; empty or missing without online monitoring). `end_only`: the row has no
@@ -315,9 +316,15 @@ fn probability_traces(
     // completed one, else one without any true failure (stopped by a false alarm).
     let has_failure =
         |t: &ExecutionTrace| t.physical_failures > 0 || t.checks.iter().any(|c| !c.truth_success);
+    // Of the executions with a true failure, the one with the most checks (the first such):
+    // the longest trace before things went wrong.
     let failed = traces
         .iter()
-        .find(|t| has_failure(t) && !t.checks.is_empty());
+        .filter(|t| has_failure(t) && !t.checks.is_empty())
+        .fold(None::<&ExecutionTrace>, |best, t| match best {
+            Some(b) if b.checks.len() >= t.checks.len() => Some(b),
+            _ => Some(t),
+        });
     let ok = traces
         .iter()
         .find(|t| t.task_completed && !t.checks.is_empty())
@@ -420,6 +427,14 @@ fn run(
     on: &mut (dyn FnMut(&str) + Send),
 ) -> Result<(Results, ReportFiles)> {
     let total0 = Instant::now();
+    // Read at the start: the git commit of the code that runs (others may commit meanwhile).
+    let provenance = Provenance::current(
+        command_line,
+        &format!(
+            "{} (pipeline revision {PIPELINE_REVISION})",
+            env!("CARGO_PKG_VERSION")
+        ),
+    );
     let robot = RobotModel::load(&cfg.assets.robot).map_err(stage(format!(
         "loading robot {}",
         cfg.assets.robot.display()
@@ -617,13 +632,7 @@ fn run(
         } else {
             "planguard reproduction of the paper's experiments"
         },
-        Provenance::current(
-            command_line,
-            &format!(
-                "{} (pipeline revision {PIPELINE_REVISION})",
-                env!("CARGO_PKG_VERSION")
-            ),
-        ),
+        provenance,
     );
     results.quick = cfg.quick;
     let mut errors: Vec<ErrorCount> = Vec::new();
@@ -1612,6 +1621,13 @@ mod tests {
         let p = probability_traces("Row", &t, &[], 0.02, 0.5, false);
         assert_eq!(p.len(), 2);
         assert!(p[0].failed && p[0].title.starts_with("Row, execution 0"));
+        // The failed execution with the most checks, not merely the first.
+        let q = probability_traces("Row", &t[1..], &[], 0.02, 0.5, false);
+        assert!(
+            q[0].failed && q[0].title.contains("execution 2"),
+            "{}",
+            q[0].title
+        );
         assert!(!p[1].failed && p[1].title.contains(COMPLETED));
         assert_eq!(p[1].times, vec![10.0, 20.0, 30.0, 40.0]);
         assert_eq!(p[1].segments.len(), 4);
