@@ -360,10 +360,10 @@ fn probability_traces(
             .chain(on.iter().copied())
             .collect();
         points.sort_by(|a, b| a[0].total_cmp(&b[0]));
+        // Every judged action, an online alarm's too (judged failed where the alarm ended it).
         let segments = t
             .checks
             .iter()
-            .filter(|c| !c.online)
             .map(|c| ActionSegment {
                 action: c.action.clone(),
                 start: c.steps.0 as f64 * dt,
@@ -1652,6 +1652,11 @@ mod tests {
         let p = probability_traces("Row", &t2, &on, 0.02, 0.5, false);
         assert_eq!(p[0].times, vec![5.0, 10.0, 20.0, 30.0, 33.0, 35.0]);
         assert_eq!(p[0].probability[4], 0.4);
-        assert_eq!(p[0].segments.len(), 3, "the alarm is no end check");
+        assert_eq!(
+            p[0].segments.len(),
+            4,
+            "the alarmed action is a segment too"
+        );
+        assert_eq!(p[0].segments[3].judged_success, Some(false));
     }
 }
