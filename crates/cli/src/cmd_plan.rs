@@ -119,6 +119,10 @@ pub struct LearnArgs {
     /// --threshold).
     #[arg(long, default_value_t = 0)]
     calibrate: usize,
+    /// Detectors, beyond the paper: augmented copies of every fine-tuning window (arm, torso
+    /// and finger offsets, force scale: the scene variety of VeR).
+    #[arg(long, default_value_t = 0)]
+    augment: usize,
     /// Detectors: fine-tuning SGD rate (default: the Detect Model's MAML inner rate).
     #[arg(long)]
     fine_tune_lr: Option<f64>,
@@ -284,6 +288,7 @@ pub fn run_learn(a: LearnArgs) -> anyhow::Result<()> {
         view: a.detector_view,
         failed_share: a.failed_share,
         calibrate: a.calibrate,
+        augment: a.augment,
         lr: a.fine_tune_lr,
     };
     if a.scripted_controllers {

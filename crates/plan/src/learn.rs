@@ -171,6 +171,11 @@ pub struct FineTuneSettings {
     /// [`calibrate_threshold`]), not the start/middle/other-action negatives of training.
     #[serde(default)]
     pub calibrate: usize,
+    /// Beyond the paper: this many augmented copies of every fine-tuning window, with the arm,
+    /// torso and finger positions offset at random (see [`AUGMENT_ARM_RAD`]): some of the scene
+    /// variety of VeR (table heights, cube sizes) that the SeR demos and D_M never show.
+    #[serde(default)]
+    pub augment: usize,
 }
 
 /// The threshold on the success probability that maximises the balanced accuracy of
@@ -230,6 +235,7 @@ impl Default for FineTuneSettings {
             view: DetectorView::Raw,
             failed_share: 0.0,
             calibrate: 0,
+            augment: 0,
         }
     }
 }
@@ -321,6 +327,67 @@ fn view_norm(
     let refs: Vec<&nn::Window> = train.iter().map(|w| &w.window).collect();
     view.refit_normalizer(meta, &refs)
         .map_err(|e| PlanError::nn("detector view normalisation", e))
+}
+
+/// Amplitudes of [`FineTuneSettings::augment`]: per window, one offset per arm joint and the
+/// torso (uniform, rad or m) and one common offset of both fingers (m). (Scaling the efforts and
+/// wrist forces by up to 30% as well was measured and dropped: the place detector then raised
+/// false alarms, see docs/plan.md.)
+pub const AUGMENT_ARM_RAD: f32 = 0.12;
+/// See [`AUGMENT_ARM_RAD`].
+pub const AUGMENT_TORSO_M: f32 = 0.03;
+/// See [`AUGMENT_ARM_RAD`].
+pub const AUGMENT_FINGER_M: f32 = 0.004;
+
+/// The feature indices [`augment_window`] perturbs.
+#[derive(Debug, Clone, Default)]
+struct AugmentFeatures {
+    arm: Vec<usize>,
+    torso: Vec<usize>,
+    fingers: Vec<usize>,
+}
+
+impl AugmentFeatures {
+    fn of(names: &[String]) -> Self {
+        let mut a = Self::default();
+        for (i, n) in names.iter().enumerate() {
+            if n == "torso_lift" {
+                a.torso.push(i);
+            } else if n == "finger_r_pos" || n == "finger_l_pos" {
+                a.fingers.push(i);
+            } else if n.ends_with("_pos") {
+                a.arm.push(i);
+            }
+        }
+        a
+    }
+}
+
+/// A copy of `w` with the nuisances a new scene brings (a table of another height, a cube of
+/// another size: VeR) drawn at random: constant offsets of the arm joints, the torso and the
+/// fingers (never below 0, closed). Seeded; sensor values only.
+fn augment_window(w: &nn::Window, f: &AugmentFeatures, rng: &mut nn::Rng) -> nn::Window {
+    let mut u = |a: f32| (rng.range(-1.0, 1.0) as f32) * a;
+    let arm: Vec<f32> = f.arm.iter().map(|_| u(AUGMENT_ARM_RAD)).collect();
+    let torso: Vec<f32> = f.torso.iter().map(|_| u(AUGMENT_TORSO_M)).collect();
+    let finger = u(AUGMENT_FINGER_M);
+    let mut data = w.data.clone();
+    for row in data.chunks_exact_mut(w.dim) {
+        for (j, d) in f.arm.iter().zip(&arm) {
+            row[*j] += d;
+        }
+        for (j, d) in f.torso.iter().zip(&torso) {
+            row[*j] += d;
+        }
+        for j in &f.fingers {
+            row[*j] = (row[*j] + finger).max(0.0);
+        }
+    }
+    nn::Window {
+        data,
+        len: w.len,
+        dim: w.dim,
+    }
 }
 
 /// `windows` seen through `view`.
@@ -1377,6 +1444,7 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
     kinds.dedup();
     let mut summary = Vec::new();
     let mut calibration = serde_json::Map::new();
+    let aug_features = AugmentFeatures::of(&rds.info().state_names);
     for (i, kind) in kinds.iter().enumerate() {
         let act = names
             .iter()
@@ -1390,6 +1458,23 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
             nn::fine_tune_set_grouped(&dm_frags, act, wl, 1, &mut rng)
                 .map_err(|e| PlanError::nn(format!("D_M fine-tuning set of `{kind}`"), e))?,
         );
+        if cfg.fine_tune.augment > 0 {
+            let mut arng = nn::Rng::new(cfg.seed ^ 0xA6 ^ ((i as u64) << 8));
+            let n0 = grouped.len();
+            for _ in 0..cfg.fine_tune.augment {
+                for k in 0..n0 {
+                    let (w, g) = &grouped[k];
+                    let aug = augment_window(&w.window, &aug_features, &mut arng);
+                    grouped.push((
+                        nn::LabeledWindow {
+                            window: aug,
+                            success: w.success,
+                        },
+                        *g,
+                    ));
+                }
+            }
+        }
         let groups: Vec<nn::WindowGroup> = grouped.iter().map(|(_, g)| *g).collect();
         let mut train: Vec<nn::LabeledWindow> = grouped.into_iter().map(|(w, _)| w).collect();
         let mut held = nn::fine_tune_set(&held_frags, act, wl, 1, &mut rng)
@@ -1637,6 +1722,7 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         "dm_fragments": cfg.fine_tune.dm_fragments,
         "failed_share": cfg.fine_tune.failed_share,
         "calibration": calibration,
+        "augment": cfg.fine_tune.augment,
         "demo_indices": demos.iter().map(|e| e.meta.episode_index).collect::<Vec<_>>(),
         "random_episodes": random.len(),
         "action_model": cfg.action_model.as_ref().map(|p| p.display().to_string()),
@@ -1719,6 +1805,41 @@ mod tests {
         assert!((t - 0.335).abs() < 1e-12, "{t}");
         assert_eq!(calibrate_threshold(&[], &[0.1]), None);
         assert_eq!(calibrate_threshold(&[0.9], &[]), None);
+    }
+
+    #[test]
+    fn augment_window_offsets_positions_per_window_and_keeps_the_rest() {
+        let names: Vec<String> = FeatureLayout::new(false).names();
+        let f = AugmentFeatures::of(&names);
+        assert_eq!((f.arm.len(), f.torso.len(), f.fingers.len()), (7, 1, 2));
+        let dim = names.len();
+        let w = nn::Window {
+            data: (0..3 * dim).map(|v| (v % 7) as f32 * 0.01).collect(),
+            len: 3,
+            dim,
+        };
+        let a = augment_window(&w, &f, &mut nn::Rng::new(5));
+        let b = augment_window(&w, &f, &mut nn::Rng::new(5));
+        assert_eq!(a, b, "seeded");
+        let changed: Vec<usize> = (0..dim)
+            .filter(|&j| (0..3).any(|t| a.data[t * dim + j] != w.data[t * dim + j]))
+            .collect();
+        let mut expect: Vec<usize> = f.arm.iter().chain(&f.torso).copied().collect();
+        expect.sort_unstable();
+        // Fingers may be clamped at 0 (unchanged then); every other feature is untouched.
+        assert!(changed
+            .iter()
+            .all(|j| expect.contains(j) || f.fingers.contains(j)));
+        assert!(expect.iter().all(|j| changed.contains(j)));
+        // One offset per window: the same for every row.
+        for &j in &f.arm {
+            let d0 = a.data[j] - w.data[j];
+            assert!(d0.abs() <= AUGMENT_ARM_RAD + 1e-6);
+            for t in 1..3 {
+                assert!((a.data[t * dim + j] - w.data[t * dim + j] - d0).abs() < 1e-6);
+            }
+        }
+        assert!(f.fingers.iter().all(|&j| a.data[j] >= 0.0));
     }
 
     #[test]

@@ -146,7 +146,7 @@ fn tiny_pipeline_writes_a_plan_and_resumes_from_the_cache() {
     }
 
     // Beyond the paper: the no-pose view, D_M fragments with failed ends weighted, thresholds
-    // calibrated on other D_M fragments. Recorded in plan.json and the detectors; same
+    // calibrated on other D_M fragments, augmented windows. Recorded in plan.json and the detectors; same
     // settings, same bits.
     let out_v = root.join("plan4-view");
     let mut cv = cfg.clone();
@@ -158,6 +158,7 @@ fn tiny_pipeline_writes_a_plan_and_resumes_from_the_cache() {
         view: DetectorView::NoPose,
         failed_share: 0.5,
         calibrate: 2,
+        augment: 1,
         ..Default::default()
     };
     cv.monitors.enabled = false;
