@@ -10,12 +10,15 @@
 # substitutions: `pg=...` points at the binary; --episodes N -> 3, --count N -> 3, --runs N -> 2,
 # --demos-used N -> 2; `learn` gets tiny model flags; `teleop` (interactive) runs under a
 # pseudo-terminal and is quit with q (it must say it saved nothing). After each command, every
-# --out/--map path it names must exist, and every decimal number in the line's trailing comment
-# must appear in its output. About a minute in release on 2 cores.
+# --out/--map/--rrd path it names must exist, and every decimal number in the line's trailing
+# comment must appear in its output. A line whose comment says `--features NAME` needs a binary
+# built with that feature: with one without it, the command must fail saying it was built
+# without NAME (its arguments are still parsed and checked), and counts as skipped; set
+# TOUR_REQUIRE_FEATURES=1 to fail instead. About 10 s in release on 2 cores.
 set -euo pipefail
 
 if [[ "${1:-}" == "-h" || "${1:-}" == "--help" ]]; then
-    sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//'
+    sed -n '2,19p' "$0" | sed 's/^# \{0,1\}//'
     exit 0
 fi
 root=$(cd "$(dirname "$0")/.." && pwd)
@@ -39,6 +42,7 @@ cd "$work"
 
 tiny_learn="--epochs 1 --hidden 8 --iterations 4 --d-model 8 --window 12 --fine-tune-steps 2 --crops 1"
 ran=0
+skipped=0
 while IFS= read -r line; do
     [[ -z "${line// }" || "$line" =~ ^[[:space:]]*# ]] && continue
     cmd=${line%%#*}
@@ -64,16 +68,23 @@ while IFS= read -r line; do
             echo "error: teleop did not say it saved nothing after q" >&2; tail -c 2000 "$log" >&2; exit 1; }
     else
         if ! eval "$cmd" >"$log" 2>&1; then
+            feature=$(grep -oE -- '--features [a-z_-]+' <<<"$comment" | awk '{print $2}' || true)
+            if [[ -n "$feature" && "${TOUR_REQUIRE_FEATURES:-0}" != 1 ]] \
+                && grep -q "without the \`$feature\` feature" "$log"; then
+                echo "  skipped: needs a binary built with --features $feature" >&2
+                skipped=$((skipped + 1))
+                continue
+            fi
             echo "error: tour command failed: $cmd" >&2
             tail -n 40 "$log" >&2
             exit 1
         fi
     fi
     [[ "$cmd" =~ ^\$pg ]] && ran=$((ran + 1))
-    # Every file or folder the command names with --out/--map must now exist (not teleop's:
-    # quitting saves nothing).
+    # Every file or folder the command names with --out/--map/--rrd must now exist (not
+    # teleop's: quitting saves nothing).
     if [[ ! "$cmd" =~ ^\$pg\ teleop ]]; then
-        for p in $(grep -oE -- '--(out|map) [^ ]+' <<<"$cmd" | awk '{print $2}'); do
+        for p in $(grep -oE -- '--(out|map|rrd) [^ ]+' <<<"$cmd" | awk '{print $2}'); do
             [[ -e "$p" ]] || { echo "error: '$cmd' did not write $p" >&2; exit 1; }
         done
     fi
@@ -86,8 +97,8 @@ while IFS= read -r line; do
     echo "  ok ($(( $(date +%s) - t0 )) s)" >&2
 done <<<"$tour"
 
-if [[ "$ran" -ne "$n_cmds" ]]; then
-    echo "error: ran $ran of the $n_cmds tour commands" >&2
+if [[ $((ran + skipped)) -ne "$n_cmds" ]]; then
+    echo "error: ran $ran and skipped $skipped of the $n_cmds tour commands" >&2
     exit 1
 fi
-echo "tour: $ran passed, 0 failed"
+echo "tour: $ran passed, 0 failed, $skipped skipped"
