@@ -54,7 +54,8 @@ impl ControllerFactory for Watched {
                         self.controllers.config.clone(),
                         draw.clone(),
                         self.dt,
-                    ),
+                    )
+                    .with_routes(self.controllers.base_routes(targets.kind.label())),
                     self.base.clone(),
                 ))
             }

@@ -9,8 +9,8 @@ use planguard_plan::controllers::{
     LearnedControllers, LearnedFactory, CONTROLLERS_VERSION,
 };
 use planguard_sim::{
-    run_episode, EpisodeConfig, EpisodeRecord, RobotModel, Scenario, ScriptedFactory, Task,
-    DEFAULT_ROBOT,
+    run_draw, run_episode, EpisodeConfig, EpisodeRecord, RobotModel, Scenario, ScriptedFactory,
+    Task, DEFAULT_ROBOT,
 };
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, OnceLock};
@@ -132,8 +132,10 @@ fn learned_structure_follows_the_demos() {
     let fx = fixture();
     match &fx.learned.actions["transport"] {
         LearnedController::Base(b) => {
-            // Two doorway waypoints, the approach, the goal.
+            // Two doorway waypoints, the approach, the goal; the reversed route likewise.
             assert_eq!(b.segments.len(), 4);
+            assert_eq!(b.enters_room, Some(true));
+            assert_eq!(b.reverse_segments.len(), 4);
             assert!(b.gripper_closed);
             assert!(
                 (b.grip_force - 10.0).abs() < 1e-9,
@@ -339,4 +341,40 @@ fn time_budget_speeds_up_a_base_action_that_would_take_too_long() {
         fast < free - 0.15 * planned,
         "budgeted move took {fast:.1} s, unbudgeted {free:.1} s (planned {planned:.1} s)"
     );
+}
+
+#[test]
+fn regression_move_2_cut_through_the_wall_returning_from_table_b() {
+    // The eight-step task's move_2 goes from TableB back to TableA through the doorway, which
+    // the demos' move never crossed: only its goal segment was reused and the base drove into
+    // the wall (50 of 50 runs). Now it runs the transport's reversed route.
+    let fx = fixture();
+    let t = task("name = \"back\"\n[[actions]]\nkind = \"move\"\ntarget = \"TableA\"\n");
+    let cfg = EpisodeConfig::default();
+    let at_b = fx.records[0].actions[2].targets.base_goal;
+    let mut successes = 0;
+    for seed in [3u64, 4] {
+        let mut draw = nominal_ser().draw(seed);
+        draw.start = at_b;
+        let mut f =
+            LearnedFactory::new(fx.learned.clone(), fx.model.clone(), cfg.world.control_dt());
+        let r = run_draw(&fx.model, draw, &t, &cfg, &mut f, None).expect("episode");
+        let a = &r.actions[0];
+        let g = a.targets.base_goal;
+        let end = r.truth_base.last().expect("steps");
+        let err = (end[0] - g.x).hypot(end[1] - g.y);
+        assert!(
+            a.collision_at.is_none(),
+            "seed {seed}: collision at {:?} s",
+            a.collision_at
+        );
+        // Back at TableA's work pose (a few cm off is a physical failure, not this bug).
+        assert!(
+            err < 0.05,
+            "seed {seed}: ends {err:.3} m from the goal ({:?})",
+            a.reason
+        );
+        successes += usize::from(a.success);
+    }
+    assert!(successes >= 1, "no return succeeded");
 }

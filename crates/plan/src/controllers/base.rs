@@ -59,6 +59,45 @@ pub struct BaseModel {
     pub gripper_closed: bool,
     /// The grip force (N) when closed, learned from the demos' commands.
     pub grip_force: f64,
+    /// Whether the demos' route enters the room through the doorway (`Some(true)`), leaves it
+    /// (`Some(false)`), or does not cross it (`None`).
+    #[serde(default)]
+    pub enters_room: Option<bool>,
+    /// Route segments fitted on the fragments played backwards (from the action's end back to
+    /// its start; they cross the doorway the other way), empty when the demos do not cross it.
+    /// Why: a base action whose route crosses the doorway in a way its own demos never did
+    /// (the eight-step task's `move_2`, from TableB back to TableA) runs another action's
+    /// reversed route (the transport's) instead of cutting through the wall.
+    #[serde(default)]
+    pub reverse_segments: Vec<BaseSegment>,
+}
+
+impl BaseModel {
+    /// This model's learned routes as `(enters_room, segments)`: the demos' route, then the
+    /// reversed one if the demos crossed the doorway.
+    pub fn routes(&self) -> Vec<(Option<bool>, Vec<BaseSegment>)> {
+        let mut out = vec![(self.enters_room, self.segments.clone())];
+        if !self.reverse_segments.is_empty() {
+            out.push((self.enters_room.map(|e| !e), self.reverse_segments.clone()));
+        }
+        out
+    }
+}
+
+/// Whether `p` is inside the room of `draw`.
+fn in_room(draw: &EpisodeDraw, p: [f64; 2]) -> bool {
+    let r = &draw.room;
+    p[0] > r.x_min && p[0] < r.x_max && p[1] > r.y_min && p[1] < r.y_max
+}
+
+/// The fragment played backwards: rows in reverse order, times mirrored so they increase.
+fn reversed(f: &ActionFragment) -> ActionFragment {
+    let end = f.times.last().copied().unwrap_or(0.0);
+    let mut r = f.clone();
+    r.rows.reverse();
+    r.times = f.times.iter().rev().map(|t| end - t).collect();
+    r.source = format!("{} (reversed)", f.source);
+    r
 }
 
 /// Base pose rows `(x, y, yaw)` of a fragment, yaw unwrapped.
@@ -150,8 +189,19 @@ pub(crate) fn learned_grip_force(frags: &[ActionFragment], cfg: &ControllersConf
 }
 
 impl BaseModel {
-    /// Fits a base action from its fragments (all must cross the doorway, or none).
+    /// Fits a base action from its fragments (all must cross the doorway, or none), and, if
+    /// they cross it, the reversed route ([`BaseModel::reverse_segments`]).
     pub fn fit(action: &str, frags: &[ActionFragment], cfg: &ControllersConfig) -> Result<Self> {
+        let mut m = Self::fit_route(action, frags, cfg)?;
+        if m.enters_room.is_some() {
+            let back: Vec<ActionFragment> = frags.iter().map(reversed).collect();
+            m.reverse_segments = Self::fit_route(action, &back, cfg)?.segments;
+        }
+        Ok(m)
+    }
+
+    /// Fits the route segments, the arm DMP and the gripper state (no reversed route).
+    fn fit_route(action: &str, frags: &[ActionFragment], cfg: &ControllersConfig) -> Result<Self> {
         if frags.is_empty() {
             return Err(ControllersError::NoFragments {
                 action: action.to_string(),
@@ -317,11 +367,18 @@ impl BaseModel {
             Some(f) => f,
             None => learned_grip_force(frags, cfg).unwrap_or(cfg.default_grip_force),
         };
+        let enters_room = frags.first().and_then(|f| {
+            let p = base_poses(f, &f.columns(&cfg.base_features).ok()?);
+            let (a, b) = ([p[0][0], p[0][1]], [p[p.len() - 1][0], p[p.len() - 1][1]]);
+            (!door_route(&f.draw, a, b).is_empty()).then(|| in_room(&f.draw, b))
+        });
         Ok(BaseModel {
             segments,
             arm,
             gripper_closed: 2 * closed_votes > frags.len(),
             grip_force,
+            enters_room,
+            reverse_segments: Vec::new(),
         })
     }
 }
@@ -517,6 +574,9 @@ pub struct BaseController {
     last_ref: ([f64; 3], [f64; 3]),
     /// Factor (<= 1) on every segment's duration so the route fits the time budget.
     budget_factor: f64,
+    /// Other learned routes (whether each enters the room, its segments), see
+    /// [`BaseController::with_routes`].
+    routes: Vec<(Option<bool>, Vec<BaseSegment>)>,
 }
 
 impl BaseController {
@@ -549,7 +609,17 @@ impl BaseController {
             reverse: false,
             last_ref: ([0.0; 3], [0.0; 3]),
             budget_factor: 1.0,
+            routes: Vec::new(),
         }
+    }
+
+    /// Other learned routes this controller may run when its own demos crossed the doorway
+    /// otherwise than the route at run time needs: `(enters_room, segments)` pairs, tried in
+    /// order (e.g. every base action's route and reversed route, see
+    /// [`BaseModel::routes`]).
+    pub fn with_routes(mut self, routes: Vec<(Option<bool>, Vec<BaseSegment>)>) -> Self {
+        self.routes = routes;
+        self
     }
 
     /// Whether the controller could not start (a DMP refused its start state); it then holds
@@ -594,12 +664,15 @@ impl BaseController {
             .runner(&spec)
             .map_err(|e| dmp_err("base", format!("segment {k}"), e))?;
         if self.cfg.table_clearance > 0.0 {
-            // Every table but the one the action ends at (its work pose is close to it).
+            // Every table, but in the last segment not the one the action ends at (its work
+            // pose is close to it). Earlier segments avoid it too: a route back to the table
+            // (the reversed transport of `move_2`) passes beside it before the approach.
+            let last = k + 1 == self.frames.len();
             let rects = self
                 .draw
                 .tables
                 .iter()
-                .filter(|t| t.name != self.target_table)
+                .filter(|t| !(last && t.name == self.target_table))
                 .map(|t| {
                     [
                         t.x - t.length / 2.0,
@@ -649,6 +722,17 @@ impl BaseController {
         self.goal = t.base_goal;
         self.target_table = t.table.clone();
         let goal = [t.base_goal.x, t.base_goal.y, t.base_goal.yaw];
+        // A route that crosses the doorway otherwise than this action's demos did runs another
+        // learned route that crosses it that way (see `BaseModel::reverse_segments`).
+        let from = [obs.loc[0], obs.loc[1]];
+        let needed = (!door_route(&self.draw, from, [goal[0], goal[1]]).is_empty())
+            .then(|| in_room(&self.draw, [goal[0], goal[1]]));
+        if needed != self.model.enters_room {
+            if let Some((e, segs)) = self.routes.iter().find(|(e, _)| *e == needed) {
+                self.model.segments = segs.clone();
+                self.model.enters_room = *e;
+            }
+        }
         let approach = self.model.segments.iter().find_map(|s| match s.frame {
             SegmentFrame::Approach { pose } => Some(pose),
             _ => None,

@@ -395,6 +395,7 @@ impl LearnedControllers {
                 LearnedController::Base(b) => b
                     .segments
                     .iter()
+                    .chain(&b.reverse_segments)
                     .map(|s| &s.dmp)
                     .chain(std::iter::once(&b.arm))
                     .collect(),
@@ -414,7 +415,11 @@ impl LearnedControllers {
             }
             match a {
                 LearnedController::Base(b)
-                    if b.arm.dof() != 8 || b.segments.iter().any(|s| s.dmp.dof() != 3) =>
+                    if b.arm.dof() != 8
+                        || b.segments
+                            .iter()
+                            .chain(&b.reverse_segments)
+                            .any(|s| s.dmp.dof() != 3) =>
                 {
                     return Err(ControllersError::Parse {
                         path: path.clone(),
@@ -457,6 +462,21 @@ impl LearnedControllers {
         Self::from_json_str(&text, path)
     }
 
+    /// Every learned base route as `(enters_room, segments)`: the action `label`'s own
+    /// (reversed) route first, then the other base actions' in label order. A base controller
+    /// runs one of them when its own demos crossed the doorway otherwise than its route needs.
+    pub fn base_routes(&self, label: &str) -> Vec<(Option<bool>, Vec<super::base::BaseSegment>)> {
+        let own = self.actions.get_key_value(label);
+        own.into_iter()
+            .chain(self.actions.iter().filter(|(l, _)| l.as_str() != label))
+            .filter_map(|(_, c)| match c {
+                LearnedController::Base(b) => Some(b.routes()),
+                LearnedController::Arm(_) => None,
+            })
+            .flatten()
+            .collect()
+    }
+
     /// The controller of action `kind` as a boxed [`ActionController`] (a controller that stops
     /// at once if the label was not learned; use [`LearnedControllers::check_task`] first).
     pub fn controller(
@@ -467,12 +487,10 @@ impl LearnedControllers {
         dt: f64,
     ) -> Box<dyn ActionController> {
         match self.actions.get(kind.label()) {
-            Some(LearnedController::Base(b)) => Box::new(BaseController::new(
-                b.clone(),
-                self.config.clone(),
-                draw.clone(),
-                dt,
-            )),
+            Some(LearnedController::Base(b)) => Box::new(
+                BaseController::new(b.clone(), self.config.clone(), draw.clone(), dt)
+                    .with_routes(self.base_routes(kind.label())),
+            ),
             Some(LearnedController::Arm(a)) => Box::new(ArmController::new(
                 a.clone(),
                 robot.clone(),
