@@ -166,7 +166,8 @@ pub struct FineTuneSettings {
     pub failed_share: f64,
     /// Beyond the paper: calibrate each detector's threshold on up to this many successful and
     /// this many failed fragments of its kind from D_M, disjoint from those fine-tuned on
-    /// (0 = keep `threshold`). At run time a detector only ever judges the end of its own
+    /// (0 = keep `threshold`); of the failed ones only those with a physical reason
+    /// ([`PHYSICAL_REASONS`]: an `off_target` end is not visible in the state). At run time a detector only ever judges the end of its own
     /// action, so the threshold is chosen to separate those two groups (see
     /// [`calibrate_threshold`]), not the start/middle/other-action negatives of training.
     #[serde(default)]
@@ -1381,19 +1382,27 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
     };
     let train_frags = to_frags(&demos, &seg_labels)?;
     let mut dm_frags = Vec::new();
-    let mut calib_frags: Vec<nn::Fragment> = Vec::new();
+    let mut calib_frags: Vec<(nn::Fragment, bool)> = Vec::new();
     let mut dm_added = 0usize;
     if cfg.fine_tune.dm_fragments > 0 || cfg.fine_tune.calibrate > 0 {
-        let mut pool = Vec::new();
+        // Each fragment with whether it failed for a physical reason (PHYSICAL_REASONS).
+        let mut pool: Vec<(nn::Fragment, bool)> = Vec::new();
         for ep in &random {
             let seq = episode_sequence(ep, false)?;
             let l = episode_labels(ep, names.len())?;
-            pool.extend(episode_fragments(ep, &seq, &l, &names));
+            for (f, sg) in episode_fragments(ep, &seq, &l, &names)
+                .into_iter()
+                .zip(nn::segments(&l))
+            {
+                let physical = fragment_reason(ep, &names[sg.label], sg.start, sg.end)
+                    .is_some_and(|r| PHYSICAL_REASONS.contains(&r));
+                pool.push((f, physical));
+            }
         }
         let mut prng = nn::Rng::new(cfg.seed ^ 0xD3);
         prng.shuffle(&mut pool);
         let mut taken: BTreeMap<(usize, bool), usize> = BTreeMap::new();
-        for f in pool {
+        for (f, physical) in pool {
             let n = taken.entry((f.action, f.success)).or_insert(0);
             if *n < cfg.fine_tune.dm_fragments {
                 *n += 1;
@@ -1402,12 +1411,12 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
             } else if *n < cfg.fine_tune.dm_fragments + cfg.fine_tune.calibrate {
                 // Disjoint from the fine-tuning fragments: the calibration set.
                 *n += 1;
-                calib_frags.push(f);
+                calib_frags.push((f, physical));
             }
         }
         if cfg.fine_tune.calibrate > 0 {
             notes.push(format!(
-                "detector thresholds calibrated on {} other fragments of D_M (up to {} successful and {} failed per kind; end stages only)",
+                "detector thresholds calibrated on {} other fragments of D_M (up to {} successful and {} failed per kind, failures with a physical reason only; end stages)",
                 calib_frags.len(),
                 cfg.fine_tune.calibrate,
                 cfg.fine_tune.calibrate
@@ -1519,7 +1528,13 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
             .map_err(|e| PlanError::nn(format!("fine-tuning Detector_{kind}"), e))?;
         if cfg.fine_tune.calibrate > 0 {
             let (mut pos, mut neg) = (Vec::new(), Vec::new());
-            for f in calib_frags.iter().filter(|f| f.action == act) {
+            for (f, physical) in calib_frags.iter().filter(|(f, _)| f.action == act) {
+                if !f.success && !physical {
+                    // An `off_target` end looks like a success to every detector of the state
+                    // (nothing in it says where the goal was): calibrating on it only moves
+                    // the threshold at random (measured: docs/plan.md).
+                    continue;
+                }
                 let w = nn::stage_window(&f.seq, nn::Stage::End, wl)
                     .map_err(|e| PlanError::nn(format!("calibration window of `{kind}`"), e))?;
                 if f.success {
