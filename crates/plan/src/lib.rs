@@ -15,12 +15,12 @@ pub mod learn;
 pub mod teleop;
 
 // The names a user reaches for first, flat at the crate root (the paper's vocabulary).
-pub use bundle::{FailureAwarePlan, PlanError};
+pub use bundle::{DetectorViewSpec, FailureAwarePlan, PlanError};
 pub use collect::{collect, CollectConfig, CollectError, CollectReport};
 pub use controllers::{ControllersError, LearnedControllers, LearnedFactory};
 pub use executor::{
     execute, ActionChecker, Controllers, DetectorSet, ExecuteOptions, ExecutionReport, Monitor,
     Recovery,
 };
-pub use learn::{learn, LearnConfig, LearnReport};
+pub use learn::{learn, DetectorView, FineTuneSettings, LearnConfig, LearnReport};
 pub use teleop::{record_demos, DemoConfig, TeleopFactory};
