@@ -337,7 +337,7 @@ pub struct Perturbation {
 pub const DEFAULT_PERTURB: f64 = 1.0;
 
 /// Default per-kind factors (tuned so each action fails 15-40% of the time in D_M).
-pub const DEFAULT_PER_KIND: [f64; 4] = [0.7, 0.8, 0.45, 0.3];
+pub const DEFAULT_PER_KIND: [f64; 4] = [0.7, 0.8, 0.7, 0.3];
 
 impl Default for Perturbation {
     fn default() -> Self {
