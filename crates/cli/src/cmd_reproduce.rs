@@ -14,6 +14,7 @@ use planguard_experiments::{rebuild_report, reproduce, ReproduceConfig};
 Examples:
   planguard reproduce --out report                # the paper's protocol (about 20-30 min on 2 cores)
   planguard reproduce --out report-quick --quick  # the same pipeline, reduced counts (< 5 min)
+  planguard reproduce --out report-paper --no-ours-plus  # without the beyond-the-paper Ours+ rows
   planguard reproduce --out report --seed 1 --jobs 2
 
 Stages: collect D_M (DIR/data/random), record demos (DIR/data/demos, DIR/data/demos-baseline),
@@ -36,6 +37,10 @@ pub struct ReproduceArgs {
     /// Worker threads (0 = all cores). Results do not depend on it.
     #[arg(long, default_value_t = 0)]
     jobs: usize,
+    /// Skip the "Ours+" rows of Table 1 (beyond the paper: Ours with the improved detector
+    /// options, one more learn and two more rows).
+    #[arg(long)]
+    no_ours_plus: bool,
 }
 
 /// Arguments of `planguard report`.
@@ -67,6 +72,9 @@ pub fn run_reproduce(a: ReproduceArgs) -> anyhow::Result<()> {
     };
     cfg.seed = a.seed;
     cfg.jobs = a.jobs;
+    if a.no_ours_plus {
+        cfg.ours_plus = None;
+    }
     let cmd: Vec<String> = std::env::args().collect();
     let (results, files) = reproduce(&cfg, cmd, &mut |line| eprintln!("{line}"))
         .with_context(|| format!("reproducing into {}", a.out.display()))?;

@@ -17,8 +17,9 @@ use crate::error::{ExperimentError, Result};
 /// also keep probability traces (the report's fallback when the monitoring row has no failed
 /// or no completed execution); 4 = the online row's probability traces draw every online check;
 /// 5 = the failed trace is the failed execution with the most checks; 6 = an action ended by an
-/// online alarm is a segment of its probability trace.
-pub const PIPELINE_REVISION: u32 = 6;
+/// online alarm is a segment of its probability trace; 7 = the "Ours+" rows of Table 1 (beyond
+/// the paper).
+pub const PIPELINE_REVISION: u32 = 7;
 
 /// The code version that every cache key holds: `{"crate_version": .., "pipeline_revision": ..}`.
 pub(crate) fn code_version() -> serde_json::Value {

@@ -3,7 +3,9 @@
 
 use std::path::{Path, PathBuf};
 
-use planguard_plan::learn::{ActionModelSettings, DetectModelSettings, FineTuneSettings};
+use planguard_plan::learn::{
+    ActionModelSettings, DetectModelSettings, DetectorView, FineTuneSettings,
+};
 use serde::Serialize;
 
 use crate::error::{ExperimentError, Result};
@@ -99,6 +101,28 @@ pub struct ReproduceConfig {
     /// a D_M and demos recorded with the other feature layout (with object perception when the
     /// main plans read proprioception only), and run on the Table 1 executions of SeR and VeR.
     pub feature_ablation: bool,
+    /// Beyond the paper: the "Ours+ (`main_demos`)" rows of Table 1: the main plan's Action
+    /// Model and demos with these detector fine-tuning settings (a Detect Model pre-trained
+    /// again through their view), judging the same executions as Ours (None: not run). Set
+    /// by [`ours_plus_settings`].
+    pub ours_plus: Option<FineTuneSettings>,
+}
+
+/// The detector options of "Ours+" (beyond the paper), the best measured in docs/plan.md
+/// ("Detector accuracy (measured)"): the no-pose view, D_M fragments in fine-tuning, half the
+/// negatives' loss on failed ends, calibrated thresholds. `dm_fragments` and `calibrate` were
+/// 50 each on a 200-episode D_M; they are scaled to `random_episodes` (a quarter of the
+/// episodes each, at least 1) so fine-tuning does not take every failure and calibration
+/// still has some.
+pub fn ours_plus_settings(base: &FineTuneSettings, random_episodes: u64) -> FineTuneSettings {
+    let n = ((random_episodes / 4) as usize).max(1);
+    FineTuneSettings {
+        view: DetectorView::NoPose,
+        dm_fragments: n,
+        failed_share: 0.5,
+        calibrate: n,
+        ..base.clone()
+    }
 }
 
 impl ReproduceConfig {
@@ -151,7 +175,15 @@ impl ReproduceConfig {
             recovery_retries: Some(2),
             monitor_period_s: Some(0.1),
             feature_ablation: true,
+            ours_plus: None,
         }
+        .with_ours_plus()
+    }
+
+    /// Sets `ours_plus` from this configuration's fine-tuning settings and D_M size.
+    pub fn with_ours_plus(self) -> Self {
+        let ours_plus = Some(ours_plus_settings(&self.fine_tune, self.random_episodes));
+        ReproduceConfig { ours_plus, ..self }
     }
 
     /// The same pipeline with reduced counts (under 5 minutes on 2 cores): 10 executions per
@@ -189,6 +221,7 @@ impl ReproduceConfig {
             baseline_steps: 40,
             ..f
         }
+        .with_ours_plus()
     }
 
     /// A configuration for tests: a dozen episodes, tiny models, 2 executions per row (well
@@ -231,6 +264,7 @@ impl ReproduceConfig {
             monitor_period_s: Some(0.5),
             ..q
         }
+        .with_ours_plus()
     }
 
     /// Demos recorded for the plans: the largest demo count plus the held-out ones.

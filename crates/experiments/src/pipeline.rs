@@ -18,7 +18,7 @@ use planguard_plan::executor::{
 };
 use planguard_plan::learn::{
     align_to_task, episode_fragments, episode_sequence, fit_interval_checker, learn, open_dataset,
-    segment_episodes, ControllerChoice, LearnConfig,
+    segment_episodes, ControllerChoice, FineTuneSettings, LearnConfig,
 };
 use planguard_plan::teleop::{record_demos, DemoConfig};
 use planguard_sim::{ActionKind, EpisodeConfig, EpisodeRecord, RobotModel, Scenario, Task};
@@ -539,6 +539,8 @@ fn run(
             id: format!("ours-{main_n}"),
             name: format!("learn Ours ({main_n})"),
             shared: None,
+            share_action: None,
+            fine_tune: None,
             main: true,
         },
     )?
@@ -561,12 +563,34 @@ fn run(
                 id: format!("ours-{n}"),
                 name: format!("learn Ours ({n})"),
                 shared: Some((&am_dir, &dm_dir)),
+                share_action: None,
+                fine_tune: None,
                 main: false,
             },
         )? {
             plans.insert(n, p);
         }
     }
+    // Beyond the paper: Ours+ (main), the same Action Model and demos with the improved
+    // detector options (its Detect Model pre-trained again through their view).
+    let plus_plan = match &cfg.ours_plus {
+        Some(ft) => learn_plan(
+            &mut cx,
+            &random_dir,
+            &demos_dir,
+            &task,
+            PlanSpec {
+                n: main_n,
+                id: format!("ours-plus-{main_n}"),
+                name: format!("learn Ours+ ({main_n})"),
+                shared: None,
+                share_action: Some(&am_dir),
+                fine_tune: Some(ft),
+                main: false,
+            },
+        )?,
+        None => None,
+    };
     let action_model =
         nn::load_action_model(&am_dir).map_err(stage(format!("loading {}", am_dir.display())))?;
     let meta =
@@ -661,6 +685,13 @@ fn run(
             format!("ours-{main_n}"),
             main_plan.detectors(),
         ));
+        if let Some(p) = &plus_plan {
+            rows.push((
+                format!("Ours+ ({main_n})"),
+                format!("ours-plus-{main_n}"),
+                p.detectors(),
+            ));
+        }
         for (approach, id, checker) in rows {
             let experiment = format!("Table 1 {approach} {req}");
             let r = cx.row(
@@ -972,6 +1003,11 @@ struct PlanSpec<'a> {
     name: String,
     /// The Action Model and Detect Model to reuse; `None` trains both.
     shared: Option<(&'a Path, &'a Path)>,
+    /// With `shared` None: the Action Model to reuse while the Detect Model is pre-trained
+    /// again (Ours+, whose detectors read another view).
+    share_action: Option<&'a Path>,
+    /// Fine-tuning settings other than the configuration's (Ours+).
+    fine_tune: Option<&'a FineTuneSettings>,
     /// The main plan: its DMP controllers are learned (every row executes them) and a failure
     /// is an error. Other plans get the scripted skills (unused) and a failure becomes a note.
     main: bool,
@@ -991,13 +1027,19 @@ fn learn_plan(
         id,
         name,
         shared,
+        share_action,
+        fine_tune,
         main,
     } = spec;
     let t0 = Instant::now();
     let dir = cx.out.join("plans").join(&id);
     let key_path = cache::key_file(&dir);
-    let key = serde_json::json!({"upstream": cx.key, "demos": n, "shared": shared.is_some(),
+    let mut key = serde_json::json!({"upstream": cx.key, "demos": n, "shared": shared.is_some(),
         "main": main, "random": random, "demo_dir": demos});
+    if let Some(f) = fine_tune {
+        key["fine_tune"] = serde_json::to_value(f).unwrap_or_default();
+        key["share_action"] = serde_json::json!(share_action);
+    }
     if cache::load::<()>(&key_path, &key)?.is_some() {
         if let Ok(p) = FailureAwarePlan::load(&dir) {
             cx.done(&name, t0, true, &format!("{}", dir.display()));
@@ -1013,10 +1055,12 @@ fn learn_plan(
     lc.seed = cx.cfg.seed;
     lc.action = cx.cfg.action.clone();
     lc.detect = cx.cfg.detect.clone();
-    lc.fine_tune = cx.cfg.fine_tune.clone();
+    lc.fine_tune = fine_tune.unwrap_or(&cx.cfg.fine_tune).clone();
     if let Some((am, dm)) = shared {
         lc.action_model = Some(am.to_path_buf());
         lc.detect_model = Some(dm.to_path_buf());
+    } else if let Some(am) = share_action {
+        lc.action_model = Some(am.to_path_buf());
     }
     if !main {
         lc.controllers = ControllerChoice::Scripted;
@@ -1143,6 +1187,8 @@ fn ablation(cx: &mut Ctx<'_>, a: AblationRuns<'_>) -> Result<Vec<AblationRow>> {
             id: format!("ours-{main_n}-{tag}"),
             name: format!("learn Ours ({main_n}) {label}"),
             shared: None,
+            share_action: None,
+            fine_tune: None,
             main: false,
         },
     )?

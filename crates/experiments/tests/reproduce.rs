@@ -42,7 +42,8 @@ fn tiny_run_writes_every_table_and_a_rerun_reuses_the_cache() {
     assert!(r1.quick);
     // Table 1: Ours (2), Ours (no-ft), baseline (2), baseline (3), baseline-rules (2) on SeR
     // and VeR, unless a baseline could not be fitted (then a note says so).
-    for a in ["Ours (2)", "Ours (no-ft)"] {
+    // Ours+ (2): beyond the paper, the improved detector options on the same executions.
+    for a in ["Ours (2)", "Ours (no-ft)", "Ours+ (2)"] {
         for req in ["SeR", "VeR"] {
             assert!(
                 r1.table1
@@ -64,6 +65,11 @@ fn tiny_run_writes_every_table_and_a_rerun_reuses_the_cache() {
     for s in ["Table 1", "Table 2", "Table 3", "Figure 3", "Quick mode"] {
         assert!(md.contains(s), "report lacks {s}");
     }
+    assert!(
+        md.contains("| Ours+ (2) | SeR | ours (beyond the paper) |"),
+        "report lacks the Ours+ row marked beyond the paper"
+    );
+    assert!(out.join("plans/ours-plus-2/plan.json").is_file());
     assert!(files.html.is_file());
     assert!(lines.iter().any(|l| l.starts_with("[collect D_M]")));
 

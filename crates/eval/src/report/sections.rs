@@ -160,10 +160,20 @@ fn summary(r: &Results, b: &mut Vec<Block>) {
         }
     };
     for t in &r.table1 {
+        let name = if is_beyond_paper(&t.approach) {
+            format!(
+                "Table 1, {} {} (beyond the paper; against the paper's {})",
+                t.approach,
+                t.request,
+                paper_approach(&t.approach)
+            )
+        } else {
+            format!("Table 1, {} {}", t.approach, t.request)
+        };
         say(
-            format!("Table 1, {} {}", t.approach, t.request),
+            name,
             &t.row,
-            paper::table1_row(&t.approach, t.request).map(|p| &p.row),
+            paper::table1_row(&paper_approach(&t.approach), t.request).map(|p| &p.row),
         );
     }
     for t in &r.table2 {
@@ -193,6 +203,21 @@ fn summary(r: &Results, b: &mut Vec<Block>) {
             .into(),
     ));
     b.push(Block::List(items));
+}
+
+/// Whether a Table 1 approach is one of ours beyond the paper ("Ours+ (5)": the paper's
+/// method with the improved detector options), compared against the paper's own row.
+pub(crate) fn is_beyond_paper(approach: &str) -> bool {
+    approach.starts_with("Ours+ ")
+}
+
+/// The paper's approach a Table 1 row is compared with: "Ours+ (N)" against the paper's
+/// "Ours (N)" (the same plan and executions, only the detectors differ); others themselves.
+pub(crate) fn paper_approach(approach: &str) -> String {
+    match approach.strip_prefix("Ours+ ") {
+        Some(rest) => format!("Ours {rest}"),
+        None => approach.to_string(),
+    }
 }
 
 fn head(lead: &[&str]) -> Vec<String> {
@@ -368,7 +393,10 @@ fn table1(r: &Results, b: &mut Vec<Block>) {
         "Each approach on stationary (SeR) and variable (VeR) requests. baseline = the paper's \
          rule-based baseline (postconditions learned by rules, a network trained from scratch \
          on the rule-labelled windows); baseline-rules = the bare interval postconditions; \
-         Ours (no-ft) = the pre-trained Detect Model without fine-tuning."
+         Ours (no-ft) = the pre-trained Detect Model without fine-tuning. Ours+ (beyond the \
+         paper, when run) = Ours with the improved detector options (no-pose view, D_M \
+         fragments in fine-tuning, failed-end weighting, calibrated thresholds), judging the \
+         same executions; its Δ compares with the paper's Ours row."
             .into(),
     ));
     let mut approaches: Vec<String> = Vec::new();
@@ -397,6 +425,26 @@ fn table1(r: &Results, b: &mut Vec<Block>) {
     let mut rows = Vec::new();
     for a in &approaches {
         for req in [RequestType::SeR, RequestType::VeR] {
+            if is_beyond_paper(a) {
+                // Compared with the paper's Ours row (shown beside Ours), not repeated here.
+                let p = paper::table1_row(&paper_approach(a), req).map(|p| &p.row);
+                for x in r
+                    .table1
+                    .iter()
+                    .filter(|x| &x.approach == a && x.request == req)
+                {
+                    rows.push(ours_row(
+                        vec![
+                            a.clone(),
+                            req.label().to_string(),
+                            "ours (beyond the paper)".into(),
+                        ],
+                        &x.row,
+                        p,
+                    ));
+                }
+                continue;
+            }
             let p = paper::table1_row(a, req).map(|p| &p.row);
             let ours: Vec<_> = r
                 .table1
@@ -947,6 +995,16 @@ mod tests {
         );
         assert_eq!(comparison(&row(0, 0, 0, 0), p), None);
         assert_eq!(comparison(&row(1, 0, 0, 0), None), None);
+    }
+
+    #[test]
+    fn ours_plus_is_beyond_the_paper_and_compared_with_ours() {
+        assert!(is_beyond_paper("Ours+ (5)"));
+        assert!(!is_beyond_paper("Ours (5)"));
+        assert!(!is_beyond_paper("Ours (no-ft)"));
+        assert_eq!(paper_approach("Ours+ (5)"), "Ours (5)");
+        assert_eq!(paper_approach("baseline (5)"), "baseline (5)");
+        assert!(paper::table1_row(&paper_approach("Ours+ (5)"), RequestType::SeR).is_some());
     }
 
     #[test]
