@@ -114,6 +114,10 @@ pub struct Results {
     pub table2: Vec<Table2Row>,
     /// The paper's Table 3 (RQ3): the 8-step two-cube task with the 4-step detectors.
     pub table3: Option<Table3Row>,
+    /// Beyond the paper: Table 3 with the "Ours+" detectors (the improved detector options)
+    /// on the same executions; compared with the paper's Ours row.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub table3_plus: Option<Table3Row>,
     /// Beyond the paper: task completion with and without recovery.
     pub recovery: Vec<RecoveryRow>,
     /// Beyond the paper: online monitoring (detection delay, false alarms per action-second).
@@ -143,6 +147,7 @@ impl Results {
             table1: Vec::new(),
             table2: Vec::new(),
             table3: None,
+            table3_plus: None,
             recovery: Vec::new(),
             monitoring: Vec::new(),
             ablation: Vec::new(),
@@ -279,6 +284,9 @@ impl Results {
         }
         if let Some(r) = &self.table3 {
             check_row("table3", &r.row)?;
+        }
+        if let Some(r) = &self.table3_plus {
+            check_row("table3_plus", &r.row)?;
         }
         for (i, r) in self.recovery.iter().enumerate() {
             let f = format!("recovery[{i}]");

@@ -774,6 +774,29 @@ fn run(
         task: task8.name.clone(),
         row: r.row,
     });
+    // Beyond the paper: the Ours+ detectors on the same 8-step executions (the main plan's
+    // composed controllers and seeds).
+    if let Some(p) = &plus_plan {
+        let plus8 = p
+            .compose(&task8, &format!("plans/ours-plus-{main_n}"))
+            .map_err(stage("composing the 8-step Ours+ plan"))?;
+        let r = cx.row(
+            &format!("table3-ours-plus-{main_n}-{}-ser", task8.name),
+            &ser,
+            &task8,
+            plan8.controllers(),
+            plus8.detectors(),
+            base_opts.clone().seed(seeds.task8),
+            &format!("Table 3 Ours+ ({main_n}) {}", task8.name),
+            false,
+        )?;
+        errors.extend(r.errors.iter().cloned());
+        results.table3_plus = Some(Table3Row {
+            demos: main_n as u32,
+            task: task8.name.clone(),
+            row: r.row,
+        });
+    }
 
     // 8. Beyond the paper: recovery and online monitoring.
     if let Some(n) = cfg.recovery_retries {

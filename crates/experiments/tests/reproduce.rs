@@ -59,6 +59,8 @@ fn tiny_run_writes_every_table_and_a_rerun_reuses_the_cache() {
     }
     assert!(r1.table2.iter().any(|t| t.demos == 2));
     assert!(r1.table3.is_some());
+    let plus8 = r1.table3_plus.as_ref().expect("Table 3 Ours+ row");
+    assert_eq!(plus8.row.executions, 2);
     assert!(!r1.figure3.is_empty());
     assert_eq!(r1.recovery.len(), 1);
     let md = std::fs::read_to_string(&files.markdown).unwrap();
@@ -70,6 +72,10 @@ fn tiny_run_writes_every_table_and_a_rerun_reuses_the_cache() {
         "report lacks the Ours+ row marked beyond the paper"
     );
     assert!(out.join("plans/ours-plus-2/plan.json").is_file());
+    assert!(
+        md.contains("Ours+ (beyond the paper)"),
+        "report lacks Table 3 Ours+"
+    );
     assert!(files.html.is_file());
     assert!(lines.iter().any(|l| l.starts_with("[collect D_M]")));
 

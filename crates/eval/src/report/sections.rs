@@ -190,6 +190,16 @@ fn summary(r: &Results, b: &mut Vec<Block>) {
             paper::table3_row(t.demos),
         );
     }
+    if let Some(t) = &r.table3_plus {
+        say(
+            format!(
+                "Table 3, Ours+ {} demos (beyond the paper; against the paper's Ours)",
+                t.demos
+            ),
+            &t.row,
+            paper::table3_row(t.demos),
+        );
+    }
     if items.is_empty() {
         return;
     }
@@ -350,7 +360,7 @@ fn what_ran(r: &Results, b: &mut Vec<Block>) {
     );
     say(
         "Table 3 (RQ3)",
-        usize::from(r.table3.is_some()),
+        usize::from(r.table3.is_some()) + usize::from(r.table3_plus.is_some()),
         ("row", "rows"),
     );
     say("Recovery", r.recovery.len(), ("row", "rows"));
@@ -362,6 +372,7 @@ fn what_ran(r: &Results, b: &mut Vec<Block>) {
         .map(|x| x.row.executions)
         .chain(r.table2.iter().map(|x| x.row.executions))
         .chain(r.table3.iter().map(|x| x.row.executions))
+        .chain(r.table3_plus.iter().map(|x| x.row.executions))
         .chain(r.ablation.iter().map(|x| x.row.executions))
         .sum();
     let mut text = format!(
@@ -519,6 +530,17 @@ fn table3(r: &Results, b: &mut Vec<Block>) {
             "8-step".into(),
             "ours".into(),
         ])),
+    }
+    if let Some(t) = &r.table3_plus {
+        rows.push(ours_row(
+            vec![
+                t.demos.to_string(),
+                t.task.clone(),
+                "Ours+ (beyond the paper)".into(),
+            ],
+            &t.row,
+            paper::table3_row(t.demos),
+        ));
     }
     rows.push(paper_row(
         vec![pd.to_string(), "8-step".into(), "paper".into()],
