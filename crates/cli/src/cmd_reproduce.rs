@@ -37,8 +37,8 @@ pub struct ReproduceArgs {
     /// Worker threads (0 = all cores). Results do not depend on it.
     #[arg(long, default_value_t = 0)]
     jobs: usize,
-    /// Skip the "Ours+" rows of Table 1 (beyond the paper: Ours with the improved detector
-    /// options, one more learn and two more rows).
+    /// Skip the "Ours+" rows of Tables 1 and 3 (beyond the paper: Ours with the improved
+    /// detector options; one more learn and three more rows).
     #[arg(long)]
     no_ours_plus: bool,
 }
