@@ -23,6 +23,6 @@ mod error;
 mod pipeline;
 
 pub use cache::PIPELINE_REVISION;
-pub use config::{AssetPaths, ReproduceConfig};
+pub use config::{ours_plus_settings, AssetPaths, ReproduceConfig};
 pub use error::{ExperimentError, Result};
 pub use pipeline::{rebuild_report, reproduce, RowResult};
