@@ -18,8 +18,9 @@ use crate::error::{ExperimentError, Result};
 /// or no completed execution); 4 = the online row's probability traces draw every online check;
 /// 5 = the failed trace is the failed execution with the most checks; 6 = an action ended by an
 /// online alarm is a segment of its probability trace; 7 = the "Ours+" rows of Table 1 (beyond
-/// the paper).
-pub const PIPELINE_REVISION: u32 = 7;
+/// the paper); 8 = D_M's transport perturbation 0.7 (was 0.45), arm controllers fit the
+/// majority's phases and leave odd demos out.
+pub const PIPELINE_REVISION: u32 = 8;
 
 /// The code version that every cache key holds: `{"crate_version": .., "pipeline_revision": ..}`.
 pub(crate) fn code_version() -> serde_json::Value {

@@ -378,3 +378,41 @@ fn regression_move_2_cut_through_the_wall_returning_from_table_b() {
     }
     assert!(successes >= 1, "no return succeeded");
 }
+
+#[test]
+fn regression_one_demo_with_other_arm_phases_failed_the_whole_fit() {
+    // `planguard reproduce` stopped with "action `place`: ... has 4 phases but the first demo
+    // has 3" when one segmented demo was cut differently. Now the majority's phases are fitted
+    // and the odd fragment is left out, named in `skipped`, even when it is the first one.
+    let fx = fixture();
+    let mut picks = fx.frags["pick"].clone();
+    assert!(picks.len() >= 3, "fixture has {} picks", picks.len());
+    let odd = &mut picks[0];
+    let fr = odd.names.iter().position(|n| n == "finger_r_pos").unwrap();
+    let fl = odd.names.iter().position(|n| n == "finger_l_pos").unwrap();
+    let width = |r: &Vec<f64>| 0.5 * (r[fr] + r[fl]);
+    let w0 = width(&odd.rows[0]);
+    let e = odd
+        .rows
+        .iter()
+        .position(|r| (width(r) - w0).abs() > ControllersConfig::default().gripper_event)
+        .expect("the scripted pick closes its gripper");
+    // Cut right after the grasp: no lift phase in this one.
+    odd.rows.truncate(e + 5);
+    odd.times.truncate(e + 5);
+    let odd_source = odd.source.clone();
+    let mut frags = FragmentSet::new();
+    frags.insert("pick".into(), picks.clone());
+    let learned = LearnedControllers::fit(&frags, &fx.model, &ControllersConfig::default())
+        .expect("the majority's phases fit");
+    let LearnedController::Arm(arm) = &learned.actions["pick"] else {
+        panic!("pick is an arm action");
+    };
+    assert_eq!(arm.skipped.len(), 1, "{:?}", arm.skipped);
+    assert!(arm.skipped[0].starts_with(&odd_source), "{:?}", arm.skipped);
+    assert_eq!(learned.fragments_used["pick"], picks.len() - 1);
+    let LearnedController::Arm(full) = &fx.learned.actions["pick"] else {
+        panic!("pick is an arm action");
+    };
+    assert_eq!(arm.phases.len(), full.phases.len());
+}

@@ -66,6 +66,10 @@ pub struct ArmModel {
     pub phases: Vec<ArmPhase>,
     /// Grip force (N) when closed.
     pub grip_force: f64,
+    /// Fragments left out of the fit because their phases differ from the majority's (e.g. a
+    /// demo whose gripper closed twice), as "source: phases"; empty when every fragment fitted.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub skipped: Vec<String>,
 }
 
 /// The object frame in the map, from the targets and the base heading.
@@ -202,8 +206,56 @@ impl ArmModel {
             seed: [f64; 7],
             closed: bool,
         }
-        let mut acc: Vec<PhaseAcc> = Vec::new();
+        // The phase structure of every fragment first: the majority's structure is fitted and
+        // a fragment with another one (a segmentation that cut the action elsewhere, a demo
+        // whose gripper closed twice) is left out and named in `skipped`, rather than failing
+        // the whole plan on one odd demo.
+        let mut structures: Vec<Vec<&'static str>> = Vec::with_capacity(frags.len());
         for f in frags {
+            let acols = f.columns(&cfg.arm_features)?;
+            let fcols = f.columns(&cfg.finger_features)?;
+            let mut used = acols.clone();
+            used.extend(&fcols);
+            f.check(&used, 6)?;
+            let grip_pos: Vec<[f64; 3]> = f
+                .rows
+                .iter()
+                .map(|r| {
+                    let mut q = [0.0; 7];
+                    for k in 0..7 {
+                        q[k] = r[acols[k + 1]];
+                    }
+                    model.fk(r[acols[0]], &q).trans
+                })
+                .collect();
+            let fingers: Vec<f64> = f
+                .rows
+                .iter()
+                .map(|r| 0.5 * (r[fcols[0]] + r[fcols[1]]))
+                .collect();
+            structures.push(phase_bounds(action, f, &grip_pos, &fingers, cfg)?.1);
+        }
+        // The most common structure; on a tie the one that appears first.
+        let majority = structures
+            .iter()
+            .max_by_key(|s| {
+                let count = structures.iter().filter(|o| o == s).count();
+                let first = structures.iter().position(|o| o == *s).unwrap_or(0);
+                (count, std::cmp::Reverse(first))
+            })
+            .cloned()
+            .unwrap_or_default();
+        let mut skipped = Vec::new();
+        let mut kept: Vec<&ActionFragment> = Vec::with_capacity(frags.len());
+        for (f, st) in frags.iter().zip(&structures) {
+            if *st == majority {
+                kept.push(f);
+            } else {
+                skipped.push(format!("{}: phases {}", f.source, st.join(",")));
+            }
+        }
+        let mut acc: Vec<PhaseAcc> = Vec::new();
+        for &f in &kept {
             let bcols = f.columns(&cfg.base_features)?;
             let acols = f.columns(&cfg.arm_features)?;
             let fcols = f.columns(&cfg.finger_features)?;
@@ -302,7 +354,7 @@ impl ArmModel {
                 a.closed = if k >= event_phase { !closed0 } else { closed0 };
             }
         }
-        let m = frags.len() as f64;
+        let m = kept.len() as f64;
         let dcfg = DmpConfig::arm_torso()
             .with_basis(cfg.n_basis)
             .with_smoothing_window(cfg.arm_smoothing);
@@ -340,6 +392,7 @@ impl ArmModel {
             object,
             phases,
             grip_force,
+            skipped,
         })
     }
 

@@ -283,8 +283,12 @@ impl LearnedControllers {
         let mut used = BTreeMap::new();
         for (label, frags) in fragments {
             let c = Self::fit_one(label, frags, model, cfg)?;
+            let skipped = match &c {
+                LearnedController::Arm(a) => a.skipped.len(),
+                LearnedController::Base(_) => 0,
+            };
             actions.insert(label.clone(), c);
-            used.insert(label.clone(), frags.len());
+            used.insert(label.clone(), frags.len() - skipped);
         }
         Ok(Self {
             config: cfg.clone(),
