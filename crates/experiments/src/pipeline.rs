@@ -828,10 +828,17 @@ fn run(
             &task,
             &controllers,
             main_plan.detectors(),
-            base_opts.clone().seed(seeds.ser).monitor(Monitor::Online {
-                period_s,
-                window_s: 1.0,
-            }),
+            ExecuteOptions {
+                // The actions that carry the cube, where a mid-action failure (a drop, a cube
+                // lost while placing) is worth stopping at once; a pick's own middle looks like
+                // a failed grasp until the fingers close, so monitoring it online only raises
+                // false alarms (docs/plan.md).
+                online_kinds: Some(vec![ActionKind::Transport, ActionKind::Place]),
+                ..base_opts.clone().seed(seeds.ser).monitor(Monitor::Online {
+                    period_s,
+                    window_s: 1.0,
+                })
+            },
             &format!("Online monitoring Ours ({main_n}) SeR"),
             false,
         )?;
