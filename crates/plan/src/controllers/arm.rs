@@ -111,6 +111,36 @@ fn orthonormalise(m: Mat3) -> Mat3 {
     Mat3::from_cols(x, y, z)
 }
 
+/// A fragment's (torso, arm joints) per step, the gripper pose in the base frame (forward
+/// kinematics) and the mean finger position: what the phases are cut from.
+type GripTrack = (Vec<(f64, [f64; 7])>, Vec<Iso3>, Vec<f64>);
+
+fn grip_track(
+    f: &ActionFragment,
+    acols: &[usize],
+    fcols: &[usize],
+    model: &RobotModel,
+) -> GripTrack {
+    let joints: Vec<(f64, [f64; 7])> = f
+        .rows
+        .iter()
+        .map(|r| {
+            let mut q = [0.0; 7];
+            for k in 0..7 {
+                q[k] = r[acols[k + 1]];
+            }
+            (r[acols[0]], q)
+        })
+        .collect();
+    let grip_base = joints.iter().map(|(t, q)| model.fk(*t, q)).collect();
+    let fingers = f
+        .rows
+        .iter()
+        .map(|r| 0.5 * (r[fcols[0]] + r[fcols[1]]))
+        .collect();
+    (joints, grip_base, fingers)
+}
+
 /// Phase boundaries (sample indices, first 0, last n-1) and names of one demo.
 fn phase_bounds(
     action: &str,
@@ -217,22 +247,8 @@ impl ArmModel {
             let mut used = acols.clone();
             used.extend(&fcols);
             f.check(&used, 6)?;
-            let grip_pos: Vec<[f64; 3]> = f
-                .rows
-                .iter()
-                .map(|r| {
-                    let mut q = [0.0; 7];
-                    for k in 0..7 {
-                        q[k] = r[acols[k + 1]];
-                    }
-                    model.fk(r[acols[0]], &q).trans
-                })
-                .collect();
-            let fingers: Vec<f64> = f
-                .rows
-                .iter()
-                .map(|r| 0.5 * (r[fcols[0]] + r[fcols[1]]))
-                .collect();
+            let (_, grip_base, fingers) = grip_track(f, &acols, &fcols, model);
+            let grip_pos: Vec<[f64; 3]> = grip_base.iter().map(|g| g.trans).collect();
             structures.push(phase_bounds(action, f, &grip_pos, &fingers, cfg)?.1);
         }
         // The most common structure; on a tie the one that appears first.
@@ -277,24 +293,8 @@ impl ArmModel {
                 }
             })?;
             let obj_inv = obj.inverse();
-            let joints: Vec<(f64, [f64; 7])> = f
-                .rows
-                .iter()
-                .map(|r| {
-                    let mut q = [0.0; 7];
-                    for k in 0..7 {
-                        q[k] = r[acols[k + 1]];
-                    }
-                    (r[acols[0]], q)
-                })
-                .collect();
-            let grip_base: Vec<Iso3> = joints.iter().map(|(t, q)| model.fk(*t, q)).collect();
+            let (joints, grip_base, fingers) = grip_track(f, &acols, &fcols, model);
             let grip_pos: Vec<[f64; 3]> = grip_base.iter().map(|g| g.trans).collect();
-            let fingers: Vec<f64> = f
-                .rows
-                .iter()
-                .map(|r| 0.5 * (r[fcols[0]] + r[fcols[1]]))
-                .collect();
             let (bounds, names, _closing) = phase_bounds(action, f, &grip_pos, &fingers, cfg)?;
             let closed0 = fingers[0] < cfg.open_finger;
             if acc.is_empty() {
