@@ -758,40 +758,37 @@ fn run(
     plan8
         .save(&plan8_dir)
         .map_err(stage(format!("saving {}", plan8_dir.display())))?;
-    let r = cx.row(
-        &format!("table3-ours-{main_n}-{}-ser", task8.name),
-        &ser,
-        &task8,
-        plan8.controllers(),
-        plan8.detectors(),
-        base_opts.clone().seed(seeds.task8),
-        &format!("Table 3 Ours ({main_n}) {}", task8.name),
-        false,
-    )?;
-    errors.extend(r.errors.iter().cloned());
-    results.table3 = Some(Table3Row {
-        demos: main_n as u32,
-        task: task8.name.clone(),
-        row: r.row,
-    });
     // Beyond the paper: the Ours+ detectors on the same 8-step executions (the main plan's
     // composed controllers and seeds).
-    if let Some(p) = &plus_plan {
-        let plus8 = p
-            .compose(&task8, &format!("plans/ours-plus-{main_n}"))
-            .map_err(stage("composing the 8-step Ours+ plan"))?;
+    let plus8 = match &plus_plan {
+        Some(p) => Some(
+            p.compose(&task8, &format!("plans/ours-plus-{main_n}"))
+                .map_err(stage("composing the 8-step Ours+ plan"))?,
+        ),
+        None => None,
+    };
+    let mut table3_rows = vec![("ours", "Ours", plan8.detectors(), &mut results.table3)];
+    if let Some(p8) = &plus8 {
+        table3_rows.push((
+            "ours-plus",
+            "Ours+",
+            p8.detectors(),
+            &mut results.table3_plus,
+        ));
+    }
+    for (tag, label, detectors, slot) in table3_rows {
         let r = cx.row(
-            &format!("table3-ours-plus-{main_n}-{}-ser", task8.name),
+            &format!("table3-{tag}-{main_n}-{}-ser", task8.name),
             &ser,
             &task8,
             plan8.controllers(),
-            plus8.detectors(),
+            detectors,
             base_opts.clone().seed(seeds.task8),
-            &format!("Table 3 Ours+ ({main_n}) {}", task8.name),
+            &format!("Table 3 {label} ({main_n}) {}", task8.name),
             false,
         )?;
         errors.extend(r.errors.iter().cloned());
-        results.table3_plus = Some(Table3Row {
+        *slot = Some(Table3Row {
             demos: main_n as u32,
             task: task8.name.clone(),
             row: r.row,
