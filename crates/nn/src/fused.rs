@@ -68,6 +68,58 @@ fn cont<'a, T>(v: &'a [T], l: &Layout) -> candle_core::Result<&'a [T]> {
     }
 }
 
+/// A custom op's backward pass written once for both float types: it gets the flattened,
+/// contiguous values of the `I` tensors it needs and returns `O` flattened gradients.
+///
+/// Every op here needs the same dispatch around its kernel (pick f32 or f64 from the dtype,
+/// copy the tensors out, shape the gradients back); [`backward`] does it for all of them.
+trait BackwardKernel<const I: usize, const O: usize> {
+    /// The op's name in error messages.
+    const OP: &'static str;
+    /// The gradients, flattened, in the element type `T` of the inputs.
+    fn grads<T: Real + Unit>(&self, inputs: [&[T]; I]) -> [Vec<T>; O];
+}
+
+/// Runs `kernel` in the dtype of `inputs[0]` (f32 or f64; anything else is an error naming the
+/// op) and gives gradient `k` the shape and device of `like[k]`.
+fn backward<K: BackwardKernel<I, O>, const I: usize, const O: usize>(
+    kernel: &K,
+    inputs: [&Tensor; I],
+    like: [&Tensor; O],
+) -> candle_core::Result<[Tensor; O]> {
+    match inputs[0].dtype() {
+        candle_core::DType::F32 => backward_in::<f32, K, I, O>(kernel, inputs, like),
+        candle_core::DType::F64 => backward_in::<f64, K, I, O>(kernel, inputs, like),
+        d => candle_core::bail!("{}: unsupported dtype {d:?}", K::OP),
+    }
+}
+
+/// [`backward`] in one element type.
+fn backward_in<T, K, const I: usize, const O: usize>(
+    kernel: &K,
+    inputs: [&Tensor; I],
+    like: [&Tensor; O],
+) -> candle_core::Result<[Tensor; O]>
+where
+    T: Real + Unit + candle_core::WithDType,
+    K: BackwardKernel<I, O>,
+{
+    let values = inputs
+        .iter()
+        .map(|t| t.contiguous()?.flatten_all()?.to_vec1::<T>())
+        .collect::<candle_core::Result<Vec<Vec<T>>>>()?;
+    let grads = kernel.grads(std::array::from_fn(|i| values[i].as_slice()));
+    let tensors = grads
+        .into_iter()
+        .zip(like)
+        .map(|(g, l)| Tensor::from_vec(g, l.dims(), l.device()))
+        .collect::<candle_core::Result<Vec<Tensor>>>()?;
+    match tensors.try_into() {
+        Ok(t) => Ok(t),
+        Err(_) => candle_core::bail!("{}: wrong number of gradients", K::OP),
+    }
+}
+
 /// Per row: mean and 1/std.
 fn stats<T: Real>(row: &[T], eps: T) -> (T, T) {
     let d = T::of(row.len());
@@ -167,36 +219,16 @@ impl CustomOp3 for LayerNorm {
         _res: &Tensor,
         dy: &Tensor,
     ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
-        let dev = x.device();
-        let (dx, dg, db) = match x.dtype() {
-            candle_core::DType::F32 => {
-                let (a, c, e) = ln_bwd(
-                    &x.flatten_all()?.to_vec1::<f32>()?,
-                    &g.flatten_all()?.to_vec1::<f32>()?,
-                    &dy.contiguous()?.flatten_all()?.to_vec1::<f32>()?,
-                    self.eps,
-                );
-                (
-                    Tensor::from_vec(a, x.dims(), dev)?,
-                    Tensor::from_vec(c, g.dims(), dev)?,
-                    Tensor::from_vec(e, b.dims(), dev)?,
-                )
-            }
-            _ => {
-                let (a, c, e) = ln_bwd(
-                    &x.flatten_all()?.to_vec1::<f64>()?,
-                    &g.flatten_all()?.to_vec1::<f64>()?,
-                    &dy.contiguous()?.flatten_all()?.to_vec1::<f64>()?,
-                    self.eps,
-                );
-                (
-                    Tensor::from_vec(a, x.dims(), dev)?,
-                    Tensor::from_vec(c, g.dims(), dev)?,
-                    Tensor::from_vec(e, b.dims(), dev)?,
-                )
-            }
-        };
+        let [dx, dg, db] = backward(self, [x, g, dy], [x, g, b])?;
         Ok((Some(dx), Some(dg), Some(db)))
+    }
+}
+
+impl BackwardKernel<3, 3> for LayerNorm {
+    const OP: &'static str = "fused layer norm";
+    fn grads<T: Real + Unit>(&self, [x, g, dy]: [&[T]; 3]) -> [Vec<T>; 3] {
+        let (dx, dg, db) = ln_bwd(x, g, dy, self.eps);
+        [dx, dg, db]
     }
 }
 
@@ -292,30 +324,24 @@ impl CustomOp3 for Linear {
     ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
         let (rows, inp) = x.dims2()?;
         let out = b.elem_count();
-        let dev = x.device();
-        macro_rules! go {
-            ($t:ty) => {{
-                let (a, c, e) = lin_bwd(
-                    &x.flatten_all()?.to_vec1::<$t>()?,
-                    &w.flatten_all()?.to_vec1::<$t>()?,
-                    &dy.contiguous()?.flatten_all()?.to_vec1::<$t>()?,
-                    rows,
-                    inp,
-                    out,
-                );
-                (
-                    Tensor::from_vec(a, x.dims(), dev)?,
-                    Tensor::from_vec(c, w.dims(), dev)?,
-                    Tensor::from_vec(e, b.dims(), dev)?,
-                )
-            }};
-        }
-        let (dx, dw, db) = match x.dtype() {
-            candle_core::DType::F32 => go!(f32),
-            candle_core::DType::F64 => go!(f64),
-            d => candle_core::bail!("fused linear: unsupported dtype {d:?}"),
-        };
+        let kernel = LinearBackward { rows, inp, out };
+        let [dx, dw, db] = backward(&kernel, [x, w, dy], [x, w, b])?;
         Ok((Some(dx), Some(dw), Some(db)))
+    }
+}
+
+/// The backward pass of [`Linear`], which needs the shapes the flattened values lost.
+struct LinearBackward {
+    rows: usize,
+    inp: usize,
+    out: usize,
+}
+
+impl BackwardKernel<3, 3> for LinearBackward {
+    const OP: &'static str = "fused linear";
+    fn grads<T: Real + Unit>(&self, [x, w, dy]: [&[T]; 3]) -> [Vec<T>; 3] {
+        let (dx, dw, db) = lin_bwd(x, w, dy, self.rows, self.inp, self.out);
+        [dx, dw, db]
     }
 }
 
@@ -391,26 +417,15 @@ impl CustomOp1 for Gelu {
     }
 
     fn bwd(&self, x: &Tensor, _y: &Tensor, dy: &Tensor) -> candle_core::Result<Option<Tensor>> {
-        let dev = x.device();
-        let dx = match x.dtype() {
-            candle_core::DType::F32 => Tensor::from_vec(
-                gelu_bwd(
-                    &x.flatten_all()?.to_vec1::<f32>()?,
-                    &dy.contiguous()?.flatten_all()?.to_vec1::<f32>()?,
-                ),
-                x.dims(),
-                dev,
-            )?,
-            _ => Tensor::from_vec(
-                gelu_bwd(
-                    &x.flatten_all()?.to_vec1::<f64>()?,
-                    &dy.contiguous()?.flatten_all()?.to_vec1::<f64>()?,
-                ),
-                x.dims(),
-                dev,
-            )?,
-        };
+        let [dx] = backward(self, [x, dy], [x])?;
         Ok(Some(dx))
+    }
+}
+
+impl BackwardKernel<2, 1> for Gelu {
+    const OP: &'static str = "fused gelu";
+    fn grads<T: Real + Unit>(&self, [x, dy]: [&[T]; 2]) -> [Vec<T>; 1] {
+        [gelu_bwd(x, dy)]
     }
 }
 
@@ -456,28 +471,20 @@ impl CustomOp1 for Softmax {
 
     fn bwd(&self, _x: &Tensor, y: &Tensor, dy: &Tensor) -> candle_core::Result<Option<Tensor>> {
         let d = *y.dims().last().unwrap_or(&1);
-        let dev = y.device();
-        let dx = match y.dtype() {
-            candle_core::DType::F32 => Tensor::from_vec(
-                sm_bwd(
-                    &y.flatten_all()?.to_vec1::<f32>()?,
-                    &dy.contiguous()?.flatten_all()?.to_vec1::<f32>()?,
-                    d,
-                ),
-                y.dims(),
-                dev,
-            )?,
-            _ => Tensor::from_vec(
-                sm_bwd(
-                    &y.flatten_all()?.to_vec1::<f64>()?,
-                    &dy.contiguous()?.flatten_all()?.to_vec1::<f64>()?,
-                    d,
-                ),
-                y.dims(),
-                dev,
-            )?,
-        };
+        let [dx] = backward(&SoftmaxBackward { d }, [y, dy], [y])?;
         Ok(Some(dx))
+    }
+}
+
+/// The backward pass of [`Softmax`] (from its output), rows of `d` values.
+struct SoftmaxBackward {
+    d: usize,
+}
+
+impl BackwardKernel<2, 1> for SoftmaxBackward {
+    const OP: &'static str = "fused softmax";
+    fn grads<T: Real + Unit>(&self, [y, dy]: [&[T]; 2]) -> [Vec<T>; 1] {
+        [sm_bwd(y, dy, self.d)]
     }
 }
 
@@ -561,6 +568,36 @@ mod tests {
             vec![r(12)],
             vec![vec![3, 4]],
         );
+    }
+
+    #[test]
+    fn fused_linear_and_gelu_have_exact_gradients() {
+        let mut rng = Rng::new(6);
+        let mut r = |n: usize| -> Vec<f64> { (0..n).map(|_| rng.normal()).collect() };
+        let mix = Tensor::from_vec(r(6), (2, 3), &Device::Cpu).unwrap();
+        let m2 = mix.clone();
+        fd_check(
+            &move |t| {
+                (linear2d(&t[0], &t[1], &t[2]).unwrap() * &m2)
+                    .unwrap()
+                    .sum_all()
+                    .unwrap()
+            },
+            vec![r(8), r(12), r(3)],
+            vec![vec![2, 4], vec![4, 3], vec![3]],
+        );
+        fd_check(
+            &move |t| (gelu(&t[0]).unwrap() * &mix).unwrap().sum_all().unwrap(),
+            vec![r(6)],
+            vec![vec![2, 3]],
+        );
+    }
+
+    #[test]
+    fn backward_refuses_other_dtypes_naming_the_op() {
+        let x = Tensor::new(&[1u32, 2], &Device::Cpu).unwrap();
+        let err = backward(&Gelu, [&x, &x], [&x]).unwrap_err().to_string();
+        assert!(err.contains("fused gelu") && err.contains("U32"), "{err}");
     }
 
     #[test]
