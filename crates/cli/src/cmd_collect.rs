@@ -3,7 +3,7 @@
 
 mod tui;
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context;
@@ -14,7 +14,9 @@ use planguard_plan::collect::{
     DEFAULT_PER_KIND,
 };
 use planguard_plan::teleop::{record_demos, DemoConfig};
-use planguard_sim::{EpisodeConfig, RobotModel, Scenario, Task, DEFAULT_ROBOT};
+use planguard_sim::EpisodeConfig;
+
+use crate::world_args::{World, WorldArgs};
 
 const COLLECT_EXAMPLES: &str = "\
 Examples:
@@ -33,15 +35,8 @@ Episode i depends only on (--seed, i) and the settings: never on --episodes, --s
 #[derive(Args, Debug)]
 #[command(after_help = COLLECT_EXAMPLES)]
 pub struct CollectArgs {
-    /// Scenario file.
-    #[arg(long, default_value = "assets/scenarios/ser.toml")]
-    scenario: PathBuf,
-    /// Task file.
-    #[arg(long, default_value = "assets/tasks/pick_place.toml")]
-    task: PathBuf,
-    /// Robot description.
-    #[arg(long, default_value = DEFAULT_ROBOT)]
-    robot: PathBuf,
+    #[command(flatten)]
+    world: WorldArgs,
     /// Total episodes of the collection (indices 0..N; a shard makes its part of them).
     #[arg(long, default_value_t = 300)]
     episodes: u64,
@@ -92,15 +87,8 @@ scoring segmentation only. Rerunning with a larger --count appends the missing d
 #[derive(Args, Debug)]
 #[command(after_help = DEMO_EXAMPLES)]
 pub struct DemoArgs {
-    /// Scenario file.
-    #[arg(long, default_value = "assets/scenarios/ser.toml")]
-    scenario: PathBuf,
-    /// Task file.
-    #[arg(long, default_value = "assets/tasks/pick_place.toml")]
-    task: PathBuf,
-    /// Robot description.
-    #[arg(long, default_value = DEFAULT_ROBOT)]
-    robot: PathBuf,
+    #[command(flatten)]
+    world: WorldArgs,
     /// Number of demonstrations.
     #[arg(long, default_value_t = 10)]
     count: u64,
@@ -133,17 +121,14 @@ q or Esc quits without saving. The recording is appended to --out as a demo.";
 
 /// Arguments of `planguard teleop`.
 #[derive(Args, Debug)]
-#[command(after_help = TELEOP_EXAMPLES)]
+// The task's help line says what the task means here (the person marks its actions).
+#[command(
+    after_help = TELEOP_EXAMPLES,
+    mut_arg("task", |a| a.help("Task file (its actions are the ones you mark with n)"))
+)]
 pub struct TeleopArgs {
-    /// Scenario file.
-    #[arg(long, default_value = "assets/scenarios/ser.toml")]
-    pub(crate) scenario: PathBuf,
-    /// Task file (its actions are the ones you mark with n).
-    #[arg(long, default_value = "assets/tasks/pick_place.toml")]
-    pub(crate) task: PathBuf,
-    /// Robot description.
-    #[arg(long, default_value = DEFAULT_ROBOT)]
-    pub(crate) robot: PathBuf,
+    #[command(flatten)]
+    pub(crate) world: WorldArgs,
     /// Scene seed.
     #[arg(long, default_value_t = 0)]
     pub(crate) seed: u64,
@@ -153,17 +138,6 @@ pub struct TeleopArgs {
     /// Simulation speed relative to real time (1 = real time).
     #[arg(long, default_value_t = 1.0)]
     pub(crate) speed: f64,
-}
-
-pub(crate) fn load(
-    scenario: &Path,
-    task: &Path,
-    robot: &Path,
-) -> anyhow::Result<(Scenario, Task, RobotModel)> {
-    let s = Scenario::load(scenario)?;
-    let t = Task::load_for(task, &s)?;
-    let m = RobotModel::load(robot)?;
-    Ok((s, t, m))
 }
 
 /// A progress bar on stderr with episodes/s; hidden when stderr is not a terminal.
@@ -228,7 +202,11 @@ pub(crate) fn print_report(r: &CollectReport, wall: f64, json: bool) -> anyhow::
 
 /// Runs `planguard collect`.
 pub fn run_collect(a: CollectArgs) -> anyhow::Result<()> {
-    let (scenario, task, model) = load(&a.scenario, &a.task, &a.robot)?;
+    let World {
+        scenario,
+        task,
+        robot: model,
+    } = a.world.load()?;
     let shard: Shard = a.shard.parse()?;
     let mut episode = EpisodeConfig::default();
     episode.world.object_perception = a.object_perception;
@@ -255,8 +233,8 @@ pub fn run_collect(a: CollectArgs) -> anyhow::Result<()> {
         },
         episode,
         jobs: a.jobs,
-        scenario_file: Some(a.scenario.clone()),
-        task_file: Some(a.task.clone()),
+        scenario_file: Some(a.world.scenario.clone()),
+        task_file: Some(a.world.task.clone()),
     };
     let pb = episode_bar(0, "collect");
     let t0 = Instant::now();
@@ -273,7 +251,11 @@ pub fn run_collect(a: CollectArgs) -> anyhow::Result<()> {
 
 /// Runs `planguard demo`.
 pub fn run_demo(a: DemoArgs) -> anyhow::Result<()> {
-    let (scenario, task, model) = load(&a.scenario, &a.task, &a.robot)?;
+    let World {
+        scenario,
+        task,
+        robot: model,
+    } = a.world.load()?;
     let mut episode = EpisodeConfig::default();
     episode.world.object_perception = a.object_perception;
     let cfg = DemoConfig {
@@ -281,8 +263,9 @@ pub fn run_demo(a: DemoArgs) -> anyhow::Result<()> {
         seed: a.seed,
         episode,
         jobs: a.jobs,
-        scenario_file: Some(a.scenario.clone()),
-        task_file: Some(a.task.clone()),
+        scenario_file: Some(a.world.scenario.clone()),
+        task_file: Some(a.world.task.clone()),
+        redo_failed: 0,
     };
     let pb = episode_bar(0, "demo");
     let t0 = Instant::now();

@@ -8,11 +8,13 @@ use planguard_plan::controllers::{
     LearnedControllers, LearnedFactory,
 };
 use planguard_sim::{
-    episode_seed, run_episode, ActionStats, EpisodeConfig, EpisodeRecord, RobotModel, RunSummary,
-    Scenario, ScriptedFactory, Task, DEFAULT_ROBOT,
+    episode_seed, run_episode, ActionStats, EpisodeConfig, EpisodeRecord, RunSummary,
+    ScriptedFactory,
 };
 use std::path::PathBuf;
 use std::sync::Arc;
+
+use crate::world_args::{RobotArg, World, WorldArgs, DEFAULT_SCENARIO, DEFAULT_TASK};
 
 /// Arguments of `planguard controllers`.
 #[derive(Args, Debug)]
@@ -58,15 +60,8 @@ struct FitArgs {
     /// Which labels cut the demos into fragments.
     #[arg(long, value_enum, default_value = "truth")]
     labels: Labels,
-    /// The task the demos perform (matches fragments to actions and targets).
-    #[arg(long, default_value = "assets/tasks/pick_place.toml")]
-    task: PathBuf,
-    /// Scenario (for `--scripted-demos`, and to check the task).
-    #[arg(long, default_value = "assets/scenarios/ser.toml")]
-    scenario: PathBuf,
-    /// Robot description.
-    #[arg(long, default_value = DEFAULT_ROBOT)]
-    robot: PathBuf,
+    #[command(flatten)]
+    world: FitWorldArgs,
     /// Also learn from action fragments the demos' metadata marks as failed.
     #[arg(long)]
     keep_failed: bool,
@@ -78,20 +73,34 @@ struct FitArgs {
     out: PathBuf,
 }
 
+/// The world flags of `controllers fit`: those of [`WorldArgs`], but the task first and both
+/// explained for fitting (the scenario matters only to scripted demos and the task check).
+#[derive(Args, Debug)]
+struct FitWorldArgs {
+    /// The task the demos perform (matches fragments to actions and targets).
+    #[arg(long, default_value = DEFAULT_TASK)]
+    task: PathBuf,
+    /// Scenario (for `--scripted-demos`, and to check the task).
+    #[arg(long, default_value = DEFAULT_SCENARIO)]
+    scenario: PathBuf,
+    #[command(flatten)]
+    robot: RobotArg,
+}
+
+impl FitWorldArgs {
+    /// Loads the three files through the shared loader ([`World::load`]).
+    fn load(&self) -> anyhow::Result<World> {
+        World::load(&self.scenario, &self.task, &self.robot.robot)
+    }
+}
+
 #[derive(Args, Debug)]
 struct RunArgs {
     /// Controllers file from `planguard controllers fit`.
     #[arg(long)]
     controllers: PathBuf,
-    /// Scenario file.
-    #[arg(long, default_value = "assets/scenarios/ser.toml")]
-    scenario: PathBuf,
-    /// Task file.
-    #[arg(long, default_value = "assets/tasks/pick_place.toml")]
-    task: PathBuf,
-    /// Robot description.
-    #[arg(long, default_value = DEFAULT_ROBOT)]
-    robot: PathBuf,
+    #[command(flatten)]
+    world: WorldArgs,
     /// Number of episodes.
     #[arg(long, default_value_t = 10)]
     episodes: usize,
@@ -118,9 +127,11 @@ pub fn run(args: ControllersArgs) -> anyhow::Result<()> {
 }
 
 fn fit(a: FitArgs) -> anyhow::Result<()> {
-    let scenario = Scenario::load(&a.scenario)?;
-    let task = Task::load_for(&a.task, &scenario)?;
-    let model = RobotModel::load(&a.robot)?;
+    let World {
+        scenario,
+        task,
+        robot: model,
+    } = a.world.load()?;
     let (frags, source) = match (&a.demos, a.scripted_demos) {
         (Some(dir), _) => {
             let labels = match a.labels {
@@ -206,9 +217,11 @@ fn run_cmd(a: RunArgs) -> anyhow::Result<()> {
     if a.episodes == 0 {
         anyhow::bail!("--episodes must be at least 1");
     }
-    let scenario = Scenario::load(&a.scenario)?;
-    let task = Task::load_for(&a.task, &scenario)?;
-    let model = RobotModel::load(&a.robot)?;
+    let World {
+        scenario,
+        task,
+        robot: model,
+    } = a.world.load()?;
     let learned = Arc::new(LearnedControllers::load_json(&a.controllers)?);
     learned.check_task(&task)?;
     let cfg = EpisodeConfig {
@@ -275,7 +288,7 @@ fn run_cmd(a: RunArgs) -> anyhow::Result<()> {
         println!(
             "scenario {} ({})  task {}  seed {}  episodes {}",
             scenario.name,
-            a.scenario.display(),
+            a.world.scenario.display(),
             task.name,
             a.seed,
             a.episodes

@@ -16,7 +16,9 @@ use planguard_plan::learn::{
     learn, ActionModelSettings, ControllerChoice, DetectModelSettings, FineTuneSettings,
     LearnConfig, LearnEvent, MonitorSettings,
 };
-use planguard_sim::{ActionKind, EpisodeConfig, RobotModel, Scenario, Task, DEFAULT_ROBOT};
+use planguard_sim::{ActionKind, EpisodeConfig, Scenario, Task};
+
+use crate::world_args::{RobotArg, DEFAULT_SCENARIO, DEFAULT_TASK};
 
 /// Arguments of `planguard learn`.
 #[derive(Args, Debug)]
@@ -47,7 +49,7 @@ pub struct LearnArgs {
     #[arg(long)]
     demos: PathBuf,
     /// Task file of the plan.
-    #[arg(long, default_value = "assets/tasks/pick_place.toml")]
+    #[arg(long, default_value = DEFAULT_TASK)]
     task: PathBuf,
     /// Output plan bundle folder.
     #[arg(long)]
@@ -67,9 +69,8 @@ pub struct LearnArgs {
     /// Seed of every stage.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Robot description.
-    #[arg(long, default_value = DEFAULT_ROBOT)]
-    robot: PathBuf,
+    #[command(flatten)]
+    robot: RobotArg,
     /// Use the scripted skills instead of learned DMP controllers (recorded in plan.json).
     #[arg(long)]
     scripted_controllers: bool,
@@ -176,7 +177,7 @@ detector or controller for is refused.")]
         #[arg(long)]
         task: PathBuf,
         /// Scenario to check the task's object names against.
-        #[arg(long, default_value = "assets/scenarios/ser.toml")]
+        #[arg(long, default_value = DEFAULT_SCENARIO)]
         scenario: PathBuf,
         /// Output bundle.
         #[arg(long)]
@@ -211,7 +212,7 @@ pub struct RunArgs {
     #[arg(long)]
     plan: PathBuf,
     /// Scenario file (SeR or VeR).
-    #[arg(long, default_value = "assets/scenarios/ser.toml")]
+    #[arg(long, default_value = DEFAULT_SCENARIO)]
     scenario: PathBuf,
     /// Task to execute (default: the plan's own).
     #[arg(long)]
@@ -240,9 +241,8 @@ pub struct RunArgs {
     /// Checker: the plan's detectors, or always-success (debugging: no failure detection).
     #[arg(long, default_value = "detectors")]
     checker: String,
-    /// Robot description.
-    #[arg(long, default_value = DEFAULT_ROBOT)]
-    robot: PathBuf,
+    #[command(flatten)]
+    robot: RobotArg,
 }
 
 fn bar(len: u64, what: &str) -> ProgressBar {
@@ -261,7 +261,7 @@ pub fn run_learn(a: LearnArgs) -> anyhow::Result<()> {
     planguard_nn::set_single_threaded();
     planguard_nn::tune_allocator();
     let task = Task::load(&a.task)?;
-    let robot = RobotModel::load(&a.robot)?;
+    let robot = a.robot.load()?;
     let mut cfg = LearnConfig::new(&a.random, &a.demos, task, &a.out, robot);
     cfg.cache = a.cache;
     cfg.action_model = a.action_model;
@@ -473,7 +473,7 @@ pub fn run_run(a: RunArgs) -> anyhow::Result<()> {
         Some(t) => Task::load_for(t, &scenario)?,
         None => plan.task().clone(),
     };
-    let robot = RobotModel::load(&a.robot)?;
+    let robot = a.robot.load()?;
     let recover: Recovery = a.recover.parse()?;
     let monitor: Monitor = a.monitor.parse()?;
     let mut episode = EpisodeConfig::default();

@@ -1,11 +1,11 @@
 //! `planguard replay`: one episode or plan execution as a rerun recording (.rrd).
 
+use crate::world_args::RobotArg;
 use anyhow::Context;
 use clap::Args;
 use planguard_plan::executor::{Monitor, Recovery};
 use planguard_plan::ExecuteOptions;
 use planguard_replay::{build_replay, require_rerun, write_rrd, ReplayRequest};
-use planguard_sim::DEFAULT_ROBOT;
 use std::path::PathBuf;
 
 const EXAMPLES: &str = "\
@@ -61,9 +61,8 @@ pub struct ReplayArgs {
     /// Plan bundle: monitoring, end, online or online:SECONDS (as `planguard run`).
     #[arg(long, default_value = "end")]
     monitor: String,
-    /// Robot description.
-    #[arg(long, default_value = DEFAULT_ROBOT)]
-    robot: PathBuf,
+    #[command(flatten)]
+    robot: RobotArg,
 }
 
 /// Runs `planguard replay`.
@@ -75,7 +74,7 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<()> {
     let req = ReplayRequest {
         input: a.input.clone(),
         episode: a.episode,
-        robot: a.robot,
+        robot: a.robot.robot,
         source: a.source,
         plan: a.plan,
         no_detectors: a.no_detectors,

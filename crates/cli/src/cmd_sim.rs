@@ -1,11 +1,9 @@
 //! `planguard sim`: run, inspect and benchmark the simulated world.
 
+use crate::world_args::{World, WorldArgs};
 use anyhow::Context;
 use clap::{Args, Subcommand};
-use planguard_sim::{
-    run_batch, write_map, EpisodeConfig, FeatureLayout, RobotCommand, RobotModel, RunSummary,
-    Scenario, Task, DEFAULT_ROBOT,
-};
+use planguard_sim::{run_batch, write_map, EpisodeConfig, FeatureLayout, RobotCommand, RunSummary};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -33,15 +31,8 @@ enum SimCommand {
 
 #[derive(Args, Debug)]
 struct RunArgs {
-    /// Scenario file.
-    #[arg(long, default_value = "assets/scenarios/ser.toml")]
-    scenario: PathBuf,
-    /// Task file.
-    #[arg(long, default_value = "assets/tasks/pick_place.toml")]
-    task: PathBuf,
-    /// Robot description.
-    #[arg(long, default_value = DEFAULT_ROBOT)]
-    robot: PathBuf,
+    #[command(flatten)]
+    world: WorldArgs,
     /// Number of episodes.
     #[arg(long, default_value_t = 10)]
     episodes: usize,
@@ -85,15 +76,8 @@ struct FeaturesArgs {
 
 #[derive(Args, Debug)]
 struct BenchArgs {
-    /// Scenario file.
-    #[arg(long, default_value = "assets/scenarios/ser.toml")]
-    scenario: PathBuf,
-    /// Task file.
-    #[arg(long, default_value = "assets/tasks/pick_place.toml")]
-    task: PathBuf,
-    /// Robot description.
-    #[arg(long, default_value = DEFAULT_ROBOT)]
-    robot: PathBuf,
+    #[command(flatten)]
+    world: WorldArgs,
     /// Episodes to run (sequentially, one thread).
     #[arg(long, default_value_t = 4)]
     episodes: usize,
@@ -112,17 +96,6 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
         SimCommand::Features(a) => features(a),
         SimCommand::Bench(a) => bench(a),
     }
-}
-
-fn load(
-    scenario: &PathBuf,
-    task: &PathBuf,
-    robot: &PathBuf,
-) -> anyhow::Result<(Scenario, Task, RobotModel)> {
-    let s = Scenario::load(scenario)?;
-    let t = Task::load_for(task, &s)?;
-    let m = RobotModel::load(robot)?;
-    Ok((s, t, m))
 }
 
 fn print_summary(s: &RunSummary, wall: f64) {
@@ -172,7 +145,11 @@ fn run_cmd(a: RunArgs) -> anyhow::Result<()> {
             );
         }
     }
-    let (scenario, task, model) = load(&a.scenario, &a.task, &a.robot)?;
+    let World {
+        scenario,
+        task,
+        robot: model,
+    } = a.world.load()?;
     if a.episodes == 0 {
         anyhow::bail!("--episodes must be at least 1");
     }
@@ -226,7 +203,7 @@ fn run_cmd(a: RunArgs) -> anyhow::Result<()> {
         println!(
             "scenario {} ({})  task {}  seed {}",
             scenario.name,
-            a.scenario.display(),
+            a.world.scenario.display(),
             task.name,
             a.seed
         );
@@ -259,7 +236,11 @@ fn features(a: FeaturesArgs) -> anyhow::Result<()> {
 }
 
 fn bench(a: BenchArgs) -> anyhow::Result<()> {
-    let (scenario, task, model) = load(&a.scenario, &a.task, &a.robot)?;
+    let World {
+        scenario,
+        task,
+        robot: model,
+    } = a.world.load()?;
     let mut cfg = EpisodeConfig {
         record_steps: false,
         ..Default::default()

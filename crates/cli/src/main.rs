@@ -13,6 +13,7 @@ mod cmd_replay;
 mod cmd_reproduce;
 mod cmd_robot;
 mod cmd_sim;
+mod world_args;
 
 use clap::{Parser, Subcommand};
 
@@ -128,4 +129,54 @@ fn init_logging(verbose: u8) {
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
         .init();
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    fn help_of(path: &[&str]) -> String {
+        let mut cmd = Cli::command();
+        let mut c = &mut cmd;
+        for name in path {
+            c = c.find_subcommand_mut(name).expect("subcommand exists");
+        }
+        c.render_help().to_string()
+    }
+
+    #[test]
+    fn the_command_line_is_consistent() {
+        // Also checks that every `mut_arg` names an argument that exists.
+        Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn shared_world_flags_keep_each_commands_wording_and_order() {
+        let teleop = help_of(&["teleop"]);
+        assert!(
+            teleop.contains("Task file (its actions are the ones you mark with n)"),
+            "{teleop}"
+        );
+        let fit = help_of(&["controllers", "fit"]);
+        let (task, scenario) = (
+            fit.find("--task <").unwrap(),
+            fit.find("--scenario <").unwrap(),
+        );
+        assert!(task < scenario, "{fit}");
+        for path in [
+            &["sim", "run"][..],
+            &["collect"],
+            &["demo"],
+            &["controllers", "run"],
+        ] {
+            let h = help_of(path);
+            let pos: Vec<usize> = ["--scenario <", "--task <", "--robot <"]
+                .iter()
+                .map(|f| h.find(f).unwrap())
+                .collect();
+            assert!(pos[0] < pos[1] && pos[1] < pos[2], "{path:?}: {h}");
+            assert!(h.contains("[default: assets/scenarios/ser.toml]"), "{h}");
+        }
+    }
 }

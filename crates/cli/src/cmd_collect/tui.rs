@@ -14,7 +14,8 @@ use planguard_plan::teleop::keyboard::{
 };
 use planguard_sim::{EpisodeConfig, FeatureLayout};
 
-use super::{load, TeleopArgs};
+use super::TeleopArgs;
+use crate::world_args::World;
 
 /// Converts a crossterm key event into the library's [`Key`] (Ctrl-C becomes Esc).
 pub(crate) fn convert(ev: &KeyEvent) -> Option<Key> {
@@ -88,7 +89,11 @@ pub(crate) fn run(a: TeleopArgs) -> anyhow::Result<()> {
              for scripted demonstrations use planguard demo"
         );
     }
-    let (scenario, task, model) = load(&a.scenario, &a.task, &a.robot)?;
+    let World {
+        scenario,
+        task,
+        robot: model,
+    } = a.world.load()?;
     let cfg = EpisodeConfig::default();
     let existed = a.out.exists();
     // Open the dataset first: a wrong --out is reported before the person starts driving.
