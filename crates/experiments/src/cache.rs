@@ -19,8 +19,10 @@ use crate::error::{ExperimentError, Result};
 /// 5 = the failed trace is the failed execution with the most checks; 6 = an action ended by an
 /// online alarm is a segment of its probability trace; 7 = the "Ours+" rows of Table 1 (beyond
 /// the paper); 8 = D_M's transport perturbation 0.7 (was 0.45), arm controllers fit the
-/// majority's phases and leave odd demos out.
-pub const PIPELINE_REVISION: u32 = 8;
+/// majority's phases and leave odd demos out; 9 = SeR and VeR draw harsher grip physics
+/// (slippery pads, heavier cubes, a weaker grip: the learned plan now fails by physics about as
+/// often as the paper's), and a failed demonstration is redone (`demo_redos`).
+pub const PIPELINE_REVISION: u32 = 9;
 
 /// The code version that every cache key holds: `{"crate_version": .., "pipeline_revision": ..}`.
 pub(crate) fn code_version() -> serde_json::Value {

@@ -75,6 +75,10 @@ pub struct ReproduceConfig {
     /// Demonstrations recorded beyond the largest demo count, held out to score fine-tuning
     /// (Figure 3).
     pub heldout_demos: usize,
+    /// How many times the scripted operator redoes a failed demonstration before keeping it
+    /// as a failure ([`planguard_plan::DemoConfig::redo_failed`]): the paper's users give
+    /// demonstrations of the task done, and SeR's physics makes some first attempts slip.
+    pub demo_redos: u32,
     /// Demo counts of the baselines ("baseline (5)", "baseline (100)").
     pub baseline_demos: Vec<usize>,
     /// Executions per table row (the paper: 50).
@@ -140,6 +144,7 @@ impl ReproduceConfig {
             main_demos: 5,
             demo_counts: vec![1, 5, 10, 20],
             heldout_demos: 10,
+            demo_redos: 3,
             baseline_demos: vec![5, 100],
             executions: 50,
             figure3_seeds: 10,
@@ -195,6 +200,7 @@ impl ReproduceConfig {
             random_episodes: 40,
             demo_counts: vec![1, 5],
             heldout_demos: 3,
+            demo_redos: 3,
             baseline_demos: vec![5, 20],
             executions: 10,
             figure3_seeds: 2,
@@ -234,6 +240,7 @@ impl ReproduceConfig {
             main_demos: 2,
             demo_counts: vec![1, 2],
             heldout_demos: 1,
+            demo_redos: 3,
             baseline_demos: vec![2, 3],
             executions: 2,
             figure3_seeds: 1,

@@ -505,7 +505,8 @@ fn run(
             continue;
         }
         let dkey = serde_json::json!({"count": count, "seed": seeds.demos,
-            "scenario": cfg.assets.ser, "task": cfg.assets.task, "code": code_version()});
+            "scenario": cfg.assets.ser, "task": cfg.assets.task, "redo_failed": cfg.demo_redos,
+            "code": code_version()});
         cache::keyed_dir(dir, &dkey)?;
         let dcfg = DemoConfig {
             count: count as u64,
@@ -513,6 +514,7 @@ fn run(
             jobs: cfg.jobs,
             scenario_file: Some(cfg.assets.ser.clone()),
             task_file: Some(cfg.assets.task.clone()),
+            redo_failed: cfg.demo_redos,
             ..DemoConfig::default()
         };
         let r = record_demos(&cx.robot, &ser.1, &task, dir, &dcfg, &|_, _| {})
@@ -1168,7 +1170,7 @@ fn ablation(cx: &mut Ctx<'_>, a: AblationRuns<'_>) -> Result<Vec<AblationRow>> {
     ));
     let rkey = serde_json::json!({"episodes": cfg.random_episodes, "seed": a.seeds.random,
         "scenario": cfg.assets.ser, "task": cfg.assets.task, "object_perception": other,
-        "code": code_version()});
+        "redo_failed": cfg.demo_redos, "code": code_version()});
     cache::keyed_dir(&random_dir, &rkey)?;
     let ccfg = CollectConfig {
         episodes: cfg.random_episodes,
@@ -1183,7 +1185,7 @@ fn ablation(cx: &mut Ctx<'_>, a: AblationRuns<'_>) -> Result<Vec<AblationRow>> {
         .map_err(stage(format!("ablation: collect D_M with {label}")))?;
     let dkey = serde_json::json!({"count": main_n, "seed": a.seeds.demos,
         "scenario": cfg.assets.ser, "task": cfg.assets.task, "object_perception": other,
-        "code": code_version()});
+        "redo_failed": cfg.demo_redos, "code": code_version()});
     cache::keyed_dir(&demos_dir, &dkey)?;
     let dcfg = DemoConfig {
         count: main_n as u64,
@@ -1192,6 +1194,7 @@ fn ablation(cx: &mut Ctx<'_>, a: AblationRuns<'_>) -> Result<Vec<AblationRow>> {
         episode: ecfg.clone(),
         scenario_file: Some(cfg.assets.ser.clone()),
         task_file: Some(cfg.assets.task.clone()),
+        redo_failed: cfg.demo_redos,
     };
     let d = record_demos(&cx.robot, &a.ser.1, a.task, &demos_dir, &dcfg, &|_, _| {})
         .map_err(stage(format!("ablation: record demos with {label}")))?;

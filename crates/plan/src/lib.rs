@@ -23,4 +23,4 @@ pub use executor::{
     Recovery,
 };
 pub use learn::{learn, DetectorView, FineTuneSettings, LearnConfig, LearnReport};
-pub use teleop::{record_demos, DemoConfig, TeleopFactory};
+pub use teleop::{demo_attempt_seed, record_demos, DemoConfig, TeleopFactory};

@@ -855,6 +855,13 @@ pub struct DemoConfig {
     pub scenario_file: Option<PathBuf>,
     /// Task file, recorded in each demo's `extra`.
     pub task_file: Option<PathBuf>,
+    /// How many times the operator redoes a failed demo before keeping it anyway (0: every demo
+    /// is kept as it came out, the default). A person recording demonstrations watches the robot
+    /// and does a failed one again; attempt `k > 0` of demo `i` draws its physics and its
+    /// operator from `derive_seed(episode_seed(seed, i), "redo-k")`, so demo `i` still depends
+    /// only on `(seed, i, redo_failed)`. The attempt kept is recorded in the demo's `extra`
+    /// (`redo_attempt`).
+    pub redo_failed: u32,
 }
 
 impl Default for DemoConfig {
@@ -866,7 +873,18 @@ impl Default for DemoConfig {
             jobs: 0,
             scenario_file: None,
             task_file: None,
+            redo_failed: 0,
         }
+    }
+}
+
+/// The seed of attempt `attempt` of the demo whose first attempt has seed `seed`
+/// ([`DemoConfig::redo_failed`]).
+pub fn demo_attempt_seed(seed: u64, attempt: u32) -> u64 {
+    if attempt == 0 {
+        seed
+    } else {
+        derive_seed(seed, &format!("redo-{attempt}"))
     }
 }
 
@@ -882,7 +900,8 @@ pub fn demo_episode_config(base: &EpisodeConfig) -> EpisodeConfig {
 
 /// Records `cfg.count` scripted-teleoperator demos into the demo dataset at `out` (created or
 /// resumed). Visible labels are unlabelled, truth labels come from the runner's action index,
-/// and each demo carries the supervisor's verdict as the user's; failed demos are kept.
+/// and each demo carries the supervisor's verdict as the user's. A failed demo is redone up to
+/// [`DemoConfig::redo_failed`] times; one still failed after that is kept (as a failure).
 pub fn record_demos(
     model: &RobotModel,
     scenario: &Scenario,
@@ -905,16 +924,34 @@ pub fn record_demos(
         &[
             ("collector", serde_json::json!("scripted_teleoperator")),
             ("base_seed", serde_json::json!(cfg.seed)),
+            // Absent (null) in demos recorded without redos, as before this setting existed.
+            (
+                "redo_failed",
+                if cfg.redo_failed > 0 {
+                    serde_json::json!(cfg.redo_failed)
+                } else {
+                    serde_json::Value::Null
+                },
+            ),
         ],
     )?;
     let todo = writer.missing_indices(0..cfg.count);
     let total = todo.len() as u64;
     let (sim, not_written) =
         run_parallel(&writer, &todo, cfg.jobs, &|n| progress(n, total), &|i| {
-            let seed = episode_seed(cfg.seed, i as usize);
-            let mut f = TeleopFactory::new(model.clone(), seed, ecfg.world.control_dt());
-            let style = serde_json::to_value(f.style()).unwrap_or_default();
-            let rec = run_episode(model, scenario, task, seed, &ecfg, &mut f, None)?;
+            let first = episode_seed(cfg.seed, i as usize);
+            let mut attempt = 0;
+            let (rec, style) = loop {
+                let seed = demo_attempt_seed(first, attempt);
+                let mut f = TeleopFactory::new(model.clone(), seed, ecfg.world.control_dt());
+                let style = serde_json::to_value(f.style()).unwrap_or_default();
+                let rec = run_episode(model, scenario, task, seed, &ecfg, &mut f, None)?;
+                let failed = rec.any_failure() || rec.actions.len() < task.actions.len();
+                if !failed || attempt >= cfg.redo_failed {
+                    break (rec, style);
+                }
+                attempt += 1;
+            };
             made(&rec, i, || {
                 let mut extra = serde_json::Map::new();
                 extra.insert(
@@ -924,6 +961,10 @@ pub fn record_demos(
                 extra.insert("base_seed".into(), serde_json::json!(cfg.seed));
                 extra.insert("teleop_style".into(), style);
                 extra.insert("verdict_source".into(), serde_json::json!("supervisor"));
+                if cfg.redo_failed > 0 {
+                    extra.insert("redo_failed".into(), serde_json::json!(cfg.redo_failed));
+                    extra.insert("redo_attempt".into(), serde_json::json!(attempt));
+                }
                 file_extra(&mut extra, &cfg.scenario_file, &cfg.task_file);
                 record_to_episode(
                     &rec,

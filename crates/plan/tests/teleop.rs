@@ -310,3 +310,62 @@ fn quitting_or_a_closed_input_saves_nothing() {
         assert_eq!(phase, SessionPhase::Discarded);
     }
 }
+
+/// `redo_failed`: a failed demo is done again with a fresh draw (as a person recording
+/// demonstrations would), a successful one is kept as it came out, and the attempt kept is
+/// recorded. Slippery, heavy cubes make some first attempts fail by physics.
+#[test]
+fn failed_demos_are_redone_and_successful_ones_kept_as_they_were() {
+    use planguard_plan::demo_attempt_seed;
+    use planguard_sim::{episode_seed, Dist, DistKind};
+    let (model, mut scenario, task) = setup();
+    scenario.physics.grip_friction = Dist::Random(DistKind::Lognormal([0.2, 0.6]));
+    scenario.physics.cube_mass = Dist::Random(DistKind::Uniform([0.5, 1.0]));
+    let plain = tmp("redo-plain");
+    let redone = tmp("redo-redone");
+    let base = DemoConfig {
+        count: 4,
+        seed: 7,
+        jobs: 2,
+        ..Default::default()
+    };
+    let redo = DemoConfig {
+        redo_failed: 3,
+        ..base.clone()
+    };
+    let a = record_demos(&model, &scenario, &task, &plain, &base, &|_, _| {}).unwrap();
+    let b = record_demos(&model, &scenario, &task, &redone, &redo, &|_, _| {}).unwrap();
+    assert!(
+        a.successful_demos < 4,
+        "the slippery scene should fail some first attempts ({} of 4 succeeded)",
+        a.successful_demos
+    );
+    assert!(b.successful_demos > a.successful_demos, "{b:?} vs {a:?}");
+    let (pa, pb) = (
+        Dataset::open(&plain).unwrap(),
+        Dataset::open(&redone).unwrap(),
+    );
+    for i in 0..4u64 {
+        let (ma, mb) = (pa.episode_meta(i).unwrap(), pb.episode_meta(i).unwrap());
+        let first = episode_seed(7, i as usize);
+        assert_eq!(ma.seed, first);
+        assert!(ma.extra.get("redo_attempt").is_none());
+        let k = mb.extra["redo_attempt"].as_u64().unwrap() as u32;
+        assert_eq!(mb.seed, demo_attempt_seed(first, k), "demo {i}");
+        if ma.verdict == Some(Verdict::Success) {
+            assert_eq!(k, 0, "a successful demo {i} is not redone");
+            assert_eq!(
+                pa.read_episode(i).unwrap().states,
+                pb.read_episode(i).unwrap().states
+            );
+        } else {
+            assert!(k > 0, "failed demo {i} was not redone");
+            assert!(k == 3 || mb.verdict == Some(Verdict::Success), "demo {i}");
+        }
+    }
+    // Resuming with another redo setting is refused (the demos would differ).
+    let err = record_demos(&model, &scenario, &task, &plain, &redo, &|_, _| {}).unwrap_err();
+    assert!(err.to_string().contains("redo_failed"), "{err}");
+    let _ = std::fs::remove_dir_all(&plain);
+    let _ = std::fs::remove_dir_all(&redone);
+}

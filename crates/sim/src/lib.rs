@@ -42,7 +42,7 @@ pub use runner::{
     ScriptedFactory, StepDecision, StepView,
 };
 pub use scenario::{
-    CubeDraw, Dist, EpisodeDraw, PhysicsDraw, Pose2, Room, Scenario, Side, TableDraw,
+    CubeDraw, Dist, DistKind, EpisodeDraw, PhysicsDraw, Pose2, Room, Scenario, Side, TableDraw,
 };
 pub use sensors::{Feature, FeatureLayout, Observation, ARM_NAMES};
 pub use skills::{

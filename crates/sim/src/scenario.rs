@@ -702,8 +702,8 @@ mod tests {
     fn empty_uniform_range_is_rejected() {
         let text = std::fs::read_to_string(asset("scenarios/ser.toml")).unwrap();
         let bad = text.replacen(
-            "cube_mass = { uniform = [0.15, 0.45] }",
-            "cube_mass = { uniform = [0.45, 0.15] }",
+            "cube_mass = { uniform = [0.15, 0.9] }",
+            "cube_mass = { uniform = [0.9, 0.15] }",
             1,
         );
         assert_ne!(bad, text);
