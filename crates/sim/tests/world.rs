@@ -4,6 +4,9 @@
 use planguard_sim::*;
 use std::path::{Path, PathBuf};
 
+#[path = "common/grip.rs"]
+mod grip;
+
 fn asset(p: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../assets")
@@ -37,16 +40,9 @@ fn run(model: &RobotModel, draw: EpisodeDraw, task: &Task) -> EpisodeRecord {
     run_draw(model, draw, task, &cfg, &mut f, None).unwrap()
 }
 
-/// A draw with perfect localisation and the given grip friction.
+/// A draw with perfect localisation, the given grip friction and the tests' 0.3 kg cube.
 fn clean_draw(s: &Scenario, friction: f64) -> EpisodeDraw {
-    let mut d = s.draw(5);
-    d.physics.grip_friction = friction;
-    d.physics.grip_force_gain = 1.0;
-    d.physics.loc_bias = [0.0; 3];
-    d.physics.loc_bias_room = [0.0; 3];
-    d.physics.joint_bias = [0.0; 7];
-    d.cubes[0].mass = 0.3;
-    d
+    grip::clean_draw(s, friction, 0.3)
 }
 
 #[test]
@@ -354,49 +350,18 @@ fn corrupt_draw_is_an_error_naming_the_field() {
     assert!(World::new(m, d, WorldConfig::default()).is_err());
 }
 
-/// A world with the SeR cube grasped top-down (20 N) and lifted 15 cm, the robot at its work
-/// pose in front of TableA; returns the world and the lifted arm posture.
+/// A world with the SeR cube (0.3 kg) grasped top-down (20 N) and lifted 15 cm, the robot at
+/// its work pose in front of TableA; returns the world and the lifted arm posture.
 fn holding_a_cube(friction: f64) -> (World, [f64; 7]) {
     let (s, _, m) = setup();
-    let mut d = clean_draw(&s, friction);
-    d.start = Pose2 {
-        x: 1.26,
-        y: 0.0,
-        yaw: 0.0,
+    let grip = grip::Grip {
+        friction,
+        force: 20.0,
+        cube_mass: 0.3,
     };
-    let mut w = World::new(m.clone(), d.clone(), WorldConfig::default()).unwrap();
-    let c = &d.cubes[0];
-    let grasp = |dz: f64| {
-        let target = Iso3::new(
-            robot::top_down(std::f64::consts::FRAC_PI_2),
-            [c.x - 1.26, c.y, c.z + 0.005 + dz],
-        );
-        let (q, err) = m.ik(WORK_TORSO, &target, &STOW_ARM, &STOW_ARM);
-        assert!(err < 1e-3, "ik error {err}");
-        q
-    };
-    let (above, at) = (grasp(0.15), grasp(0.0));
-    let close = GripperCommand::Close { force: 20.0 };
-    for (goal, gripper, n) in [
-        (above, GripperCommand::Open, 200),
-        (at, GripperCommand::Open, 150),
-        (at, close, 60),
-        (above, close, 150),
-    ] {
-        let mut cmd = RobotCommand::hold(WORK_TORSO, goal);
-        cmd.gripper = gripper;
-        for _ in 0..n {
-            w.step(&cmd).unwrap();
-        }
-    }
-    assert!(w.truth().cube("cube1").unwrap().held(), "cube not lifted");
-    (w, above)
-}
-
-/// The held cube's centre in the gripper frame.
-fn cube_in_gripper(w: &World) -> [f64; 3] {
-    let t = w.truth();
-    t.gripper.inverse().apply(t.cube("cube1").unwrap().pos)
+    let (w, lifted) = grip::holding_a_cube(&s, &m, grip);
+    assert!(grip::cube_held(&w), "cube not lifted");
+    (w, lifted)
 }
 
 #[test]
@@ -406,17 +371,9 @@ fn regression_recycled_grip_contacts_let_the_cube_creep_out() {
     // contacts kept the pads' solver arms frozen in world space while the cube turned with the
     // gripper: it crept 3 cm in 20 s (with friction 1 it was lost).
     let (mut w, lifted) = holding_a_cube(1.0);
-    let before = cube_in_gripper(&w);
-    let mut cmd = RobotCommand::hold(WORK_TORSO, lifted);
-    cmd.gripper = GripperCommand::Close { force: 20.0 };
-    cmd.base_omega = 0.8;
-    for k in 1..=1000 {
-        if k % 200 == 0 {
-            cmd.base_omega = -cmd.base_omega;
-        }
-        w.step(&cmd).unwrap();
-    }
-    let after = cube_in_gripper(&w);
+    let before = grip::cube_in_gripper(&w);
+    grip::turn_in_place(&mut w, lifted, 20.0, 0.8, 1000, |_, _| {});
+    let after = grip::cube_in_gripper(&w);
     let moved = (0..3)
         .map(|i| (after[i] - before[i]).powi(2))
         .sum::<f64>()
