@@ -9,10 +9,16 @@
 //!
 //! Beyond the paper:
 //! - **Recovery** ([`Recovery::Retry`]): a detected failure of a retryable action (by default
-//!   `move` and `pick`) makes the runner start the same action again with a fresh controller
-//!   from the current state, up to N times per action. A failed `transport` or `place` is not
-//!   retried (going back for a dropped cube is not implemented): the execution stops and the
-//!   trace says so.
+//!   all four kinds) is re-attempted up to N times per action. A `move` or `pick` starts again
+//!   with a fresh controller from the current state. A `transport` or `place` first finds the
+//!   cube from the sensors (the fingers' opening; the head camera's estimate in the map frame
+//!   by the localisation; see the `recovery` module): still in the hand, the action runs
+//!   again; lying on a table top, the plan's own `move` and `pick` controllers fetch it from
+//!   where it lies (and, for a place, come back to the place's work pose) before the action
+//!   runs again; not perceived, or out of the arm's reach (the floor), the execution stops
+//!   with [`StopReason::NotPerceived`] or [`StopReason::OutOfReach`] (and with
+//!   [`StopReason::CannotRecover`] when the plan's world has no object perception). Every decision is kept
+//!   in [`ExecutionReport::recovery`].
 //! - **Online monitoring** ([`Monitor::Online`]): every `period_s` during an action, the running
 //!   action's Detector also judges the last `window_s` seconds of states; `online_confirm`
 //!   consecutive failing checks raise an alarm, which ends the action at once (then stops the execution, or retries it). The delay from the physical
@@ -32,15 +38,19 @@ use std::sync::Arc;
 use planguard_eval::{ConfusionCounts, ErrorCount, IntervalPostcondition, Judgement, TableRow};
 use planguard_nn::{resample, stage_window, Detector, Sequence, Stage, Verdict, Window};
 use planguard_sim::{
-    episode_seed, run_draw_observed, ActionKind, ActionOutcome, AfterAction, ControllerFactory,
-    EpisodeConfig, EpisodeObserver, EpisodeRecord, RobotModel, Scenario, ScriptedFactory,
-    SkillParams, StepDecision, StepView, Task,
+    episode_seed, run_draw_observed, ActionKind, ActionOutcome, ActionTargets, AfterAction,
+    ControllerFactory, EpisodeConfig, EpisodeDraw, EpisodeObserver, EpisodeRecord, RobotModel,
+    Scenario, ScriptedFactory, SkillParams, StepDecision, StepView, Task,
 };
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::bundle::{PlanError, Result};
 use crate::controllers::{LearnedControllers, LearnedFactory};
+
+#[path = "recovery.rs"]
+mod recovery;
+use recovery::{plan_recovery, refresh_pick, RecoveryPlan};
 
 /// What happens after a detected failure.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -126,7 +136,7 @@ impl std::str::FromStr for Monitor {
 }
 
 /// How to execute a plan. `Default`: 50 runs, seed 0, no recovery, end-of-action checks, the
-/// default world and skills, `move` and `pick` retryable.
+/// default world and skills, every kind retryable (`move`, `pick`, `transport`, `place`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ExecuteOptions {
     /// Number of executions.
@@ -140,7 +150,8 @@ pub struct ExecuteOptions {
     /// World, skills and supervisor settings (`stop_on_failure` is forced off: the detector
     /// decides, not the truth).
     pub episode: EpisodeConfig,
-    /// Action kinds that [`Recovery::Retry`] re-attempts.
+    /// Action kinds that [`Recovery::Retry`] re-attempts (a detected failure of another kind
+    /// stops with [`StopReason::CannotRecover`]).
     pub retryable: Vec<ActionKind>,
     /// Online monitoring raises an alarm after this many consecutive failing checks (>= 1):
     /// a debounce against single noisy windows, at the cost of `(n - 1) * period_s` delay.
@@ -168,7 +179,12 @@ impl Default for ExecuteOptions {
             recover: Recovery::None,
             monitor: Monitor::End,
             episode: EpisodeConfig::default(),
-            retryable: vec![ActionKind::Move, ActionKind::Pick],
+            retryable: vec![
+                ActionKind::Move,
+                ActionKind::Pick,
+                ActionKind::Transport,
+                ActionKind::Place,
+            ],
             online_confirm: default_confirm(),
             online_kinds: None,
             keep_records: false,
@@ -532,10 +548,17 @@ pub enum StopReason {
     Completed,
     /// A detector said "failure" and the execution stopped.
     DetectedFailure,
-    /// A detector said "failure" on an action kind that cannot be recovered yet.
+    /// A detector said "failure" on an action that cannot be recovered: its kind is not
+    /// in [`ExecuteOptions::retryable`], or its cube is not in the hand and the robot has no
+    /// sensor to find it (no object perception; the camera tracks the first cube only).
     CannotRecover,
     /// The recovery attempts were used up.
     RetriesExhausted,
+    /// Recovery of a transport or place found the cube neither in the hand nor at rest in
+    /// the camera's view.
+    NotPerceived,
+    /// Recovery found the cube where no work pose lets the arm reach it (e.g. the floor).
+    OutOfReach,
     /// The physics became invalid (the episode could not continue).
     Invalid,
 }
@@ -572,6 +595,43 @@ impl ExecutionTrace {
     pub fn judgements(&self) -> Vec<Judgement> {
         self.checks.iter().map(|c| c.judgement).collect()
     }
+}
+
+/// What recovery decided after a detected failure.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RecoveryDecision {
+    /// A `move` or `pick` started again from the current state.
+    Retry,
+    /// The cube was still in the hand: the transport or place ran again.
+    Again,
+    /// The cube was found at rest: fetched with the plan's `move` / `pick`, then the action again.
+    Fetch,
+    /// The cube was not found by the sensors: stopped.
+    NotPerceived,
+    /// The cube is not in the hand and no sensor could find it (the plan's world has no
+    /// object perception, or the camera does not track that cube): stopped as
+    /// [`StopReason::CannotRecover`].
+    CannotRecover,
+    /// The cube was found out of the arm's reach: stopped.
+    OutOfReach,
+    /// No attempts left: stopped.
+    Exhausted,
+}
+
+/// One recovery decision of an execution.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RecoveryNote {
+    /// The plan index of the action being recovered.
+    pub index: usize,
+    /// The action whose detected failure led here (`transport`, or `recover_pick`, ...).
+    pub action: String,
+    /// The recovery attempt this decision starts (1..N), or the last one made when stopping.
+    pub attempt: u32,
+    /// What was decided.
+    pub decision: RecoveryDecision,
+    /// What the sensors said and what is done, in words.
+    pub detail: String,
 }
 
 /// Online-monitoring figures over all executions.
@@ -621,6 +681,11 @@ pub struct ExecutionReport {
     pub recovery_attempts: u64,
     /// Of those, the ones after which the action truly succeeded.
     pub successful_recoveries: u64,
+    /// With [`Recovery::Retry`]: per execution (`recovery[i]` belongs to `traces[i]`), every
+    /// recovery decision in order (what the sensors said, what was done or why it stopped).
+    /// Empty without recovery.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub recovery: Vec<Vec<RecoveryNote>>,
     /// Online-monitoring figures (with [`Monitor::Online`]).
     pub monitoring: Option<MonitoringStats>,
     /// One trace per execution, in run order.
@@ -672,6 +737,16 @@ fn action_states<'a>(outcome: &ActionOutcome, record: &'a EpisodeRecord) -> &'a 
 struct PlanObserver<'a> {
     checker: &'a dyn ActionChecker,
     opts: &'a ExecuteOptions,
+    robot: &'a RobotModel,
+    draw: &'a EpisodeDraw,
+    skills: &'a SkillParams,
+    /// Recovery actions the runner still has to run (the front one is running), mirrored.
+    queue: std::collections::VecDeque<ActionTargets>,
+    /// The task action being recovered by fetching the cube.
+    fetching: Option<ActionTargets>,
+    /// Start steps of the recovery actions' outcomes (not task actions).
+    recovery_starts: Vec<usize>,
+    notes: Vec<RecoveryNote>,
     control_hz: f64,
     checks: Vec<CheckRecord>,
     attempts: BTreeMap<usize, u32>,
@@ -735,6 +810,116 @@ impl PlanObserver<'_> {
     }
 }
 
+impl PlanObserver<'_> {
+    /// Recovery after a detected failure of `outcome` (attempt `attempt` of its index, a
+    /// recovery action if `is_recovery`), with at most `n` attempts.
+    fn recover(
+        &mut self,
+        outcome: &ActionOutcome,
+        record: &EpisodeRecord,
+        attempt: u32,
+        n: u32,
+        is_recovery: bool,
+    ) -> AfterAction {
+        // What is being recovered: the task action whose cube is being fetched, or this one.
+        let target = match (&self.fetching, is_recovery) {
+            (Some(t), true) => t.clone(),
+            _ => outcome.targets.clone(),
+        };
+        if !is_recovery {
+            self.fetching = None;
+        }
+        let note = |s: &mut Self, attempt: u32, decision: RecoveryDecision, detail: String| {
+            s.notes.push(RecoveryNote {
+                index: outcome.index,
+                action: outcome.name.clone(),
+                attempt,
+                decision,
+                detail,
+            })
+        };
+        if !self.opts.retryable.contains(&target.kind) {
+            self.stop = Some(StopReason::CannotRecover);
+            return AfterAction::StopEpisode;
+        }
+        if attempt >= n {
+            note(
+                self,
+                attempt,
+                RecoveryDecision::Exhausted,
+                format!("{attempt} of {n} attempts used"),
+            );
+            self.stop = Some(StopReason::RetriesExhausted);
+            self.queue.clear();
+            return AfterAction::StopEpisode;
+        }
+        let next = attempt + 1;
+        if matches!(target.kind, ActionKind::Move | ActionKind::Pick) {
+            self.attempts.insert(outcome.index, next);
+            self.retries += 1;
+            note(
+                self,
+                next,
+                RecoveryDecision::Retry,
+                format!("`{}` again from here", target.name),
+            );
+            return AfterAction::Retry;
+        }
+        let plan = plan_recovery(
+            &target,
+            action_states(outcome, record),
+            &record.feature_names,
+            self.draw,
+            self.robot,
+            self.skills,
+        );
+        self.queue.clear();
+        match plan {
+            RecoveryPlan::Again => {
+                self.attempts.insert(outcome.index, next);
+                self.retries += 1;
+                note(
+                    self,
+                    next,
+                    RecoveryDecision::Again,
+                    format!("the cube is still in the hand: `{}` again", target.name),
+                );
+                if is_recovery {
+                    // A recovery action failed with the cube in the hand (e.g. a return
+                    // move): the task action itself runs next.
+                    self.fetching = None;
+                    AfterAction::Recover(Vec::new())
+                } else {
+                    AfterAction::Retry
+                }
+            }
+            RecoveryPlan::Fetch(actions, detail) => {
+                self.attempts.insert(outcome.index, next);
+                self.retries += 1;
+                note(self, next, RecoveryDecision::Fetch, detail);
+                self.fetching = Some(target);
+                self.queue = actions.iter().cloned().collect();
+                AfterAction::Recover(actions)
+            }
+            RecoveryPlan::Impossible(why) => {
+                note(self, attempt, RecoveryDecision::CannotRecover, why);
+                self.stop = Some(StopReason::CannotRecover);
+                AfterAction::StopEpisode
+            }
+            RecoveryPlan::NotPerceived(why) => {
+                note(self, attempt, RecoveryDecision::NotPerceived, why);
+                self.stop = Some(StopReason::NotPerceived);
+                AfterAction::StopEpisode
+            }
+            RecoveryPlan::OutOfReach(why) => {
+                note(self, attempt, RecoveryDecision::OutOfReach, why);
+                self.stop = Some(StopReason::OutOfReach);
+                AfterAction::StopEpisode
+            }
+        }
+    }
+}
+
 impl EpisodeObserver for PlanObserver<'_> {
     fn on_step(&mut self, view: &StepView) -> StepDecision {
         if self.error.is_some() {
@@ -755,7 +940,10 @@ impl EpisodeObserver for PlanObserver<'_> {
         self.buffer.clear();
         self.failing = 0;
         let attempt = *self.attempts.get(&outcome.index).unwrap_or(&0);
-        if attempt > 0 && outcome.success {
+        let is_recovery = self.queue.pop_front().is_some();
+        if is_recovery {
+            self.recovery_starts.push(outcome.start_step);
+        } else if attempt > 0 && outcome.success {
             self.successful_retries += 1;
         }
         let physical_at = match (outcome.lost_at, outcome.collision_at) {
@@ -834,26 +1022,29 @@ impl EpisodeObserver for PlanObserver<'_> {
             steps: (outcome.start_step, outcome.end_step),
         });
         if verdict {
-            return AfterAction::Continue;
+            if !is_recovery {
+                self.fetching = None;
+                return AfterAction::Continue;
+            }
+            if self.queue.is_empty() {
+                return AfterAction::Continue;
+            }
+            // Closer to the cube after a recovery move: the camera's estimate is refreshed.
+            let mut rest: Vec<ActionTargets> = self.queue.iter().cloned().collect();
+            refresh_pick(
+                &mut rest,
+                action_states(outcome, record),
+                &record.feature_names,
+            );
+            self.queue = rest.iter().cloned().collect();
+            return AfterAction::Recover(rest);
         }
         match self.opts.recover {
             Recovery::None => {
                 self.stop = Some(StopReason::DetectedFailure);
                 AfterAction::StopEpisode
             }
-            Recovery::Retry(n) => {
-                if !self.opts.retryable.contains(&outcome.kind) {
-                    self.stop = Some(StopReason::CannotRecover);
-                    AfterAction::StopEpisode
-                } else if attempt >= n {
-                    self.stop = Some(StopReason::RetriesExhausted);
-                    AfterAction::StopEpisode
-                } else {
-                    self.attempts.insert(outcome.index, attempt + 1);
-                    self.retries += 1;
-                    AfterAction::Retry
-                }
-            }
+            Recovery::Retry(n) => self.recover(outcome, record, attempt, n, is_recovery),
         }
     }
 }
@@ -864,6 +1055,7 @@ type One = (
     MonitoringStats,
     Option<EpisodeRecord>,
     Vec<[f64; 2]>,
+    Vec<RecoveryNote>,
 );
 
 /// Runs execution `run` of `task`.
@@ -880,10 +1072,18 @@ fn execute_one(
 ) -> Result<One> {
     let seed = episode_seed(opts.seed, run);
     let draw = scenario.draw(seed);
+    let map = draw.clone();
     let mut factory = controllers.factory(robot, seed, cfg.world.control_dt());
     let mut obs = PlanObserver {
         checker,
         opts,
+        robot,
+        draw: &map,
+        skills: &cfg.skills,
+        queue: Default::default(),
+        fetching: None,
+        recovery_starts: Vec::new(),
+        notes: Vec::new(),
         control_hz: cfg.world.control_hz,
         checks: Vec::new(),
         attempts: BTreeMap::new(),
@@ -904,10 +1104,13 @@ fn execute_one(
     if let Some(e) = obs.error {
         return Err(e);
     }
-    // The last attempt of each action index decides the truth of the task.
+    // The last attempt of each action index decides the truth of the task (recovery actions
+    // only fetch the cube for it).
     let mut last: BTreeMap<usize, bool> = BTreeMap::new();
     for a in &rec.actions {
-        last.insert(a.index, a.success);
+        if !obs.recovery_starts.contains(&a.start_step) {
+            last.insert(a.index, a.success);
+        }
     }
     let task_completed = rec.invalid.is_none()
         && last.len() == task.actions.len()
@@ -938,6 +1141,7 @@ fn execute_one(
         stats,
         opts.keep_records.then_some(rec),
         obs.online_probability,
+        obs.notes,
     ))
 }
 
@@ -979,15 +1183,17 @@ pub fn execute(
     let mut traces = Vec::with_capacity(results.len());
     let mut records = Vec::new();
     let mut online = Vec::new();
+    let mut notes = Vec::new();
     let mut mon = MonitoringStats::default();
     if let Monitor::Online { period_s, window_s } = options.monitor {
         mon.period_s = period_s;
         mon.window_s = window_s;
     }
     for r in results {
-        let (t, s, rec, p) = r?;
+        let (t, s, rec, p, n) = r?;
         records.extend(rec);
         online.push(p);
+        notes.push(n);
         mon.physical_failures += s.physical_failures;
         mon.detected_failures += s.detected_failures;
         mon.delays_s.extend(s.delays_s);
@@ -997,6 +1203,9 @@ pub fn execute(
     }
     let mut report = summarise(task, options, checker, traces, mon);
     report.records = records;
+    if matches!(options.recover, Recovery::Retry(_)) {
+        report.recovery = notes;
+    }
     if matches!(options.monitor, Monitor::Online { .. }) {
         report.online_probability = online;
     }
@@ -1044,6 +1253,7 @@ fn summarise(
         task_completed: traces.iter().filter(|t| t.task_completed).count() as u64,
         recovery_attempts: traces.iter().map(|t| t.retries as u64).sum(),
         successful_recoveries: traces.iter().map(|t| t.successful_retries as u64).sum(),
+        recovery: Vec::new(),
         monitoring: matches!(options.monitor, Monitor::Online { .. }).then_some(mon),
         row,
         per_detector,

@@ -230,14 +230,23 @@ pub fn run_episode(
 }
 
 /// What an [`EpisodeObserver`] asks the runner to do once an action has ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum AfterAction {
     /// Go on with the next action (or stop if [`EpisodeConfig::stop_on_failure`] says so).
+    /// After a recovery action: the next pending recovery action, or else the task action
+    /// that failed, again.
     Continue,
     /// End the episode here.
     StopEpisode,
     /// Run the same action again, with a new controller from the factory (recovery).
     Retry,
+    /// Recovery: run these actions (each with a controller from the factory for its targets'
+    /// kind), then the task action whose index the ended action had, again. They replace any
+    /// recovery actions still pending. Their outcomes carry that index, so per-index scoring
+    /// (the last attempt of each index) still works; the observer judges them like any other.
+    /// Why targets and not kinds: a dropped cube is picked where it now lies, which only the
+    /// observer (from the robot's sensors) knows, not the task's map.
+    Recover(Vec<ActionTargets>),
 }
 
 /// Watches an episode as it runs: every control step, and the end of every action.
@@ -324,8 +333,13 @@ pub fn run_draw_observed(
     let mut truth = world.truth();
     let max_steps = (cfg.skills.timeout * cfg.world.control_hz * 1.5) as usize + 100;
     let mut index = 0usize;
+    // Recovery actions asked for by the observer, run before task action `index` again.
+    let mut pending: std::collections::VecDeque<ActionTargets> = Default::default();
     'actions: while index < task.actions.len() {
-        let targets = targets_for(task, index, &draw, model, &cfg.skills);
+        let (targets, recovery) = match pending.pop_front() {
+            Some(t) => (t, true),
+            None => (targets_for(task, index, &draw, model, &cfg.skills), false),
+        };
         let mut ctrl = factory.make(index, &targets, &draw);
         let mut monitor = ActionMonitor::begin(&targets, &draw, &truth, cfg.tolerances.clone());
         let start_step = rec.steps;
@@ -412,13 +426,26 @@ pub fn run_draw_observed(
         if stop || after == AfterAction::StopEpisode {
             break;
         }
-        if after == AfterAction::Retry {
-            continue;
+        match after {
+            AfterAction::Retry => {
+                if recovery {
+                    let again = outcome.targets.clone();
+                    pending.push_front(again);
+                }
+                continue;
+            }
+            AfterAction::Recover(actions) => {
+                pending = actions.into();
+                continue;
+            }
+            AfterAction::Continue | AfterAction::StopEpisode => {}
         }
         if cfg.stop_on_failure && !v.success {
             break;
         }
-        index += 1;
+        if !recovery {
+            index += 1;
+        }
     }
     rec.sim_seconds = world.time();
     Ok(rec)
@@ -525,4 +552,80 @@ pub fn run_batch(
             run_episode(model, scenario, task, s, cfg, &mut f, None)
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    fn asset(p: &str) -> std::path::PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../assets")
+            .join(p)
+    }
+
+    /// Answers a scripted sequence of decisions, recording (index, name) of every outcome.
+    struct Answers(Vec<AfterAction>, Vec<(usize, String)>);
+
+    impl EpisodeObserver for Answers {
+        fn on_action_end(&mut self, o: &ActionOutcome, _r: &EpisodeRecord) -> AfterAction {
+            self.1.push((o.index, o.name.clone()));
+            if self.0.is_empty() {
+                AfterAction::Continue
+            } else {
+                self.0.remove(0)
+            }
+        }
+    }
+
+    #[test]
+    fn recover_runs_the_given_actions_then_the_same_index_again() {
+        let s = Scenario::load(asset("scenarios/ser.toml")).unwrap();
+        let m = RobotModel::load(asset("robots/fetch.urdf")).unwrap();
+        let t = Task::from_toml_str(
+            "name = \"mm\"\n[[actions]]\nkind = \"move\"\ntarget = \"TableA\"\n[[actions]]\nkind = \"move\"\ntarget = \"TableB\"\n",
+            Path::new("mm.toml"),
+        )
+        .unwrap();
+        let cfg = EpisodeConfig::default();
+        let draw = s.draw(3);
+        let mut extra = ActionTargets::compute(&t, 1, &draw, &m, &cfg.skills);
+        extra.name = "recover_move".into();
+        let mut f = ScriptedFactory::new(
+            m.clone(),
+            cfg.skills.clone(),
+            0.0,
+            3,
+            cfg.world.control_dt(),
+        );
+        // After move 0: recover with one extra move (to TableB); retry that extra move once.
+        let mut obs = Answers(
+            vec![AfterAction::Recover(vec![extra]), AfterAction::Retry],
+            Vec::new(),
+        );
+        let rec = run_draw_observed(&m, draw, &t, &cfg, &mut f, &mut obs).unwrap();
+        let seen: Vec<(usize, &str)> = obs.1.iter().map(|(i, n)| (*i, n.as_str())).collect();
+        assert_eq!(
+            seen,
+            vec![
+                (0, "move"),
+                (0, "recover_move"),
+                (0, "recover_move"),
+                (0, "move"),
+                (1, "move"),
+            ]
+        );
+        assert_eq!(rec.actions.len(), 5);
+        // The recovery moves drove to TableB's work pose and the retried task move back.
+        assert_eq!(
+            rec.actions[1].targets.base_goal,
+            rec.actions[4].targets.base_goal
+        );
+        assert!(
+            rec.action_index[rec.actions[1].start_step..rec.actions[3].end_step]
+                .iter()
+                .all(|i| *i == 0)
+        );
+    }
 }

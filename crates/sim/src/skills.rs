@@ -902,6 +902,60 @@ pub fn grasp_height(model: &RobotModel, cube_size: f64, p: &SkillParams) -> f64 
     cube_size / 2.0 - palm_face + p.palm_gap + p.grasp_dz
 }
 
+/// The inverse-kinematics errors (m + rad, as [`RobotModel::ik`]) of a top-down grasp of a
+/// cube of edge `cube_size` centred at `point` (map) from a base at `base` with the torso at
+/// `torso`: at the grasp height and at the approach height above it. Both below 0.01 means
+/// the scripted pick (and a learned pick at that torso height) can reach the cube from there.
+/// Recovery uses it to decide, before driving anywhere, whether a cube perceived where it
+/// fell (a table, the floor) can be picked up at all.
+pub fn top_down_reach_errors(
+    model: &RobotModel,
+    base: Pose2,
+    point: V3,
+    cube_size: f64,
+    torso: f64,
+    params: &SkillParams,
+) -> [f64; 2] {
+    let to_base = Iso3::planar(base.x, base.y, base.yaw, 0.0).inverse();
+    let mut rel = to_base.apply(point);
+    rel[2] += grasp_height(model, cube_size, params);
+    let mut out = [0.0; 2];
+    for (k, dz) in [0.0, params.approach_height].into_iter().enumerate() {
+        let target = Iso3::new(
+            top_down(std::f64::consts::FRAC_PI_2),
+            [rel[0], rel[1], rel[2] + dz],
+        );
+        out[k] = model.ik(torso, &target, &STOW_ARM, &STOW_ARM).1;
+    }
+    out
+}
+
+/// A base pose `reach` from `point` on the straight line towards `from`, facing `point`: where
+/// to stand to pick up an object that lies off the tables' work poses (e.g. on the floor).
+pub fn standoff_pose(point: V3, from: [f64; 2], reach: f64) -> Pose2 {
+    let (dx, dy) = (from[0] - point[0], from[1] - point[1]);
+    let d = (dx * dx + dy * dy).sqrt();
+    let (ux, uy) = if d > 1e-6 {
+        (dx / d, dy / d)
+    } else {
+        (-1.0, 0.0)
+    };
+    Pose2 {
+        x: point[0] + reach * ux,
+        y: point[1] + reach * uy,
+        yaw: (-uy).atan2(-ux),
+    }
+}
+
+/// The table of the map whose top holds a cube perceived at `point` (its centre, map frame):
+/// over the table's footprint and with its centre `cube_size / 2` above the top within `tol`.
+/// `None` for a cube on the floor or anywhere else.
+pub fn table_under(draw: &EpisodeDraw, point: V3, cube_size: f64, tol: f64) -> Option<&TableDraw> {
+    draw.tables.iter().find(|t| {
+        t.contains(point[0], point[1], -tol) && (point[2] - t.height - cube_size / 2.0).abs() < tol
+    })
+}
+
 /// Checks that every pick and place target of `task` can be reached top-down from its nominal
 /// work pose (inverse kinematics within 1 cm, from the grasp height up to the approach height).
 /// Returns a message naming the action and the point when not, so the episode can be marked
@@ -945,4 +999,50 @@ pub fn unreachable_target(
         }
     }
     None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    fn fetch() -> RobotModel {
+        RobotModel::load(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/robots/fetch.urdf"),
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn standoff_faces_the_point_from_the_robots_side() {
+        let p = standoff_pose([1.0, 1.0, 0.025], [1.0, 3.0], 0.5);
+        assert!((p.x - 1.0).abs() < 1e-12 && (p.y - 1.5).abs() < 1e-12);
+        assert!(
+            (p.yaw + std::f64::consts::FRAC_PI_2).abs() < 1e-12,
+            "{}",
+            p.yaw
+        );
+    }
+
+    #[test]
+    fn a_cube_on_a_table_is_in_reach_and_one_on_the_floor_is_not_at_work_torso() {
+        let m = fetch();
+        let params = SkillParams::default();
+        let base = Pose2 {
+            x: 0.0,
+            y: 0.0,
+            yaw: 0.0,
+        };
+        // A cube on a 0.75 m table at the nominal reach.
+        let e = top_down_reach_errors(&m, base, [0.62, 0.0, 0.775], 0.05, WORK_TORSO, &params);
+        assert!(e[0] < 0.01 && e[1] < 0.01, "{e:?}");
+        // On the floor: out of reach at every standoff with the torso at its work height.
+        for d in [0.35, 0.45, 0.55, 0.65, 0.75] {
+            let e = top_down_reach_errors(&m, base, [d, 0.0, 0.025], 0.05, WORK_TORSO, &params);
+            eprintln!("floor at {d} m, torso {WORK_TORSO}: {e:?}");
+            assert!(e[0] > 0.01, "floor cube at {d} m reachable? {e:?}");
+            let e0 = top_down_reach_errors(&m, base, [d, 0.0, 0.025], 0.05, 0.0, &params);
+            eprintln!("floor at {d} m, torso 0: {e0:?}");
+        }
+    }
 }

@@ -1,0 +1,262 @@
+//! Recovery of a dropped or misplaced cube (issue 6, item 4): real physics, scripted
+//! controllers, a checker that reports failure, one execution each (a few seconds in release).
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU32, Ordering};
+
+use planguard_eval::Judgement;
+use planguard_nn::{Verdict, Window};
+use planguard_plan::bundle::Result;
+use planguard_plan::executor::{
+    execute, ActionChecker, AlwaysSuccess, Controllers, ExecuteOptions, Recovery, RecoveryDecision,
+    StopReason,
+};
+use planguard_sim::{ActionKind, RobotModel, Scenario, SkillParams, Task};
+
+fn asset(p: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../assets")
+        .join(p)
+}
+
+fn world() -> (RobotModel, Scenario, Task) {
+    let robot = RobotModel::load(asset("robots/fetch.urdf")).unwrap();
+    let s = Scenario::load(asset("scenarios/ser.toml")).unwrap();
+    let t = Task::load_for(asset("tasks/pick_place.toml"), &s).unwrap();
+    (robot, s, t)
+}
+
+/// Says "failure" for the first `n` checks of `kind`, "success" otherwise.
+struct FailFirst(ActionKind, u32, AtomicU32);
+
+impl FailFirst {
+    fn new(kind: ActionKind, n: u32) -> Self {
+        Self(kind, n, AtomicU32::new(0))
+    }
+}
+
+impl ActionChecker for FailFirst {
+    fn window_len(&self) -> usize {
+        8
+    }
+    fn check(&self, kind: ActionKind, _window: &Window) -> Result<Verdict> {
+        let fail = kind == self.0 && self.2.fetch_add(1, Ordering::SeqCst) < self.1;
+        Ok(Verdict {
+            success: !fail,
+            probability: if fail { 0.1 } else { 0.9 },
+        })
+    }
+}
+
+fn with_perception(opts: ExecuteOptions) -> ExecuteOptions {
+    let mut o = opts;
+    o.episode.world.object_perception = true;
+    o
+}
+
+fn summary(r: &planguard_plan::executor::ExecutionReport) -> Vec<String> {
+    r.traces[0]
+        .checks
+        .iter()
+        .map(|c| {
+            format!(
+                "{}#{}:{}",
+                c.action,
+                c.attempt,
+                c.truth_reason.as_deref().unwrap_or("ok")
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn a_misplaced_cube_is_picked_up_where_it_lies_and_placed_again() {
+    let (robot, s, t) = world();
+    let c = Controllers::Scripted(SkillParams::default());
+    let opts = with_perception(ExecuteOptions::default().runs(1).seed(3))
+        .recover(Recovery::Retry(2))
+        .keep_records(true);
+    let r = execute(
+        &robot,
+        &s,
+        &t,
+        &c,
+        &FailFirst::new(ActionKind::Place, 1),
+        &opts,
+        &|| {},
+    )
+    .unwrap();
+    let tr = &r.traces[0];
+    let seen = summary(&r);
+    let names: Vec<(&str, u32)> = tr
+        .checks
+        .iter()
+        .map(|c| (c.action.as_str(), c.attempt))
+        .collect();
+    assert_eq!(
+        names,
+        vec![
+            ("move", 0),
+            ("pick", 0),
+            ("transport", 0),
+            ("place", 0),
+            ("recover_pick", 1),
+            ("place", 1)
+        ],
+        "{seen:?}"
+    );
+    // The cube was really lifted off the target table again and placed again.
+    let pick = &tr.checks[4];
+    assert!(pick.truth_success, "{seen:?} {:?}", r.recovery);
+    assert_eq!(pick.kind, ActionKind::Pick);
+    assert_eq!(tr.stop, StopReason::Completed);
+    assert!(tr.task_completed, "{seen:?}");
+    assert_eq!(tr.retries, 1);
+    assert_eq!(tr.successful_retries, 1);
+    let notes = &r.recovery[0];
+    assert_eq!(notes.len(), 1);
+    assert_eq!(notes[0].decision, RecoveryDecision::Fetch);
+    assert!(notes[0].detail.contains("TableB"), "{:?}", notes[0]);
+    // The pick went where the camera saw the cube, within 3 cm of where it truly was.
+    let rec = &r.records[0];
+    let out = &rec.actions[4];
+    let truth = rec.truth_cubes[out.start_step][0];
+    let p = out.targets.cube_pos.unwrap();
+    assert!(
+        (p[0] - truth[0]).hypot(p[1] - truth[1]) < 0.03,
+        "perceived {p:?}, truth {truth:?}"
+    );
+}
+
+#[test]
+fn a_cube_lost_from_the_gripper_is_fetched_from_the_table_it_fell_on() {
+    // A weak grip (7 N): in this world the cube slips out of the fingers while lifting and
+    // falls back onto TableA (the pick's check misses it); the transport's check reports the
+    // failure. Recovery finds the cube on TableA with the camera, drives back and picks it
+    // again: it slips again (same weak grip), twice, and the attempts run out.
+    let (robot, s, t) = world();
+    let c = Controllers::Scripted(SkillParams {
+        grip_force: 7.0,
+        ..Default::default()
+    });
+    let opts = with_perception(ExecuteOptions::default().runs(1).seed(0))
+        .recover(Recovery::Retry(2))
+        .keep_records(true);
+    let fail_transport = FailFirst::new(ActionKind::Transport, u32::MAX);
+    let r = execute(&robot, &s, &t, &c, &fail_transport, &opts, &|| {}).unwrap();
+    let tr = &r.traces[0];
+    let seen = summary(&r);
+    assert_eq!(
+        seen[..3],
+        ["move#0:ok", "pick#0:slipped", "transport#0:not_held"],
+        "{seen:?}"
+    );
+    assert_eq!(tr.checks[2].judgement, Judgement::Tn);
+    let kinds: Vec<(ActionKind, u32)> =
+        tr.checks[3..].iter().map(|c| (c.kind, c.attempt)).collect();
+    assert_eq!(
+        kinds,
+        vec![
+            (ActionKind::Move, 1),
+            (ActionKind::Pick, 1),
+            (ActionKind::Transport, 1),
+            (ActionKind::Move, 2),
+            (ActionKind::Pick, 2),
+            (ActionKind::Transport, 2)
+        ],
+        "{seen:?}"
+    );
+    assert_eq!(tr.stop, StopReason::RetriesExhausted);
+    assert!(!tr.task_completed);
+    let d: Vec<RecoveryDecision> = r.recovery[0].iter().map(|n| n.decision).collect();
+    assert_eq!(
+        d,
+        vec![
+            RecoveryDecision::Fetch,
+            RecoveryDecision::Fetch,
+            RecoveryDecision::Exhausted
+        ]
+    );
+    assert!(
+        r.recovery[0][0].detail.contains("TableA"),
+        "{:?}",
+        r.recovery
+    );
+    // Each recovery pick aimed where the cube truly lay (within 3 cm).
+    let rec = &r.records[0];
+    for a in rec.actions.iter().filter(|a| a.name == "recover_pick") {
+        let truth = rec.truth_cubes[a.start_step][0];
+        let p = a.targets.cube_pos.unwrap();
+        assert!(
+            (p[0] - truth[0]).hypot(p[1] - truth[1]) < 0.03,
+            "{p:?} {truth:?}"
+        );
+    }
+}
+
+#[test]
+fn without_object_perception_a_lost_cube_cannot_be_recovered() {
+    let (robot, s, t) = world();
+    let c = Controllers::Scripted(SkillParams::default());
+    let opts = ExecuteOptions::default()
+        .runs(1)
+        .seed(3)
+        .recover(Recovery::Retry(2));
+    let r = execute(
+        &robot,
+        &s,
+        &t,
+        &c,
+        &FailFirst::new(ActionKind::Place, 1),
+        &opts,
+        &|| {},
+    )
+    .unwrap();
+    let tr = &r.traces[0];
+    assert_eq!(tr.checks.len(), 4, "{:?}", summary(&r));
+    assert_eq!(tr.stop, StopReason::CannotRecover);
+    assert_eq!(tr.retries, 0);
+    assert_eq!(r.recovery[0][0].decision, RecoveryDecision::CannotRecover);
+    assert!(
+        r.recovery[0][0].detail.contains("object perception"),
+        "{:?}",
+        r.recovery
+    );
+}
+
+#[test]
+fn without_recovery_nothing_changes() {
+    let (robot, s, t) = world();
+    let c = Controllers::Scripted(SkillParams::default());
+    let base = ExecuteOptions::default().runs(1).seed(3);
+    // Nothing detected: the recovery machinery is inert, the traces are identical.
+    let ok = AlwaysSuccess { window_len: 8 };
+    let plain = execute(&robot, &s, &t, &c, &ok, &base, &|| {}).unwrap();
+    let armed = base.clone().recover(Recovery::Retry(2));
+    let with = execute(&robot, &s, &t, &c, &ok, &armed, &|| {}).unwrap();
+    assert_eq!(plain.traces, with.traces);
+    assert!(plain.recovery.is_empty());
+    assert!(with.recovery[0].is_empty());
+    // A detected place failure without recovery stops there, as the paper's executor does,
+    // with the same checks as the recovering run up to that point.
+    let fail = FailFirst::new(ActionKind::Place, 1);
+    let stop = execute(&robot, &s, &t, &c, &fail, &base, &|| {}).unwrap();
+    assert_eq!(stop.traces[0].stop, StopReason::DetectedFailure);
+    let truth = |cs: &[planguard_plan::executor::CheckRecord]| -> Vec<_> {
+        cs.iter()
+            .map(|c| {
+                (
+                    c.action.clone(),
+                    c.truth_success,
+                    c.truth_reason.clone(),
+                    c.steps,
+                )
+            })
+            .collect()
+    };
+    assert_eq!(
+        truth(&stop.traces[0].checks),
+        truth(&plain.traces[0].checks[..4])
+    );
+    assert!(!stop.traces[0].checks[3].verdict);
+}
