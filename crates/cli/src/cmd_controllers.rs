@@ -5,7 +5,7 @@ use anyhow::Context;
 use clap::{Args, Subcommand, ValueEnum};
 use planguard_plan::controllers::{
     fragments_from_dataset, fragments_from_records, ControllersConfig, LabelSource,
-    LearnedControllers, LearnedFactory,
+    LearnedController, LearnedControllers, LearnedFactory,
 };
 use planguard_sim::{
     episode_seed, run_episode, ActionStats, EpisodeConfig, EpisodeRecord, RunSummary,
@@ -176,6 +176,19 @@ fn fit(a: FitArgs) -> anyhow::Result<()> {
     println!("learned from {source}:");
     for (label, n) in &learned.fragments_used {
         println!("  {label:<10} {n} fragments");
+    }
+    // Demos left out because their phases or route differ from most demos' (none usually).
+    for (label, c) in &learned.actions {
+        let (skipped, reverse_only): (&[String], &[String]) = match c {
+            LearnedController::Arm(a) => (&a.skipped, &[]),
+            LearnedController::Base(b) => (&b.skipped, &b.reverse_skipped),
+        };
+        for s in skipped {
+            println!("  {label:<10} left out: {s}");
+        }
+        for s in reverse_only {
+            println!("  {label:<10} left out of the reversed route: {s}");
+        }
     }
     println!("written to {}", a.out.display());
     Ok(())

@@ -70,6 +70,17 @@ pub struct BaseModel {
     /// reversed route (the transport's) instead of cutting through the wall.
     #[serde(default)]
     pub reverse_segments: Vec<BaseSegment>,
+    /// Fragments left out of the fit because their route has another structure than the
+    /// majority's (it crosses the doorway another way, or not at all), as "source: route
+    /// STRUCTURE"; empty when every fragment fitted. Why: one odd demo used to fail the whole
+    /// plan; now the route most demos share is learned and the odd ones are named here.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub skipped: Vec<String>,
+    /// Fragments left out of the reversed route only (their reversed route has another
+    /// structure than most reversed routes, e.g. no approach split); they still serve the
+    /// demos' route, the arm motion and the gripper state.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub reverse_skipped: Vec<String>,
 }
 
 impl BaseModel {
@@ -166,7 +177,10 @@ fn approach_split(poses: &[[f64; 3]], after: usize, distance: f64) -> Option<usi
 
 /// The grip force the demos commanded: the median of the grip-force command over the steps
 /// where the gripper was commanded closed (`None` if the fragments carry no such commands).
-pub(crate) fn learned_grip_force(frags: &[ActionFragment], cfg: &ControllersConfig) -> Option<f64> {
+pub(crate) fn learned_grip_force<'a>(
+    frags: impl IntoIterator<Item = &'a ActionFragment>,
+    cfg: &ControllersConfig,
+) -> Option<f64> {
     let mut v = Vec::new();
     for f in frags {
         let (Ok(close), Ok(force)) = (
@@ -188,124 +202,245 @@ pub(crate) fn learned_grip_force(frags: &[ActionFragment], cfg: &ControllersConf
     Some(v[v.len() / 2])
 }
 
+/// The shape of a demo's route: which way it crosses the doorway (if at all), how many doorway
+/// waypoints it passes and whether it ends with a separate straight approach. Each shape has
+/// its own segments, so only fragments of one shape can be fitted together.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct RouteStructure {
+    /// `Some(true)` entering the room, `Some(false)` leaving it, `None` not crossing.
+    enters_room: Option<bool>,
+    /// Doorway waypoints passed.
+    waypoints: usize,
+    /// Whether an approach segment precedes the goal segment.
+    approach: bool,
+}
+
+impl RouteStructure {
+    /// Route segments of this structure.
+    fn segments(&self) -> usize {
+        self.waypoints + usize::from(self.approach) + 1
+    }
+
+    /// The segment frames' kinds, in order (the approach pose still to be averaged).
+    fn frames(&self) -> Vec<SegmentFrame> {
+        let n = self.segments();
+        (0..n)
+            .map(|k| {
+                if k + 1 == n {
+                    SegmentFrame::Goal
+                } else if k < self.waypoints {
+                    SegmentFrame::Waypoint { index: k }
+                } else {
+                    SegmentFrame::Approach { pose: [0.0; 3] }
+                }
+            })
+            .collect()
+    }
+}
+
+impl std::fmt::Display for RouteStructure {
+    /// E.g. `waypoint,waypoint,approach,goal (entering the room)`.
+    fn fmt(&self, out: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let names: Vec<&str> = self
+            .frames()
+            .iter()
+            .map(|k| match k {
+                SegmentFrame::Waypoint { .. } => "waypoint",
+                SegmentFrame::Approach { .. } => "approach",
+                SegmentFrame::Goal => "goal",
+            })
+            .collect();
+        let way = match self.enters_room {
+            Some(true) => "entering the room",
+            Some(false) => "leaving the room",
+            None => "not crossing the doorway",
+        };
+        write!(out, "{} ({way})", names.join(","))
+    }
+}
+
+/// One fragment cut into route segments.
+struct RouteCut {
+    /// Base poses, yaw unwrapped.
+    poses: Vec<[f64; 3]>,
+    /// Rows where the segments start and end (one more than there are segments).
+    splits: Vec<usize>,
+    /// The segments' frames (map poses).
+    frames: Vec<[f64; 3]>,
+    /// The approach pose in the goal frame, if the route has an approach segment.
+    approach: Option<[f64; 3]>,
+    /// The route's structure.
+    structure: RouteStructure,
+}
+
+/// Cuts a fragment's route at its closest approach to each doorway waypoint (in order), then
+/// at the approach split (only after a doorway) and its end.
+fn cut_route(action: &str, f: &ActionFragment, cfg: &ControllersConfig) -> Result<RouteCut> {
+    let bcols = f.columns(&cfg.base_features)?;
+    let acols = f.columns(&cfg.arm_features)?;
+    let fcols = f.columns(&cfg.finger_features)?;
+    let mut used = bcols.clone();
+    used.extend(&acols);
+    used.extend(&fcols);
+    f.check(&used, 3)?;
+    let poses = base_poses(f, &bcols);
+    let n = poses.len();
+    let end = poses[n - 1];
+    let wps = door_route(&f.draw, [poses[0][0], poses[0][1]], [end[0], end[1]]);
+    // Split at the closest approach to each waypoint, in order.
+    let mut splits = vec![0usize];
+    for wp in &wps {
+        let from = splits[splits.len() - 1] + 1;
+        let (best, d) = (from..n.saturating_sub(1))
+            .map(|i| (i, (poses[i][0] - wp[0]).hypot(poses[i][1] - wp[1])))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .ok_or_else(|| ControllersError::MissingEvent {
+                action: action.to_string(),
+                source_name: f.source.clone(),
+                problem: "too few steps to pass the doorway waypoints".into(),
+            })?;
+        if d > cfg.waypoint_max_distance {
+            return Err(ControllersError::MissingEvent {
+                action: action.to_string(),
+                source_name: f.source.clone(),
+                problem: format!(
+                    "never comes within {} m of doorway waypoint ({:.2}, {:.2}) (closest {d:.2} m)",
+                    cfg.waypoint_max_distance, wp[0], wp[1]
+                ),
+            });
+        }
+        splits.push(best);
+    }
+    let last = splits[splits.len() - 1];
+    // Only after a doorway: measured in VeR (20 episodes), the split removes most of the
+    // final sideways error of transport but makes move (one goal-frame segment from the
+    // start) worse.
+    let split = if wps.is_empty() {
+        None
+    } else {
+        approach_split(&poses, last, cfg.approach_distance)
+    };
+    let approach = split.map(|a| pose_to_frame(poses[a], end));
+    let frames = route_frames(&f.draw, [poses[0][0], poses[0][1]], end, approach);
+    splits.extend(split);
+    splits.push(n - 1);
+    let structure = RouteStructure {
+        enters_room: (!wps.is_empty()).then(|| in_room(&f.draw, [end[0], end[1]])),
+        waypoints: wps.len(),
+        approach: approach.is_some(),
+    };
+    Ok(RouteCut {
+        poses,
+        splits,
+        frames,
+        approach,
+        structure,
+    })
+}
+
+/// The route structure shared by more fragments than any other, or, when the commonest ones
+/// are tied, an error listing every structure with its fragments.
+fn majority_structure(
+    action: &str,
+    frags: &[ActionFragment],
+    cuts: &[RouteCut],
+) -> Result<RouteStructure> {
+    // Structures in order of first appearance, with the fragments that have them.
+    let mut groups: Vec<(RouteStructure, Vec<usize>)> = Vec::new();
+    for (i, c) in cuts.iter().enumerate() {
+        match groups.iter_mut().find(|(s, _)| *s == c.structure) {
+            Some((_, members)) => members.push(i),
+            None => groups.push((c.structure, vec![i])),
+        }
+    }
+    let top = groups.iter().map(|(_, m)| m.len()).max().unwrap_or(0);
+    let mut tops = groups.iter().filter(|(_, m)| m.len() == top);
+    match (tops.next(), tops.next()) {
+        (Some((s, _)), None) => Ok(*s),
+        _ => Err(ControllersError::NoMajorityStructure {
+            action: action.to_string(),
+            what: "route",
+            groups: groups
+                .iter()
+                .map(|(s, m)| {
+                    let names: Vec<&str> = m.iter().map(|&i| frags[i].source.as_str()).collect();
+                    format!("{s} in {}", names.join(", "))
+                })
+                .collect::<Vec<_>>()
+                .join("; "),
+        }),
+    }
+}
+
 impl BaseModel {
-    /// Fits a base action from its fragments (all must cross the doorway, or none), and, if
-    /// they cross it, the reversed route ([`BaseModel::reverse_segments`]).
+    /// Fits a base action from its fragments and, if their route crosses the doorway, the
+    /// reversed route ([`BaseModel::reverse_segments`]). The route structure most fragments
+    /// share is fitted; fragments with another one are left out and listed in
+    /// [`BaseModel::skipped`]. Errors if no structure is shared by more fragments than any
+    /// other ([`ControllersError::NoMajorityStructure`], naming every fragment).
     pub fn fit(action: &str, frags: &[ActionFragment], cfg: &ControllersConfig) -> Result<Self> {
-        let mut m = Self::fit_route(action, frags, cfg)?;
+        let (mut m, kept) = Self::fit_route(action, frags, cfg)?;
         if m.enters_room.is_some() {
-            let back: Vec<ActionFragment> = frags.iter().map(reversed).collect();
-            m.reverse_segments = Self::fit_route(action, &back, cfg)?.segments;
+            let back: Vec<ActionFragment> = kept.iter().map(|&i| reversed(&frags[i])).collect();
+            let (r, _) = Self::fit_route(action, &back, cfg)?;
+            m.reverse_segments = r.segments;
+            m.reverse_skipped = r.skipped;
         }
         Ok(m)
     }
 
-    /// Fits the route segments, the arm DMP and the gripper state (no reversed route).
-    fn fit_route(action: &str, frags: &[ActionFragment], cfg: &ControllersConfig) -> Result<Self> {
+    /// Fits the route segments, the arm DMP and the gripper state (no reversed route) on the
+    /// fragments of the majority's route structure; returns the model and their indices.
+    fn fit_route(
+        action: &str,
+        frags: &[ActionFragment],
+        cfg: &ControllersConfig,
+    ) -> Result<(Self, Vec<usize>)> {
         if frags.is_empty() {
             return Err(ControllersError::NoFragments {
                 action: action.to_string(),
             });
         }
-        let mut per_segment: Vec<Vec<Trajectory>> = Vec::new();
-        let mut kinds: Vec<SegmentFrame> = Vec::new();
+        let cuts = frags
+            .iter()
+            .map(|f| cut_route(action, f, cfg))
+            .collect::<Result<Vec<RouteCut>>>()?;
+        let majority = majority_structure(action, frags, &cuts)?;
+        let mut skipped = Vec::new();
+        let mut kept = Vec::with_capacity(frags.len());
+        for (i, (f, c)) in frags.iter().zip(&cuts).enumerate() {
+            if c.structure == majority {
+                kept.push(i);
+            } else {
+                skipped.push(format!("{}: route {}", f.source, c.structure));
+            }
+        }
+        let nseg = majority.segments();
+        let mut per_segment: Vec<Vec<Trajectory>> = vec![Vec::new(); nseg];
+        let mut kinds = majority.frames();
         let mut approach_sum = [0.0f64; 3];
         let mut arm_demos = Vec::new();
         let mut closed_votes = 0usize;
-        for f in frags {
-            let bcols = f.columns(&cfg.base_features)?;
+        for &i in &kept {
+            let (f, cut) = (&frags[i], &cuts[i]);
             let acols = f.columns(&cfg.arm_features)?;
             let fcols = f.columns(&cfg.finger_features)?;
-            let mut used = bcols.clone();
-            used.extend(&acols);
-            used.extend(&fcols);
-            f.check(&used, 3)?;
-            let poses = base_poses(f, &bcols);
-            let n = poses.len();
-            let end = poses[n - 1];
-            let wps = door_route(&f.draw, [poses[0][0], poses[0][1]], [end[0], end[1]]);
-            // Split at the closest approach to each waypoint, in order.
-            let mut splits = vec![0usize];
-            for wp in &wps {
-                let from = splits[splits.len() - 1] + 1;
-                let (best, d) = (from..n.saturating_sub(1))
-                    .map(|i| (i, (poses[i][0] - wp[0]).hypot(poses[i][1] - wp[1])))
-                    .min_by(|a, b| a.1.total_cmp(&b.1))
-                    .ok_or_else(|| ControllersError::MissingEvent {
-                        action: action.to_string(),
-                        source_name: f.source.clone(),
-                        problem: "too few steps to pass the doorway waypoints".into(),
-                    })?;
-                if d > cfg.waypoint_max_distance {
-                    return Err(ControllersError::MissingEvent {
-                        action: action.to_string(),
-                        source_name: f.source.clone(),
-                        problem: format!(
-                            "never comes within {} m of doorway waypoint ({:.2}, {:.2}) (closest {d:.2} m)",
-                            cfg.waypoint_max_distance, wp[0], wp[1]
-                        ),
-                    });
-                }
-                splits.push(best);
-            }
-            let last = splits[splits.len() - 1];
-            // Only after a doorway: measured in VeR (20 episodes), the split removes most of the
-            // final sideways error of transport but makes move (one goal-frame segment from the
-            // start) worse.
-            let approach = if wps.is_empty() {
-                None
-            } else {
-                approach_split(&poses, last, cfg.approach_distance)
-            };
-            let rel = approach.map(|a| pose_to_frame(poses[a], end));
-            let frames = route_frames(&f.draw, [poses[0][0], poses[0][1]], end, rel);
-            if let (Some(a), Some(r)) = (approach, rel) {
-                splits.push(a);
+            if let Some(r) = cut.approach {
                 for k in 0..3 {
                     approach_sum[k] += r[k];
                 }
             }
-            splits.push(n - 1);
-            let nseg = frames.len();
-            if per_segment.is_empty() {
-                per_segment = vec![Vec::new(); nseg];
-                kinds = (0..nseg)
-                    .map(|k| {
-                        if k + 1 == nseg {
-                            SegmentFrame::Goal
-                        } else if k < wps.len() {
-                            SegmentFrame::Waypoint { index: k }
-                        } else {
-                            SegmentFrame::Approach { pose: [0.0; 3] }
-                        }
-                    })
-                    .collect();
-            } else if per_segment.len() != nseg
-                || kinds
-                    .iter()
-                    .filter(|k| matches!(k, SegmentFrame::Approach { .. }))
-                    .count()
-                    != usize::from(approach.is_some())
-            {
-                return Err(ControllersError::StructureMismatch {
-                    action: action.to_string(),
-                    source_name: f.source.clone(),
-                    what: "route segments",
-                    expected: per_segment.len(),
-                    found: nseg,
-                });
-            }
-            for k in 0..nseg {
-                let (a, b) = (splits[k], splits[k + 1]);
+            for (k, demos) in per_segment.iter_mut().enumerate() {
+                let (a, b) = (cut.splits[k], cut.splits[k + 1]);
                 if b < a + 2 {
                     return Err(ControllersError::BadFragment {
                         source_name: f.source.clone(),
                         problem: format!("route segment {k} has fewer than 3 steps"),
                     });
                 }
-                let rows: Vec<Vec<f64>> = poses[a..=b]
+                let rows: Vec<Vec<f64>> = cut.poses[a..=b]
                     .iter()
-                    .map(|p| pose_to_frame(*p, frames[k]).to_vec())
+                    .map(|p| pose_to_frame(*p, cut.frames[k]).to_vec())
                     .collect();
                 let traj = Trajectory::with_source(
                     vec!["x".into(), "y".into(), "yaw".into()],
@@ -314,7 +449,7 @@ impl BaseModel {
                     format!("{} segment {k}", f.source),
                 )
                 .map_err(|e| dmp_err(action, format!("segment {k} of {}", f.source), e))?;
-                per_segment[k].push(traj);
+                demos.push(traj);
             }
             let arm_rows: Vec<Vec<f64>> = f
                 .rows
@@ -338,7 +473,7 @@ impl BaseModel {
         let base_cfg = DmpConfig::base_pose()
             .with_basis(cfg.n_basis)
             .with_smoothing_window(cfg.base_smoothing);
-        let m = frags.len() as f64;
+        let m = kept.len() as f64;
         for k in kinds.iter_mut() {
             if let SegmentFrame::Approach { pose } = k {
                 *pose = [
@@ -365,21 +500,20 @@ impl BaseModel {
         )?;
         let grip_force = match cfg.grip_force {
             Some(f) => f,
-            None => learned_grip_force(frags, cfg).unwrap_or(cfg.default_grip_force),
+            None => learned_grip_force(kept.iter().map(|&i| &frags[i]), cfg)
+                .unwrap_or(cfg.default_grip_force),
         };
-        let enters_room = frags.first().and_then(|f| {
-            let p = base_poses(f, &f.columns(&cfg.base_features).ok()?);
-            let (a, b) = ([p[0][0], p[0][1]], [p[p.len() - 1][0], p[p.len() - 1][1]]);
-            (!door_route(&f.draw, a, b).is_empty()).then(|| in_room(&f.draw, b))
-        });
-        Ok(BaseModel {
+        let model = BaseModel {
             segments,
             arm,
-            gripper_closed: 2 * closed_votes > frags.len(),
+            gripper_closed: 2 * closed_votes > kept.len(),
             grip_force,
-            enters_room,
+            enters_room: majority.enters_room,
             reverse_segments: Vec::new(),
-        })
+            skipped,
+            reverse_skipped: Vec::new(),
+        };
+        Ok((model, kept))
     }
 }
 
@@ -1042,5 +1176,156 @@ mod tests {
         assert!(a[1] > 1.0 && a[0].abs() < 1e-9, "{a:?}");
         // Far away: nothing.
         assert_eq!(ctx([0.0, 2.0, 0.0], [0.0; 3]), [0.0; 3]);
+    }
+
+    /// A synthetic base fragment in SeR's map: the base drives along a straight line from
+    /// `from` to `to` (x, y) in 200 steps of 0.02 s, facing its way, arm swaying a little,
+    /// gripper open. `k` varies the demos slightly.
+    fn line_fragment(draw: &EpisodeDraw, k: usize, from: [f64; 2], to: [f64; 2]) -> ActionFragment {
+        let cfg = ControllersConfig::default();
+        let mut names = cfg.base_features.clone();
+        names.extend(cfg.arm_features.iter().cloned());
+        names.extend(cfg.finger_features.iter().cloned());
+        let n = 200;
+        let yaw = (to[1] - from[1]).atan2(to[0] - from[0]);
+        let wobble = 0.01 * k as f64;
+        let rows = (0..n)
+            .map(|i| {
+                let u = i as f64 / (n - 1) as f64;
+                // Smooth start and stop, and a slight bow that differs per demo.
+                let s = u * u * (3.0 - 2.0 * u);
+                let bow = wobble * (std::f64::consts::PI * u).sin();
+                let mut r = vec![
+                    from[0] + s * (to[0] - from[0]),
+                    from[1] + s * (to[1] - from[1]) + bow,
+                    yaw,
+                ];
+                r.push(0.3);
+                r.extend((0..7).map(|j| 0.1 * j as f64 + 0.05 * (u + wobble).sin()));
+                r.extend([0.05, 0.05]);
+                r
+            })
+            .collect();
+        ActionFragment {
+            label: "move".into(),
+            source: format!("demo {k}"),
+            names,
+            times: (0..n).map(|i| i as f64 * 0.02).collect(),
+            rows,
+            targets: ActionTargets {
+                kind: planguard_sim::ActionKind::Move,
+                name: "move".into(),
+                target: "TableB".into(),
+                table: "TableB".into(),
+                base_goal: Pose2 {
+                    x: to[0],
+                    y: to[1],
+                    yaw,
+                },
+                cube: None,
+                cube_pos: None,
+                cube_yaw: 0.0,
+                cube_size: 0.05,
+                place_point: None,
+            },
+            draw: draw.clone(),
+        }
+    }
+
+    fn ser_draw() -> EpisodeDraw {
+        planguard_sim::Scenario::load(
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../../assets/scenarios/ser.toml"),
+        )
+        .expect("scenario")
+        .draw(0)
+    }
+
+    // SeR's room spans x 4..8 with the door in the x_min wall at y = 0.8: a line along y = 0.8
+    // from x = 2 to x = 6.5 enters the room through both doorway waypoints.
+    const OUTSIDE: [f64; 2] = [2.0, 0.8];
+    const INSIDE: [f64; 2] = [6.5, 0.8];
+
+    #[test]
+    fn regression_one_demo_with_another_route_failed_the_whole_base_fit() {
+        // Fitting a base action failed with "has 1 route segments but the first demo has 4"
+        // when one demo's route had another structure (here it starts inside the room, so it
+        // never crosses the doorway). Now the majority's route is fitted and the odd demo is
+        // left out, named in `skipped`, even when it is the first one.
+        let draw = ser_draw();
+        let cfg = ControllersConfig::default();
+        let odd = line_fragment(&draw, 0, [5.0, -0.5], INSIDE);
+        let crossing: Vec<ActionFragment> = (1..=3)
+            .map(|k| line_fragment(&draw, k, OUTSIDE, INSIDE))
+            .collect();
+        let mut frags = vec![odd];
+        frags.extend(crossing.iter().cloned());
+        let m = BaseModel::fit("move", &frags, &cfg).expect("the majority's route fits");
+        assert_eq!(
+            m.skipped,
+            vec!["demo 0: route goal (not crossing the doorway)".to_string()]
+        );
+        assert_eq!(m.enters_room, Some(true));
+        let kinds: Vec<SegmentFrame> = m.segments.iter().map(|s| s.frame).collect();
+        assert_eq!(kinds.len(), 4, "{kinds:?}");
+        assert_eq!(kinds[0], SegmentFrame::Waypoint { index: 0 });
+        assert_eq!(kinds[3], SegmentFrame::Goal);
+        assert!(!m.reverse_segments.is_empty());
+        // Exactly the model of the crossing demos alone: the odd one left no trace.
+        let alone = BaseModel::fit("move", &crossing, &cfg).expect("crossing demos fit");
+        assert_eq!(
+            m,
+            BaseModel {
+                skipped: m.skipped.clone(),
+                ..alone
+            }
+        );
+    }
+
+    #[test]
+    fn a_demo_crossing_the_doorway_the_other_way_is_skipped() {
+        // Same segment count, other direction: its waypoint frames are the other way round, so
+        // it must not be averaged into the entering route.
+        let draw = ser_draw();
+        let mut frags: Vec<ActionFragment> = (0..2)
+            .map(|k| line_fragment(&draw, k, OUTSIDE, INSIDE))
+            .collect();
+        frags.push(line_fragment(&draw, 2, INSIDE, OUTSIDE));
+        let m = BaseModel::fit("move", &frags, &ControllersConfig::default()).expect("fits");
+        assert_eq!(m.skipped.len(), 1, "{:?}", m.skipped);
+        assert!(
+            m.skipped[0].starts_with("demo 2: route waypoint,waypoint,")
+                && m.skipped[0].ends_with("(leaving the room)"),
+            "{:?}",
+            m.skipped
+        );
+        assert_eq!(m.enters_room, Some(true));
+    }
+
+    #[test]
+    fn a_tie_between_route_structures_is_an_error_naming_every_demo() {
+        let draw = ser_draw();
+        let frags = vec![
+            line_fragment(&draw, 0, OUTSIDE, INSIDE),
+            line_fragment(&draw, 1, [5.0, -0.5], INSIDE),
+            line_fragment(&draw, 2, [5.0, -0.4], INSIDE),
+            line_fragment(&draw, 3, OUTSIDE, INSIDE),
+        ];
+        let e = BaseModel::fit("move", &frags, &ControllersConfig::default()).unwrap_err();
+        assert!(
+            matches!(
+                &e,
+                ControllersError::NoMajorityStructure { what: "route", .. }
+            ),
+            "{e:?}"
+        );
+        let msg = e.to_string();
+        for k in 0..4 {
+            assert!(msg.contains(&format!("demo {k}")), "{msg}");
+        }
+        assert!(
+            msg.contains("goal (not crossing the doorway) in demo 1, demo 2"),
+            "{msg}"
+        );
     }
 }

@@ -65,6 +65,21 @@ pub enum ControllersError {
         /// The count in this one.
         found: usize,
     },
+    /// The demos of one action disagree on their structure (route segments, phases) and no
+    /// structure is shared by more of them than any other, so there is no majority to fit
+    /// (fewer odd demos are left out of the fit instead, see `BaseModel::skipped`).
+    #[error(
+        "action `{action}`: the demos disagree on their {what} and none is shared by more of \
+         them than another: {groups}"
+    )]
+    NoMajorityStructure {
+        /// The action label.
+        action: String,
+        /// What is compared (`route`, `phases`).
+        what: &'static str,
+        /// Each structure with the fragments that have it, `STRUCTURE in SOURCE, SOURCE; ...`.
+        groups: String,
+    },
     /// A fragment lacks an event the controller is built around (e.g. no gripper change in a
     /// pick, a base motion that never comes near the doorway waypoint).
     #[error("action `{action}`: {source_name}: {problem}")]
