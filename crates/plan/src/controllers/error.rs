@@ -49,7 +49,9 @@ pub enum ControllersError {
         /// What is wrong.
         problem: String,
     },
-    /// The demos of one action do not share the same structure (phases or route segments).
+    /// A fragment's structure differs from the one being fitted (an arm action's phases; the
+    /// fits first pick the majority's structure and leave the odd fragments out, so this is a
+    /// consistency check).
     #[error(
         "action `{action}`: {source_name} has {found} {what} but the first demo has {expected}"
     )]
