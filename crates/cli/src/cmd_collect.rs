@@ -79,6 +79,8 @@ Examples:
       --count 10 --seed 7 --out runs/demos
   # Demos in the variable environment:
   planguard demo --scenario assets/scenarios/ver.toml --count 5 --seed 1 --out runs/demos-ver
+  # The operator redoes a failed demo up to 3 times (as `reproduce` does):
+  planguard demo --count 5 --seed 10 --redo-failed 3 --out runs/demos-redo
 
 Demos have no visible action labels (-1); the true labels are kept in truth.action_label for
 scoring segmentation only. Rerunning with a larger --count appends the missing demos.";
@@ -104,6 +106,10 @@ pub struct DemoArgs {
     /// Include the object_perception feature group in the state.
     #[arg(long)]
     object_perception: bool,
+    /// Redo a failed demo up to this many times, each with a fresh draw of physics and
+    /// operator (0: keep every demo as it came out).
+    #[arg(long, default_value_t = 0)]
+    redo_failed: u32,
     /// Print the report as JSON.
     #[arg(long)]
     json: bool,
@@ -265,7 +271,7 @@ pub fn run_demo(a: DemoArgs) -> anyhow::Result<()> {
         jobs: a.jobs,
         scenario_file: Some(a.world.scenario.clone()),
         task_file: Some(a.world.task.clone()),
-        redo_failed: 0,
+        redo_failed: a.redo_failed,
     };
     let pb = episode_bar(0, "demo");
     let t0 = Instant::now();

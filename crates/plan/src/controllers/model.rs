@@ -285,7 +285,7 @@ impl LearnedControllers {
             let c = Self::fit_one(label, frags, model, cfg)?;
             let skipped = match &c {
                 LearnedController::Arm(a) => a.skipped.len(),
-                LearnedController::Base(_) => 0,
+                LearnedController::Base(b) => b.skipped.len(),
             };
             actions.insert(label.clone(), c);
             used.insert(label.clone(), frags.len() - skipped);
