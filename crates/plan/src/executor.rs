@@ -13,9 +13,10 @@
 //!   with a fresh controller from the current state. A `transport` or `place` first finds the
 //!   cube from the sensors (the fingers' opening; the head camera's estimate in the map frame
 //!   by the localisation; see the `recovery` module): still in the hand, the action runs
-//!   again; lying on a table top, the plan's own `move` and `pick` controllers fetch it from
-//!   where it lies (and, for a place, come back to the place's work pose) before the action
-//!   runs again; not perceived, or out of the arm's reach (the floor), the execution stops
+//!   again; lying on a table top or the floor, the plan's own `move` and `pick` controllers
+//!   fetch it from where it lies (on the floor with the torso lowered; for a place, coming
+//!   back to the place's work pose) before the action runs again; not perceived, or out of
+//!   the arm's reach, the execution stops
 //!   with [`StopReason::NotPerceived`] or [`StopReason::OutOfReach`] (and with
 //!   [`StopReason::CannotRecover`] when the plan's world has no object perception). Every decision is kept
 //!   in [`ExecutionReport::recovery`].
@@ -1073,7 +1074,10 @@ fn execute_one(
     let seed = episode_seed(opts.seed, run);
     let draw = scenario.draw(seed);
     let map = draw.clone();
-    let mut factory = controllers.factory(robot, seed, cfg.world.control_dt());
+    // The plan's controllers; a recovery pick from the floor runs the plan's pick with the torso
+    // lowered (every other action, and every action without recovery, is untouched).
+    let mut factory =
+        recovery::RecoveryFactory(controllers.factory(robot, seed, cfg.world.control_dt()));
     let mut obs = PlanObserver {
         checker,
         opts,
@@ -1099,7 +1103,7 @@ fn execute_one(
         stats: MonitoringStats::default(),
         online_probability: Vec::new(),
     };
-    let rec = run_draw_observed(robot, draw, task, cfg, factory.as_mut(), &mut obs)
+    let rec = run_draw_observed(robot, draw, task, cfg, &mut factory, &mut obs)
         .map_err(|e| PlanError::sim(format!("execution {run} (seed {seed})"), e))?;
     if let Some(e) = obs.error {
         return Err(e);

@@ -10,18 +10,159 @@
 //!   the map frame with the localisation estimate (`loc_*`), over the latest stretch of
 //!   samples where it stood still, and matched against the map's table tops or the floor.
 //!
-//! From there: stand where the cube can be reached (the table's work pose, or where the robot
-//! already is if the arm reaches it from there), `pick` it at the perceived pose, and (for
-//! a place) come back to the place's work pose; then the failed action runs again. A cube
-//! that is not perceived, lies where no work pose reaches it (e.g. on the floor: the arm at
-//! the plan's torso height cannot reach that low, see [`planguard_sim::skills::top_down_reach_errors`]),
-//! or that the camera does not track (it follows the task's first cube only) stops the
-//! execution with a reason instead of flailing.
+//! From there: stand where the cube can be reached (the table's work pose, a standoff facing
+//! a cube on the floor, or where the robot already is if the arm reaches it from there),
+//! `pick` it at the perceived pose with the plan's pick controller (from the floor with the
+//! torso lowered, [`TorsoShift`]: at the plan's torso height the arm cannot reach that low,
+//! see [`planguard_sim::skills::top_down_reach_errors`]), and (for a place) come back to the
+//! place's work pose; then the failed action runs again. A cube that is not perceived, lies
+//! where no pose reaches it, or that the camera does not track (it follows the task's first
+//! cube only) stops the execution with a reason instead of flailing.
 
-use planguard_sim::skills::{standoff_pose, table_under, top_down_reach_errors, work_pose};
+use planguard_sim::skills::{
+    clear_standoff, table_under, top_down_reach_errors, work_pose, ActionController, ControlOutput,
+};
 use planguard_sim::{
     wrap_angle, ActionKind, ActionTargets, EpisodeDraw, Pose2, RobotModel, SkillParams, V3,
 };
+use planguard_sim::{ControllerFactory, GripperCommand, Observation, RobotCommand};
+
+/// The name of a recovery pick from the floor: the plan's pick controller, run with the
+/// torso lowered (see [`TorsoShift`]).
+pub(crate) const FLOOR_PICK: &str = "recover_floor_pick";
+
+/// Torso height of a floor pick (m): the torso's lowest.
+const FLOOR_TORSO: f64 = 0.0;
+
+/// Base-to-cube distance of the standoff for a floor pick (m): inside the 0.35-0.65 m the arm
+/// reaches top-down at the floor with the torso down.
+const FLOOR_REACH: f64 = 0.5;
+
+/// Runs the plan's own pick controller on a cube on the floor by lowering the torso: the torso
+/// is a vertical prismatic joint under the whole arm, so a grasp at height `z` with the torso
+/// at `t - d` is, joint for joint, the grasp at `z + d` with the torso at `t`. The wrapped
+/// controller is given the cube `d` higher and observations with the torso `d` higher, and
+/// its torso commands are sent `d` lower; before it starts the torso is lowered (arm held),
+/// after it ends the torso is raised back (cube held), so the next action starts from the
+/// usual posture.
+pub(crate) struct TorsoShift {
+    inner: Box<dyn ActionController>,
+    shift: f64,
+    stage: u8,
+    settle: u32,
+    hold: [f64; 7],
+    up: f64,
+    gripper: GripperCommand,
+    targets: Option<ActionTargets>,
+}
+
+impl TorsoShift {
+    /// Wraps `inner` (a pick controller).
+    pub(crate) fn new(inner: Box<dyn ActionController>) -> Self {
+        Self {
+            inner,
+            shift: 0.0,
+            stage: 0,
+            settle: 0,
+            hold: [0.0; 7],
+            up: 0.0,
+            gripper: GripperCommand::Open,
+            targets: None,
+        }
+    }
+
+    fn shifted(&self, obs: &Observation) -> Observation {
+        let mut o = obs.clone();
+        o.torso += self.shift;
+        o
+    }
+
+    fn hold(&self, torso: f64) -> ControlOutput {
+        let mut cmd = RobotCommand::hold(torso, self.hold);
+        cmd.gripper = self.gripper;
+        ControlOutput {
+            command: cmd,
+            done: false,
+        }
+    }
+}
+
+impl ActionController for TorsoShift {
+    fn start(&mut self, obs: &Observation, targets: &ActionTargets) {
+        self.up = obs.torso;
+        self.shift = (obs.torso - FLOOR_TORSO).max(0.0);
+        self.hold = obs.q;
+        self.stage = 0;
+        self.settle = 0;
+        let mut t = targets.clone();
+        if let Some(p) = t.cube_pos.as_mut() {
+            p[2] += self.shift;
+        }
+        self.targets = Some(t);
+    }
+
+    fn step(&mut self, obs: &Observation) -> ControlOutput {
+        match self.stage {
+            0 => {
+                // Lower the torso, arm held, gripper open; then start the plan's pick.
+                let goal = self.up - self.shift;
+                if (obs.torso - goal).abs() < 0.004 {
+                    self.settle += 1;
+                }
+                if self.settle < 10 {
+                    return self.hold(goal);
+                }
+                self.stage = 1;
+                let t = self.targets.clone().expect("started");
+                let o = self.shifted(obs);
+                self.inner.start(&o, &t);
+                self.step(obs)
+            }
+            1 => {
+                let o = self.shifted(obs);
+                let mut out = self.inner.step(&o);
+                out.command.torso -= self.shift;
+                if out.done {
+                    self.stage = 2;
+                    self.settle = 0;
+                    self.hold = out.command.arm;
+                    self.gripper = out.command.gripper;
+                    return self.hold(self.up);
+                }
+                out
+            }
+            _ => {
+                // Raise the torso back with the cube in the hand.
+                if (obs.torso - self.up).abs() < 0.004 {
+                    self.settle += 1;
+                }
+                let mut out = self.hold(self.up);
+                out.done = self.settle >= 10;
+                out
+            }
+        }
+    }
+}
+
+/// The plan's controller factory, with floor picks ([`FLOOR_PICK`]) wrapped in
+/// [`TorsoShift`]; every other action gets the plan's controller untouched.
+pub(crate) struct RecoveryFactory(pub Box<dyn ControllerFactory>);
+
+impl ControllerFactory for RecoveryFactory {
+    fn make(
+        &mut self,
+        index: usize,
+        targets: &ActionTargets,
+        draw: &EpisodeDraw,
+    ) -> Box<dyn ActionController> {
+        let c = self.0.make(index, targets, draw);
+        if targets.kind == ActionKind::Pick && targets.name == FLOOR_PICK {
+            Box::new(TorsoShift::new(c))
+        } else {
+            c
+        }
+    }
+}
 
 /// Where the camera saw the cube come to rest (map frame, from the sensors).
 #[derive(Debug, Clone, PartialEq)]
@@ -212,7 +353,11 @@ pub(crate) fn plan_recovery(
             fmt3(seen.pos)
         ));
     }
-    let torso = last[cols.torso];
+    let torso = if on_floor {
+        FLOOR_TORSO
+    } else {
+        last[cols.torso]
+    };
     let here = Pose2 {
         x: last[cols.loc[0]],
         y: last[cols.loc[1]],
@@ -227,7 +372,22 @@ pub(crate) fn plan_recovery(
     } else {
         let pose = match table {
             Some(t) => work_pose(t, seen.pos, skills.reach, robot.base_radius),
-            None => standoff_pose(seen.pos, [here.x, here.y], skills.reach),
+            None => match clear_standoff(
+                draw,
+                seen.pos,
+                [here.x, here.y],
+                FLOOR_REACH,
+                robot.base_radius,
+                0.08,
+            ) {
+                Some(p) => p,
+                None => {
+                    return RecoveryPlan::OutOfReach(format!(
+                        "`{cube}` seen at {} on the floor: no clear place to stand {FLOOR_REACH} m from it",
+                        fmt3(seen.pos)
+                    ))
+                }
+            },
         };
         (pose, true)
     };
@@ -258,7 +418,8 @@ pub(crate) fn plan_recovery(
     if moved {
         actions.push(base(ActionKind::Move, "recover_move", stand));
     }
-    actions.push(base(ActionKind::Pick, "recover_pick", stand));
+    let pick = if on_floor { FLOOR_PICK } else { "recover_pick" };
+    actions.push(base(ActionKind::Pick, pick, stand));
     if failed.kind == ActionKind::Place && moved {
         // Back to the place's own work pose, so the place runs again as planned.
         let mut back = base(ActionKind::Move, "recover_return", failed.base_goal);

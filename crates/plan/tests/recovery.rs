@@ -125,7 +125,19 @@ fn a_misplaced_cube_is_picked_up_where_it_lies_and_placed_again() {
     assert!(
         (p[0] - truth[0]).hypot(p[1] - truth[1]) < 0.03,
         "perceived {p:?}, truth {truth:?}"
-    );
+    ); // Same seed, same recovery, bit for bit.
+    let again = execute(
+        &robot,
+        &s,
+        &t,
+        &c,
+        &FailFirst::new(ActionKind::Place, 1),
+        &opts,
+        &|| {},
+    )
+    .unwrap();
+    assert_eq!(again.traces, r.traces);
+    assert_eq!(again.recovery, r.recovery);
 }
 
 #[test]
@@ -259,4 +271,78 @@ fn without_recovery_nothing_changes() {
         truth(&plain.traces[0].checks[..4])
     );
     assert!(!stop.traces[0].checks[3].verdict);
+}
+
+#[test]
+fn a_cube_dropped_on_the_floor_is_picked_up_with_the_torso_lowered() {
+    // Weak grip (7 N), execution 3 of seed 0: the cube slips out during the transport onto
+    // TableA, is fetched from there, drops to the floor on the second transport, and is
+    // picked up from the floor (the plan's pick with the torso down); the weak grip loses it
+    // again on the third transport and the attempts run out.
+    let (robot, s, t) = world();
+    let c = Controllers::Scripted(SkillParams {
+        grip_force: 7.0,
+        ..Default::default()
+    });
+    let opts = with_perception(ExecuteOptions::default().runs(4).seed(0))
+        .recover(Recovery::Retry(2))
+        .keep_records(true);
+    let fail_transport = FailFirst::new(ActionKind::Transport, u32::MAX);
+    let r = execute(&robot, &s, &t, &c, &fail_transport, &opts, &|| {}).unwrap();
+    let tr = &r.traces[3];
+    let seen: Vec<String> = tr
+        .checks
+        .iter()
+        .map(|c| {
+            format!(
+                "{}#{}:{}",
+                c.action,
+                c.attempt,
+                c.truth_reason.as_deref().unwrap_or("ok")
+            )
+        })
+        .collect();
+    assert_eq!(
+        seen,
+        [
+            "move#0:ok",
+            "pick#0:ok",
+            "transport#0:slipped",
+            "recover_move#1:ok",
+            "recover_pick#1:ok",
+            "transport#1:dropped",
+            "recover_move#2:ok",
+            "recover_floor_pick#2:ok",
+            "transport#2:dropped"
+        ]
+    );
+    assert_eq!(tr.stop, StopReason::RetriesExhausted);
+    let notes = &r.recovery[3];
+    assert!(notes[1].detail.contains("on the floor"), "{notes:?}");
+    let rec = &r.records[3];
+    let floor = rec
+        .actions
+        .iter()
+        .find(|a| a.name == "recover_floor_pick")
+        .unwrap();
+    // Where the camera saw it is where it lay, and the torso went (nearly) all the way down.
+    let truth = rec.truth_cubes[floor.start_step][0];
+    let p = floor.targets.cube_pos.unwrap();
+    assert!(
+        (p[0] - truth[0]).hypot(p[1] - truth[1]) < 0.03,
+        "{p:?} {truth:?}"
+    );
+    assert!(truth[2] < 0.05, "on the floor: {truth:?}");
+    let torso = rec
+        .feature_names
+        .iter()
+        .position(|n| n == "torso_lift")
+        .unwrap();
+    let low = rec.states[floor.start_step..floor.end_step]
+        .iter()
+        .map(|s| s[torso])
+        .fold(f64::INFINITY, f64::min);
+    assert!(low < 0.02, "torso lowest {low}");
+    let end = rec.states[floor.end_step - 1][torso];
+    assert!(end > 0.28, "torso raised back: {end}");
 }

@@ -947,6 +947,45 @@ pub fn standoff_pose(point: V3, from: [f64; 2], reach: f64) -> Pose2 {
     }
 }
 
+/// Whether a round base footprint of `radius` centred at `p` stays `margin` clear of every
+/// table and wall of the map (the planner's obstacles).
+pub fn footprint_clear(draw: &EpisodeDraw, p: [f64; 2], radius: f64, margin: f64) -> bool {
+    let r = radius + margin;
+    let hits = |lo: [f64; 2], hi: [f64; 2]| {
+        let cx = p[0].clamp(lo[0], hi[0]);
+        let cy = p[1].clamp(lo[1], hi[1]);
+        dist2([cx, cy], p) < r
+    };
+    !draw.tables.iter().any(|t| {
+        hits(
+            [t.x - t.length / 2.0, t.y - t.width / 2.0],
+            [t.x + t.length / 2.0, t.y + t.width / 2.0],
+        )
+    }) && !crate::world::walls(draw)
+        .iter()
+        .any(|(_, lo, hi)| hits(*lo, *hi))
+}
+
+/// A standoff `reach` from `point` facing it, whose footprint (`radius`, `margin`) is clear of
+/// the map's tables and walls: of 16 headings around the point, the clear one closest to
+/// `from` (the robot). `None` when every heading is blocked (e.g. a cube under a table).
+pub fn clear_standoff(
+    draw: &EpisodeDraw,
+    point: V3,
+    from: [f64; 2],
+    reach: f64,
+    radius: f64,
+    margin: f64,
+) -> Option<Pose2> {
+    (0..16)
+        .map(|k| {
+            let a = k as f64 * std::f64::consts::PI / 8.0;
+            standoff_pose(point, [point[0] + a.cos(), point[1] + a.sin()], reach)
+        })
+        .filter(|p| footprint_clear(draw, [p.x, p.y], radius, margin))
+        .min_by(|a, b| dist2([a.x, a.y], from).total_cmp(&dist2([b.x, b.y], from)))
+}
+
 /// The table of the map whose top holds a cube perceived at `point` (its centre, map frame):
 /// over the table's footprint and with its centre `cube_size / 2` above the top within `tol`.
 /// `None` for a cube on the floor or anywhere else.
@@ -1025,7 +1064,27 @@ mod tests {
     }
 
     #[test]
-    fn a_cube_on_a_table_is_in_reach_and_one_on_the_floor_is_not_at_work_torso() {
+    fn a_floor_standoff_keeps_clear_of_the_tables() {
+        let s = crate::scenario::Scenario::load(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/scenarios/ser.toml"),
+        )
+        .unwrap();
+        let d = s.draw(0);
+        let t = &d.tables[0];
+        // A cube on the floor 0.1 m off the table's -x edge; the robot on the far (+x) side.
+        let p = [t.x - t.length / 2.0 - 0.1, t.y, 0.025];
+        let from = [t.x + t.length, t.y];
+        assert!(!footprint_clear(&d, [t.x, t.y], 0.3, 0.0));
+        let st = clear_standoff(&d, p, from, 0.5, 0.3, 0.08).unwrap();
+        assert!(footprint_clear(&d, [st.x, st.y], 0.3, 0.08), "{st:?}");
+        assert!(((st.x - p[0]).hypot(st.y - p[1]) - 0.5).abs() < 1e-9);
+        // Facing the cube.
+        let bearing = (p[1] - st.y).atan2(p[0] - st.x);
+        assert!(wrap_angle(bearing - st.yaw).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_table_cube_is_in_reach_a_floor_cube_only_with_the_torso_down() {
         let m = fetch();
         let params = SkillParams::default();
         let base = Pose2 {
@@ -1039,10 +1098,14 @@ mod tests {
         // On the floor: out of reach at every standoff with the torso at its work height.
         for d in [0.35, 0.45, 0.55, 0.65, 0.75] {
             let e = top_down_reach_errors(&m, base, [d, 0.0, 0.025], 0.05, WORK_TORSO, &params);
-            eprintln!("floor at {d} m, torso {WORK_TORSO}: {e:?}");
             assert!(e[0] > 0.01, "floor cube at {d} m reachable? {e:?}");
             let e0 = top_down_reach_errors(&m, base, [d, 0.0, 0.025], 0.05, 0.0, &params);
-            eprintln!("floor at {d} m, torso 0: {e0:?}");
+            if d <= 0.65 {
+                assert!(
+                    e0[0] < 0.01 && e0[1] < 0.01,
+                    "torso 0, floor at {d} m: {e0:?}"
+                );
+            }
         }
     }
 }
