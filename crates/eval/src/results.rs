@@ -508,6 +508,10 @@ pub struct Table3Row {
 /// Task completion with and without recovery (`--recover retry:N`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RecoveryRow {
+    /// Whose detectors judge (e.g. `Ours (5)`, `Ours+ (5)`); empty in results written before
+    /// this field existed (they were always the main plan's).
+    #[serde(default)]
+    pub approach: String,
     /// SeR or VeR.
     pub request: RequestType,
     /// The recovery policy as given on the command line (e.g. `retry:2`).
@@ -528,6 +532,10 @@ pub struct RecoveryRow {
 /// false alarms.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct MonitoringRow {
+    /// Whose monitors judge (e.g. `Ours (5)`, `Ours+ (5)`); empty in results written before
+    /// this field existed (they were always the main plan's).
+    #[serde(default)]
+    pub approach: String,
     /// SeR or VeR.
     pub request: RequestType,
     /// How often the detector was evaluated during an action, seconds (e.g. 0.1).
@@ -993,6 +1001,7 @@ mod tests {
     #[test]
     fn false_alarm_rate_needs_time() {
         let mut m = MonitoringRow {
+            approach: String::new(),
             request: RequestType::SeR,
             period_s: 0.1,
             executions: 10,

@@ -665,6 +665,8 @@ fn run(
     let mut main_ser: Option<RowResult> = None;
     let mut main_rows: Vec<(RequestType, TableRow)> = Vec::new();
     let mut main_traces: Vec<ProbabilityTrace> = Vec::new();
+    // Task completions of each Table 1 row (approach, request): the recovery rows' baseline.
+    let mut completed: BTreeMap<(String, RequestType), u64> = BTreeMap::new();
     for (req, scen, seed) in [
         (RequestType::SeR, &ser, seeds.ser),
         (RequestType::VeR, &ver, seeds.ver),
@@ -707,6 +709,7 @@ fn run(
                 approach == format!("Ours ({main_n})"),
             )?;
             errors.extend(r.errors.iter().cloned());
+            completed.insert((approach.clone(), req), r.task_completed);
             if approach == format!("Ours ({main_n})") {
                 results.traces.maps.extend(r.maps.iter().cloned());
                 main_traces.extend(r.probability.iter().cloned());
@@ -798,63 +801,106 @@ fn run(
     }
 
     // 8. Beyond the paper: recovery and online monitoring.
+    // Both the paper's detectors and Ours+ (when run): recovery can only follow a failure the
+    // detectors see, and SeR's slips are seen mostly by Ours+.
     if let Some(n) = cfg.recovery_retries {
         let rec = Recovery::Retry(n);
-        let r = cx.row(
-            &format!("recovery-retry{n}-ours-{main_n}-ser"),
-            &ser,
-            &task,
-            &controllers,
+        let mut judges: Vec<(String, String, &dyn ActionChecker)> = vec![(
+            format!("Ours ({main_n})"),
+            format!("ours-{main_n}"),
             main_plan.detectors(),
-            base_opts.clone().seed(seeds.ser).recover(rec.clone()),
-            &format!("Recovery {rec} Ours ({main_n}) SeR"),
-            false,
-        )?;
-        results.recovery.push(RecoveryRow {
-            request: RequestType::SeR,
-            policy: rec.to_string(),
-            executions: r.row.executions,
-            completed_without_recovery: main_ser.task_completed,
-            completed_with_recovery: r.task_completed,
-            recovery_attempts: r.recovery_attempts,
-            successful_recoveries: r.successful_recoveries,
-        });
-    }
-    if let Some(period_s) = cfg.monitor_period_s {
-        let r = cx.row(
-            &format!("monitor-online-ours-{main_n}-ser"),
-            &ser,
-            &task,
-            &controllers,
-            main_plan.detectors(),
-            ExecuteOptions {
-                // The actions that carry the cube, where a mid-action failure (a drop, a cube
-                // lost while placing) is worth stopping at once; a pick's own middle looks like
-                // a failed grasp until the fingers close, so monitoring it online only raises
-                // false alarms (docs/plan.md).
-                online_kinds: Some(vec![ActionKind::Transport, ActionKind::Place]),
-                ..base_opts.clone().seed(seeds.ser).monitor(Monitor::Online {
-                    period_s,
-                    window_s: 1.0,
-                })
-            },
-            &format!("Online monitoring Ours ({main_n}) SeR"),
-            false,
-        )?;
-        if let Some(m) = &r.monitoring {
-            results.monitoring.push(MonitoringRow {
-                request: RequestType::SeR,
-                period_s: m.period_s,
-                executions: r.row.executions,
-                physical_failures: m.physical_failures,
-                detected_failures: m.detected_failures,
-                delays_s: m.delays_s.clone(),
-                false_alarms: m.false_alarms,
-                action_seconds: m.action_seconds,
-                row: Some(r.row.clone()),
-            });
+        )];
+        if let Some(p) = &plus_plan {
+            judges.push((
+                format!("Ours+ ({main_n})"),
+                format!("ours-plus-{main_n}"),
+                p.detectors(),
+            ));
         }
-        results.traces.probability = r.probability.clone();
+        for (approach, id, checker) in judges {
+            for (req, scen, seed) in [
+                (RequestType::SeR, &ser, seeds.ser),
+                (RequestType::VeR, &ver, seeds.ver),
+            ] {
+                let r = cx.row(
+                    &format!("recovery-retry{n}-{id}-{}", req.label().to_lowercase()),
+                    scen,
+                    &task,
+                    &controllers,
+                    checker,
+                    base_opts.clone().seed(seed).recover(rec.clone()),
+                    &format!("Recovery {rec} {approach} {req}"),
+                    false,
+                )?;
+                results.recovery.push(RecoveryRow {
+                    approach: approach.clone(),
+                    request: req,
+                    policy: rec.to_string(),
+                    executions: r.row.executions,
+                    completed_without_recovery: completed
+                        .get(&(approach.clone(), req))
+                        .copied()
+                        .unwrap_or_default(),
+                    completed_with_recovery: r.task_completed,
+                    recovery_attempts: r.recovery_attempts,
+                    successful_recoveries: r.successful_recoveries,
+                });
+            }
+        }
+    }
+    // Online monitoring, with the paper plan's monitors and with Ours+'s (whose no-pose view
+    // does not false-alarm on a transport path the random executions never drove). The
+    // probability traces come from the last row (Ours+ when run).
+    if let Some(period_s) = cfg.monitor_period_s {
+        let mut judges: Vec<(String, String, &dyn ActionChecker)> = vec![(
+            format!("Ours ({main_n})"),
+            format!("ours-{main_n}"),
+            main_plan.detectors(),
+        )];
+        if let Some(p) = &plus_plan {
+            judges.push((
+                format!("Ours+ ({main_n})"),
+                format!("ours-plus-{main_n}"),
+                p.detectors(),
+            ));
+        }
+        for (approach, id, checker) in judges {
+            let r = cx.row(
+                &format!("monitor-online-{id}-ser"),
+                &ser,
+                &task,
+                &controllers,
+                checker,
+                ExecuteOptions {
+                    // The actions that carry the cube, where a mid-action failure (a drop, a
+                    // cube lost while placing) is worth stopping at once; a pick's own middle
+                    // looks like a failed grasp until the fingers close, so monitoring it
+                    // online only raises false alarms (docs/plan.md).
+                    online_kinds: Some(vec![ActionKind::Transport, ActionKind::Place]),
+                    ..base_opts.clone().seed(seeds.ser).monitor(Monitor::Online {
+                        period_s,
+                        window_s: 1.0,
+                    })
+                },
+                &format!("Online monitoring {approach} SeR"),
+                false,
+            )?;
+            if let Some(m) = &r.monitoring {
+                results.monitoring.push(MonitoringRow {
+                    approach: approach.clone(),
+                    request: RequestType::SeR,
+                    period_s: m.period_s,
+                    executions: r.row.executions,
+                    physical_failures: m.physical_failures,
+                    detected_failures: m.detected_failures,
+                    delays_s: m.delays_s.clone(),
+                    false_alarms: m.false_alarms,
+                    action_seconds: m.action_seconds,
+                    row: Some(r.row.clone()),
+                });
+            }
+            results.traces.probability = r.probability.clone();
+        }
     }
     // A failed and a completed execution's traces: the monitoring row's, else the end checks
     // of such a Table 1 execution of the main plan (a false-alarm trace, if any, stays).

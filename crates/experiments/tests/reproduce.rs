@@ -62,7 +62,23 @@ fn tiny_run_writes_every_table_and_a_rerun_reuses_the_cache() {
     let plus8 = r1.table3_plus.as_ref().expect("Table 3 Ours+ row");
     assert_eq!(plus8.row.executions, 2);
     assert!(!r1.figure3.is_empty());
-    assert_eq!(r1.recovery.len(), 1);
+    // Recovery: Ours (2) and Ours+ (2), each on SeR and VeR; online monitoring: both on SeR.
+    let rec: Vec<(String, &str)> = r1
+        .recovery
+        .iter()
+        .map(|x| (x.approach.clone(), x.request.label()))
+        .collect();
+    for a in ["Ours (2)", "Ours+ (2)"] {
+        for req in ["SeR", "VeR"] {
+            assert!(
+                rec.contains(&(a.to_string(), req)),
+                "recovery {a} {req}: {rec:?}"
+            );
+        }
+    }
+    assert_eq!(rec.len(), 4);
+    let mon: Vec<&str> = r1.monitoring.iter().map(|m| m.approach.as_str()).collect();
+    assert_eq!(mon, ["Ours (2)", "Ours+ (2)"]);
     let md = std::fs::read_to_string(&files.markdown).unwrap();
     for s in ["Table 1", "Table 2", "Table 3", "Figure 3", "Quick mode"] {
         assert!(md.contains(s), "report lacks {s}");

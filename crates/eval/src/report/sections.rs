@@ -640,6 +640,11 @@ fn beyond(r: &Results, b: &mut Vec<Block>) {
                 };
                 Row {
                     cells: vec![
+                        if x.approach.is_empty() {
+                            "Ours".into()
+                        } else {
+                            x.approach.clone()
+                        },
                         x.request.label().into(),
                         x.policy.clone(),
                         x.executions.to_string(),
@@ -654,6 +659,7 @@ fn beyond(r: &Results, b: &mut Vec<Block>) {
             .collect();
         b.push(Block::Table {
             head: [
+                "Approach",
                 "Request",
                 "Policy",
                 "executions",
@@ -666,7 +672,7 @@ fn beyond(r: &Results, b: &mut Vec<Block>) {
             .map(|s| s.to_string())
             .collect(),
             rows,
-            left: 2,
+            left: 3,
         });
     }
     b.push(Block::Heading(
@@ -689,6 +695,11 @@ fn beyond(r: &Results, b: &mut Vec<Block>) {
                 };
                 Row {
                     cells: vec![
+                        if m.approach.is_empty() {
+                            "Ours".into()
+                        } else {
+                            m.approach.clone()
+                        },
                         m.request.label().into(),
                         format!("{:.2}", m.period_s),
                         m.executions.to_string(),
@@ -716,6 +727,7 @@ fn beyond(r: &Results, b: &mut Vec<Block>) {
             .collect();
         b.push(Block::Table {
             head: [
+                "Approach",
                 "Request",
                 "period (s)",
                 "executions",
@@ -733,15 +745,24 @@ fn beyond(r: &Results, b: &mut Vec<Block>) {
             .map(|s| s.to_string())
             .collect(),
             rows,
-            left: 1,
+            left: 2,
         });
         let end_rows: Vec<Row> = r
             .monitoring
             .iter()
             .filter_map(|m| {
-                m.row
-                    .as_ref()
-                    .map(|row| ours_row(vec![m.request.label().into(), "online".into()], row, None))
+                m.row.as_ref().map(|row| {
+                    let who = if m.approach.is_empty() {
+                        "Ours".to_string()
+                    } else {
+                        m.approach.clone()
+                    };
+                    ours_row(
+                        vec![who, m.request.label().into(), "online".into()],
+                        row,
+                        None,
+                    )
+                })
             })
             .collect();
         if !end_rows.is_empty() {
@@ -750,7 +771,10 @@ fn beyond(r: &Results, b: &mut Vec<Block>) {
                  action and online alarms):"
                     .into(),
             ));
-            b.push(table_without_delta(&["Request", "Monitor"], end_rows));
+            b.push(table_without_delta(
+                &["Approach", "Request", "Monitor"],
+                end_rows,
+            ));
         }
     }
     b.push(Block::Heading(3, "Feature-group ablation".into()));

@@ -145,6 +145,7 @@ pub fn synthetic_results(seed: u64, quick: bool) -> Results {
     });
     for req in [RequestType::SeR, RequestType::VeR] {
         r.recovery.push(RecoveryRow {
+            approach: "Ours (5)".into(),
             request: req,
             policy: "retry:2".into(),
             executions: n,
@@ -155,6 +156,7 @@ pub fn synthetic_results(seed: u64, quick: bool) -> Results {
         });
         let delays: Vec<f64> = (0..6).map(|_| 0.1 + 0.4 * rng.f64()).collect();
         r.monitoring.push(MonitoringRow {
+            approach: "Ours (5)".into(),
             request: req,
             period_s: 0.1,
             executions: n,
