@@ -468,6 +468,19 @@ fn print_report(label: &str, r: &ExecutionReport) {
 /// Runs `planguard run`.
 pub fn run_run(a: RunArgs) -> anyhow::Result<()> {
     let plan = FailureAwarePlan::load(&a.plan)?;
+    if matches!(
+        plan.controllers(),
+        planguard_plan::executor::Controllers::Scripted(_)
+    ) {
+        // Easy to miss: `reproduce` learns only detectors for its other plans (every row runs
+        // plans/ours-N's controllers), so running one of those alone runs scripted skills.
+        eprintln!(
+            "note: {}'s controllers are the simulator's scripted skills, not learned DMPs (a plan \
+             learned with --scripted-controllers, or one of reproduce's detector-only plans: \
+             reproduce runs every row with plans/ours-N's controllers)",
+            a.plan.display()
+        );
+    }
     let scenario = Scenario::load(&a.scenario)?;
     let task = match &a.task {
         Some(t) => Task::load_for(t, &scenario)?,
