@@ -161,6 +161,15 @@ pub struct ExecuteOptions {
     /// Monitor only these kinds online (`None`: every kind the checker monitors).
     #[serde(default)]
     pub online_kinds: Option<Vec<ActionKind>>,
+    /// Recovery: once a cube lost from the hand has been found and is fetched, every later
+    /// pick and transport of the execution closes the gripper with this factor on its
+    /// controller's force (at most 60 N; a place keeps its own force, it lets go anyway), the
+    /// one change recovery makes to the plan's controllers: a cube that
+    /// slipped out once slips again at the same force (measured in docs/plan.md: with 1, 0 of
+    /// 23 SeR recovery attempts succeeded). Default 2; 1 keeps the plan's own force. Without
+    /// recovery it has no effect.
+    #[serde(default = "default_grip", skip_serializing_if = "is_default_grip")]
+    pub recovery_grip: f64,
     /// Keep the simulator's record of every execution in [`ExecutionReport::records`], so a
     /// caller can draw maps of chosen executions (`planguard_sim::render_map`) without running
     /// them again. Off by default: a record holds every step's state (about 1-2 MB each).
@@ -170,6 +179,14 @@ pub struct ExecuteOptions {
 
 fn default_confirm() -> u32 {
     3
+}
+
+fn default_grip() -> f64 {
+    2.0
+}
+
+fn is_default_grip(k: &f64) -> bool {
+    *k == default_grip()
 }
 
 impl Default for ExecuteOptions {
@@ -188,6 +205,7 @@ impl Default for ExecuteOptions {
             ],
             online_confirm: default_confirm(),
             online_kinds: None,
+            recovery_grip: default_grip(),
             keep_records: false,
         }
     }
@@ -224,6 +242,11 @@ impl ExecuteOptions {
         self.episode = episode;
         self
     }
+    /// Sets the grip-force factor after a lost cube is fetched ([`ExecuteOptions::recovery_grip`]).
+    pub fn recovery_grip(mut self, factor: f64) -> Self {
+        self.recovery_grip = factor;
+        self
+    }
     /// Keeps (or not) every execution's simulator record in [`ExecutionReport::records`].
     pub fn keep_records(mut self, keep: bool) -> Self {
         self.keep_records = keep;
@@ -235,6 +258,12 @@ impl ExecuteOptions {
             return Err(PlanError::InvalidArgument {
                 what: "online_confirm".into(),
                 problem: "must be at least 1".into(),
+            });
+        }
+        if !(self.recovery_grip.is_finite() && (0.1..=10.0).contains(&self.recovery_grip)) {
+            return Err(PlanError::InvalidArgument {
+                what: "recovery_grip".into(),
+                problem: format!("{} is not a factor in 0.1..=10", self.recovery_grip),
             });
         }
         if self.runs == 0 {
@@ -747,6 +776,8 @@ struct PlanObserver<'a> {
     fetching: Option<ActionTargets>,
     /// Start steps of the recovery actions' outcomes (not task actions).
     recovery_starts: Vec<usize>,
+    /// The grip-force factor the factory applies from now on.
+    grip: std::rc::Rc<std::cell::Cell<f64>>,
     notes: Vec<RecoveryNote>,
     control_hz: f64,
     checks: Vec<CheckRecord>,
@@ -898,6 +929,7 @@ impl PlanObserver<'_> {
                 self.attempts.insert(outcome.index, next);
                 self.retries += 1;
                 note(self, next, RecoveryDecision::Fetch, detail);
+                self.grip.set(self.opts.recovery_grip);
                 self.fetching = Some(target);
                 self.queue = actions.iter().cloned().collect();
                 AfterAction::Recover(actions)
@@ -1076,8 +1108,11 @@ fn execute_one(
     let map = draw.clone();
     // The plan's controllers; a recovery pick from the floor runs the plan's pick with the torso
     // lowered (every other action, and every action without recovery, is untouched).
-    let mut factory =
-        recovery::RecoveryFactory(controllers.factory(robot, seed, cfg.world.control_dt()));
+    let grip = std::rc::Rc::new(std::cell::Cell::new(1.0));
+    let mut factory = recovery::RecoveryFactory {
+        inner: controllers.factory(robot, seed, cfg.world.control_dt()),
+        grip: grip.clone(),
+    };
     let mut obs = PlanObserver {
         checker,
         opts,
@@ -1087,6 +1122,7 @@ fn execute_one(
         queue: Default::default(),
         fetching: None,
         recovery_starts: Vec::new(),
+        grip,
         notes: Vec::new(),
         control_hz: cfg.world.control_hz,
         checks: Vec::new(),
@@ -1108,12 +1144,24 @@ fn execute_one(
     if let Some(e) = obs.error {
         return Err(e);
     }
-    // The last attempt of each action index decides the truth of the task (recovery actions
-    // only fetch the cube for it).
+    // The last attempt of each action index decides the truth of the task. A recovery pick
+    // that truly picked the cube up stands in for the earlier move and pick of that cube
+    // (their purpose, the cube in the hand, is achieved); other recovery actions only lead to
+    // the re-attempt of the failed action, whose own truth counts.
+    let is_recovery = |a: &ActionOutcome| obs.recovery_starts.contains(&a.start_step);
     let mut last: BTreeMap<usize, bool> = BTreeMap::new();
     for a in &rec.actions {
-        if !obs.recovery_starts.contains(&a.start_step) {
+        if !is_recovery(a) {
             last.insert(a.index, a.success);
+        } else if a.kind == ActionKind::Pick && a.success {
+            for o in rec.actions.iter().filter(|o| {
+                o.index < a.index
+                    && !is_recovery(o)
+                    && matches!(o.kind, ActionKind::Move | ActionKind::Pick)
+                    && o.targets.cube == a.targets.cube
+            }) {
+                last.insert(o.index, true);
+            }
         }
     }
     let task_completed = rec.invalid.is_none()

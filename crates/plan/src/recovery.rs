@@ -144,9 +144,35 @@ impl ActionController for TorsoShift {
     }
 }
 
+/// Scales the grip force of a controller's close commands (at most the finger's 60 N).
+struct GripBoost(Box<dyn ActionController>, f64);
+
+impl ActionController for GripBoost {
+    fn start(&mut self, obs: &Observation, targets: &ActionTargets) {
+        self.0.start(obs, targets);
+    }
+    fn step(&mut self, obs: &Observation) -> ControlOutput {
+        let mut out = self.0.step(obs);
+        if let GripperCommand::Close { force } = out.command.gripper {
+            out.command.gripper = GripperCommand::Close {
+                force: (force * self.1).min(60.0),
+            };
+        }
+        out
+    }
+}
+
 /// The plan's controller factory, with floor picks ([`FLOOR_PICK`]) wrapped in
-/// [`TorsoShift`]; every other action gets the plan's controller untouched.
-pub(crate) struct RecoveryFactory(pub Box<dyn ControllerFactory>);
+/// [`TorsoShift`], and every pick and transport made once `grip` holds a factor other than 1
+/// (set by the executor when a lost cube is fetched) wrapped in [`GripBoost`] (a place keeps
+/// the plan's force: it lets go anyway); otherwise every action gets the plan's controller
+/// untouched.
+pub(crate) struct RecoveryFactory {
+    /// The plan's factory.
+    pub inner: Box<dyn ControllerFactory>,
+    /// The grip-force factor from now on.
+    pub grip: std::rc::Rc<std::cell::Cell<f64>>,
+}
 
 impl ControllerFactory for RecoveryFactory {
     fn make(
@@ -155,12 +181,15 @@ impl ControllerFactory for RecoveryFactory {
         targets: &ActionTargets,
         draw: &EpisodeDraw,
     ) -> Box<dyn ActionController> {
-        let c = self.0.make(index, targets, draw);
+        let mut c = self.inner.make(index, targets, draw);
         if targets.kind == ActionKind::Pick && targets.name == FLOOR_PICK {
-            Box::new(TorsoShift::new(c))
-        } else {
-            c
+            c = Box::new(TorsoShift::new(c));
         }
+        let k = self.grip.get();
+        if k != 1.0 && matches!(targets.kind, ActionKind::Pick | ActionKind::Transport) {
+            c = Box::new(GripBoost(c, k));
+        }
+        c
     }
 }
 

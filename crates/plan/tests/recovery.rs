@@ -145,7 +145,8 @@ fn a_cube_lost_from_the_gripper_is_fetched_from_the_table_it_fell_on() {
     // A weak grip (7 N): in this world the cube slips out of the fingers while lifting and
     // falls back onto TableA (the pick's check misses it); the transport's check reports the
     // failure. Recovery finds the cube on TableA with the camera, drives back and picks it
-    // again: it slips again (same weak grip), twice, and the attempts run out.
+    // again: at the plan's own force (recovery_grip 1) it slips again, twice, and the
+    // attempts run out.
     let (robot, s, t) = world();
     let c = Controllers::Scripted(SkillParams {
         grip_force: 7.0,
@@ -153,6 +154,7 @@ fn a_cube_lost_from_the_gripper_is_fetched_from_the_table_it_fell_on() {
     });
     let opts = with_perception(ExecuteOptions::default().runs(1).seed(0))
         .recover(Recovery::Retry(2))
+        .recovery_grip(1.0)
         .keep_records(true);
     let fail_transport = FailFirst::new(ActionKind::Transport, u32::MAX);
     let r = execute(&robot, &s, &t, &c, &fail_transport, &opts, &|| {}).unwrap();
@@ -275,10 +277,11 @@ fn without_recovery_nothing_changes() {
 
 #[test]
 fn a_cube_dropped_on_the_floor_is_picked_up_with_the_torso_lowered() {
-    // Weak grip (7 N), execution 3 of seed 0: the cube slips out during the transport onto
-    // TableA, is fetched from there, drops to the floor on the second transport, and is
-    // picked up from the floor (the plan's pick with the torso down); the weak grip loses it
-    // again on the third transport and the attempts run out.
+    // Weak grip (7 N, the plan's own force: recovery_grip 1), execution 3 of seed 0: the cube
+    // slips out during the transport onto TableA, is fetched from there, drops to the floor
+    // on the second transport, and is picked up from the floor (the plan's pick with the
+    // torso down); the weak grip loses it again on the third transport and the attempts run
+    // out.
     let (robot, s, t) = world();
     let c = Controllers::Scripted(SkillParams {
         grip_force: 7.0,
@@ -286,6 +289,7 @@ fn a_cube_dropped_on_the_floor_is_picked_up_with_the_torso_lowered() {
     });
     let opts = with_perception(ExecuteOptions::default().runs(4).seed(0))
         .recover(Recovery::Retry(2))
+        .recovery_grip(1.0)
         .keep_records(true);
     let fail_transport = FailFirst::new(ActionKind::Transport, u32::MAX);
     let r = execute(&robot, &s, &t, &c, &fail_transport, &opts, &|| {}).unwrap();
@@ -345,4 +349,64 @@ fn a_cube_dropped_on_the_floor_is_picked_up_with_the_torso_lowered() {
     assert!(low < 0.02, "torso lowest {low}");
     let end = rec.states[floor.end_step - 1][torso];
     assert!(end > 0.28, "torso raised back: {end}");
+}
+
+/// One execution with a scripted grip of `force` N, the first transport check failing.
+fn fetched(force: f64, seed: u64) -> planguard_plan::executor::ExecutionReport {
+    let (robot, s, t) = world();
+    let c = Controllers::Scripted(SkillParams {
+        grip_force: force,
+        ..Default::default()
+    });
+    let opts =
+        with_perception(ExecuteOptions::default().runs(1).seed(seed)).recover(Recovery::Retry(2));
+    execute(
+        &robot,
+        &s,
+        &t,
+        &c,
+        &FailFirst::new(ActionKind::Transport, 1),
+        &opts,
+        &|| {},
+    )
+    .unwrap()
+}
+
+#[test]
+fn a_fetched_cube_is_carried_and_placed_and_the_task_completes() {
+    // Dropped on the floor during the transport (6 N grip, seed 6): picked up from the floor
+    // with the torso down and the default doubled grip, carried and placed.
+    let r = fetched(6.0, 6);
+    assert_eq!(
+        summary(&r),
+        [
+            "move#0:ok",
+            "pick#0:ok",
+            "transport#0:dropped",
+            "recover_move#1:ok",
+            "recover_floor_pick#1:ok",
+            "transport#1:ok",
+            "place#0:ok"
+        ]
+    );
+    assert!(r.traces[0].task_completed);
+    assert_eq!(r.traces[0].stop, StopReason::Completed);
+    assert_eq!(r.traces[0].successful_retries, 1);
+    // Slipped out while lifting (8 N, seed 4), missed by the pick's check, seen lying on
+    // TableA after the transport: fetched from there. The failed pick is stood in for by the
+    // recovery pick, so the task counts as completed.
+    let r = fetched(8.0, 4);
+    assert_eq!(
+        summary(&r),
+        [
+            "move#0:ok",
+            "pick#0:slipped",
+            "transport#0:not_held",
+            "recover_move#1:ok",
+            "recover_pick#1:ok",
+            "transport#1:ok",
+            "place#0:ok"
+        ]
+    );
+    assert!(r.traces[0].task_completed);
 }
