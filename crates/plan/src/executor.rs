@@ -162,9 +162,8 @@ pub struct ExecuteOptions {
     #[serde(default)]
     pub online_kinds: Option<Vec<ActionKind>>,
     /// Recovery: once a cube lost from the hand has been found and is fetched, every later
-    /// pick and transport of the execution closes the gripper with this factor on its
-    /// controller's force (at most 60 N; a place keeps its own force, it lets go anyway), the
-    /// one change recovery makes to the plan's controllers: a cube that
+    /// action of the execution closes the gripper with this factor on its controller's force
+    /// (at most 60 N), the one change recovery makes to the plan's controllers: a cube that
     /// slipped out once slips again at the same force (measured in docs/plan.md: with 1, 0 of
     /// 23 SeR recovery attempts succeeded). Default 2; 1 keeps the plan's own force. Without
     /// recovery it has no effect.

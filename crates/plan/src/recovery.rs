@@ -163,10 +163,10 @@ impl ActionController for GripBoost {
 }
 
 /// The plan's controller factory, with floor picks ([`FLOOR_PICK`]) wrapped in
-/// [`TorsoShift`], and every pick and transport made once `grip` holds a factor other than 1
-/// (set by the executor when a lost cube is fetched) wrapped in [`GripBoost`] (a place keeps
-/// the plan's force: it lets go anyway); otherwise every action gets the plan's controller
-/// untouched.
+/// [`TorsoShift`], and every controller made once `grip` holds a factor other than 1 (set by
+/// the executor when a lost cube is fetched) wrapped in [`GripBoost`] (a place too: closing
+/// with the plan's weaker force while lowering the cube loses it again); otherwise every
+/// action gets the plan's controller untouched.
 pub(crate) struct RecoveryFactory {
     /// The plan's factory.
     pub inner: Box<dyn ControllerFactory>,
@@ -186,7 +186,7 @@ impl ControllerFactory for RecoveryFactory {
             c = Box::new(TorsoShift::new(c));
         }
         let k = self.grip.get();
-        if k != 1.0 && matches!(targets.kind, ActionKind::Pick | ActionKind::Transport) {
+        if k != 1.0 {
             c = Box::new(GripBoost(c, k));
         }
         c

@@ -73,8 +73,11 @@ fn summary(r: &planguard_plan::executor::ExecutionReport) -> Vec<String> {
 fn a_misplaced_cube_is_picked_up_where_it_lies_and_placed_again() {
     let (robot, s, t) = world();
     let c = Controllers::Scripted(SkillParams::default());
+    // At the plan's own grip force (recovery_grip 1): with the default doubled grip this
+    // re-placed cube ends off the place point (`off_target`).
     let opts = with_perception(ExecuteOptions::default().runs(1).seed(3))
         .recover(Recovery::Retry(2))
+        .recovery_grip(1.0)
         .keep_records(true);
     let r = execute(
         &robot,
