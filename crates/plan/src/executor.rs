@@ -161,9 +161,9 @@ pub struct ExecuteOptions {
     /// Monitor only these kinds online (`None`: every kind the checker monitors).
     #[serde(default)]
     pub online_kinds: Option<Vec<ActionKind>>,
-    /// Recovery: once a cube lost from the hand has been found and is fetched, every later
-    /// action of the execution closes the gripper with this factor on its controller's force
-    /// (at most 60 N), the one change recovery makes to the plan's controllers: a cube that
+    /// Recovery: once a pick is re-attempted or a lost cube is fetched, every later action of
+    /// the execution closes the gripper with this factor on its controller's force (at most
+    /// 60 N), the one change recovery makes to the plan's controllers: a cube that
     /// slipped out once slips again at the same force (measured in docs/plan.md: with 1, 0 of
     /// 23 SeR recovery attempts succeeded). Default 2; 1 keeps the plan's own force. Without
     /// recovery it has no effect.
@@ -886,6 +886,10 @@ impl PlanObserver<'_> {
         }
         let next = attempt + 1;
         if matches!(target.kind, ActionKind::Move | ActionKind::Pick) {
+            if target.kind == ActionKind::Pick {
+                // The cube slipped or was missed: the next grasps squeeze harder.
+                self.grip.set(self.opts.recovery_grip);
+            }
             self.attempts.insert(outcome.index, next);
             self.retries += 1;
             note(
