@@ -200,8 +200,14 @@ states; on \"failure\" the execution stops. The supervisor's truth is recorded b
 verdict (never used to decide). Counts use the paper's meanings: TP = success judged success,
 TN = failure correctly detected, FP = false alarm, FN = missed failure; accuracy = (TP+TN)/cnt;
 #ES = executions with every action succeeded and judged so; #EF = executions stopped by a TN.
---recover retry:N re-attempts a failed move or pick up to N times (transport and place are not
-recoverable yet) and reports task completion with and without recovery. --monitor online[:S]
+--recover retry:N re-attempts a failed action up to N times: a move or pick starts again from
+where the robot is; after a failed transport or place the robot finds the cube with its sensors
+(still in the hand: the action runs again; at rest on a table or on the floor, seen by the head
+camera: fetched with the plan's own move and pick, from the floor with the torso lowered, then
+the action again). After a re-attempted pick or a fetch the gripper squeezes twice as hard. A
+cube not perceived or out of reach stops the execution with the reason; a plan without object
+perception cannot find a lost cube (cannot_recover). Reports task completion with and without
+recovery (docs/plan.md). --monitor online[:S]
 also judges the last seconds of states every S seconds (default 0.1) during each action
 (--confirm N consecutive failing checks raise an alarm, default 3), with
 the plan's online monitors (trained by `planguard learn` on healthy vs physically failed

@@ -20,7 +20,7 @@ pub use collect::{collect, CollectConfig, CollectError, CollectReport};
 pub use controllers::{ControllersError, LearnedControllers, LearnedFactory};
 pub use executor::{
     execute, ActionChecker, Controllers, DetectorSet, ExecuteOptions, ExecutionReport, Monitor,
-    Recovery,
+    Recovery, RecoveryDecision, RecoveryNote, StopReason,
 };
 pub use learn::{learn, DetectorView, FineTuneSettings, LearnConfig, LearnReport};
 pub use teleop::{demo_attempt_seed, record_demos, DemoConfig, TeleopFactory};

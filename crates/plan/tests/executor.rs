@@ -117,7 +117,8 @@ fn a_failure_verdict_stops_the_execution_and_retry_reattempts() {
     assert_eq!(tr.retries, 2);
     assert_eq!(tr.stop, StopReason::RetriesExhausted);
 
-    // A failed transport is not retried: the trace says it cannot recover.
+    // A failed transport with the cube gone cannot be fetched without object perception (this
+    // world has none): the trace says it cannot recover.
     let r = execute(
         &robot,
         &s,
