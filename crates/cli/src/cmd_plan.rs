@@ -206,8 +206,8 @@ where the robot is; after a failed transport or place the robot finds the cube w
 camera: fetched with the plan's own move and pick, from the floor with the torso lowered, then
 the action again). After a re-attempted pick or a fetch the gripper squeezes twice as hard. A
 cube not perceived or out of reach stops the execution with the reason; a plan without object
-perception cannot find a lost cube (cannot_recover). Reports task completion with and without
-recovery (docs/plan.md). --monitor online[:S]
+perception still finds it (the head camera is read outside the plan's state). Reports task
+completion with and without recovery (docs/plan.md). --monitor online[:S]
 also judges the last seconds of states every S seconds (default 0.1) during each action
 (--confirm N consecutive failing checks raise an alarm, default 3), with
 the plan's online monitors (trained by `planguard learn` on healthy vs physically failed

@@ -40,8 +40,8 @@ use planguard_eval::{ConfusionCounts, ErrorCount, IntervalPostcondition, Judgeme
 use planguard_nn::{resample, stage_window, Detector, Sequence, Stage, Verdict, Window};
 use planguard_sim::{
     episode_seed, run_draw_observed, ActionKind, ActionOutcome, ActionTargets, AfterAction,
-    ControllerFactory, EpisodeConfig, EpisodeDraw, EpisodeObserver, EpisodeRecord, RobotModel,
-    Scenario, ScriptedFactory, SkillParams, StepDecision, StepView, Task,
+    ControllerFactory, EpisodeConfig, EpisodeDraw, EpisodeObserver, EpisodeRecord, FeatureLayout,
+    RobotModel, Scenario, ScriptedFactory, SkillParams, StepDecision, StepView, Task,
 };
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -778,6 +778,9 @@ struct PlanObserver<'a> {
     /// The grip-force factor the factory applies from now on.
     grip: std::rc::Rc<std::cell::Cell<f64>>,
     notes: Vec<RecoveryNote>,
+    /// The head camera's cube estimate at every recorded step, when recovery reads the camera
+    /// outside the plan's state (a plan without the object_perception group).
+    camera: Option<Vec<[f64; 5]>>,
     control_hz: f64,
     checks: Vec<CheckRecord>,
     attempts: BTreeMap<usize, u32>,
@@ -900,14 +903,8 @@ impl PlanObserver<'_> {
             );
             return AfterAction::Retry;
         }
-        let plan = plan_recovery(
-            &target,
-            action_states(outcome, record),
-            &record.feature_names,
-            self.draw,
-            self.robot,
-            self.skills,
-        );
+        let (rows, names) = self.recovery_view(outcome, record);
+        let plan = plan_recovery(&target, &rows, &names, self.draw, self.robot, self.skills);
         self.queue.clear();
         match plan {
             RecoveryPlan::Again => {
@@ -958,6 +955,11 @@ impl PlanObserver<'_> {
 
 impl EpisodeObserver for PlanObserver<'_> {
     fn on_step(&mut self, view: &StepView) -> StepDecision {
+        if let Some(c) = &mut self.camera {
+            // One entry per recorded step (`view.step` is the step's index in the record).
+            c.resize(view.step, [0.0; 5]);
+            c.push(view.observation.perception.unwrap_or([0.0; 5]));
+        }
         if self.error.is_some() {
             return StepDecision::StopEpisode;
         }
@@ -1067,11 +1069,8 @@ impl EpisodeObserver for PlanObserver<'_> {
             }
             // Closer to the cube after a recovery move: the camera's estimate is refreshed.
             let mut rest: Vec<ActionTargets> = self.queue.iter().cloned().collect();
-            refresh_pick(
-                &mut rest,
-                action_states(outcome, record),
-                &record.feature_names,
-            );
+            let (rows, names) = self.recovery_view(outcome, record);
+            refresh_pick(&mut rest, &rows, &names);
             self.queue = rest.iter().cloned().collect();
             return AfterAction::Recover(rest);
         }
@@ -1082,6 +1081,36 @@ impl EpisodeObserver for PlanObserver<'_> {
             }
             Recovery::Retry(n) => self.recover(outcome, record, attempt, n, is_recovery),
         }
+    }
+}
+
+impl PlanObserver<'_> {
+    /// The action's sensor rows and feature names as recovery reads them: the recorded states,
+    /// plus the head camera's estimate when it was read outside the state.
+    fn recovery_view(
+        &self,
+        outcome: &ActionOutcome,
+        record: &EpisodeRecord,
+    ) -> (Vec<Vec<f64>>, Vec<String>) {
+        let rows = action_states(outcome, record);
+        let Some(cam) = &self.camera else {
+            return (rows.to_vec(), record.feature_names.clone());
+        };
+        let end = outcome.end_step.min(record.states.len());
+        let start = end - rows.len();
+        let rows = rows
+            .iter()
+            .enumerate()
+            .map(|(k, r)| {
+                let mut r = r.clone();
+                r.extend_from_slice(&cam.get(start + k).copied().unwrap_or([0.0; 5]));
+                r
+            })
+            .collect();
+        let mut names = record.feature_names.clone();
+        let all = FeatureLayout::new(true).names();
+        names.extend(all[FeatureLayout::new(false).len()..].iter().cloned());
+        (rows, names)
     }
 }
 
@@ -1127,6 +1156,7 @@ fn execute_one(
         recovery_starts: Vec::new(),
         grip,
         notes: Vec::new(),
+        camera: (cfg.world.head_camera && !cfg.world.object_perception).then(Vec::new),
         control_hz: cfg.world.control_hz,
         checks: Vec::new(),
         attempts: BTreeMap::new(),
@@ -1218,6 +1248,13 @@ pub fn execute(
     let mut cfg = options.episode.clone();
     cfg.stop_on_failure = false;
     cfg.record_steps = true;
+    // Recovery looks for a lost cube with the head camera even when the plan's state has no
+    // object perception (the camera is there; the detectors just do not read it). Its own
+    // noise stream leaves every other sensor, and so every execution without a failure,
+    // exactly as without recovery.
+    if options.recover != Recovery::None && !cfg.world.object_perception {
+        cfg.world.head_camera = true;
+    }
     let results: Vec<Result<One>> = (0..options.runs)
         .into_par_iter()
         .map(|run| {

@@ -211,14 +211,17 @@ fn a_cube_lost_from_the_gripper_is_fetched_from_the_table_it_fell_on() {
     }
 }
 
+/// A plan whose state has no object perception (the paper's features) still finds a lost cube:
+/// recovery reads the head camera outside the state. Before, it stopped as `cannot_recover`.
 #[test]
-fn without_object_perception_a_lost_cube_cannot_be_recovered() {
+fn regression_without_object_perception_a_lost_cube_could_not_be_recovered() {
     let (robot, s, t) = world();
     let c = Controllers::Scripted(SkillParams::default());
     let opts = ExecuteOptions::default()
         .runs(1)
         .seed(3)
         .recover(Recovery::Retry(2));
+    assert!(!opts.episode.world.object_perception);
     let r = execute(
         &robot,
         &s,
@@ -230,15 +233,26 @@ fn without_object_perception_a_lost_cube_cannot_be_recovered() {
     )
     .unwrap();
     let tr = &r.traces[0];
-    assert_eq!(tr.checks.len(), 4, "{:?}", summary(&r));
-    assert_eq!(tr.stop, StopReason::CannotRecover);
-    assert_eq!(tr.retries, 0);
-    assert_eq!(r.recovery[0][0].decision, RecoveryDecision::CannotRecover);
+    let s = summary(&r);
+    assert_eq!(
+        s,
+        [
+            "move#0:ok",
+            "pick#0:ok",
+            "transport#0:ok",
+            "place#0:ok",
+            "recover_pick#1:ok",
+            "place#1:ok"
+        ],
+        "the placed cube is picked up again where the camera sees it and placed again"
+    );
+    assert_eq!(r.recovery[0][0].decision, RecoveryDecision::Fetch);
     assert!(
-        r.recovery[0][0].detail.contains("object perception"),
+        r.recovery[0][0].detail.contains("seen at rest"),
         "{:?}",
         r.recovery
     );
+    assert_eq!(tr.stop, StopReason::Completed);
 }
 
 #[test]

@@ -43,6 +43,13 @@ pub struct WorldConfig {
     pub joint_gain: f64,
     /// Whether the observation includes the `object_perception` group.
     pub object_perception: bool,
+    /// Whether the head camera is read even without the `object_perception` group: the
+    /// observation then carries its cube estimate (`Observation::perception`), which stays out
+    /// of the state vector. A failure-aware plan's executor turns it on to look for a lost cube
+    /// during recovery. Its noise comes from a stream of its own, so the other sensors read
+    /// exactly as with it off. Off by default (and then not serialised).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub head_camera: bool,
 }
 
 impl Default for WorldConfig {
@@ -59,6 +66,7 @@ impl Default for WorldConfig {
             joint_accel: 6.0,
             joint_gain: 12.0,
             object_perception: false,
+            head_camera: false,
         }
     }
 }
@@ -278,6 +286,8 @@ pub struct World {
     floor: ColliderHandle,
     obstacles: Vec<Obstacle>,
     noise: Rng,
+    /// The head camera's own noise when it is read outside the state (`head_camera`).
+    camera_noise: Rng,
     // Base state.
     base: Pose2,
     wheel: [f64; 2],
@@ -520,6 +530,7 @@ impl World {
         let layout = FeatureLayout::new(cfg.object_perception);
         let n_cubes = cubes.len();
         let noise = Rng::new(derive_seed(draw.seed, "sensor-noise"));
+        let camera_noise = Rng::new(derive_seed(draw.seed, "head-camera-noise"));
         let mut w = World {
             model,
             cfg,
@@ -535,6 +546,7 @@ impl World {
             floor,
             obstacles,
             noise,
+            camera_noise,
             base,
             wheel: [0.0; 2],
             actual_twist: [0.0; 2],
@@ -1030,6 +1042,13 @@ impl World {
         ];
         let perception = if self.cfg.object_perception {
             Some(self.perceive())
+        } else if self.cfg.head_camera {
+            // The same camera model on its own noise stream: the main stream (every other
+            // sensor) draws exactly what it draws with the camera off.
+            std::mem::swap(&mut self.noise, &mut self.camera_noise);
+            let p = self.perceive();
+            std::mem::swap(&mut self.noise, &mut self.camera_noise);
+            Some(p)
         } else {
             None
         };

@@ -212,6 +212,51 @@ fn observation_matches_layout_and_perception_is_optional() {
     assert!((p[0] - 1.88).abs() < 0.2, "perceived x {}", p[0]);
 }
 
+/// The head camera read outside the state (recovery's lookup): the observation carries the
+/// cube estimate, the state vector and every other sensor read exactly as with it off.
+#[test]
+fn head_camera_outside_the_state_changes_no_other_sensor() {
+    let (s, t, m) = setup();
+    let draw = s.draw(3);
+    let cfg = EpisodeConfig::default();
+    let mut cam = cfg.clone();
+    cam.world.head_camera = true;
+    let mut states = Vec::new();
+    let mut seen = 0;
+    for c in [&cfg, &cam] {
+        let mut f = ScriptedFactory::new(
+            m.clone(),
+            c.skills.clone(),
+            0.0,
+            draw.seed,
+            c.world.control_dt(),
+        );
+        let mut perceptions = 0;
+        let mut hook = |v: &StepView| {
+            if v.observation.perception.is_some() {
+                perceptions += 1;
+            }
+            StepDecision::Continue
+        };
+        let rec = run_draw(&m, draw.clone(), &t, c, &mut f, Some(&mut hook)).unwrap();
+        assert_eq!(
+            rec.feature_names.len(),
+            40,
+            "the camera stays out of the state"
+        );
+        states.push(rec.states);
+        seen = perceptions;
+    }
+    assert_eq!(
+        states[0], states[1],
+        "no sensor reads differently with the camera on"
+    );
+    assert!(seen > 100, "the camera was read: {seen} steps");
+    // Serialised settings are unchanged while the camera is off.
+    let json = serde_json::to_string(&cfg.world).unwrap();
+    assert!(!json.contains("head_camera"), "{json}");
+}
+
 #[test]
 fn regression_transport_route_drove_through_table_a() {
     let (s, _, m) = setup();
