@@ -24,6 +24,12 @@ use crate::error::{ExperimentError, Result};
 /// often as the paper's), and a failed demonstration is redone (`demo_redos`).
 pub const PIPELINE_REVISION: u32 = 9;
 
+/// The version of recovery's behaviour, in the keys of the rows that recover only (so a change
+/// to recovery reruns those rows, not the whole pipeline). History: absent = session 3's first
+/// recovery of transports and places (a plan without object perception could not find a lost
+/// cube); 2 = the head camera is read outside the plan's state during recovery.
+pub const RECOVERY_REVISION: u32 = 2;
+
 /// The code version that every cache key holds: `{"crate_version": .., "pipeline_revision": ..}`.
 pub(crate) fn code_version() -> serde_json::Value {
     serde_json::json!({

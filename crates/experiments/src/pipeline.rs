@@ -105,10 +105,14 @@ impl Ctx<'_> {
     ) -> Result<RowResult> {
         let t0 = Instant::now();
         let path = self.out.join("rows").join(format!("{id}.json"));
-        let key = serde_json::json!({
+        let mut key = serde_json::json!({
             "upstream": self.key, "row": id, "scenario": scenario.0, "task": task,
             "options": opts, "maps": maps,
         });
+        if opts.recover != Recovery::None {
+            // Recovery's behaviour changes without a change to the rows that do not recover.
+            key["recovery_revision"] = serde_json::json!(cache::RECOVERY_REVISION);
+        }
         let name = format!("run {id}");
         if let Some(r) = cache::load::<RowResult>(&path, &key)? {
             // A row whose map files were deleted is run again (its maps need its records).
