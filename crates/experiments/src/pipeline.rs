@@ -805,23 +805,24 @@ fn run(
     }
 
     // 8. Beyond the paper: recovery and online monitoring.
+    // The beyond-the-paper rows are judged by the paper's detectors and by Ours+ (when run).
+    let mut judges: Vec<(String, String, &dyn ActionChecker)> = vec![(
+        format!("Ours ({main_n})"),
+        format!("ours-{main_n}"),
+        main_plan.detectors(),
+    )];
+    if let Some(p) = &plus_plan {
+        judges.push((
+            format!("Ours+ ({main_n})"),
+            format!("ours-plus-{main_n}"),
+            p.detectors(),
+        ));
+    }
     // Both the paper's detectors and Ours+ (when run): recovery can only follow a failure the
     // detectors see, and SeR's slips are seen mostly by Ours+.
     if let Some(n) = cfg.recovery_retries {
         let rec = Recovery::Retry(n);
-        let mut judges: Vec<(String, String, &dyn ActionChecker)> = vec![(
-            format!("Ours ({main_n})"),
-            format!("ours-{main_n}"),
-            main_plan.detectors(),
-        )];
-        if let Some(p) = &plus_plan {
-            judges.push((
-                format!("Ours+ ({main_n})"),
-                format!("ours-plus-{main_n}"),
-                p.detectors(),
-            ));
-        }
-        for (approach, id, checker) in judges {
+        for (approach, id, checker) in judges.iter().cloned() {
             for (req, scen, seed) in [
                 (RequestType::SeR, &ser, seeds.ser),
                 (RequestType::VeR, &ver, seeds.ver),
@@ -856,19 +857,7 @@ fn run(
     // does not false-alarm on a transport path the random executions never drove). The
     // probability traces come from the last row (Ours+ when run).
     if let Some(period_s) = cfg.monitor_period_s {
-        let mut judges: Vec<(String, String, &dyn ActionChecker)> = vec![(
-            format!("Ours ({main_n})"),
-            format!("ours-{main_n}"),
-            main_plan.detectors(),
-        )];
-        if let Some(p) = &plus_plan {
-            judges.push((
-                format!("Ours+ ({main_n})"),
-                format!("ours-plus-{main_n}"),
-                p.detectors(),
-            ));
-        }
-        for (approach, id, checker) in judges {
+        for (approach, id, checker) in judges.iter().cloned() {
             let r = cx.row(
                 &format!("monitor-online-{id}-ser"),
                 &ser,
