@@ -589,6 +589,19 @@ pub fn run_run(a: RunArgs) -> anyhow::Result<()> {
             a1.recovery_attempts,
             a1.successful_recoveries
         );
+        // What recovery decided, over all executions (docs/plan.md).
+        let mut tally: std::collections::BTreeMap<String, usize> = Default::default();
+        for n in a1.recovery.iter().flatten() {
+            let name = serde_json::to_value(n.decision)
+                .ok()
+                .and_then(|v| v.as_str().map(str::to_string))
+                .unwrap_or_else(|| format!("{:?}", n.decision));
+            *tally.entry(name).or_default() += 1;
+        }
+        if !tally.is_empty() {
+            let parts: Vec<String> = tally.iter().map(|(k, v)| format!("{k} {v}")).collect();
+            println!("recovery decisions: {}", parts.join(", "));
+        }
     }
     Ok(())
 }
