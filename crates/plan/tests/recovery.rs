@@ -54,9 +54,9 @@ fn with_perception(opts: ExecuteOptions) -> ExecuteOptions {
     o
 }
 
-fn summary(r: &planguard_plan::executor::ExecutionReport) -> Vec<String> {
-    r.traces[0]
-        .checks
+/// `action#attempt:truth` of every check of a trace.
+fn checks_summary(tr: &planguard_plan::executor::ExecutionTrace) -> Vec<String> {
+    tr.checks
         .iter()
         .map(|c| {
             format!(
@@ -67,6 +67,28 @@ fn summary(r: &planguard_plan::executor::ExecutionReport) -> Vec<String> {
             )
         })
         .collect()
+}
+
+/// [`checks_summary`] of the first execution.
+fn summary(r: &planguard_plan::executor::ExecutionReport) -> Vec<String> {
+    checks_summary(&r.traces[0])
+}
+
+/// `runs` executions (seed 0) with a weak scripted grip (7 N) kept at the plan's own force
+/// (recovery_grip 1), object perception on, records kept, and every transport check failing:
+/// the cube slips out by physics and recovery goes after it until the attempts run out.
+fn weak_grip_lost_cube(runs: usize) -> planguard_plan::executor::ExecutionReport {
+    let (robot, s, t) = world();
+    let c = Controllers::Scripted(SkillParams {
+        grip_force: 7.0,
+        ..Default::default()
+    });
+    let opts = with_perception(ExecuteOptions::default().runs(runs).seed(0))
+        .recover(Recovery::Retry(2))
+        .recovery_grip(1.0)
+        .keep_records(true);
+    let fail_transport = FailFirst::new(ActionKind::Transport, u32::MAX);
+    execute(&robot, &s, &t, &c, &fail_transport, &opts, &|| {}).unwrap()
 }
 
 #[test]
@@ -150,17 +172,7 @@ fn a_cube_lost_from_the_gripper_is_fetched_from_the_table_it_fell_on() {
     // failure. Recovery finds the cube on TableA with the camera, drives back and picks it
     // again: at the plan's own force (recovery_grip 1) it slips again, twice, and the
     // attempts run out.
-    let (robot, s, t) = world();
-    let c = Controllers::Scripted(SkillParams {
-        grip_force: 7.0,
-        ..Default::default()
-    });
-    let opts = with_perception(ExecuteOptions::default().runs(1).seed(0))
-        .recover(Recovery::Retry(2))
-        .recovery_grip(1.0)
-        .keep_records(true);
-    let fail_transport = FailFirst::new(ActionKind::Transport, u32::MAX);
-    let r = execute(&robot, &s, &t, &c, &fail_transport, &opts, &|| {}).unwrap();
+    let r = weak_grip_lost_cube(1);
     let tr = &r.traces[0];
     let seen = summary(&r);
     assert_eq!(
@@ -299,30 +311,9 @@ fn a_cube_dropped_on_the_floor_is_picked_up_with_the_torso_lowered() {
     // on the second transport, and is picked up from the floor (the plan's pick with the
     // torso down); the weak grip loses it again on the third transport and the attempts run
     // out.
-    let (robot, s, t) = world();
-    let c = Controllers::Scripted(SkillParams {
-        grip_force: 7.0,
-        ..Default::default()
-    });
-    let opts = with_perception(ExecuteOptions::default().runs(4).seed(0))
-        .recover(Recovery::Retry(2))
-        .recovery_grip(1.0)
-        .keep_records(true);
-    let fail_transport = FailFirst::new(ActionKind::Transport, u32::MAX);
-    let r = execute(&robot, &s, &t, &c, &fail_transport, &opts, &|| {}).unwrap();
+    let r = weak_grip_lost_cube(4);
     let tr = &r.traces[3];
-    let seen: Vec<String> = tr
-        .checks
-        .iter()
-        .map(|c| {
-            format!(
-                "{}#{}:{}",
-                c.action,
-                c.attempt,
-                c.truth_reason.as_deref().unwrap_or("ok")
-            )
-        })
-        .collect();
+    let seen = checks_summary(tr);
     assert_eq!(
         seen,
         [
