@@ -1,20 +1,16 @@
 //! Plan bundles: round trip, integrity (checksums, partial bundles, versions, feature layout),
 //! composition of the 8-step plan (paper section 4.5) and the refusal of unknown kinds.
 
+mod common;
+use common::asset;
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use candle_core::DType;
 use planguard_nn::{init_params, DetectModel, DetectModelConfig, Detector, Normalizer, Rng};
 use planguard_plan::bundle::{FailureAwarePlan, PlanError, PlanProvenance, PLAN_FILE};
 use planguard_plan::executor::{end_window, Controllers};
 use planguard_sim::{ActionKind, FeatureLayout, Scenario, SkillParams, Task, WorldConfig};
-
-fn asset(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../assets")
-        .join(p)
-}
 
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("planguard-bundle-{}-{name}", std::process::id()));

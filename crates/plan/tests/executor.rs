@@ -1,7 +1,8 @@
 //! Executor semantics: verdicts beside the truth, stop on failure, retry, online alarms,
 //! determinism. Scripted controllers, two short executions each (a few seconds in release).
 
-use std::path::{Path, PathBuf};
+mod common;
+use common::world;
 
 use planguard_eval::Judgement;
 use planguard_nn::{Verdict, Window};
@@ -10,20 +11,7 @@ use planguard_plan::executor::{
     execute, ActionChecker, AlwaysSuccess, Controllers, ExecuteOptions, Monitor, Recovery,
     StopReason,
 };
-use planguard_sim::{ActionKind, RobotModel, Scenario, SkillParams, Task};
-
-fn asset(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../assets")
-        .join(p)
-}
-
-fn world() -> (RobotModel, Scenario, Task) {
-    let robot = RobotModel::load(asset("robots/fetch.urdf")).unwrap();
-    let s = Scenario::load(asset("scenarios/ser.toml")).unwrap();
-    let t = Task::load_for(asset("tasks/pick_place.toml"), &s).unwrap();
-    (robot, s, t)
-}
+use planguard_sim::{ActionKind, SkillParams};
 
 /// Says "failure" for the given kinds, "success" otherwise.
 struct FailOn(Vec<ActionKind>);

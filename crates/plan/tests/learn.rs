@@ -1,7 +1,8 @@
 //! The learning pipeline end to end on tiny data and tiny models: it writes a loadable plan,
 //! reports every stage, and a rerun reuses the cached stages with the same detectors.
 
-use std::path::{Path, PathBuf};
+mod common;
+use common::asset;
 
 use planguard_plan::bundle::FailureAwarePlan;
 use planguard_plan::collect::{collect, CollectConfig};
@@ -11,12 +12,6 @@ use planguard_plan::learn::{
 };
 use planguard_plan::teleop::{record_demos, DemoConfig};
 use planguard_sim::{ActionKind, RobotModel, Scenario, Task};
-
-fn asset(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../assets")
-        .join(p)
-}
 
 #[test]
 fn tiny_pipeline_writes_a_plan_and_resumes_from_the_cache() {

@@ -1,7 +1,8 @@
 //! Recovery of a dropped or misplaced cube (issue 6, item 4): real physics, scripted
 //! controllers, a checker that reports failure, one execution each (a few seconds in release).
 
-use std::path::{Path, PathBuf};
+mod common;
+use common::world;
 use std::sync::atomic::{AtomicU32, Ordering};
 
 use planguard_eval::Judgement;
@@ -11,20 +12,7 @@ use planguard_plan::executor::{
     execute, ActionChecker, AlwaysSuccess, Controllers, ExecuteOptions, Recovery, RecoveryDecision,
     StopReason,
 };
-use planguard_sim::{ActionKind, RobotModel, Scenario, SkillParams, Task};
-
-fn asset(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../assets")
-        .join(p)
-}
-
-fn world() -> (RobotModel, Scenario, Task) {
-    let robot = RobotModel::load(asset("robots/fetch.urdf")).unwrap();
-    let s = Scenario::load(asset("scenarios/ser.toml")).unwrap();
-    let t = Task::load_for(asset("tasks/pick_place.toml"), &s).unwrap();
-    (robot, s, t)
-}
+use planguard_sim::{ActionKind, SkillParams};
 
 /// Says "failure" for the first `n` checks of `kind`, "success" otherwise.
 struct FailFirst(ActionKind, u32, AtomicU32);
