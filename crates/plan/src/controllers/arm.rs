@@ -4,7 +4,7 @@
 use super::base::{base_poses, dmp_err, learned_grip_force};
 use super::error::{ControllersError, Result};
 use super::fragments::ActionFragment;
-use super::model::{fit_dmp, ControllersConfig};
+use super::model::{checked_columns, fit_dmp, ControllersConfig};
 use planguard_dmp::{wrap_angle, Dmp, DmpConfig, DmpRunner, RolloutSpec, Trajectory};
 use planguard_sim::{
     ActionController, ActionTargets, ControlOutput, GripperCommand, Iso3, Mat3, Observation,
@@ -272,13 +272,7 @@ impl ArmModel {
         }
         let mut acc: Vec<PhaseAcc> = Vec::new();
         for &f in &kept {
-            let bcols = f.columns(&cfg.base_features)?;
-            let acols = f.columns(&cfg.arm_features)?;
-            let fcols = f.columns(&cfg.finger_features)?;
-            let mut used = bcols.clone();
-            used.extend(&acols);
-            used.extend(&fcols);
-            f.check(&used, 6)?;
+            let (bcols, acols, fcols) = checked_columns(f, cfg, 6)?;
             let poses = base_poses(f, &bcols);
             let n = poses.len();
             // The base stands still during an arm action: average its localisation.

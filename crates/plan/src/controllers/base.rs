@@ -3,7 +3,7 @@
 
 use super::error::{ControllersError, Result};
 use super::fragments::ActionFragment;
-use super::model::{fit_dmp, ControllersConfig};
+use super::model::{checked_columns, fit_dmp, ControllersConfig};
 use planguard_dmp::{
     nearest_equivalent_angle, pose_from_frame, pose_to_frame, unwrap_angles, velocity_from_frame,
     wrap_angle, Dmp, DmpConfig, DmpRunner, RolloutSpec, Trajectory, UnicycleTracker,
@@ -276,13 +276,7 @@ struct RouteCut {
 /// Cuts a fragment's route at its closest approach to each doorway waypoint (in order), then
 /// at the approach split (only after a doorway) and its end.
 fn cut_route(action: &str, f: &ActionFragment, cfg: &ControllersConfig) -> Result<RouteCut> {
-    let bcols = f.columns(&cfg.base_features)?;
-    let acols = f.columns(&cfg.arm_features)?;
-    let fcols = f.columns(&cfg.finger_features)?;
-    let mut used = bcols.clone();
-    used.extend(&acols);
-    used.extend(&fcols);
-    f.check(&used, 3)?;
+    let (bcols, _, _) = checked_columns(f, cfg, 3)?;
     let poses = base_poses(f, &bcols);
     let n = poses.len();
     let end = poses[n - 1];

@@ -203,6 +203,23 @@ impl ControllersConfig {
     }
 }
 
+/// The fragment's base, arm and finger columns (`cfg`'s feature names), after checking the
+/// fragment's shape and that those columns are finite with at least `min_rows` rows.
+pub(crate) fn checked_columns(
+    f: &ActionFragment,
+    cfg: &ControllersConfig,
+    min_rows: usize,
+) -> Result<(Vec<usize>, Vec<usize>, Vec<usize>)> {
+    let bcols = f.columns(&cfg.base_features)?;
+    let acols = f.columns(&cfg.arm_features)?;
+    let fcols = f.columns(&cfg.finger_features)?;
+    let mut used = bcols.clone();
+    used.extend(&acols);
+    used.extend(&fcols);
+    f.check(&used, min_rows)?;
+    Ok((bcols, acols, fcols))
+}
+
 /// Fits one DMP, mapping errors to the action and part.
 pub(crate) fn fit_dmp(
     action: &str,
