@@ -107,9 +107,14 @@ pub struct DemoArgs {
     #[arg(long)]
     object_perception: bool,
     /// Redo a failed demo up to this many times, each with a fresh draw of physics and
-    /// operator (0: keep every demo as it came out).
+    /// operator (0: keep every demo as it came out). The failed attempts stay in the dataset,
+    /// labelled failure with the action that failed, before the attempt that ended the demo.
     #[arg(long, default_value_t = 0)]
     redo_failed: u32,
+    /// With --redo-failed: keep only the attempt that ended each demo (an ablation; the paper's
+    /// fine-tuning then never sees a failed end).
+    #[arg(long)]
+    drop_failed_attempts: bool,
     /// Print the report as JSON.
     #[arg(long)]
     json: bool,
@@ -262,6 +267,9 @@ pub fn run_demo(a: DemoArgs) -> anyhow::Result<()> {
         task,
         robot: model,
     } = a.world.load()?;
+    if a.drop_failed_attempts && a.redo_failed == 0 {
+        anyhow::bail!("--drop-failed-attempts needs --redo-failed N (N >= 1): without redos every demo is kept as it came out");
+    }
     let mut episode = EpisodeConfig::default();
     episode.world.object_perception = a.object_perception;
     let cfg = DemoConfig {
@@ -272,6 +280,7 @@ pub fn run_demo(a: DemoArgs) -> anyhow::Result<()> {
         scenario_file: Some(a.world.scenario.clone()),
         task_file: Some(a.world.task.clone()),
         redo_failed: a.redo_failed,
+        drop_failed_attempts: a.drop_failed_attempts,
     };
     let pb = episode_bar(0, "demo");
     let t0 = Instant::now();

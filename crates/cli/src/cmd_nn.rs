@@ -231,6 +231,10 @@ struct DetectorArgs {
     /// Decision threshold on the success probability.
     #[arg(long, default_value_t = 0.5)]
     threshold: f64,
+    /// Keep the last step's weights instead of the step with the best held-out balanced
+    /// accuracy (the held-out demos choose; without any, the last step is kept anyway).
+    #[arg(long)]
+    last_step: bool,
     /// Extra random crops per stage of the training demos.
     #[arg(long, default_value_t = 4)]
     crops: usize,
@@ -609,6 +613,7 @@ fn train_detector(a: DetectorArgs) -> anyhow::Result<()> {
         steps: a.steps,
         lr: a.lr.unwrap_or(meta.maml.inner_lr),
         threshold: a.threshold,
+        keep_best: !a.last_step,
     };
     let mut curves = serde_json::Map::new();
     for &act in &wanted {

@@ -63,9 +63,18 @@ pub struct LearnArgs {
     /// Cache folder of the stages (default: OUT.cache).
     #[arg(long)]
     cache: Option<PathBuf>,
-    /// Use the first N demos (the rest, if any, score the fine-tuning).
+    /// Learn from the first N successful demos and the failed attempts recorded on the way to
+    /// them (default: all); the demos after them, if any, score the fine-tuning.
     #[arg(long)]
     demos_used: Option<usize>,
+    /// Drop the failed demos from the ones learned from (an ablation: the detectors then never
+    /// see a failed end).
+    #[arg(long)]
+    successful_demos_only: bool,
+    /// Keep each detector's last fine-tuning step instead of the step with the best
+    /// balanced accuracy on the held-out demos (the demos after --demos-used).
+    #[arg(long)]
+    last_step: bool,
     /// Seed of every stage.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -273,6 +282,7 @@ pub fn run_learn(a: LearnArgs) -> anyhow::Result<()> {
     cfg.action_model = a.action_model;
     cfg.detect_model = a.detect_model;
     cfg.demos_used = a.demos_used;
+    cfg.successful_demos_only = a.successful_demos_only;
     cfg.seed = a.seed;
     cfg.action = ActionModelSettings {
         epochs: a.epochs,
@@ -296,6 +306,7 @@ pub fn run_learn(a: LearnArgs) -> anyhow::Result<()> {
         calibrate: a.calibrate,
         augment: a.augment,
         lr: a.fine_tune_lr,
+        keep_best: !a.last_step,
     };
     if a.scripted_controllers {
         cfg.controllers = ControllerChoice::Scripted;

@@ -182,6 +182,12 @@ impl DatasetWriter {
         self.lock().metas.contains_key(&index)
     }
 
+    /// The metadata of episode `index`, if it is written: what a resumed collector reads to
+    /// tell whether a group of episodes (a demo's attempts) is complete.
+    pub fn episode_meta(&self, index: u64) -> Option<EpisodeMeta> {
+        self.lock().metas.get(&index).cloned()
+    }
+
     /// The indices of `range` that are not written yet, in order: what a resumed collector
     /// still has to produce.
     pub fn missing_indices(&self, range: std::ops::Range<u64>) -> Vec<u64> {

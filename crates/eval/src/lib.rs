@@ -20,7 +20,7 @@
 //! let mut row = TableRow::default();
 //! row.add_execution(&[Judgement::Tp; 4], 4); // all four actions succeeded, judged so
 //! row.add_execution(&[Judgement::Tp, Judgement::Tn], 4); // pick failed, detected
-//! results.table1.push(Table1Row { approach: "Ours (5)".into(), request: RequestType::SeR, row });
+//! results.table1.push(Table1Row { approach: "Ours (5)".into(), request: RequestType::SeR, row, failed_demos: None });
 //! let dir = std::env::temp_dir().join(format!("planguard-eval-doc-{}", std::process::id()));
 //! let files = write_report(&results, &dir)?;
 //! let md = std::fs::read_to_string(&files.markdown).unwrap();
@@ -47,8 +47,8 @@ pub use plots::{
 };
 pub use report::{render_report, write_report, Figure, RenderedReport, ReportFiles};
 pub use results::{
-    git_commit_of, AblationRow, ActionSegment, ConvergenceCurve, DelayStats, ErrorCount, EvalError,
-    MapFigure, MonitoringRow, NamedSeed, ProbabilityTrace, Provenance, RecoveryRow, RequestType,
-    Results, SegmentationTrace, StageTiming, Table1Row, Table2Row, Table3Row, Traces,
-    RESULTS_FORMAT_VERSION,
+    demos_label, git_commit_of, AblationRow, ActionSegment, ConvergenceCurve, DelayStats,
+    ErrorCount, EvalError, MapFigure, MonitoringRow, NamedSeed, ProbabilityTrace, Provenance,
+    RecoveryRow, RequestType, Results, SceneRow, SegmentationTrace, StageTiming, Table1Row,
+    Table2Row, Table3Row, Traces, RESULTS_FORMAT_VERSION,
 };

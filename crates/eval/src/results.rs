@@ -124,6 +124,9 @@ pub struct Results {
     pub monitoring: Vec<MonitoringRow>,
     /// Beyond the paper: feature-group ablation.
     pub ablation: Vec<AblationRow>,
+    /// Beyond the paper: held-out scenes (scenario files never used to learn or tune).
+    #[serde(default)]
+    pub heldout_scenes: Vec<SceneRow>,
     /// The paper's Figure 3: held-out accuracy per fine-tuning step, per detector, demo count
     /// and seed.
     pub figure3: Vec<ConvergenceCurve>,
@@ -151,6 +154,7 @@ impl Results {
             recovery: Vec::new(),
             monitoring: Vec::new(),
             ablation: Vec::new(),
+            heldout_scenes: Vec::new(),
             figure3: Vec::new(),
             errors: Vec::new(),
             traces: Traces::default(),
@@ -483,13 +487,42 @@ pub struct Table1Row {
     pub request: RequestType,
     /// The counts.
     pub row: TableRow,
+    /// Failed demo attempts the detectors also learned from, beyond the approach's successful
+    /// demos (absent: none, or results written before they were kept).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub failed_demos: Option<u32>,
 }
 
 /// One row of Table 2 (SeR).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Table2Row {
-    /// Demonstrations used to fine-tune the detectors.
+    /// Successful demonstrations used to fine-tune the detectors.
     pub demos: u32,
+    /// The counts.
+    pub row: TableRow,
+    /// Failed demo attempts recorded on the way to those demos, also used (absent: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub failed_demos: Option<u32>,
+}
+
+/// How a demo count reads in a table: `5`, or `5 (+2 failed)` when failed attempts were used.
+pub fn demos_label(demos: u32, failed: Option<u32>) -> String {
+    match failed {
+        Some(f) if f > 0 => format!("{demos} (+{f} failed)"),
+        _ => demos.to_string(),
+    }
+}
+
+/// One row of a held-out scene: an approach's detectors on executions in a scenario file that
+/// no option was chosen on (beyond the paper).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SceneRow {
+    /// The scene's name (the scenario's `name`, e.g. `heldout-layout`).
+    pub scene: String,
+    /// Its scenario file, as given.
+    pub file: String,
+    /// Whose detectors judge (`Ours (5)`, `Ours+ (5)`).
+    pub approach: String,
     /// The counts.
     pub row: TableRow,
 }
@@ -503,6 +536,9 @@ pub struct Table3Row {
     pub task: String,
     /// The counts.
     pub row: TableRow,
+    /// Failed demo attempts also used (absent: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub failed_demos: Option<u32>,
 }
 
 /// Task completion with and without recovery (`--recover retry:N`).
@@ -943,6 +979,7 @@ mod tests {
                 },
                 ..Default::default()
             },
+            failed_demos: None,
         };
         r.upsert_table1(row(1));
         r.upsert_table1(Table1Row {
@@ -959,6 +996,7 @@ mod tests {
                 es,
                 ..Default::default()
             },
+            failed_demos: None,
         };
         r.upsert_table2(t2(5, 1));
         r.upsert_table2(t2(1, 1));

@@ -366,6 +366,7 @@ fn empty_results_say_not_run_and_still_show_the_paper() {
             es: 2,
             ef: 2,
         },
+        failed_demos: None,
     });
     let files = write_report(&r, &dir).unwrap();
     let md = read(&files.markdown);

@@ -21,8 +21,10 @@ use crate::error::{ExperimentError, Result};
 /// the paper); 8 = D_M's transport perturbation 0.7 (was 0.45), arm controllers fit the
 /// majority's phases and leave odd demos out; 9 = SeR and VeR draw harsher grip physics
 /// (slippery pads, heavier cubes, a weaker grip: the learned plan now fails by physics about as
-/// often as the paper's), and a failed demonstration is redone (`demo_redos`).
-pub const PIPELINE_REVISION: u32 = 9;
+/// often as the paper's), and a failed demonstration is redone (`demo_redos`); 10 = the failed
+/// demo attempts are kept (labelled failure) and learned from, D_M is collected in the
+/// randomised world, held-out scenes and learning ablations.
+pub const PIPELINE_REVISION: u32 = 10;
 
 /// The version of recovery's behaviour, in the keys of the rows that recover only (so a change
 /// to recovery reruns those rows, not the whole pipeline). History: absent = session 3's first

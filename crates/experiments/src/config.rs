@@ -18,6 +18,12 @@ pub struct AssetPaths {
     pub ser: PathBuf,
     /// The variable-environmental request (VeR) scenario.
     pub ver: PathBuf,
+    /// The randomised world the random executions (D_M) are collected in
+    /// ([`ReproduceConfig::dm_random_world`]).
+    pub random: PathBuf,
+    /// Held-out scenes: never used to learn or to choose an option; one report row per file
+    /// and approach.
+    pub heldout: Vec<PathBuf>,
     /// The 4-step pick-and-place task the plans are learned for.
     pub task: PathBuf,
     /// The 8-step two-cube task of Table 3.
@@ -32,6 +38,11 @@ impl AssetPaths {
         AssetPaths {
             ser: root.join("assets/scenarios/ser.toml"),
             ver: root.join("assets/scenarios/ver.toml"),
+            random: root.join("assets/scenarios/random.toml"),
+            heldout: ["layout", "sizes", "noise"]
+                .iter()
+                .map(|n| root.join(format!("assets/scenarios/heldout/{n}.toml")))
+                .collect(),
             task: root.join("assets/tasks/pick_place.toml"),
             task8: root.join("assets/tasks/two_cubes.toml"),
             robot: root.join(planguard_sim::DEFAULT_ROBOT),
@@ -67,6 +78,15 @@ pub struct ReproduceConfig {
     pub assets: AssetPaths,
     /// Random executions in D_M.
     pub random_episodes: u64,
+    /// Collect D_M in the randomised world (`assets.random`) rather than in SeR. D_M is
+    /// task-agnostic: a world wider than VeR keeps the pre-trained Detect Model and the Action
+    /// Model from learning SeR's geometry by heart.
+    pub dm_random_world: bool,
+    /// Beyond the paper: ablation rows of Table 1 for the main plan's learning choices:
+    /// "successful demos only" (the failed demo attempts dropped) and, when D_M is collected in
+    /// the randomised world, "D_M in SeR only" (a D_M collected in SeR, everything learned
+    /// again from it).
+    pub learning_ablations: bool,
     /// The demo count of the paper's main plan, "Ours (5)" (Tables 1 and 3, recovery,
     /// monitoring).
     pub main_demos: usize,
@@ -141,6 +161,8 @@ impl ReproduceConfig {
             jobs: 0,
             assets: AssetPaths::default(),
             random_episodes: 120,
+            dm_random_world: true,
+            learning_ablations: true,
             main_demos: 5,
             demo_counts: vec![1, 5, 10, 20],
             heldout_demos: 10,

@@ -7,7 +7,7 @@ use std::time::Instant;
 use planguard_eval::{
     write_report, AblationRow, ActionSegment, ConvergenceCurve, ErrorCount, MapFigure,
     MonitoringRow, NamedSeed, ProbabilityTrace, Provenance, RecoveryRow, ReportFiles, RequestType,
-    Results, SegmentationTrace, StageTiming, Table1Row, Table2Row, Table3Row, TableRow,
+    Results, SceneRow, SegmentationTrace, StageTiming, Table1Row, Table2Row, Table3Row, TableRow,
 };
 use planguard_nn::{self as nn, Functional as _};
 use planguard_plan::bundle::FailureAwarePlan;
@@ -17,8 +17,8 @@ use planguard_plan::executor::{
     IntervalChecker, Monitor, MonitoringStats, Recovery,
 };
 use planguard_plan::learn::{
-    align_to_task, episode_fragments, episode_sequence, fit_interval_checker, learn, open_dataset,
-    segment_episodes, ControllerChoice, FineTuneSettings, LearnConfig,
+    align_to_task, demo_groups, episode_fragments, episode_sequence, fit_interval_checker, learn,
+    open_dataset, segment_episodes, select_demos, ControllerChoice, FineTuneSettings, LearnConfig,
 };
 use planguard_plan::teleop::{record_demos, DemoConfig};
 use planguard_sim::{ActionKind, EpisodeConfig, EpisodeRecord, RobotModel, Scenario, Task};
@@ -445,6 +445,17 @@ fn run(
     )))?;
     let ser = load_scenario(&cfg.assets.ser)?;
     let ver = load_scenario(&cfg.assets.ver)?;
+    let dm_world = if cfg.dm_random_world {
+        load_scenario(&cfg.assets.random)?
+    } else {
+        ser.clone()
+    };
+    let heldout: Vec<(PathBuf, Scenario)> = cfg
+        .assets
+        .heldout
+        .iter()
+        .map(|p| load_scenario(p))
+        .collect::<Result<_>>()?;
     let task = Task::load_for(&cfg.assets.task, &ser.1)
         .map_err(stage(format!("loading task {}", cfg.assets.task.display())))?;
     let task8 = Task::load_for(&cfg.assets.task8, &ser.1).map_err(stage(format!(
@@ -471,29 +482,15 @@ fn run(
     // 1. D_M.
     let t0 = Instant::now();
     let random_dir = out.join("data").join("random");
-    let rkey = serde_json::json!({"episodes": cfg.random_episodes, "seed": seeds.random,
-        "scenario": cfg.assets.ser, "task": cfg.assets.task, "code": code_version()});
-    cache::keyed_dir(&random_dir, &rkey)?;
-    cx.say(&format!(
-        "[collect D_M] {} random executions ...",
-        cfg.random_episodes
-    ));
-    let ccfg = CollectConfig {
-        episodes: cfg.random_episodes,
-        seed: seeds.random,
-        jobs: cfg.jobs,
-        scenario_file: Some(cfg.assets.ser.clone()),
-        task_file: Some(cfg.assets.task.clone()),
-        ..CollectConfig::default()
-    };
-    let rep = collect(&cx.robot, &ser.1, &task, &random_dir, &ccfg, &|_, _| {})
-        .map_err(stage("collect D_M"))?;
-    cx.done(
+    collect_dm(
+        &mut cx,
+        &random_dir,
+        &dm_world,
+        &task,
+        seeds.random,
         "collect D_M",
         t0,
-        rep.written == 0,
-        &format!("{} episodes, {} frames", rep.episodes, rep.frames),
-    );
+    )?;
 
     // 2. Demonstrations: the plans' pool (+ held out) and the baselines' set (same seed, so
     // its first demos are the same demos).
@@ -525,10 +522,11 @@ fn run(
             .map_err(stage(format!("record demos into {}", dir.display())))?;
         written += r.written;
         demo_summary.push(format!(
-            "{}: {} demos ({} successful)",
+            "{}: {} episodes ({} successful demos, {} failed attempts)",
             dir.file_name().unwrap_or_default().to_string_lossy(),
             r.episodes,
-            r.successful_demos
+            r.successful_demos,
+            r.episodes - r.successful_demos
         ));
     }
     cx.done("record demos", t0, written == 0, &demo_summary.join("; "));
@@ -541,13 +539,12 @@ fn run(
         &demos_dir,
         &task,
         PlanSpec {
-            n: main_n,
-            id: format!("ours-{main_n}"),
-            name: format!("learn Ours ({main_n})"),
-            shared: None,
-            share_action: None,
-            fine_tune: None,
             main: true,
+            ..PlanSpec::of(
+                main_n,
+                format!("ours-{main_n}"),
+                format!("learn Ours ({main_n})"),
+            )
         },
     )?
     .expect("the main plan either learns or errors");
@@ -565,13 +562,8 @@ fn run(
             &demos_dir,
             &task,
             PlanSpec {
-                n,
-                id: format!("ours-{n}"),
-                name: format!("learn Ours ({n})"),
                 shared: Some((&am_dir, &dm_dir)),
-                share_action: None,
-                fine_tune: None,
-                main: false,
+                ..PlanSpec::of(n, format!("ours-{n}"), format!("learn Ours ({n})"))
             },
         )? {
             plans.insert(n, p);
@@ -586,17 +578,51 @@ fn run(
             &demos_dir,
             &task,
             PlanSpec {
-                n: main_n,
-                id: format!("ours-plus-{main_n}"),
-                name: format!("learn Ours+ ({main_n})"),
-                shared: None,
                 share_action: Some(&am_dir),
                 fine_tune: Some(ft),
-                main: false,
+                ..PlanSpec::of(
+                    main_n,
+                    format!("ours-plus-{main_n}"),
+                    format!("learn Ours+ ({main_n})"),
+                )
             },
         )?,
         None => None,
     };
+    // Beyond the paper: the main plan's learning choices, ablated. Each judges the Table 1
+    // executions (the main plan's controllers).
+    let mut ablated: Vec<(String, String, FailureAwarePlan)> = Vec::new();
+    if cfg.learning_ablations {
+        let id = format!("ours-{main_n}-successful-only");
+        let approach = format!("Ours ({main_n}), successful demos only");
+        let spec = PlanSpec {
+            shared: Some((&am_dir, &dm_dir)),
+            successful_only: true,
+            ..PlanSpec::of(main_n, &id, format!("learn {approach}"))
+        };
+        if let Some(p) = learn_plan(&mut cx, &random_dir, &demos_dir, &task, spec)? {
+            ablated.push((approach, id, p));
+        }
+        if cfg.dm_random_world {
+            let t0 = Instant::now();
+            let ser_dm = out.join("data").join("random-ser");
+            collect_dm(
+                &mut cx,
+                &ser_dm,
+                &ser,
+                &task,
+                seeds.random,
+                "collect D_M in SeR",
+                t0,
+            )?;
+            let id = format!("ours-{main_n}-dm-ser");
+            let approach = format!("Ours ({main_n}), D_M in SeR only");
+            let spec = PlanSpec::of(main_n, &id, format!("learn {approach}"));
+            if let Some(p) = learn_plan(&mut cx, &ser_dm, &demos_dir, &task, spec)? {
+                ablated.push((approach, id, p));
+            }
+        }
+    }
     let action_model =
         nn::load_action_model(&am_dir).map_err(stage(format!("loading {}", am_dir.display())))?;
     let meta =
@@ -693,6 +719,9 @@ fn run(
             format!("ours-{main_n}"),
             main_plan.detectors(),
         ));
+        for (approach, id, p) in &ablated {
+            rows.push((approach.clone(), id.clone(), p.detectors()));
+        }
         if let Some(p) = &plus_plan {
             rows.push((
                 format!("Ours+ ({main_n})"),
@@ -701,6 +730,16 @@ fn run(
             ));
         }
         for (approach, id, checker) in rows {
+            let failed_demos = if approach.starts_with("Ours+") {
+                plus_plan.as_ref().and_then(failed_demos_of)
+            } else if approach == format!("Ours ({main_n})") {
+                failed_demos_of(&main_plan)
+            } else {
+                ablated
+                    .iter()
+                    .find(|(a, _, _)| *a == approach)
+                    .and_then(|(_, _, p)| failed_demos_of(p))
+            };
             let experiment = format!("Table 1 {approach} {req}");
             let r = cx.row(
                 &format!("table1-{id}-{}", req.label().to_lowercase()),
@@ -726,6 +765,7 @@ fn run(
                 approach,
                 request: req,
                 row: r.row,
+                failed_demos,
             });
         }
     }
@@ -733,6 +773,11 @@ fn run(
 
     // 6. Table 2: Ours(N), SeR, same controllers and executions as Ours(main).
     for &n in &cfg.demo_counts {
+        let failed_demos = if n == main_n {
+            failed_demos_of(&main_plan)
+        } else {
+            plans.get(&n).and_then(failed_demos_of)
+        };
         let row = if n == main_n {
             main_ser.row.clone()
         } else if let Some(p) = plans.get(&n) {
@@ -754,6 +799,7 @@ fn run(
         results.upsert_table2(Table2Row {
             demos: n as u32,
             row,
+            failed_demos,
         });
     }
 
@@ -776,16 +822,23 @@ fn run(
         ),
         None => None,
     };
-    let mut table3_rows = vec![("ours", "Ours", plan8.detectors(), &mut results.table3)];
+    let mut table3_rows = vec![(
+        "ours",
+        "Ours",
+        plan8.detectors(),
+        failed_demos_of(&main_plan),
+        &mut results.table3,
+    )];
     if let Some(p8) = &plus8 {
         table3_rows.push((
             "ours-plus",
             "Ours+",
             p8.detectors(),
+            plus_plan.as_ref().and_then(failed_demos_of),
             &mut results.table3_plus,
         ));
     }
-    for (tag, label, detectors, slot) in table3_rows {
+    for (tag, label, detectors, failed_demos, slot) in table3_rows {
         let r = cx.row(
             &format!("table3-{tag}-{main_n}-{}-ser", task8.name),
             &ser,
@@ -801,6 +854,7 @@ fn run(
             demos: main_n as u32,
             task: task8.name.clone(),
             row: r.row,
+            failed_demos,
         });
     }
 
@@ -817,6 +871,28 @@ fn run(
             format!("ours-plus-{main_n}"),
             p.detectors(),
         ));
+    }
+    // Held-out scenes: the same plan in scenario files no option was chosen on.
+    for (scen_path, scen) in &heldout {
+        for (approach, id, checker) in judges.iter().cloned() {
+            let r = cx.row(
+                &format!("{}-{id}", scen.name),
+                &(scen_path.clone(), scen.clone()),
+                &task,
+                &controllers,
+                checker,
+                base_opts.clone().seed(seeds.heldout),
+                &format!("Held-out {} {approach}", scen.name),
+                false,
+            )?;
+            errors.extend(r.errors.iter().cloned());
+            results.heldout_scenes.push(SceneRow {
+                scene: scen.name.clone(),
+                file: scen_path.display().to_string(),
+                approach,
+                row: r.row,
+            });
+        }
     }
     // Both the paper's detectors and Ours+ (when run): recovery can only follow a failure the
     // detectors see, and SeR's slips are seen mostly by Ours+.
@@ -916,6 +992,7 @@ fn run(
     }
     if cfg.feature_ablation {
         let runs = AblationRuns {
+            dm: &dm_world,
             ser: &ser,
             ver: &ver,
             task: &task,
@@ -1030,6 +1107,7 @@ struct Seeds {
     ser: u64,
     ver: u64,
     task8: u64,
+    heldout: u64,
 }
 
 impl Seeds {
@@ -1041,6 +1119,7 @@ impl Seeds {
             ser: base.wrapping_add(100),
             ver: base.wrapping_add(200),
             task8: base.wrapping_add(300),
+            heldout: base.wrapping_add(400),
         }
     }
     fn named(&self) -> Vec<NamedSeed> {
@@ -1051,6 +1130,7 @@ impl Seeds {
             ("executions SeR", self.ser),
             ("executions VeR", self.ver),
             ("executions two_cubes", self.task8),
+            ("executions in held-out scenes", self.heldout),
         ]
         .into_iter()
         .map(|(n, s)| NamedSeed {
@@ -1059,6 +1139,54 @@ impl Seeds {
         })
         .collect()
     }
+}
+
+/// The failed demo attempts a plan's detectors learned from (its provenance), if any.
+fn failed_demos_of(p: &FailureAwarePlan) -> Option<u32> {
+    p.manifest().provenance.learning["failed_demos_used"]
+        .as_u64()
+        .filter(|&k| k > 0)
+        .map(|k| k as u32)
+}
+
+/// Collects (or reuses) `cfg.random_episodes` random executions of `task` in `world` into
+/// `dir`: the plans' D_M.
+fn collect_dm(
+    cx: &mut Ctx<'_>,
+    dir: &Path,
+    world: &(PathBuf, Scenario),
+    task: &Task,
+    seed: u64,
+    name: &str,
+    t0: Instant,
+) -> Result<()> {
+    let cfg = cx.cfg;
+    let rkey = serde_json::json!({"episodes": cfg.random_episodes, "seed": seed,
+        "scenario": world.0, "task": cfg.assets.task, "code": code_version()});
+    cache::keyed_dir(dir, &rkey)?;
+    cx.say(&format!(
+        "[{name}] {} random executions in {} ...",
+        cfg.random_episodes, world.1.name
+    ));
+    let ccfg = CollectConfig {
+        episodes: cfg.random_episodes,
+        seed,
+        jobs: cfg.jobs,
+        scenario_file: Some(world.0.clone()),
+        task_file: Some(cfg.assets.task.clone()),
+        ..CollectConfig::default()
+    };
+    let rep = collect(&cx.robot, &world.1, task, dir, &ccfg, &|_, _| {}).map_err(stage(name))?;
+    cx.done(
+        name,
+        t0,
+        rep.written == 0,
+        &format!(
+            "{} episodes, {} frames, in {}",
+            rep.episodes, rep.frames, world.1.name
+        ),
+    );
+    Ok(())
 }
 
 /// Which plan [`learn_plan`] learns.
@@ -1079,6 +1207,25 @@ struct PlanSpec<'a> {
     /// The main plan: its DMP controllers are learned (every row executes them) and a failure
     /// is an error. Other plans get the scripted skills (unused) and a failure becomes a note.
     main: bool,
+    /// Drop the failed demo attempts (the "successful demos only" ablation).
+    successful_only: bool,
+}
+
+impl PlanSpec<'_> {
+    /// A non-main plan from `n` demos with the configuration's settings, training its own
+    /// models; adjust with struct update.
+    fn of(n: usize, id: impl Into<String>, name: impl Into<String>) -> Self {
+        PlanSpec {
+            n,
+            id: id.into(),
+            name: name.into(),
+            shared: None,
+            share_action: None,
+            fine_tune: None,
+            main: false,
+            successful_only: false,
+        }
+    }
 }
 
 /// Learns (or reuses) a plan from the first `spec.n` demos. Returns `None` (with a note) when a
@@ -1098,6 +1245,7 @@ fn learn_plan(
         share_action,
         fine_tune,
         main,
+        successful_only,
     } = spec;
     let t0 = Instant::now();
     let dir = cx.out.join("plans").join(&id);
@@ -1107,6 +1255,9 @@ fn learn_plan(
     if let Some(f) = fine_tune {
         key["fine_tune"] = serde_json::to_value(f).unwrap_or_default();
         key["share_action"] = serde_json::json!(share_action);
+    }
+    if successful_only {
+        key["successful_only"] = serde_json::json!(true);
     }
     if cache::load::<()>(&key_path, &key)?.is_some() {
         if let Ok(p) = FailureAwarePlan::load(&dir) {
@@ -1120,6 +1271,7 @@ fn learn_plan(
     // run with the same key resumes from them).
     cache::keyed_dir(&lc.cache_dir(), &key)?;
     lc.demos_used = Some(n);
+    lc.successful_demos_only = successful_only;
     lc.seed = cx.cfg.seed;
     lc.action = cx.cfg.action.clone();
     lc.detect = cx.cfg.detect.clone();
@@ -1166,6 +1318,8 @@ fn learn_plan(
 
 /// What the feature-group ablation runs on: the main plan's world, controllers and rows.
 struct AblationRuns<'a> {
+    /// The world D_M is collected in.
+    dm: &'a (PathBuf, Scenario),
     ser: &'a (PathBuf, Scenario),
     ver: &'a (PathBuf, Scenario),
     task: &'a Task,
@@ -1208,7 +1362,7 @@ fn ablation(cx: &mut Ctx<'_>, a: AblationRuns<'_>) -> Result<Vec<AblationRow>> {
         cfg.random_episodes
     ));
     let rkey = serde_json::json!({"episodes": cfg.random_episodes, "seed": a.seeds.random,
-        "scenario": cfg.assets.ser, "task": cfg.assets.task, "object_perception": other,
+        "scenario": a.dm.0, "task": cfg.assets.task, "object_perception": other,
         "redo_failed": cfg.demo_redos, "code": code_version()});
     cache::keyed_dir(&random_dir, &rkey)?;
     let ccfg = CollectConfig {
@@ -1216,24 +1370,28 @@ fn ablation(cx: &mut Ctx<'_>, a: AblationRuns<'_>) -> Result<Vec<AblationRow>> {
         seed: a.seeds.random,
         jobs: cfg.jobs,
         episode: ecfg.clone(),
-        scenario_file: Some(cfg.assets.ser.clone()),
+        scenario_file: Some(a.dm.0.clone()),
         task_file: Some(cfg.assets.task.clone()),
         ..CollectConfig::default()
     };
-    let rep = collect(&cx.robot, &a.ser.1, a.task, &random_dir, &ccfg, &|_, _| {})
+    let rep = collect(&cx.robot, &a.dm.1, a.task, &random_dir, &ccfg, &|_, _| {})
         .map_err(stage(format!("ablation: collect D_M with {label}")))?;
-    let dkey = serde_json::json!({"count": main_n, "seed": a.seeds.demos,
+    // Two demos more than the plan's count: a demo still failed after every redo does not
+    // count towards the successful demos the plan learns from.
+    let n_demos = main_n + 2;
+    let dkey = serde_json::json!({"count": n_demos, "seed": a.seeds.demos,
         "scenario": cfg.assets.ser, "task": cfg.assets.task, "object_perception": other,
         "redo_failed": cfg.demo_redos, "code": code_version()});
     cache::keyed_dir(&demos_dir, &dkey)?;
     let dcfg = DemoConfig {
-        count: main_n as u64,
+        count: n_demos as u64,
         seed: a.seeds.demos,
         jobs: cfg.jobs,
         episode: ecfg.clone(),
         scenario_file: Some(cfg.assets.ser.clone()),
         task_file: Some(cfg.assets.task.clone()),
         redo_failed: cfg.demo_redos,
+        drop_failed_attempts: false,
     };
     let d = record_demos(&cx.robot, &a.ser.1, a.task, &demos_dir, &dcfg, &|_, _| {})
         .map_err(stage(format!("ablation: record demos with {label}")))?;
@@ -1251,15 +1409,11 @@ fn ablation(cx: &mut Ctx<'_>, a: AblationRuns<'_>) -> Result<Vec<AblationRow>> {
         &random_dir,
         &demos_dir,
         a.task,
-        PlanSpec {
-            n: main_n,
-            id: format!("ours-{main_n}-{tag}"),
-            name: format!("learn Ours ({main_n}) {label}"),
-            shared: None,
-            share_action: None,
-            fine_tune: None,
-            main: false,
-        },
+        PlanSpec::of(
+            main_n,
+            format!("ours-{main_n}-{tag}"),
+            format!("learn Ours ({main_n}) {label}"),
+        ),
     )?
     else {
         return Ok(Vec::new());
@@ -1381,14 +1535,9 @@ fn baseline(
     cx.say(&format!(
         "[{name}] rules and from-scratch networks from {n} demos ..."
     ));
-    let (_, mut eps) = open_dataset(dir).map_err(stage(name.clone()))?;
-    if eps.len() < n {
-        return Err(ExperimentError::Stage {
-            stage: name,
-            message: format!("{} has {} demos, {n} needed", dir.display(), eps.len()),
-        });
-    }
-    eps.truncate(n);
+    let (_, eps) = open_dataset(dir).map_err(stage(name.clone()))?;
+    // The first n successful demos and the failed attempts on the way, as the plans select.
+    let (eps, _) = select_demos(eps, Some(n), false, dir).map_err(stage(name.clone()))?;
     let (labels, frags) = demo_fragments(&eps, am, names, task_labels)?;
     let rules = fit_interval_checker(
         &eps,
@@ -1444,6 +1593,7 @@ fn baseline(
                 steps: cfg.baseline_steps,
                 lr: cfg.baseline_lr,
                 threshold: cfg.fine_tune.threshold,
+                keep_best: false,
             };
             let (det, _) = nn::fine_tune(&meta.model, &params, &norm, &train, &[], &ft, k.label())
                 .map_err(stage(format!("baseline ({n}) Detector_{k}")))?;
@@ -1491,7 +1641,9 @@ fn figure3(
         return Ok(c);
     }
     let cfg = cx.cfg;
-    let pool = cfg.plan_demo_pool().min(demos.len());
+    // A demo is its failed attempts and the attempt that ended it.
+    let groups = demo_groups(demos);
+    let pool = cfg.plan_demo_pool().min(groups.len());
     cx.say(&format!(
         "[figure 3] fine-tuning {} detectors x {:?} demos x {} seeds ...",
         kinds_of(task).len(),
@@ -1499,12 +1651,18 @@ fn figure3(
         cfg.figure3_seeds
     ));
     let (_, frags) = demo_fragments(demos, am, names, task_labels)?;
-    let held: Vec<nn::Fragment> = frags[pool..].iter().flatten().cloned().collect();
+    let held: Vec<nn::Fragment> = groups[pool..]
+        .iter()
+        .flatten()
+        .flat_map(|&i| frags[i].iter().cloned())
+        .collect();
     let wl = meta.model.config.window_len;
     let ft = nn::FineTuneConfig {
         steps: cfg.fine_tune.steps,
         lr: cfg.fine_tune.lr.unwrap_or(meta.maml.inner_lr),
         threshold: cfg.fine_tune.threshold,
+        // The curves are every step's accuracy; which step a plan keeps does not enter them.
+        keep_best: false,
     };
     let mut jobs = Vec::new();
     for k in planguard_eval::DETECTOR_ORDER {
@@ -1535,6 +1693,7 @@ fn figure3(
             let train_frags: Vec<nn::Fragment> = idx
                 .iter()
                 .take(n)
+                .flat_map(|&g| groups[g].iter())
                 .flat_map(|&i| frags[i].iter().cloned())
                 .collect();
             let st = |e| stage(format!("figure 3 {kind} {n} demos seed {seed}"))(e);

@@ -259,6 +259,7 @@ fn main() -> Result<()> {
         steps: 20,
         lr: 0.05,
         threshold: 0.5,
+        keep_best: false,
     };
     let mut fine = serde_json::Map::new();
     for (a, name) in names.iter().enumerate() {

@@ -124,6 +124,13 @@ pub struct FineTuneConfig {
     pub lr: f64,
     /// Probability of success above which a check passes.
     pub threshold: f64,
+    /// Keep the weights of the step with the best held-out balanced accuracy (ties: the later
+    /// step) instead of the last step's. Full-batch SGD at a meta-learned rate can end a few
+    /// steps past its best, e.g. on a detector that then false-alarms on every execution; the
+    /// held-out windows (demos not trained on) choose. Without held-out windows the last step
+    /// is kept.
+    #[serde(default)]
+    pub keep_best: bool,
 }
 
 impl Default for FineTuneConfig {
@@ -132,6 +139,7 @@ impl Default for FineTuneConfig {
             steps: 15,
             lr: 0.05,
             threshold: 0.5,
+            keep_best: false,
         }
     }
 }
@@ -146,6 +154,20 @@ pub struct FineTuneCurve {
     pub balanced_accuracy: Vec<f64>,
     /// Class-balanced training loss per step.
     pub train_loss: Vec<f64>,
+    /// The step whose weights the detector holds (the last one unless
+    /// [`FineTuneConfig::keep_best`] chose another).
+    #[serde(default)]
+    pub chosen_step: usize,
+}
+
+impl FineTuneCurve {
+    /// Held-out balanced accuracy at the chosen step (NaN without held-out windows).
+    pub fn chosen_balanced_accuracy(&self) -> f64 {
+        self.balanced_accuracy
+            .get(self.chosen_step)
+            .copied()
+            .unwrap_or(f64::NAN)
+    }
 }
 
 /// The answer of a check.
@@ -462,18 +484,28 @@ fn fine_tune_inner(
         accuracy: Vec::new(),
         balanced_accuracy: Vec::new(),
         train_loss: Vec::new(),
+        chosen_step: cfg.steps,
     };
+    // (balanced accuracy, step, weights) of the best step so far, with `keep_best`.
+    let mut best: Option<(f64, usize, Vec<Tensor>)> = None;
     for step in 0..=cfg.steps {
         let (loss, g) = value_and_grad(&params, |p| balanced_loss(&model.forward(p, &x)?, &y, &w))?;
         if !heldout.is_empty() {
             let (a, b) = scores(model, &params, heldout, norm, cfg.threshold)?;
             curve.accuracy.push(a);
             curve.balanced_accuracy.push(b);
+            if cfg.keep_best && best.as_ref().is_none_or(|(bb, _, _)| b >= *bb) {
+                best = Some((b, step, params.clone()));
+            }
         }
         curve.train_loss.push(loss);
         if step < cfg.steps {
             params = axpy(&params, -cfg.lr, &g)?;
         }
+    }
+    if let Some((_, step, p)) = best {
+        curve.chosen_step = step;
+        params = p;
     }
     let det = Detector::new(
         action,

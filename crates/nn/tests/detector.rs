@@ -72,6 +72,7 @@ fn pretrain_then_fine_tune_gives_an_accurate_detector() {
         steps: 15,
         lr: 0.1,
         threshold: 0.5,
+        keep_best: false,
     };
     let (det, curve) = fine_tune(
         &meta.model,

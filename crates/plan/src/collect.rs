@@ -563,15 +563,16 @@ pub struct NotWritten {
 /// What `make` returns for one index: the episode and its simulated seconds, or why none.
 pub(crate) type Made = std::result::Result<(Episode, f64), NotWritten>;
 
-/// Runs `make(i)` for every index in parallel on a pool of `jobs` threads and writes each
-/// episode as soon as it is made; `progress` is called with the count of indices done.
+/// Runs `make(i)` for every index in parallel on a pool of `jobs` threads and writes the
+/// episodes it makes (in the order given: a demo's failed attempts before the attempt kept) as
+/// soon as they are made; `progress` is called with the count of indices done.
 /// Returns the simulated seconds of the episodes written and the ones not written.
 pub(crate) fn run_parallel(
     writer: &DatasetWriter,
     indices: &[u64],
     jobs: usize,
     progress: &(dyn Fn(u64) + Sync),
-    make: &(dyn Fn(u64) -> Result<Made> + Sync),
+    make: &(dyn Fn(u64) -> Result<Vec<Made>> + Sync),
 ) -> Result<(f64, Vec<NotWritten>)> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs)
@@ -585,12 +586,14 @@ pub(crate) fn run_parallel(
     let skipped = std::sync::Mutex::new(Vec::new());
     pool.install(|| {
         indices.par_iter().with_max_len(1).try_for_each(|&i| {
-            match make(i)? {
-                Ok((ep, sim)) => {
-                    writer.write_episode(&ep)?;
-                    sim_ms.fetch_add((sim * 1000.0).round() as u64, Ordering::Relaxed);
+            for made in make(i)? {
+                match made {
+                    Ok((ep, sim)) => {
+                        writer.write_episode(&ep)?;
+                        sim_ms.fetch_add((sim * 1000.0).round() as u64, Ordering::Relaxed);
+                    }
+                    Err(nw) => skipped.lock().unwrap_or_else(|p| p.into_inner()).push(nw),
                 }
-                Err(nw) => skipped.lock().unwrap_or_else(|p| p.into_inner()).push(nw),
             }
             let n = done.fetch_add(1, Ordering::Relaxed) + 1;
             progress(n);
@@ -773,7 +776,7 @@ pub fn collect(
     let total = todo.len() as u64;
     let (sim, not_written) =
         run_parallel(&writer, &todo, cfg.jobs, &|n| progress(n, total), &|i| {
-            random_episode(model, scenario, task, &info, cfg, &ecfg, i)
+            random_episode(model, scenario, task, &info, cfg, &ecfg, i).map(|m| vec![m])
         })?;
     writer.finish()?;
     report(out, total, mine.len() as u64 - total, sim, not_written)

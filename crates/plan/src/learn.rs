@@ -177,7 +177,23 @@ pub struct FineTuneSettings {
     /// variety of VeR (table heights, cube sizes) that the SeR demos and D_M never show.
     #[serde(default)]
     pub augment: usize,
+    /// Keep each detector's weights at the fine-tuning step with the best balanced accuracy on
+    /// the held-out demos (ties: the later step), not the last step's
+    /// ([`planguard_nn::FineTuneConfig::keep_best`]). Without held-out demos the last step is
+    /// kept. A detector whose held-out balanced accuracy stays near chance is warned about
+    /// ([`CHANCE_WARNING`]).
+    #[serde(default = "default_true")]
+    pub keep_best: bool,
 }
+
+fn default_true() -> bool {
+    true
+}
+
+/// A detector whose held-out balanced accuracy at its chosen step is at most this is warned
+/// about in the plan's notes and the learning log: it is no better than a coin, and would
+/// false-alarm or miss on most executions.
+pub const CHANCE_WARNING: f64 = 0.6;
 
 /// The threshold on the success probability that maximises the balanced accuracy of
 /// successful (`pos`) against failed (`neg`) end windows: the midpoint of the best gap between
@@ -237,6 +253,7 @@ impl Default for FineTuneSettings {
             failed_share: 0.0,
             calibrate: 0,
             augment: 0,
+            keep_best: true,
         }
     }
 }
@@ -466,8 +483,12 @@ pub struct LearnConfig {
     pub action_model: Option<PathBuf>,
     /// Use this meta-trained Detect Model instead of pre-training one.
     pub detect_model: Option<PathBuf>,
-    /// Use only the first N demos (all if `None`); the others, if any, score the fine-tuning.
+    /// Learn from the first N successful demos and the failed ones recorded on the way to them
+    /// (all if `None`; [`select_demos`]); the demos after them, if any, score the fine-tuning.
     pub demos_used: Option<usize>,
+    /// Drop the failed demos from the ones used (an ablation: the paper's fine-tuning then
+    /// never sees a failed end). Failed demos after the used ones still score the fine-tuning.
+    pub successful_demos_only: bool,
     /// Seed of every stage.
     pub seed: u64,
     /// The robot (forward kinematics of the demos, for the controllers).
@@ -502,6 +523,7 @@ impl LearnConfig {
             action_model: None,
             detect_model: None,
             demos_used: None,
+            successful_demos_only: false,
             seed: 0,
             robot,
             action: ActionModelSettings::default(),
@@ -566,6 +588,67 @@ pub struct LearnReport {
     pub curves: BTreeMap<String, nn::FineTuneCurve>,
     /// Stages reused from the cache.
     pub cached: Vec<String>,
+}
+
+/// Which demos a plan learns from: the first `n` successful demos (a demo without a verdict
+/// counts as successful) and the failed ones recorded on the way to them, in episode order, as
+/// `(used, held_out)`; `n = None` uses them all. With `successful_only` the failed demos among
+/// the used ones are dropped (they stay out of the held-out part too, which is what follows the
+/// `n`-th successful demo). An `n` of 0, or more than the dataset's successful demos, is an
+/// error naming the dataset.
+pub fn select_demos(
+    mut demos: Vec<Episode>,
+    n: Option<usize>,
+    successful_only: bool,
+    what: &Path,
+) -> Result<(Vec<Episode>, Vec<Episode>)> {
+    demos.sort_by_key(|e| e.meta.episode_index);
+    let ok = |e: &Episode| e.meta.verdict != Some(DemoVerdict::Failure);
+    let n_ok = demos.iter().filter(|e| ok(e)).count();
+    let n = n.unwrap_or(n_ok);
+    let bad = |message: String| PlanError::Dataset {
+        path: what.to_path_buf(),
+        message,
+    };
+    if n == 0 {
+        return Err(bad("--demos-used must be at least 1".into()));
+    }
+    if n > n_ok {
+        return Err(bad(format!(
+            "--demos-used {n} asks for {n} successful demos; the dataset has {n_ok} (of {} episodes)",
+            demos.len()
+        )));
+    }
+    let mut seen = 0;
+    let cut = demos
+        .iter()
+        .position(|e| {
+            seen += usize::from(ok(e));
+            seen == n
+        })
+        .expect("n <= the successful demos")
+        + 1;
+    let held = demos.split_off(cut);
+    if successful_only {
+        demos.retain(ok);
+    }
+    Ok((demos, held))
+}
+
+/// The demos of a demo dataset as groups of episode positions in `eps`: a demo recorded with
+/// redos ([`crate::teleop::DemoConfig::redo_failed`]) is its failed attempts followed by the
+/// attempt that ended it (the same `demo` in their `extra`); any other episode is a demo of its
+/// own. Groups come in the order of their first episode.
+pub fn demo_groups(eps: &[Episode]) -> Vec<Vec<usize>> {
+    let mut groups: Vec<(Option<u64>, Vec<usize>)> = Vec::new();
+    for (i, e) in eps.iter().enumerate() {
+        let slot = e.meta.extra.get("demo").and_then(|v| v.as_u64());
+        match groups.last_mut() {
+            Some((Some(s), g)) if slot == Some(*s) => g.push(i),
+            _ => groups.push((slot, vec![i])),
+        }
+    }
+    groups.into_iter().map(|(_, g)| g).collect()
 }
 
 /// Opens a dataset and reads all episodes (an empty dataset is an error).
@@ -942,12 +1025,31 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
             });
         }
     }
-    let n_used = cfg.demos_used.unwrap_or(demos.len()).clamp(1, demos.len());
-    let heldout_demos = demos.split_off(n_used);
-    let inputs = serde_json::json!({
+    let (demos, heldout_demos) = select_demos(
+        std::mem::take(&mut demos),
+        cfg.demos_used,
+        cfg.successful_demos_only,
+        &cfg.demos,
+    )?;
+    let n_failed = demos
+        .iter()
+        .filter(|e| e.meta.verdict == Some(DemoVerdict::Failure))
+        .count();
+    let n_used = demos.len() - n_failed;
+    let mut inputs = serde_json::json!({
         "random": canon(&cfg.random), "random_episodes": random.len(),
         "demos": canon(&cfg.demos), "demos_used": n_used, "seed": cfg.seed,
     });
+    if n_failed > 0 || cfg.successful_demos_only {
+        // Only then in the key, so caches of plans without failed demos stay valid.
+        inputs["failed_demos_used"] = serde_json::json!(n_failed);
+        inputs["demo_indices"] = json(
+            &demos
+                .iter()
+                .map(|e| e.meta.episode_index)
+                .collect::<Vec<_>>(),
+        );
+    }
 
     // 1. Action Model.
     let t0 = Instant::now();
@@ -1444,6 +1546,7 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         steps: cfg.fine_tune.steps,
         lr: cfg.fine_tune.lr.unwrap_or(meta.maml.inner_lr),
         threshold: cfg.fine_tune.threshold,
+        keep_best: cfg.fine_tune.keep_best && !heldout_demos.is_empty(),
     };
     let mut rng = nn::Rng::new(cfg.seed ^ 0xF1);
     let mut detectors = BTreeMap::new();
@@ -1452,6 +1555,7 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
     kinds.sort();
     kinds.dedup();
     let mut summary = Vec::new();
+    let mut warnings: Vec<String> = Vec::new();
     let mut calibration = serde_json::Map::new();
     let aug_features = AugmentFeatures::of(&rds.info().state_names);
     for (i, kind) in kinds.iter().enumerate() {
@@ -1568,17 +1672,25 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
             pos: i as u64 + 1,
             len: kinds.len() as u64,
             message: format!(
-                "Detector_{kind}: {} windows ({} positive), held-out balanced accuracy {:.3} -> {:.3}",
+                "Detector_{kind}: {} windows ({} positive), held-out balanced accuracy {:.3} -> {:.3} (step {} of {} kept)",
                 train.len(),
                 train.iter().filter(|w| w.success).count(),
                 curve.balanced_accuracy.first().copied().unwrap_or(f64::NAN),
-                curve.balanced_accuracy.last().copied().unwrap_or(f64::NAN)
+                curve.chosen_balanced_accuracy(),
+                curve.chosen_step,
+                ft.steps
             ),
         });
-        summary.push(format!(
-            "{kind} {:.3}",
-            curve.balanced_accuracy.last().copied().unwrap_or(f64::NAN)
-        ));
+        let chosen = curve.chosen_balanced_accuracy();
+        summary.push(format!("{kind} {chosen:.3}"));
+        if chosen <= CHANCE_WARNING {
+            let w = format!(
+                "warning: Detector_{kind}'s held-out balanced accuracy is {chosen:.3} at step {} (at most {CHANCE_WARNING}, near chance): it would false-alarm or miss on most executions; record more demos (with failures) or check the segmentation",
+                curve.chosen_step
+            );
+            warnings.push(w.clone());
+            notes.push(w);
+        }
         detectors.insert(*kind, det);
         curves.insert(kind.label().to_string(), curve);
     }
@@ -1587,7 +1699,14 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
     on(&LearnEvent::Done {
         stage: "detectors",
         seconds: dt,
-        summary: format!("held-out balanced accuracy: {}", summary.join(", ")),
+        summary: format!(
+            "held-out balanced accuracy ({held_on}): {}{}",
+            summary.join(", "),
+            warnings
+                .iter()
+                .map(|w| format!("\n  {w}"))
+                .collect::<String>()
+        ),
     });
 
     // 5b. Online monitors (beyond the paper).
@@ -1733,6 +1852,8 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
     }
     let learning = serde_json::json!({
         "demos_used": n_used,
+        "failed_demos_used": n_failed,
+        "successful_demos_only": cfg.successful_demos_only,
         "detector_view": json(&cfg.fine_tune.view),
         "dm_fragments": cfg.fine_tune.dm_fragments,
         "failed_share": cfg.fine_tune.failed_share,

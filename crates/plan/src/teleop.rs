@@ -855,13 +855,19 @@ pub struct DemoConfig {
     pub scenario_file: Option<PathBuf>,
     /// Task file, recorded in each demo's `extra`.
     pub task_file: Option<PathBuf>,
-    /// How many times the operator redoes a failed demo before keeping it anyway (0: every demo
-    /// is kept as it came out, the default). A person recording demonstrations watches the robot
-    /// and does a failed one again; attempt `k > 0` of demo `i` draws its physics and its
-    /// operator from `derive_seed(episode_seed(seed, i), "redo-k")`, so demo `i` still depends
-    /// only on `(seed, i, redo_failed)`. The attempt kept is recorded in the demo's `extra`
-    /// (`redo_attempt`).
+    /// How many times the operator redoes a failed demo (0: every demo is kept as it came out,
+    /// the default). A person recording demonstrations watches the robot and does a failed one
+    /// again; attempt `k > 0` of demo `i` draws its physics and its operator from
+    /// `derive_seed(episode_seed(seed, i), "redo-k")`, so demo `i` still depends only on
+    /// `(seed, i, redo_failed)`. Every attempt is kept (unless `drop_failed_attempts`): the
+    /// failed ones are data too, labelled *failure* with the action that failed (the paper's
+    /// demos are "labeled as either success or failure"), and the attempt that ended the demo
+    /// follows them. With redos and failed attempts kept, attempt `k` of demo `i` is episode
+    /// `i * (redo_failed + 1) + k` ([`demo_episode_index`]); otherwise demo `i` is episode `i`.
     pub redo_failed: u32,
+    /// Keep only the attempt that ended each demo (the behaviour before failed attempts were
+    /// kept; an ablation).
+    pub drop_failed_attempts: bool,
 }
 
 impl Default for DemoConfig {
@@ -874,8 +880,15 @@ impl Default for DemoConfig {
             scenario_file: None,
             task_file: None,
             redo_failed: 0,
+            drop_failed_attempts: false,
         }
     }
+}
+
+/// The episode index of attempt `attempt` of demo `demo` when a failed demo is redone up to
+/// `redo_failed` times and the failed attempts are kept ([`DemoConfig::redo_failed`]).
+pub fn demo_episode_index(demo: u64, attempt: u32, redo_failed: u32) -> u64 {
+    demo * (u64::from(redo_failed) + 1) + u64::from(attempt)
 }
 
 /// The seed of attempt `attempt` of the demo whose first attempt has seed `seed`
@@ -901,7 +914,9 @@ pub fn demo_episode_config(base: &EpisodeConfig) -> EpisodeConfig {
 /// Records `cfg.count` scripted-teleoperator demos into the demo dataset at `out` (created or
 /// resumed). Visible labels are unlabelled, truth labels come from the runner's action index,
 /// and each demo carries the supervisor's verdict as the user's. A failed demo is redone up to
-/// [`DemoConfig::redo_failed`] times; one still failed after that is kept (as a failure).
+/// [`DemoConfig::redo_failed`] times, and each failed attempt is kept before the attempt that
+/// ended the demo (labelled *failure*, with `failed_action` in its `extra`); one still failed
+/// after the last redo is kept as a failure.
 pub fn record_demos(
     model: &RobotModel,
     scenario: &Scenario,
@@ -916,6 +931,7 @@ pub fn record_demos(
     let layout = FeatureLayout::new(ecfg.world.object_perception);
     let info = dataset_info(&layout, ecfg.world.control_hz, true);
     let writer = DatasetWriter::open_or_create(out, info.clone())?;
+    let keep_failed = cfg.redo_failed > 0 && !cfg.drop_failed_attempts;
     check_same_collection(
         out,
         &writer,
@@ -933,52 +949,107 @@ pub fn record_demos(
                     serde_json::Value::Null
                 },
             ),
+            (
+                "failed_attempts_kept",
+                if cfg.redo_failed > 0 {
+                    serde_json::json!(keep_failed)
+                } else {
+                    serde_json::Value::Null
+                },
+            ),
         ],
     )?;
-    let todo = writer.missing_indices(0..cfg.count);
+    let index_of = |i: u64, k: u32| {
+        if keep_failed {
+            demo_episode_index(i, k, cfg.redo_failed)
+        } else {
+            i
+        }
+    };
+    // A demo is done when the attempt that ended it is written: a successful one, or the last.
+    let ended = |i: u64| {
+        if !keep_failed {
+            return writer.contains(i);
+        }
+        (0..=cfg.redo_failed).any(|k| {
+            writer.episode_meta(index_of(i, k)).is_some_and(|m| {
+                m.verdict == Some(planguard_data::Verdict::Success) || k == cfg.redo_failed
+            })
+        })
+    };
+    let todo: Vec<u64> = (0..cfg.count).filter(|&i| !ended(i)).collect();
     let total = todo.len() as u64;
     let (sim, not_written) =
         run_parallel(&writer, &todo, cfg.jobs, &|n| progress(n, total), &|i| {
             let first = episode_seed(cfg.seed, i as usize);
-            let mut attempt = 0;
-            let (rec, style) = loop {
+            let mut made_all = Vec::new();
+            for attempt in 0..=cfg.redo_failed {
                 let seed = demo_attempt_seed(first, attempt);
                 let mut f = TeleopFactory::new(model.clone(), seed, ecfg.world.control_dt());
                 let style = serde_json::to_value(f.style()).unwrap_or_default();
                 let rec = run_episode(model, scenario, task, seed, &ecfg, &mut f, None)?;
                 let failed = rec.any_failure() || rec.actions.len() < task.actions.len();
-                if !failed || attempt >= cfg.redo_failed {
-                    break (rec, style);
+                let last = !failed || attempt >= cfg.redo_failed;
+                let index = index_of(i, attempt);
+                if (last || keep_failed) && !writer.contains(index) {
+                    made_all.push(made(&rec, index, || {
+                        demo_episode(&rec, task, &info, cfg, scenario, i, index, attempt, style)
+                    })?);
                 }
-                attempt += 1;
-            };
-            made(&rec, i, || {
-                let mut extra = serde_json::Map::new();
-                extra.insert(
-                    "collector".into(),
-                    serde_json::json!("scripted_teleoperator"),
-                );
-                extra.insert("base_seed".into(), serde_json::json!(cfg.seed));
-                extra.insert("teleop_style".into(), style);
-                extra.insert("verdict_source".into(), serde_json::json!("supervisor"));
-                if cfg.redo_failed > 0 {
-                    extra.insert("redo_failed".into(), serde_json::json!(cfg.redo_failed));
-                    extra.insert("redo_attempt".into(), serde_json::json!(attempt));
+                if last {
+                    break;
                 }
-                file_extra(&mut extra, &cfg.scenario_file, &cfg.task_file);
-                record_to_episode(
-                    &rec,
-                    task,
-                    &info,
-                    RecordSource {
-                        episode_index: i,
-                        kind: EpisodeKind::Demo,
-                        scenario: scenario.name.clone(),
-                        extra,
-                    },
-                )
-            })
+            }
+            Ok(made_all)
         })?;
     writer.finish()?;
     report(out, total, cfg.count - total, sim, not_written)
+}
+
+/// The episode of one attempt of demo `demo` (see [`record_demos`]).
+#[allow(clippy::too_many_arguments)]
+fn demo_episode(
+    rec: &planguard_sim::EpisodeRecord,
+    task: &Task,
+    info: &planguard_data::DatasetInfo,
+    cfg: &DemoConfig,
+    scenario: &Scenario,
+    demo: u64,
+    index: u64,
+    attempt: u32,
+    style: serde_json::Value,
+) -> Result<planguard_data::Episode> {
+    let mut extra = serde_json::Map::new();
+    extra.insert(
+        "collector".into(),
+        serde_json::json!("scripted_teleoperator"),
+    );
+    extra.insert("base_seed".into(), serde_json::json!(cfg.seed));
+    extra.insert("teleop_style".into(), style);
+    extra.insert("verdict_source".into(), serde_json::json!("supervisor"));
+    if cfg.redo_failed > 0 {
+        extra.insert("redo_failed".into(), serde_json::json!(cfg.redo_failed));
+        extra.insert("redo_attempt".into(), serde_json::json!(attempt));
+        extra.insert("demo".into(), serde_json::json!(demo));
+        extra.insert(
+            "failed_attempts_kept".into(),
+            serde_json::json!(!cfg.drop_failed_attempts),
+        );
+    }
+    // What a person watching would say failed: the first action that did not work.
+    if let Some(a) = rec.actions.iter().find(|a| !a.success) {
+        extra.insert("failed_action".into(), serde_json::json!(a.name));
+    }
+    file_extra(&mut extra, &cfg.scenario_file, &cfg.task_file);
+    record_to_episode(
+        rec,
+        task,
+        info,
+        RecordSource {
+            episode_index: index,
+            kind: EpisodeKind::Demo,
+            scenario: scenario.name.clone(),
+            extra,
+        },
+    )
 }

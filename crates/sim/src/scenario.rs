@@ -43,6 +43,18 @@ impl Dist {
         }
     }
 
+    /// The smallest and largest value a draw can take.
+    pub fn bounds(&self) -> (f64, f64) {
+        match *self {
+            Dist::Fixed(v) => (v, v),
+            Dist::Random(DistKind::Uniform([a, b])) => (a, b),
+            Dist::Random(DistKind::Normal([m, s])) => (m - 3.0 * s, m + 3.0 * s),
+            Dist::Random(DistKind::Lognormal([m, s])) => {
+                (m * (-3.0 * s).exp(), m * (3.0 * s).exp())
+            }
+        }
+    }
+
     fn check(&self, path: &Path, field: &str, min: f64) -> Result<()> {
         let bad = |m: String| {
             Err(SimError::Invalid {
@@ -222,6 +234,46 @@ pub struct NoiseSpec {
     pub perception_dropout: f64,
 }
 
+/// Per-episode variation of what SeR and VeR keep fixed: the doorway and the sensor noise
+/// (the optional `[variation]` section; a randomised world for task-agnostic random
+/// executions, `assets/scenarios/random.toml`). Drawn from a stream of its own, so a scenario
+/// without the section draws exactly what it drew before the section existed.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VariationSpec {
+    /// Doorway centre along its wall (m), in place of `room.door_center`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub door_center: Option<Dist>,
+    /// Doorway width (m), in place of `room.door_width`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub door_width: Option<Dist>,
+    /// A factor on every noise level of `[noise]` but the dropout probability (1 = as
+    /// written): some episodes' sensors are quieter, some noisier.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise_scale: Option<Dist>,
+}
+
+impl NoiseSpec {
+    /// Every noise level times `k` (the dropout probability and the localisation-quality spread
+    /// unchanged).
+    pub fn scaled(&self, k: f64) -> NoiseSpec {
+        NoiseSpec {
+            loc_bias_xy: self.loc_bias_xy * k,
+            loc_quality_spread: self.loc_quality_spread,
+            loc_bias_yaw: self.loc_bias_yaw * k,
+            loc_noise_xy: self.loc_noise_xy * k,
+            loc_noise_yaw: self.loc_noise_yaw * k,
+            odom_noise: self.odom_noise * k,
+            joint_bias: self.joint_bias * k,
+            joint_noise: self.joint_noise * k,
+            effort_noise: self.effort_noise * k,
+            ft_noise: self.ft_noise * k,
+            perception_noise: self.perception_noise * k,
+            perception_dropout: self.perception_dropout,
+        }
+    }
+}
+
 /// Where the robot starts.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct StartSpec {
@@ -254,6 +306,9 @@ pub struct Scenario {
     pub physics: PhysicsSpec,
     /// Noise levels.
     pub noise: NoiseSpec,
+    /// Per-episode variation of the doorway and the noise levels (optional).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub variation: Option<VariationSpec>,
     /// The file the scenario came from (set by `load`).
     #[serde(skip)]
     pub path: PathBuf,
@@ -528,6 +583,9 @@ impl Scenario {
                 "door_width and wall_thickness must be positive".into(),
             );
         }
+        if let Some(v) = &self.variation {
+            self.validate_variation(v)?;
+        }
         let n = &self.noise;
         for (f, v) in [
             ("loc_bias_xy", n.loc_bias_xy),
@@ -549,6 +607,35 @@ impl Scenario {
                     format!("must be a finite number >= 0, got {v}"),
                 );
             }
+        }
+        Ok(())
+    }
+
+    /// The doorway of every draw must fit its wall, clear of the corners by a wall thickness.
+    fn validate_variation(&self, v: &VariationSpec) -> Result<()> {
+        let p = &self.path;
+        let r = &self.room;
+        let (lo, hi) = match r.door_wall.as_str() {
+            "x_min" | "x_max" => (r.y_min, r.y_max),
+            _ => (r.x_min, r.x_max),
+        };
+        let center = v.door_center.unwrap_or(Dist::Fixed(r.door_center));
+        let width = v.door_width.unwrap_or(Dist::Fixed(r.door_width));
+        center.check(p, "variation.door_center", f64::MIN)?;
+        width.check(p, "variation.door_width", 0.3)?;
+        let (c_lo, c_hi) = center.bounds();
+        let (_, w_hi) = width.bounds();
+        if c_lo - w_hi / 2.0 < lo + r.wall_thickness || c_hi + w_hi / 2.0 > hi - r.wall_thickness {
+            return Err(SimError::Invalid {
+                path: p.clone(),
+                field: "variation.door_center".into(),
+                message: format!(
+                    "a doorway centred in {c_lo}..{c_hi} and up to {w_hi} m wide can leave its wall ({lo}..{hi}, less a wall thickness at each corner)"
+                ),
+            });
+        }
+        if let Some(k) = v.noise_scale {
+            k.check(p, "variation.noise_scale", 0.0)?;
         }
         Ok(())
     }
@@ -610,9 +697,23 @@ impl Scenario {
                 }
             })
             .collect();
+        let mut room = self.room.clone();
+        let mut noise = self.noise.clone();
+        if let Some(v) = &self.variation {
+            let mut vrng = Rng::new(derive_seed(seed, "variation"));
+            if let Some(d) = v.door_center {
+                room.door_center = d.sample(&mut vrng);
+            }
+            if let Some(d) = v.door_width {
+                room.door_width = d.sample(&mut vrng);
+            }
+            if let Some(d) = v.noise_scale {
+                noise = noise.scaled(d.sample(&mut vrng));
+            }
+        }
         let ph = &self.physics;
         let mut prng = Rng::new(derive_seed(seed, "physics"));
-        let n = &self.noise;
+        let n = &noise;
         let physics = PhysicsDraw {
             grip_friction: ph.grip_friction.sample(&mut prng),
             table_friction: ph.table_friction.sample(&mut prng),
@@ -643,11 +744,11 @@ impl Scenario {
             scenario: self.name.clone(),
             seed,
             start,
-            room: self.room.clone(),
+            room,
             tables,
             cubes,
             physics,
-            noise: self.noise.clone(),
+            noise,
         }
     }
 }

@@ -230,6 +230,14 @@ pub(crate) fn paper_approach(approach: &str) -> String {
     }
 }
 
+/// `, +K failed demos` when an approach also learned from K failed demo attempts.
+fn failed_note(failed: Option<u32>) -> String {
+    match failed {
+        Some(k) if k > 0 => format!(", +{k} failed demos"),
+        _ => String::new(),
+    }
+}
+
 fn head(lead: &[&str]) -> Vec<String> {
     lead.iter()
         .chain(COUNT_HEAD.iter())
@@ -448,7 +456,7 @@ fn table1(r: &Results, b: &mut Vec<Block>) {
                         vec![
                             a.clone(),
                             req.label().to_string(),
-                            "ours (beyond the paper)".into(),
+                            format!("ours (beyond the paper){}", failed_note(x.failed_demos)),
                         ],
                         &x.row,
                         p,
@@ -465,7 +473,15 @@ fn table1(r: &Results, b: &mut Vec<Block>) {
             if ours.is_empty() && p.is_none() {
                 continue;
             }
-            let lead = |src: &str| vec![a.clone(), req.label().to_string(), src.to_string()];
+            let failed = ours.first().and_then(|o| o.failed_demos);
+            let lead = |src: &str| {
+                let src = if src == "paper" {
+                    src.to_string()
+                } else {
+                    format!("{src}{}", failed_note(failed))
+                };
+                vec![a.clone(), req.label().to_string(), src]
+            };
             let ours: Vec<&TableRow> = ours.iter().map(|o| &o.row).collect();
             push_comparison(&mut rows, lead, &ours, p);
         }
@@ -490,7 +506,19 @@ fn table2(r: &Results, b: &mut Vec<Block>) {
     let mut rows = Vec::new();
     for d in demos {
         let p = paper::table2_row(d);
-        let lead = |src: &str| vec![d.to_string(), src.to_string()];
+        let failed = r
+            .table2
+            .iter()
+            .find(|x| x.demos == d)
+            .and_then(|x| x.failed_demos);
+        let lead = |src: &str| {
+            let label = if src == "paper" {
+                d.to_string()
+            } else {
+                crate::results::demos_label(d, failed)
+            };
+            vec![label, src.to_string()]
+        };
         let ours: Vec<&TableRow> = r
             .table2
             .iter()
@@ -521,7 +549,11 @@ fn table3(r: &Results, b: &mut Vec<Block>) {
     let mut rows = Vec::new();
     match &r.table3 {
         Some(t) => rows.push(ours_row(
-            vec![t.demos.to_string(), t.task.clone(), "ours".into()],
+            vec![
+                crate::results::demos_label(t.demos, t.failed_demos),
+                t.task.clone(),
+                "ours".into(),
+            ],
             &t.row,
             paper::table3_row(t.demos),
         )),
@@ -534,7 +566,7 @@ fn table3(r: &Results, b: &mut Vec<Block>) {
     if let Some(t) = &r.table3_plus {
         rows.push(ours_row(
             vec![
-                t.demos.to_string(),
+                crate::results::demos_label(t.demos, t.failed_demos),
                 t.task.clone(),
                 "Ours+ (beyond the paper)".into(),
             ],
@@ -777,6 +809,7 @@ fn beyond(r: &Results, b: &mut Vec<Block>) {
             ));
         }
     }
+    heldout_scenes(r, b);
     b.push(Block::Heading(3, "Feature-group ablation".into()));
     if r.ablation.is_empty() {
         b.push(Block::Para("Not run.".into()));
@@ -802,6 +835,49 @@ fn beyond(r: &Results, b: &mut Vec<Block>) {
             rows,
         ));
     }
+}
+
+/// Held-out scenes: each approach's row per scene, beside its VeR row of Table 1.
+fn heldout_scenes(r: &Results, b: &mut Vec<Block>) {
+    b.push(Block::Heading(3, "Held-out scenes".into()));
+    if r.heldout_scenes.is_empty() {
+        b.push(Block::Para("Not run.".into()));
+        return;
+    }
+    quick(r, b);
+    b.push(Block::Para(
+        "Scenario files never used to learn a model or to choose an option          (assets/scenarios/heldout/), with the main plan's controllers and each approach's          detectors; Δ compares the accuracy with the same approach's VeR row of Table 1."
+            .into(),
+    ));
+    let mut h = head(&["Scene", "Approach"]);
+    h.pop();
+    h.push("Δ acc. vs its VeR row".into());
+    let rows = r
+        .heldout_scenes
+        .iter()
+        .map(|s| {
+            let mut cells = vec![s.scene.clone(), s.approach.clone()];
+            cells.extend(count_cells(&s.row));
+            let ver = r
+                .table1
+                .iter()
+                .find(|t| t.approach == s.approach && t.request == RequestType::VeR)
+                .and_then(|t| t.row.counts.accuracy());
+            cells.push(match (s.row.counts.accuracy(), ver) {
+                (Some(a), Some(v)) => format!("{:+.1} pp", 100.0 * (a - v)),
+                _ => "n/a".into(),
+            });
+            Row {
+                cells,
+                paper: false,
+            }
+        })
+        .collect();
+    b.push(Block::Table {
+        head: h,
+        rows,
+        left: 2,
+    });
 }
 
 fn errors(r: &Results, figures: &[Figure], b: &mut Vec<Block>) {

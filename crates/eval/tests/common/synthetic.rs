@@ -129,6 +129,7 @@ pub fn synthetic_results(seed: u64, quick: bool) -> Results {
                 approach: approach.into(),
                 request: req,
                 row: simulate_row(&mut rng, n, 4, ps, pc),
+                failed_demos: None,
             });
         }
     }
@@ -136,12 +137,14 @@ pub fn synthetic_results(seed: u64, quick: bool) -> Results {
         r.table2.push(Table2Row {
             demos,
             row: simulate_row(&mut rng, n, 4, 0.9, pc),
+            failed_demos: None,
         });
     }
     r.table3 = Some(Table3Row {
         demos: 5,
         task: "two_cubes_8".into(),
         row: simulate_row(&mut rng, n, 8, 0.93, 0.95),
+        failed_demos: None,
     });
     for req in [RequestType::SeR, RequestType::VeR] {
         r.recovery.push(RecoveryRow {
@@ -177,6 +180,7 @@ pub fn synthetic_results(seed: u64, quick: bool) -> Results {
             request: RequestType::SeR,
             demos: 5,
             row: simulate_row(&mut rng, n, 4, 0.9, pc),
+            failed_demos: None,
         });
     }
     let seeds = if quick { 3 } else { 10 };
