@@ -75,6 +75,12 @@ pub struct LearnArgs {
     /// balanced accuracy on the held-out demos (the demos after --demos-used).
     #[arg(long)]
     last_step: bool,
+    /// Bound each detector's false alarms: its threshold becomes the split-conformal quantile
+    /// of its success probabilities on the held-out demos' successful end windows, so that at
+    /// most ALPHA of them alarm (e.g. 0.05; needs at least 1/ALPHA - 1 such windows, from the
+    /// demos after --demos-used). Overrides --threshold where it can be applied.
+    #[arg(long, value_parser = parse_alpha)]
+    alpha: Option<f64>,
     /// Seed of every stage.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -101,6 +107,20 @@ pub struct LearnArgs {
     /// Detect Model: first-order MAML.
     #[arg(long)]
     first_order: bool,
+    /// Detect Model: attention heads.
+    #[arg(long, default_value_t = 4)]
+    heads: usize,
+    /// Detect Model: encoder layers.
+    #[arg(long, default_value_t = 2)]
+    layers: usize,
+    /// Detect Model: feed-forward width.
+    #[arg(long, default_value_t = 128)]
+    ff: usize,
+    /// Detect Model: where the end stages of failed random executions go in the pre-training
+    /// categories: excluded (the end stage is a successful end, as the paper words it), own (a
+    /// category of their own per action) or mixed (with the successful ends).
+    #[arg(long, value_enum, default_value_t = FailedEndsArg::Excluded)]
+    failed_ends: FailedEndsArg,
     /// Detectors: fine-tuning gradient steps.
     #[arg(long, default_value_t = 15)]
     fine_tune_steps: usize,
@@ -294,6 +314,10 @@ pub fn run_learn(a: LearnArgs) -> anyhow::Result<()> {
         d_model: a.d_model,
         window: a.window,
         first_order: a.first_order,
+        heads: a.heads,
+        layers: a.layers,
+        ff: a.ff,
+        failed_ends: a.failed_ends.into(),
         ..Default::default()
     };
     cfg.fine_tune = FineTuneSettings {
@@ -307,6 +331,7 @@ pub fn run_learn(a: LearnArgs) -> anyhow::Result<()> {
         augment: a.augment,
         lr: a.fine_tune_lr,
         keep_best: !a.last_step,
+        alpha: a.alpha,
     };
     if a.scripted_controllers {
         cfg.controllers = ControllerChoice::Scripted;
@@ -615,4 +640,35 @@ pub fn run_run(a: RunArgs) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// An alpha of `--alpha`: a number in (0, 1).
+fn parse_alpha(s: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|_| format!("`{s}` is not a number"))?;
+    if v > 0.0 && v < 1.0 {
+        Ok(v)
+    } else {
+        Err(format!("{v} is not in (0, 1)"))
+    }
+}
+
+/// `--failed-ends`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum FailedEndsArg {
+    /// Left out of the end categories.
+    Excluded,
+    /// A category of their own per action.
+    Own,
+    /// With the successful ends.
+    Mixed,
+}
+
+impl From<FailedEndsArg> for planguard_nn::FailedEnds {
+    fn from(a: FailedEndsArg) -> Self {
+        match a {
+            FailedEndsArg::Excluded => planguard_nn::FailedEnds::Excluded,
+            FailedEndsArg::Own => planguard_nn::FailedEnds::OwnCategory,
+            FailedEndsArg::Mixed => planguard_nn::FailedEnds::Mixed,
+        }
+    }
 }

@@ -1285,6 +1285,10 @@ fn learn_plan(
     if !main {
         lc.controllers = ControllerChoice::Scripted;
     }
+    if !main && fine_tune.is_none() {
+        // Only the main plan's and Ours+'s online monitors judge a row.
+        lc.monitors.enabled = false;
+    }
     let mut lines = Vec::new();
     let res = learn(&lc, &mut |e| {
         if let planguard_plan::learn::LearnEvent::Done {

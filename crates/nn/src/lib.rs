@@ -64,6 +64,7 @@ pub use pretrain::{pretrain_detect_model, MetaValidation, PretrainConfig};
 pub use rng::Rng;
 pub use runtime::{matmul_threads, set_single_threaded, tune_allocator};
 pub use stages::{
-    stage_window, stage_windows, windows_tensor, Fragment, Stage, StageCategories, TaskSampler,
+    stage_window, stage_windows, windows_tensor, FailedEnds, Fragment, Stage, StageCategories,
+    TaskSampler,
 };
 pub use view::InputView;

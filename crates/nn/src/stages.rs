@@ -108,9 +108,28 @@ pub struct StageCategories {
     pub windows: Vec<Vec<Window>>,
 }
 
+/// Where the end stages of *failed* fragments go in the pre-training categories
+/// ([`StageCategories::from_fragments_with`]). The paper's end stage is "the final state of
+/// successfully grasping the object"; random executions fail often (most of D_M's picks slip
+/// or miss), so an end category that mixes both teaches the Detect Model that an empty,
+/// closed gripper is what a finished pick looks like.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FailedEnds {
+    /// In the action's end category, with the successful ends (the stage, not the outcome, is
+    /// the category; before failed ends were told apart).
+    #[default]
+    Mixed,
+    /// Left out: the end category holds successful ends only (the paper's wording).
+    Excluded,
+    /// A category of their own per action (`C x 3 + C` categories), so that pre-training
+    /// tasks also contrast a successful end with a failed one.
+    OwnCategory,
+}
+
 impl StageCategories {
     /// Splits every fragment (successful or not: the stage, not the outcome, is the category)
-    /// into stage windows.
+    /// into stage windows: [`StageCategories::from_fragments_with`] and [`FailedEnds::Mixed`].
     pub fn from_fragments(
         fragments: &[Fragment],
         num_actions: usize,
@@ -118,7 +137,32 @@ impl StageCategories {
         crops: usize,
         rng: &mut Rng,
     ) -> Result<Self> {
-        let mut windows = vec![Vec::new(); num_actions * 3];
+        Self::from_fragments_with(
+            fragments,
+            num_actions,
+            window_len,
+            crops,
+            rng,
+            FailedEnds::Mixed,
+        )
+    }
+
+    /// Splits every fragment into stage windows, the end stages of failed fragments placed as
+    /// `failed_ends` says (with [`FailedEnds::OwnCategory`], category `3 C + action`).
+    pub fn from_fragments_with(
+        fragments: &[Fragment],
+        num_actions: usize,
+        window_len: usize,
+        crops: usize,
+        rng: &mut Rng,
+        failed_ends: FailedEnds,
+    ) -> Result<Self> {
+        let extra = if failed_ends == FailedEnds::OwnCategory {
+            num_actions
+        } else {
+            0
+        };
+        let mut windows = vec![Vec::new(); num_actions * 3 + extra];
         for (k, f) in fragments.iter().enumerate() {
             if f.action >= num_actions {
                 return Err(NnError::Label {
@@ -128,13 +172,17 @@ impl StageCategories {
                 });
             }
             for st in Stage::ALL {
-                windows[f.action * 3 + st.index()].extend(stage_windows(
-                    &f.seq,
-                    st,
-                    window_len,
-                    crops.max(1),
-                    rng,
-                )?);
+                let slot = match (st, f.success, failed_ends) {
+                    (Stage::End, false, FailedEnds::Excluded) => None,
+                    (Stage::End, false, FailedEnds::OwnCategory) => {
+                        Some(num_actions * 3 + f.action)
+                    }
+                    _ => Some(f.action * 3 + st.index()),
+                };
+                let ws = stage_windows(&f.seq, st, window_len, crops.max(1), rng)?;
+                if let Some(slot) = slot {
+                    windows[slot].extend(ws);
+                }
             }
         }
         Ok(Self {

@@ -111,6 +111,14 @@ pub struct DetectModelSettings {
     pub val_tasks: usize,
     /// Validate and checkpoint every this many steps.
     pub val_every: usize,
+    /// Where the end stages of failed D_M fragments go in the pre-training categories
+    /// ([`planguard_nn::FailedEnds`]; absent from older keys = mixed, as before).
+    #[serde(default, skip_serializing_if = "is_mixed")]
+    pub failed_ends: nn::FailedEnds,
+}
+
+fn is_mixed(f: &nn::FailedEnds) -> bool {
+    *f == nn::FailedEnds::Mixed
 }
 
 impl Default for DetectModelSettings {
@@ -133,6 +141,7 @@ impl Default for DetectModelSettings {
             val_fraction: 0.2,
             val_tasks: 40,
             val_every: 100,
+            failed_ends: nn::FailedEnds::Mixed,
         }
     }
 }
@@ -184,6 +193,13 @@ pub struct FineTuneSettings {
     /// ([`CHANCE_WARNING`]).
     #[serde(default = "default_true")]
     pub keep_best: bool,
+    /// Beyond the paper: bound each detector's false alarms. Its threshold becomes the
+    /// split-conformal quantile of its success probabilities on the held-out demos' successful
+    /// end windows, so that at most `alpha` of them (in expectation, for exchangeable windows)
+    /// alarm ([`conformal_threshold`]); `None` keeps `threshold` (the paper). Applied after
+    /// any D_M calibration.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub alpha: Option<f64>,
 }
 
 fn default_true() -> bool {
@@ -194,6 +210,90 @@ fn default_true() -> bool {
 /// about in the plan's notes and the learning log: it is no better than a coin, and would
 /// false-alarm or miss on most executions.
 pub const CHANCE_WARNING: f64 = 0.6;
+
+/// The split-conformal threshold for a false-alarm rate of at most `alpha` on successful
+/// windows, from the success probabilities `scores` of `n` held-out successful windows: the
+/// `k`-th smallest score with `k = floor(alpha (n + 1))`. A window alarms when its probability
+/// is below the threshold, so a new exchangeable successful window alarms with probability at
+/// most `k / (n + 1) <= alpha`. `None` when `k` is 0: too few windows to bound the rate at
+/// `alpha` (at least `1 / alpha - 1` are needed).
+pub fn conformal_threshold(scores: &[f64], alpha: f64) -> Option<f64> {
+    let n = scores.len();
+    let k = (alpha * (n as f64 + 1.0)).floor() as usize;
+    if k == 0 || n == 0 {
+        return None;
+    }
+    let mut v = scores.to_vec();
+    v.sort_by(f64::total_cmp);
+    Some(v[k.min(n) - 1])
+}
+
+/// What the conformal calibration of one detector did ([`FineTuneSettings::alpha`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ConformalCalibration {
+    /// The asked false-alarm rate.
+    pub alpha: f64,
+    /// Held-out successful end windows scored.
+    pub windows: usize,
+    /// The threshold set (`None`: the detector's threshold was kept, see `why`).
+    pub threshold: Option<f64>,
+    /// Of the held-out successful windows, the share that alarm at the threshold in force.
+    pub heldout_false_alarm_rate: f64,
+    /// Why no threshold was set (empty when one was).
+    pub why: String,
+}
+
+/// Calibrates `det` on the end windows of the successful fragments of action `act` in
+/// `held` ([`conformal_threshold`]); `held_out` says whether those fragments are demos the
+/// detector was not fine-tuned on (if not, nothing is set: the rate would not be bounded).
+fn conformal_calibration(
+    det: &nn::Detector,
+    held: &[nn::Fragment],
+    act: usize,
+    wl: usize,
+    alpha: f64,
+    held_out: bool,
+) -> std::result::Result<ConformalCalibration, nn::NnError> {
+    let mut windows = Vec::new();
+    for f in held.iter().filter(|f| f.action == act && f.success) {
+        windows.push(nn::stage_window(&f.seq, nn::Stage::End, wl)?);
+    }
+    let p: Vec<f64> = if windows.is_empty() {
+        Vec::new()
+    } else {
+        det.check_many(&windows)?
+            .iter()
+            .map(|v| v.probability)
+            .collect()
+    };
+    let threshold = if held_out {
+        conformal_threshold(&p, alpha)
+    } else {
+        None
+    };
+    let t = threshold.unwrap_or(det.threshold);
+    let alarms = p.iter().filter(|&&x| x < t).count();
+    let why = match (held_out, threshold) {
+        (false, _) => "no held-out demos (the demos after --demos-used) to calibrate on".into(),
+        (true, None) => format!(
+            "{} held-out successful end windows cannot bound the false-alarm rate at alpha {alpha} (at least {} are needed)",
+            p.len(),
+            ((1.0 / alpha).ceil() as usize).saturating_sub(1)
+        ),
+        (true, Some(_)) => String::new(),
+    };
+    Ok(ConformalCalibration {
+        alpha,
+        windows: p.len(),
+        threshold,
+        heldout_false_alarm_rate: if p.is_empty() {
+            0.0
+        } else {
+            alarms as f64 / p.len() as f64
+        },
+        why,
+    })
+}
 
 /// The threshold on the success probability that maximises the balanced accuracy of
 /// successful (`pos`) against failed (`neg`) end windows: the midpoint of the best gap between
@@ -254,6 +354,7 @@ impl Default for FineTuneSettings {
             calibrate: 0,
             augment: 0,
             keep_best: true,
+            alpha: None,
         }
     }
 }
@@ -1362,12 +1463,13 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
                 let labels = episode_labels(ep, names.len())?;
                 frags.extend(episode_fragments(ep, &seq, &labels, &names));
             }
-            let mut c = nn::StageCategories::from_fragments(
+            let mut c = nn::StageCategories::from_fragments_with(
                 &frags,
                 names.len(),
                 d.window,
                 d.crops + 1,
                 &mut rng,
+                d.failed_ends,
             )
             .map_err(|e| PlanError::nn("stage categories of D_M", e))?;
             for w in c.windows.iter_mut().flatten() {
@@ -1556,6 +1658,7 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
     kinds.dedup();
     let mut summary = Vec::new();
     let mut warnings: Vec<String> = Vec::new();
+    let mut conformal = serde_json::Map::new();
     let mut calibration = serde_json::Map::new();
     let aug_features = AugmentFeatures::of(&rds.info().state_names);
     for (i, kind) in kinds.iter().enumerate() {
@@ -1666,6 +1769,24 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
                 );
                 det.threshold = t;
             }
+        }
+        if let Some(alpha) = cfg.fine_tune.alpha {
+            let c =
+                conformal_calibration(&det, &held_frags, act, wl, alpha, !heldout_demos.is_empty())
+                    .map_err(|e| {
+                        PlanError::nn(format!("conformal threshold of Detector_{kind}"), e)
+                    })?;
+            if let Some(t) = c.threshold {
+                det.threshold = t;
+            } else {
+                let w = format!(
+                    "warning: Detector_{kind} keeps threshold {:.3}: {}",
+                    det.threshold, c.why
+                );
+                warnings.push(w.clone());
+                notes.push(w);
+            }
+            conformal.insert(kind.label().to_string(), json(&c));
         }
         on(&LearnEvent::Progress {
             stage: "detectors",
@@ -1858,6 +1979,8 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         "dm_fragments": cfg.fine_tune.dm_fragments,
         "failed_share": cfg.fine_tune.failed_share,
         "calibration": calibration,
+        "alpha": cfg.fine_tune.alpha,
+        "conformal": conformal,
         "augment": cfg.fine_tune.augment,
         "demo_indices": demos.iter().map(|e| e.meta.episode_index).collect::<Vec<_>>(),
         "random_episodes": random.len(),
@@ -1928,6 +2051,94 @@ mod tests {
         let pred = [0, 1, 0, 1];
         assert_eq!(align_to_task(&pred, &[0, 1, 0, 1]), pred);
         assert_eq!(align_to_task(&[], &[0, 1]), Vec::<usize>::new());
+    }
+
+    /// A demo episode with index `i`, a verdict and (for redone demos) its demo slot.
+    fn demo(i: u64, ok: bool, slot: Option<u64>) -> Episode {
+        let mut b = planguard_data::EpisodeBuilder::new(1, 1);
+        b.push(&[0.0], &[0.0], 0).unwrap();
+        let mut meta = planguard_data::EpisodeMeta {
+            episode_index: i,
+            kind: planguard_data::EpisodeKind::Demo,
+            verdict: Some(if ok {
+                DemoVerdict::Success
+            } else {
+                DemoVerdict::Failure
+            }),
+            ..Default::default()
+        };
+        if let Some(s) = slot {
+            meta.extra.insert("demo".into(), serde_json::json!(s));
+        }
+        b.finish(meta, 10.0)
+    }
+
+    fn indices(eps: &[Episode]) -> Vec<u64> {
+        eps.iter().map(|e| e.meta.episode_index).collect()
+    }
+
+    #[test]
+    fn select_demos_takes_n_successes_and_the_failures_on_the_way() {
+        // Demo 0: fail, ok; demo 1: ok; demo 2: fail, fail, ok; demo 3: ok.
+        let eps = vec![
+            demo(0, false, Some(0)),
+            demo(1, true, Some(0)),
+            demo(4, true, Some(1)),
+            demo(8, false, Some(2)),
+            demo(9, false, Some(2)),
+            demo(10, true, Some(2)),
+            demo(12, true, Some(3)),
+        ];
+        let p = Path::new("demos");
+        let (used, held) = select_demos(eps.clone(), Some(2), false, p).unwrap();
+        assert_eq!(
+            (indices(&used), indices(&held)),
+            (vec![0, 1, 4], vec![8, 9, 10, 12])
+        );
+        let (used, held) = select_demos(eps.clone(), Some(3), true, p).unwrap();
+        assert_eq!((indices(&used), indices(&held)), (vec![1, 4, 10], vec![12]));
+        let (used, held) = select_demos(eps.clone(), None, false, p).unwrap();
+        assert_eq!((used.len(), held.len()), (7, 0));
+        // Order comes from the episode index, not the order given.
+        let mut rev = eps.clone();
+        rev.reverse();
+        let (used, _) = select_demos(rev, Some(1), false, p).unwrap();
+        assert_eq!(indices(&used), vec![0, 1]);
+        for bad in [Some(0), Some(5)] {
+            let e = select_demos(eps.clone(), bad, false, p)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("demos") && e.contains("--demos-used"), "{e}");
+        }
+        // Groups: a redone demo's attempts together, any other episode alone.
+        let mut g = eps.clone();
+        g.push(demo(13, true, None));
+        g.push(demo(14, false, None));
+        assert_eq!(
+            demo_groups(&g),
+            vec![
+                vec![0, 1],
+                vec![2],
+                vec![3, 4, 5],
+                vec![6],
+                vec![7],
+                vec![8]
+            ]
+        );
+    }
+
+    #[test]
+    fn conformal_threshold_bounds_false_alarms_on_successes() {
+        // 19 scores: k = floor(0.1 * 20) = 2, the second smallest.
+        let s: Vec<f64> = (1..=19).map(|i| i as f64 / 20.0).collect();
+        assert_eq!(conformal_threshold(&s, 0.1), Some(0.1));
+        // Exchangeable successes alarm at most alpha of the time (here: 1 of 19 below 0.1).
+        let t = conformal_threshold(&s, 0.1).unwrap();
+        assert!(s.iter().filter(|&&x| x < t).count() as f64 / 19.0 <= 0.1);
+        // Too few windows for the rate: no threshold.
+        assert_eq!(conformal_threshold(&s[..8], 0.1), None);
+        assert_eq!(conformal_threshold(&[], 0.5), None);
+        assert_eq!(conformal_threshold(&[0.7, 0.2, 0.9], 0.5), Some(0.7));
     }
 
     #[test]

@@ -312,17 +312,23 @@ fn quitting_or_a_closed_input_saves_nothing() {
 }
 
 /// `redo_failed`: a failed demo is done again with a fresh draw (as a person recording
-/// demonstrations would), a successful one is kept as it came out, and the attempt kept is
-/// recorded. Slippery, heavy cubes make some first attempts fail by physics.
+/// demonstrations would), a successful one is kept as it came out; every failed attempt stays in
+/// the dataset, labelled failure with the action that failed, before the attempt that ended the
+/// demo (the paper's demos are "labeled as either success or failure"). With
+/// `drop_failed_attempts` only the attempt that ended each demo is kept, at index `i` (the
+/// behaviour before failed attempts were kept). Slippery, heavy cubes make some attempts fail
+/// by physics.
 #[test]
-fn failed_demos_are_redone_and_successful_ones_kept_as_they_were() {
+fn failed_demo_attempts_are_kept_before_the_redo_and_labelled_failure() {
     use planguard_plan::demo_attempt_seed;
+    use planguard_plan::teleop::demo_episode_index;
     use planguard_sim::{episode_seed, Dist, DistKind};
     let (model, mut scenario, task) = setup();
     scenario.physics.grip_friction = Dist::Random(DistKind::Lognormal([0.2, 0.6]));
     scenario.physics.cube_mass = Dist::Random(DistKind::Uniform([0.5, 1.0]));
     let plain = tmp("redo-plain");
     let redone = tmp("redo-redone");
+    let dropped = tmp("redo-dropped");
     let base = DemoConfig {
         count: 4,
         seed: 7,
@@ -333,39 +339,81 @@ fn failed_demos_are_redone_and_successful_ones_kept_as_they_were() {
         redo_failed: 3,
         ..base.clone()
     };
+    let drop = DemoConfig {
+        drop_failed_attempts: true,
+        ..redo.clone()
+    };
     let a = record_demos(&model, &scenario, &task, &plain, &base, &|_, _| {}).unwrap();
     let b = record_demos(&model, &scenario, &task, &redone, &redo, &|_, _| {}).unwrap();
+    let c = record_demos(&model, &scenario, &task, &dropped, &drop, &|_, _| {}).unwrap();
     assert!(
         a.successful_demos < 4,
         "the slippery scene should fail some first attempts ({} of 4 succeeded)",
         a.successful_demos
     );
     assert!(b.successful_demos > a.successful_demos, "{b:?} vs {a:?}");
-    let (pa, pb) = (
+    assert_eq!(c.successful_demos, b.successful_demos);
+    assert_eq!(c.episodes, 4, "only the attempt that ended each demo");
+    let (pa, pb, pc) = (
         Dataset::open(&plain).unwrap(),
         Dataset::open(&redone).unwrap(),
+        Dataset::open(&dropped).unwrap(),
     );
+    let mut failed_kept = 0;
     for i in 0..4u64 {
-        let (ma, mb) = (pa.episode_meta(i).unwrap(), pb.episode_meta(i).unwrap());
         let first = episode_seed(7, i as usize);
+        let ma = pa.episode_meta(i).unwrap();
         assert_eq!(ma.seed, first);
         assert!(ma.extra.get("redo_attempt").is_none());
-        let k = mb.extra["redo_attempt"].as_u64().unwrap() as u32;
-        assert_eq!(mb.seed, demo_attempt_seed(first, k), "demo {i}");
-        if ma.verdict == Some(Verdict::Success) {
-            assert_eq!(k, 0, "a successful demo {i} is not redone");
-            assert_eq!(
-                pa.read_episode(i).unwrap().states,
-                pb.read_episode(i).unwrap().states
-            );
-        } else {
-            assert!(k > 0, "failed demo {i} was not redone");
-            assert!(k == 3 || mb.verdict == Some(Verdict::Success), "demo {i}");
+        // Attempts 0..=k of demo i: failures, then the one that ended it.
+        let attempts: Vec<_> = (0..=3)
+            .filter_map(|k| pb.episode_meta(demo_episode_index(i, k, 3)).map(|m| (k, m)))
+            .collect();
+        let (k_end, m_end) = attempts.last().unwrap();
+        assert_eq!(
+            attempts.len() as u32,
+            k_end + 1,
+            "demo {i}: no gap in its attempts"
+        );
+        for (k, m) in &attempts {
+            assert_eq!(m.seed, demo_attempt_seed(first, *k), "demo {i} attempt {k}");
+            assert_eq!(m.extra["demo"].as_u64(), Some(i));
+            if k < k_end {
+                failed_kept += 1;
+                assert_eq!(m.verdict, Some(Verdict::Failure), "demo {i} attempt {k}");
+                let failed = m.extra["failed_action"].as_str().unwrap();
+                let first_failed = m.outcomes.iter().find(|o| !o.success).unwrap();
+                assert_eq!(failed, first_failed.action, "demo {i} attempt {k}");
+            }
         }
+        assert!(
+            *k_end == 3 || m_end.verdict == Some(Verdict::Success),
+            "demo {i}"
+        );
+        // Attempt 0 is the demo recorded without redos, bit for bit.
+        assert_eq!(
+            pa.read_episode(i).unwrap().states,
+            pb.read_episode(demo_episode_index(i, 0, 3)).unwrap().states
+        );
+        // Dropping the failed attempts keeps the same final attempt, at index i.
+        let md = pc.episode_meta(i).unwrap();
+        assert_eq!(md.seed, m_end.seed, "demo {i}");
+        assert_eq!(
+            pc.read_episode(i).unwrap().states,
+            pb.read_episode(m_end.episode_index).unwrap().states
+        );
     }
+    assert!(failed_kept > 0, "some failed attempt should have been kept");
+    assert_eq!(b.episodes, 4 + failed_kept);
+    // A rerun finds every demo ended and simulates nothing.
+    let again = record_demos(&model, &scenario, &task, &redone, &redo, &|_, _| {}).unwrap();
+    assert_eq!((again.written, again.episodes), (0, b.episodes));
     // Resuming with another redo setting is refused (the demos would differ).
     let err = record_demos(&model, &scenario, &task, &plain, &redo, &|_, _| {}).unwrap_err();
     assert!(err.to_string().contains("redo_failed"), "{err}");
-    let _ = std::fs::remove_dir_all(&plain);
-    let _ = std::fs::remove_dir_all(&redone);
+    let err = record_demos(&model, &scenario, &task, &redone, &drop, &|_, _| {}).unwrap_err();
+    assert!(err.to_string().contains("failed_attempts_kept"), "{err}");
+    for d in [&plain, &redone, &dropped] {
+        let _ = std::fs::remove_dir_all(d);
+    }
 }

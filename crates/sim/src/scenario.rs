@@ -793,6 +793,50 @@ mod tests {
     }
 
     #[test]
+    fn the_random_world_varies_the_doorway_and_the_noise_and_ser_does_not() {
+        let r = Scenario::load(asset("scenarios/random.toml")).unwrap();
+        let draws: Vec<EpisodeDraw> = (0..20).map(|s| r.draw(s)).collect();
+        let centers: Vec<f64> = draws.iter().map(|d| d.room.door_center).collect();
+        assert!(centers.iter().any(|&c| c < 0.5) && centers.iter().any(|&c| c > 1.1));
+        assert!(draws
+            .iter()
+            .all(|d| (0.95..=1.3).contains(&d.room.door_width)));
+        let ft: Vec<f64> = draws.iter().map(|d| d.noise.ft_noise).collect();
+        assert!(
+            ft.iter().any(|&x| x < 0.25) && ft.iter().any(|&x| x > 0.35),
+            "{ft:?}"
+        );
+        assert_eq!(r.draw(3), r.draw(3));
+        // Without a [variation] section the room and the noise are the file's.
+        for f in ["scenarios/ser.toml", "scenarios/ver.toml"] {
+            let s = Scenario::load(asset(f)).unwrap();
+            assert!(s.variation.is_none());
+            let d = s.draw(5);
+            assert_eq!(d.room, s.room);
+            assert_eq!(d.noise, s.noise);
+        }
+        for f in ["layout", "sizes", "noise"] {
+            Scenario::load(asset(&format!("scenarios/heldout/{f}.toml"))).unwrap();
+        }
+    }
+
+    #[test]
+    fn a_doorway_that_can_leave_its_wall_is_rejected() {
+        let text = std::fs::read_to_string(asset("scenarios/random.toml")).unwrap();
+        let bad = text.replacen(
+            "door_center = { uniform = [-0.3, 1.6] }",
+            "door_center = { uniform = [-0.3, 2.3] }",
+            1,
+        );
+        assert_ne!(bad, text);
+        let e = Scenario::from_toml_str(&bad, Path::new("x.toml")).unwrap_err();
+        assert!(e.to_string().contains("variation.door_center"), "{e}");
+        let bad = text.replacen("noise_scale =", "noise_scael =", 1);
+        let e = Scenario::from_toml_str(&bad, Path::new("x.toml")).unwrap_err();
+        assert!(e.to_string().contains("noise_scael"), "{e}");
+    }
+
+    #[test]
     fn malformed_toml_names_the_file() {
         let e = Scenario::from_toml_str("name = ", Path::new("broken.toml")).unwrap_err();
         let s = e.to_string();

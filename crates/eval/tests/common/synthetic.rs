@@ -180,7 +180,6 @@ pub fn synthetic_results(seed: u64, quick: bool) -> Results {
             request: RequestType::SeR,
             demos: 5,
             row: simulate_row(&mut rng, n, 4, 0.9, pc),
-            failed_demos: None,
         });
     }
     let seeds = if quick { 3 } else { 10 };
