@@ -119,7 +119,7 @@ pub struct LearnArgs {
     /// Detect Model: where the end stages of failed random executions go in the pre-training
     /// categories: excluded (the end stage is a successful end, as the paper words it), own (a
     /// category of their own per action) or mixed (with the successful ends).
-    #[arg(long, value_enum, default_value_t = FailedEndsArg::Excluded)]
+    #[arg(long, value_enum, default_value_t = FailedEndsArg::Own)]
     failed_ends: FailedEndsArg,
     /// Detectors: fine-tuning gradient steps.
     #[arg(long, default_value_t = 15)]
@@ -140,9 +140,11 @@ pub struct LearnArgs {
     /// pre-training this command runs.
     #[arg(long, default_value = "raw")]
     detector_view: planguard_plan::learn::DetectorView,
-    /// Detectors, beyond the paper: share of the negatives' loss given to the end stages of
-    /// failed fragments of the detector's action (0 = plain class balance, the paper).
-    #[arg(long, default_value_t = 0.0)]
+    /// Detectors: share of the negatives' loss given to the end stages of failed fragments of
+    /// the detector's action, e.g. the failed demo attempts' (0 = plain class balance: a few
+    /// failed ends among thousands of other negatives barely count, and the detectors miss the
+    /// failures they exist for; docs/plan.md).
+    #[arg(long, default_value_t = 0.5)]
     failed_share: f64,
     /// Detectors, beyond the paper: calibrate each threshold on up to N successful and N failed
     /// end windows of its kind from the random executions, not used in fine-tuning (0 = keep

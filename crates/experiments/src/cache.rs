@@ -23,7 +23,9 @@ use crate::error::{ExperimentError, Result};
 /// (slippery pads, heavier cubes, a weaker grip: the learned plan now fails by physics about as
 /// often as the paper's), and a failed demonstration is redone (`demo_redos`); 10 = the failed
 /// demo attempts are kept (labelled failure) and learned from, D_M is collected in the
-/// randomised world, held-out scenes and learning ablations.
+/// randomised world, the pre-training's failed ends are categories of their own and the
+/// fine-tuning gives failed ends half the negatives' loss, the best held-out step is kept,
+/// held-out scenes and learning ablations.
 pub const PIPELINE_REVISION: u32 = 10;
 
 /// The version of recovery's behaviour, in the keys of the rows that recover only (so a change

@@ -3,6 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
+use planguard_nn::FailedEnds;
 use planguard_plan::learn::{
     ActionModelSettings, DetectModelSettings, DetectorView, FineTuneSettings,
 };
@@ -190,11 +191,13 @@ impl ReproduceConfig {
                 iterations: 400,
                 val_tasks: 20,
                 val_every: 100,
+                failed_ends: FailedEnds::OwnCategory,
                 ..DetectModelSettings::default()
             },
             fine_tune: FineTuneSettings {
                 steps: 15,
                 crops: 4,
+                failed_share: 0.5,
                 ..FineTuneSettings::default()
             },
             baseline_steps: 50,

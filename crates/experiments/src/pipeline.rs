@@ -1087,6 +1087,18 @@ fn notes(cfg: &ReproduceConfig, main_n: usize) -> Vec<String> {
     v.push("baseline (N): the Detect Model's architecture trained from freshly initialised weights (no meta-learning, no D_M) with full-batch SGD on windows of the N demos labelled by the rule-based interval postconditions (positive: end stage of a fragment of the action whose last state satisfies the action's postcondition). baseline-rules (N): those interval postconditions used directly as detectors.".into());
     v.push("Ours (no-ft): the pre-trained (meta-learned) Detect Model used as every action's detector, without fine-tuning.".into());
     v.push(format!(
+        "Demonstrations: a failed demo is redone up to {} times and every failed attempt is kept, labelled failure (the paper's demos are \"labeled as either success or failure\"); Ours (N) learns from the first N successful demos and the failed attempts recorded on the way to them, shown as \"N (+K failed)\". Fine-tuning gives the failed ends of the detector's action {:.0}% of the negatives' loss, and the Detect Model's pre-training keeps the failed ends of D_M in categories of their own ({:?}); each detector keeps its fine-tuning step with the best held-out balanced accuracy ({}).",
+        cfg.demo_redos,
+        100.0 * cfg.fine_tune.failed_share,
+        cfg.detect.failed_ends,
+        if cfg.fine_tune.keep_best { "on" } else { "off" }
+    ));
+    v.push(if cfg.dm_random_world {
+        format!("D_M: {} random executions in the randomised world ({}): tables, cubes, doorway, start pose, noise levels and physics drawn per episode.", cfg.random_episodes, cfg.assets.random.display())
+    } else {
+        format!("D_M: {} random executions in SeR.", cfg.random_episodes)
+    });
+    v.push(format!(
         "Figure 3: per seed, N demos are drawn at random from the first {} demos and the detectors fine-tuned from the meta-learned weights; accuracy is measured on the stage windows of {} held-out demos.",
         cfg.plan_demo_pool(),
         cfg.heldout_demos
@@ -1701,20 +1713,26 @@ fn figure3(
                 .flat_map(|&i| frags[i].iter().cloned())
                 .collect();
             let st = |e| stage(format!("figure 3 {kind} {n} demos seed {seed}"))(e);
-            let train = nn::fine_tune_set(&train_frags, act, wl, cfg.figure3_crops + 1, &mut rng)
-                .map_err(st)?;
-            if !train.iter().any(|w| w.success) {
+            let grouped =
+                nn::fine_tune_set_grouped(&train_frags, act, wl, cfg.figure3_crops + 1, &mut rng)
+                    .map_err(st)?;
+            if !grouped.iter().any(|(w, _)| w.success) {
                 return Ok(None);
             }
             let heldout = nn::fine_tune_set(&held, act, wl, 1, &mut rng).map_err(st)?;
             if heldout.is_empty() {
                 return Ok(None);
             }
-            let (_, curve) = nn::fine_tune(
+            // The plans' loss: the failed ends' share of the negatives (0: plain balance).
+            let groups: Vec<nn::WindowGroup> = grouped.iter().map(|(_, g)| *g).collect();
+            let train: Vec<nn::LabeledWindow> = grouped.into_iter().map(|(w, _)| w).collect();
+            let weights = nn::group_weights(&groups, cfg.fine_tune.failed_share);
+            let (_, curve) = nn::fine_tune_weighted(
                 &meta.model,
                 &meta.params,
                 &meta.norm,
                 &train,
+                &weights,
                 &heldout,
                 &ft,
                 kind.label(),
