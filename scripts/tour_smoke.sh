@@ -7,7 +7,8 @@
 # example: cargo build --release -p planguard-cli && scripts/tour_smoke.sh
 #
 # Each README line runs as written, in a scratch folder (with assets/ linked in), after these
-# substitutions: `pg=...` points at the binary; --episodes N -> 3, --count N -> 3, --runs N -> 2,
+# substitutions: `pg=...` points at the binary; --episodes N -> 10 (a 1-epoch Action Model on 3 random-world
+# executions cuts the demos too poorly for the controllers), --count N -> 3, --runs N -> 2,
 # --demos-used N -> 2; `learn` gets tiny model flags; `teleop` (interactive) runs under a
 # pseudo-terminal and is quit with q (it must say it saved nothing). After each command, every
 # --out/--map/--rrd path it names must exist, and every decimal number in the line's trailing
@@ -18,7 +19,7 @@
 set -euo pipefail
 
 if [[ "${1:-}" == "-h" || "${1:-}" == "--help" ]]; then
-    sed -n '2,19p' "$0" | sed 's/^# \{0,1\}//'
+    awk 'NR > 1 && !/^#/ { exit } NR > 1 { sub(/^# ?/, ""); print }' "$0"
     exit 0
 fi
 root=$(cd "$(dirname "$0")/.." && pwd)
@@ -51,7 +52,7 @@ while IFS= read -r line; do
     if [[ "$cmd" =~ ^pg= ]]; then
         cmd="pg=$bin"
     fi
-    cmd=$(sed -E -e 's/--episodes [0-9]+/--episodes 3/' -e 's/--count [0-9]+/--count 3/' \
+    cmd=$(sed -E -e 's/--episodes [0-9]+/--episodes 10/' -e 's/--count [0-9]+/--count 3/' \
         -e 's/--runs [0-9]+/--runs 2/' -e 's/--demos-used [0-9]+/--demos-used 2/' <<<"$cmd")
     if [[ "$cmd" =~ ^\$pg\ learn ]]; then
         cmd="$cmd $tiny_learn"

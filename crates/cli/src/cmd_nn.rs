@@ -138,18 +138,8 @@ struct DetectArgs {
     /// Steps per window (each stage is resampled to this length).
     #[arg(long, default_value_t = 40)]
     window: usize,
-    /// Transformer width.
-    #[arg(long, default_value_t = 64)]
-    d_model: usize,
-    /// Attention heads.
-    #[arg(long, default_value_t = 4)]
-    heads: usize,
-    /// Encoder layers.
-    #[arg(long, default_value_t = 2)]
-    layers: usize,
-    /// Feed-forward width.
-    #[arg(long, default_value_t = 128)]
-    ff: usize,
+    #[command(flatten)]
+    model: crate::model_args::DetectModelArgs,
     /// Outer (meta) steps in total.
     #[arg(long, default_value_t = 2000)]
     iterations: usize,
@@ -235,6 +225,10 @@ struct DetectorArgs {
     /// accuracy (the held-out demos choose; without any, the last step is kept anyway).
     #[arg(long)]
     last_step: bool,
+    /// Share of the negatives' loss given to the end stages of failed fragments of the
+    /// detector's action (0 = plain class balance; docs/plan.md).
+    #[arg(long, default_value_t = 0.5)]
+    failed_share: f64,
     /// Extra random crops per stage of the training demos.
     #[arg(long, default_value_t = 4)]
     crops: usize,
@@ -433,12 +427,13 @@ fn train_detect(a: DetectArgs) -> anyhow::Result<()> {
             let labels = labels_of(ep, names.len())?;
             frags.extend(learn::episode_fragments(ep, &seq, &labels, &names));
         }
-        Ok(Some(nn::StageCategories::from_fragments(
+        Ok(Some(nn::StageCategories::from_fragments_with(
             &frags,
             names.len(),
             a.window,
             a.crops + 1,
             &mut rng,
+            a.model.failed_ends.into(),
         )?))
     };
     let cats = cats_of(&train_eps)?.expect("at least one training episode");
@@ -453,10 +448,10 @@ fn train_detect(a: DetectArgs) -> anyhow::Result<()> {
     let mcfg = nn::DetectModelConfig {
         input_dim: dim,
         window_len: a.window,
-        d_model: a.d_model,
-        heads: a.heads,
-        layers: a.layers,
-        ff_dim: a.ff,
+        d_model: a.model.d_model,
+        heads: a.model.heads,
+        layers: a.model.layers,
+        ff_dim: a.model.ff,
         num_classes: 2,
     };
     let maml = nn::MamlConfig {
@@ -617,8 +612,10 @@ fn train_detector(a: DetectorArgs) -> anyhow::Result<()> {
     };
     let mut curves = serde_json::Map::new();
     for &act in &wanted {
-        let train = nn::fine_tune_set(&train_frags, act, wl, a.crops + 1, &mut rng)?;
+        let grouped = nn::fine_tune_set_grouped(&train_frags, act, wl, a.crops + 1, &mut rng)?;
         let held = nn::fine_tune_set(&held_frags, act, wl, 1, &mut rng)?;
+        let groups: Vec<nn::WindowGroup> = grouped.iter().map(|(_, g)| *g).collect();
+        let train: Vec<nn::LabeledWindow> = grouped.into_iter().map(|(w, _)| w).collect();
         if !train.iter().any(|w| w.success) {
             eprintln!(
                 "skipping '{}': no successful fragment of it in the training demos",
@@ -626,11 +623,12 @@ fn train_detector(a: DetectorArgs) -> anyhow::Result<()> {
             );
             continue;
         }
-        let (det, curve) = nn::fine_tune(
+        let (det, curve) = nn::fine_tune_weighted(
             &meta.model,
             &meta.params,
             &meta.norm,
             &train,
+            &nn::group_weights(&groups, a.failed_share),
             &held,
             &cfg,
             &names[act],
@@ -638,7 +636,7 @@ fn train_detector(a: DetectorArgs) -> anyhow::Result<()> {
         let dir = a.out.join(&names[act]);
         nn::save_detector(&det, &dir).with_context(|| format!("saving {}", dir.display()))?;
         if !a.json {
-            let last = curve.balanced_accuracy.last().copied().unwrap_or(f64::NAN);
+            let last = curve.chosen_balanced_accuracy();
             println!(
                 "{:<12} train windows {:>4} (+{:>3}) held-out {:>4} (+{:>3}): balanced accuracy step 0 {:.3} -> step {} {:.3}",
                 names[act],
@@ -647,7 +645,7 @@ fn train_detector(a: DetectorArgs) -> anyhow::Result<()> {
                 held.len(),
                 held.iter().filter(|w| w.success).count(),
                 curve.balanced_accuracy.first().copied().unwrap_or(f64::NAN),
-                cfg.steps,
+                curve.chosen_step,
                 last
             );
         }

@@ -98,29 +98,14 @@ pub struct LearnArgs {
     /// Detect Model: MAML outer steps.
     #[arg(long, default_value_t = 2000)]
     iterations: usize,
-    /// Detect Model: transformer width.
-    #[arg(long, default_value_t = 64)]
-    d_model: usize,
     /// Detect Model: steps per window.
     #[arg(long, default_value_t = 40)]
     window: usize,
     /// Detect Model: first-order MAML.
     #[arg(long)]
     first_order: bool,
-    /// Detect Model: attention heads.
-    #[arg(long, default_value_t = 4)]
-    heads: usize,
-    /// Detect Model: encoder layers.
-    #[arg(long, default_value_t = 2)]
-    layers: usize,
-    /// Detect Model: feed-forward width.
-    #[arg(long, default_value_t = 128)]
-    ff: usize,
-    /// Detect Model: where the end stages of failed random executions go in the pre-training
-    /// categories: excluded (the end stage is a successful end, as the paper words it), own (a
-    /// category of their own per action) or mixed (with the successful ends).
-    #[arg(long, value_enum, default_value_t = FailedEndsArg::Own)]
-    failed_ends: FailedEndsArg,
+    #[command(flatten)]
+    model: crate::model_args::DetectModelArgs,
     /// Detectors: fine-tuning gradient steps.
     #[arg(long, default_value_t = 15)]
     fine_tune_steps: usize,
@@ -313,13 +298,13 @@ pub fn run_learn(a: LearnArgs) -> anyhow::Result<()> {
     };
     cfg.detect = DetectModelSettings {
         iterations: a.iterations,
-        d_model: a.d_model,
+        d_model: a.model.d_model,
         window: a.window,
         first_order: a.first_order,
-        heads: a.heads,
-        layers: a.layers,
-        ff: a.ff,
-        failed_ends: a.failed_ends.into(),
+        heads: a.model.heads,
+        layers: a.model.layers,
+        ff: a.model.ff,
+        failed_ends: a.model.failed_ends.into(),
         ..Default::default()
     };
     cfg.fine_tune = FineTuneSettings {
@@ -651,26 +636,5 @@ fn parse_alpha(s: &str) -> Result<f64, String> {
         Ok(v)
     } else {
         Err(format!("{v} is not in (0, 1)"))
-    }
-}
-
-/// `--failed-ends`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-enum FailedEndsArg {
-    /// Left out of the end categories.
-    Excluded,
-    /// A category of their own per action.
-    Own,
-    /// With the successful ends.
-    Mixed,
-}
-
-impl From<FailedEndsArg> for planguard_nn::FailedEnds {
-    fn from(a: FailedEndsArg) -> Self {
-        match a {
-            FailedEndsArg::Excluded => planguard_nn::FailedEnds::Excluded,
-            FailedEndsArg::Own => planguard_nn::FailedEnds::OwnCategory,
-            FailedEndsArg::Mixed => planguard_nn::FailedEnds::Mixed,
-        }
     }
 }

@@ -13,6 +13,7 @@ mod cmd_replay;
 mod cmd_reproduce;
 mod cmd_robot;
 mod cmd_sim;
+mod model_args;
 mod world_args;
 
 use clap::{Parser, Subcommand};

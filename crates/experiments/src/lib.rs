@@ -17,11 +17,13 @@
 //! # Ok::<(), planguard_experiments::ExperimentError>(())
 //! ```
 
+mod anomaly;
 mod cache;
 mod config;
 mod error;
 mod pipeline;
 
+pub use anomaly::{AnomalyChecker, ANOMALY_ALPHA};
 pub use cache::PIPELINE_REVISION;
 pub use config::{ours_plus_settings, AssetPaths, ReproduceConfig};
 pub use error::{ExperimentError, Result};

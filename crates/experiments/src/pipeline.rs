@@ -17,14 +17,16 @@ use planguard_plan::executor::{
     IntervalChecker, Monitor, MonitoringStats, Recovery,
 };
 use planguard_plan::learn::{
-    align_to_task, demo_groups, episode_fragments, episode_sequence, fit_interval_checker, learn,
-    open_dataset, segment_episodes, select_demos, ControllerChoice, FineTuneSettings, LearnConfig,
+    align_to_task, demo_groups, episode_fragments, episode_labels, episode_sequence,
+    fit_interval_checker, learn, open_dataset, segment_episodes, select_demos, ControllerChoice,
+    FineTuneSettings, LearnConfig,
 };
 use planguard_plan::teleop::{record_demos, DemoConfig};
 use planguard_sim::{ActionKind, EpisodeConfig, EpisodeRecord, RobotModel, Scenario, Task};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::anomaly::{self, AnomalyChecker};
 use crate::cache::{self, code_version, PIPELINE_REVISION};
 use crate::config::ReproduceConfig;
 use crate::error::{stage, ExperimentError, Result};
@@ -659,6 +661,26 @@ fn run(
             }
         }
     }
+    // Beyond the paper: the anomaly baseline (successful ends only, conformal thresholds).
+    let anomaly = match anomaly_baseline(
+        &mut cx,
+        &random_dir,
+        &demos_dir,
+        &plan_demos,
+        &action_model,
+        &names,
+        &task,
+        &task_labels,
+        meta.model.config.window_len,
+    ) {
+        Ok(a) => Some(a),
+        Err(e) => {
+            let msg = format!("anomaly ({main_n}) not run: {e}");
+            cx.say(&msg);
+            cx.notes.push(msg);
+            None
+        }
+    };
     let noft = {
         let mut d = BTreeMap::new();
         for k in kinds_of(&task) {
@@ -712,6 +734,13 @@ fn run(
                     rules,
                 ));
             }
+        }
+        if let Some(a) = &anomaly {
+            rows.push((
+                format!("anomaly ({main_n})"),
+                format!("anomaly-{main_n}"),
+                a,
+            ));
         }
         rows.push(("Ours (no-ft)".into(), "ours-noft".into(), &noft));
         rows.push((
@@ -1151,6 +1180,73 @@ impl Seeds {
         })
         .collect()
     }
+}
+
+/// Beyond the paper: the anomaly baseline ([`AnomalyChecker`]): per kind an autoencoder of the
+/// successful end windows of the main plan's demos (segmented by the Action Model) and of
+/// D_M's successful fragments, thresholded conformally on the held-out demos' successful ends.
+#[allow(clippy::too_many_arguments)]
+fn anomaly_baseline(
+    cx: &mut Ctx<'_>,
+    random_dir: &Path,
+    demos_dir: &Path,
+    plan_demos: &[planguard_data::Episode],
+    am: &nn::TrainedActionModel,
+    names: &[String],
+    task: &Task,
+    task_labels: &[usize],
+    wl: usize,
+) -> Result<AnomalyChecker> {
+    let t0 = Instant::now();
+    let n = cx.cfg.main_demos;
+    let st = |e: planguard_plan::PlanError| ExperimentError::Stage {
+        stage: format!("anomaly ({n})"),
+        message: e.to_string(),
+    };
+    let (used, held) = select_demos(plan_demos.to_vec(), Some(n), false, demos_dir).map_err(st)?;
+    let (_, used_f) = demo_fragments(&used, am, names, task_labels)?;
+    let (_, held_f) = demo_fragments(&held, am, names, task_labels)?;
+    let (_, dm) = open_dataset(random_dir).map_err(st)?;
+    let mut dm_f = Vec::new();
+    for ep in &dm {
+        let seq = episode_sequence(ep, false).map_err(st)?;
+        let l = episode_labels(ep, names.len()).map_err(st)?;
+        dm_f.extend(episode_fragments(ep, &seq, &l, names));
+    }
+    let train_f: Vec<&nn::Fragment> = used_f.iter().flatten().chain(dm_f.iter()).collect();
+    let held_f: Vec<&nn::Fragment> = held_f.iter().flatten().collect();
+    let mut checker = AnomalyChecker::new(wl);
+    let mut summary = Vec::new();
+    for k in kinds_of(task) {
+        let act =
+            names
+                .iter()
+                .position(|x| x == k.label())
+                .ok_or_else(|| ExperimentError::Stage {
+                    stage: format!("anomaly ({n})"),
+                    message: format!("no action label `{k}` in D_M"),
+                })?;
+        let train = anomaly::successful_ends(&train_f, act, wl)?;
+        let held = anomaly::successful_ends(&held_f, act, wl)?;
+        let cfg = nn::AnomalyConfig {
+            seed: cx.cfg.seed ^ (0xA40 + act as u64),
+            ..Default::default()
+        };
+        let (t, fa, alpha) = checker.add(k, &train, &held, &cfg)?;
+        summary.push(format!(
+            "{k}: trained on {} successful ends, threshold {t:.4} for at most {:.1}% false alarms ({} held-out ends: {:.1}%)",
+            train.len(),
+            100.0 * alpha,
+            held.len(),
+            100.0 * fa
+        ));
+    }
+    let summary = summary.join("; ");
+    cx.notes.push(format!(
+        "anomaly ({n}) (beyond the paper; successful ends only, conformal thresholds): {summary}"
+    ));
+    cx.done(&format!("anomaly ({n})"), t0, false, &summary);
+    Ok(checker)
 }
 
 /// The failed demo attempts a plan's detectors learned from (its provenance), if any.

@@ -11,6 +11,7 @@
 //! MAML's inner loop possible; all randomness goes through the seeded [`Rng`].
 
 mod action;
+mod anomaly;
 mod data;
 mod detect;
 mod detector;
@@ -35,6 +36,7 @@ pub use action::{
     train_action_model, vote, ActionModel, ActionModelConfig, ActionTrainConfig, EpochReport,
     LabeledSequence, TrainedActionModel,
 };
+pub use anomaly::{conformal_score_threshold, train_anomaly_model, AnomalyConfig, AnomalyModel};
 pub use data::{check_finite, pad_to, resample, window_starts, Normalizer, Sequence, Window};
 pub use detect::{DetectModel, DetectModelConfig};
 pub use detector::{
