@@ -80,6 +80,39 @@ impl AnomalyChecker {
         Ok((t, fa, alpha))
     }
 
+    /// Each kind's model as plain data with its threshold (for the cache).
+    pub(crate) fn to_data(&self) -> Result<Vec<(ActionKind, nn::AnomalyModelData, f64)>> {
+        self.models
+            .iter()
+            .map(|(k, (m, t))| {
+                Ok((
+                    *k,
+                    m.to_data().map_err(|e| ExperimentError::Stage {
+                        stage: "anomaly baseline".into(),
+                        message: e.to_string(),
+                    })?,
+                    *t,
+                ))
+            })
+            .collect()
+    }
+
+    /// A checker from [`AnomalyChecker::to_data`]'s output.
+    pub(crate) fn from_data(
+        window_len: usize,
+        data: &[(ActionKind, nn::AnomalyModelData, f64)],
+    ) -> Result<Self> {
+        let mut c = Self::new(window_len);
+        for (k, d, t) in data {
+            let m = AnomalyModel::from_data(d).map_err(|e| ExperimentError::Stage {
+                stage: "anomaly baseline".into(),
+                message: e.to_string(),
+            })?;
+            c.models.insert(*k, (m, *t));
+        }
+        Ok(c)
+    }
+
     /// An empty checker for windows of `window_len` steps.
     pub fn new(window_len: usize) -> Self {
         Self {

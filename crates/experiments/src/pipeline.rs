@@ -1199,6 +1199,22 @@ fn anomaly_baseline(
 ) -> Result<AnomalyChecker> {
     let t0 = Instant::now();
     let n = cx.cfg.main_demos;
+    let path = cx
+        .out
+        .join("plans")
+        .join(format!("anomaly-{n}"))
+        .join("models.json");
+    let key = serde_json::json!({"upstream": cx.key, "anomaly": n, "window": wl,
+        "config": nn::AnomalyConfig::default(), "alpha": anomaly::ANOMALY_ALPHA});
+    type Cached = (Vec<(ActionKind, nn::AnomalyModelData, f64)>, String);
+    if let Some((data, summary)) = cache::load::<Cached>(&path, &key)? {
+        let c = AnomalyChecker::from_data(wl, &data)?;
+        cx.notes.push(format!(
+            "anomaly ({n}) (beyond the paper; successful ends only, conformal thresholds): {summary}"
+        ));
+        cx.done(&format!("anomaly ({n})"), t0, true, &summary);
+        return Ok(c);
+    }
     let st = |e: planguard_plan::PlanError| ExperimentError::Stage {
         stage: format!("anomaly ({n})"),
         message: e.to_string(),
@@ -1242,6 +1258,10 @@ fn anomaly_baseline(
         ));
     }
     let summary = summary.join("; ");
+    if let Some(dir) = path.parent() {
+        cache::mkdir(dir)?;
+    }
+    cache::store(&path, &key, &(checker.to_data()?, &summary))?;
     cx.notes.push(format!(
         "anomaly ({n}) (beyond the paper; successful ends only, conformal thresholds): {summary}"
     ));

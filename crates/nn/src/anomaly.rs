@@ -133,7 +133,92 @@ pub fn train_anomaly_model(windows: &[Window], cfg: &AnomalyConfig) -> Result<An
     })
 }
 
+/// An [`AnomalyModel`] as plain data (serde), for caches and files: the layer widths, every
+/// parameter tensor's values (f32, row-major) and the normalisation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AnomalyModelData {
+    /// MLP widths, input to output.
+    pub widths: Vec<usize>,
+    /// Parameter values in the MLP's order (`l{i}.w` `[in, out]`, `l{i}.b`).
+    pub params: Vec<Vec<f32>>,
+    /// The normalisation.
+    pub norm: Normalizer,
+    /// Time chunks the window is averaged into.
+    pub pooled_steps: usize,
+    /// Features per step.
+    pub dim: usize,
+    /// Training loss after the last step.
+    pub final_loss: f64,
+}
+
 impl AnomalyModel {
+    /// The model as plain data.
+    pub fn to_data(&self) -> Result<AnomalyModelData> {
+        let params = self
+            .params
+            .iter()
+            .map(|t| t.flatten_all().and_then(|t| t.to_vec1::<f32>()))
+            .collect::<std::result::Result<Vec<_>, _>>()
+            .ctx("anomaly model parameters")?;
+        Ok(AnomalyModelData {
+            widths: self.mlp.widths.clone(),
+            params,
+            norm: self.norm.clone(),
+            pooled_steps: self.pooled_steps,
+            dim: self.dim,
+            final_loss: self.final_loss,
+        })
+    }
+
+    /// A model from plain data; shapes are checked against the widths.
+    pub fn from_data(d: &AnomalyModelData) -> Result<Self> {
+        let mlp = Mlp {
+            widths: d.widths.clone(),
+            activation: Activation::Gelu,
+            dtype: DType::F32,
+        };
+        let specs = mlp.specs();
+        let bad = |what: String| NnError::Shape {
+            what: "anomaly model data".into(),
+            expected: format!("{} tensors for widths {:?}", specs.len(), d.widths),
+            found: what,
+        };
+        if specs.len() != d.params.len()
+            || d.widths.first() != Some(&(d.pooled_steps * d.dim))
+            || d.norm.dim() != d.dim
+        {
+            return Err(bad(format!(
+                "{} tensors, {} x {} inputs",
+                d.params.len(),
+                d.pooled_steps,
+                d.dim
+            )));
+        }
+        let mut params = Vec::with_capacity(specs.len());
+        for (s, v) in specs.iter().zip(&d.params) {
+            if s.shape.iter().product::<usize>() != v.len() || v.iter().any(|x| !x.is_finite()) {
+                return Err(bad(format!(
+                    "{} values for `{}` {:?}",
+                    v.len(),
+                    s.name,
+                    s.shape
+                )));
+            }
+            params.push(
+                Tensor::from_vec(v.clone(), s.shape.clone(), &Device::Cpu)
+                    .ctx("anomaly model parameters")?,
+            );
+        }
+        Ok(Self {
+            mlp,
+            params,
+            norm: d.norm.clone(),
+            pooled_steps: d.pooled_steps,
+            dim: d.dim,
+            final_loss: d.final_loss,
+        })
+    }
+
     /// The anomaly score of each window: its mean squared reconstruction error (higher = less
     /// like the successful windows trained on).
     pub fn scores(&self, windows: &[Window]) -> Result<Vec<f64>> {
@@ -232,6 +317,13 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("3 features"), "{e}");
+        // Plain data round trip: the same scores, bit for bit; bad data is refused.
+        let d = m.to_data().unwrap();
+        let back = AnomalyModel::from_data(&d).unwrap();
+        assert_eq!(back.scores(&unlike).unwrap(), b);
+        let mut bad = d.clone();
+        bad.params[0].pop();
+        assert!(AnomalyModel::from_data(&bad).is_err());
     }
 
     #[test]

@@ -36,7 +36,9 @@ pub use action::{
     train_action_model, vote, ActionModel, ActionModelConfig, ActionTrainConfig, EpochReport,
     LabeledSequence, TrainedActionModel,
 };
-pub use anomaly::{conformal_score_threshold, train_anomaly_model, AnomalyConfig, AnomalyModel};
+pub use anomaly::{
+    conformal_score_threshold, train_anomaly_model, AnomalyConfig, AnomalyModel, AnomalyModelData,
+};
 pub use data::{check_finite, pad_to, resample, window_starts, Normalizer, Sequence, Window};
 pub use detect::{DetectModel, DetectModelConfig};
 pub use detector::{
