@@ -1269,6 +1269,16 @@ fn anomaly_baseline(
     Ok(checker)
 }
 
+/// A plan's learning warnings (e.g. a detector near chance) go into the report's notes: a
+/// detector that would false-alarm on every execution must not ship silently.
+fn warn_of(cx: &mut Ctx<'_>, name: &str, p: &FailureAwarePlan) {
+    for n in &p.manifest().provenance.notes {
+        if n.starts_with("warning:") {
+            cx.notes.push(format!("{name}: {n}"));
+        }
+    }
+}
+
 /// The failed demo attempts a plan's detectors learned from (its provenance), if any.
 fn failed_demos_of(p: &FailureAwarePlan) -> Option<u32> {
     p.manifest().provenance.learning["failed_demos_used"]
@@ -1389,6 +1399,7 @@ fn learn_plan(
     }
     if cache::load::<()>(&key_path, &key)?.is_some() {
         if let Ok(p) = FailureAwarePlan::load(&dir) {
+            warn_of(cx, &name, &p);
             cx.done(&name, t0, true, &format!("{}", dir.display()));
             return Ok(Some(p));
         }
@@ -1433,6 +1444,7 @@ fn learn_plan(
     }
     match res {
         Ok(r) => {
+            warn_of(cx, &name, &r.plan);
             cache::store(&key_path, &key, &())?;
             cx.done(&name, t0, false, &format!("{}", dir.display()));
             Ok(Some(r.plan))
