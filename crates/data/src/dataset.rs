@@ -322,7 +322,22 @@ pub fn validate(dir: impl AsRef<Path>) -> ValidationReport {
             ),
         );
     }
-    if let (Some(first), Some(last)) = (seen.first(), seen.last()) {
+    // Demos recorded with redos and their failed attempts kept number attempt k of demo i as
+    // i * (redos + 1) + k: their gaps are by design, not an interrupted run.
+    let redo_indexed = !metas.is_empty()
+        && metas.iter().all(|m| {
+            m.extra.get("failed_attempts_kept") == Some(&serde_json::json!(true))
+                && m.extra
+                    .get("redo_failed")
+                    .and_then(|v| v.as_u64())
+                    .is_some_and(|r| {
+                        let (d, k) = (m.extra.get("demo"), m.extra.get("redo_attempt"));
+                        d.and_then(|v| v.as_u64())
+                            .zip(k.and_then(|v| v.as_u64()))
+                            .is_some_and(|(d, k)| m.episode_index == d * (r + 1) + k)
+                    })
+        });
+    if let (Some(first), Some(last), false) = (seen.first(), seen.last(), redo_indexed) {
         let span = last - first + 1;
         if span != seen.len() as u64 || *first != 0 {
             r.warning(

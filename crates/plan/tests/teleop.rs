@@ -405,6 +405,9 @@ fn failed_demo_attempts_are_kept_before_the_redo_and_labelled_failure() {
     }
     assert!(failed_kept > 0, "some failed attempt should have been kept");
     assert_eq!(b.episodes, 4 + failed_kept);
+    // The index gaps are by design: validation passes without a warning about them.
+    let v = planguard_data::validate(&redone);
+    assert!(v.is_valid() && v.warnings.is_empty(), "{v:?}");
     // A rerun finds every demo ended and simulates nothing.
     let again = record_demos(&model, &scenario, &task, &redone, &redo, &|_, _| {}).unwrap();
     assert_eq!((again.written, again.episodes), (0, b.episodes));
