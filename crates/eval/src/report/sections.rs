@@ -846,7 +846,7 @@ fn heldout_scenes(r: &Results, b: &mut Vec<Block>) {
     }
     quick(r, b);
     b.push(Block::Para(
-        "Scenario files never used to learn a model or to choose an option          (assets/scenarios/heldout/), with the main plan's controllers and each approach's          detectors; Δ compares the accuracy with the same approach's VeR row of Table 1."
+        "Scenario files never used to learn a model or to choose an option (assets/scenarios/heldout/), with the main plan's controllers and each approach's detectors; Δ compares the accuracy with the same approach's VeR row of Table 1."
             .into(),
     ));
     let mut h = head(&["Scene", "Approach"]);
