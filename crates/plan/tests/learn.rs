@@ -154,6 +154,7 @@ fn tiny_pipeline_writes_a_plan_and_resumes_from_the_cache() {
         failed_share: 0.5,
         calibrate: 2,
         augment: 1,
+        alpha: Some(0.1),
         ..Default::default()
     };
     cv.monitors.enabled = false;
@@ -184,6 +185,15 @@ fn tiny_pipeline_writes_a_plan_and_resumes_from_the_cache() {
     let learning = &pv.manifest().provenance.learning;
     assert_eq!(learning["detector_view"], "no_pose");
     assert!(learning["calibration"].is_object());
+    // --alpha without held-out demos: no threshold is set, and the plan says why.
+    let why = learning["conformal"]["pick"]["why"].as_str().unwrap();
+    assert!(why.contains("no held-out demos"), "{why}");
+    assert!(pv
+        .manifest()
+        .provenance
+        .notes
+        .iter()
+        .any(|n| n.starts_with("warning: Detector_pick keeps threshold")));
     let files_v = pv.manifest().files.clone();
     learn(&cv, &mut |_| {}).unwrap();
     assert_eq!(
