@@ -498,7 +498,15 @@ fn run(
     // its first demos are the same demos).
     let t0 = Instant::now();
     let n_plan = cfg.plan_demo_pool() + cfg.heldout_demos;
-    let n_base = cfg.baseline_demos.iter().copied().max().unwrap_or(0);
+    // A demo still failed after every redo does not count towards "baseline (N)"'s N
+    // successful demos: a tenth more demos, and two, make up for them (measured: 2 of 100
+    // failed all 4 attempts at seed 10).
+    let n_base = cfg
+        .baseline_demos
+        .iter()
+        .copied()
+        .max()
+        .map_or(0, |n| n + n / 10 + 2);
     let demos_dir = out.join("data").join("demos");
     let base_dir = out.join("data").join("demos-baseline");
     let mut written = 0;
