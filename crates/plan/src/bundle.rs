@@ -799,6 +799,27 @@ impl FailureAwarePlan {
         for (k, v) in &p.seeds {
             let _ = writeln!(s, "    seed {k}: {v}");
         }
+        if let Some(n) = p.learning["demos_used"].as_u64() {
+            let failed = p.learning["failed_demos_used"].as_u64().unwrap_or(0);
+            let _ = writeln!(
+                s,
+                "    learned from {n} successful demos and {failed} failed demo attempts"
+            );
+        }
+        if let Some(curves) = p.learning["curves"].as_object() {
+            for (k, c) in curves {
+                if let (Some(step), Some(b)) =
+                    (c["chosen_step"].as_u64(), c["balanced_accuracy"].as_array())
+                {
+                    if let Some(acc) = b.get(step as usize).and_then(|v| v.as_f64()) {
+                        let _ = writeln!(
+                            s,
+                            "    Detector_{k}: fine-tuning step {step} kept, held-out balanced accuracy {acc:.3}"
+                        );
+                    }
+                }
+            }
+        }
         for (k, v) in &p.timings_s {
             let _ = writeln!(s, "    time {k}: {v:.1} s");
         }
