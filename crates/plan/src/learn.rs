@@ -1659,6 +1659,7 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
     let mut summary = Vec::new();
     let mut warnings: Vec<String> = Vec::new();
     let mut conformal = serde_json::Map::new();
+    let mut monitor_conformal = serde_json::Map::new();
     let mut calibration = serde_json::Map::new();
     let aug_features = AugmentFeatures::of(&rds.info().state_names);
     for (i, kind) in kinds.iter().enumerate() {
@@ -1917,7 +1918,7 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
             view_all(&view, &mut set)?;
             view_all(&view, &mut held)?;
             let norm = view_norm(&view, meta_saw_view, &meta.norm, &set)?;
-            let (m, curve) = nn::fine_tune(
+            let (mut m, curve) = nn::fine_tune(
                 &meta.model,
                 &meta.params,
                 &norm,
@@ -1928,10 +1929,42 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
             )
             .and_then(|(d, c)| Ok((d.with_view(view.clone())?, c)))
             .map_err(|e| PlanError::nn(format!("fine-tuning the online monitor of `{kind}`"), e))?;
-            msum.push(format!(
-                "{kind} {:.3}",
-                curve.balanced_accuracy.last().copied().unwrap_or(f64::NAN)
-            ));
+            msum.push(format!("{kind} {:.3}", curve.chosen_balanced_accuracy()));
+            if let Some(alpha) = cfg.fine_tune.alpha {
+                // The held-out healthy windows (already seen through the view, which is
+                // idempotent: relative features end at 0, dropped ones are 0) set the
+                // threshold so that at most alpha of single checks on a healthy action alarm.
+                let healthy: Vec<nn::Window> = held
+                    .iter()
+                    .filter(|w| w.success)
+                    .map(|w| w.window.clone())
+                    .collect();
+                let p: Vec<f64> = if healthy.is_empty() {
+                    Vec::new()
+                } else {
+                    m.check_many(&healthy)
+                        .map_err(|e| PlanError::nn(format!("calibrating monitor_{kind}"), e))?
+                        .iter()
+                        .map(|v| v.probability)
+                        .collect()
+                };
+                let t = conformal_threshold(&p, alpha);
+                if let Some(t) = t {
+                    m.threshold = t;
+                } else {
+                    notes.push(format!(
+                        "warning: monitor_{kind} keeps threshold {:.3}: {} held-out healthy windows cannot bound its false alarms at alpha {alpha}",
+                        m.threshold,
+                        p.len()
+                    ));
+                }
+                let alarms = p.iter().filter(|&&x| x < m.threshold).count();
+                monitor_conformal.insert(
+                    kind.label().to_string(),
+                    serde_json::json!({"alpha": alpha, "windows": p.len(), "threshold": t,
+                        "heldout_false_alarm_rate": alarms as f64 / p.len().max(1) as f64}),
+                );
+            }
             monitors.insert(kind, m);
         }
         let dt = t0.elapsed().as_secs_f64();
@@ -1981,6 +2014,7 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         "calibration": calibration,
         "alpha": cfg.fine_tune.alpha,
         "conformal": conformal,
+        "monitor_conformal": monitor_conformal,
         "augment": cfg.fine_tune.augment,
         "demo_indices": demos.iter().map(|e| e.meta.episode_index).collect::<Vec<_>>(),
         "random_episodes": random.len(),

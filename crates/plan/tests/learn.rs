@@ -78,6 +78,8 @@ fn tiny_pipeline_writes_a_plan_and_resumes_from_the_cache() {
         ..Default::default()
     };
     cfg.controllers = ControllerChoice::Scripted;
+    // --alpha: the monitors' thresholds from their held-out healthy windows.
+    cfg.fine_tune.alpha = Some(0.2);
     let mut stages = Vec::new();
     let r = learn(&cfg, &mut |e| {
         if let LearnEvent::Done { stage, .. } = e {
@@ -108,6 +110,15 @@ fn tiny_pipeline_writes_a_plan_and_resumes_from_the_cache() {
         .provenance
         .timings_s
         .contains_key("detect_model"));
+    let mc = &plan.manifest().provenance.learning["monitor_conformal"];
+    let calibrated = mc.as_object().unwrap();
+    assert!(!calibrated.is_empty(), "{mc}");
+    for (k, c) in calibrated {
+        let rate = c["heldout_false_alarm_rate"].as_f64().unwrap();
+        if c["threshold"].is_number() {
+            assert!(rate <= 0.2 + 1e-12, "{k}: {c}");
+        }
+    }
     assert!(plan
         .manifest()
         .provenance
