@@ -614,8 +614,8 @@ fn train_detector(a: DetectorArgs) -> anyhow::Result<()> {
     for &act in &wanted {
         let grouped = nn::fine_tune_set_grouped(&train_frags, act, wl, a.crops + 1, &mut rng)?;
         let held = nn::fine_tune_set(&held_frags, act, wl, 1, &mut rng)?;
-        let groups: Vec<nn::WindowGroup> = grouped.iter().map(|(_, g)| *g).collect();
-        let train: Vec<nn::LabeledWindow> = grouped.into_iter().map(|(w, _)| w).collect();
+        let (train, groups): (Vec<nn::LabeledWindow>, Vec<nn::WindowGroup>) =
+            grouped.into_iter().unzip();
         if !train.iter().any(|w| w.success) {
             eprintln!(
                 "skipping '{}': no successful fragment of it in the training demos",

@@ -266,6 +266,20 @@ impl ValidationReport {
     }
 }
 
+/// Whether `m` is an attempt of a demo recorded with redos and its failed attempts kept, at
+/// the index [`crate::demo_episode_index`] gives it.
+fn redo_indexed_demo(m: &EpisodeMeta) -> bool {
+    let num = |k: &str| m.extra.get(k).and_then(|v| v.as_u64());
+    m.extra.get("failed_attempts_kept") == Some(&serde_json::json!(true))
+        && match (num("demo"), num("redo_attempt"), num("redo_failed")) {
+            (Some(d), Some(k), Some(r)) => u32::try_from(k)
+                .ok()
+                .zip(u32::try_from(r).ok())
+                .is_some_and(|(k, r)| m.episode_index == crate::demo_episode_index(d, k, r)),
+            _ => false,
+        }
+}
+
 /// Checks a whole dataset folder and reports every problem instead of stopping at the first:
 /// description, episode table, totals, and for every episode its data file's schema, widths,
 /// NaN/inf values, label and stage ranges, stage consistency, frame order and length; data files
@@ -322,21 +336,9 @@ pub fn validate(dir: impl AsRef<Path>) -> ValidationReport {
             ),
         );
     }
-    // Demos recorded with redos and their failed attempts kept number attempt k of demo i as
-    // i * (redos + 1) + k: their gaps are by design, not an interrupted run.
-    let redo_indexed = !metas.is_empty()
-        && metas.iter().all(|m| {
-            m.extra.get("failed_attempts_kept") == Some(&serde_json::json!(true))
-                && m.extra
-                    .get("redo_failed")
-                    .and_then(|v| v.as_u64())
-                    .is_some_and(|r| {
-                        let (d, k) = (m.extra.get("demo"), m.extra.get("redo_attempt"));
-                        d.and_then(|v| v.as_u64())
-                            .zip(k.and_then(|v| v.as_u64()))
-                            .is_some_and(|(d, k)| m.episode_index == d * (r + 1) + k)
-                    })
-        });
+    // Demos recorded with redos and their failed attempts kept are indexed by
+    // `demo_episode_index`: their gaps are by design, not an interrupted run.
+    let redo_indexed = !metas.is_empty() && metas.iter().all(redo_indexed_demo);
     if let (Some(first), Some(last), false) = (seen.first(), seen.last(), redo_indexed) {
         let span = last - first + 1;
         if span != seen.len() as u64 || *first != 0 {

@@ -189,6 +189,15 @@ pub struct ActionOutcome {
     pub reason: Option<String>,
 }
 
+/// The episode index of attempt `attempt` of demo `demo` in a demo dataset whose failed demos
+/// were redone up to `redo_failed` times with every attempt kept: `demo * (redo_failed + 1) +
+/// attempt`. Such datasets have gaps in their indices by design (a demo that needed no redo
+/// leaves its other attempts' indices free); the attempt's `extra` holds `demo`,
+/// `redo_attempt`, `redo_failed` and `failed_attempts_kept`.
+pub fn demo_episode_index(demo: u64, attempt: u32, redo_failed: u32) -> u64 {
+    demo * (u64::from(redo_failed) + 1) + u64::from(attempt)
+}
+
 /// One row of `meta/episodes.parquet`: everything known about an episode except its steps.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeMeta {

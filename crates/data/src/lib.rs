@@ -30,8 +30,8 @@ pub use crate::dataset::{
     validate, Dataset, DatasetSummary, OutcomeCounts, Problem, ValidationReport,
 };
 pub use crate::episode::{
-    compute_stages, fragments, ActionOutcome, Episode, EpisodeBuilder, EpisodeKind, EpisodeMeta,
-    Fragment, Stage, Verdict, UNLABELLED,
+    compute_stages, demo_episode_index, fragments, ActionOutcome, Episode, EpisodeBuilder,
+    EpisodeKind, EpisodeMeta, Fragment, Stage, Verdict, UNLABELLED,
 };
 pub use crate::error::{DataError, Result};
 pub use crate::info::{

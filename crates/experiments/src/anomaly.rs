@@ -8,7 +8,7 @@
 use std::collections::BTreeMap;
 
 use planguard_nn::{self as nn, AnomalyConfig, AnomalyModel, Verdict, Window};
-use planguard_plan::executor::ActionChecker;
+use planguard_plan::executor::{kinds_list, ActionChecker};
 use planguard_plan::PlanError;
 use planguard_sim::ActionKind;
 
@@ -137,12 +137,7 @@ impl ActionChecker for AnomalyChecker {
                 context: "anomaly baseline".into(),
                 what: "model".into(),
                 kind: kind.label().into(),
-                available: self
-                    .models
-                    .keys()
-                    .map(|k| k.label().to_string())
-                    .collect::<Vec<_>>()
-                    .join(", "),
+                available: kinds_list(self.models.keys()),
             })?;
         let s = m
             .scores(std::slice::from_ref(window))

@@ -1860,8 +1860,8 @@ fn figure3(
                 return Ok(None);
             }
             // The plans' loss: the failed ends' share of the negatives (0: plain balance).
-            let groups: Vec<nn::WindowGroup> = grouped.iter().map(|(_, g)| *g).collect();
-            let train: Vec<nn::LabeledWindow> = grouped.into_iter().map(|(w, _)| w).collect();
+            let (train, groups): (Vec<nn::LabeledWindow>, Vec<nn::WindowGroup>) =
+                grouped.into_iter().unzip();
             let weights = nn::group_weights(&groups, cfg.fine_tune.failed_share);
             let (_, curve) = nn::fine_tune_weighted(
                 &meta.model,

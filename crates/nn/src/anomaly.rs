@@ -264,21 +264,6 @@ impl AnomalyModel {
     }
 }
 
-/// The split-conformal threshold on anomaly scores for a false-alarm rate of at most `alpha`
-/// on successful windows, from the scores of `n` held-out successful windows: the
-/// `ceil((1 - alpha) (n + 1))`-th smallest. A window alarms when its score is above it. `None`
-/// when that rank exceeds `n` (fewer than `1 / alpha - 1` windows).
-pub fn conformal_score_threshold(scores: &[f64], alpha: f64) -> Option<f64> {
-    let n = scores.len();
-    let k = ((1.0 - alpha) * (n as f64 + 1.0)).ceil() as usize;
-    if n == 0 || k > n || k == 0 {
-        return None;
-    }
-    let mut v = scores.to_vec();
-    v.sort_by(f64::total_cmp);
-    Some(v[k - 1])
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -324,14 +309,5 @@ mod tests {
         let mut bad = d.clone();
         bad.params[0].pop();
         assert!(AnomalyModel::from_data(&bad).is_err());
-    }
-
-    #[test]
-    fn conformal_score_threshold_takes_the_upper_rank() {
-        let s: Vec<f64> = (1..=19).map(f64::from).collect();
-        // ceil(0.9 * 20) = 18: the 18th smallest.
-        assert_eq!(conformal_score_threshold(&s, 0.1), Some(18.0));
-        assert_eq!(conformal_score_threshold(&s[..5], 0.1), None);
-        assert_eq!(conformal_score_threshold(&[], 0.1), None);
     }
 }

@@ -12,6 +12,7 @@
 
 mod action;
 mod anomaly;
+mod conformal;
 mod data;
 mod detect;
 mod detector;
@@ -36,9 +37,8 @@ pub use action::{
     train_action_model, vote, ActionModel, ActionModelConfig, ActionTrainConfig, EpochReport,
     LabeledSequence, TrainedActionModel,
 };
-pub use anomaly::{
-    conformal_score_threshold, train_anomaly_model, AnomalyConfig, AnomalyModel, AnomalyModelData,
-};
+pub use anomaly::{train_anomaly_model, AnomalyConfig, AnomalyModel, AnomalyModelData};
+pub use conformal::{conformal_score_threshold, conformal_threshold};
 pub use data::{check_finite, pad_to, resample, window_starts, Normalizer, Sequence, Window};
 pub use detect::{DetectModel, DetectModelConfig};
 pub use detector::{

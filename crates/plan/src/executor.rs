@@ -482,7 +482,9 @@ impl ActionChecker for AlwaysSuccess {
     }
 }
 
-fn kinds_list<'a>(k: impl Iterator<Item = &'a ActionKind>) -> String {
+/// The labels of `k`, comma-separated ("none" when empty): the `available` list of a
+/// [`PlanError::UnknownKind`] raised by a checker.
+pub fn kinds_list<'a>(k: impl Iterator<Item = &'a ActionKind>) -> String {
     let v: Vec<&str> = k.map(|k| k.label()).collect();
     if v.is_empty() {
         "none".into()

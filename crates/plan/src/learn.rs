@@ -29,6 +29,9 @@ use std::time::Instant;
 
 use planguard_data::{Dataset, Episode, Verdict as DemoVerdict, UNLABELLED};
 use planguard_nn as nn;
+/// The conformal rule `--alpha` applies (re-exported: it lives in planguard-nn beside the
+/// anomaly models' twin).
+pub use planguard_nn::conformal_threshold;
 use planguard_sim::{ActionKind, FeatureLayout, RobotModel, SkillParams, Task};
 use serde::{Deserialize, Serialize};
 
@@ -211,29 +214,13 @@ fn default_true() -> bool {
 /// false-alarm or miss on most executions.
 pub const CHANCE_WARNING: f64 = 0.6;
 
-/// The split-conformal threshold for a false-alarm rate of at most `alpha` on successful
-/// windows, from the success probabilities `scores` of `n` held-out successful windows: the
-/// `k`-th smallest score with `k = floor(alpha (n + 1))`. A window alarms when its probability
-/// is below the threshold, so a new exchangeable successful window alarms with probability at
-/// most `k / (n + 1) <= alpha`. `None` when `k` is 0: too few windows to bound the rate at
-/// `alpha` (at least `1 / alpha - 1` are needed).
-pub fn conformal_threshold(scores: &[f64], alpha: f64) -> Option<f64> {
-    let n = scores.len();
-    let k = (alpha * (n as f64 + 1.0)).floor() as usize;
-    if k == 0 || n == 0 {
-        return None;
-    }
-    let mut v = scores.to_vec();
-    v.sort_by(f64::total_cmp);
-    Some(v[k.min(n) - 1])
-}
-
-/// What the conformal calibration of one detector did ([`FineTuneSettings::alpha`]).
+/// What the conformal calibration of one detector or online monitor did
+/// ([`FineTuneSettings::alpha`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ConformalCalibration {
     /// The asked false-alarm rate.
     pub alpha: f64,
-    /// Held-out successful end windows scored.
+    /// Held-out successful windows scored (a detector's end windows, a monitor's healthy ones).
     pub windows: usize,
     /// The threshold set (`None`: the detector's threshold was kept, see `why`).
     pub threshold: Option<f64>,
@@ -243,25 +230,35 @@ pub struct ConformalCalibration {
     pub why: String,
 }
 
-/// Calibrates `det` on the end windows of the successful fragments of action `act` in
-/// `held` ([`conformal_threshold`]); `held_out` says whether those fragments are demos the
-/// detector was not fine-tuned on (if not, nothing is set: the rate would not be bounded).
-fn conformal_calibration(
-    det: &nn::Detector,
-    held: &[nn::Fragment],
+/// The end windows of the successful fragments of action `act` in `frags`: what a detector's
+/// threshold is calibrated on.
+fn successful_end_windows(
+    frags: &[nn::Fragment],
     act: usize,
     wl: usize,
+) -> std::result::Result<Vec<nn::Window>, nn::NnError> {
+    frags
+        .iter()
+        .filter(|f| f.action == act && f.success)
+        .map(|f| nn::stage_window(&f.seq, nn::Stage::End, wl))
+        .collect()
+}
+
+/// Calibrates `det` (a detector or an online monitor) on `windows`, successful windows it was
+/// not trained on, described by `what` in messages ([`conformal_threshold`]); `held_out` says
+/// whether they really were held out (if not, nothing is set: the rate would not be bounded),
+/// and the threshold in force is left to the caller to set from the result.
+fn conformal_calibration(
+    det: &nn::Detector,
+    windows: &[nn::Window],
+    what: &str,
     alpha: f64,
     held_out: bool,
 ) -> std::result::Result<ConformalCalibration, nn::NnError> {
-    let mut windows = Vec::new();
-    for f in held.iter().filter(|f| f.action == act && f.success) {
-        windows.push(nn::stage_window(&f.seq, nn::Stage::End, wl)?);
-    }
     let p: Vec<f64> = if windows.is_empty() {
         Vec::new()
     } else {
-        det.check_many(&windows)?
+        det.check_many(windows)?
             .iter()
             .map(|v| v.probability)
             .collect()
@@ -276,7 +273,7 @@ fn conformal_calibration(
     let why = match (held_out, threshold) {
         (false, _) => "no held-out demos (the demos after --demos-used) to calibrate on".into(),
         (true, None) => format!(
-            "{} held-out successful end windows cannot bound the false-alarm rate at alpha {alpha} (at least {} are needed)",
+            "{} {what} cannot bound the false-alarm rate at alpha {alpha} (at least {} are needed)",
             p.len(),
             ((1.0 / alpha).ceil() as usize).saturating_sub(1)
         ),
@@ -1692,8 +1689,8 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
                 }
             }
         }
-        let groups: Vec<nn::WindowGroup> = grouped.iter().map(|(_, g)| *g).collect();
-        let mut train: Vec<nn::LabeledWindow> = grouped.into_iter().map(|(w, _)| w).collect();
+        let (mut train, groups): (Vec<nn::LabeledWindow>, Vec<nn::WindowGroup>) =
+            grouped.into_iter().unzip();
         let mut held = nn::fine_tune_set(&held_frags, act, wl, 1, &mut rng)
             .map_err(|e| PlanError::nn(format!("held-out set of `{kind}`"), e))?;
         view_all(&view, &mut train)?;
@@ -1772,11 +1769,17 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
             }
         }
         if let Some(alpha) = cfg.fine_tune.alpha {
-            let c =
-                conformal_calibration(&det, &held_frags, act, wl, alpha, !heldout_demos.is_empty())
-                    .map_err(|e| {
-                        PlanError::nn(format!("conformal threshold of Detector_{kind}"), e)
-                    })?;
+            let c = successful_end_windows(&held_frags, act, wl)
+                .and_then(|ws| {
+                    conformal_calibration(
+                        &det,
+                        &ws,
+                        "held-out successful end windows",
+                        alpha,
+                        !heldout_demos.is_empty(),
+                    )
+                })
+                .map_err(|e| PlanError::nn(format!("conformal threshold of Detector_{kind}"), e))?;
             if let Some(t) = c.threshold {
                 det.threshold = t;
             } else {
@@ -1939,31 +1942,18 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
                     .filter(|w| w.success)
                     .map(|w| w.window.clone())
                     .collect();
-                let p: Vec<f64> = if healthy.is_empty() {
-                    Vec::new()
-                } else {
-                    m.check_many(&healthy)
-                        .map_err(|e| PlanError::nn(format!("calibrating monitor_{kind}"), e))?
-                        .iter()
-                        .map(|v| v.probability)
-                        .collect()
-                };
-                let t = conformal_threshold(&p, alpha);
-                if let Some(t) = t {
+                let c =
+                    conformal_calibration(&m, &healthy, "held-out healthy windows", alpha, true)
+                        .map_err(|e| PlanError::nn(format!("calibrating monitor_{kind}"), e))?;
+                if let Some(t) = c.threshold {
                     m.threshold = t;
                 } else {
                     notes.push(format!(
-                        "warning: monitor_{kind} keeps threshold {:.3}: {} held-out healthy windows cannot bound its false alarms at alpha {alpha}",
-                        m.threshold,
-                        p.len()
+                        "warning: monitor_{kind} keeps threshold {:.3}: {}",
+                        m.threshold, c.why
                     ));
                 }
-                let alarms = p.iter().filter(|&&x| x < m.threshold).count();
-                monitor_conformal.insert(
-                    kind.label().to_string(),
-                    serde_json::json!({"alpha": alpha, "windows": p.len(), "threshold": t,
-                        "heldout_false_alarm_rate": alarms as f64 / p.len().max(1) as f64}),
-                );
+                monitor_conformal.insert(kind.label().to_string(), json(&c));
             }
             monitors.insert(kind, m);
         }
@@ -2159,20 +2149,6 @@ mod tests {
                 vec![8]
             ]
         );
-    }
-
-    #[test]
-    fn conformal_threshold_bounds_false_alarms_on_successes() {
-        // 19 scores: k = floor(0.1 * 20) = 2, the second smallest.
-        let s: Vec<f64> = (1..=19).map(|i| i as f64 / 20.0).collect();
-        assert_eq!(conformal_threshold(&s, 0.1), Some(0.1));
-        // Exchangeable successes alarm at most alpha of the time (here: 1 of 19 below 0.1).
-        let t = conformal_threshold(&s, 0.1).unwrap();
-        assert!(s.iter().filter(|&&x| x < t).count() as f64 / 19.0 <= 0.1);
-        // Too few windows for the rate: no threshold.
-        assert_eq!(conformal_threshold(&s[..8], 0.1), None);
-        assert_eq!(conformal_threshold(&[], 0.5), None);
-        assert_eq!(conformal_threshold(&[0.7, 0.2, 0.9], 0.5), Some(0.7));
     }
 
     #[test]

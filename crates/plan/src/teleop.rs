@@ -885,11 +885,7 @@ impl Default for DemoConfig {
     }
 }
 
-/// The episode index of attempt `attempt` of demo `demo` when a failed demo is redone up to
-/// `redo_failed` times and the failed attempts are kept ([`DemoConfig::redo_failed`]).
-pub fn demo_episode_index(demo: u64, attempt: u32, redo_failed: u32) -> u64 {
-    demo * (u64::from(redo_failed) + 1) + u64::from(attempt)
-}
+pub use planguard_data::demo_episode_index;
 
 /// The seed of attempt `attempt` of the demo whose first attempt has seed `seed`
 /// ([`DemoConfig::redo_failed`]).
