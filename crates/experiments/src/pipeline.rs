@@ -732,14 +732,21 @@ fn run(
         (RequestType::VeR, &ver, seeds.ver),
     ] {
         let opts = base_opts.clone().seed(seed);
-        let mut rows: Vec<(String, String, &dyn ActionChecker)> = Vec::new();
+        // (approach, row id, judge, failed demo attempts its detectors learned from)
+        let mut rows: Vec<(String, String, &dyn ActionChecker, Option<u32>)> = Vec::new();
         for (i, (n, net, rules)) in baselines.iter().enumerate() {
-            rows.push((format!("baseline ({n})"), format!("baseline-{n}"), net));
+            rows.push((
+                format!("baseline ({n})"),
+                format!("baseline-{n}"),
+                net,
+                None,
+            ));
             if i == 0 {
                 rows.push((
                     format!("baseline-rules ({n})"),
                     format!("baseline-rules-{n}"),
                     rules,
+                    None,
                 ));
             }
         }
@@ -748,35 +755,27 @@ fn run(
                 format!("anomaly ({main_n})"),
                 format!("anomaly-{main_n}"),
                 a,
+                None,
             ));
         }
-        rows.push(("Ours (no-ft)".into(), "ours-noft".into(), &noft));
-        rows.push((
+        rows.push(("Ours (no-ft)".into(), "ours-noft".into(), &noft, None));
+        let plans_judging = std::iter::once((
             format!("Ours ({main_n})"),
             format!("ours-{main_n}"),
-            main_plan.detectors(),
-        ));
-        for (approach, id, p) in &ablated {
-            rows.push((approach.clone(), id.clone(), p.detectors()));
-        }
-        if let Some(p) = &plus_plan {
-            rows.push((
+            &main_plan,
+        ))
+        .chain(ablated.iter().map(|(a, id, p)| (a.clone(), id.clone(), p)))
+        .chain(plus_plan.iter().map(|p| {
+            (
                 format!("Ours+ ({main_n})"),
                 format!("ours-plus-{main_n}"),
-                p.detectors(),
-            ));
+                p,
+            )
+        }));
+        for (approach, id, p) in plans_judging {
+            rows.push((approach, id, p.detectors(), failed_demos_of(p)));
         }
-        for (approach, id, checker) in rows {
-            let failed_demos = if approach.starts_with("Ours+") {
-                plus_plan.as_ref().and_then(failed_demos_of)
-            } else if approach == format!("Ours ({main_n})") {
-                failed_demos_of(&main_plan)
-            } else {
-                ablated
-                    .iter()
-                    .find(|(a, _, _)| *a == approach)
-                    .and_then(|(_, _, p)| failed_demos_of(p))
-            };
+        for (approach, id, checker, failed_demos) in rows {
             let experiment = format!("Table 1 {approach} {req}");
             let r = cx.row(
                 &format!("table1-{id}-{}", req.label().to_lowercase()),
@@ -1215,14 +1214,50 @@ fn anomaly_baseline(
     let key = serde_json::json!({"upstream": cx.key, "anomaly": n, "window": wl,
         "config": nn::AnomalyConfig::default(), "alpha": anomaly::ANOMALY_ALPHA});
     type Cached = (Vec<(ActionKind, nn::AnomalyModelData, f64)>, String);
-    if let Some((data, summary)) = cache::load::<Cached>(&path, &key)? {
-        let c = AnomalyChecker::from_data(wl, &data)?;
-        cx.notes.push(format!(
-            "anomaly ({n}) (beyond the paper; successful ends only, conformal thresholds): {summary}"
-        ));
-        cx.done(&format!("anomaly ({n})"), t0, true, &summary);
-        return Ok(c);
-    }
+    let cached = cache::load::<Cached>(&path, &key)?;
+    let was_cached = cached.is_some();
+    let (checker, summary) = match cached {
+        Some((data, summary)) => (AnomalyChecker::from_data(wl, &data)?, summary),
+        None => {
+            let (c, summary) = train_anomaly(
+                cx.cfg,
+                demos_dir,
+                plan_demos,
+                am,
+                names,
+                task,
+                task_labels,
+                random_dir,
+                wl,
+            )?;
+            if let Some(dir) = path.parent() {
+                cache::mkdir(dir)?;
+            }
+            cache::store(&path, &key, &(c.to_data()?, &summary))?;
+            (c, summary)
+        }
+    };
+    cx.notes.push(format!(
+        "anomaly ({n}) (beyond the paper; successful ends only, conformal thresholds): {summary}"
+    ));
+    cx.done(&format!("anomaly ({n})"), t0, was_cached, &summary);
+    Ok(checker)
+}
+
+/// Trains [`anomaly_baseline`]'s checker; returns it with a summary of its thresholds.
+#[allow(clippy::too_many_arguments)]
+fn train_anomaly(
+    cfg: &ReproduceConfig,
+    demos_dir: &Path,
+    plan_demos: &[planguard_data::Episode],
+    am: &nn::TrainedActionModel,
+    names: &[String],
+    task: &Task,
+    task_labels: &[usize],
+    random_dir: &Path,
+    wl: usize,
+) -> Result<(AnomalyChecker, String)> {
+    let n = cfg.main_demos;
     let st = |e: planguard_plan::PlanError| ExperimentError::Stage {
         stage: format!("anomaly ({n})"),
         message: e.to_string(),
@@ -1252,11 +1287,11 @@ fn anomaly_baseline(
                 })?;
         let train = anomaly::successful_ends(&train_f, act, wl)?;
         let held = anomaly::successful_ends(&held_f, act, wl)?;
-        let cfg = nn::AnomalyConfig {
-            seed: cx.cfg.seed ^ (0xA40 + act as u64),
+        let acfg = nn::AnomalyConfig {
+            seed: cfg.seed ^ (0xA40 + act as u64),
             ..Default::default()
         };
-        let (t, fa, alpha) = checker.add(k, &train, &held, &cfg)?;
+        let (t, fa, alpha) = checker.add(k, &train, &held, &acfg)?;
         summary.push(format!(
             "{k}: trained on {} successful ends, threshold {t:.4} for at most {:.1}% false alarms ({} held-out ends: {:.1}%)",
             train.len(),
@@ -1265,16 +1300,7 @@ fn anomaly_baseline(
             100.0 * fa
         ));
     }
-    let summary = summary.join("; ");
-    if let Some(dir) = path.parent() {
-        cache::mkdir(dir)?;
-    }
-    cache::store(&path, &key, &(checker.to_data()?, &summary))?;
-    cx.notes.push(format!(
-        "anomaly ({n}) (beyond the paper; successful ends only, conformal thresholds): {summary}"
-    ));
-    cx.done(&format!("anomaly ({n})"), t0, false, &summary);
-    Ok(checker)
+    Ok((checker, summary.join("; ")))
 }
 
 /// A plan's learning warnings (e.g. a detector near chance) go into the report's notes: a
