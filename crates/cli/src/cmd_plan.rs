@@ -78,7 +78,8 @@ pub struct LearnArgs {
     /// Bound each detector's false alarms: its threshold becomes the split-conformal quantile
     /// of its success probabilities on the held-out demos' successful end windows, so that at
     /// most ALPHA of them alarm (e.g. 0.05; needs at least 1/ALPHA - 1 such windows, from the
-    /// demos after --demos-used). Overrides --threshold where it can be applied.
+    /// demos after --demos-used). Overrides --threshold where it can be applied. The online
+    /// monitors get the same rule from their held-out healthy windows.
     #[arg(long, value_parser = parse_alpha)]
     alpha: Option<f64>,
     /// Seed of every stage.
