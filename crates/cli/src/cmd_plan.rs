@@ -31,6 +31,8 @@ Examples:
   # calibrated on other D_M fragments (docs/plan.md, \"Detector accuracy\"):
   planguard learn --random runs/dm --demos runs/demos --out runs/plan4g --demos-used 5 \\
       --detector-view no-pose --dm-fragments 50 --failed-share 0.5 --calibrate 50
+  # Beyond the paper: detectors that also see the action's goal against localisation:
+  planguard learn --random runs/dm --demos runs/demos --out runs/plan4goal --demos-used 5 --goal-features
   # Small and fast (a smoke test):
   planguard learn --random runs/dm --demos runs/demos --task assets/tasks/pick_place.toml --out /tmp/p \\
       --epochs 3 --hidden 16 --iterations 20 --d-model 16 --fine-tune-steps 5
@@ -126,6 +128,13 @@ pub struct LearnArgs {
     /// pre-training this command runs.
     #[arg(long, default_value = "raw")]
     detector_view: planguard_plan::learn::DetectorView,
+    /// Detectors, beyond the paper: also read the action's goal in the robot's frame after the
+    /// state (goal_dx, goal_dy, goal_dyaw: the map's work pose of the action against
+    /// localisation, at every step), so a move or transport that stopped short of its table is
+    /// visible. Also used by the MAML pre-training and the online monitors. Needs datasets with
+    /// a recorded map (scenario_draw), as collect and demo write.
+    #[arg(long)]
+    goal_features: bool,
     /// Detectors: share of the negatives' loss given to the end stages of failed fragments of
     /// the detector's action, e.g. the failed demo attempts' (0 = plain class balance: a few
     /// failed ends among thousands of other negatives barely count, and the detectors miss the
@@ -320,6 +329,7 @@ pub fn run_learn(a: LearnArgs) -> anyhow::Result<()> {
         lr: a.fine_tune_lr,
         keep_best: !a.last_step,
         alpha: a.alpha,
+        goal_features: a.goal_features,
     };
     if a.scripted_controllers {
         cfg.controllers = ControllerChoice::Scripted;

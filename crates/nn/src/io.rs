@@ -74,7 +74,7 @@ struct DetectorExtra {
     action: String,
     threshold: f64,
     /// The detector's input view (absent in files written before views existed: identity).
-    #[serde(default, skip_serializing_if = "InputView::is_identity")]
+    #[serde(default, skip_serializing_if = "InputView::is_plain")]
     view: InputView,
 }
 

@@ -29,6 +29,13 @@ pub struct InputView {
     /// Feature indices set to 0 (the detector does not see them at all), in increasing order.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub dropped: Vec<usize>,
+    /// Names of the columns the caller appends after the state features, in order (e.g. the
+    /// action's goal in the robot's frame, which no window of states holds): the last
+    /// `appended.len()` inputs of the detector. The view does not compute them; it records
+    /// them, so a caller can tell what to append and a loader can refuse a mismatch. Empty (the
+    /// default, absent in older files) = the window is the state alone.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub appended: Vec<String>,
 }
 
 impl InputView {
@@ -49,7 +56,7 @@ impl InputView {
         Self {
             relative: r,
             angles: a,
-            dropped: Vec::new(),
+            ..Self::default()
         }
     }
 
@@ -64,7 +71,21 @@ impl InputView {
         }
     }
 
-    /// True for the identity view.
+    /// The same view with `names` recorded as the appended columns (see
+    /// [`InputView::appended`]).
+    pub fn appending(mut self, names: Vec<String>) -> Self {
+        self.appended = names;
+        self
+    }
+
+    /// True for the default view: the state as it is, nothing appended (what older files
+    /// without a view hold).
+    pub fn is_plain(&self) -> bool {
+        self.is_identity() && self.appended.is_empty()
+    }
+
+    /// True when the view leaves every window as it is (it may still record appended
+    /// columns, which the caller supplies).
     pub fn is_identity(&self) -> bool {
         self.relative.is_empty() && self.dropped.is_empty()
     }
@@ -81,6 +102,15 @@ impl InputView {
                     reason: format!("feature index {i} is outside the {dim} features"),
                 });
             }
+        }
+        if self.appended.len() >= dim {
+            return Err(NnError::Config {
+                field: "view.appended",
+                reason: format!(
+                    "{} appended columns leave none of the {dim} inputs for the state",
+                    self.appended.len()
+                ),
+            });
         }
         if let Some(&i) = self.dropped.iter().find(|i| self.relative.contains(i)) {
             return Err(NnError::Config {
@@ -213,6 +243,27 @@ mod tests {
             Err(NnError::Config { .. })
         ));
         assert!(InputView::relative(vec![0], vec![1]).validate(2).is_err());
+    }
+
+    #[test]
+    fn appended_columns_are_recorded_not_computed() {
+        let w = Window::new(vec![1.0, 2.0, 3.0, 4.0], 2, 2).unwrap();
+        let v = InputView::identity().appending(vec!["goal".into()]);
+        assert!(v.is_identity() && !v.is_plain());
+        assert_eq!(v.apply(&w).unwrap(), w);
+        assert!(v.validate(2).is_ok());
+        // Every input appended leaves no state: refused.
+        let all = InputView::identity().appending(vec!["a".into(), "b".into()]);
+        assert!(matches!(
+            all.validate(2),
+            Err(NnError::Config {
+                field: "view.appended",
+                ..
+            })
+        ));
+        // Older files have no `appended` key.
+        let old: InputView = serde_json::from_str(r#"{"relative":[0],"angles":[]}"#).unwrap();
+        assert!(old.appended.is_empty());
     }
 
     #[test]

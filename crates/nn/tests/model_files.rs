@@ -67,7 +67,8 @@ fn detector_view_is_saved_applied_and_translation_invariant() {
     let view = InputView {
         dropped: vec![2],
         ..InputView::relative(vec![0], vec![])
-    };
+    }
+    .appending(vec!["extra".into()]);
     let d = detector().with_view(view.clone()).unwrap();
     save_detector(&d, &dir).unwrap();
     let e = load_detector(&dir).unwrap();

@@ -161,12 +161,18 @@ pub struct DetectorViewSpec {
     /// Features the detectors do not see (set to 0).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub dropped: Vec<String>,
+    /// Columns the executor appends after the state features: the action's goal in the
+    /// robot's frame ([`planguard_sim::GOAL_FEATURES`]), or none (the paper's state alone).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub appended: Vec<String>,
 }
 
 impl DetectorViewSpec {
-    /// True for the raw state (no transform).
+    /// True for the raw state (no transform, nothing appended).
     pub fn is_raw(&self) -> bool {
-        self.relative_to_window_end.is_empty() && self.dropped.is_empty()
+        self.relative_to_window_end.is_empty()
+            && self.dropped.is_empty()
+            && self.appended.is_empty()
     }
 
     /// The spec of `view` over the feature names `features`.
@@ -187,6 +193,7 @@ impl DetectorViewSpec {
             relative_to_window_end: view.relative.iter().map(name).collect::<Result<_>>()?,
             angles: view.angles.iter().map(name).collect::<Result<_>>()?,
             dropped: view.dropped.iter().map(name).collect::<Result<_>>()?,
+            appended: view.appended.clone(),
         })
     }
 
@@ -206,6 +213,7 @@ impl DetectorViewSpec {
         dropped.dedup();
         Ok(InputView {
             dropped,
+            appended: self.appended.clone(),
             ..InputView::relative(
                 self.relative_to_window_end
                     .iter()
@@ -264,18 +272,24 @@ impl FailureAwarePlan {
     ) -> Result<Self> {
         let features = FeatureLayout::new(object_perception).names();
         let set = DetectorSet::new(detectors)?;
-        if set.input_dim() != features.len() {
+        let detector_view = common_view(set.detectors().iter(), &features)?;
+        let appended = detector_view.appended.len();
+        if set.input_dim() != features.len() + appended {
             return Err(PlanError::FeatureLayout {
                 context: "detectors".into(),
                 message: format!(
-                    "they read {} features, the world (object perception {}) has {}",
+                    "they read {} features, the world (object perception {}) has {}{}",
                     set.input_dim(),
                     object_perception,
-                    features.len()
+                    features.len(),
+                    if appended > 0 {
+                        format!(" plus {appended} goal features")
+                    } else {
+                        String::new()
+                    }
                 ),
             });
         }
-        let detector_view = common_view(set.detectors().iter(), &features)?;
         let cref = match &controllers {
             Controllers::Learned(_) => ControllerRef::Learned {
                 file: CONTROLLERS_FILE.into(),
@@ -672,15 +686,13 @@ impl FailureAwarePlan {
             let d = load_detector(&ddir)
                 .map_err(|e| PlanError::nn(format!("loading {}", ddir.display()), e))?;
             let c = &d.model().config;
-            if c.input_dim != m.features.len() || c.window_len != m.window_len {
+            let dim = m.features.len() + m.detector_view.appended.len();
+            if c.input_dim != dim || c.window_len != m.window_len {
                 return Err(PlanError::FeatureLayout {
                     context: ddir.display().to_string(),
                     message: format!(
                         "detector reads {} x {}, plan.json says {} x {}",
-                        c.window_len,
-                        c.input_dim,
-                        m.window_len,
-                        m.features.len()
+                        c.window_len, c.input_dim, m.window_len, dim
                     ),
                 });
             }
@@ -893,6 +905,9 @@ fn describe_view(v: &DetectorViewSpec) -> String {
     }
     if !v.dropped.is_empty() {
         parts.push(format!("not seen: {}", v.dropped.join(", ")));
+    }
+    if !v.appended.is_empty() {
+        parts.push(format!("plus the action's goal: {}", v.appended.join(", ")));
     }
     parts.join("; ")
 }

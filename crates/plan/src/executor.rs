@@ -42,6 +42,7 @@ use planguard_sim::{
     episode_seed, run_draw_observed, ActionKind, ActionOutcome, ActionTargets, AfterAction,
     ControllerFactory, EpisodeConfig, EpisodeDraw, EpisodeObserver, EpisodeRecord, FeatureLayout,
     RobotModel, Scenario, ScriptedFactory, SkillParams, StepDecision, StepView, Task,
+    GOAL_FEATURES,
 };
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -303,6 +304,39 @@ pub trait ActionChecker: Send + Sync {
     fn detector_name(&self, kind: ActionKind) -> String {
         kind.label().to_string()
     }
+    /// Whether the windows this checker judges carry the action's goal after the state
+    /// ([`planguard_sim::GOAL_FEATURES`], computed by the executor from the action's targets
+    /// and each row's localisation). Default: no, the state alone.
+    fn goal_features(&self) -> bool {
+        false
+    }
+}
+
+/// The rows of `states` (the world's feature layout) with the goal features of `targets`
+/// appended to each, from that row's localisation (see [`ActionChecker::goal_features`]).
+pub fn with_goal_features(states: &[Vec<f64>], targets: &ActionTargets) -> Result<Vec<Vec<f64>>> {
+    let [ix, iy, iyaw] = loc_indices()?;
+    Ok(states
+        .iter()
+        .map(|r| {
+            let mut row = r.clone();
+            row.extend(targets.goal_features([r[ix], r[iy], r[iyaw]]));
+            row
+        })
+        .collect())
+}
+
+/// The localisation features' indices in the world's layout (the same with or without object
+/// perception, which comes last).
+fn loc_indices() -> Result<[usize; 3]> {
+    let layout = FeatureLayout::new(false);
+    let idx = |n: &str| {
+        layout.index(n).ok_or_else(|| PlanError::FeatureLayout {
+            context: "goal features".into(),
+            message: format!("the world's layout has no `{n}`"),
+        })
+    };
+    Ok([idx("loc_x")?, idx("loc_y")?, idx("loc_yaw")?])
 }
 
 /// The paper's checker: one fine-tuned [`Detector`] per action kind (`Detector_move` serves
@@ -312,6 +346,46 @@ pub struct DetectorSet {
     detectors: BTreeMap<ActionKind, Detector>,
     monitors: BTreeMap<ActionKind, Detector>,
     window_len: usize,
+    /// The detectors read the goal features after the state.
+    goal: bool,
+}
+
+/// Whether all `detectors` append the goal features (they must agree, and append nothing else:
+/// the goal is the only column the executor knows how to add).
+fn common_appended<'a>(
+    detectors: impl Iterator<Item = (&'a ActionKind, &'a Detector)>,
+) -> Result<bool> {
+    let goal: Vec<String> = GOAL_FEATURES.iter().map(|s| s.to_string()).collect();
+    let mut first: Option<(ActionKind, bool)> = None;
+    for (k, d) in detectors {
+        let a = &d.view().appended;
+        if !a.is_empty() && *a != goal {
+            return Err(PlanError::FeatureLayout {
+                context: format!("detector `{k}`"),
+                message: format!(
+                    "it reads the appended columns {}; the executor can append only the goal ({})",
+                    a.join(", "),
+                    goal.join(", ")
+                ),
+            });
+        }
+        let has = !a.is_empty();
+        match first {
+            None => first = Some((*k, has)),
+            Some((k0, h0)) if h0 != has => {
+                return Err(PlanError::FeatureLayout {
+                    context: format!("detector `{k}`"),
+                    message: format!(
+                        "it {} the goal features, detector `{k0}` {}",
+                        if has { "reads" } else { "does not read" },
+                        if h0 { "does" } else { "does not" }
+                    ),
+                })
+            }
+            _ => {}
+        }
+    }
+    Ok(first.is_some_and(|(_, h)| h))
 }
 
 impl DetectorSet {
@@ -339,10 +413,12 @@ impl DetectorSet {
             what: "detectors".into(),
             problem: "a plan needs at least one detector".into(),
         })?;
+        let goal = common_appended(detectors.iter())?;
         Ok(Self {
             detectors,
             monitors: BTreeMap::new(),
             window_len,
+            goal,
         })
     }
 
@@ -352,6 +428,16 @@ impl DetectorSet {
     /// end-stage detectors, which also flag an action that is simply not finished yet.
     pub fn with_monitors(mut self, monitors: BTreeMap<ActionKind, Detector>) -> Result<Self> {
         let dim = self.input_dim();
+        if !monitors.is_empty() && common_appended(monitors.iter())? != self.goal {
+            return Err(PlanError::FeatureLayout {
+                context: "online monitors".into(),
+                message: format!(
+                    "they {} the goal features, the detectors {}",
+                    if self.goal { "do not read" } else { "read" },
+                    if self.goal { "do" } else { "do not" }
+                ),
+            });
+        }
         for (k, d) in &monitors {
             let c = &d.model().config;
             if c.window_len != self.window_len || c.input_dim != dim {
@@ -420,6 +506,9 @@ impl ActionChecker for DetectorSet {
                 .map_err(|e| PlanError::nn(format!("online monitor `{kind}`"), e)),
             None => Ok(None),
         }
+    }
+    fn goal_features(&self) -> bool {
+        self.goal
     }
 }
 
@@ -815,7 +904,7 @@ impl PlanObserver<'_> {
                 return None;
             }
         }
-        let dim = view.state.len();
+        let dim = self.buffer[n - 1].len();
         let data: Vec<f32> = self.buffer[n - width..].iter().flatten().copied().collect();
         let seq = Sequence::new(data, dim).ok()?;
         let w = match resample(&seq, 0, width, self.checker.window_len()) {
@@ -966,8 +1055,22 @@ impl EpisodeObserver for PlanObserver<'_> {
             return StepDecision::StopEpisode;
         }
         if matches!(self.opts.monitor, Monitor::Online { .. }) {
-            self.buffer
-                .push(view.state.iter().map(|v| *v as f32).collect());
+            let mut row: Vec<f32> = view.state.iter().map(|v| *v as f32).collect();
+            if self.checker.goal_features() {
+                match loc_indices() {
+                    Ok([ix, iy, iyaw]) => row.extend(
+                        view.targets
+                            .goal_features([view.state[ix], view.state[iy], view.state[iyaw]])
+                            .iter()
+                            .map(|v| *v as f32),
+                    ),
+                    Err(e) => {
+                        self.error = Some(e);
+                        return StepDecision::StopEpisode;
+                    }
+                }
+            }
+            self.buffer.push(row);
             if let Some(alarm) = self.online_check(view) {
                 self.alarm = Some(alarm);
                 return StepDecision::EndAction;
@@ -1019,8 +1122,13 @@ impl EpisodeObserver for PlanObserver<'_> {
                     });
                     return AfterAction::StopEpisode;
                 }
-                let v = end_window(states, self.checker.window_len())
-                    .and_then(|w| self.checker.check(outcome.kind, &w));
+                let v = if self.checker.goal_features() {
+                    with_goal_features(states, &outcome.targets)
+                        .and_then(|rows| end_window(&rows, self.checker.window_len()))
+                } else {
+                    end_window(states, self.checker.window_len())
+                }
+                .and_then(|w| self.checker.check(outcome.kind, &w));
                 match v {
                     Ok(v) => (
                         v.success,

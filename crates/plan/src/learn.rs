@@ -32,7 +32,10 @@ use planguard_nn as nn;
 /// The conformal rule `--alpha` applies (re-exported: it lives in planguard-nn beside the
 /// anomaly models' twin).
 pub use planguard_nn::conformal_threshold;
-use planguard_sim::{ActionKind, FeatureLayout, RobotModel, SkillParams, Task};
+use planguard_sim::{
+    ActionKind, ActionTargets, EpisodeDraw, FeatureLayout, RobotModel, SkillParams, Task,
+    GOAL_FEATURES,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::bundle::{FailureAwarePlan, PlanError, PlanProvenance, Result};
@@ -203,10 +206,21 @@ pub struct FineTuneSettings {
     /// any D_M calibration.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub alpha: Option<f64>,
+    /// Beyond the paper: the detectors (and the MAML pre-training and the online monitors) also
+    /// read the action's goal in the robot's frame after the state
+    /// ([`planguard_sim::GOAL_FEATURES`]: the map's work pose of the action against
+    /// localisation, per step), so a move that stopped short of its table is visible. Needs
+    /// episodes with a recorded map (`scenario_draw`); see [`goal_sequence`].
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub goal_features: bool,
 }
 
 fn default_true() -> bool {
     true
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 /// A detector whose held-out balanced accuracy at its chosen step is at most this is warned
@@ -352,6 +366,7 @@ impl Default for FineTuneSettings {
             augment: 0,
             keep_best: true,
             alpha: None,
+            goal_features: false,
         }
     }
 }
@@ -779,6 +794,92 @@ pub fn episode_sequence(ep: &Episode, with_commands: bool) -> Result<nn::Sequenc
     }
     nn::Sequence::new(data, dim)
         .map_err(|e| PlanError::nn(format!("episode {} features", ep.meta.episode_index), e))
+}
+
+/// What [`goal_sequence`] needs to compute each step's goal: the task whose actions the
+/// episodes' fragments are matched to, and the robot (its footprint sets the work poses).
+#[derive(Debug, Clone, Copy)]
+pub struct GoalContext<'a> {
+    /// The task (the k-th fragment of a kind is the task's k-th action of that kind; fragments
+    /// beyond the task's count reuse its last such action).
+    pub task: &'a Task,
+    /// The robot.
+    pub robot: &'a RobotModel,
+    /// The label names of the dataset (`action_labels`).
+    pub names: &'a [String],
+}
+
+/// An episode's detector input with the goal features: [`episode_sequence`] (states only),
+/// each step followed by its action's goal in the robot's frame
+/// ([`planguard_sim::ActionTargets::goal_features`] from the episode's recorded map and the
+/// step's `loc_x`, `loc_y`, `loc_yaw`). `labels` are the per-step labels (the supervisor's or a
+/// segmentation) that say which action each step belongs to. An episode without a map, a
+/// label that is no action kind of the task, or a state without localisation is an error
+/// naming the episode.
+pub fn goal_sequence(ep: &Episode, labels: &[usize], g: &GoalContext) -> Result<nn::Sequence> {
+    let idx = ep.meta.episode_index;
+    let bad = |message: String| PlanError::Stage {
+        stage: "goal features".into(),
+        message: format!("episode {idx}: {message}"),
+    };
+    if ep.meta.scenario_draw.is_null() {
+        return Err(bad(
+            "no scenario_draw (map) in its metadata, so the goals are unknown".into(),
+        ));
+    }
+    let draw: EpisodeDraw = serde_json::from_value(ep.meta.scenario_draw.clone())
+        .map_err(|e| bad(format!("scenario_draw is not a map of this simulator: {e}")))?;
+    let layout = FeatureLayout::new(false).names();
+    let loc: Vec<usize> = ["loc_x", "loc_y", "loc_yaw"]
+        .iter()
+        .map(|n| {
+            layout
+                .iter()
+                .position(|f| f == n)
+                .filter(|&i| i < ep.state_dim)
+                .ok_or_else(|| bad(format!("the state has no `{n}`")))
+        })
+        .collect::<Result<_>>()?;
+    if labels.len() != ep.len() {
+        return Err(bad(format!(
+            "{} labels for {} steps",
+            labels.len(),
+            ep.len()
+        )));
+    }
+    let params = SkillParams::default();
+    let mut seen: BTreeMap<usize, usize> = BTreeMap::new();
+    let dim = ep.state_dim + GOAL_FEATURES.len();
+    let mut data = Vec::with_capacity(ep.len() * dim);
+    for sg in nn::segments(labels) {
+        let name = g
+            .names
+            .get(sg.label)
+            .ok_or_else(|| bad(format!("label {} is not in the label set", sg.label)))?;
+        let of_kind: Vec<usize> = g
+            .task
+            .actions
+            .iter()
+            .enumerate()
+            .filter(|(_, a)| a.kind.label() == name)
+            .map(|(i, _)| i)
+            .collect();
+        let k = seen.entry(sg.label).or_insert(0);
+        let index = *of_kind
+            .get(*k)
+            .or(of_kind.last())
+            .ok_or_else(|| bad(format!("`{name}` is no action of task `{}`", g.task.name)))?;
+        *k += 1;
+        let targets = ActionTargets::compute(g.task, index, &draw, g.robot, &params);
+        for t in sg.start..sg.end {
+            let st = ep.state(t);
+            data.extend_from_slice(st);
+            let l = [loc[0], loc[1], loc[2]].map(|i| f64::from(st[i]));
+            data.extend(targets.goal_features(l).iter().map(|v| *v as f32));
+        }
+    }
+    nn::Sequence::new(data, dim)
+        .map_err(|e| PlanError::nn(format!("episode {idx} goal features"), e))
 }
 
 /// The visible per-step labels of an episode as `0..n` (an unlabelled or out-of-range step is
@@ -1414,11 +1515,37 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
 
     // 4. Detect Model (MAML on D_M).
     let t0 = Instant::now();
-    let view = cfg.fine_tune.view.input_view(&rds.info().state_names)?;
+    let goal_names: Vec<String> = if cfg.fine_tune.goal_features {
+        GOAL_FEATURES.iter().map(|s| s.to_string()).collect()
+    } else {
+        Vec::new()
+    };
+    let view = cfg
+        .fine_tune
+        .view
+        .input_view(&rds.info().state_names)?
+        .appending(goal_names.clone());
+    // The detectors' input: the state, then the goal features if asked for.
+    let input_dim = rds.info().state_names.len() + goal_names.len();
+    let gctx = GoalContext {
+        task: &cfg.task,
+        robot: &cfg.robot,
+        names: &names,
+    };
+    let detector_sequence = |ep: &Episode, labels: &[usize]| -> Result<nn::Sequence> {
+        if cfg.fine_tune.goal_features {
+            goal_sequence(ep, labels, &gctx)
+        } else {
+            episode_sequence(ep, false)
+        }
+    };
     let mut dkey = serde_json::json!({"inputs": inputs, "settings": json(&cfg.detect)});
     if cfg.fine_tune.view != DetectorView::Raw {
         // Only a non-raw view enters the key, so caches of raw runs stay valid.
         dkey["view"] = json(&cfg.fine_tune.view);
+    }
+    if cfg.fine_tune.goal_features {
+        dkey["goal_features"] = json(&goal_names);
     }
     // Whether the meta-model's normalisation was fitted on windows seen through `view`.
     let mut meta_saw_view = cfg.fine_tune.view == DetectorView::Raw;
@@ -1456,8 +1583,8 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
             }
             let mut frags = Vec::new();
             for ep in eps {
-                let seq = episode_sequence(ep, false)?;
                 let labels = episode_labels(ep, names.len())?;
+                let seq = detector_sequence(ep, &labels)?;
                 frags.extend(episode_fragments(ep, &seq, &labels, &names));
             }
             let mut c = nn::StageCategories::from_fragments_with(
@@ -1482,7 +1609,7 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         })?;
         let val_cats = cats_of(&val_eps)?;
         let mcfg = nn::DetectModelConfig {
-            input_dim: rds.info().state_names.len(),
+            input_dim,
             window_len: d.window,
             d_model: d.d_model,
             heads: d.heads,
@@ -1548,13 +1675,18 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         meta_saw_view = true;
         m
     };
-    if meta.model.config.input_dim != rds.info().state_names.len() {
+    if meta.model.config.input_dim != input_dim {
         return Err(PlanError::FeatureLayout {
             context: "Detect Model".into(),
             message: format!(
-                "it reads {} features, the datasets have {}",
+                "it reads {} features, the datasets have {}{}",
                 meta.model.config.input_dim,
-                rds.info().state_names.len()
+                rds.info().state_names.len(),
+                if goal_names.is_empty() {
+                    String::new()
+                } else {
+                    format!(" plus {} goal features", goal_names.len())
+                }
             ),
         });
     }
@@ -1576,7 +1708,7 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
     let to_frags = |eps: &[Episode], labels: &[Vec<usize>]| -> Result<Vec<nn::Fragment>> {
         let mut out = Vec::new();
         for (ep, l) in eps.iter().zip(labels) {
-            let seq = episode_sequence(ep, false)?;
+            let seq = detector_sequence(ep, l)?;
             out.extend(episode_fragments(ep, &seq, l, &names));
         }
         Ok(out)
@@ -1589,8 +1721,8 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         // Each fragment with whether it failed for a physical reason (PHYSICAL_REASONS).
         let mut pool: Vec<(nn::Fragment, bool)> = Vec::new();
         for ep in &random {
-            let seq = episode_sequence(ep, false)?;
             let l = episode_labels(ep, names.len())?;
+            let seq = detector_sequence(ep, &l)?;
             for (f, sg) in episode_fragments(ep, &seq, &l, &names)
                 .into_iter()
                 .zip(nn::segments(&l))
@@ -1846,7 +1978,7 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         let width = ((cfg.monitors.window_s * fps).round() as usize).max(2);
         let mut pools: BTreeMap<ActionKind, (Vec<nn::Window>, Vec<nn::Window>)> = BTreeMap::new();
         let mut add = |ep: &Episode, labels: &[usize]| -> Result<()> {
-            let seq = episode_sequence(ep, false)?;
+            let seq = detector_sequence(ep, labels)?;
             for sgm in nn::segments(labels) {
                 let Some(kind) = kinds
                     .iter()
@@ -1994,6 +2126,12 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
                 .join(", ")
         ));
     }
+    if cfg.fine_tune.goal_features {
+        notes.push(format!(
+            "detectors also read the action's goal in the robot's frame (beyond the paper): {}",
+            goal_names.join(", ")
+        ));
+    }
     let learning = serde_json::json!({
         "demos_used": n_used,
         "failed_demos_used": n_failed,
@@ -2019,6 +2157,10 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         "curves_on": held_on,
         "curves": json(&curves),
     });
+    let mut learning = learning;
+    if cfg.fine_tune.goal_features {
+        learning["goal_features"] = json(&goal_names);
+    }
     let plan = FailureAwarePlan::new(
         cfg.task.clone(),
         detectors,

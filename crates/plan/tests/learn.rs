@@ -6,12 +6,15 @@ use common::asset;
 
 use planguard_plan::bundle::FailureAwarePlan;
 use planguard_plan::collect::{collect, CollectConfig};
+use planguard_plan::executor::{execute, ActionChecker, ExecuteOptions, Monitor};
 use planguard_plan::learn::{
-    learn, ActionModelSettings, ControllerChoice, DetectModelSettings, DetectorView,
-    FineTuneSettings, LearnConfig, LearnEvent,
+    episode_labels, goal_sequence, learn, open_dataset, ActionModelSettings, ControllerChoice,
+    DetectModelSettings, DetectorView, FineTuneSettings, GoalContext, LearnConfig, LearnEvent,
 };
 use planguard_plan::teleop::{record_demos, DemoConfig};
-use planguard_sim::{ActionKind, RobotModel, Scenario, Task};
+use planguard_sim::{
+    ActionKind, ActionTargets, EpisodeDraw, RobotModel, Scenario, SkillParams, Task, GOAL_FEATURES,
+};
 
 #[test]
 fn tiny_pipeline_writes_a_plan_and_resumes_from_the_cache() {
@@ -210,6 +213,82 @@ fn tiny_pipeline_writes_a_plan_and_resumes_from_the_cache() {
     assert_eq!(
         FailureAwarePlan::load(&out_v).unwrap().manifest().files,
         files_v
+    );
+
+    // Beyond the paper: detectors that also read the action's goal (and monitors with them).
+    let out_g = root.join("plan4-goal");
+    let mut cg = cfg.clone();
+    cg.out = out_g.clone();
+    cg.fine_tune.goal_features = true;
+    let rg = learn(&cg, &mut |_| {}).unwrap();
+    assert!(
+        !rg.cached.iter().any(|c| c == "detect-model"),
+        "goal features pre-train again: {:?}",
+        rg.cached
+    );
+    let pg = FailureAwarePlan::load(&out_g).unwrap();
+    let goal: Vec<String> = GOAL_FEATURES.iter().map(|s| s.to_string()).collect();
+    assert_eq!(pg.manifest().detector_view.appended, goal);
+    assert!(pg.detectors().goal_features());
+    let n = pg.manifest().features.len();
+    for k in ActionKind::ALL {
+        let d = pg.detector(k).unwrap();
+        assert_eq!(d.model().config.input_dim, n + goal.len(), "{k}");
+        assert_eq!(d.view().appended, goal, "{k}");
+    }
+    assert!(pg.describe().contains("goal_dx"), "{}", pg.describe());
+    // The executor appends the same goal features learning computed: for every action of a
+    // recorded episode, the executor's rows equal the learning sequence's rows.
+    let (ds, eps) = open_dataset(&random).unwrap();
+    let names = ds.info().action_labels.clone();
+    let ep = &eps[0];
+    let labels = episode_labels(ep, names.len()).unwrap();
+    let g = GoalContext {
+        task: &t,
+        robot: &robot,
+        names: &names,
+    };
+    let seq = goal_sequence(ep, &labels, &g).unwrap();
+    let draw: EpisodeDraw = serde_json::from_value(ep.meta.scenario_draw.clone()).unwrap();
+    for (i, sg) in planguard_nn::segments(&labels).iter().enumerate() {
+        let targets = ActionTargets::compute(&t, i, &draw, &robot, &SkillParams::default());
+        let states: Vec<Vec<f64>> = (sg.start..sg.end)
+            .map(|k| ep.state(k).iter().map(|v| f64::from(*v)).collect())
+            .collect();
+        let rows = planguard_plan::executor::with_goal_features(&states, &targets).unwrap();
+        for (k, row) in (sg.start..sg.end).zip(&rows) {
+            let learned = &seq.data[k * seq.dim..(k + 1) * seq.dim];
+            for (a, b) in learned.iter().zip(row) {
+                assert_eq!(*a, *b as f32, "episode 0 step {k}");
+            }
+        }
+    }
+    // The plan runs with the goal appended at the end of each action and online.
+    let opts = ExecuteOptions::default()
+        .runs(1)
+        .seed(3)
+        .monitor(Monitor::Online {
+            period_s: 0.5,
+            window_s: 1.0,
+        });
+    let r = execute(
+        &robot,
+        &s,
+        &t,
+        pg.controllers(),
+        pg.detectors(),
+        &opts,
+        &|| {},
+    )
+    .unwrap();
+    assert!(!r.traces[0].checks.is_empty());
+    // An episode without a map cannot have goal features: a clear error naming it.
+    let mut no_map = ep.clone();
+    no_map.meta.scenario_draw = serde_json::Value::Null;
+    let e = goal_sequence(&no_map, &labels, &g).unwrap_err().to_string();
+    assert!(
+        e.contains("episode 0") && e.contains("scenario_draw"),
+        "{e}"
     );
     std::fs::remove_dir_all(&root).unwrap();
 }

@@ -47,7 +47,7 @@ pub use scenario::{
 pub use sensors::{Feature, FeatureLayout, Observation, ARM_NAMES};
 pub use skills::{
     door_route, offset_goal, plan_path, unreachable_target, ActionController, ActionTargets,
-    ControlOutput, ScriptedController, SkillParams,
+    ControlOutput, ScriptedController, SkillParams, GOAL_FEATURES, GOAL_FEATURE_SCALE,
 };
 pub use supervisor::{ActionMonitor, FailureReason, Tolerances, Verdict};
 pub use task::{ActionKind, ActionSpec, Task};

@@ -257,6 +257,39 @@ impl ActionTargets {
     }
 }
 
+/// Names of the goal features ([`ActionTargets::goal_features`]), in order: what a detector
+/// that knows the action's goal reads after the state features.
+pub const GOAL_FEATURES: [&str; 3] = ["goal_dx", "goal_dy", "goal_dyaw"];
+
+/// The scale of [`ActionTargets::goal_features`]' compression: 1 cm (and 0.01 rad).
+pub const GOAL_FEATURE_SCALE: f64 = 0.01;
+
+impl ActionTargets {
+    /// The action's goal seen from the robot's own pose estimate `loc` (map x, y, yaw from
+    /// localisation): the base work pose from the map (`base_goal`) in the robot's frame
+    /// (forward, left) and the heading still to turn (wrapped), each compressed as
+    /// `sign(d) ln(1 + |d| / GOAL_FEATURE_SCALE)`.
+    ///
+    /// Why: a detector that reads only the state cannot tell a move that stopped a few
+    /// centimetres short of its work pose from one that arrived, nor a table in another place
+    /// from a failure; against the goal both are plain. The compression is there because what
+    /// matters is centimetres near the goal (the supervisor's tolerance is 3 cm and 0.04 rad)
+    /// but metres on the way: in metres, standardised over whole episodes, a 3 cm miss would be
+    /// a hundredth of a standard deviation. Computed from the map and the sensors only (never
+    /// the true pose).
+    pub fn goal_features(&self, loc: [f64; 3]) -> [f64; 3] {
+        let g = self.base_goal;
+        let (dx, dy) = (g.x - loc[0], g.y - loc[1]);
+        let (c, s) = (loc[2].cos(), loc[2].sin());
+        let squash = |d: f64| d.signum() * (d.abs() / GOAL_FEATURE_SCALE).ln_1p();
+        [
+            squash(c * dx + s * dy),
+            squash(-s * dx + c * dy),
+            squash(wrap_angle(g.yaw - loc[2])),
+        ]
+    }
+}
+
 /// A goal pose shifted by (x, y) in its own frame and turned by yaw.
 pub fn offset_goal(g: Pose2, off: [f64; 3]) -> Pose2 {
     let (c, s) = (g.yaw.cos(), g.yaw.sin());
@@ -1050,6 +1083,50 @@ mod tests {
             Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/robots/fetch.urdf"),
         )
         .unwrap()
+    }
+
+    #[test]
+    fn goal_features_are_the_goal_in_the_robots_frame() {
+        let d = crate::scenario::Scenario::load(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/scenarios/ser.toml"),
+        )
+        .unwrap()
+        .draw(0);
+        let task = Task::load_for(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/tasks/pick_place.toml"),
+            &crate::scenario::Scenario::load(
+                Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/scenarios/ser.toml"),
+            )
+            .unwrap(),
+        )
+        .unwrap();
+        let t = ActionTargets::compute(&task, 0, &d, &fetch(), &SkillParams::default());
+        let g = t.base_goal;
+        // At the goal: nothing left to go.
+        let at = t.goal_features([g.x, g.y, g.yaw]);
+        assert!(at.iter().all(|v| v.abs() < 1e-12), "{at:?}");
+        // 1 m behind the goal, facing it: 1 m ahead (compressed: ln(1 + 100)), nothing sideways
+        // or to turn.
+        let m1 = (1.0 / GOAL_FEATURE_SCALE).ln_1p();
+        let (c, s) = (g.yaw.cos(), g.yaw.sin());
+        let behind = t.goal_features([g.x - c, g.y - s, g.yaw]);
+        assert!(
+            (behind[0] - m1).abs() < 1e-9 && behind[1].abs() < 1e-9,
+            "{behind:?}"
+        );
+        // Turned a quarter to the right of the goal heading: the goal is to the left, and a
+        // quarter turn left remains.
+        let q = std::f64::consts::FRAC_PI_2;
+        let turned = t.goal_features([g.x - c, g.y - s, g.yaw - q]);
+        assert!(
+            turned[0].abs() < 1e-9 && (turned[1] - m1).abs() < 1e-9,
+            "{turned:?}"
+        );
+        assert!((turned[2] - (q / GOAL_FEATURE_SCALE).ln_1p()).abs() < 1e-9);
+        // 3 cm short (the supervisor's tolerance) is a quarter of the way to 1 m, not 3%.
+        let short = t.goal_features([g.x - 0.03 * c, g.y - 0.03 * s, g.yaw]);
+        assert!(short[0] > 0.25 * m1, "{short:?}");
+        assert_eq!(GOAL_FEATURES.len(), at.len());
     }
 
     #[test]
