@@ -641,7 +641,7 @@ pub fn run_run(a: RunArgs) -> anyhow::Result<()> {
 }
 
 /// An alpha of `--alpha`: a number in (0, 1).
-fn parse_alpha(s: &str) -> Result<f64, String> {
+pub(crate) fn parse_alpha(s: &str) -> Result<f64, String> {
     let v: f64 = s.parse().map_err(|_| format!("`{s}` is not a number"))?;
     if v > 0.0 && v < 1.0 {
         Ok(v)

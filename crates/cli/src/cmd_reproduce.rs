@@ -15,6 +15,7 @@ Examples:
   planguard reproduce --out report                # the paper's protocol (about 20-30 min on 2 cores)
   planguard reproduce --out report-quick --quick  # the same pipeline, reduced counts (< 5 min)
   planguard reproduce --out report-paper --no-ours-plus  # without the beyond-the-paper Ours+ rows
+  planguard reproduce --out report --alpha 0.2    # conformal rows at a 20% false-alarm rate
   planguard reproduce --out report --seed 1 --jobs 2
 
 Stages: collect D_M (DIR/data/random), record demos (DIR/data/demos, DIR/data/demos-baseline),
@@ -41,6 +42,14 @@ pub struct ReproduceArgs {
     /// detector options; one more learn and three more rows).
     #[arg(long)]
     no_ours_plus: bool,
+    /// Beyond the paper: the false-alarm rate of the conformal rows ("Ours (5), alpha A" and
+    /// "Ours+ (5), alpha A": the same detectors with thresholds from the held-out demos, see
+    /// `planguard learn --alpha`), in (0, 1).
+    #[arg(long, default_value_t = 0.1, value_parser = crate::cmd_plan::parse_alpha)]
+    alpha: f64,
+    /// Skip the conformal rows (two more learns of thresholds and four more rows).
+    #[arg(long)]
+    no_alpha: bool,
 }
 
 /// Arguments of `planguard report`.
@@ -75,6 +84,7 @@ pub fn run_reproduce(a: ReproduceArgs) -> anyhow::Result<()> {
     if a.no_ours_plus {
         cfg.ours_plus = None;
     }
+    cfg.alpha = (!a.no_alpha).then_some(a.alpha);
     let cmd: Vec<String> = std::env::args().collect();
     let (results, files) = reproduce(&cfg, cmd, &mut |line| eprintln!("{line}"))
         .with_context(|| format!("reproducing into {}", a.out.display()))?;

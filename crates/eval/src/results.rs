@@ -127,6 +127,11 @@ pub struct Results {
     /// Beyond the paper: held-out scenes (scenario files never used to learn or tune).
     #[serde(default)]
     pub heldout_scenes: Vec<SceneRow>,
+    /// Beyond the paper: plans whose thresholds were set conformally at a false-alarm rate
+    /// alpha (`--alpha`), with each detector's calibration on the held-out demos; their
+    /// executions are Table 1 rows of the same approach name.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub alpha: Vec<AlphaRow>,
     /// The paper's Figure 3: held-out accuracy per fine-tuning step, per detector, demo count
     /// and seed.
     pub figure3: Vec<ConvergenceCurve>,
@@ -155,6 +160,7 @@ impl Results {
             monitoring: Vec::new(),
             ablation: Vec::new(),
             heldout_scenes: Vec::new(),
+            alpha: Vec::new(),
             figure3: Vec::new(),
             errors: Vec::new(),
             traces: Traces::default(),
@@ -525,6 +531,35 @@ pub struct SceneRow {
     pub approach: String,
     /// The counts.
     pub row: TableRow,
+}
+
+/// A plan learned with conformal thresholds at `alpha` (beyond the paper): what each detector's
+/// calibration achieved on the held-out demos. The executions' false alarms are in the Table 1
+/// rows named `approach`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AlphaRow {
+    /// The approach (a Table 1 row name, e.g. `Ours (5), alpha 0.1`).
+    pub approach: String,
+    /// The approach it is a variant of, with the paper's thresholds (e.g. `Ours (5)`).
+    pub base: String,
+    /// The false-alarm rate asked for.
+    pub alpha: f64,
+    /// Each detector's calibration, by action kind.
+    pub detectors: BTreeMap<String, AlphaCalibration>,
+}
+
+/// One detector's conformal calibration (as the plan records it).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AlphaCalibration {
+    /// Held-out successful end windows scored.
+    pub windows: usize,
+    /// The threshold set (`None`: the detector kept its threshold, see `why`).
+    pub threshold: Option<f64>,
+    /// The share of those windows that alarm at the threshold in force.
+    pub heldout_false_alarm_rate: f64,
+    /// Why no threshold was set (empty when one was).
+    #[serde(default)]
+    pub why: String,
 }
 
 /// The row of Table 3 (SeR, 8-step task).

@@ -131,6 +131,13 @@ pub struct ReproduceConfig {
     /// again through their view), judging the same executions as Ours (None: not run). Set
     /// by [`ours_plus_settings`].
     pub ours_plus: Option<FineTuneSettings>,
+    /// Beyond the paper: also learn Ours (`main_demos`) and Ours+ with conformal thresholds at
+    /// this false-alarm rate ([`FineTuneSettings::alpha`]; the same weights, other thresholds),
+    /// as Table 1 rows `Ours (5), alpha A` and `Ours+ (5), alpha A`, and report what the
+    /// calibration achieved against alpha (None: not run). Not part of the key: it only adds
+    /// rows, each cached under its own key.
+    #[serde(skip)]
+    pub alpha: Option<f64>,
 }
 
 /// The detector options of "Ours+" (beyond the paper), the best measured in docs/plan.md
@@ -206,6 +213,7 @@ impl ReproduceConfig {
             monitor_period_s: Some(0.1),
             feature_ablation: true,
             ours_plus: None,
+            alpha: Some(0.1),
         }
         .with_ours_plus()
     }

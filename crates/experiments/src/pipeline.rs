@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use planguard_eval::{
-    write_report, AblationRow, ActionSegment, ConvergenceCurve, ErrorCount, MapFigure,
+    write_report, AblationRow, ActionSegment, AlphaRow, ConvergenceCurve, ErrorCount, MapFigure,
     MonitoringRow, NamedSeed, ProbabilityTrace, Provenance, RecoveryRow, ReportFiles, RequestType,
     Results, SceneRow, SegmentationTrace, StageTiming, Table1Row, Table2Row, Table3Row, TableRow,
 };
@@ -633,6 +633,62 @@ fn run(
             }
         }
     }
+    // Beyond the paper: the same plans with conformal thresholds at alpha.
+    let mut alpha_rows: Vec<AlphaRow> = Vec::new();
+    if let Some(alpha) = cfg.alpha {
+        let ours = FineTuneSettings {
+            alpha: Some(alpha),
+            ..cfg.fine_tune.clone()
+        };
+        let plus = cfg
+            .ours_plus
+            .as_ref()
+            .filter(|_| plus_plan.is_some())
+            .map(|f| FineTuneSettings {
+                alpha: Some(alpha),
+                ..f.clone()
+            });
+        let variants = [
+            (
+                format!("Ours ({main_n})"),
+                format!("ours-{main_n}"),
+                Some(&ours),
+                true,
+            ),
+            (
+                format!("Ours+ ({main_n})"),
+                format!("ours-plus-{main_n}"),
+                plus.as_ref(),
+                false,
+            ),
+        ];
+        for (base, base_id, ft, shared) in variants {
+            let Some(ft) = ft else { continue };
+            let approach = format!("{base}, alpha {alpha}");
+            let id = format!("{base_id}-alpha-{alpha}");
+            // Ours shares the main plan's models; Ours+ pre-trains its Detect Model through its
+            // view again (same seed and settings as Ours+, so the same weights).
+            let spec = PlanSpec {
+                shared: shared.then_some((am_dir.as_path(), dm_dir.as_path())),
+                share_action: (!shared).then_some(am_dir.as_path()),
+                fine_tune: Some(ft),
+                no_monitors: true,
+                ..PlanSpec::of(main_n, &id, format!("learn {approach}"))
+            };
+            if let Some(p) = learn_plan(&mut cx, &random_dir, &demos_dir, &task, spec)? {
+                let detectors =
+                    serde_json::from_value(p.manifest().provenance.learning["conformal"].clone())
+                        .unwrap_or_default();
+                alpha_rows.push(AlphaRow {
+                    approach: approach.clone(),
+                    base,
+                    alpha,
+                    detectors,
+                });
+                ablated.push((approach, id, p));
+            }
+        }
+    }
     let action_model =
         nn::load_action_model(&am_dir).map_err(stage(format!("loading {}", am_dir.display())))?;
     let meta =
@@ -721,6 +777,7 @@ fn run(
         provenance,
     );
     results.quick = cfg.quick;
+    results.alpha = alpha_rows;
     let mut errors: Vec<ErrorCount> = Vec::new();
     let mut main_ser: Option<RowResult> = None;
     let mut main_rows: Vec<(RequestType, TableRow)> = Vec::new();
@@ -1381,6 +1438,8 @@ struct PlanSpec<'a> {
     main: bool,
     /// Drop the failed demo attempts (the "successful demos only" ablation).
     successful_only: bool,
+    /// Learn no online monitors (a plan that only judges Table 1 rows).
+    no_monitors: bool,
 }
 
 impl PlanSpec<'_> {
@@ -1396,6 +1455,7 @@ impl PlanSpec<'_> {
             fine_tune: None,
             main: false,
             successful_only: false,
+            no_monitors: false,
         }
     }
 }
@@ -1418,6 +1478,7 @@ fn learn_plan(
         fine_tune,
         main,
         successful_only,
+        no_monitors,
     } = spec;
     let t0 = Instant::now();
     let dir = cx.out.join("plans").join(&id);
@@ -1430,6 +1491,9 @@ fn learn_plan(
     }
     if successful_only {
         key["successful_only"] = serde_json::json!(true);
+    }
+    if no_monitors {
+        key["no_monitors"] = serde_json::json!(true);
     }
     if cache::load::<()>(&key_path, &key)?.is_some() {
         if let Ok(p) = FailureAwarePlan::load(&dir) {
@@ -1458,7 +1522,7 @@ fn learn_plan(
     if !main {
         lc.controllers = ControllerChoice::Scripted;
     }
-    if !main && fine_tune.is_none() {
+    if !main && (fine_tune.is_none() || no_monitors) {
         // Only the main plan's and Ours+'s online monitors judge a row.
         lc.monitors.enabled = false;
     }

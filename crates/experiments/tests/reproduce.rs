@@ -79,6 +79,44 @@ fn tiny_run_writes_every_table_and_a_rerun_reuses_the_cache() {
     assert_eq!(rec.len(), 4);
     let mon: Vec<&str> = r1.monitoring.iter().map(|m| m.approach.as_str()).collect();
     assert_eq!(mon, ["Ours (2)", "Ours+ (2)"]);
+    // Conformal thresholds (alpha 0.1): Ours (2) and Ours+ (2) again, each detector's
+    // calibration recorded (one held-out demo cannot bound alpha 0.1: kept, and said why),
+    // their executions Table 1 rows; the same weights as the plans they vary.
+    let alphas: Vec<&str> = r1.alpha.iter().map(|a| a.approach.as_str()).collect();
+    assert_eq!(alphas, ["Ours (2), alpha 0.1", "Ours+ (2), alpha 0.1"]);
+    for a in &r1.alpha {
+        assert_eq!(a.detectors.len(), 4, "{}", a.approach);
+        for c in a.detectors.values() {
+            assert!(
+                c.threshold.is_none() && c.why.contains("at least 9"),
+                "{c:?}"
+            );
+        }
+        assert!(r1.table1.iter().any(|t| t.approach == a.approach));
+    }
+    for (plan, variant) in [
+        ("ours-2", "ours-2-alpha-0.1"),
+        ("ours-plus-2", "ours-plus-2-alpha-0.1"),
+    ] {
+        let weights = |p: &str| {
+            let m: serde_json::Value = serde_json::from_str(
+                &std::fs::read_to_string(out.join("plans").join(p).join("plan.json")).unwrap(),
+            )
+            .unwrap();
+            m["files"]
+                .as_object()
+                .unwrap()
+                .iter()
+                .filter(|(f, _)| f.starts_with("detectors/") && f.ends_with(".safetensors"))
+                .map(|(f, c)| (f.clone(), c.clone()))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(
+            weights(plan),
+            weights(variant),
+            "{variant} has other weights"
+        );
+    }
     let md = std::fs::read_to_string(&files.markdown).unwrap();
     for s in ["Table 1", "Table 2", "Table 3", "Figure 3", "Quick mode"] {
         assert!(md.contains(s), "report lacks {s}");

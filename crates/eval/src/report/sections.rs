@@ -810,6 +810,7 @@ fn beyond(r: &Results, b: &mut Vec<Block>) {
         }
     }
     heldout_scenes(r, b);
+    alpha_rows(r, b);
     b.push(Block::Heading(3, "Feature-group ablation".into()));
     if r.ablation.is_empty() {
         b.push(Block::Para("Not run.".into()));
@@ -877,6 +878,113 @@ fn heldout_scenes(r: &Results, b: &mut Vec<Block>) {
         head: h,
         rows,
         left: 2,
+    });
+}
+
+/// Conformal thresholds: the false-alarm rate asked (alpha), what the calibration achieved on
+/// the held-out demos, and what the executions saw (successful actions judged failed).
+fn alpha_rows(r: &Results, b: &mut Vec<Block>) {
+    if r.alpha.is_empty() {
+        return;
+    }
+    b.push(Block::Heading(3, "False alarms against alpha".into()));
+    quick(r, b);
+    b.push(Block::Para(
+        "Plans whose thresholds were set conformally (`--alpha`): each threshold is the quantile of its detector's success probabilities on the held-out demos' successful end windows, so that at most alpha of those alarm (split conformal: a bound in expectation for windows exchangeable with them). Same weights as the approach it varies. First per detector on the held-out demos, then per request on the executions of Table 1: the share of truly successful actions judged failed, beside the same approach without alpha. The executions are not exchangeable with the SeR demos (VeR moves the tables), so the bound need not hold there."
+            .into(),
+    ));
+    let pct = |x: f64| format!("{:.1}%", 100.0 * x);
+    let mut rows = Vec::new();
+    for a in &r.alpha {
+        for (kind, c) in &a.detectors {
+            rows.push(Row {
+                cells: vec![
+                    a.approach.clone(),
+                    format!("{}", a.alpha),
+                    kind.clone(),
+                    c.windows.to_string(),
+                    c.threshold
+                        .map_or_else(|| "kept".into(), |t| format!("{t:.3}")),
+                    pct(c.heldout_false_alarm_rate),
+                    c.why.clone(),
+                ],
+                paper: false,
+            });
+        }
+    }
+    b.push(Block::Table {
+        head: [
+            "Approach",
+            "alpha",
+            "Detector",
+            "held-out windows",
+            "threshold",
+            "held-out false alarms",
+            "note",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect(),
+        rows,
+        left: 3,
+    });
+    let rate = |approach: &str, req: RequestType| {
+        r.table1
+            .iter()
+            .find(|t| t.approach == approach && t.request == req)
+            .map(|t| {
+                let c = &t.row.counts;
+                let ok = c.tp + c.fp;
+                (
+                    c.fp,
+                    ok,
+                    (ok > 0).then(|| c.fp as f64 / ok as f64),
+                    c.accuracy(),
+                )
+            })
+    };
+    let mut rows = Vec::new();
+    for a in &r.alpha {
+        for req in [RequestType::SeR, RequestType::VeR] {
+            let Some((fp, ok, fa, acc)) = rate(&a.approach, req) else {
+                continue;
+            };
+            let base = rate(&a.base, req);
+            let opt = |x: Option<f64>| x.map_or_else(|| "n/a".into(), pct);
+            rows.push(Row {
+                cells: vec![
+                    a.approach.clone(),
+                    req.label().into(),
+                    format!("{}", a.alpha),
+                    format!("{fp} of {ok}"),
+                    opt(fa),
+                    opt(acc),
+                    base.map_or_else(
+                        || "n/a".into(),
+                        |(bfp, bok, bfa, bacc)| {
+                            format!("{bfp} of {bok} ({}), accuracy {}", opt(bfa), opt(bacc))
+                        },
+                    ),
+                ],
+                paper: false,
+            });
+        }
+    }
+    b.push(Block::Table {
+        head: [
+            "Approach",
+            "Request",
+            "alpha",
+            "false alarms of successful actions",
+            "rate",
+            "accuracy",
+            "the same without alpha",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect(),
+        rows,
+        left: 3,
     });
 }
 
