@@ -69,6 +69,9 @@ pub struct ActionOutcome {
     pub lost_at: Option<f64>,
     /// When the base first collided during the action (s).
     pub collision_at: Option<f64>,
+    /// What the base first collided with (a wall or table name), if it did.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub collision_with: Option<String>,
     /// The controller timed out.
     pub timed_out: bool,
     /// Ended early by the step hook.
@@ -417,6 +420,7 @@ pub fn run_draw_observed(
             end_time: world.time(),
             lost_at: monitor.lost_at,
             collision_at: monitor.collision_at,
+            collision_with: monitor.collision_with.clone(),
             timed_out,
             aborted,
             targets,

@@ -563,6 +563,9 @@ pub(crate) struct TableAvoidance {
     pub gain: f64,
     /// Damping of the velocity towards the table (1/s).
     pub damping: f64,
+    /// Push along the footprint's edge per metre of intrusion (1/s^2), to the side the
+    /// reference is already sliding to (else the side of the segment's goal).
+    pub steer: f64,
 }
 
 impl planguard_dmp::CouplingTerm for TableAvoidance {
@@ -583,6 +586,25 @@ impl planguard_dmp::CouplingTerm for TableAvoidance {
             let push = self.gain * (self.clearance - d) + self.damping * towards.max(0.0);
             acc[0] += push * n[0];
             acc[1] += push * n[1];
+            if self.steer > 0.0 {
+                // Why: a push straight out of the table can stand against the DMP's pull
+                // towards its goal behind the table (a deadlock: the base stops beside it);
+                // a push along the edge slides the reference round the corner instead.
+                let mut tan = [-n[1], n[0]];
+                let along = v[0] * tan[0] + v[1] * tan[1];
+                let to_goal = [self.frame[0] - p[0], self.frame[1] - p[1]];
+                let side = if along.abs() > 0.02 {
+                    along
+                } else {
+                    to_goal[0] * tan[0] + to_goal[1] * tan[1]
+                };
+                if side < 0.0 {
+                    tan = [-tan[0], -tan[1]];
+                }
+                let k = self.steer * (self.clearance - d);
+                acc[0] += k * tan[0];
+                acc[1] += k * tan[1];
+            }
         }
         let (s, c) = self.frame[2].sin_cos();
         out[0] += c * acc[0] + s * acc[1];
@@ -816,6 +838,7 @@ impl BaseController {
                 clearance: self.cfg.table_clearance,
                 gain: self.cfg.table_gain,
                 damping: self.cfg.table_damping,
+                steer: self.cfg.table_steer,
             });
         }
         self.runner = Some(r);
@@ -1147,6 +1170,7 @@ mod tests {
             clearance: 0.45,
             gain: 6.0,
             damping: 4.0,
+            steer: 0.0,
         };
         let ctx = |p: [f64; 3], v: [f64; 3]| -> [f64; 3] {
             let mut out = [0.0; 3];
@@ -1170,6 +1194,61 @@ mod tests {
         assert!(a[1] > 1.0 && a[0].abs() < 1e-9, "{a:?}");
         // Far away: nothing.
         assert_eq!(ctx([0.0, 2.0, 0.0], [0.0; 3]), [0.0; 3]);
+    }
+
+    /// Regression (session 5): VeR's learned transports hit TableA (13 of 50 at tuning seed
+    /// 2000) or stalled beside it, the push straight out of the table standing against the
+    /// DMP's pull to its goal behind it. The steering part slides the reference along the edge.
+    #[test]
+    fn table_avoidance_steers_along_the_edge_towards_the_goal() {
+        // Map frame; the goal (frame origin) is at (3, 3), up and right of a table at x 1..2.
+        let t = TableAvoidance {
+            frame: [3.0, 3.0, 0.0],
+            rects: vec![[1.0, -0.5, 2.0, 0.5]],
+            clearance: 0.55,
+            gain: 20.0,
+            damping: 4.0,
+            steer: 10.0,
+        };
+        let acc = |p: [f64; 2], v: [f64; 2]| -> [f64; 2] {
+            // Frame coordinates: p - origin (no rotation).
+            let pos = vec![p[0] - 3.0, p[1] - 3.0, 0.0];
+            let vel = vec![v[0], v[1], 0.0];
+            let mut out = [0.0; 3];
+            let c = planguard_dmp::CouplingContext {
+                t: 0.0,
+                phase: 1.0,
+                tau: 1.0,
+                position: &pos,
+                velocity: &vel,
+                start: &pos,
+                goal: &pos,
+            };
+            planguard_dmp::CouplingTerm::add_acceleration(&t, &c, &mut out);
+            [out[0], out[1]]
+        };
+        // 0.2 m left of the table, standing: out (-x) and along the edge towards the goal (+y).
+        let a = acc([0.8, 0.0], [0.0, 0.0]);
+        assert!(a[0] < 0.0 && a[1] > 0.0, "{a:?}");
+        // Already sliding down (-y): it keeps sliding that way rather than reversing.
+        let b = acc([0.8, 0.0], [0.0, -0.3]);
+        assert!(b[1] < 0.0, "{b:?}");
+        // Without steering, no push along the edge.
+        let plain = TableAvoidance { steer: 0.0, ..t };
+        let mut out = [0.0; 3];
+        let pos = vec![0.8 - 3.0, -3.0, 0.0];
+        let vel = vec![0.0; 3];
+        let c = planguard_dmp::CouplingContext {
+            t: 0.0,
+            phase: 1.0,
+            tau: 1.0,
+            position: &pos,
+            velocity: &vel,
+            start: &pos,
+            goal: &pos,
+        };
+        planguard_dmp::CouplingTerm::add_acceleration(&plain, &c, &mut out);
+        assert!(out[1].abs() < 1e-12, "{out:?}");
     }
 
     /// A synthetic base fragment in SeR's map: the base drives along a straight line from

@@ -86,6 +86,10 @@ pub struct ControllersConfig {
     pub table_gain: f64,
     /// Damping of the reference's velocity towards a table (1/s).
     pub table_damping: f64,
+    /// Push of the table avoidance along the table's edge per metre of intrusion (1/s^2; 0 =
+    /// straight out only), towards the side the reference already slides to.
+    #[serde(default)]
+    pub table_steer: f64,
     /// Distance ahead of the base centre of the tracked point while a base DMP runs (m; 0 uses
     /// the Kanayama law throughout). At rest on the goal the Kanayama law finishes the heading.
     pub lookahead: f64,
@@ -128,9 +132,10 @@ impl Default for ControllersConfig {
             settle_steps: 10,
             settle_timeout: 5.0,
             time_budget: 50.0,
-            table_clearance: 0.45,
-            table_gain: 6.0,
+            table_clearance: 0.55,
+            table_gain: 20.0,
             table_damping: 4.0,
+            table_steer: 10.0,
             lookahead: 0.15,
             point_gain: 2.0,
             max_linear: 0.6,

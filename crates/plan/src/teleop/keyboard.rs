@@ -329,6 +329,7 @@ impl KeyboardSession {
             end_time: self.world.time(),
             lost_at: self.monitor.lost_at,
             collision_at: self.monitor.collision_at,
+            collision_with: self.monitor.collision_with.clone(),
             timed_out: false,
             aborted: false,
             targets: self.targets.clone(),
