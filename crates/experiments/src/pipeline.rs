@@ -465,10 +465,14 @@ fn run(
         cfg.assets.task8.display()
     )))?;
     // Every cache key holds the settings and the code version (crate version and pipeline
-    // revision), so folders made by other settings or older code are recomputed.
+    // revision), so folders made by other settings or older code are recomputed. The learned
+    // controllers' settings are the library's defaults: they are in the key of everything
+    // learned or executed (not of D_M and the demos, which the scripted skills make), so a
+    // change to a default relearns the plans and reruns the rows without a revision bump.
     let key = serde_json::json!({
         "settings": serde_json::to_value(cfg).map_err(stage("settings key"))?,
         "code": code_version(),
+        "controllers": planguard_plan::controllers::ControllersConfig::default(),
     });
     let mut cx = Ctx {
         cfg,
