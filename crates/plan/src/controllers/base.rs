@@ -1162,6 +1162,23 @@ mod tests {
         assert_eq!(approach_split(&poses, 0, 5.0), None);
     }
 
+    /// The acceleration `t` adds at frame-local position `p` and velocity `v`.
+    fn avoidance_at(t: &TableAvoidance, p: [f64; 3], v: [f64; 3]) -> [f64; 3] {
+        let mut out = [0.0; 3];
+        let (pos, vel) = (p.to_vec(), v.to_vec());
+        let c = planguard_dmp::CouplingContext {
+            t: 0.0,
+            phase: 1.0,
+            tau: 1.0,
+            position: &pos,
+            velocity: &vel,
+            start: &pos,
+            goal: &pos,
+        };
+        planguard_dmp::CouplingTerm::add_acceleration(t, &c, &mut out);
+        out
+    }
+
     #[test]
     fn table_avoidance_pushes_away_only_near_a_table() {
         let t = TableAvoidance {
@@ -1172,28 +1189,12 @@ mod tests {
             damping: 4.0,
             steer: 0.0,
         };
-        let ctx = |p: [f64; 3], v: [f64; 3]| -> [f64; 3] {
-            let mut out = [0.0; 3];
-            let pos = p.to_vec();
-            let vel = v.to_vec();
-            let c = planguard_dmp::CouplingContext {
-                t: 0.0,
-                phase: 1.0,
-                tau: 1.0,
-                position: &pos,
-                velocity: &vel,
-                start: &pos,
-                goal: &pos,
-            };
-            planguard_dmp::CouplingTerm::add_acceleration(&t, &c, &mut out);
-            out
-        };
         // Frame turned by 90 degrees: local (0, -0.8) is map (0.8, 0), 0.2 m from the table.
-        let a = ctx([0.0, -0.8, 0.0], [0.0; 3]);
+        let a = avoidance_at(&t, [0.0, -0.8, 0.0], [0.0; 3]);
         // Pushed towards map -x, i.e. local +y.
         assert!(a[1] > 1.0 && a[0].abs() < 1e-9, "{a:?}");
         // Far away: nothing.
-        assert_eq!(ctx([0.0, 2.0, 0.0], [0.0; 3]), [0.0; 3]);
+        assert_eq!(avoidance_at(&t, [0.0, 2.0, 0.0], [0.0; 3]), [0.0; 3]);
     }
 
     /// Regression (session 5): VeR's learned transports hit TableA (13 of 50 at tuning seed
@@ -1201,7 +1202,8 @@ mod tests {
     /// DMP's pull to its goal behind it. The steering part slides the reference along the edge.
     #[test]
     fn table_avoidance_steers_along_the_edge_towards_the_goal() {
-        // Map frame; the goal (frame origin) is at (3, 3), up and right of a table at x 1..2.
+        // Unrotated frame at the goal (3, 3), up and right of a table at x 1..2; local
+        // coordinates are the map's minus (3, 3).
         let t = TableAvoidance {
             frame: [3.0, 3.0, 0.0],
             rects: vec![[1.0, -0.5, 2.0, 0.5]],
@@ -1210,44 +1212,16 @@ mod tests {
             damping: 4.0,
             steer: 10.0,
         };
-        let acc = |p: [f64; 2], v: [f64; 2]| -> [f64; 2] {
-            // Frame coordinates: p - origin (no rotation).
-            let pos = vec![p[0] - 3.0, p[1] - 3.0, 0.0];
-            let vel = vec![v[0], v[1], 0.0];
-            let mut out = [0.0; 3];
-            let c = planguard_dmp::CouplingContext {
-                t: 0.0,
-                phase: 1.0,
-                tau: 1.0,
-                position: &pos,
-                velocity: &vel,
-                start: &pos,
-                goal: &pos,
-            };
-            planguard_dmp::CouplingTerm::add_acceleration(&t, &c, &mut out);
-            [out[0], out[1]]
-        };
+        let beside = [0.8 - 3.0, -3.0, 0.0];
         // 0.2 m left of the table, standing: out (-x) and along the edge towards the goal (+y).
-        let a = acc([0.8, 0.0], [0.0, 0.0]);
+        let a = avoidance_at(&t, beside, [0.0; 3]);
         assert!(a[0] < 0.0 && a[1] > 0.0, "{a:?}");
         // Already sliding down (-y): it keeps sliding that way rather than reversing.
-        let b = acc([0.8, 0.0], [0.0, -0.3]);
+        let b = avoidance_at(&t, beside, [0.0, -0.3, 0.0]);
         assert!(b[1] < 0.0, "{b:?}");
         // Without steering, no push along the edge.
         let plain = TableAvoidance { steer: 0.0, ..t };
-        let mut out = [0.0; 3];
-        let pos = vec![0.8 - 3.0, -3.0, 0.0];
-        let vel = vec![0.0; 3];
-        let c = planguard_dmp::CouplingContext {
-            t: 0.0,
-            phase: 1.0,
-            tau: 1.0,
-            position: &pos,
-            velocity: &vel,
-            start: &pos,
-            goal: &pos,
-        };
-        planguard_dmp::CouplingTerm::add_acceleration(&plain, &c, &mut out);
+        let out = avoidance_at(&plain, beside, [0.0; 3]);
         assert!(out[1].abs() < 1e-12, "{out:?}");
     }
 
