@@ -12,7 +12,7 @@ use planguard_experiments::{rebuild_report, reproduce, ReproduceConfig};
 #[derive(Args, Debug)]
 #[command(after_help = "\
 Examples:
-  planguard reproduce --out report                # the paper's protocol (about 20-30 min on 2 cores)
+  planguard reproduce --out report                # the paper's protocol (40-50 min on 2 shared cores)
   planguard reproduce --out report-quick --quick  # the same pipeline, reduced counts (< 5 min)
   planguard reproduce --out report-paper --no-ours-plus  # without the beyond-the-paper Ours+ rows
   planguard reproduce --out report --alpha 0.2    # conformal rows at a 20% false-alarm rate
