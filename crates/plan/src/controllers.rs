@@ -30,6 +30,7 @@ mod arm;
 mod base;
 mod error;
 mod fragments;
+pub(crate) use fragments::recorded_draw;
 mod model;
 
 pub use arm::{ArmController, ArmModel, ArmPhase, ObjectKind, RelativePose};

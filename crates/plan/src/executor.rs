@@ -315,12 +315,12 @@ pub trait ActionChecker: Send + Sync {
 /// The rows of `states` (the world's feature layout) with the goal features of `targets`
 /// appended to each, from that row's localisation (see [`ActionChecker::goal_features`]).
 pub fn with_goal_features(states: &[Vec<f64>], targets: &ActionTargets) -> Result<Vec<Vec<f64>>> {
-    let [ix, iy, iyaw] = loc_indices()?;
+    let loc = loc_indices()?;
     Ok(states
         .iter()
         .map(|r| {
             let mut row = r.clone();
-            row.extend(targets.goal_features([r[ix], r[iy], r[iyaw]]));
+            row.extend(targets.goal_features(loc.map(|i| r[i])));
             row
         })
         .collect())
@@ -329,14 +329,12 @@ pub fn with_goal_features(states: &[Vec<f64>], targets: &ActionTargets) -> Resul
 /// The localisation features' indices in the world's layout (the same with or without object
 /// perception, which comes last).
 fn loc_indices() -> Result<[usize; 3]> {
-    let layout = FeatureLayout::new(false);
-    let idx = |n: &str| {
-        layout.index(n).ok_or_else(|| PlanError::FeatureLayout {
+    FeatureLayout::new(false)
+        .localization()
+        .ok_or_else(|| PlanError::FeatureLayout {
             context: "goal features".into(),
-            message: format!("the world's layout has no `{n}`"),
+            message: "the world's layout has no loc_x, loc_y, loc_yaw".into(),
         })
-    };
-    Ok([idx("loc_x")?, idx("loc_y")?, idx("loc_yaw")?])
 }
 
 /// The paper's checker: one fine-tuned [`Detector`] per action kind (`Detector_move` serves
@@ -876,6 +874,8 @@ struct PlanObserver<'a> {
     checks: Vec<CheckRecord>,
     attempts: BTreeMap<usize, u32>,
     buffer: Vec<Vec<f32>>,
+    /// With a checker that reads the goal features: the localisation's indices in the state.
+    goal_loc: Option<[usize; 3]>,
     alarm: Option<(f64, f64)>,
     failing: u32,
     stop: Option<StopReason>,
@@ -1056,19 +1056,9 @@ impl EpisodeObserver for PlanObserver<'_> {
         }
         if matches!(self.opts.monitor, Monitor::Online { .. }) {
             let mut row: Vec<f32> = view.state.iter().map(|v| *v as f32).collect();
-            if self.checker.goal_features() {
-                match loc_indices() {
-                    Ok([ix, iy, iyaw]) => row.extend(
-                        view.targets
-                            .goal_features([view.state[ix], view.state[iy], view.state[iyaw]])
-                            .iter()
-                            .map(|v| *v as f32),
-                    ),
-                    Err(e) => {
-                        self.error = Some(e);
-                        return StepDecision::StopEpisode;
-                    }
-                }
+            if let Some(loc) = self.goal_loc {
+                let g = view.targets.goal_features(loc.map(|i| view.state[i]));
+                row.extend(g.iter().map(|v| *v as f32));
             }
             self.buffer.push(row);
             if let Some(alarm) = self.online_check(view) {
@@ -1271,6 +1261,7 @@ fn execute_one(
         checks: Vec::new(),
         attempts: BTreeMap::new(),
         buffer: Vec::new(),
+        goal_loc: checker.goal_features().then(loc_indices).transpose()?,
         alarm: None,
         failing: 0,
         stop: None,

@@ -33,14 +33,13 @@ use planguard_nn as nn;
 /// anomaly models' twin).
 pub use planguard_nn::conformal_threshold;
 use planguard_sim::{
-    ActionKind, ActionTargets, EpisodeDraw, FeatureLayout, RobotModel, SkillParams, Task,
-    GOAL_FEATURES,
+    ActionKind, ActionTargets, FeatureLayout, RobotModel, SkillParams, Task, GOAL_FEATURES,
 };
 use serde::{Deserialize, Serialize};
 
 use crate::bundle::{FailureAwarePlan, PlanError, PlanProvenance, Result};
 use crate::controllers::{
-    fragments_from_episodes, ControllersConfig, LabelSource, LearnedControllers,
+    fragments_from_episodes, recorded_draw, ControllersConfig, LabelSource, LearnedControllers,
 };
 use crate::executor::{Controllers, IntervalChecker};
 
@@ -822,24 +821,11 @@ pub fn goal_sequence(ep: &Episode, labels: &[usize], g: &GoalContext) -> Result<
         stage: "goal features".into(),
         message: format!("episode {idx}: {message}"),
     };
-    if ep.meta.scenario_draw.is_null() {
-        return Err(bad(
-            "no scenario_draw (map) in its metadata, so the goals are unknown".into(),
-        ));
-    }
-    let draw: EpisodeDraw = serde_json::from_value(ep.meta.scenario_draw.clone())
-        .map_err(|e| bad(format!("scenario_draw is not a map of this simulator: {e}")))?;
-    let layout = FeatureLayout::new(false).names();
-    let loc: Vec<usize> = ["loc_x", "loc_y", "loc_yaw"]
-        .iter()
-        .map(|n| {
-            layout
-                .iter()
-                .position(|f| f == n)
-                .filter(|&i| i < ep.state_dim)
-                .ok_or_else(|| bad(format!("the state has no `{n}`")))
-        })
-        .collect::<Result<_>>()?;
+    let draw = recorded_draw(ep).map_err(|p| bad(format!("{p}, so the goals are unknown")))?;
+    let loc = FeatureLayout::new(false)
+        .localization()
+        .filter(|l| l.iter().all(|&i| i < ep.state_dim))
+        .ok_or_else(|| bad("the state has no loc_x, loc_y, loc_yaw".into()))?;
     if labels.len() != ep.len() {
         return Err(bad(format!(
             "{} labels for {} steps",
@@ -874,7 +860,7 @@ pub fn goal_sequence(ep: &Episode, labels: &[usize], g: &GoalContext) -> Result<
         for t in sg.start..sg.end {
             let st = ep.state(t);
             data.extend_from_slice(st);
-            let l = [loc[0], loc[1], loc[2]].map(|i| f64::from(st[i]));
+            let l = loc.map(|i| f64::from(st[i]));
             data.extend(targets.goal_features(l).iter().map(|v| *v as f32));
         }
     }
@@ -2132,7 +2118,7 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
             goal_names.join(", ")
         ));
     }
-    let learning = serde_json::json!({
+    let mut learning = serde_json::json!({
         "demos_used": n_used,
         "failed_demos_used": n_failed,
         "successful_demos_only": cfg.successful_demos_only,
@@ -2157,7 +2143,6 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         "curves_on": held_on,
         "curves": json(&curves),
     });
-    let mut learning = learning;
     if cfg.fine_tune.goal_features {
         learning["goal_features"] = json(&goal_names);
     }

@@ -105,6 +105,15 @@ impl FeatureLayout {
     pub fn index(&self, name: &str) -> Option<usize> {
         self.features.iter().position(|f| f.name == name)
     }
+    /// Indices of `loc_x`, `loc_y`, `loc_yaw` (the localisation estimate), if the layout has
+    /// them.
+    pub fn localization(&self) -> Option<[usize; 3]> {
+        Some([
+            self.index("loc_x")?,
+            self.index("loc_y")?,
+            self.index("loc_yaw")?,
+        ])
+    }
     /// Names in order.
     pub fn names(&self) -> Vec<String> {
         self.features.iter().map(|f| f.name.clone()).collect()

@@ -227,19 +227,10 @@ pub fn fragments_from_episodes_filtered(
             }
             LabelSource::Visible => &ep.labels,
         };
-        if ep.meta.scenario_draw.is_null() {
-            return Err(ControllersError::LabelMismatch {
-                source_name: name,
-                problem: "no scenario_draw in the episode metadata: the targets are unknown".into(),
-            });
-        }
-        let draw: EpisodeDraw =
-            serde_json::from_value(ep.meta.scenario_draw.clone()).map_err(|e| {
-                ControllersError::LabelMismatch {
-                    source_name: name.clone(),
-                    problem: format!("scenario_draw is not a map of this simulator: {e}"),
-                }
-            })?;
+        let draw = recorded_draw(ep).map_err(|problem| ControllersError::LabelMismatch {
+            source_name: name.clone(),
+            problem: format!("{problem}: the targets are unknown"),
+        })?;
         let mut seen: BTreeMap<String, usize> = BTreeMap::new();
         for f in planguard_data::fragments(lab) {
             if f.label == UNLABELLED {
@@ -315,6 +306,15 @@ pub fn fragments_from_episodes_filtered(
         }
     }
     Ok(out)
+}
+
+/// The map an episode was recorded in (its `scenario_draw`), or what is wrong with it.
+pub(crate) fn recorded_draw(ep: &Episode) -> std::result::Result<EpisodeDraw, String> {
+    if ep.meta.scenario_draw.is_null() {
+        return Err("no scenario_draw in the episode metadata".into());
+    }
+    serde_json::from_value(ep.meta.scenario_draw.clone())
+        .map_err(|e| format!("scenario_draw is not a map of this simulator: {e}"))
 }
 
 /// [`fragments_from_episodes`] for the first `max_episodes` (all if `None`) episodes of the
