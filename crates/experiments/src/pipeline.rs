@@ -682,7 +682,10 @@ fn run(
             if let Some(p) = learn_plan(&mut cx, &random_dir, &demos_dir, &task, spec)? {
                 let detectors =
                     serde_json::from_value(p.manifest().provenance.learning["conformal"].clone())
-                        .unwrap_or_default();
+                        .map_err(stage(format!(
+                        "{approach}: the conformal calibration in {}/plan.json",
+                        id
+                    )))?;
                 alpha_rows.push(AlphaRow {
                     approach: approach.clone(),
                     base,
