@@ -68,6 +68,10 @@ struct FitArgs {
     /// DMP basis functions.
     #[arg(long, default_value_t = 30)]
     basis: usize,
+    /// How the DMP weights are fitted: `least-squares` (joint, the default) or
+    /// `locally-weighted` (one regression per basis function, the fit before least squares).
+    #[arg(long, default_value = "least-squares")]
+    regression: String,
     /// Output file.
     #[arg(long)]
     out: PathBuf,
@@ -167,6 +171,7 @@ fn fit(a: FitArgs) -> anyhow::Result<()> {
     };
     let cfg = ControllersConfig {
         n_basis: a.basis,
+        regression: a.regression.parse()?,
         ..ControllersConfig::default()
     };
     let learned = LearnedControllers::fit(&frags, &model, &cfg)

@@ -37,6 +37,7 @@ Examples:
   planguard dmp fit --demo demo.csv --out dmp.json
   planguard dmp fit --demo a.csv --demo b.csv --out base.json --angles yaw --formulation ijspeert --basis 40
   planguard dmp fit --demo noisy.csv --out dmp.json --smooth 0.2
+  planguard dmp fit --demo demo.csv --out lwr.json --basis 10 --regression locally-weighted
 
 All demos must have the same columns. Each is time-normalised on its own and the regression
 pools them, so the DMP follows their mean motion; its default start, goal and duration are the
@@ -77,6 +78,14 @@ struct FitArgs {
     /// Transformation system: park2008 (the paper's) or ijspeert (classic).
     #[arg(long, default_value = "park2008")]
     formulation: String,
+    /// How the weights are fitted: least-squares (joint, the default) or locally-weighted (one
+    /// regression per basis function).
+    #[arg(long, default_value = "least-squares")]
+    regression: String,
+    /// Height of each Gaussian at the midpoint to its neighbour, in (0, 1); sets the widths.
+    /// Default: 0.9 for least squares, 0.5 for locally weighted regression.
+    #[arg(long, value_name = "H")]
+    overlap: Option<f64>,
     /// Comma-separated names of angular DoFs (unwrapped, e.g. `yaw`).
     #[arg(long, value_name = "NAMES")]
     angles: Option<String>,
@@ -191,12 +200,16 @@ fn fit(a: &FitArgs) -> anyhow::Result<String> {
     let formulation: Formulation = a.formulation.parse()?;
     let mut cfg = DmpConfig::default()
         .with_formulation(formulation)
+        .with_regression(a.regression.parse()?)
         .with_basis(a.basis)
         .with_alpha_y(a.alpha_y)
         .with_alpha_x(a.alpha_x)
         .with_smoothing_window(a.smooth);
     if let Some(b) = a.beta_y {
         cfg = cfg.with_beta_y(b);
+    }
+    if let Some(h) = a.overlap {
+        cfg = cfg.with_overlap(h);
     }
     if let Some(names) = &a.angles {
         cfg = cfg.with_angular_dofs(names.split(',').map(|s| s.trim().to_string()));
@@ -352,13 +365,15 @@ fn plot(a: &PlotArgs) -> anyhow::Result<()> {
 fn describe(dmp: &Dmp) -> String {
     let c = dmp.config();
     let mut s = format!(
-        "formulation {}, {} basis functions, alpha_y {}, beta_y {}, alpha_x {}\n\
-         fitted from {} demo(s), default duration {} s\n",
+        "formulation {}, {} basis functions (overlap {}), alpha_y {}, beta_y {}, alpha_x {}\n\
+         fitted by {} from {} demo(s), default duration {} s\n",
         c.formulation.name(),
         dmp.basis().len(),
+        c.effective_overlap(),
         c.alpha_y,
         c.beta_y,
         c.alpha_x,
+        c.regression.name().replace('_', " "),
         dmp.demo_count(),
         dmp.default_duration()
     );

@@ -50,6 +50,66 @@ impl std::str::FromStr for Formulation {
     }
 }
 
+/// How the forcing weights are fitted to the demos ([`crate::Dmp::fit`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Regression {
+    /// Joint weighted least squares over all basis functions (with `ridge` as a ridge penalty),
+    /// fitting the blended forcing `sum psi_i w_i x / sum psi_i` the rollout uses. The default:
+    /// with 10 basis functions it reproduces a minimum-jerk demo to 0.03% of its range, where
+    /// locally weighted regression is at 3%.
+    #[default]
+    LeastSquares,
+    /// Locally weighted regression, one basis function at a time (Schaal's LWR, the paper's
+    /// `J_i`). Smoother than the demo when basis functions are few and wide; kept for
+    /// comparison, and for models whose files predate the choice.
+    LocallyWeighted,
+}
+
+impl Regression {
+    /// The name used on the command line and in model files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Regression::LeastSquares => "least_squares",
+            Regression::LocallyWeighted => "locally_weighted",
+        }
+    }
+
+    /// The basis overlap used when [`DmpConfig::overlap`] is `None`: 0.9 for least squares, 0.5
+    /// for locally weighted regression. Measured with 10 basis functions (tests/fit_quality.rs,
+    /// docs/controllers.md): least squares reproduces a minimum-jerk demo to 0.79% of its range
+    /// at 0.5 and 0.18% at 0.9, while locally weighted regression goes from 3.0% to 27%.
+    pub fn default_overlap(self) -> f64 {
+        match self {
+            Regression::LeastSquares => 0.9,
+            Regression::LocallyWeighted => 0.5,
+        }
+    }
+
+    /// What a config file without a `regression` field meant: files written before the choice
+    /// existed were fitted by locally weighted regression, and keep that meaning.
+    fn legacy() -> Self {
+        Regression::LocallyWeighted
+    }
+}
+
+impl std::str::FromStr for Regression {
+    type Err = DmpError;
+
+    fn from_str(s: &str) -> Result<Self> {
+        match s.to_ascii_lowercase().replace('-', "_").as_str() {
+            "least_squares" | "ls" | "ridge" | "joint" => Ok(Regression::LeastSquares),
+            "locally_weighted" | "lwr" => Ok(Regression::LocallyWeighted),
+            other => Err(DmpError::InvalidArgument {
+                what: "regression",
+                message: format!(
+                    "unknown regression `{other}` (use least_squares or locally_weighted)"
+                ),
+            }),
+        }
+    }
+}
+
 /// The default `alpha_x = alpha_y / 3 = 25/3` (Ijspeert et al. 2013): the phase falls from 1 to
 /// 2.4e-4 at `t = tau`, so the `K x (g - y0)` term of the Park form and the forcing term have
 /// vanished by the end and a rollout to a new goal arrives on time. (With the also common
@@ -84,8 +144,12 @@ pub struct DmpConfig {
     pub alpha_x: f64,
     /// Height (in (0, 1)) of each Gaussian at the midpoint to the next centre (so neighbours
     /// cross at about that height), which sets their widths
-    /// `h_i = -4 ln(overlap) / (c_{i+1} - c_i)^2`. Default 0.5. Ignored when `widths` is given.
-    pub overlap: f64,
+    /// `h_i = -4 ln(overlap) / (c_{i+1} - c_i)^2`. Ignored when `widths` is given. Default
+    /// `None`: the regression's own ([`Regression::default_overlap`]), 0.9 for least squares
+    /// (wide, strongly overlapping Gaussians reproduce best when fitted jointly) and 0.5 for
+    /// locally weighted regression (which blurs wide ones).
+    #[serde(default)]
+    pub overlap: Option<f64>,
     /// Custom basis centres in phase space (each in (0, 1]); default `None` = `n_basis` centres
     /// evenly spaced in time, `c_i = exp(-alpha_x i / (n_basis - 1))`.
     pub centres: Option<Vec<f64>>,
@@ -96,10 +160,11 @@ pub struct DmpConfig {
     /// rollout their goal is taken as the 2 pi representative that best matches the demo's
     /// rotation, so a yaw crossing +-pi never jumps. Default empty.
     pub angular_dofs: Vec<String>,
-    /// Ridge term added to each locally weighted regression's denominator, so a basis function
-    /// without data (or a DoF whose demos do not move, in the Ijspeert form) gets weight 0
-    /// instead of NaN. Default 1e-12 (small against the late-phase sums, which scale
-    /// with `x^2` and are about 1e-9 for the last basis function).
+    /// Ridge term: added to each locally weighted regression's denominator, or to the diagonal of
+    /// the joint least-squares normal equations, so a basis function without data (or a DoF
+    /// whose demos do not move, in the Ijspeert form) gets weight 0 instead of NaN. Default
+    /// 1e-12 (small against the late-phase sums, which scale with `x^2` and are about 1e-9 for
+    /// the last basis function).
     pub ridge: f64,
     /// Width in seconds of the local-quadratic smoothing window used to estimate positions,
     /// velocities and accelerations of noisy demos ([`crate::smoothed_derivatives`]); 0 (the
@@ -108,6 +173,10 @@ pub struct DmpConfig {
     /// or faster, a window of 0.1 to 0.2 s keeps the fit within about 1% of the range.
     #[serde(default)]
     pub smoothing_window: f64,
+    /// How the weights are fitted. Default [`Regression::LeastSquares`]; a config file without
+    /// this field means [`Regression::LocallyWeighted`], the only fit before the field existed.
+    #[serde(default = "Regression::legacy")]
+    pub regression: Regression,
 }
 
 impl Default for DmpConfig {
@@ -118,12 +187,13 @@ impl Default for DmpConfig {
             alpha_y: 25.0,
             beta_y: 25.0 / 4.0,
             alpha_x: DEFAULT_ALPHA_X,
-            overlap: 0.5,
+            overlap: None,
             centres: None,
             widths: None,
             angular_dofs: Vec::new(),
             ridge: 1e-12,
             smoothing_window: 0.0,
+            regression: Regression::LeastSquares,
         }
     }
 }
@@ -194,6 +264,12 @@ impl DmpConfig {
         self
     }
 
+    /// Sets how the weights are fitted.
+    pub fn with_regression(mut self, regression: Regression) -> Self {
+        self.regression = regression;
+        self
+    }
+
     /// Sets `alpha_x`.
     pub fn with_alpha_x(mut self, alpha_x: f64) -> Self {
         self.alpha_x = alpha_x;
@@ -206,6 +282,18 @@ impl DmpConfig {
         names: impl IntoIterator<Item = S>,
     ) -> Self {
         self.angular_dofs = names.into_iter().map(Into::into).collect();
+        self
+    }
+
+    /// The overlap the basis widths are derived from: `overlap`, or the regression's default.
+    pub fn effective_overlap(&self) -> f64 {
+        self.overlap
+            .unwrap_or_else(|| self.regression.default_overlap())
+    }
+
+    /// Sets the basis overlap (see [`DmpConfig::overlap`]).
+    pub fn with_overlap(mut self, overlap: f64) -> Self {
+        self.overlap = Some(overlap);
         self
     }
 
@@ -238,11 +326,10 @@ impl DmpConfig {
                 format!("must be finite and >= 0, got {}", self.ridge),
             );
         }
-        if !(self.overlap > 0.0 && self.overlap < 1.0) {
-            return bad(
-                "overlap",
-                format!("must be in (0, 1), got {}", self.overlap),
-            );
+        if let Some(overlap) = self.overlap {
+            if !(overlap > 0.0 && overlap < 1.0) {
+                return bad("overlap", format!("must be in (0, 1), got {overlap}"));
+            }
         }
         let n = match &self.centres {
             Some(c) => {
@@ -294,7 +381,7 @@ impl DmpConfig {
         };
         let widths = match &self.widths {
             Some(w) => w.clone(),
-            None => derive_widths(&centres, self.overlap),
+            None => derive_widths(&centres, self.effective_overlap()),
         };
         Ok(Basis { centres, widths })
     }
@@ -370,17 +457,37 @@ mod tests {
     use super::*;
 
     #[test]
-    fn default_basis_has_half_height_at_midpoints() {
-        let b = DmpConfig::default().basis().unwrap();
-        assert_eq!(b.len(), 30);
-        assert_eq!(b.centres[0], 1.0);
-        assert!((b.centres[29] - (-25.0f64 / 3.0).exp()).abs() < 1e-15);
-        let mid = 0.5 * (b.centres[3] + b.centres[4]);
-        let mut psi = vec![0.0; 30];
-        b.activations(mid, &mut psi);
-        assert!((psi[3] - 0.5).abs() < 1e-9);
-        // The next Gaussian is slightly narrower (centres get closer in phase), so a bit under 0.5.
-        assert!(psi[4] > 0.2 && psi[4] < 0.5, "{}", psi[4]);
+    fn default_basis_has_the_regressions_height_at_midpoints() {
+        for (regression, height) in [
+            (Regression::LeastSquares, 0.9),
+            (Regression::LocallyWeighted, 0.5),
+        ] {
+            let b = DmpConfig::default()
+                .with_regression(regression)
+                .basis()
+                .unwrap();
+            assert_eq!(b.len(), 30);
+            assert_eq!(b.centres[0], 1.0);
+            assert!((b.centres[29] - (-25.0f64 / 3.0).exp()).abs() < 1e-15);
+            let mid = 0.5 * (b.centres[3] + b.centres[4]);
+            let mut psi = vec![0.0; 30];
+            b.activations(mid, &mut psi);
+            assert!((psi[3] - height).abs() < 1e-9);
+            // The next Gaussian is slightly narrower (centres get closer in phase): a bit under.
+            assert!(psi[4] > 0.4 * height && psi[4] < height, "{}", psi[4]);
+        }
+    }
+
+    #[test]
+    fn a_config_file_without_regression_means_the_old_fit() {
+        let mut v = serde_json::to_value(DmpConfig::default()).unwrap();
+        let obj = v.as_object_mut().unwrap();
+        obj.remove("regression");
+        obj.insert("overlap".into(), serde_json::json!(0.5));
+        let old: DmpConfig = serde_json::from_value(v).unwrap();
+        assert_eq!(old.regression, Regression::LocallyWeighted);
+        assert_eq!(old.effective_overlap(), 0.5);
+        assert_eq!(DmpConfig::default().regression, Regression::LeastSquares);
     }
 
     #[test]

@@ -4,8 +4,9 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::{Basis, DmpConfig, Formulation};
+use crate::config::{Basis, DmpConfig, Formulation, Regression};
 use crate::error::{DmpError, Result};
+use crate::regression::{least_squares, locally_weighted, ForcingSample};
 use crate::runner::{DmpRunner, RolloutSpec};
 use crate::trajectory::{
     finite_differences, nearest_equivalent_angle, smoothed_derivatives, write_atomic, Trajectory,
@@ -72,10 +73,14 @@ impl Dmp {
     /// [`finite_differences`] (explicit one-sided stencils at both ends), or, when
     /// `config.smoothing_window > 0`, from [`smoothed_derivatives`] (then `y0` and `g` are the
     /// smoothed end values too). The target forcing
-    /// values of all demos are then pooled, by phase, into one locally weighted regression per
-    /// basis function and DoF (the paper's `J_i`):
-    /// `w_i = sum_t psi_i(x_t) xi_t f_t / (sum_t psi_i(x_t) xi_t^2 + ridge)`, with `xi = x`
-    /// (Park 2008) or `xi = x (g - y0)` (Ijspeert). Each sample is weighted by its share of its
+    /// values of all demos are then pooled, by phase, into one regression per DoF, with `xi = x`
+    /// (Park 2008) or `xi = x (g - y0)` (Ijspeert) as the factor of the weights:
+    /// - [`Regression::LeastSquares`] (default): the weights that minimise the squared error of
+    ///   the blended forcing `sum_i psi_i w_i xi / sum_i psi_i`, plus `ridge |w|^2`;
+    /// - [`Regression::LocallyWeighted`]: one regression per basis function (the paper's `J_i`),
+    ///   `w_i = sum_t psi_i(x_t) xi_t f_t / (sum_t psi_i(x_t) xi_t^2 + ridge)`.
+    ///
+    /// Each sample is weighted by its share of its
     /// demo's duration, so every demo counts equally whatever its sampling rate: K demos of the
     /// same motion fit their mean motion.
     ///
@@ -97,10 +102,7 @@ impl Dmp {
             .map(|n| config.angular_dofs.contains(n))
             .collect();
 
-        let nb = basis.len();
-        let mut num = vec![vec![0.0; nb]; dof];
-        let mut den = vec![vec![0.0; nb]; dof];
-        let mut psi = vec![0.0; nb];
+        let mut samples: Vec<Vec<ForcingSample>> = vec![Vec::new(); dof];
         let mut sum_start = vec![0.0; dof];
         let mut sum_goal = vec![0.0; dof];
         let mut sum_duration = 0.0;
@@ -177,36 +179,37 @@ impl Dmp {
                         Formulation::Park2008 => (raw / k_gain + x * (g - y0), x),
                         Formulation::Ijspeert => (raw, x * (g - y0)),
                     };
-                    basis.activations(x, &mut psi);
-                    for i in 0..nb {
-                        let p = share[k] * psi[i];
-                        num[d][i] += p * xi * f;
-                        den[d][i] += p * xi * xi;
-                    }
+                    samples[d].push(ForcingSample {
+                        phase: x,
+                        xi,
+                        target: f,
+                        weight: share[k],
+                    });
                 }
             }
             sum_duration += tau;
         }
 
         let count = demos.len() as f64;
-        let mut weights = vec![vec![0.0; nb]; dof];
-        for d in 0..dof {
-            for i in 0..nb {
-                let denom = den[d][i] + config.ridge;
-                if denom <= 0.0 {
-                    continue; // no data under this basis function (only possible with ridge 0)
-                }
-                let w = num[d][i] / denom;
-                if !w.is_finite() {
-                    return Err(DmpError::FitFailed {
-                        dof: names[d].clone(),
-                        message: format!(
-                            "weight of basis {i} is {w} (demo values too large or degenerate?)"
-                        ),
-                    });
-                }
-                weights[d][i] = w;
+        let mut weights = Vec::with_capacity(dof);
+        for (d, dof_samples) in samples.iter().enumerate() {
+            let w = match config.regression {
+                Regression::LocallyWeighted => locally_weighted(&basis, dof_samples, config.ridge),
+                Regression::LeastSquares => least_squares(&basis, dof_samples, config.ridge),
+            };
+            let w = w.map_err(|message| DmpError::FitFailed {
+                dof: names[d].clone(),
+                message,
+            })?;
+            if let Some((i, v)) = w.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+                return Err(DmpError::FitFailed {
+                    dof: names[d].clone(),
+                    message: format!(
+                        "weight of basis {i} is {v} (demo values too large or degenerate?)"
+                    ),
+                });
             }
+            weights.push(w);
         }
         Ok(Self {
             config: config.clone(),

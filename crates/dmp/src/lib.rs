@@ -9,8 +9,8 @@
 //!   `tau^2 y'' = alpha_y (beta_y (g - y) - tau y') + K f(x) - K x (g - y0)`, `K = alpha_y beta_y`,
 //!   and the classic Ijspeert/Schaal form (forcing scaled by `g - y0`), see [`Formulation`];
 //! - the canonical system `tau x' = -alpha_x x` and Gaussian basis functions
-//!   `f(x) = sum psi_i(x) w_i x / sum psi_i(x)`, weights by locally weighted regression per basis
-//!   function, pooled over several demos of different lengths and sampling ([`Dmp::fit`]);
+//!   `f(x) = sum psi_i(x) w_i x / sum psi_i(x)`, weights by joint least squares (or locally weighted
+//!   regression per basis function, [`Regression`]), pooled over several demos of different lengths and sampling ([`Dmp::fit`]);
 //! - rollout with new start, goal, duration and any `dt` ([`Dmp::rollout`]) and a step-wise
 //!   [`DmpRunner`] that can be re-targeted and fed the measured state;
 //! - angles (yaw) without wrap-around jumps ([`DmpConfig::angular_dofs`]);
@@ -32,11 +32,14 @@ mod config;
 mod dmp;
 mod error;
 mod plot;
+mod regression;
 mod runner;
 mod trajectory;
 mod unicycle;
 
-pub use config::{Basis, DmpConfig, Formulation, ARM_TORSO_DOFS, BASE_POSE_DOFS, DEFAULT_ALPHA_X};
+pub use config::{
+    Basis, DmpConfig, Formulation, Regression, ARM_TORSO_DOFS, BASE_POSE_DOFS, DEFAULT_ALPHA_X,
+};
 pub use dmp::{Dmp, MODEL_FORMAT, MODEL_VERSION};
 pub use error::{DmpError, Result};
 pub use plot::{plot_svg, write_plot_svg, PlotSeries};

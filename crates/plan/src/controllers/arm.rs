@@ -351,6 +351,7 @@ impl ArmModel {
         let m = kept.len() as f64;
         let dcfg = DmpConfig::arm_torso()
             .with_basis(cfg.n_basis)
+            .with_regression(cfg.regression)
             .with_smoothing_window(cfg.arm_smoothing);
         let mut phases = Vec::with_capacity(acc.len());
         for a in acc {

@@ -466,6 +466,7 @@ impl BaseModel {
         }
         let base_cfg = DmpConfig::base_pose()
             .with_basis(cfg.n_basis)
+            .with_regression(cfg.regression)
             .with_smoothing_window(cfg.base_smoothing);
         let m = kept.len() as f64;
         for k in kinds.iter_mut() {
@@ -489,6 +490,7 @@ impl BaseModel {
             "arm",
             &DmpConfig::arm_torso()
                 .with_basis(cfg.n_basis)
+                .with_regression(cfg.regression)
                 .with_smoothing_window(cfg.arm_smoothing),
             &arm_demos,
         )?;

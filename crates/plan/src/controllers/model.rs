@@ -5,7 +5,7 @@ use super::arm::{ArmController, ArmModel, ObjectKind};
 use super::base::{dmp_err, BaseController, BaseModel};
 use super::error::{ControllersError, Result};
 use super::fragments::{ActionFragment, FragmentSet};
-use planguard_dmp::{Dmp, DmpConfig, Trajectory};
+use planguard_dmp::{Dmp, DmpConfig, Regression, Trajectory};
 use planguard_sim::{
     ActionController, ActionKind, ActionTargets, ControlOutput, ControllerFactory, EpisodeDraw,
     Observation, RobotCommand, RobotModel, Task, ARM_NAMES, STOW_ARM, WORK_TORSO,
@@ -30,6 +30,10 @@ pub const CONTROLLERS_VERSION: u64 = 2;
 pub struct ControllersConfig {
     /// Basis functions per DMP.
     pub n_basis: usize,
+    /// How the DMP weights are fitted. Default joint least squares; a file without this field
+    /// was fitted by locally weighted regression, the only fit before the field existed.
+    #[serde(default = "legacy_regression")]
+    pub regression: Regression,
     /// State features of the base pose `(x, y, yaw)` (the localisation estimate).
     pub base_features: Vec<String>,
     /// State features of the torso and the 7 arm joints, torso first.
@@ -105,12 +109,18 @@ pub struct ControllersConfig {
     pub loc_average_steps: usize,
 }
 
+/// The regression of a controllers file written before the choice existed.
+fn legacy_regression() -> Regression {
+    Regression::LocallyWeighted
+}
+
 impl Default for ControllersConfig {
     fn default() -> Self {
         let mut arm = vec!["torso_lift".to_string()];
         arm.extend(ARM_NAMES.iter().map(|j| format!("{j}_pos")));
         Self {
             n_basis: 30,
+            regression: Regression::default(),
             base_features: vec!["loc_x".into(), "loc_y".into(), "loc_yaw".into()],
             arm_features: arm,
             finger_features: vec!["finger_r_pos".into(), "finger_l_pos".into()],
