@@ -888,6 +888,19 @@ pub fn plan_path(
     for p in door_route(draw, from, to) {
         nodes.push(p);
     }
+    match shortest_visible_path(&nodes, visible) {
+        Some(path) => path[1..].to_vec(),
+        None => vec![to],
+    }
+}
+
+/// Dijkstra over the visibility graph of `nodes` (0 = start, 1 = goal; `visible` says whether a
+/// straight leg between two nodes is free): the node sequence from start to goal, both
+/// included, or `None` when the goal cannot be reached.
+fn shortest_visible_path(
+    nodes: &[[f64; 2]],
+    visible: impl Fn([f64; 2], [f64; 2]) -> bool,
+) -> Option<Vec<[f64; 2]>> {
     let n = nodes.len();
     let mut dist = vec![f64::INFINITY; n];
     let mut prev = vec![usize::MAX; n];
@@ -915,7 +928,7 @@ pub fn plan_path(
         }
     }
     if !dist[1].is_finite() {
-        return vec![to];
+        return None;
     }
     let mut path = vec![];
     let mut cur = 1;
@@ -923,8 +936,85 @@ pub fn plan_path(
         path.push(nodes[cur]);
         cur = prev[cur];
     }
+    path.push(nodes[0]);
     path.reverse();
-    path
+    Some(path)
+}
+
+/// Via-points (not `from` or `to`) of the shortest way from `from` to `to`, two points on the
+/// same side of the room wall, that keeps `clearance` from every table footprint except those
+/// named in `ignore`: a visibility graph over the corners of the inflated footprints, with
+/// corners only on that side of the wall. Empty when the straight line is free, or when no
+/// such way exists (the caller then goes straight).
+///
+/// Unlike [`plan_path`], which ignores a table an endpoint stands beside, a table that `from`
+/// or `to` is closer to than `clearance` (a work pose) is kept at that smaller distance: the
+/// way out may not cut closer to the table than the robot already stands. Why: a learned base
+/// motion replays its demos' shape from start to goal; in a layout where a table stands
+/// between them, the shape cut the corner of the table the robot was leaving.
+pub fn via_points(
+    draw: &EpisodeDraw,
+    from: [f64; 2],
+    to: [f64; 2],
+    clearance: f64,
+    ignore: &[&str],
+) -> Vec<[f64; 2]> {
+    let rects: Vec<Rect> = draw
+        .tables
+        .iter()
+        .filter(|t| !ignore.contains(&t.name.as_str()))
+        .map(|t| {
+            let foot = [
+                t.x - t.length / 2.0,
+                t.y - t.width / 2.0,
+                t.x + t.length / 2.0,
+                t.y + t.width / 2.0,
+            ];
+            let keep = clearance
+                .min(distance_to_rect(&foot, from) - 1e-3)
+                .min(distance_to_rect(&foot, to) - 1e-3)
+                .max(0.0);
+            [
+                foot[0] - keep,
+                foot[1] - keep,
+                foot[2] + keep,
+                foot[3] + keep,
+            ]
+        })
+        .collect();
+    let visible = |a: [f64; 2], b: [f64; 2]| !rects.iter().any(|r| segment_hits_rect(a, b, r));
+    if visible(from, to) {
+        return Vec::new();
+    }
+    let r = &draw.room;
+    let inside = |p: [f64; 2]| p[0] > r.x_min && p[0] < r.x_max && p[1] > r.y_min && p[1] < r.y_max;
+    let mut nodes = vec![from, to];
+    let e = 0.02;
+    for q in &rects {
+        for c in [
+            [q[0] - e, q[1] - e],
+            [q[2] + e, q[1] - e],
+            [q[0] - e, q[3] + e],
+            [q[2] + e, q[3] + e],
+        ] {
+            let inside_any = rects
+                .iter()
+                .any(|o| c[0] > o[0] && c[0] < o[2] && c[1] > o[1] && c[1] < o[3]);
+            if !inside_any && inside(c) == inside(from) {
+                nodes.push(c);
+            }
+        }
+    }
+    shortest_visible_path(&nodes, visible)
+        .map(|p| p[1..p.len() - 1].to_vec())
+        .unwrap_or_default()
+}
+
+/// Distance from `p` to the rectangle `r` (0 inside).
+fn distance_to_rect(r: &Rect, p: [f64; 2]) -> f64 {
+    let dx = (r[0] - p[0]).max(p[0] - r[2]).max(0.0);
+    let dy = (r[1] - p[1]).max(p[1] - r[3]).max(0.0);
+    dx.hypot(dy)
 }
 
 /// Height of gripper_link above the cube centre for a grasp: the palm's front face (distance

@@ -459,3 +459,38 @@ fn regression_palm_quaternion_flip_threw_the_held_cube() {
     assert!(top_speed < 0.6, "cube thrown at {top_speed:.2} m/s");
     assert!(cube.held(), "cube lost during the turn: {cube:?}");
 }
+
+/// Distance from (x, y) to a table's footprint.
+fn table_distance(t: &TableDraw, x: f64, y: f64) -> f64 {
+    let cx = x.clamp(t.x - t.length / 2.0, t.x + t.length / 2.0);
+    let cy = y.clamp(t.y - t.width / 2.0, t.y + t.width / 2.0);
+    (x - cx).hypot(y - cy)
+}
+
+#[test]
+fn regression_learned_transport_cut_table_a_in_the_heldout_layout() {
+    // The held-out layout's doorway lies across TableA's line: from TableA's work pose the
+    // straight way to the outside door waypoint runs through TableA.
+    let s = Scenario::load(asset("scenarios/heldout/layout.toml")).unwrap();
+    let d = s.draw(0);
+    let t = d.table("TableA").unwrap();
+    let from = [t.x - t.length / 2.0 - 0.34, t.y];
+    let wp = door_route(&d, from, [6.0, 0.0])[0];
+    let stand = table_distance(t, from[0], from[1]);
+    let via = via_points(&d, from, wp, 0.55, &[]);
+    assert!(!via.is_empty(), "the straight way is blocked, so there are via-points");
+    let mut prev = from;
+    for p in via.iter().copied().chain([wp]) {
+        for k in 0..=50 {
+            let a = k as f64 / 50.0;
+            let (x, y) = (prev[0] + a * (p[0] - prev[0]), prev[1] + a * (p[1] - prev[1]));
+            assert!(
+                table_distance(t, x, y) >= stand - 1e-2,
+                "the way out cuts closer to TableA than the robot stood, at ({x}, {y}): {via:?}"
+            );
+        }
+        prev = p;
+    }
+    // Where the straight line is free, nothing is added.
+    assert!(via_points(&d, from, [from[0] - 1.0, from[1]], 0.55, &[]).is_empty());
+}

@@ -9,8 +9,8 @@ use planguard_dmp::{
     wrap_angle, Dmp, DmpConfig, DmpRunner, RolloutSpec, Trajectory, UnicycleTracker,
 };
 use planguard_sim::{
-    door_route, ActionController, ActionTargets, ControlOutput, EpisodeDraw, GripperCommand,
-    Observation, Pose2, RobotCommand,
+    door_route, via_points, ActionController, ActionTargets, ControlOutput, EpisodeDraw,
+    GripperCommand, Observation, Pose2, RobotCommand,
 };
 use serde::{Deserialize, Serialize};
 
@@ -128,13 +128,16 @@ fn waypoint_frame(wp: [f64; 2], next: [f64; 2]) -> [f64; 3] {
 }
 
 /// Frames of a route from `from` to `goal` in `draw`: one per doorway waypoint, then the
-/// approach pose (`approach`, in the goal frame) if any, then the goal.
+/// approach pose (`approach`, in the goal frame) if any, then the goal. With `via` =
+/// `Some(clearance)`, the legs before the final approach are split at [`via_points`] round the
+/// tables in the way; those frames are flagged `true` (they run the DMP of the frame after them).
 fn route_frames(
     draw: &EpisodeDraw,
     from: [f64; 2],
     goal: [f64; 3],
     approach: Option<[f64; 3]>,
-) -> Vec<[f64; 3]> {
+    via: Option<f64>,
+) -> Vec<([f64; 3], bool)> {
     let wps = door_route(draw, from, [goal[0], goal[1]]);
     let ap = approach.map(|rel| pose_from_frame(rel, goal));
     let target = ap.map_or([goal[0], goal[1]], |a| [a[0], a[1]]);
@@ -157,7 +160,27 @@ fn route_frames(
     }
     frames.extend(ap);
     frames.push(goal);
-    frames
+    let Some(clearance) = via else {
+        return frames.into_iter().map(|f| (f, false)).collect();
+    };
+    let mut out = Vec::with_capacity(frames.len() + 4);
+    let mut here = from;
+    let last = frames.len() - 1;
+    for (k, f) in frames.iter().enumerate() {
+        let to = [f[0], f[1]];
+        // The final approach (approach pose -> goal) stays as the demos drove it.
+        let final_approach = k == last && ap.is_some();
+        if !final_approach && in_room(draw, here) == in_room(draw, to) {
+            let points = via_points(draw, here, to, clearance, &[]);
+            for (j, p) in points.iter().enumerate() {
+                let next = points.get(j + 1).copied().unwrap_or(to);
+                out.push((waypoint_frame(*p, next), true));
+            }
+        }
+        out.push((*f, false));
+        here = to;
+    }
+    out
 }
 
 /// The last sample at least `distance` (straight line; path length would add up the
@@ -315,7 +338,11 @@ fn cut_route(action: &str, f: &ActionFragment, cfg: &ControllersConfig) -> Resul
         approach_split(&poses, last, cfg.approach_distance)
     };
     let approach = split.map(|a| pose_to_frame(poses[a], end));
-    let frames = route_frames(&f.draw, [poses[0][0], poses[0][1]], end, approach);
+    let frames: Vec<[f64; 3]> =
+        route_frames(&f.draw, [poses[0][0], poses[0][1]], end, approach, None)
+            .into_iter()
+            .map(|(frame, _)| frame)
+            .collect();
     splits.extend(split);
     splits.push(n - 1);
     let structure = RouteStructure {
@@ -890,17 +917,46 @@ impl BaseController {
             SegmentFrame::Approach { pose } => Some(pose),
             _ => None,
         });
-        let frames = route_frames(&self.draw, [obs.loc[0], obs.loc[1]], goal, approach);
+        let via = self
+            .cfg
+            .route_via_points
+            .then_some(self.cfg.table_clearance)
+            .filter(|c| *c > 0.0);
+        let route = route_frames(&self.draw, [obs.loc[0], obs.loc[1]], goal, approach, via);
         let nseg = self.model.segments.len();
-        if frames.len() == nseg {
-            self.seg_of_frame = (0..nseg).collect();
-            self.frames = frames;
+        let main = route.iter().filter(|(_, v)| !v).count();
+        // The segment of each main (non-via) frame, in order.
+        let main_segs: Vec<usize> = if main == nseg {
+            (0..nseg).collect()
         } else {
             // The route needs another number of doorway passes than the demos made: only the
             // approach and goal segments can be reused (documented limitation).
             let tail = usize::from(approach.is_some()) + 1;
-            self.seg_of_frame = (nseg - tail..nseg).collect();
-            self.frames = frames[frames.len() - tail..].to_vec();
+            (nseg - tail..nseg).collect()
+        };
+        let skip = main - main_segs.len();
+        // Drop the frames of the doorway passes that have no segment (and their via-points);
+        // a via frame runs the segment of the main frame after it.
+        let mut seen = 0;
+        let mut pending = Vec::new();
+        self.frames.clear();
+        self.seg_of_frame.clear();
+        for (frame, is_via) in route {
+            if is_via {
+                pending.push(frame);
+                continue;
+            }
+            if seen >= skip {
+                let seg = main_segs[seen - skip];
+                for f in pending.drain(..) {
+                    self.frames.push(f);
+                    self.seg_of_frame.push(seg);
+                }
+                self.frames.push(frame);
+                self.seg_of_frame.push(seg);
+            }
+            pending.clear();
+            seen += 1;
         }
         self.filt = None;
         let pose = self.filter(obs);

@@ -94,6 +94,13 @@ pub struct ControllersConfig {
     /// straight out only), towards the side the reference already slides to.
     #[serde(default)]
     pub table_steer: f64,
+    /// Split the base route at via-points round the tables in its way ([`planguard_sim::via_points`],
+    /// keeping `table_clearance`), so the learned motion runs leg by leg on free floor. Why: in a
+    /// layout whose doorway lies across the table the robot leaves, the learned transport cut
+    /// that table's corner (43 collisions in 50 executions). Files without this field run
+    /// without (as before it existed).
+    #[serde(default)]
+    pub route_via_points: bool,
     /// Distance ahead of the base centre of the tracked point while a base DMP runs (m; 0 uses
     /// the Kanayama law throughout). At rest on the goal the Kanayama law finishes the heading.
     pub lookahead: f64,
@@ -145,6 +152,7 @@ impl Default for ControllersConfig {
             table_clearance: 0.55,
             table_gain: 20.0,
             table_damping: 4.0,
+            route_via_points: true,
             table_steer: 10.0,
             lookahead: 0.15,
             point_gain: 2.0,
