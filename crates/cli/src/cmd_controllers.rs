@@ -68,9 +68,9 @@ struct FitArgs {
     /// DMP basis functions.
     #[arg(long, default_value_t = 30)]
     basis: usize,
-    /// How the DMP weights are fitted: `least-squares` (joint, the default) or
-    /// `locally-weighted` (one regression per basis function, the fit before least squares).
-    #[arg(long, default_value = "least-squares")]
+    /// How the DMP weights are fitted: `locally-weighted` (one regression per basis function,
+    /// the default) or `least-squares` (joint; closer to the demos with few basis functions).
+    #[arg(long, default_value = "locally-weighted")]
     regression: String,
     /// Output file.
     #[arg(long)]
@@ -289,6 +289,7 @@ fn run_cmd(a: RunArgs) -> anyhow::Result<()> {
                         "completed": !r.any_failure(),
                         "actions": r.actions.iter().map(|x| serde_json::json!({
                             "name": x.name, "success": x.success, "reason": x.reason,
+                            "collision_with": x.collision_with,
                         })).collect::<Vec<_>>(),
                     })).collect::<Vec<_>>(),
                 })

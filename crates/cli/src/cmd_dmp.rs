@@ -422,6 +422,8 @@ mod tests {
             beta_y: None,
             alpha_x: DmpConfig::default().alpha_x,
             smooth: 0.0,
+            regression: "least-squares".into(),
+            overlap: None,
         })
         .unwrap();
         assert!(report.contains("fitted 2 DoF(s)"), "{report}");
@@ -471,6 +473,8 @@ mod tests {
             beta_y: None,
             alpha_x: 8.0,
             smooth: 0.0,
+            regression: "lwr".into(),
+            overlap: None,
         })
         .unwrap_err();
         assert!(format!("{e:#}").contains("ragged.csv: line 3"), "{e:#}");

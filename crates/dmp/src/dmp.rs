@@ -318,6 +318,19 @@ impl Dmp {
         }
     }
 
+    /// The same DMP with every weight 0: the transformation system alone, which moves each DoF
+    /// from its start to its goal along one shared, critically damped profile, so the motion is
+    /// a straight line in DoF space whatever start and goal it is given. Why: a leg the demos
+    /// never drove (a via-point round an obstacle) should not replay their shape, which this
+    /// form adds in absolute units.
+    pub fn without_forcing(&self) -> Dmp {
+        let mut d = self.clone();
+        for w in &mut d.weights {
+            w.iter_mut().for_each(|v| *v = 0.0);
+        }
+        d
+    }
+
     /// A step-wise runner for closed-loop execution (see [`DmpRunner`]).
     pub fn runner(&self, spec: &RolloutSpec) -> Result<DmpRunner> {
         DmpRunner::new(self, spec)

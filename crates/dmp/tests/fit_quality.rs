@@ -5,7 +5,8 @@
 //! The figure is each DoF's RMS error between the rollout and the demo, as a fraction of that
 //! DoF's range, worst DoF reported. movement_primitives 0.9.1 with 10 weights per DoF gives
 //! 0.13% (min-jerk) and 0.74% (2-D wave) with its Euler integrator, 1.19% and 2.51% with RK4
-//! (`python3 scripts/peer_dmp.py`).
+//! (`python3 scripts/peer_dmp.py`). The last test checks `Dmp::without_forcing`, which goes
+//! straight.
 
 use std::f64::consts::PI;
 
@@ -117,4 +118,39 @@ fn more_basis_functions_do_not_hurt_the_joint_fit() {
         println!("least squares, {n} basis functions: 2-D wave {err:.5}");
         assert!(err <= 0.001, "{n} basis functions: {err}");
     }
+}
+
+#[test]
+fn without_forcing_moves_straight_to_any_goal() {
+    let dmp = Dmp::fit(&DmpConfig::default(), &[wave_2d()]).unwrap();
+    let straight = dmp.without_forcing();
+    assert!(straight.weights().iter().flatten().all(|w| *w == 0.0));
+    let out = straight
+        .rollout(
+            &RolloutSpec::new()
+                .with_start(vec![0.0, 0.0])
+                .with_goal(vec![1.0, 2.0])
+                .with_duration(2.0),
+        )
+        .unwrap();
+    for r in out.samples() {
+        assert!((r[1] - 2.0 * r[0]).abs() < 1e-9, "off the line: {r:?}");
+    }
+    let end = out.samples().last().unwrap();
+    assert!(
+        (end[0] - 1.0).abs() < 0.01 && (end[1] - 2.0).abs() < 0.01,
+        "{end:?}"
+    );
+    // The learned DMP itself does not go straight there.
+    let learned = dmp
+        .rollout(
+            &RolloutSpec::new()
+                .with_start(vec![0.0, 0.0])
+                .with_goal(vec![1.0, 2.0]),
+        )
+        .unwrap();
+    assert!(learned
+        .samples()
+        .iter()
+        .any(|r| (r[1] - 2.0 * r[0]).abs() > 0.1));
 }

@@ -944,8 +944,11 @@ fn shortest_visible_path(
 /// Via-points (not `from` or `to`) of the shortest way from `from` to `to`, two points on the
 /// same side of the room wall, that keeps `clearance` from every table footprint except those
 /// named in `ignore`: a visibility graph over the corners of the inflated footprints, with
-/// corners only on that side of the wall. Empty when the straight line is free, or when no
-/// such way exists (the caller then goes straight).
+/// corners only on that side of the wall. Empty when the straight line keeps `trigger` (at most
+/// `clearance`) from every footprint, or when no such way exists (the caller then goes
+/// straight). Why two distances: a leg that passes a table closer than `clearance` but
+/// not closer than `trigger` is left to the caller's obstacle avoidance; one that would hit it
+/// is split with room to spare.
 ///
 /// Unlike [`plan_path`], which ignores a table an endpoint stands beside, a table that `from`
 /// or `to` is closer to than `clearance` (a work pose) is kept at that smaller distance: the
@@ -957,35 +960,39 @@ pub fn via_points(
     from: [f64; 2],
     to: [f64; 2],
     clearance: f64,
+    trigger: f64,
     ignore: &[&str],
 ) -> Vec<[f64; 2]> {
-    let rects: Vec<Rect> = draw
-        .tables
-        .iter()
-        .filter(|t| !ignore.contains(&t.name.as_str()))
-        .map(|t| {
-            let foot = [
-                t.x - t.length / 2.0,
-                t.y - t.width / 2.0,
-                t.x + t.length / 2.0,
-                t.y + t.width / 2.0,
-            ];
-            let keep = clearance
-                .min(distance_to_rect(&foot, from) - 1e-3)
-                .min(distance_to_rect(&foot, to) - 1e-3)
-                .max(0.0);
-            [
-                foot[0] - keep,
-                foot[1] - keep,
-                foot[2] + keep,
-                foot[3] + keep,
-            ]
-        })
-        .collect();
-    let visible = |a: [f64; 2], b: [f64; 2]| !rects.iter().any(|r| segment_hits_rect(a, b, r));
-    if visible(from, to) {
+    let inflated = |by: f64| -> Vec<Rect> {
+        draw.tables
+            .iter()
+            .filter(|t| !ignore.contains(&t.name.as_str()))
+            .map(|t| {
+                let foot = [
+                    t.x - t.length / 2.0,
+                    t.y - t.width / 2.0,
+                    t.x + t.length / 2.0,
+                    t.y + t.width / 2.0,
+                ];
+                let keep = by
+                    .min(distance_to_rect(&foot, from) - 1e-3)
+                    .min(distance_to_rect(&foot, to) - 1e-3)
+                    .max(0.0);
+                [
+                    foot[0] - keep,
+                    foot[1] - keep,
+                    foot[2] + keep,
+                    foot[3] + keep,
+                ]
+            })
+            .collect()
+    };
+    let near = inflated(trigger.min(clearance));
+    if !near.iter().any(|r| segment_hits_rect(from, to, r)) {
         return Vec::new();
     }
+    let rects = inflated(clearance);
+    let visible = |a: [f64; 2], b: [f64; 2]| !rects.iter().any(|r| segment_hits_rect(a, b, r));
     let r = &draw.room;
     let inside = |p: [f64; 2]| p[0] > r.x_min && p[0] < r.x_max && p[1] > r.y_min && p[1] < r.y_max;
     let mut nodes = vec![from, to];

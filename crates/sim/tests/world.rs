@@ -477,13 +477,19 @@ fn regression_learned_transport_cut_table_a_in_the_heldout_layout() {
     let from = [t.x - t.length / 2.0 - 0.34, t.y];
     let wp = door_route(&d, from, [6.0, 0.0])[0];
     let stand = table_distance(t, from[0], from[1]);
-    let via = via_points(&d, from, wp, 0.55, &[]);
-    assert!(!via.is_empty(), "the straight way is blocked, so there are via-points");
+    let via = via_points(&d, from, wp, 0.55, 0.3, &[]);
+    assert!(
+        !via.is_empty(),
+        "the straight way is blocked, so there are via-points"
+    );
     let mut prev = from;
     for p in via.iter().copied().chain([wp]) {
         for k in 0..=50 {
             let a = k as f64 / 50.0;
-            let (x, y) = (prev[0] + a * (p[0] - prev[0]), prev[1] + a * (p[1] - prev[1]));
+            let (x, y) = (
+                prev[0] + a * (p[0] - prev[0]),
+                prev[1] + a * (p[1] - prev[1]),
+            );
             assert!(
                 table_distance(t, x, y) >= stand - 1e-2,
                 "the way out cuts closer to TableA than the robot stood, at ({x}, {y}): {via:?}"
@@ -492,5 +498,5 @@ fn regression_learned_transport_cut_table_a_in_the_heldout_layout() {
         prev = p;
     }
     // Where the straight line is free, nothing is added.
-    assert!(via_points(&d, from, [from[0] - 1.0, from[1]], 0.55, &[]).is_empty());
+    assert!(via_points(&d, from, [from[0] - 1.0, from[1]], 0.55, 0.3, &[]).is_empty());
 }

@@ -128,16 +128,13 @@ fn waypoint_frame(wp: [f64; 2], next: [f64; 2]) -> [f64; 3] {
 }
 
 /// Frames of a route from `from` to `goal` in `draw`: one per doorway waypoint, then the
-/// approach pose (`approach`, in the goal frame) if any, then the goal. With `via` =
-/// `Some(clearance)`, the legs before the final approach are split at [`via_points`] round the
-/// tables in the way; those frames are flagged `true` (they run the DMP of the frame after them).
+/// approach pose (`approach`, in the goal frame) if any, then the goal.
 fn route_frames(
     draw: &EpisodeDraw,
     from: [f64; 2],
     goal: [f64; 3],
     approach: Option<[f64; 3]>,
-    via: Option<f64>,
-) -> Vec<([f64; 3], bool)> {
+) -> Vec<[f64; 3]> {
     let wps = door_route(draw, from, [goal[0], goal[1]]);
     let ap = approach.map(|rel| pose_from_frame(rel, goal));
     let target = ap.map_or([goal[0], goal[1]], |a| [a[0], a[1]]);
@@ -160,27 +157,7 @@ fn route_frames(
     }
     frames.extend(ap);
     frames.push(goal);
-    let Some(clearance) = via else {
-        return frames.into_iter().map(|f| (f, false)).collect();
-    };
-    let mut out = Vec::with_capacity(frames.len() + 4);
-    let mut here = from;
-    let last = frames.len() - 1;
-    for (k, f) in frames.iter().enumerate() {
-        let to = [f[0], f[1]];
-        // The final approach (approach pose -> goal) stays as the demos drove it.
-        let final_approach = k == last && ap.is_some();
-        if !final_approach && in_room(draw, here) == in_room(draw, to) {
-            let points = via_points(draw, here, to, clearance, &[]);
-            for (j, p) in points.iter().enumerate() {
-                let next = points.get(j + 1).copied().unwrap_or(to);
-                out.push((waypoint_frame(*p, next), true));
-            }
-        }
-        out.push((*f, false));
-        here = to;
-    }
-    out
+    frames
 }
 
 /// The last sample at least `distance` (straight line; path length would add up the
@@ -338,11 +315,7 @@ fn cut_route(action: &str, f: &ActionFragment, cfg: &ControllersConfig) -> Resul
         approach_split(&poses, last, cfg.approach_distance)
     };
     let approach = split.map(|a| pose_to_frame(poses[a], end));
-    let frames: Vec<[f64; 3]> =
-        route_frames(&f.draw, [poses[0][0], poses[0][1]], end, approach, None)
-            .into_iter()
-            .map(|(frame, _)| frame)
-            .collect();
+    let frames = route_frames(&f.draw, [poses[0][0], poses[0][1]], end, approach);
     splits.extend(split);
     splits.push(n - 1);
     let structure = RouteStructure {
@@ -736,6 +709,8 @@ pub struct BaseController {
     frames: Vec<[f64; 3]>,
     /// Index into `model.segments` of each entry of `frames`.
     seg_of_frame: Vec<usize>,
+    /// Whether each entry of `frames` is a via-point (see `split_at_via_points`).
+    via_frame: Vec<bool>,
     seg: usize,
     runner: Option<DmpRunner>,
     arm: Option<DmpRunner>,
@@ -774,6 +749,7 @@ impl BaseController {
             dt,
             frames: Vec::new(),
             seg_of_frame: Vec::new(),
+            via_frame: Vec::new(),
             seg: 0,
             runner: None,
             arm: None,
@@ -828,7 +804,15 @@ impl BaseController {
 
     fn start_segment(&mut self, k: usize, pose: [f64; 3], vel: [f64; 3]) -> Result<()> {
         let frame = self.frames[k];
-        let dmp = &self.model.segments[self.seg_of_frame[k]].dmp;
+        let learned = &self.model.segments[self.seg_of_frame[k]].dmp;
+        // A via leg was never demonstrated: it runs straight (see `split_at_via_points`).
+        let straight;
+        let dmp = if self.via_frame.get(k).copied().unwrap_or(false) {
+            straight = learned.without_forcing();
+            &straight
+        } else {
+            learned
+        };
         let mut local = pose_to_frame(pose, frame);
         local[2] = nearest_equivalent_angle(wrap_angle(local[2]), dmp.default_start()[2]);
         let (s, c) = frame[2].sin_cos();
@@ -898,6 +882,112 @@ impl BaseController {
         f
     }
 
+    /// Splits the legs of the route whose learned motion, rolled out from where the leg starts,
+    /// comes closer than `via_clearance` to a table (closer than the robot stands at either end
+    /// of the leg, for a table it stands beside) and whose straight line crosses a table, at
+    /// [`via_points`] that keep `table_clearance`. The split leg runs straight, via-point by
+    /// via-point (the DMP of the leg's segment with its forcing off, [`Dmp::without_forcing`]).
+    /// Only legs that end at a doorway waypoint are split.
+    ///
+    /// Why: the learned transport replays its demos' shape. In the held-out layout the doorway
+    /// lies on the other side of TableA than in the demos, so the shape cut TableA's corner
+    /// (43 collisions in 50), the avoidance field pushing against the DMP's pull. Legs round
+    /// the table that replayed the shape (the paper's DMP form adds it in absolute units) first
+    /// backed away 2 m as the demos did, and drove into the table on the way back.
+    fn split_at_via_points(&mut self, start: [f64; 3]) {
+        let n = self.frames.len();
+        let mut frames = Vec::with_capacity(n + 4);
+        let mut segs = Vec::with_capacity(n + 4);
+        let mut via = Vec::with_capacity(n + 4);
+        let mut here = start;
+        for k in 0..n {
+            let (frame, seg) = (self.frames[k], self.seg_of_frame[k]);
+            let mut split = false;
+            let last = k + 1 == n;
+            let from = [here[0], here[1]];
+            let to = [frame[0], frame[1]];
+            // Only legs to a doorway waypoint: the legs into the approach pose and the goal keep
+            // the demos' arrival (a straight leg into the approach pose left move_2 of the
+            // eight-step task 8 cm off TableA's work pose).
+            let to_waypoint = matches!(
+                self.model.segments[seg].frame,
+                SegmentFrame::Waypoint { .. }
+            );
+            let rollout = to_waypoint
+                .then(|| self.leg_rollout(here, frame, seg))
+                .flatten();
+            let blocked = rollout.is_some_and(|path| self.passes_a_table(&path, from, to, last));
+            if blocked {
+                let clearance = self.cfg.table_clearance.max(self.cfg.via_clearance);
+                let points = via_points(&self.draw, from, to, clearance, 0.0, &[]);
+                if !points.is_empty() {
+                    for (j, p) in points.iter().enumerate() {
+                        let next = points.get(j + 1).copied().unwrap_or(to);
+                        frames.push(waypoint_frame(*p, next));
+                        segs.push(seg);
+                        via.push(true);
+                    }
+                    split = true;
+                }
+            }
+            frames.push(frame);
+            segs.push(seg);
+            // The leg from the last via-point runs straight too: the learned segment would
+            // replay the demos' departure (backing away from the table) from the via-point,
+            // which drove the base back into the table it had gone round.
+            via.push(split);
+            here = frame;
+        }
+        self.frames = frames;
+        self.seg_of_frame = segs;
+        self.via_frame = via;
+    }
+
+    /// Segment `seg`'s DMP rolled out from `from` to `frame` without couplings, as map points
+    /// every 0.1 s (`None` if the DMP refuses the start).
+    fn leg_rollout(&self, from: [f64; 3], frame: [f64; 3], seg: usize) -> Option<Vec<[f64; 2]>> {
+        let dmp = &self.model.segments[seg].dmp;
+        let mut local = pose_to_frame(from, frame);
+        local[2] = nearest_equivalent_angle(wrap_angle(local[2]), dmp.default_start()[2]);
+        let spec = RolloutSpec::new()
+            .with_start(local.to_vec())
+            .with_duration(dmp.default_duration() * length_scale(dmp, local))
+            .with_dt(0.1);
+        let path = dmp.rollout(&spec).ok()?;
+        Some(
+            path.samples()
+                .iter()
+                .map(|r| {
+                    let p = pose_from_frame([r[0], r[1], r[2]], frame);
+                    [p[0], p[1]]
+                })
+                .collect(),
+        )
+    }
+
+    /// Whether `path` (a leg from `from` to `to`) passes a table closer than `via_clearance`,
+    /// or closer than either end of the leg stands to it. The target table is left out of the
+    /// last leg (its work pose is beside it).
+    fn passes_a_table(&self, path: &[[f64; 2]], from: [f64; 2], to: [f64; 2], last: bool) -> bool {
+        self.draw
+            .tables
+            .iter()
+            .filter(|t| !(last && t.name == self.target_table))
+            .any(|t| {
+                let dist = |p: [f64; 2]| {
+                    let cx = p[0].clamp(t.x - t.length / 2.0, t.x + t.length / 2.0);
+                    let cy = p[1].clamp(t.y - t.width / 2.0, t.y + t.width / 2.0);
+                    (p[0] - cx).hypot(p[1] - cy)
+                };
+                let limit = self
+                    .cfg
+                    .via_clearance
+                    .min(dist(from) - 0.01)
+                    .min(dist(to) - 0.01);
+                path.iter().any(|p| dist(*p) < limit)
+            })
+    }
+
     fn try_start(&mut self, obs: &Observation, t: &ActionTargets) -> Result<()> {
         self.goal = t.base_goal;
         self.target_table = t.table.clone();
@@ -917,46 +1007,21 @@ impl BaseController {
             SegmentFrame::Approach { pose } => Some(pose),
             _ => None,
         });
-        let via = self
-            .cfg
-            .route_via_points
-            .then_some(self.cfg.table_clearance)
-            .filter(|c| *c > 0.0);
-        let route = route_frames(&self.draw, [obs.loc[0], obs.loc[1]], goal, approach, via);
+        let frames = route_frames(&self.draw, [obs.loc[0], obs.loc[1]], goal, approach);
         let nseg = self.model.segments.len();
-        let main = route.iter().filter(|(_, v)| !v).count();
-        // The segment of each main (non-via) frame, in order.
-        let main_segs: Vec<usize> = if main == nseg {
-            (0..nseg).collect()
+        if frames.len() == nseg {
+            self.seg_of_frame = (0..nseg).collect();
+            self.frames = frames;
         } else {
             // The route needs another number of doorway passes than the demos made: only the
             // approach and goal segments can be reused (documented limitation).
             let tail = usize::from(approach.is_some()) + 1;
-            (nseg - tail..nseg).collect()
-        };
-        let skip = main - main_segs.len();
-        // Drop the frames of the doorway passes that have no segment (and their via-points);
-        // a via frame runs the segment of the main frame after it.
-        let mut seen = 0;
-        let mut pending = Vec::new();
-        self.frames.clear();
-        self.seg_of_frame.clear();
-        for (frame, is_via) in route {
-            if is_via {
-                pending.push(frame);
-                continue;
-            }
-            if seen >= skip {
-                let seg = main_segs[seen - skip];
-                for f in pending.drain(..) {
-                    self.frames.push(f);
-                    self.seg_of_frame.push(seg);
-                }
-                self.frames.push(frame);
-                self.seg_of_frame.push(seg);
-            }
-            pending.clear();
-            seen += 1;
+            self.seg_of_frame = (nseg - tail..nseg).collect();
+            self.frames = frames[frames.len() - tail..].to_vec();
+        }
+        self.via_frame = vec![false; self.frames.len()];
+        if self.cfg.via_clearance > 0.0 {
+            self.split_at_via_points([obs.loc[0], obs.loc[1], obs.loc[2]]);
         }
         self.filt = None;
         let pose = self.filter(obs);

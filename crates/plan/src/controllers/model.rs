@@ -30,8 +30,9 @@ pub const CONTROLLERS_VERSION: u64 = 2;
 pub struct ControllersConfig {
     /// Basis functions per DMP.
     pub n_basis: usize,
-    /// How the DMP weights are fitted. Default joint least squares; a file without this field
-    /// was fitted by locally weighted regression, the only fit before the field existed.
+    /// How the DMP weights are fitted. Default locally weighted regression (as a file without
+    /// this field): with 30 basis functions both fits reproduce the demos closely, and joint
+    /// least squares changed no completion count by more than 2 of 50 (docs/controllers.md).
     #[serde(default = "legacy_regression")]
     pub regression: Regression,
     /// State features of the base pose `(x, y, yaw)` (the localisation estimate).
@@ -94,13 +95,15 @@ pub struct ControllersConfig {
     /// straight out only), towards the side the reference already slides to.
     #[serde(default)]
     pub table_steer: f64,
-    /// Split the base route at via-points round the tables in its way ([`planguard_sim::via_points`],
-    /// keeping `table_clearance`), so the learned motion runs leg by leg on free floor. Why: in a
-    /// layout whose doorway lies across the table the robot leaves, the learned transport cut
-    /// that table's corner (43 collisions in 50 executions). Files without this field run
-    /// without (as before it existed).
+    /// Distance (m) from a table footprint below which a leg of the base route, as its learned
+    /// motion would run (rolled out without the table avoidance), counts as blocked; a blocked
+    /// leg whose straight line crosses a table is split at via-points round it
+    /// ([`planguard_sim::via_points`], keeping `table_clearance`) and driven straight, leg by
+    /// leg, with the DMP's forcing off (0 = never split; files without this field run without,
+    /// as before it existed). Why: in a layout whose doorway lies across the table the robot
+    /// leaves, the learned transport cut that table's corner (43 collisions in 50 executions).
     #[serde(default)]
-    pub route_via_points: bool,
+    pub via_clearance: f64,
     /// Distance ahead of the base centre of the tracked point while a base DMP runs (m; 0 uses
     /// the Kanayama law throughout). At rest on the goal the Kanayama law finishes the heading.
     pub lookahead: f64,
@@ -127,7 +130,7 @@ impl Default for ControllersConfig {
         arm.extend(ARM_NAMES.iter().map(|j| format!("{j}_pos")));
         Self {
             n_basis: 30,
-            regression: Regression::default(),
+            regression: Regression::LocallyWeighted,
             base_features: vec!["loc_x".into(), "loc_y".into(), "loc_yaw".into()],
             arm_features: arm,
             finger_features: vec!["finger_r_pos".into(), "finger_l_pos".into()],
@@ -152,7 +155,7 @@ impl Default for ControllersConfig {
             table_clearance: 0.55,
             table_gain: 20.0,
             table_damping: 4.0,
-            route_via_points: true,
+            via_clearance: 0.3,
             table_steer: 10.0,
             lookahead: 0.15,
             point_gain: 2.0,
