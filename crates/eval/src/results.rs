@@ -585,6 +585,10 @@ pub struct RecoveryRow {
     pub approach: String,
     /// SeR or VeR.
     pub request: RequestType,
+    /// The task executed; empty in results written before this field existed (the main
+    /// 4-step task, the only one with recovery rows then).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub task: String,
     /// The recovery policy as given on the command line (e.g. `retry:2`).
     pub policy: String,
     /// Executions in each arm.

@@ -938,6 +938,8 @@ fn run(
             &mut results.table3_plus,
         ));
     }
+    // Task completions of each Table 3 row, by approach label: the 8-step recovery rows' baseline.
+    let mut completed8: BTreeMap<String, u64> = BTreeMap::new();
     for (tag, label, detectors, failed_demos, slot) in table3_rows {
         let r = cx.row(
             &format!("table3-{tag}-{main_n}-{}-ser", task8.name),
@@ -950,6 +952,7 @@ fn run(
             false,
         )?;
         errors.extend(r.errors.iter().cloned());
+        completed8.insert(format!("{label} ({main_n})"), r.task_completed);
         *slot = Some(Table3Row {
             demos: main_n as u32,
             task: task8.name.clone(),
@@ -1016,6 +1019,7 @@ fn run(
                 results.recovery.push(RecoveryRow {
                     approach: approach.clone(),
                     request: req,
+                    task: task.name.clone(),
                     policy: rec.to_string(),
                     executions: r.row.executions,
                     completed_without_recovery: completed
@@ -1027,6 +1031,39 @@ fn run(
                     successful_recoveries: r.successful_recoveries,
                 });
             }
+        }
+    }
+    // The 8-step task with recovery (issue 13): Table 3's executions (same seeds, composed plans)
+    // with the retry policy.
+    if let Some(n) = cfg.recovery_retries {
+        let rec = Recovery::Retry(n);
+        let mut judges8: Vec<(String, &str, &dyn ActionChecker)> =
+            vec![(format!("Ours ({main_n})"), "ours", plan8.detectors())];
+        if let Some(p8) = &plus8 {
+            judges8.push((format!("Ours+ ({main_n})"), "ours-plus", p8.detectors()));
+        }
+        for (approach, tag, checker) in judges8 {
+            let r = cx.row(
+                &format!("recovery-retry{n}-{tag}-{main_n}-{}-ser", task8.name),
+                &ser,
+                &task8,
+                plan8.controllers(),
+                checker,
+                base_opts.clone().seed(seeds.task8).recover(rec.clone()),
+                &format!("Recovery {rec} {approach} {}", task8.name),
+                false,
+            )?;
+            results.recovery.push(RecoveryRow {
+                approach: approach.clone(),
+                request: RequestType::SeR,
+                task: task8.name.clone(),
+                policy: rec.to_string(),
+                executions: r.row.executions,
+                completed_without_recovery: completed8.get(&approach).copied().unwrap_or_default(),
+                completed_with_recovery: r.task_completed,
+                recovery_attempts: r.recovery_attempts,
+                successful_recoveries: r.successful_recoveries,
+            });
         }
     }
     // Online monitoring, with the paper plan's monitors and with Ours+'s (whose no-pose view

@@ -62,21 +62,29 @@ fn tiny_run_writes_every_table_and_a_rerun_reuses_the_cache() {
     let plus8 = r1.table3_plus.as_ref().expect("Table 3 Ours+ row");
     assert_eq!(plus8.row.executions, 2);
     assert!(!r1.figure3.is_empty());
-    // Recovery: Ours (2) and Ours+ (2), each on SeR and VeR; online monitoring: both on SeR.
-    let rec: Vec<(String, &str)> = r1
+    // Recovery: Ours (2) and Ours+ (2), each on SeR and VeR with the main task and on SeR with
+    // the 8-step task (whose no-recovery baseline is Table 3's completions); online
+    // monitoring: both on SeR.
+    let task8 = &r1.table3.as_ref().unwrap().task;
+    let main_task = &r1.recovery[0].task;
+    let rec: Vec<(String, &str, &str)> = r1
         .recovery
         .iter()
-        .map(|x| (x.approach.clone(), x.request.label()))
+        .map(|x| (x.approach.clone(), x.request.label(), x.task.as_str()))
         .collect();
     for a in ["Ours (2)", "Ours+ (2)"] {
-        for req in ["SeR", "VeR"] {
+        for (req, task) in [("SeR", main_task), ("VeR", main_task), ("SeR", task8)] {
             assert!(
-                rec.contains(&(a.to_string(), req)),
-                "recovery {a} {req}: {rec:?}"
+                rec.contains(&(a.to_string(), req, task.as_str())),
+                "recovery {a} {req} {task}: {rec:?}"
             );
         }
     }
-    assert_eq!(rec.len(), 4);
+    assert_eq!(rec.len(), 6);
+    assert_ne!(main_task, task8);
+    let eight = r1.recovery.iter().find(|x| &x.task == task8).unwrap();
+    assert_eq!(eight.executions, 2);
+    assert!(eight.completed_without_recovery <= eight.executions);
     let mon: Vec<&str> = r1.monitoring.iter().map(|m| m.approach.as_str()).collect();
     assert_eq!(mon, ["Ours (2)", "Ours+ (2)"]);
     // Conformal thresholds (alpha 0.1): Ours (2) and Ours+ (2) again, each detector's

@@ -678,6 +678,11 @@ fn beyond(r: &Results, b: &mut Vec<Block>) {
                             x.approach.clone()
                         },
                         x.request.label().into(),
+                        if x.task.is_empty() {
+                            "(main task)".into()
+                        } else {
+                            x.task.clone()
+                        },
                         x.policy.clone(),
                         x.executions.to_string(),
                         rate(x.completed_without_recovery),
@@ -693,6 +698,7 @@ fn beyond(r: &Results, b: &mut Vec<Block>) {
             head: [
                 "Approach",
                 "Request",
+                "Task",
                 "Policy",
                 "executions",
                 "completed, no recovery [95% CI]",
@@ -704,7 +710,7 @@ fn beyond(r: &Results, b: &mut Vec<Block>) {
             .map(|s| s.to_string())
             .collect(),
             rows,
-            left: 3,
+            left: 4,
         });
     }
     b.push(Block::Heading(

@@ -150,6 +150,7 @@ pub fn synthetic_results(seed: u64, quick: bool) -> Results {
         r.recovery.push(RecoveryRow {
             approach: "Ours (5)".into(),
             request: req,
+            task: "pick_place".into(),
             policy: "retry:2".into(),
             executions: n,
             completed_without_recovery: n * 6 / 10,
