@@ -42,5 +42,5 @@ pub use fragments::{
 };
 pub use model::{
     ActionModelKind, ControllersConfig, LearnedController, LearnedControllers, LearnedFactory,
-    CONTROLLERS_FORMAT, CONTROLLERS_VERSION,
+    CONTROLLERS_FORMAT, CONTROLLERS_VERSION, MAX_GRIP_FORCE,
 };

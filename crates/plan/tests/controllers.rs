@@ -6,7 +6,7 @@
 
 use planguard_plan::controllers::{
     fragments_from_records, ControllersConfig, ControllersError, FragmentSet, LearnedController,
-    LearnedControllers, LearnedFactory, CONTROLLERS_VERSION,
+    LearnedControllers, LearnedFactory, CONTROLLERS_VERSION, MAX_GRIP_FORCE,
 };
 use planguard_sim::{
     run_draw, run_episode, EpisodeConfig, EpisodeRecord, RobotModel, Scenario, ScriptedFactory,
@@ -415,4 +415,34 @@ fn regression_one_demo_with_other_arm_phases_failed_the_whole_fit() {
         panic!("pick is an arm action");
     };
     assert_eq!(arm.phases.len(), full.phases.len());
+}
+
+#[test]
+fn grip_margin_scales_the_learned_grip_force_up_to_the_fingers_limit() {
+    let fx = fixture();
+    let force = |l: &LearnedControllers, label: &str| match &l.actions[label] {
+        LearnedController::Arm(a) => a.grip_force,
+        LearnedController::Base(b) => b.grip_force,
+    };
+    for (margin, label) in [(2.0, "pick"), (2.0, "transport"), (10.0, "pick")] {
+        let cfg = ControllersConfig {
+            grip_margin: margin,
+            ..ControllersConfig::default()
+        };
+        let mut frags = FragmentSet::new();
+        frags.insert(label.into(), fx.frags[label].clone());
+        let firm = LearnedControllers::fit(&frags, &fx.model, &cfg).expect("fit");
+        let demos = force(&fx.learned, label);
+        let want = (demos * margin).min(MAX_GRIP_FORCE);
+        assert!(
+            (force(&firm, label) - want).abs() < 1e-9,
+            "{label} x{margin}: {} vs {want} (demos {demos})",
+            force(&firm, label)
+        );
+    }
+    let bad = ControllersConfig {
+        grip_margin: 0.0,
+        ..ControllersConfig::default()
+    };
+    assert!(bad.validate().is_err());
 }

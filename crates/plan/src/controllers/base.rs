@@ -3,7 +3,7 @@
 
 use super::error::{ControllersError, Result};
 use super::fragments::ActionFragment;
-use super::model::{checked_columns, fit_dmp, ControllersConfig};
+use super::model::{checked_columns, fit_dmp, ControllersConfig, MAX_GRIP_FORCE};
 use planguard_dmp::{
     nearest_equivalent_angle, pose_from_frame, pose_to_frame, unwrap_angles, velocity_from_frame,
     wrap_angle, Dmp, DmpConfig, DmpRunner, RolloutSpec, Trajectory, UnicycleTracker,
@@ -496,8 +496,10 @@ impl BaseModel {
         )?;
         let grip_force = match cfg.grip_force {
             Some(f) => f,
-            None => learned_grip_force(kept.iter().map(|&i| &frags[i]), cfg)
-                .unwrap_or(cfg.default_grip_force),
+            None => (learned_grip_force(kept.iter().map(|&i| &frags[i]), cfg)
+                .unwrap_or(cfg.default_grip_force)
+                * cfg.grip_margin)
+                .min(MAX_GRIP_FORCE),
         };
         let model = BaseModel {
             segments,

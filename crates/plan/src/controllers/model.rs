@@ -59,6 +59,14 @@ pub struct ControllersConfig {
     /// Grip force (N); `None` learns it from the demos' commands (`grip_force_command` while
     /// `gripper_close_command` is set), or else uses `default_grip_force`.
     pub grip_force: Option<f64>,
+    /// Factor on the learned grip force (at most the finger's 60 N; ignored when `grip_force`
+    /// is set). Default 1: grip as the demos did. Why an option: the teleoperated demos grip
+    /// with 20 N of the 60 N the fingers give, and most slips and drops of the learned plan are
+    /// ones a firmer grip avoids (factor 2, 50 executions: SeR 1000 34 -> 42 completed, slips
+    /// 6 -> 1, drops 4 -> 0; VeR 2000 32 -> 40); the paper's tables need those failures to
+    /// detect, so the default keeps the demos' grip (docs/controllers.md).
+    #[serde(default = "one")]
+    pub grip_margin: f64,
     /// Command column holding the commanded grip force (N), if the fragments carry commands.
     pub grip_force_command: String,
     /// Command column that is 1 while the gripper is commanded closed.
@@ -119,6 +127,14 @@ pub struct ControllersConfig {
     pub loc_average_steps: usize,
 }
 
+/// The most a Fetch finger pushes (N, the robot's actuator limit).
+pub const MAX_GRIP_FORCE: f64 = 60.0;
+
+/// The grip margin of a controllers file written before the option existed.
+fn one() -> f64 {
+    1.0
+}
+
 /// The regression of a controllers file written before the choice existed.
 fn legacy_regression() -> Regression {
     Regression::LocallyWeighted
@@ -142,6 +158,7 @@ impl Default for ControllersConfig {
             approach_distance: 0.4,
             waypoint_max_distance: 0.3,
             grip_force: None,
+            grip_margin: 1.0,
             grip_force_command: "cmd_grip_force".into(),
             gripper_close_command: "cmd_gripper_close".into(),
             base_smoothing: 0.3,
@@ -221,9 +238,15 @@ impl ControllersConfig {
             }
         }
         if let Some(f) = self.grip_force {
-            if !(f.is_finite() && f > 0.0 && f <= 60.0) {
+            if !(f.is_finite() && f > 0.0 && f <= MAX_GRIP_FORCE) {
                 return Err(bad(format!("grip_force must be in (0, 60] N, got {f}")));
             }
+        }
+        if !(self.grip_margin.is_finite() && self.grip_margin > 0.0) {
+            return Err(bad(format!(
+                "grip_margin must be finite and > 0, got {}",
+                self.grip_margin
+            )));
         }
         Ok(())
     }
