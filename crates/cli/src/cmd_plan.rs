@@ -9,6 +9,7 @@ use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use planguard_eval::{ConfusionCounts, DelayStats};
 use planguard_plan::bundle::FailureAwarePlan;
+use planguard_plan::controllers::ControllersConfig;
 use planguard_plan::executor::{
     execute, AlwaysSuccess, ExecuteOptions, ExecutionReport, Monitor, Recovery,
 };
@@ -92,6 +93,10 @@ pub struct LearnArgs {
     /// Use the scripted skills instead of learned DMP controllers (recorded in plan.json).
     #[arg(long)]
     scripted_controllers: bool,
+    /// Learned controllers grip with this factor times the demos' force (at most the fingers'
+    /// 60 N; docs/controllers.md: 2 avoids most slips).
+    #[arg(long, default_value_t = 1.0, value_name = "FACTOR")]
+    grip_margin: f64,
     /// Action Model: maximum epochs.
     #[arg(long, default_value_t = 30)]
     epochs: usize,
@@ -333,6 +338,11 @@ pub fn run_learn(a: LearnArgs) -> anyhow::Result<()> {
     };
     if a.scripted_controllers {
         cfg.controllers = ControllerChoice::Scripted;
+    } else {
+        cfg.controllers = ControllerChoice::Learned(Box::new(ControllersConfig {
+            grip_margin: a.grip_margin,
+            ..ControllersConfig::default()
+        }));
     }
     cfg.monitors = MonitorSettings {
         enabled: !a.no_monitors,
