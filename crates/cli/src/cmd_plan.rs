@@ -223,6 +223,7 @@ Examples:
   planguard run --plan runs/plan4 --scenario assets/scenarios/ser.toml --runs 50 --seed 0
   planguard run --plan runs/plan4 --scenario assets/scenarios/ver.toml --runs 50 --seed 0 --json > ver.json
   planguard run --plan runs/plan4 --scenario assets/scenarios/ser.toml --recover retry:2
+  planguard run --plan runs/plan4 --scenario assets/scenarios/ser.toml --recover retry:3 --recovery-time-limit 120
   planguard run --plan runs/plan4 --scenario assets/scenarios/ser.toml --monitor online:0.1
   planguard run --plan runs/plan8 --scenario assets/scenarios/ser.toml --task assets/tasks/two_cubes.toml
 
@@ -266,6 +267,10 @@ pub struct RunArgs {
     /// Recovery: none or retry:N.
     #[arg(long, default_value = "none")]
     recover: String,
+    /// Recovery: stop an execution whose failure is detected this many seconds after its
+    /// first detected failure, rather than trying again (default: no bound).
+    #[arg(long, value_name = "SECONDS")]
+    recovery_time_limit: Option<f64>,
     /// Monitoring: end, online or online:SECONDS.
     #[arg(long, default_value = "end")]
     monitor: String,
@@ -569,7 +574,11 @@ pub fn run_run(a: RunArgs) -> anyhow::Result<()> {
     base.online_kinds = online_kinds;
     let mut arms = vec![("without recovery", base.clone())];
     if recover != Recovery::None {
-        arms.push(("with recovery", base.recover(recover.clone())));
+        let mut with = base.recover(recover.clone());
+        with.recovery_time_limit = a.recovery_time_limit;
+        arms.push(("with recovery", with));
+    } else if a.recovery_time_limit.is_some() {
+        anyhow::bail!("--recovery-time-limit needs --recover retry:N");
     }
     let mut reports = Vec::new();
     for (name, opts) in &arms {

@@ -170,6 +170,12 @@ pub struct ExecuteOptions {
     /// recovery it has no effect.
     #[serde(default = "default_grip", skip_serializing_if = "is_default_grip")]
     pub recovery_grip: f64,
+    /// Recovery: the longest an execution may go on after its first detected failure (s of
+    /// execution time; `None`: no bound). Checked at each recovery decision: a detected
+    /// failure later than this stops with [`StopReason::RecoveryTimeUp`] rather than trying
+    /// again, so a robot that cannot fix its task stops in bounded time, saying why.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recovery_time_limit: Option<f64>,
     /// Keep the simulator's record of every execution in [`ExecutionReport::records`], so a
     /// caller can draw maps of chosen executions (`planguard_sim::render_map`) without running
     /// them again. Off by default: a record holds every step's state (about 1-2 MB each).
@@ -206,6 +212,7 @@ impl Default for ExecuteOptions {
             online_confirm: default_confirm(),
             online_kinds: None,
             recovery_grip: default_grip(),
+            recovery_time_limit: None,
             keep_records: false,
         }
     }
@@ -242,6 +249,12 @@ impl ExecuteOptions {
         self.episode = episode;
         self
     }
+    /// Bounds the time recovery may take ([`ExecuteOptions::recovery_time_limit`], seconds).
+    pub fn recovery_time_limit(mut self, seconds: f64) -> Self {
+        self.recovery_time_limit = Some(seconds);
+        self
+    }
+
     /// Sets the grip-force factor after a lost cube is fetched ([`ExecuteOptions::recovery_grip`]).
     pub fn recovery_grip(mut self, factor: f64) -> Self {
         self.recovery_grip = factor;
@@ -265,6 +278,14 @@ impl ExecuteOptions {
                 what: "recovery_grip".into(),
                 problem: format!("{} is not a factor in 0.1..=10", self.recovery_grip),
             });
+        }
+        if let Some(t) = self.recovery_time_limit {
+            if !(t.is_finite() && t > 0.0) {
+                return Err(PlanError::InvalidArgument {
+                    what: "recovery_time_limit".into(),
+                    problem: format!("{t} is not a time > 0 s"),
+                });
+            }
         }
         if self.runs == 0 {
             return Err(PlanError::InvalidArgument {
@@ -677,6 +698,9 @@ pub enum StopReason {
     NotPerceived,
     /// Recovery found the cube where no work pose lets the arm reach it (e.g. the floor).
     OutOfReach,
+    /// A failure was detected after the recovery time limit had passed
+    /// ([`ExecuteOptions::recovery_time_limit`]).
+    RecoveryTimeUp,
     /// The physics became invalid (the episode could not continue).
     Invalid,
 }
@@ -735,6 +759,8 @@ pub enum RecoveryDecision {
     OutOfReach,
     /// No attempts left: stopped.
     Exhausted,
+    /// The recovery time limit had passed ([`ExecuteOptions::recovery_time_limit`]): stopped.
+    TimeUp,
 }
 
 /// One recovery decision of an execution.
@@ -882,6 +908,8 @@ struct PlanObserver<'a> {
     error: Option<PlanError>,
     retries: u32,
     successful_retries: u32,
+    /// When the first detected failure ended (s), once recovery has begun.
+    recovering_since: Option<f64>,
     monitored: f64,
     physical: u32,
     stats: MonitoringStats,
@@ -966,6 +994,21 @@ impl PlanObserver<'_> {
         if !self.opts.retryable.contains(&target.kind) {
             self.stop = Some(StopReason::CannotRecover);
             return AfterAction::StopEpisode;
+        }
+        let since = *self.recovering_since.get_or_insert(outcome.end_time);
+        if let Some(limit) = self.opts.recovery_time_limit {
+            let spent = outcome.end_time - since;
+            if spent > limit {
+                note(
+                    self,
+                    attempt,
+                    RecoveryDecision::TimeUp,
+                    format!("{spent:.1} s since the first detected failure (limit {limit} s)"),
+                );
+                self.stop = Some(StopReason::RecoveryTimeUp);
+                self.queue.clear();
+                return AfterAction::StopEpisode;
+            }
         }
         if attempt >= n {
             note(
@@ -1268,6 +1311,7 @@ fn execute_one(
         error: None,
         retries: 0,
         successful_retries: 0,
+        recovering_since: None,
         monitored: 0.0,
         physical: 0,
         stats: MonitoringStats::default(),

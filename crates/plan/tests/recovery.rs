@@ -80,6 +80,36 @@ fn weak_grip_lost_cube(runs: usize) -> planguard_plan::executor::ExecutionReport
 }
 
 #[test]
+fn recovery_stops_when_its_time_limit_has_passed() {
+    // The same lost cube as above, with a 1 s bound: the first failure is recovered (the
+    // fetch starts at once), the next one comes later than 1 s after it and stops the
+    // execution with the reason, instead of a second fetch.
+    let (robot, s, t) = world();
+    let c = Controllers::Scripted(SkillParams {
+        grip_force: 7.0,
+        ..Default::default()
+    });
+    let opts = with_perception(ExecuteOptions::default().runs(1).seed(0))
+        .recover(Recovery::Retry(2))
+        .recovery_grip(1.0)
+        .recovery_time_limit(1.0);
+    let fail_transport = FailFirst::new(ActionKind::Transport, u32::MAX);
+    let r = execute(&robot, &s, &t, &c, &fail_transport, &opts, &|| {}).unwrap();
+    let tr = &r.traces[0];
+    assert_eq!(tr.stop, StopReason::RecoveryTimeUp, "{:?}", summary(&r));
+    let d: Vec<RecoveryDecision> = r.recovery[0].iter().map(|n| n.decision).collect();
+    assert_eq!(d, vec![RecoveryDecision::Fetch, RecoveryDecision::TimeUp]);
+    assert!(
+        r.recovery[0][1].detail.contains("limit 1 s"),
+        "{:?}",
+        r.recovery
+    );
+    // A bound that is not a time is refused.
+    let bad = ExecuteOptions::default().recovery_time_limit(-1.0);
+    assert!(execute(&robot, &s, &t, &c, &fail_transport, &bad, &|| {}).is_err());
+}
+
+#[test]
 fn a_misplaced_cube_is_picked_up_where_it_lies_and_placed_again() {
     let (robot, s, t) = world();
     let c = Controllers::Scripted(SkillParams::default());
