@@ -868,22 +868,7 @@ pub fn plan_path(
         .collect();
     let visible = |a: [f64; 2], b: [f64; 2]| !free.iter().any(|r| segment_hits_rect(a, b, r));
     let mut nodes = vec![from, to];
-    let e = 0.05;
-    for r in &free {
-        for c in [
-            [r[0] - e, r[1] - e],
-            [r[2] + e, r[1] - e],
-            [r[0] - e, r[3] + e],
-            [r[2] + e, r[3] + e],
-        ] {
-            let inside_any = free
-                .iter()
-                .any(|o| c[0] > o[0] && c[0] < o[2] && c[1] > o[1] && c[1] < o[3]);
-            if !inside_any {
-                nodes.push(c);
-            }
-        }
-    }
+    nodes.extend(corner_nodes(&free, 0.05, |_| true));
     // Doorway: the two door waypoints are always nodes.
     for p in door_route(draw, from, to) {
         nodes.push(p);
@@ -892,6 +877,29 @@ pub fn plan_path(
         Some(path) => path[1..].to_vec(),
         None => vec![to],
     }
+}
+
+/// The corners of `rects`, each pushed `margin` further out diagonally, that lie inside no
+/// rectangle and pass `keep`: the visibility graph's nodes besides start and goal.
+fn corner_nodes(rects: &[Rect], margin: f64, keep: impl Fn([f64; 2]) -> bool) -> Vec<[f64; 2]> {
+    let e = margin;
+    rects
+        .iter()
+        .flat_map(|r| {
+            [
+                [r[0] - e, r[1] - e],
+                [r[2] + e, r[1] - e],
+                [r[0] - e, r[3] + e],
+                [r[2] + e, r[3] + e],
+            ]
+        })
+        .filter(|c| {
+            !rects
+                .iter()
+                .any(|o| c[0] > o[0] && c[0] < o[2] && c[1] > o[1] && c[1] < o[3])
+                && keep(*c)
+        })
+        .collect()
 }
 
 /// Dijkstra over the visibility graph of `nodes` (0 = start, 1 = goal; `visible` says whether a
@@ -996,22 +1004,7 @@ pub fn via_points(
     let r = &draw.room;
     let inside = |p: [f64; 2]| p[0] > r.x_min && p[0] < r.x_max && p[1] > r.y_min && p[1] < r.y_max;
     let mut nodes = vec![from, to];
-    let e = 0.02;
-    for q in &rects {
-        for c in [
-            [q[0] - e, q[1] - e],
-            [q[2] + e, q[1] - e],
-            [q[0] - e, q[3] + e],
-            [q[2] + e, q[3] + e],
-        ] {
-            let inside_any = rects
-                .iter()
-                .any(|o| c[0] > o[0] && c[0] < o[2] && c[1] > o[1] && c[1] < o[3]);
-            if !inside_any && inside(c) == inside(from) {
-                nodes.push(c);
-            }
-        }
-    }
+    nodes.extend(corner_nodes(&rects, 0.02, |c| inside(c) == inside(from)));
     shortest_visible_path(&nodes, visible)
         .map(|p| p[1..p.len() - 1].to_vec())
         .unwrap_or_default()
