@@ -689,7 +689,7 @@ pub enum StopReason {
     DetectedFailure,
     /// A detector said "failure" on an action that cannot be recovered: its kind is not
     /// in [`ExecuteOptions::retryable`], or its cube is not in the hand and the robot has no
-    /// sensor to find it (no object perception; the camera tracks the first cube only).
+    /// sensor to find it (no object perception).
     CannotRecover,
     /// The recovery attempts were used up.
     RetriesExhausted,

@@ -16,8 +16,9 @@
 //! torso lowered, [`TorsoShift`]: at the plan's torso height the arm cannot reach that low,
 //! see [`planguard_sim::skills::top_down_reach_errors`]), and (for a place) come back to the
 //! place's work pose; then the failed action runs again. A cube that is not perceived, lies
-//! where no pose reaches it, or that the camera does not track (it follows the task's first
-//! cube only) stops the execution with a reason instead of flailing.
+//! where no pose reaches it stops the execution with a reason instead of flailing. The camera
+//! follows the cube of the running action (`planguard_sim::World::track_cube`), so a second
+//! cube lost in the eight-step task is looked for like the first.
 
 use planguard_sim::skills::{
     clear_standoff, table_under, top_down_reach_errors, work_pose, ActionController, ControlOutput,
@@ -361,11 +362,6 @@ pub(crate) fn plan_recovery(
         return RecoveryPlan::Impossible(
             "the cube is not in the hand and the plan's world has no object perception (learn the plan with object perception to recover it)".into(),
         );
-    }
-    if draw.cubes.first().map(|c| c.name.as_str()) != Some(cube.as_str()) {
-        return RecoveryPlan::Impossible(format!(
-            "the camera tracks only the first cube, not `{cube}`"
-        ));
     }
     let Some(seen) = perceive_resting_cube(rows, names) else {
         return RecoveryPlan::NotPerceived(format!(

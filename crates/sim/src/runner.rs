@@ -343,6 +343,10 @@ pub fn run_draw_observed(
             Some(t) => (t, true),
             None => (targets_for(task, index, &draw, model, &cfg.skills), false),
         };
+        if let Some(cube) = &targets.cube {
+            // The camera follows the cube this action is about (the first cube until then).
+            world.track_cube(cube);
+        }
         let mut ctrl = factory.make(index, &targets, &draw);
         let mut monitor = ActionMonitor::begin(&targets, &draw, &truth, cfg.tolerances.clone());
         let start_step = rec.steps;

@@ -282,6 +282,8 @@ pub struct World {
     pads: [ColliderHandle; 2],
     finger_joints: [ImpulseJointHandle; 2],
     cubes: Vec<CubeBody>,
+    /// Index into `cubes` of the cube the head camera follows (see [`World::track_cube`]).
+    tracked: usize,
     tables: Vec<(String, ColliderHandle)>,
     floor: ColliderHandle,
     obstacles: Vec<Obstacle>,
@@ -547,6 +549,7 @@ impl World {
             obstacles,
             noise,
             camera_noise,
+            tracked: 0,
             base,
             wheel: [0.0; 2],
             actual_twist: [0.0; 2],
@@ -1086,10 +1089,30 @@ impl World {
         ]
     }
 
-    /// Head-camera estimate of the first cube relative to the base: (x, y, z, yaw, visible).
+    /// Points the head camera at the cube named `cube` (the one the running action is about),
+    /// from the next observation on; the first cube until then. Returns false (and keeps the
+    /// camera as it was) for a name that is no cube of this world. Why: the camera's one
+    /// estimate followed the first cube only, so recovery could not find a second cube lost in
+    /// the eight-step task.
+    pub fn track_cube(&mut self, cube: &str) -> bool {
+        match self.cubes.iter().position(|c| c.name == cube) {
+            Some(i) => {
+                self.tracked = i;
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// The name of the cube the head camera follows (`None` in a world without cubes).
+    pub fn tracked_cube(&self) -> Option<&str> {
+        self.cubes.get(self.tracked).map(|c| c.name.as_str())
+    }
+
+    /// Head-camera estimate of the tracked cube relative to the base: (x, y, z, yaw, visible).
     fn perceive(&mut self) -> [f64; 5] {
         let nz = self.draw.noise.clone();
-        let Some(c) = self.cubes.first() else {
+        let Some(c) = self.cubes.get(self.tracked) else {
             return [0.0; 5];
         };
         let p = from_pose(self.phys.bodies[c.body].position());

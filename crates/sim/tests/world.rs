@@ -500,3 +500,41 @@ fn regression_learned_transport_cut_table_a_in_the_heldout_layout() {
     // Where the straight line is free, nothing is added.
     assert!(via_points(&d, from, [from[0] - 1.0, from[1]], 0.55, 0.3, &[]).is_empty());
 }
+
+#[test]
+fn regression_the_camera_followed_the_first_cube_only() {
+    // Recovery could not look for the eight-step task's second cube: the head camera's one
+    // estimate followed the first cube. Now it follows the cube it is pointed at.
+    let (s, _, m) = setup();
+    let cfg = WorldConfig {
+        object_perception: true,
+        ..Default::default()
+    };
+    let draw = s.draw(0);
+    let (c1, c2) = (&draw.cubes[0], &draw.cubes[1]);
+    assert!(
+        (c1.y - c2.y).abs() > 0.1,
+        "the cubes stand apart: {c1:?} {c2:?}"
+    );
+    let mut w = World::new(m, draw.clone(), cfg).unwrap();
+    assert_eq!(w.tracked_cube(), Some(c1.name.as_str()));
+    // Lateral offsets in the base frame (the robot starts facing +x with yaw 0), averaged
+    // over a few frames against the camera's noise and dropouts.
+    let mut lateral = |w: &mut World| {
+        let ys: Vec<f64> = (0..20)
+            .filter_map(|_| w.observe().perception.filter(|p| p[4] == 1.0).map(|p| p[1]))
+            .collect();
+        ys.iter().sum::<f64>() / ys.len() as f64
+    };
+    let first = lateral(&mut w);
+    assert!(w.track_cube(&c2.name));
+    let second = lateral(&mut w);
+    assert!(
+        ((second - first) - (c2.y - c1.y)).abs() < 0.05,
+        "camera moved {} for cubes {} apart",
+        second - first,
+        c2.y - c1.y
+    );
+    assert!(!w.track_cube("no_such_cube"));
+    assert_eq!(w.tracked_cube(), Some(c2.name.as_str()));
+}
