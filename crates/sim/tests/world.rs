@@ -520,7 +520,7 @@ fn regression_the_camera_followed_the_first_cube_only() {
     assert_eq!(w.tracked_cube(), Some(c1.name.as_str()));
     // Lateral offsets in the base frame (the robot starts facing +x with yaw 0), averaged
     // over a few frames against the camera's noise and dropouts.
-    let mut lateral = |w: &mut World| {
+    let lateral = |w: &mut World| {
         let ys: Vec<f64> = (0..20)
             .filter_map(|_| w.observe().perception.filter(|p| p[4] == 1.0).map(|p| p[1]))
             .collect();
