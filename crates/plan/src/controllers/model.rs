@@ -65,7 +65,7 @@ pub struct ControllersConfig {
     /// ones a firmer grip avoids (factor 2, 50 executions: SeR 1000 34 -> 42 completed, slips
     /// 6 -> 1, drops 4 -> 0; VeR 2000 32 -> 40); the paper's tables need those failures to
     /// detect, so the default keeps the demos' grip (docs/controllers.md).
-    #[serde(default = "one")]
+    #[serde(default = "one", skip_serializing_if = "is_one")]
     pub grip_margin: f64,
     /// Command column holding the commanded grip force (N), if the fragments carry commands.
     pub grip_force_command: String,
@@ -133,6 +133,11 @@ pub const MAX_GRIP_FORCE: f64 = 60.0;
 /// The grip margin of a controllers file written before the option existed.
 fn one() -> f64 {
     1.0
+}
+
+/// Whether the grip margin is the default (then the file leaves it out, as before it existed).
+fn is_one(v: &f64) -> bool {
+    *v == 1.0
 }
 
 /// The regression of a controllers file written before the choice existed.
