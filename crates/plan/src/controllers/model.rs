@@ -103,9 +103,9 @@ pub struct ControllersConfig {
     /// straight out only), towards the side the reference already slides to.
     #[serde(default)]
     pub table_steer: f64,
-    /// Distance (m) from a table footprint below which a leg of the base route, as its learned
-    /// motion would run (rolled out without the table avoidance), counts as blocked; a blocked
-    /// leg whose straight line crosses a table is split at via-points round it
+    /// Distance (m) from a table footprint below which a leg of the base route to a doorway
+    /// waypoint, as its learned motion would run (rolled out without the table avoidance),
+    /// counts as blocked; a blocked leg whose straight line crosses a table is split at via-points round it
     /// ([`planguard_sim::via_points`], keeping `table_clearance`) and driven straight, leg by
     /// leg, with the DMP's forcing off (0 = never split; files without this field run without,
     /// as before it existed). Why: in a layout whose doorway lies across the table the robot
