@@ -995,31 +995,33 @@ impl PlanObserver<'_> {
             self.stop = Some(StopReason::CannotRecover);
             return AfterAction::StopEpisode;
         }
+        // Stops the execution: the decision noted, the recovery queue dropped.
+        let give_up =
+            |s: &mut Self, decision: RecoveryDecision, stop: StopReason, detail: String| {
+                note(s, attempt, decision, detail);
+                s.stop = Some(stop);
+                s.queue.clear();
+                AfterAction::StopEpisode
+            };
         let since = *self.recovering_since.get_or_insert(outcome.end_time);
         if let Some(limit) = self.opts.recovery_time_limit {
             let spent = outcome.end_time - since;
             if spent > limit {
-                note(
+                return give_up(
                     self,
-                    attempt,
                     RecoveryDecision::TimeUp,
+                    StopReason::RecoveryTimeUp,
                     format!("{spent:.1} s since the first detected failure (limit {limit} s)"),
                 );
-                self.stop = Some(StopReason::RecoveryTimeUp);
-                self.queue.clear();
-                return AfterAction::StopEpisode;
             }
         }
         if attempt >= n {
-            note(
+            return give_up(
                 self,
-                attempt,
                 RecoveryDecision::Exhausted,
+                StopReason::RetriesExhausted,
                 format!("{attempt} of {n} attempts used"),
             );
-            self.stop = Some(StopReason::RetriesExhausted);
-            self.queue.clear();
-            return AfterAction::StopEpisode;
         }
         let next = attempt + 1;
         if matches!(target.kind, ActionKind::Move | ActionKind::Pick) {
