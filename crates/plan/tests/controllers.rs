@@ -446,3 +446,37 @@ fn grip_margin_scales_the_learned_grip_force_up_to_the_fingers_limit() {
     };
     assert!(bad.validate().is_err());
 }
+
+#[test]
+fn regression_learned_transport_hit_table_a_in_the_heldout_layout() {
+    // The held-out layout's doorway lies on the other side of TableA than in the demos: the
+    // learned transport replayed the demos' way round TableA and cut its corner. With the
+    // route split at via-points (`via_clearance`) it goes round; without, it hits TableA.
+    let fx = fixture();
+    let layout =
+        Scenario::load(root().join("assets/scenarios/heldout/layout.toml")).expect("layout");
+    let t = Task::load_for(root().join("assets/tasks/pick_place.toml"), &layout).expect("task");
+    let cfg = EpisodeConfig::default();
+    let hits = |controllers: &LearnedControllers| -> usize {
+        let learned = Arc::new(controllers.clone());
+        [3u64, 4]
+            .iter()
+            .filter(|&&seed| {
+                let mut f =
+                    LearnedFactory::new(learned.clone(), fx.model.clone(), cfg.world.control_dt());
+                let r =
+                    run_episode(&fx.model, &layout, &t, seed, &cfg, &mut f, None).expect("episode");
+                r.actions
+                    .iter()
+                    .any(|a| a.name == "transport" && a.collision_with.as_deref() == Some("TableA"))
+            })
+            .count()
+    };
+    let mut without = (*fx.learned).clone();
+    without.config.via_clearance = 0.0;
+    assert_eq!(hits(&fx.learned), 0, "the transport went round TableA");
+    assert!(
+        hits(&without) > 0,
+        "without via-points it hits TableA (the bug)"
+    );
+}
