@@ -194,7 +194,9 @@ impl Dmp {
         let mut weights = Vec::with_capacity(dof);
         for (d, dof_samples) in samples.iter().enumerate() {
             let w = match config.regression {
-                Regression::LocallyWeighted => locally_weighted(&basis, dof_samples, config.ridge),
+                Regression::LocallyWeighted => {
+                    Ok(locally_weighted(&basis, dof_samples, config.ridge))
+                }
                 Regression::LeastSquares => least_squares(&basis, dof_samples, config.ridge),
             };
             let w = w.map_err(|message| DmpError::FitFailed {

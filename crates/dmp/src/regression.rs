@@ -26,11 +26,7 @@ pub(crate) struct ForcingSample {
 /// Locally weighted regression per basis function:
 /// `w_i = sum psi_i xi f / (sum psi_i xi^2 + ridge)`. A basis function without data (only
 /// possible with `ridge` 0) gets weight 0.
-pub(crate) fn locally_weighted(
-    basis: &Basis,
-    samples: &[ForcingSample],
-    ridge: f64,
-) -> Result<Vec<f64>, String> {
+pub(crate) fn locally_weighted(basis: &Basis, samples: &[ForcingSample], ridge: f64) -> Vec<f64> {
     let nb = basis.len();
     let mut num = vec![0.0; nb];
     let mut den = vec![0.0; nb];
@@ -43,7 +39,7 @@ pub(crate) fn locally_weighted(
             den[i] += p * s.xi * s.xi;
         }
     }
-    Ok((0..nb)
+    (0..nb)
         .map(|i| {
             let denom = den[i] + ridge;
             if denom > 0.0 {
@@ -52,7 +48,7 @@ pub(crate) fn locally_weighted(
                 0.0
             }
         })
-        .collect())
+        .collect()
 }
 
 /// Joint weighted least squares over all basis functions, with a ridge penalty:
@@ -211,7 +207,7 @@ mod tests {
             assert!((a - b).abs() < 1e-8, "{w:?}");
         }
         // Locally weighted regression cannot: each weight absorbs its neighbours' share.
-        let lwr = locally_weighted(&basis, &samples, 0.0).unwrap();
+        let lwr = locally_weighted(&basis, &samples, 0.0);
         assert!(
             lwr.iter().zip(truth).any(|(a, b)| (a - b).abs() > 0.05),
             "{lwr:?}"

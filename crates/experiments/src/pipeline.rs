@@ -1016,20 +1016,18 @@ fn run(
                     &format!("Recovery {rec} {approach} {req}"),
                     false,
                 )?;
-                results.recovery.push(RecoveryRow {
-                    approach: approach.clone(),
-                    request: req,
-                    task: task.name.clone(),
-                    policy: rec.to_string(),
-                    executions: r.row.executions,
-                    completed_without_recovery: completed
-                        .get(&(approach.clone(), req))
-                        .copied()
-                        .unwrap_or_default(),
-                    completed_with_recovery: r.task_completed,
-                    recovery_attempts: r.recovery_attempts,
-                    successful_recoveries: r.successful_recoveries,
-                });
+                let without = completed
+                    .get(&(approach.clone(), req))
+                    .copied()
+                    .unwrap_or_default();
+                results.recovery.push(recovery_row(
+                    approach.clone(),
+                    req,
+                    &task.name,
+                    &rec,
+                    without,
+                    &r,
+                ));
             }
         }
     }
@@ -1053,17 +1051,15 @@ fn run(
                 &format!("Recovery {rec} {approach} {}", task8.name),
                 false,
             )?;
-            results.recovery.push(RecoveryRow {
-                approach: approach.clone(),
-                request: RequestType::SeR,
-                task: task8.name.clone(),
-                policy: rec.to_string(),
-                executions: r.row.executions,
-                completed_without_recovery: completed8.get(&approach).copied().unwrap_or_default(),
-                completed_with_recovery: r.task_completed,
-                recovery_attempts: r.recovery_attempts,
-                successful_recoveries: r.successful_recoveries,
-            });
+            let without = completed8.get(&approach).copied().unwrap_or_default();
+            results.recovery.push(recovery_row(
+                approach,
+                RequestType::SeR,
+                &task8.name,
+                &rec,
+                without,
+                &r,
+            ));
         }
     }
     // Online monitoring, with the paper plan's monitors and with Ours+'s (whose no-pose view
@@ -2066,6 +2062,29 @@ pub fn rebuild_report(results: &Path, out: &Path) -> Result<ReportFiles> {
         }
     }
     Ok(write_report(&r, out)?)
+}
+
+/// A recovery row: the executions `r` with recovery `policy`, beside the completions of the same
+/// executions without it (the Table 1 or Table 3 row).
+fn recovery_row(
+    approach: String,
+    request: RequestType,
+    task: &str,
+    policy: &Recovery,
+    completed_without_recovery: u64,
+    r: &RowResult,
+) -> RecoveryRow {
+    RecoveryRow {
+        approach,
+        request,
+        task: task.to_string(),
+        policy: policy.to_string(),
+        executions: r.row.executions,
+        completed_without_recovery,
+        completed_with_recovery: r.task_completed,
+        recovery_attempts: r.recovery_attempts,
+        successful_recoveries: r.successful_recoveries,
+    }
 }
 
 #[cfg(test)]

@@ -339,6 +339,24 @@ impl TableDraw {
         (x - self.x).abs() <= self.length / 2.0 - margin
             && (y - self.y).abs() <= self.width / 2.0 - margin
     }
+
+    /// The footprint on the floor, `[x_min, y_min, x_max, y_max]`.
+    pub fn footprint(&self) -> [f64; 4] {
+        [
+            self.x - self.length / 2.0,
+            self.y - self.width / 2.0,
+            self.x + self.length / 2.0,
+            self.y + self.width / 2.0,
+        ]
+    }
+
+    /// Distance in the plane from `p` to the footprint (0 over the table).
+    pub fn distance_to(&self, p: [f64; 2]) -> f64 {
+        let r = self.footprint();
+        let dx = (r[0] - p[0]).max(p[0] - r[2]).max(0.0);
+        let dy = (r[1] - p[1]).max(p[1] - r[3]).max(0.0);
+        dx.hypot(dy)
+    }
 }
 
 /// A concrete cube of one episode.

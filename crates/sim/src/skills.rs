@@ -841,11 +841,12 @@ pub fn plan_path(
         .tables
         .iter()
         .map(|t| {
+            let f = t.footprint();
             [
-                t.x - t.length / 2.0 - inflate,
-                t.y - t.width / 2.0 - inflate,
-                t.x + t.length / 2.0 + inflate,
-                t.y + t.width / 2.0 + inflate,
+                f[0] - inflate,
+                f[1] - inflate,
+                f[2] + inflate,
+                f[3] + inflate,
             ]
         })
         .collect();
@@ -950,9 +951,9 @@ fn shortest_visible_path(
 }
 
 /// Via-points (not `from` or `to`) of the shortest way from `from` to `to`, two points on the
-/// same side of the room wall, that keeps `clearance` from every table footprint except those
-/// named in `ignore`: a visibility graph over the corners of the inflated footprints, with
-/// corners only on that side of the wall. Empty when the straight line keeps `trigger` (at most
+/// same side of the room wall, that keeps `clearance` from every table footprint: a visibility
+/// graph over the corners of the inflated footprints, with corners only on that side of the
+/// wall. Empty when the straight line keeps `trigger` (at most
 /// `clearance`) from every footprint, or when no such way exists (the caller then goes
 /// straight). Why two distances: a leg that passes a table closer than `clearance` but
 /// not closer than `trigger` is left to the caller's obstacle avoidance; one that would hit it
@@ -969,29 +970,17 @@ pub fn via_points(
     to: [f64; 2],
     clearance: f64,
     trigger: f64,
-    ignore: &[&str],
 ) -> Vec<[f64; 2]> {
     let inflated = |by: f64| -> Vec<Rect> {
         draw.tables
             .iter()
-            .filter(|t| !ignore.contains(&t.name.as_str()))
             .map(|t| {
-                let foot = [
-                    t.x - t.length / 2.0,
-                    t.y - t.width / 2.0,
-                    t.x + t.length / 2.0,
-                    t.y + t.width / 2.0,
-                ];
+                let f = t.footprint();
                 let keep = by
-                    .min(distance_to_rect(&foot, from) - 1e-3)
-                    .min(distance_to_rect(&foot, to) - 1e-3)
+                    .min(t.distance_to(from) - 1e-3)
+                    .min(t.distance_to(to) - 1e-3)
                     .max(0.0);
-                [
-                    foot[0] - keep,
-                    foot[1] - keep,
-                    foot[2] + keep,
-                    foot[3] + keep,
-                ]
+                [f[0] - keep, f[1] - keep, f[2] + keep, f[3] + keep]
             })
             .collect()
     };
@@ -1008,13 +997,6 @@ pub fn via_points(
     shortest_visible_path(&nodes, visible)
         .map(|p| p[1..p.len() - 1].to_vec())
         .unwrap_or_default()
-}
-
-/// Distance from `p` to the rectangle `r` (0 inside).
-fn distance_to_rect(r: &Rect, p: [f64; 2]) -> f64 {
-    let dx = (r[0] - p[0]).max(p[0] - r[2]).max(0.0);
-    let dy = (r[1] - p[1]).max(p[1] - r[3]).max(0.0);
-    dx.hypot(dy)
 }
 
 /// Height of gripper_link above the cube centre for a grasp: the palm's front face (distance

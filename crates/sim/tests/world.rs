@@ -477,7 +477,7 @@ fn regression_learned_transport_cut_table_a_in_the_heldout_layout() {
     let from = [t.x - t.length / 2.0 - 0.34, t.y];
     let wp = door_route(&d, from, [6.0, 0.0])[0];
     let stand = table_distance(t, from[0], from[1]);
-    let via = via_points(&d, from, wp, 0.55, 0.3, &[]);
+    let via = via_points(&d, from, wp, 0.55, 0.3);
     assert!(
         !via.is_empty(),
         "the straight way is blocked, so there are via-points"
@@ -498,7 +498,7 @@ fn regression_learned_transport_cut_table_a_in_the_heldout_layout() {
         prev = p;
     }
     // Where the straight line is free, nothing is added.
-    assert!(via_points(&d, from, [from[0] - 1.0, from[1]], 0.55, 0.3, &[]).is_empty());
+    assert!(via_points(&d, from, [from[0] - 1.0, from[1]], 0.55, 0.3).is_empty());
 }
 
 #[test]

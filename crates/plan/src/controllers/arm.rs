@@ -4,7 +4,7 @@
 use super::base::{base_poses, dmp_err, learned_grip_force};
 use super::error::{ControllersError, Result};
 use super::fragments::ActionFragment;
-use super::model::{checked_columns, fit_dmp, ControllersConfig, MAX_GRIP_FORCE};
+use super::model::{checked_columns, fit_dmp, ControllersConfig};
 use planguard_dmp::{wrap_angle, Dmp, DmpConfig, DmpRunner, RolloutSpec, Trajectory};
 use planguard_sim::{
     ActionController, ActionTargets, ControlOutput, GripperCommand, Iso3, Mat3, Observation,
@@ -379,12 +379,7 @@ impl ArmModel {
                 gripper_closed: a.closed,
             });
         }
-        let grip_force = match cfg.grip_force {
-            Some(f) => f,
-            None => (learned_grip_force(frags, cfg).unwrap_or(cfg.default_grip_force)
-                * cfg.grip_margin)
-                .min(MAX_GRIP_FORCE),
-        };
+        let grip_force = cfg.grip_force_from(|| learned_grip_force(frags, cfg));
         Ok(ArmModel {
             object,
             phases,

@@ -3,7 +3,7 @@
 
 use super::error::{ControllersError, Result};
 use super::fragments::ActionFragment;
-use super::model::{checked_columns, fit_dmp, ControllersConfig, MAX_GRIP_FORCE};
+use super::model::{checked_columns, fit_dmp, ControllersConfig};
 use planguard_dmp::{
     nearest_equivalent_angle, pose_from_frame, pose_to_frame, unwrap_angles, velocity_from_frame,
     wrap_angle, Dmp, DmpConfig, DmpRunner, RolloutSpec, Trajectory, UnicycleTracker,
@@ -494,13 +494,8 @@ impl BaseModel {
                 .with_smoothing_window(cfg.arm_smoothing),
             &arm_demos,
         )?;
-        let grip_force = match cfg.grip_force {
-            Some(f) => f,
-            None => (learned_grip_force(kept.iter().map(|&i| &frags[i]), cfg)
-                .unwrap_or(cfg.default_grip_force)
-                * cfg.grip_margin)
-                .min(MAX_GRIP_FORCE),
-        };
+        let grip_force =
+            cfg.grip_force_from(|| learned_grip_force(kept.iter().map(|&i| &frags[i]), cfg));
         let model = BaseModel {
             segments,
             arm,
@@ -669,6 +664,14 @@ const MIN_BUDGET_FACTOR: f64 = 0.5;
 /// Temporal scaling of a segment DMP started at `local` (its frame): a longer way than the
 /// demos' takes proportionally longer (at most 3x), so the speeds (and the swing of a carried
 /// cube) stay those of the demos.
+/// A segment's start state in its frame: `pose` in `frame`, the heading taken as the 2 pi
+/// representative nearest the demos' start heading.
+fn local_start(dmp: &Dmp, pose: [f64; 3], frame: [f64; 3]) -> [f64; 3] {
+    let mut local = pose_to_frame(pose, frame);
+    local[2] = nearest_equivalent_angle(wrap_angle(local[2]), dmp.default_start()[2]);
+    local
+}
+
 fn length_scale(dmp: &Dmp, local: [f64; 3]) -> f64 {
     let (d0, g) = (dmp.default_start(), dmp.default_goal());
     let demo_len = (d0[0] - g[0]).hypot(d0[1] - g[1]);
@@ -815,8 +818,7 @@ impl BaseController {
         } else {
             learned
         };
-        let mut local = pose_to_frame(pose, frame);
-        local[2] = nearest_equivalent_angle(wrap_angle(local[2]), dmp.default_start()[2]);
+        let local = local_start(dmp, pose, frame);
         let (s, c) = frame[2].sin_cos();
         let lv = [c * vel[0] + s * vel[1], -s * vel[0] + c * vel[1], vel[2]];
         let scale = length_scale(dmp, local) * self.budget_factor;
@@ -838,14 +840,7 @@ impl BaseController {
                 .tables
                 .iter()
                 .filter(|t| !(last && t.name == self.target_table))
-                .map(|t| {
-                    [
-                        t.x - t.length / 2.0,
-                        t.y - t.width / 2.0,
-                        t.x + t.length / 2.0,
-                        t.y + t.width / 2.0,
-                    ]
-                })
+                .map(|t| t.footprint())
                 .collect();
             r.add_coupling(TableAvoidance {
                 frame,
@@ -921,7 +916,7 @@ impl BaseController {
             let blocked = rollout.is_some_and(|path| self.passes_a_table(&path, from, to, last));
             if blocked {
                 let clearance = self.cfg.table_clearance.max(self.cfg.via_clearance);
-                let points = via_points(&self.draw, from, to, clearance, 0.0, &[]);
+                let points = via_points(&self.draw, from, to, clearance, 0.0);
                 if !points.is_empty() {
                     for (j, p) in points.iter().enumerate() {
                         let next = points.get(j + 1).copied().unwrap_or(to);
@@ -949,8 +944,7 @@ impl BaseController {
     /// every 0.1 s (`None` if the DMP refuses the start).
     fn leg_rollout(&self, from: [f64; 3], frame: [f64; 3], seg: usize) -> Option<Vec<[f64; 2]>> {
         let dmp = &self.model.segments[seg].dmp;
-        let mut local = pose_to_frame(from, frame);
-        local[2] = nearest_equivalent_angle(wrap_angle(local[2]), dmp.default_start()[2]);
+        let local = local_start(dmp, from, frame);
         let spec = RolloutSpec::new()
             .with_start(local.to_vec())
             .with_duration(dmp.default_duration() * length_scale(dmp, local))
@@ -976,17 +970,12 @@ impl BaseController {
             .iter()
             .filter(|t| !(last && t.name == self.target_table))
             .any(|t| {
-                let dist = |p: [f64; 2]| {
-                    let cx = p[0].clamp(t.x - t.length / 2.0, t.x + t.length / 2.0);
-                    let cy = p[1].clamp(t.y - t.width / 2.0, t.y + t.width / 2.0);
-                    (p[0] - cx).hypot(p[1] - cy)
-                };
                 let limit = self
                     .cfg
                     .via_clearance
-                    .min(dist(from) - 0.01)
-                    .min(dist(to) - 0.01);
-                path.iter().any(|p| dist(*p) < limit)
+                    .min(t.distance_to(from) - 0.01)
+                    .min(t.distance_to(to) - 0.01);
+                path.iter().any(|p| t.distance_to(*p) < limit)
             })
     }
 

@@ -190,6 +190,17 @@ impl Default for ControllersConfig {
 }
 
 impl ControllersConfig {
+    /// The grip force of a controller: `grip_force` if set, else the demos' (`learned`, or
+    /// `default_grip_force` when they carry none) times `grip_margin`, at most
+    /// [`MAX_GRIP_FORCE`].
+    pub fn grip_force_from(&self, learned: impl FnOnce() -> Option<f64>) -> f64 {
+        match self.grip_force {
+            Some(f) => f,
+            None => (learned().unwrap_or(self.default_grip_force) * self.grip_margin)
+                .min(MAX_GRIP_FORCE),
+        }
+    }
+
     /// Checks the feature lists' lengths and that numbers are finite and positive.
     pub fn validate(&self) -> Result<()> {
         let bad = |problem: String| ControllersError::BadFragment {
