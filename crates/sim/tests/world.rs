@@ -460,13 +460,6 @@ fn regression_palm_quaternion_flip_threw_the_held_cube() {
     assert!(cube.held(), "cube lost during the turn: {cube:?}");
 }
 
-/// Distance from (x, y) to a table's footprint.
-fn table_distance(t: &TableDraw, x: f64, y: f64) -> f64 {
-    let cx = x.clamp(t.x - t.length / 2.0, t.x + t.length / 2.0);
-    let cy = y.clamp(t.y - t.width / 2.0, t.y + t.width / 2.0);
-    (x - cx).hypot(y - cy)
-}
-
 #[test]
 fn regression_learned_transport_cut_table_a_in_the_heldout_layout() {
     // The held-out layout's doorway lies across TableA's line: from TableA's work pose the
@@ -476,7 +469,7 @@ fn regression_learned_transport_cut_table_a_in_the_heldout_layout() {
     let t = d.table("TableA").unwrap();
     let from = [t.x - t.length / 2.0 - 0.34, t.y];
     let wp = door_route(&d, from, [6.0, 0.0])[0];
-    let stand = table_distance(t, from[0], from[1]);
+    let stand = t.distance_to(from);
     let via = via_points(&d, from, wp, 0.55, 0.3);
     assert!(
         !via.is_empty(),
@@ -491,7 +484,7 @@ fn regression_learned_transport_cut_table_a_in_the_heldout_layout() {
                 prev[1] + a * (p[1] - prev[1]),
             );
             assert!(
-                table_distance(t, x, y) >= stand - 1e-2,
+                t.distance_to([x, y]) >= stand - 1e-2,
                 "the way out cuts closer to TableA than the robot stood, at ({x}, {y}): {via:?}"
             );
         }
