@@ -6,6 +6,7 @@
 //! only then are the files written, each through a temp file and a rename, so an error never
 //! leaves a half-written file behind.
 
+mod completion;
 mod doc;
 mod sections;
 

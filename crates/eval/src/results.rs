@@ -127,6 +127,10 @@ pub struct Results {
     /// Beyond the paper: held-out scenes (scenario files never used to learn or tune).
     #[serde(default)]
     pub heldout_scenes: Vec<SceneRow>,
+    /// Beyond the paper: task completion of the learned controllers alone (no detector stops
+    /// an execution), per scene and task, with the first physical failure of each failed one.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub completion: Vec<CompletionRow>,
     /// Beyond the paper: plans whose thresholds were set conformally at a false-alarm rate
     /// alpha (`--alpha`), with each detector's calibration on the held-out demos; their
     /// executions are Table 1 rows of the same approach name.
@@ -160,6 +164,7 @@ impl Results {
             monitoring: Vec::new(),
             ablation: Vec::new(),
             heldout_scenes: Vec::new(),
+            completion: Vec::new(),
             alpha: Vec::new(),
             figure3: Vec::new(),
             errors: Vec::new(),
@@ -531,6 +536,41 @@ pub struct SceneRow {
     pub approach: String,
     /// The counts.
     pub row: TableRow,
+}
+
+/// Task completion of a plan's learned controllers in one scene (beyond the paper): its
+/// executions run with every check judged a success, so none stops before the task's end.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CompletionRow {
+    /// The scene's name (the scenario's `name`).
+    pub scene: String,
+    /// Its scenario file, as given.
+    pub file: String,
+    /// The task executed.
+    pub task: String,
+    /// The request type for the paper's scenes (SeR, VeR); `None` for a held-out scene (never
+    /// used to learn a model).
+    pub request: Option<RequestType>,
+    /// The executions' base seed.
+    pub seed: u64,
+    /// Executions run.
+    pub executions: u64,
+    /// Executions whose task truly completed.
+    pub completed: u64,
+    /// The first truly failed action of each failed execution, counted by action and the
+    /// supervisor's reason (most frequent first).
+    pub first_failures: Vec<FirstFailure>,
+}
+
+/// How many executions' first true failure was `action` failing for `reason`.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FirstFailure {
+    /// The action's name in the task (e.g. `pick`, `move_2`).
+    pub action: String,
+    /// The supervisor's failure reason (e.g. `slipped`, `off_target`, `collision`).
+    pub reason: String,
+    /// Executions.
+    pub executions: u64,
 }
 
 /// A plan learned with conformal thresholds at `alpha` (beyond the paper): what each detector's

@@ -40,10 +40,19 @@ impl AssetPaths {
             ser: root.join("assets/scenarios/ser.toml"),
             ver: root.join("assets/scenarios/ver.toml"),
             random: root.join("assets/scenarios/random.toml"),
-            heldout: ["layout", "sizes", "noise"]
-                .iter()
-                .map(|n| root.join(format!("assets/scenarios/heldout/{n}.toml")))
-                .collect(),
+            heldout: [
+                "layout",
+                "layout_south_door",
+                "layout_north_door",
+                "layout_wide_room",
+                "layout_long_room",
+                "layout_corner_door",
+                "sizes",
+                "noise",
+            ]
+            .iter()
+            .map(|n| root.join(format!("assets/scenarios/heldout/{n}.toml")))
+            .collect(),
             task: root.join("assets/tasks/pick_place.toml"),
             task8: root.join("assets/tasks/two_cubes.toml"),
             robot: root.join(planguard_sim::DEFAULT_ROBOT),

@@ -5,16 +5,17 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use planguard_eval::{
-    write_report, AblationRow, ActionSegment, AlphaRow, ConvergenceCurve, ErrorCount, MapFigure,
-    MonitoringRow, NamedSeed, ProbabilityTrace, Provenance, RecoveryRow, ReportFiles, RequestType,
-    Results, SceneRow, SegmentationTrace, StageTiming, Table1Row, Table2Row, Table3Row, TableRow,
+    write_report, AblationRow, ActionSegment, AlphaRow, CompletionRow, ConvergenceCurve,
+    ErrorCount, FirstFailure, MapFigure, MonitoringRow, NamedSeed, ProbabilityTrace, Provenance,
+    RecoveryRow, ReportFiles, RequestType, Results, SceneRow, SegmentationTrace, StageTiming,
+    Table1Row, Table2Row, Table3Row, TableRow,
 };
 use planguard_nn::{self as nn, Functional as _};
 use planguard_plan::bundle::FailureAwarePlan;
 use planguard_plan::collect::{collect, CollectConfig};
 use planguard_plan::executor::{
-    execute, ActionChecker, Controllers, DetectorSet, ExecuteOptions, ExecutionTrace,
-    IntervalChecker, Monitor, MonitoringStats, Recovery,
+    execute, ActionChecker, AlwaysSuccess, Controllers, DetectorSet, ExecuteOptions,
+    ExecutionTrace, IntervalChecker, Monitor, MonitoringStats, Recovery,
 };
 use planguard_plan::learn::{
     align_to_task, demo_groups, episode_fragments, episode_labels, episode_sequence,
@@ -55,6 +56,9 @@ pub struct RowResult {
     /// Remarks for the report's notes (e.g. why a row has no success map).
     #[serde(default)]
     pub notes: Vec<String>,
+    /// The first true failure of each execution that did not complete the task, counted.
+    #[serde(default)]
+    pub first_failures: Vec<FirstFailure>,
 }
 
 /// Executions drawn per failure reason in a row's maps.
@@ -175,6 +179,7 @@ impl Ctx<'_> {
             probability,
             maps,
             notes,
+            first_failures: first_failures(&rep.traces),
         };
         cache::store(&path, &key, &r)?;
         self.notes.extend(r.notes.iter().cloned());
@@ -282,6 +287,80 @@ fn typical_executions(
         }
     }
     (out, note)
+}
+
+/// Task completion of the learned controllers alone (issue 13): each scene's executions with
+/// every check judged a success, so none stops before the task's end, on the seeds of the
+/// scene's detection rows.
+#[allow(clippy::type_complexity)]
+fn completion_rows<'s>(
+    cx: &mut Ctx<'_>,
+    results: &mut Results,
+    window_len: usize,
+    scenes: impl Iterator<
+        Item = (
+            Option<RequestType>,
+            &'s (PathBuf, Scenario),
+            &'s Task,
+            &'s Controllers,
+            u64,
+        ),
+    >,
+    base_opts: &ExecuteOptions,
+) -> Result<()> {
+    let always = AlwaysSuccess { window_len };
+    for (request, scenario, task, controllers, seed) in scenes {
+        let name = &scenario.1.name;
+        let r = cx.row(
+            &format!("completion-{name}-{}", task.name),
+            scenario,
+            task,
+            controllers,
+            &always,
+            base_opts.clone().seed(seed),
+            &format!("Completion {name} {}", task.name),
+            false,
+        )?;
+        results.completion.push(CompletionRow {
+            scene: name.clone(),
+            file: scenario.0.display().to_string(),
+            task: task.name.clone(),
+            request,
+            seed,
+            executions: r.row.executions,
+            completed: r.task_completed,
+            first_failures: r.first_failures,
+        });
+    }
+    Ok(())
+}
+
+/// The first truly failed action of each execution that did not complete its task, counted by
+/// action and reason, most frequent first (ties by action, then reason). An execution that
+/// failed no check (its physics became invalid, or it stopped early) counts under `(end)`.
+fn first_failures(traces: &[ExecutionTrace]) -> Vec<FirstFailure> {
+    let mut n: BTreeMap<(String, String), u64> = BTreeMap::new();
+    for t in traces.iter().filter(|t| !t.task_completed) {
+        let key = match t.checks.iter().find(|c| !c.truth_success) {
+            Some(c) => (
+                c.action.clone(),
+                c.truth_reason.clone().unwrap_or_else(|| "unknown".into()),
+            ),
+            None if t.invalid.is_some() => ("(end)".into(), "invalid_physics".into()),
+            None => ("(end)".into(), "not_completed".into()),
+        };
+        *n.entry(key).or_default() += 1;
+    }
+    let mut out: Vec<FirstFailure> = n
+        .into_iter()
+        .map(|((action, reason), executions)| FirstFailure {
+            action,
+            reason,
+            executions,
+        })
+        .collect();
+    out.sort_by_key(|f| std::cmp::Reverse(f.executions));
+    out
 }
 
 fn row_summary(r: &TableRow) -> String {
@@ -997,6 +1076,29 @@ fn run(
             });
         }
     }
+    completion_rows(
+        &mut cx,
+        &mut results,
+        main_plan.detectors().window_len(),
+        [
+            (Some(RequestType::SeR), &ser, &task, &controllers, seeds.ser),
+            (Some(RequestType::VeR), &ver, &task, &controllers, seeds.ver),
+            (
+                Some(RequestType::SeR),
+                &ser,
+                &task8,
+                plan8.controllers(),
+                seeds.task8,
+            ),
+        ]
+        .into_iter()
+        .chain(
+            heldout
+                .iter()
+                .map(|s| (None, s, &task, &controllers, seeds.heldout)),
+        ),
+        &base_opts,
+    )?;
     // Both the paper's detectors and Ours+ (when run): recovery can only follow a failure the
     // detectors see, and SeR's slips are seen mostly by Ours+.
     if let Some(n) = cfg.recovery_retries {

@@ -19,6 +19,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let ser = Scenario::load("assets/scenarios/ser.toml")?;
     let sc = Scenario::load(format!("assets/scenarios/{scen}.toml"))?;
     let task = Task::load_for("assets/tasks/pick_place.toml", &ser)?;
+    let run_task = match std::env::var("PG_TASK") {
+        Ok(t) => Task::load_for(t, &ser)?,
+        Err(_) => task.clone(),
+    };
     let cfg = EpisodeConfig::default();
     let dt = cfg.world.control_dt();
     let mut records = Vec::new();
@@ -69,7 +73,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     }
     let mut f = LearnedFactory::new(learned, model.clone(), dt);
-    let r = run_episode(&model, &sc, &task, seed, &cfg, &mut f, None)?;
+    let r = run_episode(&model, &sc, &run_task, seed, &cfg, &mut f, None)?;
     let li = r.feature_names.iter().position(|n| n == "loc_x").unwrap();
     for a in &r.actions {
         let tb = r.truth_base[a.end_step.saturating_sub(1).min(r.truth_base.len() - 1)];
@@ -98,6 +102,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 );
             }
         }
+        let se = &r.states[a.end_step.saturating_sub(1).min(r.states.len() - 1)];
+        println!(
+            "   localisation at the end ({:.3},{:.3},{:.3})",
+            se[li],
+            se[li + 1],
+            se[li + 2]
+        );
         if std::env::var_os("PG_QUIET").is_some() {
             continue;
         }

@@ -32,6 +32,7 @@ mod error;
 mod fragments;
 pub(crate) use fragments::recorded_draw;
 mod model;
+mod reapproach;
 
 pub use arm::{ArmController, ArmModel, ArmPhase, ObjectKind, RelativePose};
 pub use base::{BaseController, BaseModel, BaseProgress, BaseSegment, SegmentFrame};

@@ -138,8 +138,9 @@ fn learned_structure_follows_the_demos() {
             assert_eq!(b.reverse_segments.len(), 4);
             assert!(b.gripper_closed);
             assert!(
-                (b.grip_force - 10.0).abs() < 1e-9,
-                "commanded force of the demos"
+                (b.grip_force - 20.0).abs() < 1e-9,
+                "the demos' commanded 10 N times the default grip margin 2: {}",
+                b.grip_force
             );
         }
         _ => panic!("transport is a base action"),
@@ -424,15 +425,18 @@ fn grip_margin_scales_the_learned_grip_force_up_to_the_fingers_limit() {
         LearnedController::Arm(a) => a.grip_force,
         LearnedController::Base(b) => b.grip_force,
     };
-    for (margin, label) in [(2.0, "pick"), (2.0, "transport"), (10.0, "pick")] {
+    let fit = |label: &str, margin: f64| {
         let cfg = ControllersConfig {
             grip_margin: margin,
             ..ControllersConfig::default()
         };
         let mut frags = FragmentSet::new();
         frags.insert(label.into(), fx.frags[label].clone());
-        let firm = LearnedControllers::fit(&frags, &fx.model, &cfg).expect("fit");
-        let demos = force(&fx.learned, label);
+        LearnedControllers::fit(&frags, &fx.model, &cfg).expect("fit")
+    };
+    for (margin, label) in [(2.0, "pick"), (2.0, "transport"), (10.0, "pick")] {
+        let firm = fit(label, margin);
+        let demos = force(&fit(label, 1.0), label);
         let want = (demos * margin).min(MAX_GRIP_FORCE);
         assert!(
             (force(&firm, label) - want).abs() < 1e-9,

@@ -46,9 +46,9 @@ pub use scenario::{
 };
 pub use sensors::{Feature, FeatureLayout, Observation, ARM_NAMES};
 pub use skills::{
-    door_route, offset_goal, plan_path, unreachable_target, via_points, ActionController,
-    ActionTargets, ControlOutput, ScriptedController, SkillParams, GOAL_FEATURES,
-    GOAL_FEATURE_SCALE,
+    base_obstacles, door_route, offset_goal, plan_path, unreachable_target, via_points,
+    ActionController, ActionTargets, BaseObstacle, ControlOutput, ScriptedController, SkillParams,
+    GOAL_FEATURES, GOAL_FEATURE_SCALE,
 };
 pub use supervisor::{ActionMonitor, FailureReason, Tolerances, Verdict};
 pub use task::{ActionKind, ActionSpec, Task};

@@ -352,11 +352,16 @@ impl TableDraw {
 
     /// Distance in the plane from `p` to the footprint (0 over the table).
     pub fn distance_to(&self, p: [f64; 2]) -> f64 {
-        let r = self.footprint();
-        let dx = (r[0] - p[0]).max(p[0] - r[2]).max(0.0);
-        let dy = (r[1] - p[1]).max(p[1] - r[3]).max(0.0);
-        dx.hypot(dy)
+        rect_distance(&self.footprint(), p)
     }
+}
+
+/// Distance in the plane from `p` to the rectangle `r` = `[x_min, y_min, x_max, y_max]`
+/// (0 inside it).
+pub(crate) fn rect_distance(r: &[f64; 4], p: [f64; 2]) -> f64 {
+    let dx = (r[0] - p[0]).max(p[0] - r[2]).max(0.0);
+    let dy = (r[1] - p[1]).max(p[1] - r[3]).max(0.0);
+    dx.hypot(dy)
 }
 
 /// A concrete cube of one episode.

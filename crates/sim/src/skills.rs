@@ -951,19 +951,21 @@ fn shortest_visible_path(
 }
 
 /// Via-points (not `from` or `to`) of the shortest way from `from` to `to`, two points on the
-/// same side of the room wall, that keeps `clearance` from every table footprint: a visibility
-/// graph over the corners of the inflated footprints, with corners only on that side of the
-/// wall. Empty when the straight line keeps `trigger` (at most
-/// `clearance`) from every footprint, or when no such way exists (the caller then goes
-/// straight). Why two distances: a leg that passes a table closer than `clearance` but
+/// same side of the room wall, that keeps `clearance` from every table and piece of wall
+/// ([`base_obstacles`]): a visibility graph over the corners of the inflated footprints, with
+/// corners only on that side of the wall. Empty when the straight line keeps `trigger` (at
+/// most `clearance`) from every footprint, or when no such way exists (the caller then goes
+/// straight). Why two distances: a leg that passes an obstacle closer than `clearance` but
 /// not closer than `trigger` is left to the caller's obstacle avoidance; one that would hit it
 /// is split with room to spare.
 ///
-/// Unlike [`plan_path`], which ignores a table an endpoint stands beside, a table that `from`
-/// or `to` is closer to than `clearance` (a work pose) is kept at that smaller distance: the
-/// way out may not cut closer to the table than the robot already stands. Why: a learned base
-/// motion replays its demos' shape from start to goal; in a layout where a table stands
-/// between them, the shape cut the corner of the table the robot was leaving.
+/// Unlike [`plan_path`], which ignores an obstacle an endpoint stands beside, an obstacle that
+/// `from` or `to` is closer to than `clearance` (a work pose beside a table, a doorway
+/// waypoint beside the door's jambs) is kept at that smaller distance: the way out may not cut
+/// closer to it than the robot already stands. Why: a learned base motion replays its demos'
+/// shape from start to goal; in a layout where a table stands between them, the shape cut the
+/// corner of the table the robot was leaving, and where the doorway is in another wall, the
+/// corner of the room.
 pub fn via_points(
     draw: &EpisodeDraw,
     from: [f64; 2],
@@ -971,14 +973,15 @@ pub fn via_points(
     clearance: f64,
     trigger: f64,
 ) -> Vec<[f64; 2]> {
+    let obstacles = base_obstacles(draw);
     let inflated = |by: f64| -> Vec<Rect> {
-        draw.tables
+        obstacles
             .iter()
-            .map(|t| {
-                let f = t.footprint();
+            .map(|o| {
+                let f = o.footprint;
                 let keep = by
-                    .min(t.distance_to(from) - 1e-3)
-                    .min(t.distance_to(to) - 1e-3)
+                    .min(o.distance_to(from) - 1e-3)
+                    .min(o.distance_to(to) - 1e-3)
                     .max(0.0);
                 [f[0] - keep, f[1] - keep, f[2] + keep, f[3] + keep]
             })
@@ -997,6 +1000,42 @@ pub fn via_points(
     shortest_visible_path(&nodes, visible)
         .map(|p| p[1..p.len() - 1].to_vec())
         .unwrap_or_default()
+}
+
+/// Something on the floor a base route keeps clear of: a table or a piece of the room's wall.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BaseObstacle {
+    /// The table's name, or the wall's (`wall_x_min`, `wall_y_min_a`, ...; as a collision
+    /// with it is reported).
+    pub name: String,
+    /// Whether it is a piece of wall (not a table).
+    pub wall: bool,
+    /// The footprint on the floor, `[x_min, y_min, x_max, y_max]`.
+    pub footprint: [f64; 4],
+}
+
+impl BaseObstacle {
+    /// Distance in the plane from `p` to the footprint (0 over it).
+    pub fn distance_to(&self, p: [f64; 2]) -> f64 {
+        crate::scenario::rect_distance(&self.footprint, p)
+    }
+}
+
+/// The tables, then the walls, of the map: what [`via_points`] goes round.
+pub fn base_obstacles(draw: &EpisodeDraw) -> Vec<BaseObstacle> {
+    let tables = draw.tables.iter().map(|t| BaseObstacle {
+        name: t.name.clone(),
+        wall: false,
+        footprint: t.footprint(),
+    });
+    let walls = crate::world::walls(draw)
+        .into_iter()
+        .map(|(name, lo, hi)| BaseObstacle {
+            name,
+            wall: true,
+            footprint: [lo[0], lo[1], hi[0], hi[1]],
+        });
+    tables.chain(walls).collect()
 }
 
 /// Height of gripper_link above the cube centre for a grasp: the palm's front face (distance

@@ -28,7 +28,7 @@ fn pct(x: f64) -> String {
     format!("{:.1}%", x * 100.0)
 }
 
-fn opt_pct(x: Option<f64>) -> String {
+pub(super) fn opt_pct(x: Option<f64>) -> String {
     x.map(pct).unwrap_or_else(|| "n/a".into())
 }
 
@@ -310,7 +310,7 @@ fn not_run_row(lead: Vec<String>) -> Row {
     }
 }
 
-fn quick(r: &Results, blocks: &mut Vec<Block>) {
+pub(super) fn quick(r: &Results, blocks: &mut Vec<Block>) {
     if r.quick {
         blocks.push(Block::Banner(QUICK_TABLE_BANNER.into()));
     }
@@ -816,6 +816,7 @@ fn beyond(r: &Results, b: &mut Vec<Block>) {
         }
     }
     heldout_scenes(r, b);
+    super::completion::section(r, b);
     alpha_rows(r, b);
     b.push(Block::Heading(3, "Feature-group ablation".into()));
     if r.ablation.is_empty() {

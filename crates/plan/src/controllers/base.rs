@@ -4,15 +4,27 @@
 use super::error::{ControllersError, Result};
 use super::fragments::ActionFragment;
 use super::model::{checked_columns, fit_dmp, ControllersConfig};
+use super::reapproach::Reapproach;
 use planguard_dmp::{
     nearest_equivalent_angle, pose_from_frame, pose_to_frame, unwrap_angles, velocity_from_frame,
     wrap_angle, Dmp, DmpConfig, DmpRunner, RolloutSpec, Trajectory, UnicycleTracker,
 };
 use planguard_sim::{
-    door_route, via_points, ActionController, ActionTargets, ControlOutput, EpisodeDraw,
-    GripperCommand, Observation, Pose2, RobotCommand,
+    base_obstacles, door_route, via_points, ActionController, ActionTargets, ControlOutput,
+    EpisodeDraw, GripperCommand, Observation, Pose2, RobotCommand,
 };
 use serde::{Deserialize, Serialize};
+
+/// Re-approaches an action makes at most (see [`Reapproach`]).
+const MAX_REAPPROACHES: usize = 2;
+
+/// Seconds at rest on the goal, after the learned motion's end, before a sideways error left
+/// there starts a re-approach (the at-rest tracking first finishes the heading).
+const REAPPROACH_AFTER_S: f64 = 0.5;
+
+/// Largest heading error (rad) a re-approach starts from: it backs up along the goal's
+/// heading, so the at-rest tracking first turns the base to it.
+const REAPPROACH_MAX_YAW: f64 = 0.03;
 
 /// The frame a route segment's DMP is expressed in.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -724,6 +736,11 @@ pub struct BaseController {
     target_table: String,
     settle: usize,
     after_end: f64,
+    /// The re-approach under way, and how many this action has made (see [`Reapproach`]).
+    reapproach: Option<Reapproach>,
+    reapproaches: usize,
+    /// Seconds since the action started.
+    elapsed: f64,
     base_done: bool,
     hold: (f64, [f64; 7]),
     failed: bool,
@@ -763,6 +780,9 @@ impl BaseController {
             target_table: String::new(),
             settle: 0,
             after_end: 0.0,
+            reapproach: None,
+            reapproaches: 0,
+            elapsed: 0.0,
             base_done: false,
             hold: (0.0, [0.0; 7]),
             failed: false,
@@ -879,6 +899,57 @@ impl BaseController {
         f
     }
 
+    /// Sets up a re-approach from `pose`, `sideways` beside the goal, if it ends within the
+    /// action's own time plan: the route's `time_budget` plus the `settle_timeout` after it
+    /// (when a budget is set), with a second to settle. It backs up 8 times the sideways
+    /// error (a 7 degree way in), at least 0.15 m and at most `reapproach_distance`. Why the
+    /// deadline: a transport that took most of the action's time ran out of it instead of
+    /// ending a little off target (42 of 50 SeR transports stalled without it); why the short
+    /// way back: the eight-step task's `move_2`, which ends near its budget, can still afford
+    /// one.
+    fn reapproach_fits(&mut self, pose: [f64; 3], sideways: f64) -> bool {
+        let goal = [self.goal.x, self.goal.y, self.goal.yaw];
+        let back = (8.0 * sideways).clamp(0.15, self.cfg.reapproach_distance.max(0.15));
+        let r = Reapproach::new(pose, goal, back);
+        let deadline = self.cfg.time_budget + self.cfg.settle_timeout;
+        if self.cfg.time_budget > 0.0 && self.elapsed + r.duration() + REAPPROACH_AFTER_S > deadline
+        {
+            return false;
+        }
+        self.reapproach = Some(r);
+        true
+    }
+
+    /// The base command (clamped to the speed limits) that follows `reference` (pose and
+    /// velocity in the map) from `pose`: point tracking, ahead of the axle or behind it while
+    /// the reference backs up, or the Kanayama law at rest on the goal (or throughout, with
+    /// `lookahead` 0). Records the reference for [`BaseController::progress`].
+    fn track(
+        &mut self,
+        reference: [f64; 3],
+        velocity: [f64; 3],
+        pose: [f64; 3],
+        at_rest: bool,
+    ) -> (f64, f64) {
+        self.reverse = reversing(reference, velocity, self.reverse);
+        self.last_ref = (reference, velocity);
+        let (v, w) = if self.cfg.lookahead > 0.0 && !at_rest {
+            let l = if self.reverse {
+                -self.cfg.lookahead
+            } else {
+                self.cfg.lookahead
+            };
+            point_tracking(reference, velocity, pose, l, self.cfg.point_gain)
+        } else {
+            let c = self.tracker.command(reference, velocity, pose);
+            (c.linear, c.angular)
+        };
+        (
+            v.clamp(-self.cfg.max_linear, self.cfg.max_linear),
+            w.clamp(-self.cfg.max_angular, self.cfg.max_angular),
+        )
+    }
+
     /// Splits the legs of the route whose learned motion, rolled out from where the leg starts,
     /// comes closer than `via_clearance` to a table (closer than the robot stands at either end
     /// of the leg, for a table it stands beside) and whose straight line crosses a table, at
@@ -913,19 +984,22 @@ impl BaseController {
             let rollout = to_waypoint
                 .then(|| self.leg_rollout(here, frame, seg))
                 .flatten();
-            let blocked = rollout.is_some_and(|path| self.passes_a_table(&path, from, to, last));
-            if blocked {
+            let passed = rollout.and_then(|path| self.passed_obstacle(&path, from, to, last));
+            if let Some(wall) = passed {
+                // A table the shape passes is gone round when the straight line crosses it
+                // (splitting every leg that passes one close cost SeR completions); a wall it
+                // runs into, whenever the straight line comes within the clearance, and
+                // otherwise the leg is driven straight.
                 let clearance = self.cfg.table_clearance.max(self.cfg.via_clearance);
-                let points = via_points(&self.draw, from, to, clearance, 0.0);
-                if !points.is_empty() {
-                    for (j, p) in points.iter().enumerate() {
-                        let next = points.get(j + 1).copied().unwrap_or(to);
-                        frames.push(waypoint_frame(*p, next));
-                        segs.push(seg);
-                        via.push(true);
-                    }
-                    split = true;
+                let trigger = if wall { clearance } else { 0.0 };
+                let points = via_points(&self.draw, from, to, clearance, trigger);
+                for (j, p) in points.iter().enumerate() {
+                    let next = points.get(j + 1).copied().unwrap_or(to);
+                    frames.push(waypoint_frame(*p, next));
+                    segs.push(seg);
+                    via.push(true);
                 }
+                split = wall || !points.is_empty();
             }
             frames.push(frame);
             segs.push(seg);
@@ -961,22 +1035,31 @@ impl BaseController {
         )
     }
 
-    /// Whether `path` (a leg from `from` to `to`) passes a table closer than `via_clearance`,
-    /// or closer than either end of the leg stands to it. The target table is left out of the
-    /// last leg (its work pose is beside it).
-    fn passes_a_table(&self, path: &[[f64; 2]], from: [f64; 2], to: [f64; 2], last: bool) -> bool {
-        self.draw
-            .tables
+    /// Whether `path` (a leg from `from` to `to`) passes a table or a piece of wall closer than
+    /// `via_clearance`, or closer than either end of the leg stands to it: `Some(true)` if it
+    /// passes a wall, `Some(false)` if tables only, `None` if neither. The target table is left
+    /// out of the last leg (its work pose is beside it).
+    fn passed_obstacle(
+        &self,
+        path: &[[f64; 2]],
+        from: [f64; 2],
+        to: [f64; 2],
+        last: bool,
+    ) -> Option<bool> {
+        let passed: Vec<bool> = base_obstacles(&self.draw)
             .iter()
-            .filter(|t| !(last && t.name == self.target_table))
-            .any(|t| {
+            .filter(|o| !(last && o.name == self.target_table))
+            .filter(|o| {
                 let limit = self
                     .cfg
                     .via_clearance
-                    .min(t.distance_to(from) - 0.01)
-                    .min(t.distance_to(to) - 0.01);
-                path.iter().any(|p| t.distance_to(*p) < limit)
+                    .min(o.distance_to(from) - 0.01)
+                    .min(o.distance_to(to) - 0.01);
+                path.iter().any(|p| o.distance_to(*p) < limit)
             })
+            .map(|o| o.wall)
+            .collect();
+        (!passed.is_empty()).then(|| passed.contains(&true))
     }
 
     fn try_start(&mut self, obs: &Observation, t: &ActionTargets) -> Result<()> {
@@ -1048,6 +1131,9 @@ impl ActionController for BaseController {
         self.hold = (obs.torso, obs.q);
         self.settle = 0;
         self.after_end = 0.0;
+        self.reapproach = None;
+        self.reapproaches = 0;
+        self.elapsed = 0.0;
         self.base_done = false;
         self.reverse = false;
         self.failed = self.try_start(obs, targets).is_err();
@@ -1069,6 +1155,7 @@ impl ActionController for BaseController {
             };
         }
         let pose = self.filter(obs);
+        self.elapsed += self.dt;
         let mut arm_done = true;
         if let Some(arm) = self.arm.as_mut() {
             if let Ok(s) = arm.step(self.dt) {
@@ -1077,6 +1164,24 @@ impl ActionController for BaseController {
                 self.hold = (cmd.torso, cmd.arm);
             }
             arm_done = arm.state().t >= arm.duration();
+        }
+        if let Some(r) = self.reapproach.as_mut() {
+            match r.step(self.dt) {
+                Some((reference, velocity)) => {
+                    let (v, w) = self.track(reference, velocity, pose, false);
+                    cmd.base_v = v;
+                    cmd.base_omega = w;
+                    return ControlOutput {
+                        command: cmd,
+                        done: false,
+                    };
+                }
+                None => {
+                    self.reapproach = None;
+                    self.after_end = 0.0;
+                    self.settle = 0;
+                }
+            }
         }
         if !self.base_done {
             let frame = self.frames[self.seg];
@@ -1112,21 +1217,9 @@ impl ActionController for BaseController {
                 }
             };
             let at_rest = last && t >= tau;
-            self.reverse = reversing(reference, velocity, self.reverse);
-            self.last_ref = (reference, velocity);
-            let (v, w) = if self.cfg.lookahead > 0.0 && !at_rest {
-                let l = if self.reverse {
-                    -self.cfg.lookahead
-                } else {
-                    self.cfg.lookahead
-                };
-                point_tracking(reference, velocity, pose, l, self.cfg.point_gain)
-            } else {
-                let c = self.tracker.command(reference, velocity, pose);
-                (c.linear, c.angular)
-            };
-            cmd.base_v = v.clamp(-self.cfg.max_linear, self.cfg.max_linear);
-            cmd.base_omega = w.clamp(-self.cfg.max_angular, self.cfg.max_angular);
+            let (v, w) = self.track(reference, velocity, pose, at_rest);
+            cmd.base_v = v;
+            cmd.base_omega = w;
             if t >= tau {
                 if self.seg + 1 < self.frames.len() {
                     if self
@@ -1148,9 +1241,20 @@ impl ActionController for BaseController {
                     } else {
                         self.settle = 0;
                     }
-                    if self.settle >= self.cfg.settle_steps
-                        || self.after_end > self.cfg.settle_timeout
+                    let (s, c) = self.goal.yaw.sin_cos();
+                    let sideways =
+                        (-s * (pose[0] - self.goal.x) + c * (pose[1] - self.goal.y)).abs();
+                    if self.settle >= self.cfg.settle_steps {
+                        self.base_done = true;
+                    } else if self.cfg.reapproach_distance > 0.0
+                        && self.reapproaches < MAX_REAPPROACHES
+                        && self.after_end >= REAPPROACH_AFTER_S
+                        && sideways > self.cfg.arrive_pos
+                        && e < REAPPROACH_MAX_YAW
+                        && self.reapproach_fits(pose, sideways)
                     {
+                        self.reapproaches += 1;
+                    } else if self.after_end > self.cfg.settle_timeout {
                         self.base_done = true;
                     }
                 }

@@ -60,11 +60,13 @@ pub struct ControllersConfig {
     /// `gripper_close_command` is set), or else uses `default_grip_force`.
     pub grip_force: Option<f64>,
     /// Factor on the learned grip force (at most the finger's 60 N; ignored when `grip_force`
-    /// is set). Default 1: grip as the demos did. Why an option: the teleoperated demos grip
-    /// with 20 N of the 60 N the fingers give, and most slips and drops of the learned plan are
-    /// ones a firmer grip avoids (factor 2, 50 executions: SeR 1000 34 -> 42 completed, slips
-    /// 6 -> 1, drops 4 -> 0; VeR 2000 32 -> 40); the paper's tables need those failures to
-    /// detect, so the default keeps the demos' grip (docs/controllers.md).
+    /// is set). Default 2 (a file without the field: 1, as before it existed). Why: the
+    /// teleoperated demos grip with about 20 N of the 60 N the fingers give, and most slips and
+    /// drops of the learned plan were ones a firmer grip avoids (factor 2, 50 executions: SeR
+    /// 1000 34 -> 42 completed, slips 6 -> 1, drops 4 -> 0; VeR 2000 32 -> 40). A slip that a
+    /// better grasp avoids is the controller's failure, not the world's; the plans still fail
+    /// by physics (heavy, slippery cubes slip; moves drift), and those are what the detectors
+    /// are measured on (docs/controllers.md).
     #[serde(default = "one", skip_serializing_if = "is_one")]
     pub grip_margin: f64,
     /// Command column holding the commanded grip force (N), if the fragments carry commands.
@@ -112,6 +114,14 @@ pub struct ControllersConfig {
     /// leaves, the learned transport cut that table's corner (43 collisions in 50 executions).
     #[serde(default)]
     pub via_clearance: f64,
+    /// Distance (m) the base backs up along the goal's heading, when the learned motion has
+    /// ended more than `arrive_pos` beside the goal, before driving in again on the straight
+    /// line to it (at most twice per action; 0 = never; files without this field never do, as
+    /// before it existed). Why: a base at rest cannot move sideways, and the learned move
+    /// ended 2-3 cm beside TableA's work pose, off target, when the table stood 0.3-0.5 m to
+    /// the side of where the demos' had (VeR).
+    #[serde(default)]
+    pub reapproach_distance: f64,
     /// Distance ahead of the base centre of the tracked point while a base DMP runs (m; 0 uses
     /// the Kanayama law throughout). At rest on the goal the Kanayama law finishes the heading.
     pub lookahead: f64,
@@ -163,7 +173,7 @@ impl Default for ControllersConfig {
             approach_distance: 0.4,
             waypoint_max_distance: 0.3,
             grip_force: None,
-            grip_margin: 1.0,
+            grip_margin: 2.0,
             grip_force_command: "cmd_grip_force".into(),
             gripper_close_command: "cmd_gripper_close".into(),
             base_smoothing: 0.3,
@@ -179,6 +189,7 @@ impl Default for ControllersConfig {
             table_damping: 4.0,
             via_clearance: 0.3,
             table_steer: 10.0,
+            reapproach_distance: 0.25,
             lookahead: 0.15,
             point_gain: 2.0,
             max_linear: 0.6,
@@ -248,6 +259,7 @@ impl ControllersConfig {
             ("table_gain", self.table_gain),
             ("table_damping", self.table_damping),
             ("arm_smoothing", self.arm_smoothing),
+            ("reapproach_distance", self.reapproach_distance),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(bad(format!("{what} must be finite and >= 0, got {v}")));
