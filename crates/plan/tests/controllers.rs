@@ -484,3 +484,61 @@ fn regression_learned_transport_hit_table_a_in_the_heldout_layout() {
         "without via-points it hits TableA (the bug)"
     );
 }
+
+/// Runs the task's first actions with `controllers` in `scenario` at each of `seeds`; returns
+/// the records.
+fn learned_episodes(
+    controllers: &LearnedControllers,
+    scenario: &Scenario,
+    task: &Task,
+    seeds: &[u64],
+) -> Vec<EpisodeRecord> {
+    let fx = fixture();
+    let cfg = EpisodeConfig::default();
+    let learned = Arc::new(controllers.clone());
+    seeds
+        .iter()
+        .map(|&seed| {
+            let mut f =
+                LearnedFactory::new(learned.clone(), fx.model.clone(), cfg.world.control_dt());
+            run_episode(&fx.model, scenario, task, seed, &cfg, &mut f, None).expect("episode")
+        })
+        .collect()
+}
+
+#[test]
+fn regression_the_learned_move_ended_beside_a_goal_off_to_the_side() {
+    // A base at rest cannot move sideways: with TableA 0.45 m to the side of where the demos
+    // had it, the learned move ended a few centimetres beside its work pose. The re-approach
+    // (back up, drive in again) removes that.
+    let fx = fixture();
+    let text = std::fs::read_to_string(root().join("assets/scenarios/ser.toml")).expect("read");
+    let marker = "name = \"TableA\"";
+    let at = text.find(marker).expect("TableA") + marker.len();
+    let moved = format!(
+        "{}{}",
+        &text[..at],
+        text[at..].replacen("y = 0.0", "y = -0.45", 1)
+    );
+    let scenario =
+        Scenario::from_toml_str(&moved, Path::new("ser-tablea-moved.toml")).expect("scn");
+    let t = task("name = \"move\"\n[[actions]]\nkind = \"move\"\ntarget = \"TableA\"\n");
+    let sideways = |c: &LearnedControllers| -> f64 {
+        learned_episodes(c, &scenario, &t, &[1, 2, 3])
+            .iter()
+            .map(|r| {
+                let a = &r.actions[0];
+                let b = r.truth_base[a.end_step - 1];
+                let g = a.targets.base_goal;
+                (-g.yaw.sin() * (b[0] - g.x) + g.yaw.cos() * (b[1] - g.y)).abs()
+            })
+            .fold(0.0, f64::max)
+    };
+    let mut without = (*fx.learned).clone();
+    without.config.reapproach_distance = 0.0;
+    let (with, before) = (sideways(&fx.learned), sideways(&without));
+    assert!(
+        with < 0.015 && with < before,
+        "largest sideways error at the goal: {with:.4} m with the re-approach, {before:.4} without"
+    );
+}

@@ -495,6 +495,49 @@ fn regression_learned_transport_cut_table_a_in_the_heldout_layout() {
 }
 
 #[test]
+fn regression_learned_transport_hit_the_walls_in_the_south_door_layout() {
+    // With the doorway in the room's south wall, the way from TableA's work pose to the
+    // outside door waypoint passes the room's south-west corner within centimetres; the
+    // learned transport's shape hit the walls (38 of 50), and via-points went round tables
+    // only. Walls are via-point obstacles too now.
+    let s = Scenario::load(asset("scenarios/heldout/layout_south_door.toml")).unwrap();
+    let d = s.draw(0);
+    let t = d.table("TableA").unwrap();
+    let from = [t.x - t.length / 2.0 - 0.34, t.y];
+    let wp = door_route(&d, from, [6.7, -0.5])[0];
+    let clearance = 0.55;
+    let via = via_points(&d, from, wp, clearance, clearance);
+    assert!(
+        !via.is_empty(),
+        "the straight way passes the corner too close"
+    );
+    let walls: Vec<_> = base_obstacles(&d).into_iter().filter(|o| o.wall).collect();
+    let mut prev = from;
+    for p in via.iter().copied().chain([wp]) {
+        for k in 0..=50 {
+            let a = k as f64 / 50.0;
+            let q = [
+                prev[0] + a * (p[0] - prev[0]),
+                prev[1] + a * (p[1] - prev[1]),
+            ];
+            for w in &walls {
+                // The door jambs beside the waypoint are kept at the distance it stands.
+                let keep = clearance
+                    .min(w.distance_to(wp) - 1e-3)
+                    .min(w.distance_to(from));
+                assert!(
+                    w.distance_to(q) >= keep - 1e-2,
+                    "the way passes {} at {:.3} m at {q:?}: {via:?}",
+                    w.name,
+                    w.distance_to(q)
+                );
+            }
+        }
+        prev = p;
+    }
+}
+
+#[test]
 fn regression_the_camera_followed_the_first_cube_only() {
     // Recovery could not look for the eight-step task's second cube: the head camera's one
     // estimate followed the first cube. Now it follows the cube it is pointed at.
