@@ -29,8 +29,23 @@ pub struct AssetPaths {
     pub task: PathBuf,
     /// The 8-step two-cube task of Table 3.
     pub task8: PathBuf,
+    /// Beyond the paper: a longer task of our own and the scene it runs in (the 12-step
+    /// three-cube task in SeR with a third cube); `None` runs none. Not part of the upstream
+    /// cache key, which the plans and every other row share: it feeds only its own rows, whose
+    /// keys hold its scenario file and task.
+    #[serde(skip_serializing)]
+    pub long_task: Option<LongTask>,
     /// The robot description.
     pub robot: PathBuf,
+}
+
+/// A task file and the scenario it runs in.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LongTask {
+    /// The scenario file.
+    pub scenario: PathBuf,
+    /// The task file.
+    pub task: PathBuf,
 }
 
 impl AssetPaths {
@@ -55,6 +70,10 @@ impl AssetPaths {
             .collect(),
             task: root.join("assets/tasks/pick_place.toml"),
             task8: root.join("assets/tasks/two_cubes.toml"),
+            long_task: Some(LongTask {
+                scenario: root.join("assets/scenarios/three_cubes.toml"),
+                task: root.join("assets/tasks/three_cubes.toml"),
+            }),
             robot: root.join(planguard_sim::DEFAULT_ROBOT),
         }
     }

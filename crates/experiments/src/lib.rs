@@ -25,6 +25,6 @@ mod pipeline;
 
 pub use anomaly::{AnomalyChecker, ANOMALY_ALPHA};
 pub use cache::PIPELINE_REVISION;
-pub use config::{ours_plus_settings, AssetPaths, ReproduceConfig};
+pub use config::{ours_plus_settings, AssetPaths, LongTask, ReproduceConfig};
 pub use error::{ExperimentError, Result};
 pub use pipeline::{rebuild_report, reproduce, RowResult};

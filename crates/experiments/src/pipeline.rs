@@ -29,7 +29,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::anomaly::{self, AnomalyChecker};
 use crate::cache::{self, code_version, PIPELINE_REVISION};
-use crate::config::ReproduceConfig;
+use crate::config::{LongTask, ReproduceConfig};
 use crate::error::{stage, ExperimentError, Result};
 
 /// What one table row measured, as cached in `DIR/rows/<id>.json`.
@@ -331,6 +331,93 @@ fn completion_rows<'s>(
             completed: r.task_completed,
             first_failures: r.first_failures,
         });
+    }
+    Ok(())
+}
+
+/// The longer task's rows: its plan composed from the main plan (`plans[0]`) and saved; the
+/// controllers' completion row; and, with recovery on, per approach (the main plan's detectors
+/// and, when run, Ours+'s `plans[1]`) the executions with the paper's stop-on-failure and with
+/// the retry policy.
+fn long_task_rows(
+    cx: &mut Ctx<'_>,
+    results: &mut Results,
+    long: &LongTask,
+    plans: [Option<&FailureAwarePlan>; 2],
+    main_n: usize,
+    base_opts: &ExecuteOptions,
+    seed: u64,
+) -> Result<()> {
+    let scen = load_scenario(&long.scenario)?;
+    let task = Task::load_for(&long.task, &scen.1)
+        .map_err(stage(format!("loading task {}", long.task.display())))?;
+    let mut composed = Vec::new();
+    for (p, tag) in plans.iter().zip(["ours", "ours-plus"]) {
+        if let Some(p) = p {
+            let plan = p
+                .compose(&task, &format!("plans/{tag}-{main_n}"))
+                .map_err(stage(format!("composing the {} plan", task.name)))?;
+            composed.push((tag, plan));
+        }
+    }
+    let Some((_, main)) = composed.first() else {
+        return Ok(());
+    };
+    let dir = cx
+        .out
+        .join("plans")
+        .join(format!("ours-{main_n}-{}", task.name));
+    main.save(&dir)
+        .map_err(stage(format!("saving {}", dir.display())))?;
+    let controllers = main.controllers();
+    completion_rows(
+        cx,
+        results,
+        main.detectors().window_len(),
+        [(Some(RequestType::SeR), &scen, &task, controllers, seed)].into_iter(),
+        base_opts,
+    )?;
+    let Some(n) = cx.cfg.recovery_retries else {
+        return Ok(());
+    };
+    let rec = Recovery::Retry(n);
+    for (tag, plan) in &composed {
+        let approach = if *tag == "ours" {
+            format!("Ours ({main_n})")
+        } else {
+            format!("Ours+ ({main_n})")
+        };
+        let id = format!("{tag}-{main_n}-{}-ser", task.name);
+        let mut run = |row: String, opts: ExecuteOptions, what: String| {
+            cx.row(
+                &row,
+                &scen,
+                &task,
+                controllers,
+                plan.detectors(),
+                opts,
+                &what,
+                false,
+            )
+        };
+        let stop = run(
+            format!("long-{id}"),
+            base_opts.clone().seed(seed),
+            format!("{approach} {}", task.name),
+        )?;
+        let r = run(
+            format!("recovery-retry{n}-{id}"),
+            base_opts.clone().seed(seed).recover(rec.clone()),
+            format!("Recovery {rec} {approach} {}", task.name),
+        )?;
+        results.recovery.push(recovery_row(
+            approach,
+            RequestType::SeR,
+            &task.name,
+            &rec,
+            stop.task_completed,
+            &r,
+        ));
     }
     Ok(())
 }
@@ -1164,6 +1251,19 @@ fn run(
             ));
         }
     }
+    // Beyond the paper: a longer task of our own (issue 13), composed from the main plan as the
+    // 8-step one is.
+    if let Some(long) = &cfg.assets.long_task {
+        long_task_rows(
+            &mut cx,
+            &mut results,
+            long,
+            [Some(&main_plan), plus_plan.as_ref()],
+            main_n,
+            &base_opts,
+            seeds.long_task,
+        )?;
+    }
     // Online monitoring, with the paper plan's monitors and with Ours+'s (whose no-pose view
     // does not false-alarm on a transport path the random executions never drove). The
     // probability traces come from the last row (Ours+ when run).
@@ -1355,6 +1455,7 @@ struct Seeds {
     ver: u64,
     task8: u64,
     heldout: u64,
+    long_task: u64,
 }
 
 impl Seeds {
@@ -1367,6 +1468,7 @@ impl Seeds {
             ver: base.wrapping_add(200),
             task8: base.wrapping_add(300),
             heldout: base.wrapping_add(400),
+            long_task: base.wrapping_add(500),
         }
     }
     fn named(&self) -> Vec<NamedSeed> {
@@ -1378,6 +1480,7 @@ impl Seeds {
             ("executions VeR", self.ver),
             ("executions two_cubes", self.task8),
             ("executions in held-out scenes", self.heldout),
+            ("executions of the longer task", self.long_task),
         ]
         .into_iter()
         .map(|(n, s)| NamedSeed {

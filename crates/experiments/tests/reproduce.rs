@@ -80,8 +80,38 @@ fn tiny_run_writes_every_table_and_a_rerun_reuses_the_cache() {
             );
         }
     }
-    assert_eq!(rec.len(), 6);
+    // The longer task of our own (three cubes), composed from the main plan like the 8-step
+    // one, with recovery for both approaches.
+    for a in ["Ours (2)", "Ours+ (2)"] {
+        assert!(
+            rec.contains(&(a.to_string(), "SeR", "three_cubes")),
+            "recovery {a} three_cubes: {rec:?}"
+        );
+    }
+    assert_eq!(rec.len(), 8);
     assert_ne!(main_task, task8);
+    assert!(out.join("plans/ours-2-three_cubes/plan.json").is_file());
+    // Completion of the controllers alone: SeR, VeR, the 8-step task, every held-out scene and
+    // the longer task, each with its executions and the first failures adding up.
+    let scenes: Vec<(&str, &str)> = r1
+        .completion
+        .iter()
+        .map(|c| (c.scene.as_str(), c.task.as_str()))
+        .collect();
+    assert_eq!(
+        scenes.len(),
+        3 + AssetPaths::under(&root()).heldout.len() + 1,
+        "{scenes:?}"
+    );
+    assert!(
+        scenes.contains(&("SeR-three-cubes", "three_cubes")),
+        "{scenes:?}"
+    );
+    for c in &r1.completion {
+        let failed: u64 = c.first_failures.iter().map(|f| f.executions).sum();
+        assert_eq!(c.executions, 2, "{c:?}");
+        assert_eq!(failed + c.completed, c.executions, "{c:?}");
+    }
     let eight = r1.recovery.iter().find(|x| &x.task == task8).unwrap();
     assert_eq!(eight.executions, 2);
     assert!(eight.completed_without_recovery <= eight.executions);
