@@ -27,7 +27,7 @@ pub struct ControllersArgs {
 enum ControllersCommand {
     /// Learn one DMP controller per action from demonstration fragments and save them as JSON.
     #[command(
-        after_help = "Examples:\n  planguard controllers fit --demos demos/ --out controllers.json --demos-used 5\n  planguard controllers fit --demos demos/ --out demo-grip.json --demos-used 5 --grip-margin 1\n  planguard controllers fit --scripted-demos 5 --scenario assets/scenarios/ser.toml --out controllers.json"
+        after_help = "Examples:\n  planguard controllers fit --demos demos/ --out controllers.json --demos-used 5\n  planguard controllers fit --demos demos/ --out firm.json --demos-used 5 --grip-margin 2\n  planguard controllers fit --scripted-demos 5 --scenario assets/scenarios/ser.toml --out controllers.json"
     )]
     Fit(FitArgs),
     /// Run the learned controllers on a task and print per-action failures and completions.
@@ -74,8 +74,9 @@ struct FitArgs {
     regression: String,
     /// Grip with this factor times the demos' force (at most the fingers' 60 N): the demos grip
     /// with about 20 N, and a firmer grip avoids most slips (2 took SeR completion from 34 to 42
-    /// of 50); 1 grips as the demos did.
-    #[arg(long, default_value_t = 2.0, value_name = "FACTOR")]
+    /// of 50), but the plan's detectors, which learned the demos' grip, then judge successful
+    /// transports failed (docs/controllers.md).
+    #[arg(long, default_value_t = 1.0, value_name = "FACTOR")]
     grip_margin: f64,
     /// Output file.
     #[arg(long)]

@@ -94,8 +94,9 @@ pub struct LearnArgs {
     #[arg(long)]
     scripted_controllers: bool,
     /// Learned controllers grip with this factor times the demos' force (at most the fingers'
-    /// 60 N; docs/controllers.md: 2 avoids most slips; 1 grips as the demos did).
-    #[arg(long, default_value_t = 2.0, value_name = "FACTOR")]
+    /// 60 N; docs/controllers.md: 2 avoids most slips, but the detectors, which learned the
+    /// demos' grip, then judge successful transports failed).
+    #[arg(long, default_value_t = 1.0, value_name = "FACTOR")]
     grip_margin: f64,
     /// Action Model: maximum epochs.
     #[arg(long, default_value_t = 30)]

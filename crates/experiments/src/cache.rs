@@ -25,8 +25,8 @@ use crate::error::{ExperimentError, Result};
 /// demo attempts are kept (labelled failure) and learned from, D_M is collected in the
 /// randomised world, the pre-training's failed ends are categories of their own and the
 /// fine-tuning gives failed ends half the negatives' loss, the best held-out step is kept,
-/// held-out scenes and learning ablations; 11 = the learned controllers grip with twice the
-/// demos' force and go round walls as well as tables (via-points), the completion rows.
+/// held-out scenes and learning ablations; 11 = the learned controllers go round walls as
+/// well as tables (via-points) and re-approach a goal they ended beside, the completion rows.
 pub const PIPELINE_REVISION: u32 = 11;
 
 /// The version of recovery's behaviour, in the keys of the rows that recover only (so a change

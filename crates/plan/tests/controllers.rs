@@ -138,8 +138,8 @@ fn learned_structure_follows_the_demos() {
             assert_eq!(b.reverse_segments.len(), 4);
             assert!(b.gripper_closed);
             assert!(
-                (b.grip_force - 20.0).abs() < 1e-9,
-                "the demos' commanded 10 N times the default grip margin 2: {}",
+                (b.grip_force - 10.0).abs() < 1e-9,
+                "the demos' commanded force: {}",
                 b.grip_force
             );
         }

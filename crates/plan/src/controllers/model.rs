@@ -60,13 +60,13 @@ pub struct ControllersConfig {
     /// `gripper_close_command` is set), or else uses `default_grip_force`.
     pub grip_force: Option<f64>,
     /// Factor on the learned grip force (at most the finger's 60 N; ignored when `grip_force`
-    /// is set). Default 2 (a file without the field: 1, as before it existed). Why: the
-    /// teleoperated demos grip with about 20 N of the 60 N the fingers give, and most slips and
-    /// drops of the learned plan were ones a firmer grip avoids (factor 2, 50 executions: SeR
-    /// 1000 34 -> 42 completed, slips 6 -> 1, drops 4 -> 0; VeR 2000 32 -> 40). A slip that a
-    /// better grasp avoids is the controller's failure, not the world's; the plans still fail
-    /// by physics (heavy, slippery cubes slip; moves drift), and those are what the detectors
-    /// are measured on (docs/controllers.md).
+    /// is set). Default 1: grip as the demos did. Why an option: the teleoperated demos grip
+    /// with 20 N of the 60 N the fingers give, and most slips and drops of the learned plan are
+    /// ones a firmer grip avoids (factor 2, 50 executions: SeR 1000 34 -> 42 completed, slips
+    /// 6 -> 1, drops 4 -> 0; VeR 2000 32 -> 40). Why not the default: the detectors learn the
+    /// grip the demos show, and a firmer one looks like a failure to them (the same VeR
+    /// executions with the plan's detectors: transports judged failed while truly successful
+    /// 3 -> 30 of 50, docs/controllers.md). Demos that grip firmly teach both.
     #[serde(default = "one", skip_serializing_if = "is_one")]
     pub grip_margin: f64,
     /// Command column holding the commanded grip force (N), if the fragments carry commands.
@@ -173,7 +173,7 @@ impl Default for ControllersConfig {
             approach_distance: 0.4,
             waypoint_max_distance: 0.3,
             grip_force: None,
-            grip_margin: 2.0,
+            grip_margin: 1.0,
             grip_force_command: "cmd_grip_force".into(),
             gripper_close_command: "cmd_gripper_close".into(),
             base_smoothing: 0.3,
