@@ -289,23 +289,24 @@ fn typical_executions(
     (out, note)
 }
 
+/// A scene and task whose completion is measured: the request type (`None` for a held-out
+/// scene), the scenario, the task, the controllers and the executions' seed.
+type CompletionScene<'s> = (
+    Option<RequestType>,
+    &'s (PathBuf, Scenario),
+    &'s Task,
+    &'s Controllers,
+    u64,
+);
+
 /// Task completion of the learned controllers alone (issue 13): each scene's executions with
 /// every check judged a success, so none stops before the task's end, on the seeds of the
 /// scene's detection rows.
-#[allow(clippy::type_complexity)]
 fn completion_rows<'s>(
     cx: &mut Ctx<'_>,
     results: &mut Results,
     window_len: usize,
-    scenes: impl Iterator<
-        Item = (
-            Option<RequestType>,
-            &'s (PathBuf, Scenario),
-            &'s Task,
-            &'s Controllers,
-            u64,
-        ),
-    >,
+    scenes: impl Iterator<Item = CompletionScene<'s>>,
     base_opts: &ExecuteOptions,
 ) -> Result<()> {
     let always = AlwaysSuccess { window_len };

@@ -901,7 +901,7 @@ impl BaseController {
 
     /// Sets up a re-approach from `pose`, `sideways` beside the goal, if it ends within the
     /// action's own time plan: the route's `time_budget` plus the `settle_timeout` after it
-    /// (when a budget is set), with a second to settle. It backs up 8 times the sideways
+    /// (when a budget is set), after half a second at rest. It backs up 8 times the sideways
     /// error (a 7 degree way in), at least 0.15 m and at most `reapproach_distance`. Why the
     /// deadline: a transport that took most of the action's time ran out of it instead of
     /// ending a little off target (42 of 50 SeR transports stalled without it); why the short
@@ -951,9 +951,11 @@ impl BaseController {
     }
 
     /// Splits the legs of the route whose learned motion, rolled out from where the leg starts,
-    /// comes closer than `via_clearance` to a table (closer than the robot stands at either end
-    /// of the leg, for a table it stands beside) and whose straight line crosses a table, at
-    /// [`via_points`] that keep `table_clearance`. The split leg runs straight, via-point by
+    /// comes closer than `via_clearance` to a table or a wall (closer than the robot stands at
+    /// either end of the leg, for one it stands beside), at [`via_points`] that keep
+    /// `table_clearance` from both: for a table, when the straight line crosses a table; for a
+    /// wall, when the straight line comes within that clearance, and otherwise the leg is
+    /// driven straight without via-points. The split leg runs straight, via-point by
     /// via-point (the DMP of the leg's segment with its forcing off, [`Dmp::without_forcing`]).
     /// Only legs that end at a doorway waypoint are split.
     ///
@@ -961,7 +963,9 @@ impl BaseController {
     /// lies on the other side of TableA than in the demos, so the shape cut TableA's corner
     /// (43 collisions in 50), the avoidance field pushing against the DMP's pull. Legs round
     /// the table that replayed the shape (the paper's DMP form adds it in absolute units) first
-    /// backed away 2 m as the demos did, and drove into the table on the way back.
+    /// backed away 2 m as the demos did, and drove into the table on the way back. With the
+    /// doorway in another wall (the south-door layout) the shape ran into the room's walls (38
+    /// of 50 transports).
     fn split_at_via_points(&mut self, start: [f64; 3]) {
         let n = self.frames.len();
         let mut frames = Vec::with_capacity(n + 4);
