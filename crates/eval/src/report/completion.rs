@@ -1,8 +1,7 @@
 //! The report's task-completion section: the learned controllers alone, per scene and task.
 
 use super::doc::{Block, Row};
-use super::sections::{opt_pct, quick};
-use crate::metrics::wilson_interval;
+use super::sections::{count_with_ci, quick};
 use crate::results::{CompletionRow, RequestType, Results};
 
 /// "Task completion of the learned controllers": one row per scene and task, with the first
@@ -75,10 +74,7 @@ fn rate(c: &CompletionRow) -> Option<f64> {
 }
 
 fn completed(c: &CompletionRow) -> String {
-    let ci = wilson_interval(c.completed, c.executions, 1.959_963_984_540_054)
-        .map(|(lo, hi)| format!(" [{:.1}, {:.1}]", lo * 100.0, hi * 100.0))
-        .unwrap_or_default();
-    format!("{} ({}{ci})", c.completed, opt_pct(rate(c)))
+    count_with_ci(c.completed, c.executions)
 }
 
 /// `pick slipped 7, transport dropped 3`, or `none` when every execution completed.

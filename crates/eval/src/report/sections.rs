@@ -32,6 +32,17 @@ pub(super) fn opt_pct(x: Option<f64>) -> String {
     x.map(pct).unwrap_or_else(|| "n/a".into())
 }
 
+/// `k (share% [95% Wilson interval])` of `n` executions, e.g. `37 (74.0% [60.4, 84.1])`.
+pub(super) fn count_with_ci(k: u64, n: u64) -> String {
+    let ci = wilson_interval(k, n, 1.959_963_984_540_054)
+        .map(|(lo, hi)| format!(" [{:.1}, {:.1}]", lo * 100.0, hi * 100.0))
+        .unwrap_or_default();
+    format!(
+        "{k} ({}{ci})",
+        opt_pct((n > 0).then(|| k as f64 / n as f64))
+    )
+}
+
 fn ci(c: &ConfusionCounts) -> String {
     c.accuracy_interval()
         .map(|(lo, hi)| format!("[{:.1}, {:.1}]", lo * 100.0, hi * 100.0))
@@ -661,15 +672,7 @@ fn beyond(r: &Results, b: &mut Vec<Block>) {
             .recovery
             .iter()
             .map(|x| {
-                let rate = |k: u64| {
-                    let ci = wilson_interval(k, x.executions, 1.959_963_984_540_054)
-                        .map(|(lo, hi)| format!(" [{:.1}, {:.1}]", lo * 100.0, hi * 100.0))
-                        .unwrap_or_default();
-                    format!(
-                        "{k} ({}{ci})",
-                        opt_pct((x.executions > 0).then(|| k as f64 / x.executions as f64))
-                    )
-                };
+                let rate = |k: u64| count_with_ci(k, x.executions);
                 Row {
                     cells: vec![
                         if x.approach.is_empty() {
