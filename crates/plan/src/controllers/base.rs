@@ -901,7 +901,7 @@ impl BaseController {
 
     /// Sets up a re-approach from `pose`, `sideways` beside the goal, if it ends within the
     /// action's own time plan: the route's `time_budget` plus the `settle_timeout` after it
-    /// (when a budget is set), after half a second at rest. It backs up 8 times the sideways
+    /// (when a budget is set), with half a second to spare. It backs up 8 times the sideways
     /// error (a 7 degree way in), at least 0.15 m and at most `reapproach_distance`. Why the
     /// deadline: a transport that took most of the action's time ran out of it instead of
     /// ending a little off target (42 of 50 SeR transports stalled without it); why the short
