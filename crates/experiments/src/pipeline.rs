@@ -14,7 +14,7 @@ use planguard_nn::{self as nn, Functional as _};
 use planguard_plan::bundle::FailureAwarePlan;
 use planguard_plan::collect::{collect, CollectConfig};
 use planguard_plan::executor::{
-    execute, ActionChecker, AlwaysSuccess, Controllers, DetectorSet, ExecuteOptions,
+    execute, ActionChecker, AlwaysSuccess, CheckRecord, Controllers, DetectorSet, ExecuteOptions,
     ExecutionTrace, IntervalChecker, Monitor, MonitoringStats, Recovery,
 };
 use planguard_plan::learn::{
@@ -232,8 +232,7 @@ fn typical_executions(
     type Firsts = Vec<(usize, String, bool)>;
     let mut by_reason: BTreeMap<String, Firsts> = BTreeMap::new();
     for (i, t) in traces.iter().enumerate() {
-        if let Some(c) = t.checks.iter().find(|c| !c.truth_success) {
-            let reason = c.truth_reason.clone().unwrap_or_else(|| "unknown".into());
+        if let Some((c, reason)) = first_true_failure(t) {
             by_reason
                 .entry(reason)
                 .or_default()
@@ -423,17 +422,24 @@ fn long_task_rows(
     Ok(())
 }
 
+/// The first check of `t` whose action truly failed, with the supervisor's reason (`unknown`
+/// when it gave none).
+fn first_true_failure(t: &ExecutionTrace) -> Option<(&CheckRecord, String)> {
+    let c = t.checks.iter().find(|c| !c.truth_success)?;
+    Some((
+        c,
+        c.truth_reason.clone().unwrap_or_else(|| "unknown".into()),
+    ))
+}
+
 /// The first truly failed action of each execution that did not complete its task, counted by
 /// action and reason, most frequent first (ties by action, then reason). An execution that
 /// failed no check (its physics became invalid, or it stopped early) counts under `(end)`.
 fn first_failures(traces: &[ExecutionTrace]) -> Vec<FirstFailure> {
     let mut n: BTreeMap<(String, String), u64> = BTreeMap::new();
     for t in traces.iter().filter(|t| !t.task_completed) {
-        let key = match t.checks.iter().find(|c| !c.truth_success) {
-            Some(c) => (
-                c.action.clone(),
-                c.truth_reason.clone().unwrap_or_else(|| "unknown".into()),
-            ),
+        let key = match first_true_failure(t) {
+            Some((c, reason)) => (c.action.clone(), reason),
             None if t.invalid.is_some() => ("(end)".into(), "invalid_physics".into()),
             None => ("(end)".into(), "not_completed".into()),
         };

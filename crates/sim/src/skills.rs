@@ -794,6 +794,11 @@ pub fn dist2(a: [f64; 2], b: [f64; 2]) -> f64 {
 /// A rectangle obstacle for the base planner: [xmin, ymin, xmax, ymax].
 type Rect = [f64; 4];
 
+/// `r` grown by `by` on every side.
+fn grown(r: &Rect, by: f64) -> Rect {
+    [r[0] - by, r[1] - by, r[2] + by, r[3] + by]
+}
+
 fn segment_hits_rect(a: [f64; 2], b: [f64; 2], r: &Rect) -> bool {
     // Liang-Barsky clipping of the segment against the open rectangle.
     let (mut t0, mut t1) = (0.0f64, 1.0f64);
@@ -837,27 +842,10 @@ pub fn plan_path(
     margin: f64,
 ) -> Vec<[f64; 2]> {
     let inflate = radius + margin;
-    let mut rects: Vec<Rect> = draw
-        .tables
+    let rects: Vec<Rect> = base_obstacles(draw)
         .iter()
-        .map(|t| {
-            let f = t.footprint();
-            [
-                f[0] - inflate,
-                f[1] - inflate,
-                f[2] + inflate,
-                f[3] + inflate,
-            ]
-        })
+        .map(|o| grown(&o.footprint, inflate))
         .collect();
-    for (_, lo, hi) in crate::world::walls(draw) {
-        rects.push([
-            lo[0] - inflate,
-            lo[1] - inflate,
-            hi[0] + inflate,
-            hi[1] + inflate,
-        ]);
-    }
     // Rectangles that contain an endpoint are ignored (the robot starts or ends at a table).
     let free: Vec<Rect> = rects
         .iter()
@@ -978,12 +966,11 @@ pub fn via_points(
         obstacles
             .iter()
             .map(|o| {
-                let f = o.footprint;
                 let keep = by
                     .min(o.distance_to(from) - 1e-3)
                     .min(o.distance_to(to) - 1e-3)
                     .max(0.0);
-                [f[0] - keep, f[1] - keep, f[2] + keep, f[3] + keep]
+                grown(&o.footprint, keep)
             })
             .collect()
     };
@@ -1095,19 +1082,12 @@ pub fn standoff_pose(point: V3, from: [f64; 2], reach: f64) -> Pose2 {
 /// table and wall of the map (the planner's obstacles).
 pub fn footprint_clear(draw: &EpisodeDraw, p: [f64; 2], radius: f64, margin: f64) -> bool {
     let r = radius + margin;
-    let hits = |lo: [f64; 2], hi: [f64; 2]| {
-        let cx = p[0].clamp(lo[0], hi[0]);
-        let cy = p[1].clamp(lo[1], hi[1]);
+    let hits = |f: [f64; 4]| {
+        let cx = p[0].clamp(f[0], f[2]);
+        let cy = p[1].clamp(f[1], f[3]);
         dist2([cx, cy], p) < r
     };
-    !draw.tables.iter().any(|t| {
-        hits(
-            [t.x - t.length / 2.0, t.y - t.width / 2.0],
-            [t.x + t.length / 2.0, t.y + t.width / 2.0],
-        )
-    }) && !crate::world::walls(draw)
-        .iter()
-        .any(|(_, lo, hi)| hits(*lo, *hi))
+    !base_obstacles(draw).iter().any(|o| hits(o.footprint))
 }
 
 /// A standoff `reach` from `point` facing it, whose footprint (`radius`, `margin`) is clear of
