@@ -542,3 +542,32 @@ fn regression_the_learned_move_ended_beside_a_goal_off_to_the_side() {
         "largest sideways error at the goal: {with:.4} m with the re-approach, {before:.4} without"
     );
 }
+
+#[test]
+fn regression_a_move_started_at_its_goal_drove_into_the_table() {
+    // A move re-attempted where it already stands (recovery after a false alarm) replayed the
+    // demos' way in from far off and drove into TableA: 50 of 50 collided in VeR. It docks now.
+    let fx = fixture();
+    let ser = Scenario::load(root().join("assets/scenarios/ser.toml")).expect("ser");
+    let t = task(
+        "name = \"move_twice\"\n[[actions]]\nkind = \"move\"\ntarget = \"TableA\"\n[[actions]]\nkind = \"move\"\ntarget = \"TableA\"\n",
+    );
+    for r in learned_episodes(&fx.learned, &ser, &t, &[1, 2, 3]) {
+        let (first, again) = (&r.actions[0], &r.actions[1]);
+        assert!(first.success, "seed {}: the first move {:?}", r.seed, first.reason);
+        assert!(
+            again.success && again.collision_at.is_none(),
+            "seed {}: the move started at its goal: {:?}, collision with {:?}",
+            r.seed,
+            again.reason,
+            again.collision_with
+        );
+        // How far it strayed from where it started (truth).
+        let b0 = r.truth_base[again.start_step];
+        let strayed = r.truth_base[again.start_step..again.end_step]
+            .iter()
+            .map(|b| (b[0] - b0[0]).hypot(b[1] - b0[1]))
+            .fold(0.0, f64::max);
+        assert!(strayed < 0.05, "seed {}: strayed {strayed:.3} m", r.seed);
+    }
+}

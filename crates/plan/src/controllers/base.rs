@@ -26,6 +26,17 @@ const REAPPROACH_AFTER_S: f64 = 0.5;
 /// heading, so the at-rest tracking first turns the base to it.
 const REAPPROACH_MAX_YAW: f64 = 0.03;
 
+/// A base action that starts this close to its goal (m), facing within [`DOCK_MAX_YAW`] of the
+/// goal's heading, docks instead of running its learned route: the at-rest tracking on the goal
+/// plus the re-approach. Why: the learned route replays the demos' way in from far off (their
+/// forcing is not scaled down with the distance), so a move re-attempted where it already
+/// stands (after a false alarm) drove 0.2 m forward into the table: 50 of 50 collided in VeR
+/// (`regression_a_move_started_at_its_goal_drove_into_the_table`).
+const DOCK_DISTANCE: f64 = 0.3;
+
+/// Largest heading error (rad) a base action docks from (see [`DOCK_DISTANCE`]).
+const DOCK_MAX_YAW: f64 = 0.35;
+
 /// The frame a route segment's DMP is expressed in.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -750,6 +761,8 @@ pub struct BaseController {
     last_ref: ([f64; 3], [f64; 3]),
     /// Factor (<= 1) on every segment's duration so the route fits the time budget.
     budget_factor: f64,
+    /// Whether the action started near its goal and docks (see [`DOCK_DISTANCE`]).
+    docking: bool,
     /// Other learned routes (whether each enters the room, its segments), see
     /// [`BaseController::with_routes`].
     routes: Vec<(Option<bool>, Vec<BaseSegment>)>,
@@ -789,6 +802,7 @@ impl BaseController {
             reverse: false,
             last_ref: ([0.0; 3], [0.0; 3]),
             budget_factor: 1.0,
+            docking: false,
             routes: Vec::new(),
         }
     }
@@ -1103,6 +1117,9 @@ impl BaseController {
         }
         self.filt = None;
         let pose = self.filter(obs);
+        self.docking = (pose[0] - goal[0]).hypot(pose[1] - goal[1]) < DOCK_DISTANCE
+            && wrap_angle(pose[2] - goal[2]).abs() < DOCK_MAX_YAW
+            && door_route(&self.draw, from, [goal[0], goal[1]]).is_empty();
         // The time budget: the planned segment durations (each segment starts where the
         // previous one ends, at its frame's origin) are compressed together when they add up
         // to more than the budget.
@@ -1190,7 +1207,11 @@ impl ActionController for BaseController {
         if !self.base_done {
             let frame = self.frames[self.seg];
             let last = self.seg + 1 == self.frames.len();
-            let (reference, velocity, t, tau) = {
+            let (reference, velocity, t, tau) = if self.docking {
+                // Started near the goal: on the goal at rest from the first step.
+                let goal = [self.goal.x, self.goal.y, self.goal.yaw];
+                (goal, [0.0; 3], self.elapsed, 0.0)
+            } else {
                 let r = self.runner.as_mut().expect("started");
                 if last && r.state().t >= r.duration() {
                     // Past the last DMP's duration the reference is the goal itself, at rest:
@@ -1220,12 +1241,12 @@ impl ActionController for BaseController {
                     }
                 }
             };
-            let at_rest = last && t >= tau;
+            let at_rest = (last || self.docking) && t >= tau;
             let (v, w) = self.track(reference, velocity, pose, at_rest);
             cmd.base_v = v;
             cmd.base_omega = w;
             if t >= tau {
-                if self.seg + 1 < self.frames.len() {
+                if !self.docking && self.seg + 1 < self.frames.len() {
                     if self
                         .start_segment(self.seg + 1, reference, velocity)
                         .is_err()
