@@ -233,11 +233,14 @@ states; on \"failure\" the execution stops. The supervisor's truth is recorded b
 verdict (never used to decide). Counts use the paper's meanings: TP = success judged success,
 TN = failure correctly detected, FP = false alarm, FN = missed failure; accuracy = (TP+TN)/cnt;
 #ES = executions with every action succeeded and judged so; #EF = executions stopped by a TN.
---recover retry:N re-attempts a failed action up to N times: a move or pick starts again from
-where the robot is; after a failed transport or place the robot finds the cube with its sensors
-(still in the hand: the action runs again; at rest on a table or on the floor, seen by the head
-camera: fetched with the plan's own move and pick, from the floor with the torso lowered, then
-the action again). After a re-attempted pick or a fetch the gripper squeezes twice as hard. A
+--recover retry:N re-attempts a failed action up to N times: a move starts again from where
+the robot is (docking when it stands near its goal); a pick again, aimed at the cube where the
+head camera saw it come to rest; after a failed transport or place the robot finds the cube with
+its sensors (still in the hand: the action runs again; at rest on a table or on the floor, seen
+by the head camera: fetched with the plan's own move and pick, from the floor with the torso
+lowered, then the action again; seen but not at rest: it turns towards where it was last seen,
+or drives back to 1.2 m of it, and looks once). Each re-attempted pick or fetch squeezes twice
+as hard as the grasp before (up to the fingers' 60 N). A
 cube not perceived or out of reach stops the execution with the reason; a plan without object
 perception still finds it (the head camera is read outside the plan's state). Reports task
 completion with and without recovery (docs/plan.md). --monitor online[:S]

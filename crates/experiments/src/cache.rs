@@ -32,8 +32,11 @@ pub const PIPELINE_REVISION: u32 = 11;
 /// The version of recovery's behaviour, in the keys of the rows that recover only (so a change
 /// to recovery reruns those rows, not the whole pipeline). History: absent = session 3's first
 /// recovery of transports and places (a plan without object perception could not find a lost
-/// cube); 2 = the head camera is read outside the plan's state during recovery.
-pub const RECOVERY_REVISION: u32 = 2;
+/// cube); 2 = the head camera is read outside the plan's state during recovery; 3 = a base
+/// action started near its goal docks, each re-grasp squeezes harder than the last, a
+/// re-attempted pick aims at the cube where the camera sees it, a cube not seen at rest is
+/// searched for, a cube in the hand is never taken for one at rest (session 8).
+pub const RECOVERY_REVISION: u32 = 3;
 
 /// The code version that every cache key holds: `{"crate_version": .., "pipeline_revision": ..}`.
 pub(crate) fn code_version() -> serde_json::Value {

@@ -50,9 +50,9 @@ use serde::{Deserialize, Serialize};
 use crate::bundle::{PlanError, Result};
 use crate::controllers::{LearnedControllers, LearnedFactory};
 
-#[path = "recovery.rs"]
+#[path = "recovery/mod.rs"]
 mod recovery;
-use recovery::{plan_recovery, refresh_pick, RecoveryPlan};
+use recovery::{fmt3, plan_recovery, refresh_pick, regrasp_targets, RecoveryPlan};
 
 /// What happens after a detected failure.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -166,8 +166,10 @@ pub struct ExecuteOptions {
     /// the execution closes the gripper with this factor on its controller's force (at most
     /// 60 N), the one change recovery makes to the plan's controllers: a cube that
     /// slipped out once slips again at the same force (measured in docs/plan.md: with 1, 0 of
-    /// 23 SeR recovery attempts succeeded). Default 2; 1 keeps the plan's own force. Without
-    /// recovery it has no effect.
+    /// 23 SeR recovery attempts succeeded). Each further re-grasp multiplies it again (2, 4,
+    /// ... of the plan's force): with a fixed factor a cube too heavy for twice the force slipped
+    /// on every attempt (4 of 11 failed SeR recoveries, docs/plan.md). Default 2; 1 keeps the
+    /// plan's own force. Without recovery it has no effect.
     #[serde(default = "default_grip", skip_serializing_if = "is_default_grip")]
     pub recovery_grip: f64,
     /// Recovery: the longest an execution may go on after its first detected failure (s of
@@ -186,6 +188,10 @@ pub struct ExecuteOptions {
 fn default_confirm() -> u32 {
     3
 }
+
+/// Largest grip-force factor repeated re-grasps reach ([`ExecuteOptions::recovery_grip`]
+/// compounds): past it the fingers' 60 N cap holds anyway for any learned force of 6 N or more.
+const MAX_GRIP_FACTOR: f64 = 10.0;
 
 fn default_grip() -> f64 {
     2.0
@@ -749,6 +755,9 @@ pub enum RecoveryDecision {
     Again,
     /// The cube was found at rest: fetched with the plan's `move` / `pick`, then the action again.
     Fetch,
+    /// The cube was not seen at rest: the base turned towards where it was last seen and
+    /// looked again (no attempt of its own; the decision after it follows).
+    Search,
     /// The cube was not found by the sensors: stopped.
     NotPerceived,
     /// The cube is not in the hand and no sensor could find it (the plan's world has no
@@ -964,6 +973,14 @@ impl PlanObserver<'_> {
 }
 
 impl PlanObserver<'_> {
+    /// Multiplies the grip-force factor by [`ExecuteOptions::recovery_grip`] (at most
+    /// [`MAX_GRIP_FACTOR`]): every further re-grasp squeezes harder than the one that lost the
+    /// cube, up to the fingers' 60 N ([`crate::recovery`] caps the force).
+    fn squeeze_harder(&mut self) {
+        let k = (self.grip.get() * self.opts.recovery_grip).min(MAX_GRIP_FACTOR);
+        self.grip.set(k);
+    }
+
     /// Recovery after a detected failure of `outcome` (attempt `attempt` of its index, a
     /// recovery action if `is_recovery`), with at most `n` attempts.
     fn recover(
@@ -1027,10 +1044,27 @@ impl PlanObserver<'_> {
         if matches!(target.kind, ActionKind::Move | ActionKind::Pick) {
             if target.kind == ActionKind::Pick {
                 // The cube slipped or was missed: the next grasps squeeze harder.
-                self.grip.set(self.opts.recovery_grip);
+                self.squeeze_harder();
             }
             self.attempts.insert(outcome.index, next);
             self.retries += 1;
+            if target.kind == ActionKind::Pick && !is_recovery {
+                let (rows, names) = self.recovery_view(outcome, record);
+                if let Some((aimed, seen)) = regrasp_targets(&target, &rows, &names) {
+                    note(
+                        self,
+                        next,
+                        RecoveryDecision::Retry,
+                        format!(
+                            "`{}` again, at the cube seen at rest at {} ({} samples)",
+                            target.name,
+                            fmt3(seen.pos),
+                            seen.samples
+                        ),
+                    );
+                    return AfterAction::RetryWith(aimed);
+                }
+            }
             note(
                 self,
                 next,
@@ -1040,14 +1074,77 @@ impl PlanObserver<'_> {
             return AfterAction::Retry;
         }
         let (rows, names) = self.recovery_view(outcome, record);
-        let plan = plan_recovery(&target, &rows, &names, self.draw, self.robot, self.skills);
+        let plan = plan_recovery(
+            &target,
+            &rows,
+            &names,
+            self.draw,
+            self.robot,
+            self.skills,
+            true,
+        );
+        self.follow(plan, target, outcome, attempt, is_recovery)
+    }
+
+    /// After the search for a lost cube ([`recovery::SEARCH`]): decides again from what the
+    /// camera saw during it, without another search.
+    fn after_search(&mut self, outcome: &ActionOutcome, record: &EpisodeRecord) -> AfterAction {
+        let Some(target) = self.fetching.clone() else {
+            return AfterAction::Continue;
+        };
+        let attempt = *self.attempts.get(&outcome.index).unwrap_or(&0);
+        let (rows, names) = self.recovery_view(outcome, record);
+        let plan = plan_recovery(
+            &target,
+            &rows,
+            &names,
+            self.draw,
+            self.robot,
+            self.skills,
+            false,
+        );
+        self.follow(plan, target, outcome, attempt, true)
+    }
+
+    /// Notes a recovery decision about `outcome`'s action.
+    fn note(
+        &mut self,
+        outcome: &ActionOutcome,
+        attempt: u32,
+        decision: RecoveryDecision,
+        detail: String,
+    ) {
+        self.notes.push(RecoveryNote {
+            index: outcome.index,
+            action: outcome.name.clone(),
+            attempt,
+            decision,
+            detail,
+        });
+    }
+
+    /// Carries out recovery plan `plan` for `target` after `outcome` (attempt `attempt`).
+    fn follow(
+        &mut self,
+        plan: RecoveryPlan,
+        target: ActionTargets,
+        outcome: &ActionOutcome,
+        attempt: u32,
+        is_recovery: bool,
+    ) -> AfterAction {
+        let next = attempt + 1;
         self.queue.clear();
+        let stop = |s: &mut Self, decision: RecoveryDecision, reason: StopReason, why: String| {
+            s.note(outcome, attempt, decision, why);
+            s.stop = Some(reason);
+            AfterAction::StopEpisode
+        };
         match plan {
             RecoveryPlan::Again => {
                 self.attempts.insert(outcome.index, next);
                 self.retries += 1;
-                note(
-                    self,
+                self.note(
+                    outcome,
                     next,
                     RecoveryDecision::Again,
                     format!("the cube is still in the hand: `{}` again", target.name),
@@ -1064,27 +1161,37 @@ impl PlanObserver<'_> {
             RecoveryPlan::Fetch(actions, detail) => {
                 self.attempts.insert(outcome.index, next);
                 self.retries += 1;
-                note(self, next, RecoveryDecision::Fetch, detail);
-                self.grip.set(self.opts.recovery_grip);
+                self.note(outcome, next, RecoveryDecision::Fetch, detail);
+                self.squeeze_harder();
                 self.fetching = Some(target);
                 self.queue = actions.iter().cloned().collect();
                 AfterAction::Recover(actions)
             }
-            RecoveryPlan::Impossible(why) => {
-                note(self, attempt, RecoveryDecision::CannotRecover, why);
-                self.stop = Some(StopReason::CannotRecover);
-                AfterAction::StopEpisode
+            RecoveryPlan::Search(actions, detail) => {
+                // A look, not an attempt: the fetch it leads to is the attempt.
+                self.note(outcome, attempt, RecoveryDecision::Search, detail);
+                self.fetching = Some(target);
+                self.queue = actions.iter().cloned().collect();
+                AfterAction::Recover(actions)
             }
-            RecoveryPlan::NotPerceived(why) => {
-                note(self, attempt, RecoveryDecision::NotPerceived, why);
-                self.stop = Some(StopReason::NotPerceived);
-                AfterAction::StopEpisode
-            }
-            RecoveryPlan::OutOfReach(why) => {
-                note(self, attempt, RecoveryDecision::OutOfReach, why);
-                self.stop = Some(StopReason::OutOfReach);
-                AfterAction::StopEpisode
-            }
+            RecoveryPlan::Impossible(why) => stop(
+                self,
+                RecoveryDecision::CannotRecover,
+                StopReason::CannotRecover,
+                why,
+            ),
+            RecoveryPlan::NotPerceived(why) => stop(
+                self,
+                RecoveryDecision::NotPerceived,
+                StopReason::NotPerceived,
+                why,
+            ),
+            RecoveryPlan::OutOfReach(why) => stop(
+                self,
+                RecoveryDecision::OutOfReach,
+                StopReason::OutOfReach,
+                why,
+            ),
         }
     }
 }
@@ -1099,7 +1206,9 @@ impl EpisodeObserver for PlanObserver<'_> {
         if self.error.is_some() {
             return StepDecision::StopEpisode;
         }
-        if matches!(self.opts.monitor, Monitor::Online { .. }) {
+        if matches!(self.opts.monitor, Monitor::Online { .. })
+            && view.targets.name != recovery::SEARCH
+        {
             let mut row: Vec<f32> = view.state.iter().map(|v| *v as f32).collect();
             if let Some(loc) = self.goal_loc {
                 let g = view.targets.goal_features(loc.map(|i| view.state[i]));
@@ -1121,6 +1230,10 @@ impl EpisodeObserver for PlanObserver<'_> {
         let is_recovery = self.queue.pop_front().is_some();
         if is_recovery {
             self.recovery_starts.push(outcome.start_step);
+            if outcome.name == recovery::SEARCH {
+                // A look, not a plan action: nothing for a detector to judge.
+                return self.after_search(outcome, record);
+            }
         } else if attempt > 0 && outcome.success {
             self.successful_retries += 1;
         }

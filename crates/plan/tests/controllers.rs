@@ -554,7 +554,11 @@ fn regression_a_move_started_at_its_goal_drove_into_the_table() {
     );
     for r in learned_episodes(&fx.learned, &ser, &t, &[1, 2, 3]) {
         let (first, again) = (&r.actions[0], &r.actions[1]);
-        assert!(first.success, "seed {}: the first move {:?}", r.seed, first.reason);
+        assert!(
+            first.success,
+            "seed {}: the first move {:?}",
+            r.seed, first.reason
+        );
         assert!(
             again.success && again.collision_at.is_none(),
             "seed {}: the move started at its goal: {:?}, collision with {:?}",

@@ -243,6 +243,9 @@ pub enum AfterAction {
     StopEpisode,
     /// Run the same action again, with a new controller from the factory (recovery).
     Retry,
+    /// Run the same action again with these targets instead of the task's (recovery: a
+    /// re-grasp aimed at the cube where the sensors now see it, not where the map had it).
+    RetryWith(ActionTargets),
     /// Recovery: run these actions (each with a controller from the factory for its targets'
     /// kind), then the task action whose index the ended action had, again. They replace any
     /// recovery actions still pending. Their outcomes carry that index, so per-index scoring
@@ -338,10 +341,17 @@ pub fn run_draw_observed(
     let mut index = 0usize;
     // Recovery actions asked for by the observer, run before task action `index` again.
     let mut pending: std::collections::VecDeque<ActionTargets> = Default::default();
+    // Targets the observer gave for the next run of task action `index` (AfterAction::RetryWith).
+    let mut retry_targets: Option<ActionTargets> = None;
     'actions: while index < task.actions.len() {
         let (targets, recovery) = match pending.pop_front() {
             Some(t) => (t, true),
-            None => (targets_for(task, index, &draw, model, &cfg.skills), false),
+            None => (
+                retry_targets
+                    .take()
+                    .unwrap_or_else(|| targets_for(task, index, &draw, model, &cfg.skills)),
+                false,
+            ),
         };
         if let Some(cube) = &targets.cube {
             // The camera follows the cube this action is about (the first cube until then).
@@ -439,6 +449,14 @@ pub fn run_draw_observed(
                 if recovery {
                     let again = outcome.targets.clone();
                     pending.push_front(again);
+                }
+                continue;
+            }
+            AfterAction::RetryWith(again) => {
+                if recovery {
+                    pending.push_front(again);
+                } else {
+                    retry_targets = Some(again);
                 }
                 continue;
             }
@@ -635,5 +653,36 @@ mod tests {
                 .iter()
                 .all(|i| *i == 0)
         );
+    }
+
+    #[test]
+    fn retry_with_runs_the_same_index_once_with_the_given_targets() {
+        let s = Scenario::load(asset("scenarios/ser.toml")).unwrap();
+        let m = RobotModel::load(asset("robots/fetch.urdf")).unwrap();
+        let t = Task::from_toml_str(
+            "name = \"mm\"\n[[actions]]\nkind = \"move\"\ntarget = \"TableA\"\n[[actions]]\nkind = \"move\"\ntarget = \"TableB\"\n",
+            Path::new("mm.toml"),
+        )
+        .unwrap();
+        let cfg = EpisodeConfig::default();
+        let draw = s.draw(3);
+        // Move 0 again, aimed at TableB's work pose instead of TableA's.
+        let mut aimed = ActionTargets::compute(&t, 0, &draw, &m, &cfg.skills);
+        aimed.base_goal = ActionTargets::compute(&t, 1, &draw, &m, &cfg.skills).base_goal;
+        let mut f = ScriptedFactory::new(
+            m.clone(),
+            cfg.skills.clone(),
+            0.0,
+            3,
+            cfg.world.control_dt(),
+        );
+        let mut obs = Answers(vec![AfterAction::RetryWith(aimed.clone())], Vec::new());
+        let rec = run_draw_observed(&m, draw, &t, &cfg, &mut f, &mut obs).unwrap();
+        let seen: Vec<(usize, &str)> = obs.1.iter().map(|(i, n)| (*i, n.as_str())).collect();
+        assert_eq!(seen, vec![(0, "move"), (0, "move"), (1, "move")]);
+        assert_eq!(rec.actions[1].targets, aimed);
+        // Only that one run: the next task action has its own targets again.
+        assert_ne!(rec.actions[0].targets, aimed);
+        assert_eq!(rec.actions[2].targets.base_goal, aimed.base_goal);
     }
 }

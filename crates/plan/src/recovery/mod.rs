@@ -16,7 +16,9 @@
 //! torso lowered, [`TorsoShift`]: at the plan's torso height the arm cannot reach that low,
 //! see [`planguard_sim::skills::top_down_reach_errors`]), and (for a place) come back to the
 //! place's work pose; then the failed action runs again. A cube that is not perceived, lies
-//! where no pose reaches it stops the execution with a reason instead of flailing. The camera
+//! where no pose reaches it stops the execution with a reason instead of flailing. A cube the
+//! camera did not see come to rest is searched for once first ([`Search`]): the base turns in
+//! place towards where the camera last saw it and looks again. The camera
 //! follows the cube of the running action (`planguard_sim::World::track_cube`), so a second
 //! cube lost in the eight-step task is looked for like the first.
 
@@ -27,6 +29,20 @@ use planguard_sim::{
     wrap_angle, ActionKind, ActionTargets, EpisodeDraw, Pose2, RobotModel, SkillParams, V3,
 };
 use planguard_sim::{ControllerFactory, GripperCommand, Observation, RobotCommand};
+
+mod search;
+pub(crate) use search::Search;
+
+/// The name of the search for a lost cube ([`Search`]): a turn in place, then a look.
+pub(crate) const SEARCH: &str = "recover_search";
+
+/// Farthest the search turns towards a last sighting from where the robot stands (m): within
+/// the head camera's 3 m range, with a margin for the cube having rolled on. Farther off, it
+/// first moves to [`LOOK_FROM`] of the sighting.
+const SEARCH_RANGE: f64 = 2.7;
+
+/// Distance (m) from a far sighting the search moves to before it looks.
+const LOOK_FROM: f64 = 1.2;
 
 /// The name of a recovery pick from the floor: the plan's pick controller, run with the
 /// torso lowered (see [`TorsoShift`]).
@@ -182,6 +198,9 @@ impl ControllerFactory for RecoveryFactory {
         targets: &ActionTargets,
         draw: &EpisodeDraw,
     ) -> Box<dyn ActionController> {
+        if targets.name == SEARCH {
+            return Box::new(Search::new());
+        }
         let mut c = self.inner.make(index, targets, draw);
         if targets.kind == ActionKind::Pick && targets.name == FLOOR_PICK {
             c = Box::new(TorsoShift::new(c));
@@ -212,6 +231,9 @@ pub(crate) enum RecoveryPlan {
     Again,
     /// Run these actions (move, pick, ...), then the action again; with a note for the trace.
     Fetch(Vec<ActionTargets>, String),
+    /// The camera did not see the cube come to rest, but saw it somewhere: run these actions
+    /// (a move closer if it was seen far off, then the look, [`Search`]), then decide again.
+    Search(Vec<ActionTargets>, String),
     /// The cube was not found by the sensors.
     NotPerceived(String),
     /// The robot has no sensor that could find it (no object perception in the plan's world,
@@ -271,15 +293,32 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
-/// The cube where the camera last saw it at rest during `rows` (one action's sensor rows):
-/// the latest window of up to 25 visible samples whose map positions agree within 4 cm (80 %
-/// of them), averaged. `None` when the layout has no object perception or no such window.
-pub(crate) fn perceive_resting_cube(rows: &[Vec<f64>], names: &[String]) -> Option<PerceivedCube> {
+/// How far apart (m) the camera's sightings of a cube at rest `distance` m away may lie: 4 cm,
+/// or 2.5 times the camera's noise where that is more (1 cm per axis, growing by 1 cm per metre
+/// of distance, the head camera's specification in the scenarios). Why: a cube 2 m away, seen
+/// by the search, was never "at rest" under the fixed 4 cm.
+fn rest_tolerance(distance: f64) -> f64 {
+    0.04_f64.max(0.025 * (1.0 + distance))
+}
+
+/// The cube (edge `cube_size`) where the camera last saw it at rest during `rows` (one
+/// action's sensor rows): the latest window of up to 25 visible samples whose map positions
+/// agree within [`rest_tolerance`] (80 % of them), averaged. Samples while the fingers are closed on
+/// something of the cube's size are left out: a cube in the hand of a base that stands still
+/// is at rest in the map too, and was taken for the dropped cube (two SeR transports stopped
+/// as "seen at rest 0.93 m up, on no table top"). `None` when the layout has no object
+/// perception or no such window.
+pub(crate) fn perceive_resting_cube(
+    rows: &[Vec<f64>],
+    names: &[String],
+    cube_size: f64,
+) -> Option<PerceivedCube> {
     let c = Columns::new(names)?;
     let o = c.obj?;
-    let vis: Vec<(V3, f64)> = rows
+    // (map position, map yaw, distance from the base) of each sighting.
+    let vis: Vec<(V3, f64, f64)> = rows
         .iter()
-        .filter(|r| r[o[4]] > 0.5)
+        .filter(|r| r[o[4]] > 0.5 && !holds_cube(r, names, cube_size))
         .map(|r| {
             let (x, y, yaw) = (r[c.loc[0]], r[c.loc[1]], r[c.loc[2]]);
             let (cs, sn) = (yaw.cos(), yaw.sin());
@@ -287,6 +326,7 @@ pub(crate) fn perceive_resting_cube(rows: &[Vec<f64>], names: &[String]) -> Opti
             (
                 [x + cs * rx - sn * ry, y + sn * rx + cs * ry, r[o[2]]],
                 wrap_angle(r[o[3]] + yaw),
+                rx.hypot(ry),
             )
         })
         .collect();
@@ -300,10 +340,11 @@ pub(crate) fn perceive_resting_cube(rows: &[Vec<f64>], names: &[String]) -> Opti
             median(w.iter().map(|p| p.0[1]).collect()),
             median(w.iter().map(|p| p.0[2]).collect()),
         ];
-        let inliers: Vec<&(V3, f64)> = w
+        let tol = rest_tolerance(median(w.iter().map(|p| p.2).collect()));
+        let inliers: Vec<&(V3, f64, f64)> = w
             .iter()
-            .filter(|(p, _)| {
-                (p[0] - med[0]).hypot(p[1] - med[1]) < 0.04 && (p[2] - med[2]).abs() < 0.04
+            .filter(|(p, _, _)| {
+                (p[0] - med[0]).hypot(p[1] - med[1]) < tol && (p[2] - med[2]).abs() < tol
             })
             .collect();
         if inliers.len() * 5 >= w.len() * 4 {
@@ -311,7 +352,7 @@ pub(crate) fn perceive_resting_cube(rows: &[Vec<f64>], names: &[String]) -> Opti
             let mut pos = [0.0; 3];
             // Quarter-turn symmetric mean of the yaw: average 4 * yaw on the circle.
             let (mut sc, mut ss) = (0.0, 0.0);
-            for (p, yaw) in &inliers {
+            for (p, yaw, _) in &inliers {
                 for k in 0..3 {
                     pos[k] += p[k] / n;
                 }
@@ -329,13 +370,15 @@ pub(crate) fn perceive_resting_cube(rows: &[Vec<f64>], names: &[String]) -> Opti
     None
 }
 
-fn fmt3(p: V3) -> String {
+pub(crate) fn fmt3(p: V3) -> String {
     format!("({:.3}, {:.3}, {:.3})", p[0], p[1], p[2])
 }
 
 /// Decides how to recover from a detected failure of `failed` (a transport or a place) from
 /// its sensor rows `rows` (named `names`), the map `draw`, the robot and the skill settings
-/// (`reach`: the base-to-object distance of a work pose).
+/// (`reach`: the base-to-object distance of a work pose). With `may_search`, a cube not seen
+/// at rest but sighted is searched for ([`RecoveryPlan::Search`]); the rows of that search
+/// are then decided on without it, so the robot looks once.
 pub(crate) fn plan_recovery(
     failed: &ActionTargets,
     rows: &[Vec<f64>],
@@ -343,6 +386,7 @@ pub(crate) fn plan_recovery(
     draw: &EpisodeDraw,
     robot: &RobotModel,
     skills: &SkillParams,
+    may_search: bool,
 ) -> RecoveryPlan {
     let Some(cols) = Columns::new(names) else {
         return RecoveryPlan::NotPerceived(
@@ -363,7 +407,13 @@ pub(crate) fn plan_recovery(
             "the cube is not in the hand and the plan's world has no object perception (learn the plan with object perception to recover it)".into(),
         );
     }
-    let Some(seen) = perceive_resting_cube(rows, names) else {
+    let Some(seen) = perceive_resting_cube(rows, names, failed.cube_size) else {
+        if let Some(look) = may_search
+            .then(|| search_targets(failed, rows, names, draw, robot))
+            .flatten()
+        {
+            return look;
+        }
         return RecoveryPlan::NotPerceived(format!(
             "`{cube}` is not in the hand and the camera did not see it at rest during `{}`",
             failed.name
@@ -466,12 +516,92 @@ pub(crate) fn plan_recovery(
     RecoveryPlan::Fetch(actions, note)
 }
 
+/// The search for `failed`'s cube: where the camera last saw it during `rows` (out of the hand
+/// if it saw it so, else where it left the hand); the base, where it stands at the end of
+/// `rows`, turns to face it, or (farther than [`SEARCH_RANGE`]) first moves to a clear pose
+/// [`LOOK_FROM`] from it. `None` when the camera never saw it or no pose near it is clear.
+fn search_targets(
+    failed: &ActionTargets,
+    rows: &[Vec<f64>],
+    names: &[String],
+    draw: &EpisodeDraw,
+    robot: &RobotModel,
+) -> Option<RecoveryPlan> {
+    let c = Columns::new(names)?;
+    let o = c.obj?;
+    let size = failed.cube_size;
+    let map_pos = |r: &Vec<f64>| {
+        let (x, y, yaw) = (r[c.loc[0]], r[c.loc[1]], r[c.loc[2]]);
+        let (cs, sn) = (yaw.cos(), yaw.sin());
+        [
+            x + cs * r[o[0]] - sn * r[o[1]],
+            y + sn * r[o[0]] + cs * r[o[1]],
+            r[o[2]],
+        ]
+    };
+    let visible = |r: &&Vec<f64>| r[o[4]] > 0.5;
+    let sighting = rows
+        .iter()
+        .rev()
+        .filter(visible)
+        .find(|r| !holds_cube(r, names, size))
+        .or_else(|| rows.iter().rev().find(visible))
+        .map(map_pos)?;
+    let last = rows.last()?;
+    let here = [last[c.loc[0]], last[c.loc[1]]];
+    let distance = (sighting[0] - here[0]).hypot(sighting[1] - here[1]);
+    let targets = |name: &str, goal: Pose2| ActionTargets {
+        kind: ActionKind::Move,
+        name: name.into(),
+        target: failed.table.clone(),
+        table: failed.table.clone(),
+        base_goal: goal,
+        cube: failed.cube.clone(),
+        cube_pos: None,
+        cube_yaw: 0.0,
+        cube_size: size,
+        place_point: None,
+    };
+    let facing = |at: [f64; 2]| Pose2 {
+        x: at[0],
+        y: at[1],
+        yaw: (sighting[1] - at[1]).atan2(sighting[0] - at[0]),
+    };
+    let mut actions = Vec::new();
+    let mut look_at = here;
+    if distance > SEARCH_RANGE {
+        let stand = clear_standoff(draw, sighting, here, LOOK_FROM, robot.base_radius, 0.08)?;
+        actions.push(targets("recover_move", stand));
+        look_at = [stand.x, stand.y];
+    }
+    actions.push(targets(SEARCH, facing(look_at)));
+    let note = format!(
+        "`{}` not seen at rest during `{}`; last seen at {} (map), {distance:.1} m away: {}look",
+        failed.cube.as_deref().unwrap_or("the cube"),
+        failed.name,
+        fmt3(sighting),
+        if actions.len() > 1 {
+            format!("move to ({:.2}, {:.2}) facing it, ", look_at[0], look_at[1])
+        } else {
+            "turn towards it and ".to_string()
+        }
+    );
+    Some(RecoveryPlan::Search(actions, note))
+}
+
 /// The pick of `actions` with its cube pose refreshed from `rows` (the sensor rows of the
 /// recovery move that just ended: the camera sees the cube better from close by). Unchanged
 /// when the camera did not see it at rest, or saw it more than 15 cm from the first estimate
 /// (then the first estimate is kept, and the pick's detector will judge).
 pub(crate) fn refresh_pick(actions: &mut [ActionTargets], rows: &[Vec<f64>], names: &[String]) {
-    let Some(seen) = perceive_resting_cube(rows, names) else {
+    let Some(size) = actions
+        .iter()
+        .find(|a| a.kind == ActionKind::Pick)
+        .map(|a| a.cube_size)
+    else {
+        return;
+    };
+    let Some(seen) = perceive_resting_cube(rows, names, size) else {
         return;
     };
     for a in actions.iter_mut().filter(|a| a.kind == ActionKind::Pick) {
@@ -484,10 +614,45 @@ pub(crate) fn refresh_pick(actions: &mut [ActionTargets], rows: &[Vec<f64>], nam
     }
 }
 
+/// The targets of a pick re-attempted after it failed (slipped, missed): its cube where the
+/// camera last saw it at rest during the failed pick (`rows`), a re-centred re-grasp. Why: a
+/// cube nudged by the failed grasp, or a base that stands off its work pose, leaves the
+/// planned cube pose wrong in the base frame, while the camera sees the cube from the base as
+/// it now stands. `None` (the pick runs again as planned) when the cube is in the hand, was not
+/// seen at rest, or was seen more than 15 cm from where the pick aimed or off its table-top
+/// height by more than 3 cm (fallen over or off the table: the detector of the next try judges).
+pub(crate) fn regrasp_targets(
+    failed: &ActionTargets,
+    rows: &[Vec<f64>],
+    names: &[String],
+) -> Option<(ActionTargets, PerceivedCube)> {
+    let aimed = failed.cube_pos?;
+    if holds_cube(rows.last()?, names, failed.cube_size) {
+        return None;
+    }
+    let seen = perceive_resting_cube(rows, names, failed.cube_size)?;
+    let near = (aimed[0] - seen.pos[0]).hypot(aimed[1] - seen.pos[1]) < 0.15;
+    if !near || (aimed[2] - seen.pos[2]).abs() > 0.03 {
+        return None;
+    }
+    let mut t = failed.clone();
+    t.cube_pos = Some(seen.pos);
+    t.cube_yaw = seen.yaw;
+    Some((t, seen))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use planguard_sim::FeatureLayout;
+
+    /// An SeR map and the robot.
+    fn test_world() -> (EpisodeDraw, RobotModel) {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let ser = planguard_sim::Scenario::load(root.join("assets/scenarios/ser.toml")).unwrap();
+        let robot = RobotModel::load(root.join(planguard_sim::DEFAULT_ROBOT)).unwrap();
+        (ser.draw(0), robot)
+    }
 
     fn row(names: &[String], loc: [f64; 3], obj: Option<[f64; 4]>, fingers: f64) -> Vec<f64> {
         let mut r = vec![0.0; names.len()];
@@ -524,7 +689,7 @@ mod tests {
             .collect();
         // Then it leaves the view.
         rows.extend((0..10).map(|_| row(&names, loc, None, 0.05)));
-        let c = perceive_resting_cube(&rows, &names).unwrap();
+        let c = perceive_resting_cube(&rows, &names, 0.05).unwrap();
         assert!(
             (c.pos[0] - 1.0).abs() < 0.01 && (c.pos[1] - 2.6).abs() < 0.01,
             "{c:?}"
@@ -544,11 +709,16 @@ mod tests {
                 )
             })
             .collect();
-        assert!(perceive_resting_cube(&moving, &names).is_none());
+        assert!(perceive_resting_cube(&moving, &names, 0.05).is_none());
+        // A cube in the hand of a base standing still is at rest in the map, but not dropped.
+        let carried: Vec<Vec<f64>> = (0..30)
+            .map(|_| row(&names, loc, Some([0.3, 0.0, 0.9, 0.0]), 0.025))
+            .collect();
+        assert!(perceive_resting_cube(&carried, &names, 0.05).is_none());
         // Without object perception there is nothing to see.
         let plain = FeatureLayout::new(false).names();
         let r = vec![vec![0.0; plain.len()]; 20];
-        assert!(perceive_resting_cube(&r, &plain).is_none());
+        assert!(perceive_resting_cube(&r, &plain, 0.05).is_none());
     }
 
     #[test]
@@ -565,5 +735,117 @@ mod tests {
             &names,
             0.05
         ));
+    }
+
+    #[test]
+    fn a_regrasp_aims_at_the_cube_where_the_camera_saw_it_settle() {
+        let names = FeatureLayout::new(true).names();
+        let mut failed = ActionTargets {
+            kind: ActionKind::Pick,
+            name: "pick".into(),
+            target: "cube1".into(),
+            table: "TableA".into(),
+            base_goal: Pose2::default(),
+            cube: Some("cube1".into()),
+            cube_pos: Some([0.6, 0.0, 0.745]),
+            cube_yaw: 0.0,
+            cube_size: 0.05,
+            place_point: None,
+        };
+        // The failed grasp left the cube 4 cm to the left of where the pick aimed, gripper open.
+        let rows: Vec<Vec<f64>> = (0..30)
+            .map(|_| row(&names, [0.0; 3], Some([0.6, 0.04, 0.745, 0.2]), 0.05))
+            .collect();
+        let (aimed, seen) = regrasp_targets(&failed, &rows, &names).unwrap();
+        let p = aimed.cube_pos.unwrap();
+        assert!((p[1] - 0.04).abs() < 1e-9 && (aimed.cube_yaw - 0.2).abs() < 1e-6);
+        assert_eq!(seen.samples, 25);
+        assert_eq!(
+            (aimed.base_goal, aimed.name.as_str()),
+            (failed.base_goal, "pick")
+        );
+        // Fallen off the table top (10 cm lower), or far off: the pick runs again as planned.
+        let low: Vec<Vec<f64>> = (0..30)
+            .map(|_| row(&names, [0.0; 3], Some([0.6, 0.04, 0.645, 0.0]), 0.05))
+            .collect();
+        assert!(regrasp_targets(&failed, &low, &names).is_none());
+        failed.cube_pos = Some([0.9, 0.0, 0.745]);
+        assert!(regrasp_targets(&failed, &rows, &names).is_none());
+        // Still in the hand: nothing to re-aim.
+        failed.cube_pos = Some([0.6, 0.0, 0.745]);
+        let held: Vec<Vec<f64>> = (0..30)
+            .map(|_| row(&names, [0.0; 3], Some([0.6, 0.04, 0.745, 0.0]), 0.025))
+            .collect();
+        assert!(regrasp_targets(&failed, &held, &names).is_none());
+    }
+
+    #[test]
+    fn a_cube_seen_falling_but_not_at_rest_is_searched_for_where_it_was_last_seen() {
+        let names = FeatureLayout::new(true).names();
+        let failed = ActionTargets {
+            kind: ActionKind::Transport,
+            name: "transport".into(),
+            target: "TableB".into(),
+            table: "TableB".into(),
+            base_goal: Pose2::default(),
+            cube: Some("cube1".into()),
+            cube_pos: None,
+            cube_yaw: 0.0,
+            cube_size: 0.05,
+            place_point: None,
+        };
+        // Carried 0.3 m ahead while driving along +x, then lost: seen three more times on the
+        // floor (too few for a resting estimate) as the base drove on, then out of view.
+        let mut rows: Vec<Vec<f64>> = (0..20)
+            .map(|k| {
+                row(
+                    &names,
+                    [0.1 * k as f64, 0.0, 0.0],
+                    Some([0.3, 0.0, 0.9, 0.0]),
+                    0.025,
+                )
+            })
+            .collect();
+        rows.extend((0..3).map(|k| {
+            let x = 2.0 + 0.1 * k as f64;
+            row(&names, [x, 0.0, 0.0], Some([2.3 - x, 0.0, 0.025, 0.0]), 0.0)
+        }));
+        rows.extend((0..10).map(|k| row(&names, [2.5 + 0.1 * k as f64, 0.0, 0.0], None, 0.0)));
+        assert!(perceive_resting_cube(&rows, &names, 0.05).is_none());
+        let (draw, robot) = test_world();
+        let Some(RecoveryPlan::Search(looks, note)) =
+            search_targets(&failed, &rows, &names, &draw, &robot)
+        else {
+            panic!("no search");
+        };
+        let look = &looks[0];
+        assert_eq!(looks.len(), 1);
+        // It stands at (3.4, 0) and turns to face (2.3, 0): behind it.
+        assert_eq!(look.name, SEARCH);
+        assert!((look.base_goal.x - 3.4).abs() < 1e-9 && look.base_goal.y.abs() < 1e-9);
+        assert!((look.base_goal.yaw.abs() - std::f64::consts::PI).abs() < 1e-9);
+        assert!(note.contains("1.1 m away"), "{note}");
+        // Out of the camera's range: a move back to 1.2 m of the sighting first, then the look.
+        let far: Vec<Vec<f64>> = rows
+            .iter()
+            .cloned()
+            .chain((0..30).map(|k| row(&names, [3.5 + 0.1 * k as f64, 0.0, 0.0], None, 0.0)))
+            .collect();
+        let Some(RecoveryPlan::Search(looks, _)) =
+            search_targets(&failed, &far, &names, &draw, &robot)
+        else {
+            panic!("no search from far off");
+        };
+        assert_eq!(looks.len(), 2);
+        assert_eq!(looks[0].name, "recover_move");
+        let stand = looks[0].base_goal;
+        assert!(
+            ((stand.x - 2.3).hypot(stand.y) - 1.2).abs() < 1e-6,
+            "{stand:?}"
+        );
+        assert_eq!(
+            (looks[1].base_goal.x, looks[1].base_goal.y),
+            (stand.x, stand.y)
+        );
     }
 }
