@@ -26,8 +26,10 @@ use crate::error::{ExperimentError, Result};
 /// randomised world, the pre-training's failed ends are categories of their own and the
 /// fine-tuning gives failed ends half the negatives' loss, the best held-out step is kept,
 /// held-out scenes and learning ablations; 11 = the learned controllers go round walls as
-/// well as tables (via-points) and re-approach a goal they ended beside, the completion rows.
-pub const PIPELINE_REVISION: u32 = 11;
+/// well as tables (via-points) and re-approach a goal they ended beside, the completion rows;
+/// 12 = a base action started near its goal docks, a route that cannot fit its time at twice
+/// the demos' speed may go about three times as fast, the south-corner-door layout.
+pub const PIPELINE_REVISION: u32 = 12;
 
 /// The version of recovery's behaviour, in the keys of the rows that recover only (so a change
 /// to recovery reruns those rows, not the whole pipeline). History: absent = session 3's first

@@ -62,6 +62,7 @@ impl AssetPaths {
                 "layout_wide_room",
                 "layout_long_room",
                 "layout_corner_door",
+                "layout_south_corner_door",
                 "sizes",
                 "noise",
             ]

@@ -684,6 +684,31 @@ pub(crate) fn reversing(reference: [f64; 3], velocity: [f64; 3], previous: bool)
 /// The fastest the time budget may play the demos' motion: twice their speed.
 const MIN_BUDGET_FACTOR: f64 = 0.5;
 
+/// The fastest a route that would not end within the action's time even at twice the demos'
+/// speed may play them: about three times their speed. Why: a doorway far round the room (the
+/// corner-door layout) planned 122 s of the demos' motion, and at twice their speed the
+/// transport still ran past the 60 s every action has: 39 of 50 stalled. Routes that fit at
+/// twice the speed keep that floor.
+const MIN_LONG_ROUTE_FACTOR: f64 = 0.35;
+
+/// The factor (<= 1) on every segment's duration of a route whose segments add up to `planned`
+/// seconds: 1 within `cfg.time_budget` (or without a budget), else what fits the budget, but at
+/// most twice the demos' speed ([`MIN_BUDGET_FACTOR`]), or about three times
+/// ([`MIN_LONG_ROUTE_FACTOR`]) for a route that would not end within the action's own time plan
+/// (`time_budget + settle_timeout`) even at twice their speed.
+fn budget_factor(planned: f64, cfg: &ControllersConfig) -> f64 {
+    if cfg.time_budget <= 0.0 || planned <= cfg.time_budget {
+        return 1.0;
+    }
+    let fit = cfg.time_budget / planned;
+    let f = fit.max(MIN_BUDGET_FACTOR);
+    if planned * f > cfg.time_budget + cfg.settle_timeout {
+        fit.max(MIN_LONG_ROUTE_FACTOR)
+    } else {
+        f
+    }
+}
+
 /// Temporal scaling of a segment DMP started at `local` (its frame): a longer way than the
 /// demos' takes proportionally longer (at most 3x), so the speeds (and the swing of a carried
 /// cube) stay those of the demos.
@@ -1123,7 +1148,6 @@ impl BaseController {
         // The time budget: the planned segment durations (each segment starts where the
         // previous one ends, at its frame's origin) are compressed together when they add up
         // to more than the budget.
-        self.budget_factor = 1.0;
         let planned: f64 = (0..self.frames.len())
             .map(|k| {
                 let dmp = &self.model.segments[self.seg_of_frame[k]].dmp;
@@ -1131,9 +1155,7 @@ impl BaseController {
                 dmp.default_duration() * length_scale(dmp, pose_to_frame(from, self.frames[k]))
             })
             .sum();
-        if self.cfg.time_budget > 0.0 && planned > self.cfg.time_budget {
-            self.budget_factor = (self.cfg.time_budget / planned).max(MIN_BUDGET_FACTOR);
-        }
+        self.budget_factor = budget_factor(planned, &self.cfg);
         self.start_segment(0, pose, [0.0; 3])?;
         let mut a0 = vec![obs.torso];
         a0.extend_from_slice(&obs.q);
@@ -1299,6 +1321,25 @@ impl ActionController for BaseController {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn regression_the_learned_transport_stalled_on_the_long_way_round_the_corner_door() {
+        // The corner-door layout's transport planned 122 s of the demos' motion; at twice
+        // their speed (61 s) it ran past the 60 s every action has, and 39 of 50 stalled.
+        let cfg = ControllersConfig::default();
+        assert_eq!((cfg.time_budget, cfg.settle_timeout), (50.0, 5.0));
+        assert_eq!(budget_factor(40.0, &cfg), 1.0);
+        // Fits at twice the speed: that floor holds (SeR and VeR routes are unchanged).
+        assert_eq!(budget_factor(80.0, &cfg), 50.0 / 80.0);
+        assert_eq!(budget_factor(108.0, &cfg), MIN_BUDGET_FACTOR);
+        // Would end after 55 s even at twice the speed: fast enough to fit the budget.
+        let f = budget_factor(121.7, &cfg);
+        assert!((121.7 * f - 50.0).abs() < 1e-9, "{f}");
+        assert_eq!(budget_factor(300.0, &cfg), MIN_LONG_ROUTE_FACTOR);
+        let mut none = cfg.clone();
+        none.time_budget = 0.0;
+        assert_eq!(budget_factor(300.0, &none), 1.0);
+    }
 
     #[test]
     fn tangent_reference_heads_along_sideways_motion() {
