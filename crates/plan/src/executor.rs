@@ -1073,17 +1073,7 @@ impl PlanObserver<'_> {
             );
             return AfterAction::Retry;
         }
-        let (rows, names) = self.recovery_view(outcome, record);
-        let plan = plan_recovery(
-            &target,
-            &rows,
-            &names,
-            self.draw,
-            self.robot,
-            self.skills,
-            true,
-        );
-        self.follow(plan, target, outcome, attempt, is_recovery)
+        self.replan(target, outcome, record, attempt, is_recovery, true)
     }
 
     /// After the search for a lost cube ([`recovery::SEARCH`]): decides again from what the
@@ -1093,6 +1083,20 @@ impl PlanObserver<'_> {
             return AfterAction::Continue;
         };
         let attempt = *self.attempts.get(&outcome.index).unwrap_or(&0);
+        self.replan(target, outcome, record, attempt, true, false)
+    }
+
+    /// Decides from `outcome`'s sensor rows how to recover `target` ([`plan_recovery`], with
+    /// or without a search), and carries the decision out.
+    fn replan(
+        &mut self,
+        target: ActionTargets,
+        outcome: &ActionOutcome,
+        record: &EpisodeRecord,
+        attempt: u32,
+        is_recovery: bool,
+        may_search: bool,
+    ) -> AfterAction {
         let (rows, names) = self.recovery_view(outcome, record);
         let plan = plan_recovery(
             &target,
@@ -1101,9 +1105,9 @@ impl PlanObserver<'_> {
             self.draw,
             self.robot,
             self.skills,
-            false,
+            may_search,
         );
-        self.follow(plan, target, outcome, attempt, true)
+        self.follow(plan, target, outcome, attempt, is_recovery)
     }
 
     /// Notes a recovery decision about `outcome`'s action.

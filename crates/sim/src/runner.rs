@@ -605,8 +605,15 @@ mod tests {
         }
     }
 
-    #[test]
-    fn recover_runs_the_given_actions_then_the_same_index_again() {
+    /// The robot, a task of two moves (TableA, then TableB), the default settings, SeR's draw
+    /// 3 and the scripted skills for it.
+    fn two_moves() -> (
+        RobotModel,
+        Task,
+        EpisodeConfig,
+        EpisodeDraw,
+        ScriptedFactory,
+    ) {
         let s = Scenario::load(asset("scenarios/ser.toml")).unwrap();
         let m = RobotModel::load(asset("robots/fetch.urdf")).unwrap();
         let t = Task::from_toml_str(
@@ -615,16 +622,21 @@ mod tests {
         )
         .unwrap();
         let cfg = EpisodeConfig::default();
-        let draw = s.draw(3);
-        let mut extra = ActionTargets::compute(&t, 1, &draw, &m, &cfg.skills);
-        extra.name = "recover_move".into();
-        let mut f = ScriptedFactory::new(
+        let f = ScriptedFactory::new(
             m.clone(),
             cfg.skills.clone(),
             0.0,
             3,
             cfg.world.control_dt(),
         );
+        (m, t, cfg, s.draw(3), f)
+    }
+
+    #[test]
+    fn recover_runs_the_given_actions_then_the_same_index_again() {
+        let (m, t, cfg, draw, mut f) = two_moves();
+        let mut extra = ActionTargets::compute(&t, 1, &draw, &m, &cfg.skills);
+        extra.name = "recover_move".into();
         // After move 0: recover with one extra move (to TableB); retry that extra move once.
         let mut obs = Answers(
             vec![AfterAction::Recover(vec![extra]), AfterAction::Retry],
@@ -657,25 +669,10 @@ mod tests {
 
     #[test]
     fn retry_with_runs_the_same_index_once_with_the_given_targets() {
-        let s = Scenario::load(asset("scenarios/ser.toml")).unwrap();
-        let m = RobotModel::load(asset("robots/fetch.urdf")).unwrap();
-        let t = Task::from_toml_str(
-            "name = \"mm\"\n[[actions]]\nkind = \"move\"\ntarget = \"TableA\"\n[[actions]]\nkind = \"move\"\ntarget = \"TableB\"\n",
-            Path::new("mm.toml"),
-        )
-        .unwrap();
-        let cfg = EpisodeConfig::default();
-        let draw = s.draw(3);
+        let (m, t, cfg, draw, mut f) = two_moves();
         // Move 0 again, aimed at TableB's work pose instead of TableA's.
         let mut aimed = ActionTargets::compute(&t, 0, &draw, &m, &cfg.skills);
         aimed.base_goal = ActionTargets::compute(&t, 1, &draw, &m, &cfg.skills).base_goal;
-        let mut f = ScriptedFactory::new(
-            m.clone(),
-            cfg.skills.clone(),
-            0.0,
-            3,
-            cfg.world.control_dt(),
-        );
         let mut obs = Answers(vec![AfterAction::RetryWith(aimed.clone())], Vec::new());
         let rec = run_draw_observed(&m, draw, &t, &cfg, &mut f, &mut obs).unwrap();
         let seen: Vec<(usize, &str)> = obs.1.iter().map(|(i, n)| (*i, n.as_str())).collect();
