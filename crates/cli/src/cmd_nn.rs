@@ -112,7 +112,7 @@ struct ActionArgs {
     #[arg(long, default_value_t = 3e-3)]
     lr: f64,
     /// Fraction of episodes held out for validation.
-    #[arg(long, default_value_t = 0.2)]
+    #[arg(long, default_value_t = 0.2, value_parser = crate::cmd_plan::parse_val_fraction)]
     val_fraction: f64,
     /// Early-stopping patience (epochs).
     #[arg(long, default_value_t = 5)]
@@ -168,7 +168,7 @@ struct DetectArgs {
     #[arg(long)]
     first_order: bool,
     /// Fraction of episodes whose fragments form the meta-validation categories.
-    #[arg(long, default_value_t = 0.2)]
+    #[arg(long, default_value_t = 0.2, value_parser = crate::cmd_plan::parse_val_fraction)]
     val_fraction: f64,
     /// Number of fixed meta-validation tasks.
     #[arg(long, default_value_t = 40)]

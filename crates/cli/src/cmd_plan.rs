@@ -664,6 +664,16 @@ pub fn run_run(a: RunArgs) -> anyhow::Result<()> {
 }
 
 /// An alpha of `--alpha`: a number in (0, 1).
+/// A held-out share for `--val-fraction`: in [0, 1), so something is left to train on.
+pub(crate) fn parse_val_fraction(s: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|_| format!("`{s}` is not a number"))?;
+    if (0.0..1.0).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!("{v} is not a share in [0, 1)"))
+    }
+}
+
 pub(crate) fn parse_alpha(s: &str) -> Result<f64, String> {
     let v: f64 = s.parse().map_err(|_| format!("`{s}` is not a number"))?;
     if v > 0.0 && v < 1.0 {

@@ -147,6 +147,23 @@ mod tests {
     }
 
     #[test]
+    fn a_validation_share_outside_0_1_is_refused_before_any_work() {
+        for cmd in ["action-model", "detect-model"] {
+            for bad in ["1.5", "1", "-0.1", "x"] {
+                let args = ["planguard", "train", cmd, "--data", "d", "--out", "o"];
+                let flag = format!("--val-fraction={bad}");
+                let e = Cli::try_parse_from(args.iter().copied().chain([flag.as_str()]))
+                    .err()
+                    .unwrap_or_else(|| panic!("{cmd} --val-fraction {bad} was accepted"));
+                assert!(e.to_string().contains("--val-fraction"), "{e}");
+            }
+            let args = ["planguard", "train", cmd, "--data", "d", "--out", "o"];
+            Cli::try_parse_from(args.iter().copied().chain(["--val-fraction", "0.25"]))
+                .expect("0.25 is a share");
+        }
+    }
+
+    #[test]
     fn the_command_line_is_consistent() {
         // Also checks that every `mut_arg` names an argument that exists.
         Cli::command().debug_assert();

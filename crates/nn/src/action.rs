@@ -371,6 +371,15 @@ pub fn train_action_model(
             reason: "must be > 0".into(),
         });
     }
+    if !(0.0..1.0).contains(&tc.val_fraction) {
+        return Err(NnError::Config {
+            field: "val_fraction",
+            reason: format!(
+                "{} is not a share in [0, 1): at least one sequence must be left to train on",
+                tc.val_fraction
+            ),
+        });
+    }
     let model = ActionModel::new(config.clone(), DType::F32)?;
     let mut rng = Rng::new(tc.seed);
     let mut order: Vec<usize> = (0..data.len()).collect();

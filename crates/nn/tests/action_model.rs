@@ -109,3 +109,20 @@ fn sequences_shorter_than_a_window_and_bad_values_are_handled() {
     let wrong = planguard_nn::Sequence::new(vec![0.0; 10], 2).unwrap();
     assert!(m.label_steps(&wrong).is_err());
 }
+
+#[test]
+fn a_validation_share_of_one_or_more_is_a_config_error() {
+    let mut rng = Rng::new(1);
+    let train: Vec<_> = (0..4).map(|_| common::demo(&mut rng).0).collect();
+    for bad in [1.0, 1.5, -0.1, f64::NAN] {
+        let tc = ActionTrainConfig {
+            val_fraction: bad,
+            ..train_cfg()
+        };
+        let e = train_action_model(config(), &train, &tc, None, &mut |_, _| {})
+            .err()
+            .unwrap_or_else(|| panic!("val_fraction {bad} was accepted"))
+            .to_string();
+        assert!(e.contains("val_fraction"), "{e}");
+    }
+}

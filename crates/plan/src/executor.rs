@@ -299,6 +299,14 @@ impl ExecuteOptions {
                 problem: "must be at least 1".into(),
             });
         }
+        if self.online_kinds.is_some() && !matches!(self.monitor, Monitor::Online { .. }) {
+            return Err(PlanError::InvalidArgument {
+                what: "online_kinds".into(),
+                problem: "chooses the kinds monitored online, but the monitoring is at the end \
+                          of each action only (use the online monitor, `--monitor online`)"
+                    .into(),
+            });
+        }
         if let Monitor::Online { period_s, window_s } = self.monitor {
             if !(period_s.is_finite() && period_s > 0.0 && window_s.is_finite() && window_s > 0.0) {
                 return Err(PlanError::InvalidArgument {

@@ -178,6 +178,24 @@ fn bad_options_are_clear_errors() {
     .unwrap_err()
     .to_string();
     assert!(e.contains("runs"), "{e}");
+    // Kinds to monitor online, with the monitoring at the end only: refused, not ignored.
+    let mut end_only = ExecuteOptions::default();
+    end_only.online_kinds = Some(vec![ActionKind::Transport]);
+    let e = execute(
+        &robot,
+        &s,
+        &t,
+        &c,
+        &AlwaysSuccess { window_len: 8 },
+        &end_only,
+        &|| {},
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("online_kinds") && e.contains("--monitor online"),
+        "{e}"
+    );
 }
 
 #[test]
