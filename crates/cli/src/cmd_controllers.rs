@@ -54,7 +54,7 @@ struct FitArgs {
     /// `--scenario` (seeds from 10000 on) and learn from them.
     #[arg(long)]
     scripted_demos: Option<usize>,
-    /// Use only the first N episodes of the dataset.
+    /// Use only the first N episodes of the dataset (at least 1, at most all of them).
     #[arg(long)]
     demos_used: Option<usize>,
     /// Which labels cut the demos into fragments.

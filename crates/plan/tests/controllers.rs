@@ -292,6 +292,17 @@ fn controllers_from_teleoperated_demos_complete_the_task_in_ser() {
     let frags = fragments_from_dataset(&dir, LabelSource::Truth, &t, &fx.model, Some(5), true)
         .expect("frags");
     assert_eq!(frags["move"].len(), 5);
+    // None, or more than there are, is refused with the dataset named (it used what there was).
+    let n = planguard_data::Dataset::open(&dir).expect("open").len();
+    for asked in [0, n + 1] {
+        let e = fragments_from_dataset(&dir, LabelSource::Truth, &t, &fx.model, Some(asked), true)
+            .expect_err("asked too many or none")
+            .to_string();
+        assert!(
+            e.contains(&dir.display().to_string()) && e.contains(&format!("has {n}")),
+            "{e}"
+        );
+    }
     let learned = Arc::new(
         LearnedControllers::fit(&frags, &fx.model, &ControllersConfig::default()).expect("fit"),
     );

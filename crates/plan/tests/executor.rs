@@ -179,8 +179,10 @@ fn bad_options_are_clear_errors() {
     .to_string();
     assert!(e.contains("runs"), "{e}");
     // Kinds to monitor online, with the monitoring at the end only: refused, not ignored.
-    let mut end_only = ExecuteOptions::default();
-    end_only.online_kinds = Some(vec![ActionKind::Transport]);
+    let end_only = ExecuteOptions {
+        online_kinds: Some(vec![ActionKind::Transport]),
+        ..ExecuteOptions::default()
+    };
     let e = execute(
         &robot,
         &s,

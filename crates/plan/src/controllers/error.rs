@@ -145,6 +145,16 @@ pub enum ControllersError {
         /// The labels available.
         learned: String,
     },
+    /// More episodes were asked of a dataset than it has, or none.
+    #[error("{}: {asked} episodes asked for (--demos-used), the dataset has {available}{}", path.display(), if *asked == 0 { "; use at least 1" } else { "" })]
+    EpisodesUsed {
+        /// The dataset folder.
+        path: PathBuf,
+        /// Episodes asked for.
+        asked: usize,
+        /// Episodes in the dataset.
+        available: usize,
+    },
     /// Reading a dataset failed.
     #[error(transparent)]
     Data(Box<planguard_data::DataError>),

@@ -318,7 +318,8 @@ pub(crate) fn recorded_draw(ep: &Episode) -> std::result::Result<EpisodeDraw, St
 }
 
 /// [`fragments_from_episodes`] for the first `max_episodes` (all if `None`) episodes of the
-/// dataset folder `dir`.
+/// dataset folder `dir`; asking for none, or for more than the dataset has, is an error
+/// ([`ControllersError::EpisodesUsed`]) rather than quietly fitting on what there is.
 pub fn fragments_from_dataset(
     dir: &Path,
     labels: LabelSource,
@@ -328,7 +329,14 @@ pub fn fragments_from_dataset(
     only_successful: bool,
 ) -> Result<FragmentSet> {
     let ds = Dataset::open(dir)?;
-    let n = max_episodes.unwrap_or(ds.len()).min(ds.len());
+    let n = max_episodes.unwrap_or(ds.len());
+    if n == 0 || n > ds.len() {
+        return Err(ControllersError::EpisodesUsed {
+            path: dir.to_path_buf(),
+            asked: n,
+            available: ds.len(),
+        });
+    }
     let mut episodes = Vec::with_capacity(n);
     for meta in ds.episodes().iter().take(n) {
         episodes.push(ds.read_episode(meta.episode_index)?);
