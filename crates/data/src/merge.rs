@@ -47,6 +47,19 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<MergeReport> {
             });
         }
     }
+    // The same folder twice (`merge A A`, or `A` and `./A`) would duplicate every episode.
+    let mut seen: Vec<(PathBuf, &PathBuf)> = Vec::new();
+    for p in inputs {
+        let canon = std::fs::canonicalize(p).map_err(|e| DataError::io(p, e))?;
+        if let Some((_, first)) = seen.iter().find(|(c, _)| *c == canon) {
+            return Err(DataError::InvalidArgument(format!(
+                "{} and {} are the same dataset: merging it twice would duplicate every episode",
+                first.display(),
+                p.display()
+            )));
+        }
+        seen.push((canon, p));
+    }
     let sets: Vec<Dataset> = inputs.iter().map(Dataset::open).collect::<Result<_>>()?;
     let first = sets[0].info().clone();
     for (d, p) in sets.iter().zip(inputs).skip(1) {

@@ -68,6 +68,27 @@ fn merge_refuses_incompatible_inputs_and_writes_nothing() {
 }
 
 #[test]
+fn merging_a_dataset_with_itself_is_refused() {
+    let root = tmp("merge-self");
+    let a = root.join("a");
+    write_dataset(&a, 2, 4, false);
+    let out = root.join("out");
+    // `merge A A` and `merge A A/.` name one folder twice: every episode would be duplicated.
+    for twice in [vec![a.clone(), a.clone()], vec![a.clone(), a.join(".")]] {
+        match merge(&twice, &out) {
+            Err(DataError::InvalidArgument(m)) => {
+                assert!(
+                    m.contains("same dataset") && m.contains(&a.display().to_string()),
+                    "{m}"
+                )
+            }
+            r => panic!("expected InvalidArgument, got {r:?}"),
+        }
+    }
+    assert!(!out.exists());
+}
+
+#[test]
 fn merge_of_demos_and_random_fills_unknown_truth() {
     let root = tmp("merge-truth");
     let (a, b) = (root.join("a"), root.join("b"));
