@@ -12,6 +12,10 @@ use crate::trajectory::{
     finite_differences, nearest_equivalent_angle, smoothed_derivatives, write_atomic, Trajectory,
 };
 
+/// The most samples [`Dmp::rollout`] returns (10 million: about a day at 100 Hz, some 0.5 GB
+/// for one degree of freedom). Why: `dmp rollout --dt 1e-9 --duration 1000` asked for an 8 TB
+/// allocation and aborted with a backtrace instead of saying what was wrong.
+pub const MAX_ROLLOUT_SAMPLES: usize = 10_000_000;
 /// The `format` tag of model files.
 pub const MODEL_FORMAT: &str = "planguard-dmp";
 /// The model file version this build writes and reads.
@@ -346,7 +350,18 @@ impl Dmp {
         let mut runner = self.runner(spec)?;
         let tau = runner.duration();
         let dt = spec.dt;
-        let steps = ((tau / dt) - 1e-9).ceil().max(1.0) as usize;
+        let samples = ((tau / dt) - 1e-9).ceil().max(1.0);
+        if samples > MAX_ROLLOUT_SAMPLES as f64 {
+            return Err(DmpError::InvalidArgument {
+                what: "dt",
+                message: format!(
+                    "a {tau} s rollout every {dt} s is {samples:.3e} samples, more than the \
+                     {MAX_ROLLOUT_SAMPLES} a rollout may hold (use a larger dt or a shorter \
+                     duration, or step a DmpRunner)"
+                ),
+            });
+        }
+        let steps = samples as usize;
         let mut times = Vec::with_capacity(steps + 1);
         let mut rows = Vec::with_capacity(steps + 1);
         times.push(0.0);

@@ -40,7 +40,7 @@ mod unicycle;
 pub use config::{
     Basis, DmpConfig, Formulation, Regression, ARM_TORSO_DOFS, BASE_POSE_DOFS, DEFAULT_ALPHA_X,
 };
-pub use dmp::{Dmp, MODEL_FORMAT, MODEL_VERSION};
+pub use dmp::{Dmp, MAX_ROLLOUT_SAMPLES, MODEL_FORMAT, MODEL_VERSION};
 pub use error::{DmpError, Result};
 pub use plot::{plot_svg, write_plot_svg, PlotSeries};
 pub use runner::{

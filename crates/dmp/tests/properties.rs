@@ -462,3 +462,20 @@ fn regression_park_rollout_to_moved_goal_arrives_by_tau() {
     let old = end_error(DmpConfig::default().with_alpha_x(4.6));
     assert!(old > 0.02, "alpha_x 4.6 was {old} short (the bug)");
 }
+
+#[test]
+fn regression_a_rollout_of_billions_of_samples_aborted_on_the_allocation() {
+    // `dmp rollout --dt 1e-9 --duration 1000` asked for 8 TB and aborted with a backtrace.
+    let dmp = Dmp::fit(&DmpConfig::default(), &[demo(100, 2.0, 0.0, 0.0)]).unwrap();
+    let spec = RolloutSpec::new().with_duration(1000.0).with_dt(1e-9);
+    match dmp.rollout(&spec) {
+        Err(DmpError::InvalidArgument { what, message }) => {
+            assert_eq!(what, "dt");
+            assert!(message.contains("samples"), "{message}");
+        }
+        r => panic!("expected InvalidArgument, got {:?}", r.map(|t| t.len())),
+    }
+    // An ordinary rollout is unaffected.
+    let ok = dmp.rollout(&RolloutSpec::new().with_dt(0.01)).unwrap();
+    assert_eq!(ok.len(), 201);
+}
