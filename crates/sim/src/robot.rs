@@ -241,6 +241,11 @@ impl RobotModel {
                 )));
             }
         }
+        // Limits and axes the kinematics can use: a NaN or inverted limit made the inverse
+        // kinematics panic (`sim run`, `collect`), and `robot check` printed NaN.
+        for j in chain.iter().filter(|j| j.kind != JointKind::Fixed) {
+            check_joint(j).map_err(|m| serr(format!("joint `{}` {m}", j.name)))?;
+        }
         let fingers: Vec<JointSpec> = robot
             .joints
             .iter()
@@ -250,6 +255,9 @@ impl RobotModel {
             })
             .map(to_spec)
             .collect();
+        for j in &fingers {
+            check_joint(j).map_err(|m| serr(format!("finger joint `{}` {m}", j.name)))?;
+        }
         if fingers.len() != 2 {
             return Err(serr(format!(
                 "expected 2 prismatic finger joints with parent gripper_link, found {}",
@@ -557,6 +565,30 @@ fn _unused(a: V3, b: V3) -> V3 {
     add(a, b)
 }
 
+/// What is wrong with a movable joint's limits or axis for the kinematics, if anything: a
+/// revolute or prismatic joint needs finite limits with lower <= upper (a continuous one has
+/// none), and every movable joint a non-zero axis.
+fn check_joint(j: &JointSpec) -> std::result::Result<(), String> {
+    if norm(j.axis) < 1e-9 {
+        return Err("has a zero axis".into());
+    }
+    if j.kind != JointKind::Continuous {
+        if !(j.lower.is_finite() && j.upper.is_finite()) {
+            return Err(format!(
+                "has limits {}..{} that are not finite numbers",
+                j.lower, j.upper
+            ));
+        }
+        if j.lower > j.upper {
+            return Err(format!(
+                "has its lower limit {} above its upper limit {}",
+                j.lower, j.upper
+            ));
+        }
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -614,6 +646,37 @@ mod tests {
         assert!(err < 1e-3, "ik error {err}");
         let t = m.fk(0.3, &q);
         assert!(norm(sub(t.trans, target.trans)) < 1e-3);
+    }
+
+    #[test]
+    fn regression_a_nan_or_inverted_joint_limit_panicked_the_inverse_kinematics() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/robots/fetch.urdf");
+        let fetch = std::fs::read_to_string(path).unwrap();
+        let good = r#"<axis xyz="0 1 0"/><limit lower="-1.221" upper="1.518""#;
+        assert!(fetch.contains(good));
+        for (bad, expect) in [
+            (
+                r#"<axis xyz="0 1 0"/><limit lower="NaN" upper="1.518""#,
+                "not finite",
+            ),
+            (
+                r#"<axis xyz="0 1 0"/><limit lower="1.6" upper="1.518""#,
+                "above its upper",
+            ),
+            (
+                r#"<axis xyz="0 0 0"/><limit lower="-1.221" upper="1.518""#,
+                "zero axis",
+            ),
+        ] {
+            let text = fetch.replacen(good, bad, 1);
+            let e = RobotModel::from_urdf_str(&text, Path::new("bad.urdf"))
+                .expect_err(expect)
+                .to_string();
+            assert!(
+                e.contains("bad.urdf") && e.contains("shoulder_lift_joint") && e.contains(expect),
+                "{e}"
+            );
+        }
     }
 
     #[test]
