@@ -109,6 +109,7 @@ pub struct Pose2 {
 
 /// The room: an axis-aligned rectangle of walls with one doorway.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Room {
     /// West wall x (m).
     pub x_min: f64,
@@ -147,6 +148,7 @@ pub enum Side {
 
 /// A table in the scenario file.
 #[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct TableSpec {
     /// Name used by tasks (e.g. `TableA`).
     pub name: String,
@@ -166,6 +168,7 @@ pub struct TableSpec {
 
 /// A cube in the scenario file, standing on a table.
 #[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct CubeSpec {
     /// Name used by tasks (e.g. `cube1`).
     pub name: String,
@@ -183,6 +186,7 @@ pub struct CubeSpec {
 
 /// Physical parameters randomised per episode.
 #[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PhysicsSpec {
     /// Friction coefficient between the cube and the finger pads.
     pub grip_friction: Dist,
@@ -204,6 +208,7 @@ pub struct PhysicsSpec {
 
 /// Sensor and actuator noise levels.
 #[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct NoiseSpec {
     /// Per-episode localisation bias, std per axis (m), for a median episode.
     pub loc_bias_xy: f64,
@@ -276,6 +281,7 @@ impl NoiseSpec {
 
 /// Where the robot starts.
 #[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct StartSpec {
     /// x (m).
     pub x: Dist,
@@ -857,6 +863,25 @@ mod tests {
         let bad = text.replacen("noise_scale =", "noise_scael =", 1);
         let e = Scenario::from_toml_str(&bad, Path::new("x.toml")).unwrap_err();
         assert!(e.to_string().contains("noise_scael"), "{e}");
+    }
+
+    #[test]
+    fn a_misspelt_key_inside_a_section_is_an_error_naming_it() {
+        // `heigth` in [[tables]] and `grip_frictoin` in [physics] were silently ignored, so the
+        // scene ran with the defaults the user meant to change.
+        let text = std::fs::read_to_string(asset("scenarios/ser.toml")).unwrap();
+        for (good, bad) in [
+            ("height = 0.72", "heigth = 0.72"),
+            ("grip_friction =", "grip_frictoin ="),
+        ] {
+            assert!(text.contains(good), "{good}");
+            let typo = text.replacen(good, bad, 1);
+            let e = Scenario::from_toml_str(&typo, Path::new("typo.toml"))
+                .unwrap_err()
+                .to_string();
+            let key = bad.split(' ').next().unwrap();
+            assert!(e.contains("typo.toml") && e.contains(key), "{e}");
+        }
     }
 
     #[test]
