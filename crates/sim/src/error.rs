@@ -47,6 +47,26 @@ pub enum SimError {
         /// The names the scenario defines.
         known: String,
     },
+    /// A task's action targets an object of the wrong type (a pick of a table, a move to a cube).
+    #[error("{path}: action {index} (`{action}`) targets `{name}`, which is a {is}; a {kind} needs a {needs} (the scenario's: {candidates})")]
+    WrongObjectKind {
+        /// The task file.
+        path: PathBuf,
+        /// Index of the action in the task.
+        index: usize,
+        /// The action label.
+        action: String,
+        /// The action kind.
+        kind: String,
+        /// The object named.
+        name: String,
+        /// What it is (`table` or `cube`).
+        is: &'static str,
+        /// What the action needs (`table` or `cube`).
+        needs: &'static str,
+        /// The scenario's objects of the needed type.
+        candidates: String,
+    },
     /// The URDF could not be parsed.
     #[error("{path}: cannot parse URDF: {message}")]
     Urdf {

@@ -121,6 +121,23 @@ impl Task {
                 message: "the task has no actions".into(),
             });
         }
+        // A name given to an action must tell it apart: reports, traces and recovery notes name
+        // actions by it. (Unnamed actions of one kind share the kind's label, as in the paper's
+        // four-step task.)
+        for (i, a) in t.actions.iter().enumerate() {
+            let Some(name) = &a.name else { continue };
+            if let Some(j) = t.actions.iter().position(|b| b.display_name() == *name) {
+                if j != i {
+                    return Err(SimError::Invalid {
+                        path: path.to_path_buf(),
+                        field: format!("actions[{i}].name"),
+                        message: format!(
+                            "`{name}` is also the name of action {j}; give each action its own name"
+                        ),
+                    });
+                }
+            }
+        }
         Ok(t)
     }
 
@@ -135,26 +152,34 @@ impl Task {
             } else {
                 is_cube
             };
-            if !ok {
-                let name = if is_table || is_cube {
-                    format!(
-                        "{} (a {} needs a {})",
-                        a.target,
-                        a.kind,
-                        if a.kind.targets_table() {
-                            "table"
-                        } else {
-                            "cube"
-                        }
-                    )
+            if !ok && (is_table || is_cube) {
+                let (is, needs) = if is_table {
+                    ("table", "cube")
                 } else {
-                    a.target.clone()
+                    ("cube", "table")
                 };
+                let candidates: Vec<&str> = if is_table {
+                    scenario.cubes.iter().map(|c| c.name.as_str()).collect()
+                } else {
+                    scenario.tables.iter().map(|t| t.name.as_str()).collect()
+                };
+                return Err(SimError::WrongObjectKind {
+                    path: self.path.clone(),
+                    index: i,
+                    action: a.display_name(),
+                    kind: a.kind.to_string(),
+                    name: a.target.clone(),
+                    is,
+                    needs,
+                    candidates: candidates.join(", "),
+                });
+            }
+            if !ok {
                 return Err(SimError::UnknownObject {
                     path: self.path.clone(),
                     index: i,
                     action: a.display_name(),
-                    name,
+                    name: a.target.clone(),
                     known: known.clone(),
                 });
             }
@@ -200,13 +225,35 @@ mod tests {
             e.contains("t.toml") && e.contains("cube9") && e.contains("TableA"),
             "{e}"
         );
-        // A pick of a table is also wrong.
+        // A pick of a table is also wrong, and says so (it said "unknown object").
         let t = Task::from_toml_str(
             "name = \"x\"\n[[actions]]\nkind = \"pick\"\ntarget = \"TableA\"\n",
             Path::new("t.toml"),
         )
         .unwrap();
-        assert!(t.validate(&s).is_err());
+        let e = t.validate(&s).unwrap_err().to_string();
+        assert!(
+            e.contains("t.toml") && e.contains("`TableA`, which is a table") && e.contains("cube1"),
+            "{e}"
+        );
+        assert!(!e.contains("unknown"), "{e}");
+    }
+
+    #[test]
+    fn a_name_given_twice_is_an_error_and_unnamed_actions_of_a_kind_are_not() {
+        let twice = "name = \"x\"\n[[actions]]\nkind = \"move\"\ntarget = \"TableA\"\nname = \"go\"\n[[actions]]\nkind = \"move\"\ntarget = \"TableB\"\nname = \"go\"\n";
+        let e = Task::from_toml_str(twice, Path::new("t.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("t.toml") && e.contains("`go`") && e.contains("action 0"),
+            "{e}"
+        );
+        // A name that is another (unnamed) action's label is ambiguous too.
+        let label = "name = \"x\"\n[[actions]]\nkind = \"move\"\ntarget = \"TableA\"\n[[actions]]\nkind = \"pick\"\ntarget = \"cube1\"\nname = \"move\"\n";
+        assert!(Task::from_toml_str(label, Path::new("t.toml")).is_err());
+        let unnamed = "name = \"x\"\n[[actions]]\nkind = \"move\"\ntarget = \"TableA\"\n[[actions]]\nkind = \"move\"\ntarget = \"TableB\"\n";
+        assert!(Task::from_toml_str(unnamed, Path::new("t.toml")).is_ok());
     }
 
     #[test]
