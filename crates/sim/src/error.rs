@@ -48,7 +48,7 @@ pub enum SimError {
         known: String,
     },
     /// A task's action targets an object of the wrong type (a pick of a table, a move to a cube).
-    #[error("{path}: action {index} (`{action}`) targets `{name}`, which is a {is}; a {kind} needs a {needs} (the scenario's: {candidates})")]
+    #[error("{path}: action {index} (`{action}`) targets `{name}`, which is a {}; `{action}` needs a {needs} (the scenario's: {candidates})", if *needs == "cube" { "table" } else { "cube" })]
     WrongObjectKind {
         /// The task file.
         path: PathBuf,
@@ -56,13 +56,9 @@ pub enum SimError {
         index: usize,
         /// The action label.
         action: String,
-        /// The action kind.
-        kind: String,
         /// The object named.
         name: String,
-        /// What it is (`table` or `cube`).
-        is: &'static str,
-        /// What the action needs (`table` or `cube`).
+        /// What the action needs (`table` or `cube`); the object is the other.
         needs: &'static str,
         /// The scenario's objects of the needed type.
         candidates: String,

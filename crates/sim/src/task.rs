@@ -153,11 +153,7 @@ impl Task {
                 is_cube
             };
             if !ok && (is_table || is_cube) {
-                let (is, needs) = if is_table {
-                    ("table", "cube")
-                } else {
-                    ("cube", "table")
-                };
+                let needs = if is_table { "cube" } else { "table" };
                 let candidates: Vec<&str> = if is_table {
                     scenario.cubes.iter().map(|c| c.name.as_str()).collect()
                 } else {
@@ -167,9 +163,7 @@ impl Task {
                     path: self.path.clone(),
                     index: i,
                     action: a.display_name(),
-                    kind: a.kind.to_string(),
                     name: a.target.clone(),
-                    is,
                     needs,
                     candidates: candidates.join(", "),
                 });
