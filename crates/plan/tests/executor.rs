@@ -166,34 +166,19 @@ fn online_alarm_ends_the_action_early() {
 fn bad_options_are_clear_errors() {
     let (robot, s, t) = world();
     let c = Controllers::Scripted(SkillParams::default());
-    let e = execute(
-        &robot,
-        &s,
-        &t,
-        &c,
-        &AlwaysSuccess { window_len: 8 },
-        &ExecuteOptions::default().runs(0),
-        &|| {},
-    )
-    .unwrap_err()
-    .to_string();
+    let refused = |opts: &ExecuteOptions| {
+        let checker = AlwaysSuccess { window_len: 8 };
+        execute(&robot, &s, &t, &c, &checker, opts, &|| {})
+            .unwrap_err()
+            .to_string()
+    };
+    let e = refused(&ExecuteOptions::default().runs(0));
     assert!(e.contains("runs"), "{e}");
     // Kinds to monitor online, with the monitoring at the end only: refused, not ignored.
-    let end_only = ExecuteOptions {
+    let e = refused(&ExecuteOptions {
         online_kinds: Some(vec![ActionKind::Transport]),
         ..ExecuteOptions::default()
-    };
-    let e = execute(
-        &robot,
-        &s,
-        &t,
-        &c,
-        &AlwaysSuccess { window_len: 8 },
-        &end_only,
-        &|| {},
-    )
-    .unwrap_err()
-    .to_string();
+    });
     assert!(
         e.contains("online_kinds") && e.contains("--monitor online"),
         "{e}"
