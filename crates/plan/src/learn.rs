@@ -1181,6 +1181,20 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
 
     // Inputs.
     let (rds, random) = open_dataset(&cfg.random)?;
+    // D_M is labelled per step by the supervisor; demonstrations are not (the Action Model
+    // segments them). Said before any training, naming the folder.
+    for ep in &random {
+        if let Some(t) = ep.labels.iter().position(|&l| l == UNLABELLED) {
+            return Err(PlanError::Dataset {
+                path: cfg.random.clone(),
+                message: format!(
+                    "episode {} step {t} has no action label: --random needs random executions \
+                     labelled per step (`planguard collect`), not demonstrations",
+                    ep.meta.episode_index
+                ),
+            });
+        }
+    }
     let (dds, mut demos) = open_dataset(&cfg.demos)?;
     let names = rds.info().action_labels.clone();
     if dds.info().action_labels != names {

@@ -52,6 +52,20 @@ fn tiny_pipeline_writes_a_plan_and_resumes_from_the_cache() {
         &|_, _| {},
     )
     .unwrap();
+    // Demonstrations passed as the random executions: refused before any training, naming the
+    // folder (it said "episode 0 step 0 has label -1").
+    let swapped = LearnConfig::new(
+        &demos,
+        &demos,
+        t.clone(),
+        root.join("swapped"),
+        robot.clone(),
+    );
+    let e = learn(&swapped, &mut |_| {}).unwrap_err().to_string();
+    assert!(
+        e.contains(&demos.display().to_string()) && e.contains("--random needs random executions"),
+        "{e}"
+    );
     let out = root.join("plan4");
     let mut cfg = LearnConfig::new(&random, &demos, t.clone(), &out, robot.clone());
     cfg.action = ActionModelSettings {
