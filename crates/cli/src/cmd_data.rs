@@ -282,6 +282,17 @@ fn render_summary(s: &DatasetSummary) -> String {
     o
 }
 
+/// One problem as text, naming its file (the JSON output has it as a field; the text output
+/// printed only the message, so an unlisted data file went unnamed).
+fn problem_line(p: &planguard_data::Problem) -> String {
+    let path = p.path.display().to_string();
+    if p.message.contains(&path) {
+        p.message.clone()
+    } else {
+        format!("{path}: {}", p.message)
+    }
+}
+
 fn run_validate(a: ValidateArgs) -> anyhow::Result<()> {
     let r = validate(&a.dir);
     if a.json {
@@ -291,7 +302,7 @@ fn run_validate(a: ValidateArgs) -> anyhow::Result<()> {
             emit!("warning: {}: {}", w.path.display(), w.message);
         }
         for p in &r.problems {
-            emit!("problem: {}", p.message);
+            emit!("problem: {}", problem_line(p));
         }
         emit!(
             "{}: {} episodes, {} frames checked; {} problems, {} warnings",
@@ -345,4 +356,28 @@ fn import(a: ImportArgs) -> anyhow::Result<()> {
         last.copied().unwrap_or(0)
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_problem_line_names_its_file_once() {
+        let p = planguard_data::Problem {
+            path: PathBuf::from("ds/data/chunk-000/stray.parquet"),
+            episode: None,
+            message: "not listed in meta/episodes.jsonl".into(),
+        };
+        assert_eq!(
+            problem_line(&p),
+            "ds/data/chunk-000/stray.parquet: not listed in meta/episodes.jsonl"
+        );
+        let named = planguard_data::Problem {
+            message: "ds/meta/info.json: bad fps".into(),
+            path: PathBuf::from("ds/meta/info.json"),
+            episode: None,
+        };
+        assert_eq!(problem_line(&named), "ds/meta/info.json: bad fps");
+    }
 }
