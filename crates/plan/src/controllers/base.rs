@@ -1142,9 +1142,10 @@ impl BaseController {
         }
         self.filt = None;
         let pose = self.filter(obs);
+        // `needed` is `None` when no doorway lies between here and the goal.
         self.docking = (pose[0] - goal[0]).hypot(pose[1] - goal[1]) < DOCK_DISTANCE
             && wrap_angle(pose[2] - goal[2]).abs() < DOCK_MAX_YAW
-            && door_route(&self.draw, from, [goal[0], goal[1]]).is_empty();
+            && needed.is_none();
         // The time budget: the planned segment durations (each segment starts where the
         // previous one ends, at its frame's origin) are compressed together when they add up
         // to more than the budget.

@@ -18,7 +18,8 @@
 //! place's work pose; then the failed action runs again. A cube that is not perceived, lies
 //! where no pose reaches it stops the execution with a reason instead of flailing. A cube the
 //! camera did not see come to rest is searched for once first ([`Search`]): the base turns in
-//! place towards where the camera last saw it and looks again. The camera
+//! place towards where the camera last saw it (or drives back to a far sighting) and looks
+//! again. The camera
 //! follows the cube of the running action (`planguard_sim::World::track_cube`), so a second
 //! cube lost in the eight-step task is looked for like the first.
 
@@ -271,17 +272,42 @@ impl Columns {
             obj,
         })
     }
+
+    /// Whether the fingers of `row` are closed on something of about the cube's size (each
+    /// finger reports its opening from closed, 0, to open, 0.05 m).
+    fn holds(&self, row: &[f64], cube_size: f64) -> bool {
+        let gap = row[self.fingers[0]] + row[self.fingers[1]];
+        gap > 0.6 * cube_size && gap < 1.3 * cube_size
+    }
+
+    /// The head camera's cube estimate of `row` in the map frame (through the localisation
+    /// estimate): (position, yaw, distance from the base); `None` when not visible or the
+    /// layout has no object perception.
+    fn cube_in_map(&self, row: &[f64]) -> Option<(V3, f64, f64)> {
+        let o = self.obj?;
+        if row[o[4]] <= 0.5 {
+            return None;
+        }
+        let (x, y, yaw) = (row[self.loc[0]], row[self.loc[1]], row[self.loc[2]]);
+        let (cs, sn) = (yaw.cos(), yaw.sin());
+        let (rx, ry) = (row[o[0]], row[o[1]]);
+        Some((
+            [x + cs * rx - sn * ry, y + sn * rx + cs * ry, row[o[2]]],
+            wrap_angle(row[o[3]] + yaw),
+            rx.hypot(ry),
+        ))
+    }
 }
 
-/// Whether the fingers are closed on something of about the cube's size (each finger
-/// reports its opening from closed, 0, to open, 0.05 m).
+/// Whether the fingers are closed on something of about the cube's size (see
+/// `Columns::holds`); false when `names` lacks the finger features.
 pub(crate) fn holds_cube(row: &[f64], names: &[String], cube_size: f64) -> bool {
-    let Some(c) = Columns::new(names) else {
-        return false;
-    };
-    let gap = row[c.fingers[0]] + row[c.fingers[1]];
-    gap > 0.6 * cube_size && gap < 1.3 * cube_size
+    Columns::new(names).is_some_and(|c| c.holds(row, cube_size))
 }
+
+/// How far (m, horizontally) a cube seen at rest may lie from where an action aimed for the
+/// sighting to replace that aim (a refreshed or re-aimed pick).
+const REAIM_RADIUS: f64 = 0.15;
 
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -314,21 +340,11 @@ pub(crate) fn perceive_resting_cube(
     cube_size: f64,
 ) -> Option<PerceivedCube> {
     let c = Columns::new(names)?;
-    let o = c.obj?;
-    // (map position, map yaw, distance from the base) of each sighting.
+    // (map position, map yaw, distance from the base) of each sighting out of the hand.
     let vis: Vec<(V3, f64, f64)> = rows
         .iter()
-        .filter(|r| r[o[4]] > 0.5 && !holds_cube(r, names, cube_size))
-        .map(|r| {
-            let (x, y, yaw) = (r[c.loc[0]], r[c.loc[1]], r[c.loc[2]]);
-            let (cs, sn) = (yaw.cos(), yaw.sin());
-            let (rx, ry) = (r[o[0]], r[o[1]]);
-            (
-                [x + cs * rx - sn * ry, y + sn * rx + cs * ry, r[o[2]]],
-                wrap_angle(r[o[3]] + yaw),
-                rx.hypot(ry),
-            )
-        })
+        .filter(|r| !c.holds(r, cube_size))
+        .filter_map(|r| c.cube_in_map(r))
         .collect();
     const WIDTH: usize = 25;
     const MIN: usize = 8;
@@ -396,7 +412,7 @@ pub(crate) fn plan_recovery(
     let Some(last) = rows.last() else {
         return RecoveryPlan::NotPerceived("the action recorded no state".into());
     };
-    if holds_cube(last, names, failed.cube_size) {
+    if cols.holds(last, failed.cube_size) {
         return RecoveryPlan::Again;
     }
     let Some(cube) = failed.cube.clone() else {
@@ -528,25 +544,14 @@ fn search_targets(
     robot: &RobotModel,
 ) -> Option<RecoveryPlan> {
     let c = Columns::new(names)?;
-    let o = c.obj?;
     let size = failed.cube_size;
-    let map_pos = |r: &Vec<f64>| {
-        let (x, y, yaw) = (r[c.loc[0]], r[c.loc[1]], r[c.loc[2]]);
-        let (cs, sn) = (yaw.cos(), yaw.sin());
-        [
-            x + cs * r[o[0]] - sn * r[o[1]],
-            y + sn * r[o[0]] + cs * r[o[1]],
-            r[o[2]],
-        ]
-    };
-    let visible = |r: &&Vec<f64>| r[o[4]] > 0.5;
+    let seen = |r: &Vec<f64>| c.cube_in_map(r).map(|(p, _, _)| p);
     let sighting = rows
         .iter()
         .rev()
-        .filter(visible)
-        .find(|r| !holds_cube(r, names, size))
-        .or_else(|| rows.iter().rev().find(visible))
-        .map(map_pos)?;
+        .filter(|r| !c.holds(r, size))
+        .find_map(seen)
+        .or_else(|| rows.iter().rev().find_map(seen))?;
     let last = rows.last()?;
     let here = [last[c.loc[0]], last[c.loc[1]]];
     let distance = (sighting[0] - here[0]).hypot(sighting[1] - here[1]);
@@ -606,7 +611,7 @@ pub(crate) fn refresh_pick(actions: &mut [ActionTargets], rows: &[Vec<f64>], nam
     };
     for a in actions.iter_mut().filter(|a| a.kind == ActionKind::Pick) {
         if let Some(p) = a.cube_pos {
-            if (p[0] - seen.pos[0]).hypot(p[1] - seen.pos[1]) < 0.15 {
+            if (p[0] - seen.pos[0]).hypot(p[1] - seen.pos[1]) < REAIM_RADIUS {
                 a.cube_pos = Some(seen.pos);
                 a.cube_yaw = seen.yaw;
             }
@@ -631,7 +636,7 @@ pub(crate) fn regrasp_targets(
         return None;
     }
     let seen = perceive_resting_cube(rows, names, failed.cube_size)?;
-    let near = (aimed[0] - seen.pos[0]).hypot(aimed[1] - seen.pos[1]) < 0.15;
+    let near = (aimed[0] - seen.pos[0]).hypot(aimed[1] - seen.pos[1]) < REAIM_RADIUS;
     if !near || (aimed[2] - seen.pos[2]).abs() > 0.03 {
         return None;
     }
