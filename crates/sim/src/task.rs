@@ -124,18 +124,19 @@ impl Task {
         // A name given to an action must tell it apart: reports, traces and recovery notes name
         // actions by it. (Unnamed actions of one kind share the kind's label, as in the paper's
         // four-step task.)
-        for (i, a) in t.actions.iter().enumerate() {
-            let Some(name) = &a.name else { continue };
-            if let Some(j) = t.actions.iter().position(|b| b.display_name() == *name) {
-                if j != i {
-                    return Err(SimError::Invalid {
-                        path: path.to_path_buf(),
-                        field: format!("actions[{i}].name"),
-                        message: format!(
-                            "`{name}` is also the name of action {j}; give each action its own name"
-                        ),
-                    });
-                }
+        for (j, b) in t.actions.iter().enumerate() {
+            let name = b.display_name();
+            let earlier = t.actions[..j]
+                .iter()
+                .position(|a| a.display_name() == name && (a.name.is_some() || b.name.is_some()));
+            if let Some(i) = earlier {
+                return Err(SimError::Invalid {
+                    path: path.to_path_buf(),
+                    field: format!("actions[{j}].name"),
+                    message: format!(
+                        "`{name}` is also the name of action {i}; give each action its own name"
+                    ),
+                });
             }
         }
         Ok(t)
@@ -246,6 +247,9 @@ mod tests {
         // A name that is another (unnamed) action's label is ambiguous too.
         let label = "name = \"x\"\n[[actions]]\nkind = \"move\"\ntarget = \"TableA\"\n[[actions]]\nkind = \"pick\"\ntarget = \"cube1\"\nname = \"move\"\n";
         assert!(Task::from_toml_str(label, Path::new("t.toml")).is_err());
+        // Either way round: the named action first, the unnamed one of that label after it.
+        let first = "name = \"x\"\n[[actions]]\nkind = \"pick\"\ntarget = \"cube1\"\nname = \"move\"\n[[actions]]\nkind = \"move\"\ntarget = \"TableA\"\n";
+        assert!(Task::from_toml_str(first, Path::new("t.toml")).is_err());
         let unnamed = "name = \"x\"\n[[actions]]\nkind = \"move\"\ntarget = \"TableA\"\n[[actions]]\nkind = \"move\"\ntarget = \"TableB\"\n";
         assert!(Task::from_toml_str(unnamed, Path::new("t.toml")).is_ok());
     }
