@@ -81,6 +81,9 @@ Examples:
   planguard demo --scenario assets/scenarios/ver.toml --count 5 --seed 1 --out runs/demos-ver
   # The operator redoes a failed demo up to 3 times (as `reproduce` does):
   planguard demo --count 5 --seed 10 --redo-failed 3 --out runs/demos-redo
+  # Operators who grip firmly (32-44 N instead of 14-22 N): the controllers learned from these
+  # demos grip as firmly, and their detectors learn that grip (docs/controllers.md):
+  planguard demo --count 7 --seed 10 --redo-failed 3 --grip-force 32,44 --out runs/demos-firm
 
 Demos have no visible action labels (-1); the true labels are kept in truth.action_label for
 scoring segmentation only. Rerunning with a larger --count appends the missing demos.";
@@ -115,9 +118,26 @@ pub struct DemoArgs {
     /// fine-tuning then never sees a failed end).
     #[arg(long)]
     drop_failed_attempts: bool,
+    /// The range the operators' grip force is drawn from, LOW,HIGH in newtons (at most the
+    /// fingers' 60 N; default 14,22). The learned controllers grip as the demos did.
+    #[arg(long, value_name = "LOW,HIGH", value_parser = parse_grip_range)]
+    grip_force: Option<[f64; 2]>,
     /// Print the report as JSON.
     #[arg(long)]
     json: bool,
+}
+
+/// `LOW,HIGH`: two numbers (the library checks their bounds and order).
+fn parse_grip_range(s: &str) -> Result<[f64; 2], String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    let [lo, hi] = parts.as_slice() else {
+        return Err(format!("`{s}` is not two forces LOW,HIGH (e.g. 32,44)"));
+    };
+    let num = |t: &str| {
+        t.parse::<f64>()
+            .map_err(|_| format!("`{t}` in `{s}` is not a number"))
+    };
+    Ok([num(lo)?, num(hi)?])
 }
 
 const TELEOP_EXAMPLES: &str = "\
@@ -281,6 +301,7 @@ pub fn run_demo(a: DemoArgs) -> anyhow::Result<()> {
         task_file: Some(a.world.task.clone()),
         redo_failed: a.redo_failed,
         drop_failed_attempts: a.drop_failed_attempts,
+        grip_force: a.grip_force,
     };
     let pb = episode_bar(0, "demo");
     let t0 = Instant::now();

@@ -48,8 +48,8 @@ pub use plots::{
 pub use report::{render_report, write_report, Figure, RenderedReport, ReportFiles};
 pub use results::{
     demos_label, git_commit_of, AblationRow, ActionSegment, AlphaCalibration, AlphaRow,
-    CompletionRow, ConvergenceCurve, DelayStats, ErrorCount, EvalError, FirstFailure, MapFigure,
-    MonitoringRow, NamedSeed, ProbabilityTrace, Provenance, RecoveryRow, RequestType, Results,
-    SceneRow, SegmentationTrace, StageTiming, Table1Row, Table2Row, Table3Row, Traces,
+    CompletionRow, ConvergenceCurve, DelayStats, ErrorCount, EvalError, FirstFailure, GripRow,
+    MapFigure, MonitoringRow, NamedSeed, ProbabilityTrace, Provenance, RecoveryRow, RequestType,
+    Results, SceneRow, SegmentationTrace, StageTiming, Table1Row, Table2Row, Table3Row, Traces,
     RESULTS_FORMAT_VERSION,
 };

@@ -8,6 +8,7 @@
 
 mod completion;
 mod doc;
+mod grip;
 mod sections;
 
 use std::path::{Path, PathBuf};

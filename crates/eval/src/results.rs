@@ -131,6 +131,10 @@ pub struct Results {
     /// an execution), per scene and task, with the first physical failure of each failed one.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub completion: Vec<CompletionRow>,
+    /// Beyond the paper: the main plan beside one learned from demos that grip firmly, per
+    /// request type: completion alone, its detectors on its own executions, and with recovery.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub grip: Vec<GripRow>,
     /// Beyond the paper: plans whose thresholds were set conformally at a false-alarm rate
     /// alpha (`--alpha`), with each detector's calibration on the held-out demos; their
     /// executions are Table 1 rows of the same approach name.
@@ -165,6 +169,7 @@ impl Results {
             ablation: Vec::new(),
             heldout_scenes: Vec::new(),
             completion: Vec::new(),
+            grip: Vec::new(),
             alpha: Vec::new(),
             figure3: Vec::new(),
             errors: Vec::new(),
@@ -560,6 +565,36 @@ pub struct CompletionRow {
     /// The first truly failed action of each failed execution, counted by action and the
     /// supervisor's reason (most frequent first).
     pub first_failures: Vec<FirstFailure>,
+}
+
+/// One plan in one scene, learned from demos whose operators gripped with a force drawn from
+/// `grip_range` (beyond the paper, issue 13). The learned controllers grip as their demos did
+/// and the detectors learn what that grip looks like, so the two change together: this row
+/// holds the plan's completion with its controllers alone, its detectors judging its own
+/// executions (counted as Table 1 counts), and its completion with recovery.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GripRow {
+    /// The plan, e.g. `Ours (5)` or `Ours (5), firm-grip demos`.
+    pub approach: String,
+    /// The range the demo operators' grip force was drawn from (N, lower and upper bound).
+    pub grip_range: [f64; 2],
+    /// The request type (its scene).
+    pub request: RequestType,
+    /// The executions' base seed (the scene's Table 1 seed).
+    pub seed: u64,
+    /// Executions per row.
+    pub executions: u64,
+    /// Executions that truly completed the task with no detector stopping anything.
+    pub completed_alone: u64,
+    /// The first true failure of each execution that did not complete (controllers alone).
+    pub first_failures: Vec<FirstFailure>,
+    /// The plan's detectors judging its controllers' executions, stopping at the first failure
+    /// they see (the paper's protocol).
+    pub row: TableRow,
+    /// The recovery policy of `completed_with_recovery` (e.g. `retry:2`), when run.
+    pub policy: Option<String>,
+    /// Executions that truly completed with that recovery, when run.
+    pub completed_with_recovery: Option<u64>,
 }
 
 /// How many executions' first true failure was `action` failing for `reason`.

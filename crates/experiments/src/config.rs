@@ -167,6 +167,13 @@ pub struct ReproduceConfig {
     /// rows, each cached under its own key.
     #[serde(skip)]
     pub alpha: Option<f64>,
+    /// Beyond the paper (issue 13): also learn the main plan from its demos recorded again with
+    /// the operators' grip force drawn from this range (N, lower and upper bound), and report
+    /// its completion, detection and recovery beside the main plan's (None: not run). Not part
+    /// of the key: it only adds rows, each cached under its own key (the range is in their
+    /// names).
+    #[serde(skip)]
+    pub firm_grip: Option<[f64; 2]>,
 }
 
 /// The detector options of "Ours+" (beyond the paper), the best measured in docs/plan.md
@@ -243,6 +250,7 @@ impl ReproduceConfig {
             feature_ablation: true,
             ours_plus: None,
             alpha: Some(0.1),
+            firm_grip: Some(planguard_plan::teleop::FIRM_GRIP_RANGE),
         }
         .with_ours_plus()
     }

@@ -32,6 +32,8 @@ use crate::cache::{self, code_version, PIPELINE_REVISION};
 use crate::config::{LongTask, ReproduceConfig};
 use crate::error::{stage, ExperimentError, Result};
 
+mod firm_grip;
+
 /// What one table row measured, as cached in `DIR/rows/<id>.json`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct RowResult {
@@ -1258,6 +1260,24 @@ fn run(
             ));
         }
     }
+    // Beyond the paper: the main plan learned again from demos that grip firmly (issue 13).
+    if let Some(grip) = cfg.firm_grip {
+        firm_grip::firm_grip_rows(
+            &mut cx,
+            &mut results,
+            firm_grip::FirmGripRuns {
+                grip,
+                ser: &ser,
+                ver: &ver,
+                task: &task,
+                random_dir: &random_dir,
+                models: (&am_dir, &dm_dir),
+                demo_count: n_plan,
+                base_opts: &base_opts,
+                seeds: &seeds,
+            },
+        )?;
+    }
     // Beyond the paper: a longer task of our own (issue 13), composed from the main plan as the
     // 8-step one is.
     if let Some(long) = &cfg.assets.long_task {
@@ -1774,7 +1794,7 @@ fn learn_plan(
     if !main {
         lc.controllers = ControllerChoice::Scripted;
     }
-    if !main && (fine_tune.is_none() || no_monitors) {
+    if no_monitors || (!main && fine_tune.is_none()) {
         // Only the main plan's and Ours+'s online monitors judge a row.
         lc.monitors.enabled = false;
     }
@@ -1886,6 +1906,7 @@ fn ablation(cx: &mut Ctx<'_>, a: AblationRuns<'_>) -> Result<Vec<AblationRow>> {
         task_file: Some(cfg.assets.task.clone()),
         redo_failed: cfg.demo_redos,
         drop_failed_attempts: false,
+        grip_force: None,
     };
     let d = record_demos(&cx.robot, &a.ser.1, a.task, &demos_dir, &dcfg, &|_, _| {})
         .map_err(stage(format!("ablation: record demos with {label}")))?;

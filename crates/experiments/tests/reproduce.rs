@@ -112,6 +112,40 @@ fn tiny_run_writes_every_table_and_a_rerun_reuses_the_cache() {
         assert_eq!(c.executions, 2, "{c:?}");
         assert_eq!(failed + c.completed, c.executions, "{c:?}");
     }
+    // Demos that grip firmly: the main plan's rows (its completion, Table 1 and recovery rows)
+    // beside the plan learned from firm-grip demos, on SeR and VeR.
+    let grip: Vec<(&str, &str)> = r1
+        .grip
+        .iter()
+        .map(|g| (g.approach.as_str(), g.request.label()))
+        .collect();
+    assert_eq!(
+        grip,
+        [
+            ("Ours (2)", "SeR"),
+            ("Ours (2), firm-grip demos", "SeR"),
+            ("Ours (2)", "VeR"),
+            ("Ours (2), firm-grip demos", "VeR"),
+        ]
+    );
+    for g in &r1.grip {
+        let failed: u64 = g.first_failures.iter().map(|f| f.executions).sum();
+        assert_eq!(failed + g.completed_alone, g.executions, "{g:?}");
+        assert_eq!(g.row.executions, 2, "{g:?}");
+        assert!(
+            g.completed_with_recovery.is_some() && g.policy.is_some(),
+            "{g:?}"
+        );
+    }
+    let main_ser = r1
+        .completion
+        .iter()
+        .find(|c| c.request.is_some_and(|q| q.label() == "SeR") && c.task == *main_task)
+        .unwrap();
+    assert_eq!(r1.grip[0].completed_alone, main_ser.completed);
+    assert_eq!(r1.grip[0].grip_range, [14.0, 22.0]);
+    assert_eq!(r1.grip[1].grip_range, [32.0, 44.0]);
+    assert!(out.join("plans/ours-2-firm-grip-32-44/plan.json").is_file());
     let eight = r1.recovery.iter().find(|x| &x.task == task8).unwrap();
     assert_eq!(eight.executions, 2);
     assert!(eight.completed_without_recovery <= eight.executions);
@@ -156,7 +190,14 @@ fn tiny_run_writes_every_table_and_a_rerun_reuses_the_cache() {
         );
     }
     let md = std::fs::read_to_string(&files.markdown).unwrap();
-    for s in ["Table 1", "Table 2", "Table 3", "Figure 3", "Quick mode"] {
+    for s in [
+        "Table 1",
+        "Table 2",
+        "Table 3",
+        "Figure 3",
+        "Quick mode",
+        "Demos that grip firmly",
+    ] {
         assert!(md.contains(s), "report lacks {s}");
     }
     assert!(

@@ -27,8 +27,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::collect::{
     check_count, check_same_collection, dataset_info, file_extra, made, record_to_episode, report,
-    run_parallel, CollectReport, RecordSource, Result,
+    run_parallel, CollectError, CollectReport, RecordSource, Result,
 };
+use crate::controllers::MAX_GRIP_FORCE;
 
 /// How one simulated person operates the remote in one demo: drawn from the demo's seed, so
 /// every demo has its own timing and habits.
@@ -67,9 +68,27 @@ pub struct TeleopStyle {
     pub split_reach: bool,
 }
 
+/// The grip force the operators press the close key with (N), lower and upper bound, unless a
+/// recording asks for another ([`DemoConfig::grip_force`]): a light grip, about a third of the
+/// fingers' 60 N. The learned controllers grip as the demos did, and the detectors learn what
+/// that grip looks like (docs/controllers.md, "A firmer grip").
+pub const DEFAULT_GRIP_RANGE: [f64; 2] = [14.0, 22.0];
+
+/// The firm grip of the report's firm-grip demos (`reproduce`, and `planguard demo --grip-force
+/// 32,44`): about twice the default, so the controllers learned from such demos hold a heavy,
+/// slippery cube, and their detectors learn the same grip.
+pub const FIRM_GRIP_RANGE: [f64; 2] = [32.0, 44.0];
+
 impl TeleopStyle {
-    /// Draws a person's style.
+    /// Draws a person's style, with a grip force in [`DEFAULT_GRIP_RANGE`].
     pub fn draw(rng: &mut Rng) -> TeleopStyle {
+        TeleopStyle::draw_with_grip(rng, DEFAULT_GRIP_RANGE)
+    }
+
+    /// Draws a person's style with a grip force in `grip` (N, lower and upper bound). Every
+    /// other habit is drawn as by [`TeleopStyle::draw`] from the same numbers, so one seed's
+    /// operator differs only in the grip.
+    pub fn draw_with_grip(rng: &mut Rng, grip: [f64; 2]) -> TeleopStyle {
         let top = rng.range(0.35, 0.6);
         let mut order = [0usize, 1, 2, 3];
         // A seeded shuffle of the preferred group order.
@@ -87,7 +106,7 @@ impl TeleopStyle {
             group_speed: rng.range(0.12, 0.25),
             overshoot: rng.range(0.0, 0.1),
             joint_pause: [rng.range(0.1, 0.3), rng.range(0.4, 0.9)],
-            grip_force: rng.range(14.0, 22.0),
+            grip_force: rng.range(grip[0], grip[1]),
             grip_wait: rng.range(0.8, 1.4),
             approach_height: rng.range(0.14, 0.22),
             lift_height: rng.range(0.12, 0.18),
@@ -803,10 +822,16 @@ pub struct TeleopFactory {
 impl TeleopFactory {
     /// The operator of the demo with seed `seed` (style and timing depend on nothing else).
     pub fn new(model: RobotModel, seed: u64, dt: f64) -> Self {
+        TeleopFactory::with_grip(model, seed, dt, DEFAULT_GRIP_RANGE)
+    }
+
+    /// The operator of the demo with seed `seed`, gripping with a force drawn from `grip` (N,
+    /// lower and upper bound); the same person as [`TeleopFactory::new`] otherwise.
+    pub fn with_grip(model: RobotModel, seed: u64, dt: f64, grip: [f64; 2]) -> Self {
         let mut s = Rng::new(derive_seed(seed, "teleop-style"));
         TeleopFactory {
             model,
-            style: TeleopStyle::draw(&mut s),
+            style: TeleopStyle::draw_with_grip(&mut s, grip),
             rng: Rng::new(derive_seed(seed, "teleop-actions")),
             dt,
         }
@@ -868,6 +893,10 @@ pub struct DemoConfig {
     /// Keep only the attempt that ended each demo (the behaviour before failed attempts were
     /// kept; an ablation).
     pub drop_failed_attempts: bool,
+    /// The range the operators' grip force is drawn from (N, lower and upper bound, within
+    /// the fingers' 60 N); `None` is [`DEFAULT_GRIP_RANGE`]. The learned controllers grip as
+    /// the demos did, so this is how a plan is taught a firmer grip (see [`FIRM_GRIP_RANGE`]).
+    pub grip_force: Option<[f64; 2]>,
 }
 
 impl Default for DemoConfig {
@@ -881,6 +910,7 @@ impl Default for DemoConfig {
             task_file: None,
             redo_failed: 0,
             drop_failed_attempts: false,
+            grip_force: None,
         }
     }
 }
@@ -907,6 +937,24 @@ pub fn demo_episode_config(base: &EpisodeConfig) -> EpisodeConfig {
     e
 }
 
+/// The grip range of a recording: `grip` checked (finite, `0 < lower <= upper <= 60` N, the
+/// fingers' limit), or [`DEFAULT_GRIP_RANGE`].
+fn check_grip_range(grip: Option<[f64; 2]>) -> Result<[f64; 2]> {
+    let Some([lo, hi]) = grip else {
+        return Ok(DEFAULT_GRIP_RANGE);
+    };
+    if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && lo <= hi && hi <= MAX_GRIP_FORCE) {
+        return Err(CollectError::InvalidArgument {
+            what: "--grip-force".into(),
+            problem: format!(
+                "must be two forces LOW,HIGH in newtons with 0 < LOW <= HIGH <= \
+                 {MAX_GRIP_FORCE} (the fingers' limit), got {lo},{hi}"
+            ),
+        });
+    }
+    Ok([lo, hi])
+}
+
 /// Records `cfg.count` scripted-teleoperator demos into the demo dataset at `out` (created or
 /// resumed). Visible labels are unlabelled, truth labels come from the runner's action index,
 /// and each demo carries the supervisor's verdict as the user's. A failed demo is redone up to
@@ -922,6 +970,7 @@ pub fn record_demos(
     progress: &(dyn Fn(u64, u64) + Sync),
 ) -> Result<CollectReport> {
     check_count("--count", cfg.count)?;
+    let grip = check_grip_range(cfg.grip_force)?;
     task.validate(scenario)?;
     let ecfg = demo_episode_config(&cfg.episode);
     let layout = FeatureLayout::new(ecfg.world.object_perception);
@@ -944,6 +993,12 @@ pub fn record_demos(
                 } else {
                     serde_json::Value::Null
                 },
+            ),
+            // Absent (null) at the default grip, as before this setting existed.
+            (
+                "grip_force",
+                cfg.grip_force
+                    .map_or(serde_json::Value::Null, |g| serde_json::json!(g)),
             ),
             (
                 "failed_attempts_kept",
@@ -981,7 +1036,8 @@ pub fn record_demos(
             let mut made_all = Vec::new();
             for attempt in 0..=cfg.redo_failed {
                 let seed = demo_attempt_seed(first, attempt);
-                let mut f = TeleopFactory::new(model.clone(), seed, ecfg.world.control_dt());
+                let mut f =
+                    TeleopFactory::with_grip(model.clone(), seed, ecfg.world.control_dt(), grip);
                 let style = serde_json::to_value(f.style()).unwrap_or_default();
                 let rec = run_episode(model, scenario, task, seed, &ecfg, &mut f, None)?;
                 let failed = rec.any_failure() || rec.actions.len() < task.actions.len();
@@ -1023,6 +1079,9 @@ fn demo_episode(
     extra.insert("base_seed".into(), serde_json::json!(cfg.seed));
     extra.insert("teleop_style".into(), style);
     extra.insert("verdict_source".into(), serde_json::json!("supervisor"));
+    if let Some(g) = cfg.grip_force {
+        extra.insert("grip_force".into(), serde_json::json!(g));
+    }
     if cfg.redo_failed > 0 {
         extra.insert("redo_failed".into(), serde_json::json!(cfg.redo_failed));
         extra.insert("redo_attempt".into(), serde_json::json!(attempt));

@@ -420,3 +420,84 @@ fn failed_demo_attempts_are_kept_before_the_redo_and_labelled_failure() {
         let _ = std::fs::remove_dir_all(d);
     }
 }
+
+#[test]
+fn a_grip_range_changes_only_the_operators_grip() {
+    use planguard_plan::teleop::{TeleopStyle, DEFAULT_GRIP_RANGE, FIRM_GRIP_RANGE};
+    use planguard_sim::Rng;
+    for seed in 0..20 {
+        let light = TeleopStyle::draw(&mut Rng::new(seed));
+        let firm = TeleopStyle::draw_with_grip(&mut Rng::new(seed), FIRM_GRIP_RANGE);
+        let [lo, hi] = FIRM_GRIP_RANGE;
+        assert!((lo..=hi).contains(&firm.grip_force), "{}", firm.grip_force);
+        let [dlo, dhi] = DEFAULT_GRIP_RANGE;
+        assert!((dlo..=dhi).contains(&light.grip_force));
+        // The same person otherwise: every other habit drawn from the same numbers.
+        assert_eq!(
+            TeleopStyle {
+                grip_force: light.grip_force,
+                ..firm.clone()
+            },
+            light
+        );
+        assert_eq!(
+            TeleopStyle::draw_with_grip(&mut Rng::new(seed), DEFAULT_GRIP_RANGE),
+            light,
+            "the default range is the default style"
+        );
+    }
+}
+
+#[test]
+fn firm_grip_demos_record_their_range_and_refuse_bad_or_mixed_ranges() {
+    let (model, scenario, _) = setup();
+    let task = Task::from_toml_str(
+        "name = \"move_only\"\n[[actions]]\nkind = \"move\"\ntarget = \"TableA\"\n",
+        Path::new("move_only.toml"),
+    )
+    .unwrap();
+    let out = tmp("grip-range");
+    let cfg = |grip| DemoConfig {
+        count: 1,
+        seed: 3,
+        grip_force: grip,
+        ..Default::default()
+    };
+    for bad in [[0.0, 10.0], [30.0, 20.0], [30.0, 61.0], [f64::NAN, 40.0]] {
+        let e = record_demos(&model, &scenario, &task, &out, &cfg(Some(bad)), &|_, _| {})
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("--grip-force") && e.contains("60"), "{e}");
+        assert!(!out.exists(), "nothing written for {bad:?}");
+    }
+    record_demos(
+        &model,
+        &scenario,
+        &task,
+        &out,
+        &cfg(Some([32.0, 44.0])),
+        &|_, _| {},
+    )
+    .unwrap();
+    let ds = Dataset::open(&out).unwrap();
+    let m = ds.episode_meta(0).unwrap();
+    assert_eq!(m.extra["grip_force"], serde_json::json!([32.0, 44.0]));
+    let f = m.extra["teleop_style"]["grip_force"].as_f64().unwrap();
+    assert!((32.0..=44.0).contains(&f), "{f}");
+    // Appending demos of another grip to the same dataset is refused, naming the setting.
+    let e = record_demos(
+        &model,
+        &scenario,
+        &task,
+        &out,
+        &DemoConfig {
+            count: 2,
+            ..cfg(None)
+        },
+        &|_, _| {},
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("grip_force"), "{e}");
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -2,7 +2,7 @@
 
 use super::doc::{Block, Row};
 use super::sections::{count_with_ci, quick};
-use crate::results::{CompletionRow, RequestType, Results};
+use crate::results::{CompletionRow, FirstFailure, RequestType, Results};
 
 /// "Task completion of the learned controllers": one row per scene and task, with the first
 /// failures of the executions that did not complete and, for a held-out scene, the difference
@@ -40,7 +40,7 @@ pub(super) fn section(r: &Results, b: &mut Vec<Block>) {
                     c.scene.clone(),
                     c.task.clone(),
                     c.request.map_or("held-out".into(), |q| q.label().into()),
-                    first_failures(c),
+                    first_failures_of(&c.first_failures),
                     c.seed.to_string(),
                     c.executions.to_string(),
                     completed(c),
@@ -78,11 +78,11 @@ fn completed(c: &CompletionRow) -> String {
 }
 
 /// `pick slipped 7, transport dropped 3`, or `none` when every execution completed.
-fn first_failures(c: &CompletionRow) -> String {
-    if c.first_failures.is_empty() {
+pub(super) fn first_failures_of(failures: &[FirstFailure]) -> String {
+    if failures.is_empty() {
         return "none".into();
     }
-    c.first_failures
+    failures
         .iter()
         .map(|f| {
             format!(
@@ -99,7 +99,7 @@ fn first_failures(c: &CompletionRow) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::results::{FirstFailure, Provenance};
+    use crate::results::Provenance;
 
     fn row(scene: &str, request: Option<RequestType>, completed: u64) -> CompletionRow {
         CompletionRow {

@@ -820,6 +820,7 @@ fn beyond(r: &Results, b: &mut Vec<Block>) {
     }
     heldout_scenes(r, b);
     super::completion::section(r, b);
+    super::grip::section(r, b);
     alpha_rows(r, b);
     b.push(Block::Heading(3, "Feature-group ablation".into()));
     if r.ablation.is_empty() {
