@@ -1262,6 +1262,10 @@ fn run(
     }
     // Beyond the paper: the main plan learned again from demos that grip firmly (issue 13).
     if let Some(grip) = cfg.firm_grip {
+        let plus_dm_dir = out
+            .join("plans")
+            .join(format!("ours-plus-{main_n}.cache"))
+            .join("detect_model");
         firm_grip::firm_grip_rows(
             &mut cx,
             &mut results,
@@ -1272,6 +1276,7 @@ fn run(
                 task: &task,
                 random_dir: &random_dir,
                 models: (&am_dir, &dm_dir),
+                plus_detect_model: plus_plan.as_ref().map(|_| plus_dm_dir.as_path()),
                 demo_count: n_plan,
                 base_opts: &base_opts,
                 seeds: &seeds,

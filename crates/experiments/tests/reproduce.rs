@@ -124,8 +124,12 @@ fn tiny_run_writes_every_table_and_a_rerun_reuses_the_cache() {
         [
             ("Ours (2)", "SeR"),
             ("Ours (2), firm-grip demos", "SeR"),
+            ("Ours+ (2)", "SeR"),
+            ("Ours+ (2), firm-grip demos", "SeR"),
             ("Ours (2)", "VeR"),
             ("Ours (2), firm-grip demos", "VeR"),
+            ("Ours+ (2)", "VeR"),
+            ("Ours+ (2), firm-grip demos", "VeR"),
         ]
     );
     for g in &r1.grip {
@@ -145,7 +149,12 @@ fn tiny_run_writes_every_table_and_a_rerun_reuses_the_cache() {
     assert_eq!(r1.grip[0].completed_alone, main_ser.completed);
     assert_eq!(r1.grip[0].grip_range, [14.0, 22.0]);
     assert_eq!(r1.grip[1].grip_range, [32.0, 44.0]);
-    assert!(out.join("plans/ours-2-firm-grip-32-44/plan.json").is_file());
+    // Ours+ judges the same executions as Ours: the same completions alone.
+    assert_eq!(r1.grip[2].completed_alone, r1.grip[0].completed_alone);
+    assert_eq!(r1.grip[3].completed_alone, r1.grip[1].completed_alone);
+    for p in ["ours-2-firm-grip-32-44", "ours-plus-2-firm-grip-32-44"] {
+        assert!(out.join("plans").join(p).join("plan.json").is_file(), "{p}");
+    }
     let eight = r1.recovery.iter().find(|x| &x.task == task8).unwrap();
     assert_eq!(eight.executions, 2);
     assert!(eight.completed_without_recovery <= eight.executions);

@@ -12,7 +12,7 @@ use std::path::Path;
 use std::time::Instant;
 
 use planguard_eval::{GripRow, RequestType, Results};
-use planguard_plan::executor::{ActionChecker as _, AlwaysSuccess, ExecuteOptions, Recovery};
+use planguard_plan::executor::{ActionChecker, AlwaysSuccess, ExecuteOptions, Recovery};
 use planguard_plan::teleop::{record_demos, DemoConfig, DEFAULT_GRIP_RANGE};
 use planguard_sim::{Scenario, Task};
 
@@ -30,15 +30,18 @@ pub(super) struct FirmGripRuns<'a> {
     pub random_dir: &'a Path,
     /// The main plan's Action Model and Detect Model (shared: only the demos differ).
     pub models: (&'a Path, &'a Path),
+    /// The Detect Model Ours+ pre-trained through its view (None: Ours+ not run).
+    pub plus_detect_model: Option<&'a Path>,
     /// The main plan's demo pool size (plan demos and held-out demos).
     pub demo_count: usize,
     pub base_opts: &'a ExecuteOptions,
     pub seeds: &'a Seeds,
 }
 
-/// Records the firm demos, learns the plan and runs its rows; pushes one [`GripRow`] per
-/// request type for the main plan (from its Table 1, completion and recovery rows) and one for
-/// the firm-grip plan.
+/// Records the firm demos, learns the plan (and Ours+ from them, when Ours+ runs) and runs
+/// their rows. Pushes, per request type and approach (Ours, then Ours+), a [`GripRow`] for the
+/// main plan (from its completion, Table 1 and recovery rows) and one for the firm-grip plan;
+/// each approach's detectors judge the executions of its demos' controllers.
 pub(super) fn firm_grip_rows(
     cx: &mut Ctx<'_>,
     results: &mut Results,
@@ -95,17 +98,49 @@ pub(super) fn firm_grip_rows(
         },
     )?
     .expect("a plan with learned controllers either learns or errors");
+    // Ours+ learned from the same demos, with the Detect Model that Ours+ pre-trained through
+    // its view; it judges the firm-grip plan's executions, as Ours+ judges the main plan's.
+    let plus_approach = format!("Ours+ ({main_n}), firm-grip demos");
+    let plus = match (&cfg.ours_plus, a.plus_detect_model) {
+        (Some(ft), Some(dm)) => learn_plan(
+            cx,
+            a.random_dir,
+            &demos_dir,
+            a.task,
+            PlanSpec {
+                shared: Some((a.models.0, dm)),
+                fine_tune: Some(ft),
+                no_monitors: true,
+                ..PlanSpec::of(
+                    main_n,
+                    format!("ours-plus-{main_n}-{tag}"),
+                    format!("learn {plus_approach}"),
+                )
+            },
+        )?,
+        _ => None,
+    };
     let always = AlwaysSuccess {
         window_len: plan.detectors().window_len(),
     };
-    let main = format!("Ours ({main_n})");
+    let mut judges: Vec<(String, String, &dyn ActionChecker, String)> = vec![(
+        format!("Ours ({main_n})"),
+        approach.clone(),
+        plan.detectors(),
+        format!("ours-{main_n}-{tag}"),
+    )];
+    if let Some(p) = &plus {
+        judges.push((
+            format!("Ours+ ({main_n})"),
+            plus_approach,
+            p.detectors(),
+            format!("ours-plus-{main_n}-{tag}"),
+        ));
+    }
     for (req, scen, seed) in [
         (RequestType::SeR, a.ser, a.seeds.ser),
         (RequestType::VeR, a.ver, a.seeds.ver),
     ] {
-        if let Some(row) = main_grip_row(results, &main, req, a.task, &scen.1.name, seed) {
-            results.grip.push(row);
-        }
         let r = req.label().to_lowercase();
         let opts = a.base_opts.clone().seed(seed);
         let alone = cx.row(
@@ -118,45 +153,50 @@ pub(super) fn firm_grip_rows(
             &format!("Completion {approach} {req}"),
             false,
         )?;
-        let judged = cx.row(
-            &format!("table1-ours-{main_n}-{tag}-{r}"),
-            scen,
-            a.task,
-            plan.controllers(),
-            plan.detectors(),
-            opts.clone(),
-            &format!("{approach} {req}"),
-            false,
-        )?;
-        let (policy, with_recovery) = match cfg.recovery_retries {
-            Some(n) => {
-                let rec = Recovery::Retry(n);
-                let rr = cx.row(
-                    &format!("recovery-retry{n}-ours-{main_n}-{tag}-{r}"),
-                    scen,
-                    a.task,
-                    plan.controllers(),
-                    plan.detectors(),
-                    opts.recover(rec.clone()),
-                    &format!("Recovery {rec} {approach} {req}"),
-                    false,
-                )?;
-                (Some(rec.to_string()), Some(rr.task_completed))
+        for (main, firm, checker, id) in &judges {
+            if let Some(row) = main_grip_row(results, main, req, a.task, &scen.1.name, seed) {
+                results.grip.push(row);
             }
-            None => (None, None),
-        };
-        results.grip.push(GripRow {
-            approach: approach.clone(),
-            grip_range: a.grip,
-            request: req,
-            seed,
-            executions: alone.row.executions,
-            completed_alone: alone.task_completed,
-            first_failures: alone.first_failures,
-            row: judged.row,
-            policy,
-            completed_with_recovery: with_recovery,
-        });
+            let judged = cx.row(
+                &format!("table1-{id}-{r}"),
+                scen,
+                a.task,
+                plan.controllers(),
+                *checker,
+                opts.clone(),
+                &format!("{firm} {req}"),
+                false,
+            )?;
+            let (policy, with_recovery) = match cfg.recovery_retries {
+                Some(n) => {
+                    let rec = Recovery::Retry(n);
+                    let rr = cx.row(
+                        &format!("recovery-retry{n}-{id}-{r}"),
+                        scen,
+                        a.task,
+                        plan.controllers(),
+                        *checker,
+                        opts.clone().recover(rec.clone()),
+                        &format!("Recovery {rec} {firm} {req}"),
+                        false,
+                    )?;
+                    (Some(rec.to_string()), Some(rr.task_completed))
+                }
+                None => (None, None),
+            };
+            results.grip.push(GripRow {
+                approach: firm.clone(),
+                grip_range: a.grip,
+                request: req,
+                seed,
+                executions: alone.row.executions,
+                completed_alone: alone.task_completed,
+                first_failures: alone.first_failures.clone(),
+                row: judged.row,
+                policy,
+                completed_with_recovery: with_recovery,
+            });
+        }
     }
     Ok(())
 }
