@@ -95,7 +95,8 @@ pub struct LearnArgs {
     scripted_controllers: bool,
     /// Learned controllers grip with this factor times the demos' force (at most the fingers'
     /// 60 N; docs/controllers.md: 2 avoids most slips, but the detectors, which learned the
-    /// demos' grip, then judge successful transports failed).
+    /// demos' grip, then judge successful transports failed; demos recorded with `demo
+    /// --grip-force 32,44` teach both the firmer grip).
     #[arg(long, default_value_t = 1.0, value_name = "FACTOR")]
     grip_margin: f64,
     /// Action Model: maximum epochs.

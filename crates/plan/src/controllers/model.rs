@@ -66,7 +66,7 @@ pub struct ControllersConfig {
     /// 6 -> 1, drops 4 -> 0; VeR 2000 32 -> 40). Why not the default: the detectors learn the
     /// grip the demos show, and a firmer one looks like a failure to them (the same VeR
     /// executions with the plan's detectors: transports judged failed while truly successful
-    /// 3 -> 30 of 50, docs/controllers.md). Demos that grip firmly teach both.
+    /// 3 -> 30 of 50, docs/controllers.md). Demos that grip firmly teach both (`planguard demo --grip-force`).
     #[serde(default = "one", skip_serializing_if = "is_one")]
     pub grip_margin: f64,
     /// Command column holding the commanded grip force (N), if the fragments carry commands.
