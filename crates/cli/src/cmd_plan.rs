@@ -174,6 +174,7 @@ pub struct LearnArgs {
 Examples:
   planguard plan show runs/plan4
   planguard plan show runs/plan4 --json
+  planguard plan thresholds runs/plan4 pick=0.7
   planguard plan compose --plan runs/plan4 --task assets/tasks/two_cubes.toml --out runs/plan8")]
 pub struct PlanArgs {
     #[command(subcommand)]
@@ -193,6 +194,23 @@ Examples:
         /// Print plan.json instead.
         #[arg(long)]
         json: bool,
+    },
+    /// Print the detectors' decision thresholds, or set some (the bundle is checked, then
+    /// rewritten with a new checksum).
+    #[command(after_help = "\
+Examples:
+  planguard plan thresholds runs/plan4                        # print them
+  planguard plan thresholds runs/plan4 pick=0.7 transport=0.6 # set two
+
+A detector judges an action failed when its success probability is below the threshold. A
+higher threshold catches more failures and raises more false alarms. plan.json is covered by
+its own checksum, so an edit by hand is refused on load: change thresholds here.")]
+    Thresholds {
+        /// Plan bundle folder.
+        plan: PathBuf,
+        /// KIND=VALUE pairs (a probability in [0, 1] per action kind).
+        #[arg(value_name = "KIND=VALUE", value_parser = parse_threshold)]
+        set: Vec<(ActionKind, f64)>,
     },
     /// Assemble a plan for a longer task from a plan's per-kind controllers and detectors
     /// (paper 4.5), without retraining.
@@ -417,6 +435,19 @@ pub fn run_plan(a: PlanArgs) -> anyhow::Result<()> {
                 println!("{}", serde_json::to_string_pretty(p.manifest())?);
             } else {
                 print!("{}", p.describe());
+            }
+            Ok(())
+        }
+        PlanCommand::Thresholds { plan, set } => {
+            let mut p = FailureAwarePlan::load(&plan)?;
+            for &(kind, t) in &set {
+                p.set_threshold(kind, t)?;
+            }
+            if !set.is_empty() {
+                p.save(&plan)?;
+            }
+            for (kind, t) in &p.manifest().thresholds {
+                println!("{kind} {t}");
             }
             Ok(())
         }
@@ -673,6 +704,28 @@ pub(crate) fn parse_val_fraction(s: &str) -> Result<f64, String> {
     } else {
         Err(format!("{v} is not a share in [0, 1)"))
     }
+}
+
+/// `KIND=VALUE`: an action kind and a probability in [0, 1].
+fn parse_threshold(s: &str) -> Result<(ActionKind, f64), String> {
+    let (k, v) = s
+        .split_once('=')
+        .ok_or_else(|| format!("`{s}` is not KIND=VALUE (e.g. pick=0.7)"))?;
+    let kind = ActionKind::ALL
+        .into_iter()
+        .find(|a| a.label() == k.trim())
+        .ok_or_else(|| {
+            let kinds: Vec<&str> = ActionKind::ALL.iter().map(|a| a.label()).collect();
+            format!("`{k}` is not an action kind ({})", kinds.join(", "))
+        })?;
+    let t: f64 = v
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{v}` is not a number"))?;
+    if !(0.0..=1.0).contains(&t) {
+        return Err(format!("{t} is not a probability in [0, 1]"));
+    }
+    Ok((kind, t))
 }
 
 pub(crate) fn parse_alpha(s: &str) -> Result<f64, String> {

@@ -59,6 +59,7 @@ pub fn fnv1a64(bytes: &[u8]) -> String {
 
 /// One action of the plan.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PlanAction {
     /// Its name in the task (`move`, `pick_2`, ...).
     pub name: String,
@@ -90,6 +91,7 @@ pub enum ControllerRef {
 
 /// Where a plan came from.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PlanProvenance {
     /// Datasets used, by role (`random`, `demos`).
     pub datasets: BTreeMap<String, String>,
@@ -109,8 +111,10 @@ pub struct PlanProvenance {
     pub composed_from: Option<String>,
 }
 
-/// The content of plan.json.
+/// The content of plan.json. An unknown key is an error (a misspelt key would otherwise be
+/// ignored silently).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PlanManifest {
     /// Always [`PLAN_FORMAT`].
     pub format: String,
@@ -126,7 +130,9 @@ pub struct PlanManifest {
     pub object_perception: bool,
     /// Steps per detector window.
     pub window_len: usize,
-    /// Decision threshold of each detector, by kind.
+    /// Decision threshold of each detector, by kind: the one the plan uses (loading gives it
+    /// to the detector; the detector folder's own copy is what it was saved with). Change it
+    /// with [`FailureAwarePlan::set_threshold`] (`planguard plan thresholds`).
     pub thresholds: BTreeMap<String, f64>,
     /// The controllers.
     pub controllers: ControllerRef,
@@ -145,12 +151,31 @@ pub struct PlanManifest {
     pub detector_view: DetectorViewSpec,
     /// Checksum (FNV-1a 64, hex) of every other file, by path relative to the bundle.
     pub files: BTreeMap<String, String>,
+    /// Checksum (FNV-1a 64, hex) of this manifest itself, taken over its compact JSON with
+    /// this field absent ([`manifest_checksum`]), so a changed plan.json is caught like any
+    /// other file of the bundle. Absent in bundles written before it existed (not checked).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub checksum: Option<String>,
+}
+
+/// The checksum [`PlanManifest::checksum`] records: FNV-1a 64 of the manifest's compact JSON
+/// with `checksum` absent (field order is the struct's and maps are sorted, so the same
+/// manifest always gives the same text).
+pub fn manifest_checksum(m: &PlanManifest) -> Result<String> {
+    let bare = PlanManifest {
+        checksum: None,
+        ..m.clone()
+    };
+    let text = serde_json::to_vec(&bare)
+        .map_err(|e| PlanError::format(PLAN_FILE, format!("cannot serialise: {e}")))?;
+    Ok(fnv1a64(&text))
 }
 
 /// The detectors' input view by feature name, as plan.json records it (see
 /// [`planguard_nn::InputView`]): a reader can tell what the detectors see without opening the
 /// weight folders, and loading refuses a detector whose view differs.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct DetectorViewSpec {
     /// Features replaced by their change relative to the window's last row.
     #[serde(default)]
@@ -260,7 +285,63 @@ fn actions_for(task: &Task, controllers: &ControllerRef) -> Vec<PlanAction> {
         .collect()
 }
 
+/// Every action's kind has a threshold in plan.json, each a probability in [0, 1], and no
+/// threshold names a kind that does not exist (a misspelt kind would be ignored otherwise).
+fn check_thresholds(m: &PlanManifest, mpath: &Path) -> Result<()> {
+    for (kind, t) in &m.thresholds {
+        if !ActionKind::ALL.iter().any(|k| k.label() == kind) {
+            return Err(PlanError::format(
+                mpath,
+                format!("thresholds: `{kind}` is not an action kind"),
+            ));
+        }
+        if !(t.is_finite() && (0.0..=1.0).contains(t)) {
+            return Err(PlanError::format(
+                mpath,
+                format!("thresholds: `{kind}` is {t}, expected a probability in [0, 1]"),
+            ));
+        }
+    }
+    if let Some(a) = m
+        .actions
+        .iter()
+        .find(|a| !m.thresholds.contains_key(a.kind.label()))
+    {
+        return Err(PlanError::format(
+            mpath,
+            format!(
+                "thresholds: none for `{}`, the kind of action `{}`",
+                a.kind.label(),
+                a.name
+            ),
+        ));
+    }
+    Ok(())
+}
+
 impl FailureAwarePlan {
+    /// Sets the decision threshold of the detector of `kind` (a probability in [0, 1]), in
+    /// the detectors and in the manifest; [`save`](Self::save) writes it (with a new
+    /// manifest checksum).
+    pub fn set_threshold(&mut self, kind: ActionKind, threshold: f64) -> Result<()> {
+        if !(threshold.is_finite() && (0.0..=1.0).contains(&threshold)) {
+            return Err(PlanError::InvalidArgument {
+                what: format!("threshold of `{}`", kind.label()),
+                problem: format!("{threshold} is not a probability in [0, 1]"),
+            });
+        }
+        if !self.detectors.set_threshold(kind, threshold) {
+            return Err(PlanError::InvalidArgument {
+                what: format!("threshold of `{}`", kind.label()),
+                problem: "the plan has no detector of that kind".into(),
+            });
+        }
+        self.manifest
+            .thresholds
+            .insert(kind.label().to_string(), threshold);
+        Ok(())
+    }
+
     /// Assembles a plan for `task` from detectors and controllers (checks that every action kind
     /// of the task has both, and that the detectors read the world's feature layout).
     pub fn new(
@@ -315,6 +396,7 @@ impl FailureAwarePlan {
             monitor_window_s: None,
             detector_view,
             files: BTreeMap::new(),
+            checksum: None,
         };
         let plan = Self {
             manifest,
@@ -587,6 +669,7 @@ impl FailureAwarePlan {
         }
         let mut m = self.manifest.clone();
         m.files = files;
+        m.checksum = Some(manifest_checksum(&m)?);
         let text = serde_json::to_string_pretty(&m).map_err(|e| {
             PlanError::format(dir.join(PLAN_FILE), format!("cannot serialise: {e}"))
         })?;
@@ -625,6 +708,17 @@ impl FailureAwarePlan {
         }
         let m: PlanManifest =
             serde_json::from_value(v).map_err(|e| PlanError::format(&mpath, e.to_string()))?;
+        if let Some(expected) = &m.checksum {
+            let found = manifest_checksum(&m)?;
+            if &found != expected {
+                return Err(PlanError::ManifestEdited {
+                    path: mpath,
+                    expected: expected.clone(),
+                    found,
+                });
+            }
+        }
+        check_thresholds(&m, &mpath)?;
         for (rel, sum) in &m.files {
             if rel.contains("..") || Path::new(rel).is_absolute() {
                 return Err(PlanError::format(
@@ -683,8 +777,10 @@ impl FailureAwarePlan {
                     ),
                 ));
             }
-            let d = load_detector(&ddir)
+            let mut d = load_detector(&ddir)
                 .map_err(|e| PlanError::nn(format!("loading {}", ddir.display()), e))?;
+            // plan.json's threshold is the one the plan uses (checked by `check_thresholds`).
+            d.threshold = m.thresholds[a.kind.label()];
             let c = &d.model().config;
             let dim = m.features.len() + m.detector_view.appended.len();
             if c.input_dim != dim || c.window_len != m.window_len {

@@ -502,6 +502,18 @@ impl DetectorSet {
         &self.detectors
     }
 
+    /// Sets the decision threshold of the detector of `kind` (a probability in [0, 1]);
+    /// `false` when the set has no detector of that kind.
+    pub fn set_threshold(&mut self, kind: ActionKind, threshold: f64) -> bool {
+        match self.detectors.get_mut(&kind) {
+            Some(d) => {
+                d.threshold = threshold;
+                true
+            }
+            None => false,
+        }
+    }
+
     /// The number of state features the detectors read.
     pub fn input_dim(&self) -> usize {
         self.detectors

@@ -111,6 +111,9 @@ fn tampered_partial_and_mismatched_bundles_are_clear_errors() {
 
     let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
     v["features"][0] = serde_json::json!("not_a_feature");
+    // As a bundle written before plan.json carried its own checksum (an edit is refused
+    // otherwise, before anything else is checked).
+    v.as_object_mut().unwrap().remove("checksum");
     std::fs::write(&mpath, serde_json::to_string(&v).unwrap()).unwrap();
     let e = FailureAwarePlan::load(&dir).unwrap_err();
     assert!(matches!(e, PlanError::FeatureLayout { .. }), "{e}");
@@ -274,10 +277,102 @@ fn detector_view_is_recorded_and_a_mismatch_is_refused() {
         m["files"][format!("detectors/pick/{f}")] =
             serde_json::Value::String(planguard_plan::bundle::fnv1a64(&bytes));
     }
-    std::fs::write(&mpath, serde_json::to_vec_pretty(&m).unwrap()).unwrap();
+    // ... and plan.json's own checksum resealed.
+    let mut sealed: planguard_plan::bundle::PlanManifest = serde_json::from_value(m).unwrap();
+    sealed.checksum = Some(planguard_plan::bundle::manifest_checksum(&sealed).unwrap());
+    std::fs::write(&mpath, serde_json::to_vec_pretty(&sealed).unwrap()).unwrap();
     let e = FailureAwarePlan::load(&dir).unwrap_err();
     let msg = e.to_string();
     assert!(matches!(e, PlanError::FeatureLayout { .. }), "{msg}");
     assert!(msg.contains("detectors/pick"), "{msg}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Issue 16: `plan show` printed a threshold edited in plan.json, but `run` used the detector
+/// folder's own copy.
+#[test]
+fn regression_an_edited_threshold_in_plan_json_was_shown_but_not_used() {
+    let p = plan(&ActionKind::ALL);
+    let dir = tmp("thresholds");
+    p.save(&dir).unwrap();
+    let dim = p.manifest().features.len();
+    let states: Vec<Vec<f64>> = (0..30)
+        .map(|t| (0..dim).map(|j| ((t * j) as f64 * 0.01).cos()).collect())
+        .collect();
+    let w = end_window(&states, 6).unwrap();
+    // Set through the bundle: used by the detector, written to plan.json, loaded back.
+    let mut q = FailureAwarePlan::load(&dir).unwrap();
+    q.set_threshold(ActionKind::Pick, 1.0).unwrap();
+    assert!(
+        !q.detector(ActionKind::Pick)
+            .unwrap()
+            .check(&w)
+            .unwrap()
+            .success
+    );
+    q.save(&dir).unwrap();
+    let r = FailureAwarePlan::load(&dir).unwrap();
+    assert_eq!(r.manifest().thresholds["pick"], 1.0);
+    assert_eq!(r.detector(ActionKind::Pick).unwrap().threshold, 1.0);
+    assert!(
+        !r.detector(ActionKind::Pick)
+            .unwrap()
+            .check(&w)
+            .unwrap()
+            .success
+    );
+    assert_eq!(r.detector(ActionKind::Move).unwrap().threshold, 0.5);
+    for bad in [1.5, -0.1, f64::NAN] {
+        let e = q
+            .set_threshold(ActionKind::Move, bad)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("probability"), "{e}");
+    }
+
+    // Edited by hand: refused, naming plan.json and the way to change a threshold.
+    let mpath = dir.join(PLAN_FILE);
+    let text = std::fs::read_to_string(&mpath).unwrap();
+    std::fs::write(&mpath, text.replace("\"pick\": 1.0", "\"pick\": 0.0")).unwrap();
+    let e = FailureAwarePlan::load(&dir).unwrap_err();
+    assert!(matches!(e, PlanError::ManifestEdited { .. }), "{e}");
+    assert!(e.to_string().contains("plan thresholds"), "{e}");
+
+    // A bundle without the manifest checksum (older ones): the threshold is used as stored.
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v.as_object_mut().unwrap().remove("checksum");
+    v["thresholds"]["pick"] = serde_json::json!(0.0);
+    std::fs::write(&mpath, serde_json::to_string(&v).unwrap()).unwrap();
+    let old = FailureAwarePlan::load(&dir).unwrap();
+    assert!(
+        old.detector(ActionKind::Pick)
+            .unwrap()
+            .check(&w)
+            .unwrap()
+            .success
+    );
+
+    // Unknown keys, unknown kinds, thresholds outside [0, 1] and missing ones are errors.
+    let edits: [(&str, fn(&mut serde_json::Value)); 5] = [
+        ("thresold", |v| v["thresold"] = serde_json::json!({})),
+        ("pik", |v| v["thresholds"]["pik"] = serde_json::json!(0.5)),
+        ("1.5", |v| v["thresholds"]["move"] = serde_json::json!(1.5)),
+        ("none for `place`", |v| {
+            v["thresholds"].as_object_mut().unwrap().remove("place");
+        }),
+        ("detectr", |v| {
+            v["actions"][0]["detectr"] = serde_json::json!("x")
+        }),
+    ];
+    for (needle, edit) in edits {
+        let mut e = v.clone();
+        edit(&mut e);
+        std::fs::write(&mpath, serde_json::to_string(&e).unwrap()).unwrap();
+        let err = FailureAwarePlan::load(&dir).unwrap_err().to_string();
+        assert!(
+            err.contains(needle) && err.contains("plan.json"),
+            "{needle}: {err}"
+        );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
 }

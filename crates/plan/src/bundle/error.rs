@@ -45,6 +45,17 @@ pub enum PlanError {
         /// The file's checksum (hex).
         found: String,
     },
+    /// plan.json no longer matches the checksum it was written with (edited by hand, or
+    /// damaged).
+    #[error("{path}: changed since it was written (recorded checksum {expected}, the file gives {found}); to change a threshold use `planguard plan thresholds`, otherwise relearn or restore the bundle")]
+    ManifestEdited {
+        /// plan.json.
+        path: PathBuf,
+        /// The checksum the manifest records.
+        expected: String,
+        /// The checksum of the manifest as read.
+        found: String,
+    },
     /// A file the bundle lists is missing.
     #[error("{path}: missing from the bundle (listed in plan.json)")]
     Missing {
