@@ -353,7 +353,8 @@ fn regression_an_edited_threshold_in_plan_json_was_shown_but_not_used() {
     );
 
     // Unknown keys, unknown kinds, thresholds outside [0, 1] and missing ones are errors.
-    let edits: [(&str, fn(&mut serde_json::Value)); 5] = [
+    type Edit = fn(&mut serde_json::Value);
+    let edits: [(&str, Edit); 5] = [
         ("thresold", |v| v["thresold"] = serde_json::json!({})),
         ("pik", |v| v["thresholds"]["pik"] = serde_json::json!(0.5)),
         ("1.5", |v| v["thresholds"]["move"] = serde_json::json!(1.5)),
