@@ -78,6 +78,22 @@ Appends to --out if it holds a compatible dataset; refuses a different one.")]
         after_help = "Examples:\n  planguard data merge runs/dm-0 runs/dm-1 runs/dm-2 --out runs/dm"
     )]
     Merge(MergeArgs),
+    /// Accept data files changed on purpose: record each listed file's checksum as it is now
+    /// (reading refuses a file that changed since it was written).
+    #[command(after_help = "\
+Examples:
+  planguard data reseal runs/demos
+
+Only the bytes are accepted: `planguard data validate` still checks every episode's content.
+Use it after editing a data file with another tool, never to silence a damaged copy (restore
+or re-record that instead).")]
+    Reseal(ResealArgs),
+}
+
+#[derive(Args, Debug)]
+struct ResealArgs {
+    /// The dataset folder.
+    dir: PathBuf,
 }
 
 #[derive(Args, Debug)]
@@ -189,6 +205,13 @@ pub fn run(args: DataArgs) -> anyhow::Result<()> {
             let ds = Dataset::open(&a.dir)?;
             let rows = export_csv(&ds, &a.out, a.episode)?;
             emit!("wrote {rows} rows to {}", a.out.display());
+            Ok(())
+        }
+        DataCommand::Reseal(a) => {
+            let info = planguard_data::DatasetInfo::read(&a.dir)?;
+            let w = planguard_data::DatasetWriter::open_or_create(&a.dir, info)?;
+            let n = w.reseal()?;
+            emit!("{}: {n} checksums changed", a.dir.display());
             Ok(())
         }
         DataCommand::Merge(a) => {

@@ -387,6 +387,12 @@ pub fn run_learn(a: LearnArgs) -> anyhow::Result<()> {
                 eprintln!("{name:>12}: reusing the cached/given result");
             }
         }
+        LearnEvent::Stale { stage, reason } => {
+            if let Some(p) = pb.take() {
+                p.finish_and_clear();
+            }
+            eprintln!("{stage:>12}: not reusing the cached result: {reason}");
+        }
         LearnEvent::Progress {
             stage,
             pos,

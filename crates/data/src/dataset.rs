@@ -5,11 +5,12 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
+use crate::checksum::fnv1a64_raw;
 use crate::episode::{Episode, EpisodeMeta, UNLABELLED};
 use crate::error::{DataError, Result};
 use crate::fsutil;
 use crate::info::DatasetInfo;
-use crate::parquet_io::{read_episode_file, read_episodes_table};
+use crate::parquet_io::{check_checksum, read_episode_bytes, read_episodes_table, read_file};
 use crate::writer::list_data_files;
 
 /// An opened dataset folder: its description and episode list, with episodes read on demand.
@@ -18,6 +19,8 @@ pub struct Dataset {
     dir: PathBuf,
     info: DatasetInfo,
     episodes: Vec<EpisodeMeta>,
+    /// Each data file's checksum as recorded when written, by episode index.
+    checksums: BTreeMap<u64, String>,
 }
 
 impl Dataset {
@@ -27,7 +30,7 @@ impl Dataset {
         let dir = dir.as_ref().to_path_buf();
         let info = DatasetInfo::read(&dir)?;
         let table = dir.join("meta").join("episodes.parquet");
-        let episodes = read_episodes_table(&table)?;
+        let (episodes, checksums) = read_episodes_table(&table)?;
         for w in episodes.windows(2) {
             if w[1].episode_index <= w[0].episode_index {
                 return Err(DataError::Schema {
@@ -44,6 +47,7 @@ impl Dataset {
             dir,
             info,
             episodes,
+            checksums,
         })
     }
 
@@ -90,6 +94,37 @@ impl Dataset {
         self.dir.join(self.info.episode_path(index))
     }
 
+    /// The checksum of episode `index`'s data file as recorded when it was written (`None`
+    /// for datasets written before checksums were recorded).
+    pub fn data_checksum(&self, index: u64) -> Option<&str> {
+        self.checksums.get(&index).map(String::as_str)
+    }
+
+    /// A fingerprint of the dataset's content (FNV-1a 64, hex): its description, every
+    /// episode's metadata and every data file's checksum (read from the file when none is
+    /// recorded). Another dataset at the same path, or a changed file, gives another
+    /// fingerprint, so caches keyed by it are not reused for data that is no longer there.
+    pub fn fingerprint(&self) -> Result<String> {
+        let mut h = fnv1a64_raw(
+            0xcbf2_9ce4_8422_2325,
+            &read_file(&self.dir.join("meta").join("info.json"))?,
+        );
+        for m in &self.episodes {
+            let meta = serde_json::to_vec(m).map_err(|e| DataError::Json {
+                path: self.dir.join("meta").join("episodes.parquet"),
+                row: None,
+                message: e.to_string(),
+            })?;
+            h = fnv1a64_raw(h, &meta);
+            let sum = match self.data_checksum(m.episode_index) {
+                Some(s) => s.to_string(),
+                None => crate::fnv1a64(&read_file(&self.episode_path(m.episode_index))?),
+            };
+            h = fnv1a64_raw(h, sum.as_bytes());
+        }
+        Ok(format!("{h:016x}"))
+    }
+
     /// Reads and checks episode `index` (shapes, NaN, labels, stages, frame order, length).
     pub fn read_episode(&self, index: u64) -> Result<Episode> {
         let meta = self
@@ -99,7 +134,11 @@ impl Dataset {
                 episode: index,
             })?;
         let path = self.episode_path(index);
-        let mut ep = read_episode_file(&path, &self.info, Some(index))?;
+        let bytes = read_file(&path)?;
+        // First: a file changed since it was written (a flipped byte) is refused before any of
+        // its values is decoded.
+        check_checksum(&path, self.data_checksum(index), &bytes)?;
+        let mut ep = read_episode_bytes(bytes, &path, &self.info, Some(index))?;
         ep.meta = meta.clone();
         ep.check(&self.info, &path)?;
         Ok(ep)
@@ -299,7 +338,7 @@ pub fn validate(dir: impl AsRef<Path>) -> ValidationReport {
         }
     };
     let table = dir.join("meta").join("episodes.parquet");
-    let metas = match read_episodes_table(&table) {
+    let (metas, checksums) = match read_episodes_table(&table) {
         Ok(m) => m,
         Err(e) => {
             r.problem(&table, None, e);
@@ -356,7 +395,13 @@ pub fn validate(dir: impl AsRef<Path>) -> ValidationReport {
     }
     for m in &metas {
         let path = dir.join(info.episode_path(m.episode_index));
-        let ep = read_episode_file(&path, &info, Some(m.episode_index)).and_then(|mut ep| {
+        let recorded = checksums.get(&m.episode_index).map(String::as_str);
+        let ep = read_file(&path)
+            .and_then(|bytes| {
+                check_checksum(&path, recorded, &bytes)?;
+                read_episode_bytes(bytes, &path, &info, Some(m.episode_index))
+            })
+            .and_then(|mut ep| {
             let kv_len = ep.meta.length;
             ep.meta = m.clone();
             if ep.len() != m.length {

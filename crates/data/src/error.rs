@@ -18,6 +18,17 @@ pub enum DataError {
         #[source]
         source: std::io::Error,
     },
+    /// A data file no longer matches the checksum recorded when it was written (changed or
+    /// damaged since).
+    #[error("{path}: checksum mismatch (recorded {expected}, the file gives {found}): the file changed or was damaged after it was written")]
+    Checksum {
+        /// The file.
+        path: PathBuf,
+        /// The checksum `meta/episodes.parquet` records.
+        expected: String,
+        /// The file's checksum.
+        found: String,
+    },
     /// A file the format requires is absent (for example `meta/info.json`).
     #[error("{path}: missing ({what})")]
     MissingFile {

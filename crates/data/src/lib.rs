@@ -15,6 +15,7 @@
 //! [`validate`] lists every problem, [`merge`] joins shards, [`import_csv`] / [`export_csv`]
 //! connect to other tools. The crate does not know the simulator or any ML library.
 
+mod checksum;
 mod csv;
 mod dataset;
 mod episode;
@@ -25,6 +26,7 @@ mod merge;
 mod parquet_io;
 mod writer;
 
+pub use crate::checksum::fnv1a64;
 pub use crate::csv::{export_csv, import_csv, CsvImport, ImportReport};
 pub use crate::dataset::{
     validate, Dataset, DatasetSummary, OutcomeCounts, Problem, ValidationReport,

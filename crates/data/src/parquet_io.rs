@@ -1,7 +1,7 @@
 //! Encoding and decoding of the two Parquet tables: per-episode data files and
 //! `meta/episodes.parquet`.
 
-use std::fs::File;
+use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::Arc;
 
@@ -16,6 +16,7 @@ use parquet::basic::Compression;
 use parquet::file::metadata::KeyValue;
 use parquet::file::properties::WriterProperties;
 
+use crate::checksum::fnv1a64;
 use crate::episode::{ActionOutcome, Episode, EpisodeKind, EpisodeMeta, Stage, Verdict};
 use crate::error::{DataError, Result};
 use crate::fsutil;
@@ -91,14 +92,14 @@ fn props(kv: Vec<KeyValue>) -> WriterProperties {
     b.build()
 }
 
-fn write_batch(path: &Path, batch: &RecordBatch, kv: Vec<KeyValue>) -> Result<()> {
-    fsutil::write_with(path, |file, tmp| {
-        let mut w = ArrowWriter::try_new(file, batch.schema(), Some(props(kv)))
-            .map_err(|e| DataError::corrupt(tmp, e))?;
-        w.write(batch).map_err(|e| DataError::corrupt(tmp, e))?;
-        let file = w.into_inner().map_err(|e| DataError::corrupt(tmp, e))?;
-        file.sync_all().map_err(|e| DataError::io(tmp, e))
-    })
+/// Writes `batch` to `path` atomically; returns the file's checksum ([`fnv1a64`]).
+fn write_batch(path: &Path, batch: &RecordBatch, kv: Vec<KeyValue>) -> Result<String> {
+    let mut w = ArrowWriter::try_new(Vec::new(), batch.schema(), Some(props(kv)))
+        .map_err(|e| DataError::corrupt(path, e))?;
+    w.write(batch).map_err(|e| DataError::corrupt(path, e))?;
+    let bytes = w.into_inner().map_err(|e| DataError::corrupt(path, e))?;
+    fsutil::write_atomic(path, &bytes)?;
+    Ok(fnv1a64(&bytes))
 }
 
 fn fixed_list(values: &[f32], dim: usize, rows: usize) -> Result<ArrayRef> {
@@ -110,8 +111,9 @@ fn fixed_list(values: &[f32], dim: usize, rows: usize) -> Result<ArrayRef> {
         .map_err(|e| DataError::InvalidArgument(format!("building a list column: {e}")))
 }
 
-/// Writes an episode's data file at `path` (atomically), after checking it against `info`.
-pub fn write_episode_file(path: &Path, info: &DatasetInfo, ep: &Episode) -> Result<()> {
+/// Writes an episode's data file at `path` (atomically), after checking it against `info`;
+/// returns the file's checksum ([`fnv1a64`]), which `meta/episodes.parquet` records.
+pub fn write_episode_file(path: &Path, info: &DatasetInfo, ep: &Episode) -> Result<String> {
     ep.check(info, Path::new("<memory>"))?;
     if ep.truth_labels.is_some() != info.truth_labels {
         return Err(DataError::InvalidEpisode {
@@ -162,20 +164,45 @@ pub fn write_episode_file(path: &Path, info: &DatasetInfo, ep: &Episode) -> Resu
     )
 }
 
+/// Reads a whole file (a missing one is [`DataError::MissingFile`]).
+pub(crate) fn read_file(path: &Path) -> Result<Vec<u8>> {
+    match std::fs::read(path) {
+        Ok(b) => Ok(b),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Err(DataError::MissingFile {
+            path: path.to_path_buf(),
+            what: "Parquet table".into(),
+        }),
+        Err(e) => Err(DataError::io(path, e)),
+    }
+}
+
 /// Opens a Parquet file, returning its batches and key-value metadata.
 fn read_batches(path: &Path) -> Result<(Vec<RecordBatch>, Vec<KeyValue>)> {
-    let file = match File::open(path) {
-        Ok(f) => f,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-            return Err(DataError::MissingFile {
-                path: path.to_path_buf(),
-                what: "Parquet table".into(),
-            })
-        }
-        Err(e) => return Err(DataError::io(path, e)),
-    };
-    let builder =
-        ParquetRecordBatchReaderBuilder::try_new(file).map_err(|e| DataError::corrupt(path, e))?;
+    batches_of(read_file(path)?, path)
+}
+
+/// The batches and key-value metadata of a Parquet file's bytes (read from `path`).
+///
+/// The Parquet decoders can panic on damaged bytes (seen: a flipped bit in a
+/// byte-stream-split page); that is caught and reported as [`DataError::CorruptParquet`], so
+/// bad input never aborts the program.
+fn batches_of(bytes: Vec<u8>, path: &Path) -> Result<(Vec<RecordBatch>, Vec<KeyValue>)> {
+    std::panic::catch_unwind(|| decode(bytes, path)).unwrap_or_else(|panic| {
+        let why = panic
+            .downcast_ref::<String>()
+            .cloned()
+            .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
+            .unwrap_or_else(|| "the decoder failed".into());
+        Err(DataError::CorruptParquet {
+            path: path.to_path_buf(),
+            message: why,
+        })
+    })
+}
+
+fn decode(bytes: Vec<u8>, path: &Path) -> Result<(Vec<RecordBatch>, Vec<KeyValue>)> {
+    let builder = ParquetRecordBatchReaderBuilder::try_new(bytes::Bytes::from(bytes))
+        .map_err(|e| DataError::corrupt(path, e))?;
     let kv = builder
         .metadata()
         .file_metadata()
@@ -289,7 +316,17 @@ pub fn read_episode_file(
     info: &DatasetInfo,
     expected_index: Option<u64>,
 ) -> Result<Episode> {
-    let (batches, kv) = read_batches(path)?;
+    read_episode_bytes(read_file(path)?, path, info, expected_index)
+}
+
+/// [`read_episode_file`] on the file's bytes, already read from `path`.
+pub(crate) fn read_episode_bytes(
+    bytes: Vec<u8>,
+    path: &Path,
+    info: &DatasetInfo,
+    expected_index: Option<u64>,
+) -> Result<Episode> {
+    let (batches, kv) = batches_of(bytes, path)?;
     let meta_json = kv
         .iter()
         .find(|k| k.key == EPISODE_META_KEY)
@@ -406,6 +443,24 @@ pub fn read_episode_file(
     Ok(ep)
 }
 
+/// A data file whose bytes do not give the `recorded` checksum is [`DataError::Checksum`];
+/// no recorded checksum (older datasets, files written by other tools) passes. Checked before
+/// the bytes are decoded, so a damaged file's values are never used.
+pub(crate) fn check_checksum(path: &Path, recorded: Option<&str>, bytes: &[u8]) -> Result<()> {
+    let Some(expected) = recorded else {
+        return Ok(());
+    };
+    let found = fnv1a64(bytes);
+    if found != expected {
+        return Err(DataError::Checksum {
+            path: path.to_path_buf(),
+            expected: expected.to_string(),
+            found,
+        });
+    }
+    Ok(())
+}
+
 /// The Arrow schema of `meta/episodes.parquet`.
 pub fn episodes_schema() -> Schema {
     Schema::new(vec![
@@ -423,11 +478,18 @@ pub fn episodes_schema() -> Schema {
         Field::new("verdict", DataType::Utf8, true),
         Field::new("extra", DataType::Utf8, false),
         Field::new("data_path", DataType::Utf8, false),
+        Field::new("data_checksum", DataType::Utf8, true),
     ])
 }
 
-/// Writes `meta/episodes.parquet` (atomically); `metas` must be sorted by index.
-pub fn write_episodes_table(path: &Path, info: &DatasetInfo, metas: &[EpisodeMeta]) -> Result<()> {
+/// Writes `meta/episodes.parquet` (atomically); `metas` must be sorted by index. `checksums`
+/// holds each data file's checksum by episode index (an episode without one gets a null).
+pub fn write_episodes_table(
+    path: &Path,
+    info: &DatasetInfo,
+    metas: &[EpisodeMeta],
+    checksums: &BTreeMap<u64, String>,
+) -> Result<()> {
     let outcomes: Vec<String> = metas.iter().map(|m| to_json(&m.outcomes)).collect();
     let draws: Vec<String> = metas.iter().map(|m| to_json(&m.scenario_draw)).collect();
     let extras: Vec<String> = metas.iter().map(|m| to_json(&m.extra)).collect();
@@ -494,10 +556,16 @@ pub fn write_episodes_table(path: &Path, info: &DatasetInfo, metas: &[EpisodeMet
         )),
         Arc::new(StringArray::from(extras)),
         Arc::new(StringArray::from(paths)),
+        Arc::new(StringArray::from(
+            metas
+                .iter()
+                .map(|m| checksums.get(&m.episode_index).map(String::as_str))
+                .collect::<Vec<_>>(),
+        )),
     ];
     let batch = RecordBatch::try_new(Arc::new(episodes_schema()), cols)
         .map_err(|e| DataError::InvalidArgument(format!("building the episodes table: {e}")))?;
-    write_batch(path, &batch, Vec::new())
+    write_batch(path, &batch, Vec::new()).map(|_| ())
 }
 
 /// Serialises a metadata value to a JSON string (these types cannot fail to serialise).
@@ -505,10 +573,12 @@ fn to_json<T: serde::Serialize>(v: &T) -> String {
     serde_json::to_string(v).unwrap_or_else(|_| "null".to_string())
 }
 
-/// Reads `meta/episodes.parquet`.
-pub fn read_episodes_table(path: &Path) -> Result<Vec<EpisodeMeta>> {
+/// Reads `meta/episodes.parquet`: the episodes' metadata and the data files' checksums by
+/// episode index (none in tables written before checksums were recorded).
+pub fn read_episodes_table(path: &Path) -> Result<(Vec<EpisodeMeta>, BTreeMap<u64, String>)> {
     let (batches, _) = read_batches(path)?;
     let mut out = Vec::new();
+    let mut checksums = BTreeMap::new();
     let mut row = 0usize;
     for batch in &batches {
         let idx: &Int64Array = column(batch, "episode_index", path, "int64")?;
@@ -520,6 +590,7 @@ pub fn read_episodes_table(path: &Path) -> Result<Vec<EpisodeMeta>> {
         let kind: &StringArray = column(batch, "kind", path, "utf8")?;
         let outc: &StringArray = column(batch, "outcomes", path, "utf8")?;
         let extra: &StringArray = column(batch, "extra", path, "utf8")?;
+        let sums: Option<&StringArray> = optional_column(batch, "data_checksum", path, "utf8")?;
         let verdict = batch
             .column_by_name("verdict")
             .ok_or_else(|| schema_err(path, "verdict", "missing"))?
@@ -559,6 +630,9 @@ pub fn read_episodes_table(path: &Path) -> Result<Vec<EpisodeMeta>> {
             let scenario_draw =
                 serde_json::from_str(draw.value(i)).map_err(|e| json_err("scenario_draw", e))?;
             let extra = serde_json::from_str(extra.value(i)).map_err(|e| json_err("extra", e))?;
+            if let Some(c) = sums.filter(|c| !c.is_null(i)) {
+                checksums.insert(episode_index, c.value(i).to_string());
+            }
             out.push(EpisodeMeta {
                 episode_index,
                 length,
@@ -574,5 +648,5 @@ pub fn read_episodes_table(path: &Path) -> Result<Vec<EpisodeMeta>> {
         }
         row += batch.num_rows();
     }
-    Ok(out)
+    Ok((out, checksums))
 }

@@ -4,12 +4,13 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, MutexGuard};
 
+use crate::checksum::fnv1a64;
 use crate::episode::{Episode, EpisodeMeta};
 use crate::error::{DataError, Result};
 use crate::fsutil;
 use crate::info::DatasetInfo;
 use crate::parquet_io::{
-    read_episode_file, read_episodes_table, write_episode_file, write_episodes_table,
+    read_episode_file, read_episodes_table, read_file, write_episode_file, write_episodes_table,
 };
 
 /// How many finished episodes may be pending before `meta/` is rewritten automatically.
@@ -45,6 +46,8 @@ pub struct DatasetWriter {
 struct WriterState {
     info: DatasetInfo,
     metas: BTreeMap<u64, EpisodeMeta>,
+    /// Each data file's checksum, by episode index.
+    checksums: BTreeMap<u64, String>,
     reserved: BTreeSet<u64>,
     pending: usize,
     flush_every: usize,
@@ -90,6 +93,7 @@ impl DatasetWriter {
                 state: Mutex::new(WriterState {
                     info,
                     metas: BTreeMap::new(),
+                    checksums: BTreeMap::new(),
                     reserved: BTreeSet::new(),
                     pending: 0,
                     flush_every: DEFAULT_FLUSH_EVERY,
@@ -106,8 +110,11 @@ impl DatasetWriter {
         fsutil::remove_stale_temps(&meta_dir)?;
         let table = meta_dir.join("episodes.parquet");
         let mut metas = BTreeMap::new();
+        let mut checksums = BTreeMap::new();
         if table.exists() {
-            for m in read_episodes_table(&table)? {
+            let (listed, sums) = read_episodes_table(&table)?;
+            checksums = sums;
+            for m in listed {
                 let i = m.episode_index;
                 if metas.insert(i, m).is_some() {
                     return Err(DataError::DuplicateEpisode {
@@ -122,6 +129,10 @@ impl DatasetWriter {
                 let ep = read_episode_file(&path, &info, Some(index))?;
                 ep.check(&info, &path)?;
                 slot.insert(ep.meta);
+            }
+            // Files written before checksums were recorded (or recovered above) get one now.
+            if let std::collections::btree_map::Entry::Vacant(slot) = checksums.entry(index) {
+                slot.insert(fnv1a64(&read_file(&path)?));
             }
         }
         for i in metas.keys() {
@@ -138,6 +149,7 @@ impl DatasetWriter {
             state: Mutex::new(WriterState {
                 info,
                 metas,
+                checksums,
                 reserved: BTreeSet::new(),
                 pending: 0,
                 flush_every: DEFAULT_FLUSH_EVERY,
@@ -221,8 +233,9 @@ impl DatasetWriter {
         let result = write_episode_file(&self.dir.join(rel), &info, ep);
         let mut s = self.lock();
         s.reserved.remove(&index);
-        result?;
+        let checksum = result?;
         s.metas.insert(index, ep.meta.clone());
+        s.checksums.insert(index, checksum);
         s.pending += 1;
         if s.pending >= s.flush_every {
             self.flush_locked(&mut s)?;
@@ -235,10 +248,34 @@ impl DatasetWriter {
         s.info.total_frames = s.metas.values().map(|m| m.length as u64).sum();
         let metas: Vec<EpisodeMeta> = s.metas.values().cloned().collect();
         let meta_dir = self.dir.join("meta");
-        write_episodes_table(&meta_dir.join("episodes.parquet"), &s.info, &metas)?;
+        write_episodes_table(
+            &meta_dir.join("episodes.parquet"),
+            &s.info,
+            &metas,
+            &s.checksums,
+        )?;
         s.info.write(&self.dir)?;
         s.pending = 0;
         Ok(())
+    }
+
+    /// Records the checksum of every listed data file as it is now, accepting files that were
+    /// changed on purpose after they were written (reading refuses a changed file otherwise);
+    /// returns how many checksums changed. Only the bytes are accepted: reading still checks
+    /// each episode's content (`planguard data validate` lists what is wrong).
+    pub fn reseal(&self) -> Result<u64> {
+        let mut s = self.lock();
+        let mut changed = 0;
+        let indices: Vec<u64> = s.metas.keys().copied().collect();
+        for i in indices {
+            let path = self.dir.join(s.info.episode_path(i));
+            let sum = fnv1a64(&read_file(&path)?);
+            if s.checksums.insert(i, sum.clone()).as_ref() != Some(&sum) {
+                changed += 1;
+            }
+        }
+        self.flush_locked(&mut s)?;
+        Ok(changed)
     }
 
     /// Rewrites `meta/episodes.parquet` and `meta/info.json` (atomically) to list every episode

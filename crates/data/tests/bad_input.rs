@@ -80,6 +80,9 @@ fn forge(name: &str, tweak: impl FnOnce(&mut Raw)) -> (PathBuf, PathBuf) {
     tweak(&mut raw);
     let path = dir.join("data/chunk-000/episode_000001.parquet");
     raw.write(&path, 1, &ep.commands);
+    // As a file written by another tool: its bytes accepted, its content still checked.
+    let w = DatasetWriter::open_or_create(&dir, info(false)).unwrap();
+    assert_eq!(w.reseal().unwrap(), 1);
     (dir, path)
 }
 
@@ -102,6 +105,18 @@ fn truncated_parquet_names_the_file() {
     let path = dir.join("data/chunk-000/episode_000001.parquet");
     let bytes = std::fs::read(&path).unwrap();
     std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
+    // Its recorded checksum no longer matches: refused before decoding.
+    let err = Dataset::open(&dir).unwrap().read_episode(1).unwrap_err();
+    assert!(
+        matches!(&err, DataError::Checksum { path: p, .. } if *p == path),
+        "{err}"
+    );
+    only_problem_mentions(&dir, &path, "checksum mismatch");
+    // Without a recorded checksum (a file another tool wrote), the decoder names the damage.
+    DatasetWriter::open_or_create(&dir, info(false))
+        .unwrap()
+        .reseal()
+        .unwrap();
     let err = Dataset::open(&dir).unwrap().read_episode(1).unwrap_err();
     assert!(
         matches!(&err, DataError::CorruptParquet { path: p, .. } if *p == path),
@@ -334,9 +349,71 @@ fn wrong_column_type_is_a_schema_error() {
             .unwrap();
     w.write(&batch).unwrap();
     w.close().unwrap();
+    DatasetWriter::open_or_create(&dir, info(false))
+        .unwrap()
+        .reseal()
+        .unwrap();
     let err = Dataset::open(&dir).unwrap().read_episode(0).unwrap_err();
     assert!(
         matches!(&err, DataError::Schema { column, .. } if column == "episode_index"),
         "{err}"
     );
+}
+
+/// Issue 16: bytes flipped inside a data file went undetected (`data validate` reported no
+/// problem, and training read the changed values).
+#[test]
+fn regression_flipped_bytes_in_a_data_file_went_undetected() {
+    let dir = tmp("flipped");
+    write_dataset(&dir, 2, 40, false);
+    let before = Dataset::open(&dir).unwrap();
+    let print = before.fingerprint().unwrap();
+    assert!(before.data_checksum(1).is_some());
+    // An identical copy elsewhere has the same fingerprint.
+    let copy = tmp("flipped-copy");
+    for rel in [
+        "meta/info.json",
+        "meta/episodes.parquet",
+        "data/chunk-000/episode_000000.parquet",
+        "data/chunk-000/episode_000001.parquet",
+    ] {
+        std::fs::create_dir_all(copy.join(rel).parent().unwrap()).unwrap();
+        std::fs::copy(dir.join(rel), copy.join(rel)).unwrap();
+    }
+    assert_eq!(Dataset::open(&copy).unwrap().fingerprint().unwrap(), print);
+    // Flip one bit so the file still parses and passes every content check, with other
+    // values (each byte is tried until one does).
+    let path = dir.join("data/chunk-000/episode_000001.parquet");
+    let good = std::fs::read(&path).unwrap();
+    let original = before.read_episode(1).unwrap();
+    let mut flipped = None;
+    for at in 4..good.len() - 8 {
+        let mut b = good.clone();
+        b[at] ^= 0x04;
+        std::fs::write(&path, &b).unwrap();
+        if let Ok(ep) = planguard_data::read_episode_file(&path, before.info(), Some(1)) {
+            let changed = ep.states != original.states
+                || ep.commands != original.commands
+                || ep.timestamps != original.timestamps;
+            let finite = ep.states.iter().chain(&ep.commands).all(|x| x.is_finite());
+            if changed && finite && ep.check(before.info(), &path).is_ok() {
+                flipped = Some(at);
+                break;
+            }
+        }
+    }
+    assert!(flipped.is_some(), "no byte flip kept the file readable");
+    let ds = Dataset::open(&dir).unwrap();
+    let err = ds.read_episode(1).unwrap_err();
+    assert!(
+        matches!(&err, DataError::Checksum { path: p, .. } if *p == path),
+        "{err}"
+    );
+    assert!(err.to_string().contains("episode_000001.parquet"), "{err}");
+    only_problem_mentions(&dir, &path, "checksum mismatch");
+    // The fingerprint is of the recorded content (cheap: no data file is read); a file that
+    // no longer matches it is refused when read, as above.
+    assert_eq!(ds.fingerprint().unwrap(), print);
+    // Episode 0 is untouched and still reads.
+    assert!(ds.read_episode(0).is_ok());
 }

@@ -47,15 +47,9 @@ pub const DETECTORS_DIR: &str = "detectors";
 /// The folder of the online monitors.
 pub const MONITORS_DIR: &str = "monitors";
 
-/// FNV-1a 64 of `bytes` as 16 hex digits: an integrity check, not a cryptographic hash.
-pub fn fnv1a64(bytes: &[u8]) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in bytes {
-        h ^= *b as u64;
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    format!("{h:016x}")
-}
+/// FNV-1a 64 of `bytes` as 16 hex digits: an integrity check, not a cryptographic hash (the
+/// datasets' checksum too).
+pub use planguard_data::fnv1a64;
 
 /// One action of the plan.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

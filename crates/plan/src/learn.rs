@@ -677,6 +677,15 @@ pub enum LearnEvent {
         /// Detail (loss, accuracy).
         message: String,
     },
+    /// A stage's cached result is not used because it was made from other inputs or
+    /// settings (`reason` names what differs, e.g. `inputs.random_content`); the stage is
+    /// recomputed.
+    Stale {
+        /// Stage name.
+        stage: &'static str,
+        /// What differs from the cached result's key.
+        reason: String,
+    },
     /// A stage finished.
     Done {
         /// Stage name.
@@ -1146,6 +1155,30 @@ impl Cache {
         let k: KeyFile = serde_json::from_slice(&text).ok()?;
         (k.key == *key).then_some(k.complete)
     }
+    /// Why a cached result of `stage` does not match `key` (the differing fields), or `None`
+    /// when there is no cached result or it matches.
+    fn stale_reason(&self, stage: &str, key: &serde_json::Value) -> Option<String> {
+        let text = std::fs::read(self.key_path(stage)).ok()?;
+        let Ok(k) = serde_json::from_slice::<KeyFile>(&text) else {
+            return Some("its key file does not parse".into());
+        };
+        let mut diffs = Vec::new();
+        key_diff(&k.key, key, "", &mut diffs);
+        if diffs.is_empty() {
+            return None;
+        }
+        let n = diffs.len();
+        diffs.truncate(4);
+        Some(format!(
+            "{} changed{}",
+            diffs.join(", "),
+            if n > 4 {
+                format!(" (and {} more)", n - 4)
+            } else {
+                String::new()
+            }
+        ))
+    }
     fn mark(&self, stage: &str, key: &serde_json::Value, complete: bool) -> Result<()> {
         std::fs::create_dir_all(&self.dir).map_err(|e| PlanError::io(&self.dir, e))?;
         let p = self.key_path(stage);
@@ -1156,6 +1189,32 @@ impl Cache {
         .expect("plain data");
         nn::write_atomic(&p, &text)
             .map_err(|e| PlanError::nn(format!("writing {}", p.display()), e))
+    }
+}
+
+/// The paths (`inputs.random_content`) at which two keys differ, depth first.
+fn key_diff(old: &serde_json::Value, new: &serde_json::Value, at: &str, out: &mut Vec<String>) {
+    match (old, new) {
+        (serde_json::Value::Object(a), serde_json::Value::Object(b)) => {
+            let names: std::collections::BTreeSet<&String> = a.keys().chain(b.keys()).collect();
+            for n in names {
+                let path = if at.is_empty() {
+                    n.clone()
+                } else {
+                    format!("{at}.{n}")
+                };
+                match (a.get(n), b.get(n)) {
+                    (Some(x), Some(y)) => key_diff(x, y, &path, out),
+                    _ => out.push(path),
+                }
+            }
+        }
+        (a, b) if a != b => out.push(if at.is_empty() {
+            "the key".into()
+        } else {
+            at.into()
+        }),
+        _ => {}
     }
 }
 
@@ -1235,9 +1294,19 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         .filter(|e| e.meta.verdict == Some(DemoVerdict::Failure))
         .count();
     let n_used = demos.len() - n_failed;
+    // The datasets' content, not only their paths: another dataset at the same path (or a
+    // changed file) is not mistaken for the cached one.
+    let content = |ds: &Dataset, p: &Path| {
+        ds.fingerprint().map_err(|e| PlanError::Dataset {
+            path: p.to_path_buf(),
+            message: e.to_string(),
+        })
+    };
     let mut inputs = serde_json::json!({
         "random": canon(&cfg.random), "random_episodes": random.len(),
+        "random_content": content(&rds, &cfg.random)?,
         "demos": canon(&cfg.demos), "demos_used": n_used, "seed": cfg.seed,
+        "demos_content": content(&dds, &cfg.demos)?,
     });
     if n_failed > 0 || cfg.successful_demos_only {
         // Only then in the key, so caches of plans without failed demos stay valid.
@@ -1271,6 +1340,12 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         nn::load_action_model(&adir)
             .map_err(|e| PlanError::nn(format!("loading {}", adir.display()), e))?
     } else {
+        if let Some(reason) = cache.stale_reason("action_model", &akey) {
+            on(&LearnEvent::Stale {
+                stage: "action-model",
+                reason,
+            });
+        }
         on(&LearnEvent::Stage {
             name: "action-model",
             cached: false,
@@ -1442,6 +1517,12 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
                     |e| PlanError::controllers(format!("loading {}", cpath.display()), e),
                 )?))
             } else {
+                if let Some(reason) = cache.stale_reason("controllers", &ckey) {
+                    on(&LearnEvent::Stale {
+                        stage: "controllers",
+                        reason,
+                    });
+                }
                 on(&LearnEvent::Stage {
                     name: "controllers",
                     cached: false,
@@ -1568,6 +1649,12 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         nn::load_detect_model(&ddir)
             .map_err(|e| PlanError::nn(format!("loading {}", ddir.display()), e))?
     } else {
+        if let Some(reason) = cache.stale_reason("detect_model", &dkey) {
+            on(&LearnEvent::Stale {
+                stage: "detect-model",
+                reason,
+            });
+        }
         on(&LearnEvent::Stage {
             name: "detect-model",
             cached: false,

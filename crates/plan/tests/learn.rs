@@ -168,6 +168,46 @@ fn tiny_pipeline_writes_a_plan_and_resumes_from_the_cache() {
         );
     }
 
+    // Issue 16: another D_M at the same path (same episode count) reused the cached Action
+    // Model and Detect Model, learned from data that no longer exists. The datasets' content
+    // is in the key now, and the log says why a stage is recomputed.
+    std::fs::remove_dir_all(&random).unwrap();
+    collect(
+        &robot,
+        &s,
+        &t,
+        &random,
+        &CollectConfig {
+            episodes: 8,
+            seed: 5,
+            ..Default::default()
+        },
+        &|_, _| {},
+    )
+    .unwrap();
+    let mut stale = Vec::new();
+    let r3 = learn(&cfg, &mut |e| {
+        if let LearnEvent::Stale { stage, reason } = e {
+            stale.push((*stage, reason.clone()))
+        }
+    })
+    .unwrap();
+    assert!(
+        !r3.cached
+            .iter()
+            .any(|c| c == "action-model" || c == "detect-model"),
+        "regression_learn_reused_its_cache_for_another_dataset_at_the_same_path: {:?}",
+        r3.cached
+    );
+    for stage in ["action-model", "detect-model"] {
+        assert!(
+            stale
+                .iter()
+                .any(|(s, why)| *s == stage && why.contains("inputs.random_content")),
+            "{stage}: {stale:?}"
+        );
+    }
+
     // Beyond the paper: the no-pose view, D_M fragments with failed ends weighted, thresholds
     // calibrated on other D_M fragments, augmented windows. Recorded in plan.json and the detectors; same
     // settings, same bits.
