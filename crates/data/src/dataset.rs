@@ -458,14 +458,66 @@ pub fn validate(dir: impl AsRef<Path>) -> ValidationReport {
         }
         Err(e) => r.problem(&dir.join("data"), None, e),
     }
-    for sub in [dir.join("meta")] {
-        if let Ok(entries) = std::fs::read_dir(&sub) {
-            for e in entries.flatten() {
-                if fsutil::is_temp_name(&e.file_name().to_string_lossy()) {
-                    r.warning(&e.path(), None, "stale temp file from an interrupted write");
-                }
+    for (path, what) in stray_files(dir) {
+        r.warning(&path, None, what);
+    }
+    r
+}
+
+/// Files in `meta/`, `data/` and its chunk folders that are not part of the format: temp files
+/// of an interrupted write (a writer opening the folder removes them) and anything else (not
+/// read, so possibly misplaced data).
+fn stray_files(dir: &Path) -> Vec<(PathBuf, &'static str)> {
+    const TEMP: &str =
+        "stale temp file from an interrupted write (a writer opening the folder removes it)";
+    const OTHER: &str = "not part of the dataset format, so never read (misplaced data?)";
+    let names = |d: &Path| -> Vec<(PathBuf, String, bool)> {
+        let Ok(entries) = std::fs::read_dir(d) else {
+            return Vec::new();
+        };
+        let mut v: Vec<_> = entries
+            .flatten()
+            .map(|e| {
+                let p = e.path();
+                let is_dir = p.is_dir();
+                (p, e.file_name().to_string_lossy().into_owned(), is_dir)
+            })
+            .collect();
+        v.sort();
+        v
+    };
+    let mut out = Vec::new();
+    for (p, name, is_dir) in names(&dir.join("meta")) {
+        if fsutil::is_temp_name(&name) {
+            out.push((p, TEMP));
+        } else if is_dir || !(name == "info.json" || name == "episodes.parquet") {
+            out.push((p, OTHER));
+        }
+    }
+    for (chunk, cname, is_dir) in names(&dir.join("data")) {
+        if !is_dir || !cname.starts_with("chunk-") {
+            out.push((
+                chunk,
+                if fsutil::is_temp_name(&cname) {
+                    TEMP
+                } else {
+                    OTHER
+                },
+            ));
+            continue;
+        }
+        for (p, name, is_dir) in names(&chunk) {
+            let episode = !is_dir
+                && name
+                    .strip_prefix("episode_")
+                    .and_then(|r| r.strip_suffix(".parquet"))
+                    .is_some_and(|d| d.parse::<u64>().is_ok());
+            if fsutil::is_temp_name(&name) {
+                out.push((p, TEMP));
+            } else if !episode {
+                out.push((p, OTHER));
             }
         }
     }
-    r
+    out
 }

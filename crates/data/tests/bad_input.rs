@@ -417,3 +417,44 @@ fn regression_flipped_bytes_in_a_data_file_went_undetected() {
     // Episode 0 is untouched and still reads.
     assert!(ds.read_episode(0).is_ok());
 }
+
+/// Issue 16: a stray file in `data/` (not an episode's name) and a stale temp file there got no
+/// word from `data validate`.
+#[test]
+fn stray_and_stale_temp_files_are_warned_about() {
+    let dir = tmp("stray");
+    write_dataset(&dir, 1, 4, false);
+    let chunk = dir.join("data/chunk-000");
+    std::fs::write(chunk.join("stray.parquet"), b"x").unwrap();
+    std::fs::write(chunk.join(".episode_000001.parquet.tmp.999"), b"x").unwrap();
+    std::fs::write(dir.join("data/notes.txt"), b"x").unwrap();
+    std::fs::write(dir.join("meta/.episodes.parquet.tmp.999"), b"x").unwrap();
+    let r = validate(&dir);
+    assert!(r.is_valid(), "warnings only: {:#?}", r.problems);
+    let warned = |name: &str, needle: &str| {
+        r.warnings
+            .iter()
+            .any(|w| w.path.ends_with(name) && w.message.contains(needle))
+    };
+    assert!(
+        warned("stray.parquet", "not part of the dataset format"),
+        "{:#?}",
+        r.warnings
+    );
+    assert!(
+        warned("notes.txt", "not part of the dataset format"),
+        "{:#?}",
+        r.warnings
+    );
+    assert!(
+        warned(".episode_000001.parquet.tmp.999", "stale temp"),
+        "{:#?}",
+        r.warnings
+    );
+    assert!(
+        warned(".episodes.parquet.tmp.999", "stale temp"),
+        "{:#?}",
+        r.warnings
+    );
+    assert_eq!(r.warnings.len(), 4, "{:#?}", r.warnings);
+}

@@ -279,6 +279,26 @@ fn actions_for(task: &Task, controllers: &ControllerRef) -> Vec<PlanAction> {
         .collect()
 }
 
+/// Refuses `dir` as a bundle's output folder unless it is missing, empty or a plan bundle
+/// (what [`FailureAwarePlan::save`] would replace): callers that work long before saving
+/// (`learn`) check it first, so a wrong `--out` is said at once.
+pub fn check_plan_out(dir: &Path) -> Result<()> {
+    if dir.exists() {
+        let is_plan = dir.join(PLAN_FILE).is_file();
+        let empty = std::fs::read_dir(dir).map_err(io(dir))?.next().is_none();
+        if !is_plan && !empty {
+            return Err(PlanError::InvalidArgument {
+                what: "output folder".into(),
+                problem: format!(
+                    "{} exists and is not a plan bundle (no {PLAN_FILE}); refusing to replace it",
+                    dir.display()
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
 /// Every action's kind has a threshold in plan.json, each a probability in [0, 1], and no
 /// threshold names a kind that does not exist (a misspelt kind would be ignored otherwise).
 fn check_thresholds(m: &PlanManifest, mpath: &Path) -> Result<()> {
@@ -575,19 +595,7 @@ impl FailureAwarePlan {
     /// Writes the bundle to `dir` atomically (a temporary sibling folder renamed into place).
     /// An existing `dir` is replaced only if it is a plan bundle (holds plan.json) or empty.
     pub fn save(&self, dir: &Path) -> Result<()> {
-        if dir.exists() {
-            let is_plan = dir.join(PLAN_FILE).is_file();
-            let empty = std::fs::read_dir(dir).map_err(io(dir))?.next().is_none();
-            if !is_plan && !empty {
-                return Err(PlanError::InvalidArgument {
-                    what: "output folder".into(),
-                    problem: format!(
-                        "{} exists and is not a plan bundle (no {PLAN_FILE}); refusing to replace it",
-                        dir.display()
-                    ),
-                });
-            }
-        }
+        check_plan_out(dir)?;
         let parent = match dir.parent() {
             Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
             _ => PathBuf::from("."),

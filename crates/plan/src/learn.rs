@@ -1231,6 +1231,9 @@ fn canon(p: &Path) -> String {
 
 /// Runs the pipeline and writes the plan to `cfg.out`.
 pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<LearnReport> {
+    // Before any work: the bundle could not be written there (it was refused after the whole
+    // training, leaving OUT.cache behind).
+    crate::bundle::check_plan_out(&cfg.out)?;
     let cache = Cache {
         dir: cfg.cache_dir(),
     };

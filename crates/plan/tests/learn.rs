@@ -355,10 +355,28 @@ fn missing_and_mismatched_inputs_are_clear_errors() {
     let cfg = LearnConfig::new(
         "/nonexistent/random",
         "/nonexistent/demos",
-        t,
-        "/tmp/x",
-        robot,
+        t.clone(),
+        "/nonexistent/plan",
+        robot.clone(),
     );
     let e = learn(&cfg, &mut |_| {}).unwrap_err().to_string();
     assert!(e.contains("/nonexistent/random"), "{e}");
+    // Issue 16: `--out` naming a folder that is not a plan was refused only after the whole
+    // training, leaving OUT.cache behind; now before anything is read or written.
+    let root = std::env::temp_dir().join(format!("planguard-learn-out-{}", std::process::id()));
+    let out = root.join("notes");
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("todo.txt"), "mine").unwrap();
+    let cfg = LearnConfig::new("/nonexistent/random", "/nonexistent/demos", t, &out, robot);
+    let e = learn(&cfg, &mut |_| {}).unwrap_err().to_string();
+    assert!(
+        e.contains("not a plan bundle") && e.contains("notes"),
+        "{e}"
+    );
+    assert!(!root.join("notes.cache").exists());
+    assert_eq!(
+        std::fs::read_to_string(out.join("todo.txt")).unwrap(),
+        "mine"
+    );
+    let _ = std::fs::remove_dir_all(&root);
 }

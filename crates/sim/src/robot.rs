@@ -159,6 +159,7 @@ impl RobotModel {
         if link("gripper_link").is_none() {
             return Err(serr("no link named `gripper_link`".into()));
         }
+        check_tree(&robot).map_err(serr)?;
         let to_spec = |j: &urdf_rs::Joint| -> JointSpec {
             let kind = match j.joint_type {
                 urdf_rs::JointType::Revolute => JointKind::Revolute,
@@ -568,6 +569,44 @@ fn _unused(a: V3, b: V3) -> V3 {
 /// What is wrong with a movable joint's limits or axis for the kinematics, if anything: a
 /// revolute or prismatic joint needs finite limits with lower <= upper (a continuous one has
 /// none), and every movable joint a non-zero axis.
+/// The joints form a tree: each names links that exist, no link is the child of two joints,
+/// and following parents from any link ends (no cycle).
+fn check_tree(robot: &urdf_rs::Robot) -> std::result::Result<(), String> {
+    let known = |name: &str| robot.links.iter().any(|l| l.name == name);
+    let mut parent_of: std::collections::BTreeMap<&str, (&str, &str)> = Default::default();
+    for j in &robot.joints {
+        for (role, l) in [("parent", &j.parent.link), ("child", &j.child.link)] {
+            if !known(l) {
+                return Err(format!(
+                    "joint `{}` names {role} link `{l}`, which does not exist",
+                    j.name
+                ));
+            }
+        }
+        if let Some((other, _)) = parent_of.insert(&j.child.link, (&j.name, &j.parent.link)) {
+            return Err(format!(
+                "link `{}` is the child of two joints (`{other}` and `{}`): the joints must form a tree",
+                j.child.link, j.name
+            ));
+        }
+    }
+    for start in parent_of.keys() {
+        let mut cur: &str = start;
+        for _ in 0..=robot.joints.len() {
+            match parent_of.get(cur) {
+                Some((_, p)) => cur = p,
+                None => break,
+            }
+        }
+        if parent_of.contains_key(cur) {
+            return Err(format!(
+                "the joints above link `{start}` form a cycle: the joints must form a tree"
+            ));
+        }
+    }
+    Ok(())
+}
+
 fn check_joint(j: &JointSpec) -> std::result::Result<(), String> {
     if norm(j.axis) < 1e-9 {
         return Err("has a zero axis".into());
@@ -677,6 +716,40 @@ mod tests {
                 "{e}"
             );
         }
+    }
+
+    /// Issue 16: a cyclic joint tree (and a link with two parents) was accepted.
+    #[test]
+    fn a_joint_cycle_or_a_link_with_two_parents_is_refused() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/robots/fetch.urdf");
+        let fetch = std::fs::read_to_string(path).unwrap();
+        let extra = |joints: &str| fetch.replacen("</robot>", &format!("{joints}</robot>"), 1);
+        let cycle = extra(
+            r#"<link name="a"/><link name="b"/>
+            <joint name="ab" type="fixed"><parent link="a"/><child link="b"/></joint>
+            <joint name="ba" type="fixed"><parent link="b"/><child link="a"/></joint>"#,
+        );
+        let e = RobotModel::from_urdf_str(&cycle, Path::new("bad.urdf"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("bad.urdf") && e.contains("cycle"), "{e}");
+        let two = extra(
+            r#"<joint name="again" type="fixed"><parent link="base_link"/><child link="gripper_link"/></joint>"#,
+        );
+        let e = RobotModel::from_urdf_str(&two, Path::new("bad.urdf"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("child of two joints") && e.contains("gripper_link"),
+            "{e}"
+        );
+        let dangling = extra(
+            r#"<joint name="nowhere" type="fixed"><parent link="base_link"/><child link="ghost"/></joint>"#,
+        );
+        let e = RobotModel::from_urdf_str(&dangling, Path::new("bad.urdf"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("ghost") && e.contains("does not exist"), "{e}");
     }
 
     #[test]
