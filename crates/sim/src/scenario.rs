@@ -615,6 +615,7 @@ impl Scenario {
         if let Some(v) = &self.variation {
             self.validate_variation(v)?;
         }
+        self.validate_layout()?;
         let n = &self.noise;
         for (f, v) in [
             ("loc_bias_xy", n.loc_bias_xy),
@@ -635,6 +636,84 @@ impl Scenario {
                     &format!("noise.{f}"),
                     format!("must be a finite number >= 0, got {v}"),
                 );
+            }
+        }
+        Ok(())
+    }
+
+    /// Tables clear of the walls and of each other in every draw (each table's footprint is
+    /// taken over its whole range of centres and sizes), and each cube's offset range reaching
+    /// its table (a draw moves a cube beyond the edge back onto it; a range wholly off the
+    /// table is a mistake).
+    fn validate_layout(&self) -> Result<()> {
+        let inv = |field: String, m: String| {
+            Err(SimError::Invalid {
+                path: self.path.clone(),
+                field,
+                message: m,
+            })
+        };
+        let swept = |t: &TableSpec| {
+            let ((x0, x1), (y0, y1)) = (t.x.bounds(), t.y.bounds());
+            let ((_, l), (_, w)) = (t.length.bounds(), t.width.bounds());
+            [x0 - l / 2.0, y0 - w / 2.0, x1 + l / 2.0, y1 + w / 2.0]
+        };
+        let overlap =
+            |a: [f64; 4], b: [f64; 4]| a[0] < b[2] && b[0] < a[2] && a[1] < b[3] && b[1] < a[3];
+        let fmt = |r: [f64; 4]| format!("x {:.2}..{:.2}, y {:.2}..{:.2}", r[0], r[2], r[1], r[3]);
+        // The walls depend on the room alone (a varied doorway only moves the gap).
+        let walls = crate::world::walls(&self.draw(0));
+        for (i, t) in self.tables.iter().enumerate() {
+            let a = swept(t);
+            for (name, lo, hi) in &walls {
+                let w = [lo[0], lo[1], hi[0], hi[1]];
+                if overlap(a, w) {
+                    return inv(
+                        format!("tables.{}", t.name),
+                        format!(
+                            "can stand inside {name} ({}): the table covers {} over its ranges",
+                            fmt(w),
+                            fmt(a)
+                        ),
+                    );
+                }
+            }
+            for u in &self.tables[i + 1..] {
+                let b = swept(u);
+                if overlap(a, b) {
+                    return inv(
+                        format!("tables.{}", t.name),
+                        format!(
+                            "can overlap {} ({} and {} over their ranges)",
+                            u.name,
+                            fmt(a),
+                            fmt(b)
+                        ),
+                    );
+                }
+            }
+        }
+        for c in &self.cubes {
+            let Some(t) = self.tables.iter().find(|t| t.name == c.table) else {
+                continue;
+            };
+            // A draw keeps a cube half a cube inside the edge; an offset range that lies wholly
+            // beyond that, even on the largest table and the smallest cube, is a mistake.
+            let (size, _) = c.size.bounds();
+            for (axis, off, extent) in [("dx", c.dx, t.length), ("dy", c.dy, t.width)] {
+                let (o0, o1) = off.bounds();
+                let (_, full) = extent.bounds();
+                let room = full / 2.0 - size / 2.0;
+                if o0 > room + 1e-9 || o1 < -room - 1e-9 {
+                    return inv(
+                        format!("cubes.{}.{axis}", c.name),
+                        format!(
+                            "offsets {o0}..{o1} put the cube off {} (at most {room:.3} m from its centre along {})",
+                            t.name,
+                            if axis == "dx" { "x" } else { "y" },
+                        ),
+                    );
+                }
             }
         }
         Ok(())
@@ -814,6 +893,22 @@ mod tests {
     }
 
     #[test]
+    fn every_shipped_scenario_passes_the_layout_checks() {
+        let dir = asset("scenarios");
+        let heldout = dir.join("heldout");
+        let mut n = 0;
+        for d in [&dir, &heldout] {
+            for e in std::fs::read_dir(d).unwrap().flatten() {
+                if e.path().extension().is_some_and(|x| x == "toml") {
+                    Scenario::load(e.path()).unwrap();
+                    n += 1;
+                }
+            }
+        }
+        assert!(n >= 13, "{n} scenario files");
+    }
+
+    #[test]
     fn ver_moves_tables_but_ser_does_not() {
         let ser = Scenario::load(asset("scenarios/ser.toml")).unwrap();
         let ver = Scenario::load(asset("scenarios/ver.toml")).unwrap();
@@ -882,6 +977,59 @@ mod tests {
             let key = bad.split(' ').next().unwrap();
             assert!(e.contains("typo.toml") && e.contains(key), "{e}");
         }
+    }
+
+    /// Issue 16: tables outside the room's walls, inside a wall or on top of each other, and a
+    /// cube set beside its table, were accepted.
+    #[test]
+    fn tables_in_a_wall_or_on_each_other_and_cubes_off_their_table_are_refused() {
+        let text = std::fs::read_to_string(asset("scenarios/ser.toml")).unwrap();
+        let table_b = "name = \"TableB\"\nx = 6.3\n";
+        assert!(text.contains(table_b));
+        for (good, bad, field, needle) in [
+            // TableB's centre on the west wall (x 4.0).
+            (
+                table_b,
+                "name = \"TableB\"\nx = 4.1\n",
+                "tables.TableB",
+                "wall_x_min",
+            ),
+            // Over its range, TableB can reach the east wall.
+            (
+                table_b,
+                "name = \"TableB\"\nx = { uniform = [6.3, 7.9] }\n",
+                "tables.TableB",
+                "wall_x_max",
+            ),
+            // TableA moved onto TableB.
+            (
+                "name = \"TableA\"\nx = 2.0\ny = 0.0",
+                "name = \"TableA\"\nx = 6.0\ny = 0.0",
+                "tables.TableA",
+                "overlap TableB",
+            ),
+        ] {
+            let bad_text = text.replacen(good, bad, 1);
+            assert_ne!(bad_text, text, "{bad}");
+            let e = Scenario::from_toml_str(&bad_text, Path::new("layout.toml"))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains("layout.toml") && e.contains(field) && e.contains(needle),
+                "{needle}: {e}"
+            );
+        }
+        let cube = text.find("[[cubes]]").unwrap();
+        let dx = cube + text[cube..].find("dx = ").unwrap();
+        let end = dx + text[dx..].find('\n').unwrap();
+        let off = format!("{}dx = 1.5{}", &text[..dx], &text[end..]);
+        let e = Scenario::from_toml_str(&off, Path::new("cube.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("cube.toml") && e.contains(".dx") && e.contains("off TableA"),
+            "{e}"
+        );
     }
 
     #[test]
