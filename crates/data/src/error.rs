@@ -129,6 +129,14 @@ pub enum DataError {
         /// The value found in `path`.
         found: String,
     },
+    /// Another writer holds the folder's lock ([`crate::FolderLock`]).
+    #[error("{path}: is being written by {holder}; wait for it to finish, or delete {path}/.planguard.lock if that process is gone")]
+    Locked {
+        /// The folder.
+        path: PathBuf,
+        /// Who holds it.
+        holder: String,
+    },
     /// The target folder exists, is not empty and is not a dataset; writing there could clobber it.
     #[error("{path}: folder is not empty and holds no dataset (no meta/info.json); refusing to write there")]
     NotADataset {

@@ -9,6 +9,7 @@ use crate::episode::{Episode, EpisodeMeta};
 use crate::error::{DataError, Result};
 use crate::fsutil;
 use crate::info::DatasetInfo;
+use crate::lock::{FolderLock, LOCK_FILE};
 use crate::parquet_io::{
     read_episode_file, read_episodes_table, read_file, write_episode_file, write_episodes_table,
 };
@@ -40,6 +41,8 @@ pub const DEFAULT_FLUSH_EVERY: usize = 64;
 pub struct DatasetWriter {
     dir: PathBuf,
     state: Mutex<WriterState>,
+    /// Held while the writer lives: one writer per folder.
+    _lock: FolderLock,
 }
 
 #[derive(Debug)]
@@ -61,9 +64,24 @@ impl DatasetWriter {
     /// Resuming: episodes whose data files exist but are missing from `meta/episodes.parquet`
     /// (a crash between the file rename and the meta rewrite) are read back and re-listed;
     /// stale temp files are removed.
+    ///
+    /// The writer holds the folder's [`FolderLock`] until it is dropped: a second writer (in
+    /// this process or another) is refused, naming the holder.
     pub fn open_or_create(dir: impl AsRef<Path>, info: DatasetInfo) -> Result<Self> {
         let dir = dir.as_ref().to_path_buf();
         info.check(Path::new("<dataset description>"))?;
+        let created = !dir.exists();
+        std::fs::create_dir_all(&dir).map_err(|e| DataError::io(&dir, e))?;
+        let r =
+            FolderLock::acquire(&dir).and_then(|lock| Self::open_locked(dir.clone(), info, lock));
+        if r.is_err() && created {
+            // Nothing of ours is left behind (the lock went with the error).
+            let _ = std::fs::remove_dir(&dir);
+        }
+        r
+    }
+
+    fn open_locked(dir: PathBuf, info: DatasetInfo, lock: FolderLock) -> Result<Self> {
         let info_path = dir.join("meta").join("info.json");
         let writer = if info_path.exists() {
             let existing = DatasetInfo::read(&dir)?;
@@ -76,13 +94,11 @@ impl DatasetWriter {
                     found: existing.truth_labels.to_string(),
                 });
             }
-            Self::resume(dir, existing)?
+            Self::resume(dir, existing, lock)?
         } else {
-            if dir.exists() {
-                let mut entries = std::fs::read_dir(&dir).map_err(|e| DataError::io(&dir, e))?;
-                if entries.next().is_some() {
-                    return Err(DataError::NotADataset { path: dir });
-                }
+            let mut entries = std::fs::read_dir(&dir).map_err(|e| DataError::io(&dir, e))?;
+            if entries.any(|e| e.map_or(true, |e| e.file_name() != LOCK_FILE)) {
+                return Err(DataError::NotADataset { path: dir });
             }
             std::fs::create_dir_all(dir.join("meta")).map_err(|e| DataError::io(&dir, e))?;
             let mut info = info;
@@ -98,6 +114,7 @@ impl DatasetWriter {
                     pending: 0,
                     flush_every: DEFAULT_FLUSH_EVERY,
                 }),
+                _lock: lock,
             };
             w.flush()?;
             w
@@ -105,7 +122,7 @@ impl DatasetWriter {
         Ok(writer)
     }
 
-    fn resume(dir: PathBuf, info: DatasetInfo) -> Result<Self> {
+    fn resume(dir: PathBuf, info: DatasetInfo, lock: FolderLock) -> Result<Self> {
         let meta_dir = dir.join("meta");
         fsutil::remove_stale_temps(&meta_dir)?;
         let table = meta_dir.join("episodes.parquet");
@@ -154,6 +171,7 @@ impl DatasetWriter {
                 pending: 0,
                 flush_every: DEFAULT_FLUSH_EVERY,
             }),
+            _lock: lock,
         };
         w.flush()?;
         Ok(w)

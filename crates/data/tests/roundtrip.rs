@@ -65,8 +65,15 @@ fn resume_recovers_episodes_written_after_the_last_flush() {
     for i in 0..3 {
         w.write_episode(&episode(i, 6, false)).unwrap();
     }
-    // Simulate a crash: no flush, no Drop.
+    // Simulate a crash: no flush, no Drop, and the lock left behind by a process that is gone.
     std::mem::forget(w);
+    let dead = LockHolder {
+        pid: 4_000_000_000,
+        command: "planguard collect (killed)".into(),
+        started: 0,
+        token: "crashed".into(),
+    };
+    std::fs::write(dir.join(LOCK_FILE), serde_json::to_vec(&dead).unwrap()).unwrap();
     assert_eq!(Dataset::open(&dir).unwrap().len(), 0);
     let stale = dir.join("meta").join(".episodes.parquet.tmp.999");
     std::fs::write(&stale, b"half").unwrap();
@@ -77,6 +84,36 @@ fn resume_recovers_episodes_written_after_the_last_flush() {
     let ds = Dataset::open(&dir).unwrap();
     assert_eq!(ds.episodes()[2], episode(2, 6, false).meta);
     assert!(validate(&dir).is_valid());
+}
+
+/// Issue 16: two `collect` runs into one folder both exited 0, leaving a dataset of mixed
+/// seeds whose metadata disagreed with its files. The second writer is refused now, naming
+/// the first, and the folder is left as the first writes it.
+#[test]
+fn regression_two_writers_of_one_folder_mixed_their_episodes() {
+    let dir = tmp("two-writers");
+    let first = DatasetWriter::open_or_create(&dir, info(false)).unwrap();
+    first.write_episode(&episode(0, 6, false)).unwrap();
+    let e = DatasetWriter::open_or_create(&dir, info(false)).unwrap_err();
+    assert!(matches!(e, DataError::Locked { .. }), "{e}");
+    let msg = e.to_string();
+    assert!(
+        msg.contains(&std::process::id().to_string()) && msg.contains(LOCK_FILE),
+        "{msg}"
+    );
+    first.write_episode(&episode(1, 6, false)).unwrap();
+    first.finish().unwrap();
+    assert!(!dir.join(LOCK_FILE).exists(), "released with the writer");
+    assert!(validate(&dir).is_valid());
+    // A folder that did not exist is not left behind by a refused writer.
+    let fresh = dir.join("sub");
+    let holder = {
+        std::fs::create_dir_all(&fresh).unwrap();
+        FolderLock::acquire(&fresh).unwrap()
+    };
+    assert!(DatasetWriter::open_or_create(&fresh, info(false)).is_err());
+    drop(holder);
+    let _w = DatasetWriter::open_or_create(&fresh, info(false)).unwrap();
 }
 
 #[test]

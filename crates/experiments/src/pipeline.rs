@@ -594,6 +594,11 @@ pub fn reproduce(
         });
     }
     cache::mkdir(&out)?;
+    // One reproduction per folder: a second is refused, naming the first.
+    let _lock = planguard_data::FolderLock::acquire(&out).map_err(|e| ExperimentError::OutDir {
+        path: out.clone(),
+        problem: e.to_string(),
+    })?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(cfg.jobs)
         .build()

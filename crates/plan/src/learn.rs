@@ -1322,6 +1322,10 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         );
     }
 
+    // One learning run per cache folder: a second is refused, naming the first.
+    std::fs::create_dir_all(&cache.dir).map_err(|e| PlanError::io(&cache.dir, e))?;
+    let _lock = planguard_data::FolderLock::acquire(&cache.dir)?;
+
     // 1. Action Model.
     let t0 = Instant::now();
     let akey = serde_json::json!({"inputs": inputs, "settings": json(&cfg.action)});

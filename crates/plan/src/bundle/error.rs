@@ -90,6 +90,9 @@ pub enum PlanError {
         /// Why.
         problem: String,
     },
+    /// The data library refused (e.g. a folder another process is writing).
+    #[error(transparent)]
+    Data(#[from] planguard_data::DataError),
     /// A dataset could not be used.
     #[error("dataset {path}: {message}")]
     Dataset {
