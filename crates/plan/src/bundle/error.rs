@@ -90,9 +90,10 @@ pub enum PlanError {
         /// Why.
         problem: String,
     },
-    /// The data library refused (e.g. a folder another process is writing).
+    /// The data library refused (e.g. a folder another process is writing). Boxed: the data
+    /// error is large, and every plan result would carry its size.
     #[error(transparent)]
-    Data(#[from] planguard_data::DataError),
+    Data(Box<planguard_data::DataError>),
     /// A dataset could not be used.
     #[error("dataset {path}: {message}")]
     Dataset {
@@ -180,5 +181,11 @@ impl PlanError {
             context: context.into(),
             source: Box::new(source),
         }
+    }
+}
+
+impl From<planguard_data::DataError> for PlanError {
+    fn from(e: planguard_data::DataError) -> Self {
+        PlanError::Data(Box::new(e))
     }
 }
