@@ -391,7 +391,7 @@ pub fn run_learn(a: LearnArgs) -> anyhow::Result<()> {
             if let Some(p) = pb.take() {
                 p.finish_and_clear();
             }
-            eprintln!("{stage:>12}: not reusing the cached result: {reason}");
+            eprintln!("{stage:>12}: {reason}");
         }
         LearnEvent::Progress {
             stage,

@@ -677,9 +677,9 @@ pub enum LearnEvent {
         /// Detail (loss, accuracy).
         message: String,
     },
-    /// A stage's cached result is not used because it was made from other inputs or
-    /// settings (`reason` names what differs, e.g. `inputs.random_content`); the stage is
-    /// recomputed.
+    /// A stage's cached result is not used as it is: it was made from other inputs or settings
+    /// (`reason` names what differs, e.g. `inputs.random_content`; the stage is recomputed), or
+    /// it is an interrupted training that resumes (`reason` says how).
     Stale {
         /// Stage name.
         stage: &'static str,
@@ -1160,7 +1160,7 @@ impl Cache {
     fn stale_reason(&self, stage: &str, key: &serde_json::Value) -> Option<String> {
         let text = std::fs::read(self.key_path(stage)).ok()?;
         let Ok(k) = serde_json::from_slice::<KeyFile>(&text) else {
-            return Some("its key file does not parse".into());
+            return Some("not reusing the cached result: its key file does not parse".into());
         };
         let mut diffs = Vec::new();
         key_diff(&k.key, key, "", &mut diffs);
@@ -1170,7 +1170,7 @@ impl Cache {
         let n = diffs.len();
         diffs.truncate(4);
         Some(format!(
-            "{} changed{}",
+            "not reusing the cached result: {} changed{}",
             diffs.join(", "),
             if n > 4 {
                 format!(" (and {} more)", n - 4)
@@ -1389,6 +1389,17 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         } else {
             None
         };
+        if init.is_some() {
+            // Not an exact resume: the optimiser's state and the epoch count are not kept.
+            let why = "an interrupted training resumes from its best checkpoint so far, training \
+                       all epochs again: the weights differ from an uninterrupted run's"
+                .to_string();
+            on(&LearnEvent::Stale {
+                stage: "action-model",
+                reason: why.clone(),
+            });
+            notes.push(format!("action-model: {why}"));
+        }
         let mut save_err = None;
         let epochs = cfg.action.epochs as u64;
         let (model, _) = nn::train_action_model(mc, &data, &tc, init.as_ref(), &mut |r, best| {

@@ -168,6 +168,36 @@ fn tiny_pipeline_writes_a_plan_and_resumes_from_the_cache() {
         );
     }
 
+    // Issue 16: an interrupted Action Model training resumes from its best checkpoint, which
+    // is not an exact resume; the run says so, and so does plan.json.
+    let key = cfg.cache_dir().join("action_model.key.json");
+    let text = std::fs::read_to_string(&key).unwrap();
+    std::fs::write(
+        &key,
+        text.replace("\"complete\": true", "\"complete\": false"),
+    )
+    .unwrap();
+    let mut resumed = Vec::new();
+    learn(&cfg, &mut |e| {
+        if let LearnEvent::Stale { stage, reason } = e {
+            resumed.push((*stage, reason.clone()))
+        }
+    })
+    .unwrap();
+    assert!(
+        resumed
+            .iter()
+            .any(|(s, why)| *s == "action-model" && why.contains("differ from an uninterrupted")),
+        "{resumed:?}"
+    );
+    assert!(FailureAwarePlan::load(&out)
+        .unwrap()
+        .manifest()
+        .provenance
+        .notes
+        .iter()
+        .any(|n| n.contains("resumes from its best checkpoint")));
+
     // Issue 16: another D_M at the same path (same episode count) reused the cached Action
     // Model and Detect Model, learned from data that no longer exists. The datasets' content
     // is in the key now, and the log says why a stage is recomputed.
