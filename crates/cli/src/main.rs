@@ -103,9 +103,27 @@ fn main() {
         Command::Replay(a) => cmd_replay::run(a),
     };
     if let Err(err) = result {
-        eprintln!("error: {err:#}");
+        eprintln!("error: {}", error_chain(&err));
         std::process::exit(1);
     }
+}
+
+/// The error and its causes, joined by `: `, leaving out a cause whose text the message before
+/// it already holds (the library errors print their cause themselves: `plan.json: No such file
+/// or directory` was followed by the same cause again).
+fn error_chain(err: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in err.chain() {
+        let text = cause.to_string();
+        if out.contains(&text) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&text);
+    }
+    out
 }
 
 /// Rust ignores SIGPIPE, so `planguard data info DIR | head` would end in a "broken pipe" panic;

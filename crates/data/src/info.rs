@@ -200,7 +200,17 @@ impl DatasetInfo {
             ("stages", &self.stages, &other.stages),
         ] {
             if a != b {
-                return Err(diff(field, format!("{a:?}"), format!("{b:?}")));
+                // The first difference, not both whole lists (forty-odd names each).
+                let i = a.iter().zip(b).take_while(|(x, y)| x == y).count();
+                let at = |v: &[String]| {
+                    format!(
+                        "{} names, at position {} {}",
+                        v.len(),
+                        i + 1,
+                        v.get(i).map_or("none".to_string(), |n| format!("`{n}`"))
+                    )
+                };
+                return Err(diff(field, at(a), at(b)));
             }
         }
         if self.chunks_size != other.chunks_size {

@@ -124,3 +124,26 @@ pub fn write_atomic(path: &std::path::Path, contents: &[u8]) -> Result<()> {
     std::fs::write(&tmp, contents).map_err(werr)?;
     std::fs::rename(&tmp, path).map_err(werr)
 }
+
+impl SimError {
+    /// A TOML parse error of `text` (read from `path`) as one line: where, then what
+    /// (`line 28, column 1: unknown field `heigth`, expected one of ...`). The parser's own
+    /// message spans several lines with a snippet, and its first line says only "TOML parse
+    /// error at ...".
+    pub fn toml(path: &std::path::Path, text: &str, e: &toml::de::Error) -> SimError {
+        let at = e.span().map(|s| {
+            let before = &text[..s.start.min(text.len())];
+            let line = before.matches('\n').count() + 1;
+            let column = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+            format!("line {line}, column {column}: ")
+        });
+        SimError::Toml {
+            path: path.to_path_buf(),
+            message: format!(
+                "{}{}",
+                at.unwrap_or_default(),
+                e.message().trim().replace('\n', " ")
+            ),
+        }
+    }
+}

@@ -530,10 +530,7 @@ impl Scenario {
 
     /// Parses and validates scenario TOML (`path` only names it in messages).
     pub fn from_toml_str(text: &str, path: &Path) -> Result<Scenario> {
-        let mut s: Scenario = toml::from_str(text).map_err(|e| SimError::Toml {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
+        let mut s: Scenario = toml::from_str(text).map_err(|e| SimError::toml(path, text, &e))?;
         s.path = path.to_path_buf();
         s.validate()?;
         Ok(s)

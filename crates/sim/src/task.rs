@@ -109,10 +109,7 @@ impl Task {
 
     /// Parses task TOML (`path` only names it in messages).
     pub fn from_toml_str(text: &str, path: &Path) -> Result<Task> {
-        let mut t: Task = toml::from_str(text).map_err(|e| SimError::Toml {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
+        let mut t: Task = toml::from_str(text).map_err(|e| SimError::toml(path, text, &e))?;
         t.path = path.to_path_buf();
         if t.actions.is_empty() {
             return Err(SimError::Invalid {
