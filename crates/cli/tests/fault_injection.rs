@@ -1,0 +1,119 @@
+//! Fault injection (issue 16): a writing command killed with SIGKILL at some point of its run,
+//! then run again, leaves exactly the files an uninterrupted run leaves. The kill can land
+//! anywhere (starting, mid-episode, between an episode's rename and the metadata rewrite,
+//! after the end): the resumed folder is compared byte for byte with the reference, so where it
+//! landed does not matter. The killed run's lock is taken over by the rerun.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("planguard-fault-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn planguard(args: &[&str], out: &Path) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_planguard"));
+    c.current_dir(root())
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null());
+    c
+}
+
+/// Every file under `dir` by relative path (the lock file excluded: it exists only while a
+/// writer runs).
+fn files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    let mut out = BTreeMap::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if e.file_name() != ".planguard.lock" {
+                let rel = p.strip_prefix(dir).unwrap().display().to_string();
+                out.insert(rel, std::fs::read(&p).unwrap());
+            }
+        }
+    }
+    out
+}
+
+/// Kills at these fractions of the uninterrupted run's wall time (so the kills land inside the
+/// run on a machine of any speed).
+const KILL_AT: [f64; 5] = [0.05, 0.2, 0.4, 0.6, 0.85];
+
+fn killed_then_resumed_matches(args: &[&str], name: &str) {
+    let reference = tmp(&format!("{name}-ref"));
+    let t0 = std::time::Instant::now();
+    assert!(planguard(args, &reference).status().unwrap().success());
+    let run = t0.elapsed();
+    let want = files(&reference);
+    assert!(want.keys().any(|k| k.ends_with(".parquet")), "{want:?}");
+    let mut interrupted = 0;
+    for f in KILL_AT {
+        let at = run.mul_f64(f);
+        let ms = at.as_millis();
+        let out = tmp(&format!("{name}-{ms}"));
+        let mut child = planguard(args, &out).spawn().unwrap();
+        std::thread::sleep(at);
+        let _ = child.kill();
+        let _ = child.wait();
+        if !out.exists() || files(&out) != want {
+            interrupted += 1;
+        }
+        let rerun = planguard(args, &out).status().unwrap();
+        assert!(
+            rerun.success(),
+            "{name}: the rerun after a kill at {ms} ms failed"
+        );
+        let got = files(&out);
+        assert_eq!(
+            got.keys().collect::<Vec<_>>(),
+            want.keys().collect::<Vec<_>>(),
+            "{name}: other files after a kill at {ms} ms"
+        );
+        for (k, v) in &want {
+            assert!(got[k] == *v, "{name}: {k} differs after a kill at {ms} ms");
+        }
+        let _ = std::fs::remove_dir_all(&out);
+    }
+    // At least one kill landed before the end (else the test could not fail).
+    assert!(interrupted >= 1, "{name}: no kill interrupted the run");
+    let _ = std::fs::remove_dir_all(&reference);
+}
+
+#[test]
+fn collect_killed_anywhere_resumes_to_the_same_dataset() {
+    killed_then_resumed_matches(
+        &["collect", "--episodes", "8", "--seed", "4", "--jobs", "2"],
+        "collect",
+    );
+}
+
+#[test]
+fn demo_killed_anywhere_resumes_to_the_same_dataset() {
+    killed_then_resumed_matches(
+        &[
+            "demo",
+            "--count",
+            "3",
+            "--seed",
+            "4",
+            "--redo-failed",
+            "1",
+            "--jobs",
+            "2",
+        ],
+        "demo",
+    );
+}
