@@ -3,6 +3,7 @@
 //! This binary is thin on purpose: argument parsing, progress and error reporting only. Every
 //! subcommand lives in its own module and calls into the library crates.
 
+mod cmd_assets;
 mod cmd_collect;
 mod cmd_controllers;
 mod cmd_data;
@@ -52,6 +53,8 @@ enum Command {
     Report(cmd_reproduce::ReportArgs),
     /// Run, inspect and benchmark the simulated world.
     Sim(cmd_sim::SimArgs),
+    /// List or export the robot description, scenarios and tasks built into the binary.
+    Assets(cmd_assets::AssetsArgs),
     /// Inspect a robot description (URDF): joint table and forward kinematics.
     Robot(cmd_robot::RobotArgs),
     /// Inspect, validate, merge, import and export episode datasets.
@@ -88,6 +91,7 @@ fn main() {
         Command::Reproduce(a) => cmd_reproduce::run_reproduce(a),
         Command::Report(a) => cmd_reproduce::run_report(a),
         Command::Sim(a) => cmd_sim::run(a),
+        Command::Assets(a) => cmd_assets::run(a),
         Command::Robot(a) => cmd_robot::run(a),
         Command::Data(a) => cmd_data::run(a),
         Command::Dmp(a) => cmd_dmp::run(a),

@@ -70,6 +70,9 @@ struct Ctx<'a> {
     cfg: &'a ReproduceConfig,
     out: PathBuf,
     key: serde_json::Value,
+    /// The asset files' content fingerprint ([`assets_fingerprint`]), in every cache key: an
+    /// edited scenario is not mistaken for the cached one (keys hold only its path).
+    assets: String,
     robot: RobotModel,
     stages: Vec<StageTiming>,
     notes: Vec<String>,
@@ -594,6 +597,9 @@ pub fn reproduce(
         });
     }
     cache::mkdir(&out)?;
+    // Spelled one way: `--out report` and `--out /abs/path/report` share their caches (the
+    // keys hold paths under it).
+    let out = std::fs::canonicalize(&out).unwrap_or(out);
     // One reproduction per folder: a second is refused, naming the first.
     let _lock = planguard_data::FolderLock::acquire(&out).map_err(|e| ExperimentError::OutDir {
         path: out.clone(),
@@ -604,6 +610,30 @@ pub fn reproduce(
         .build()
         .map_err(stage("starting the worker threads"))?;
     pool.install(|| run(cfg, out, command_line, on))
+}
+
+/// FNV-1a 64 over the text of every asset file the run reads (robot, scenarios, tasks), each
+/// as loaded (a file on disk, or the built-in copy of a shipped asset).
+fn assets_fingerprint(cfg: &ReproduceConfig) -> Result<String> {
+    let a = &cfg.assets;
+    let mut paths = vec![&a.robot, &a.ser, &a.ver, &a.random, &a.task, &a.task8];
+    paths.extend(&a.heldout);
+    if let Some(l) = &a.long_task {
+        paths.push(&l.scenario);
+        paths.push(&l.task);
+    }
+    let mut all = Vec::new();
+    for p in paths {
+        let text =
+            planguard_sim::assets::read_to_string(p).map_err(|source| ExperimentError::Io {
+                action: "reading",
+                path: p.clone(),
+                source,
+            })?;
+        all.extend_from_slice(text.as_bytes());
+        all.push(0);
+    }
+    Ok(planguard_data::fnv1a64(&all))
 }
 
 fn run(
@@ -649,15 +679,18 @@ fn run(
     // controllers' settings are the library's defaults: they are in the key of everything
     // learned or executed (not of D_M and the demos, which the scripted skills make), so a
     // change to a default relearns the plans and reruns the rows without a revision bump.
+    let assets = assets_fingerprint(cfg)?;
     let key = serde_json::json!({
         "settings": serde_json::to_value(cfg).map_err(stage("settings key"))?,
         "code": code_version(),
+        "assets": assets,
         "controllers": planguard_plan::controllers::ControllersConfig::default(),
     });
     let mut cx = Ctx {
         cfg,
         out: out.clone(),
         key: key.clone(),
+        assets: assets.clone(),
         robot,
         stages: Vec::new(),
         notes: Vec::new(),
@@ -701,7 +734,7 @@ fn run(
         }
         let dkey = serde_json::json!({"count": count, "seed": seeds.demos,
             "scenario": cfg.assets.ser, "task": cfg.assets.task, "redo_failed": cfg.demo_redos,
-            "code": code_version()});
+            "code": code_version(), "assets": cx.assets});
         cache::keyed_dir(dir, &dkey)?;
         let dcfg = DemoConfig {
             count: count as u64,
@@ -1673,7 +1706,8 @@ fn collect_dm(
 ) -> Result<()> {
     let cfg = cx.cfg;
     let rkey = serde_json::json!({"episodes": cfg.random_episodes, "seed": seed,
-        "scenario": world.0, "task": cfg.assets.task, "code": code_version()});
+        "scenario": world.0, "task": cfg.assets.task, "code": code_version(),
+        "assets": cx.assets});
     cache::keyed_dir(dir, &rkey)?;
     cx.say(&format!(
         "[{name}] {} random executions in {} ...",
@@ -1887,7 +1921,7 @@ fn ablation(cx: &mut Ctx<'_>, a: AblationRuns<'_>) -> Result<Vec<AblationRow>> {
     ));
     let rkey = serde_json::json!({"episodes": cfg.random_episodes, "seed": a.seeds.random,
         "scenario": a.dm.0, "task": cfg.assets.task, "object_perception": other,
-        "redo_failed": cfg.demo_redos, "code": code_version()});
+        "redo_failed": cfg.demo_redos, "code": code_version(), "assets": cx.assets});
     cache::keyed_dir(&random_dir, &rkey)?;
     let ccfg = CollectConfig {
         episodes: cfg.random_episodes,
@@ -1905,7 +1939,7 @@ fn ablation(cx: &mut Ctx<'_>, a: AblationRuns<'_>) -> Result<Vec<AblationRow>> {
     let n_demos = main_n + 2;
     let dkey = serde_json::json!({"count": n_demos, "seed": a.seeds.demos,
         "scenario": cfg.assets.ser, "task": cfg.assets.task, "object_perception": other,
-        "redo_failed": cfg.demo_redos, "code": code_version()});
+        "redo_failed": cfg.demo_redos, "code": code_version(), "assets": cx.assets});
     cache::keyed_dir(&demos_dir, &dkey)?;
     let dcfg = DemoConfig {
         count: n_demos as u64,

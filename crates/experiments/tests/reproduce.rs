@@ -287,8 +287,14 @@ fn tiny_run_writes_every_table_and_a_rerun_reuses_the_cache() {
     assert_eq!(r1.ablation[1].row.executions, 2);
     assert!(out.join("plans/ours-2-objects/plan.json").is_file());
 
-    // Rerun: everything from the cache, identical results apart from timings.
-    let (r2, _) = reproduce(&cfg, vec!["test".into()], &mut |_| {}).expect("rerun");
+    // Rerun, the output folder spelled another way (`DIR/../NAME`, issue 17: the caches of
+    // `--out report` and `--out /abs/report` missed each other): everything from the cache,
+    // identical results apart from timings.
+    let spelled = ReproduceConfig {
+        out: out.join("..").join(out.file_name().unwrap()),
+        ..cfg.clone()
+    };
+    let (r2, _) = reproduce(&spelled, vec!["test".into()], &mut |_| {}).expect("rerun");
     assert!(
         r2.provenance
             .stages

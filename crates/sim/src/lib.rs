@@ -18,6 +18,7 @@
 // Index loops over small fixed-size arrays read like the maths they implement.
 #![allow(clippy::needless_range_loop)]
 
+pub mod assets;
 pub mod error;
 pub mod map;
 pub mod math;

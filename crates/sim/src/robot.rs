@@ -135,7 +135,8 @@ impl RobotModel {
     /// exactly one prismatic torso plus seven revolute joints, missing finger joints, ...).
     pub fn load(path: impl AsRef<Path>) -> Result<RobotModel> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|err| SimError::Io {
+        // A shipped asset's relative path falls back to the built-in copy (crate::assets).
+        let text = crate::assets::read_to_string(path).map_err(|err| SimError::Io {
             path: path.to_path_buf(),
             err,
         })?;

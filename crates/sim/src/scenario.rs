@@ -521,7 +521,8 @@ impl Scenario {
     /// Reads and validates a scenario file.
     pub fn load(path: impl AsRef<Path>) -> Result<Scenario> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|err| SimError::Io {
+        // A shipped asset's relative path falls back to the built-in copy (crate::assets).
+        let text = crate::assets::read_to_string(path).map_err(|err| SimError::Io {
             path: path.to_path_buf(),
             err,
         })?;

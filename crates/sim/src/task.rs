@@ -93,7 +93,8 @@ impl Task {
     /// object names against a scenario).
     pub fn load(path: impl AsRef<Path>) -> Result<Task> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|err| SimError::Io {
+        // A shipped asset's relative path falls back to the built-in copy (crate::assets).
+        let text = crate::assets::read_to_string(path).map_err(|err| SimError::Io {
             path: path.to_path_buf(),
             err,
         })?;

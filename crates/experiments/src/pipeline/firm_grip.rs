@@ -55,7 +55,7 @@ pub(super) fn firm_grip_rows(
     let demos_dir = cx.out.join("data").join(format!("demos-{tag}"));
     let dkey = serde_json::json!({"count": a.demo_count, "seed": a.seeds.demos,
         "scenario": cfg.assets.ser, "task": cfg.assets.task, "redo_failed": cfg.demo_redos,
-        "grip_force": a.grip, "code": code_version()});
+        "grip_force": a.grip, "code": code_version(), "assets": cx.assets});
     cache::keyed_dir(&demos_dir, &dkey)?;
     let dcfg = DemoConfig {
         count: a.demo_count as u64,
