@@ -117,3 +117,90 @@ fn demo_killed_anywhere_resumes_to_the_same_dataset() {
         "demo",
     );
 }
+
+/// `learn` killed anywhere, then run again, writes a complete plan that loads, and leaves no
+/// half-written bundle or temp folder beside it. (Not byte-identical: an Action Model training
+/// resumed from its best checkpoint differs from an uninterrupted one, which `learn` says;
+/// docs/plan.md.)
+#[test]
+fn learn_killed_anywhere_resumes_to_a_complete_plan() {
+    let data = tmp("learn-data");
+    let random = data.join("random");
+    let demos = data.join("demos");
+    assert!(
+        planguard(&["collect", "--episodes", "6", "--seed", "3"], &random)
+            .status()
+            .unwrap()
+            .success()
+    );
+    assert!(planguard(&["demo", "--count", "3", "--seed", "4"], &demos)
+        .status()
+        .unwrap()
+        .success());
+    let (r, d) = (random.display().to_string(), demos.display().to_string());
+    let args = [
+        "learn",
+        "--random",
+        &r,
+        "--demos",
+        &d,
+        "--epochs",
+        "3",
+        "--hidden",
+        "8",
+        "--iterations",
+        "30",
+        "--d-model",
+        "8",
+        "--heads",
+        "2",
+        "--layers",
+        "1",
+        "--ff",
+        "16",
+        "--window",
+        "10",
+        "--fine-tune-steps",
+        "3",
+        "--no-monitors",
+    ];
+    let reference = data.join("ref");
+    let t0 = std::time::Instant::now();
+    assert!(planguard(&args, &reference).status().unwrap().success());
+    let run = t0.elapsed();
+    let mut interrupted = 0;
+    for f in KILL_AT {
+        let at = run.mul_f64(f);
+        let out = data.join(format!("plan-{}", at.as_millis()));
+        let mut child = planguard(&args, &out).spawn().unwrap();
+        std::thread::sleep(at);
+        let _ = child.kill();
+        let _ = child.wait();
+        if !out.join("plan.json").is_file() {
+            interrupted += 1;
+        }
+        assert!(
+            planguard(&args, &out).status().unwrap().success(),
+            "the rerun after a kill at {at:?} failed"
+        );
+        let show = Command::new(env!("CARGO_BIN_EXE_planguard"))
+            .args(["plan", "show"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(
+            show.status.success(),
+            "{}",
+            String::from_utf8_lossy(&show.stderr)
+        );
+        let leftovers: Vec<_> = std::fs::read_dir(&data)
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| n.starts_with('.'))
+            .collect();
+        assert!(leftovers.is_empty(), "left behind: {leftovers:?}");
+    }
+    assert!(interrupted >= 1, "no kill interrupted learn");
+    let _ = std::fs::remove_dir_all(&data);
+}

@@ -145,9 +145,10 @@ fn recently_made(path: &Path) -> bool {
         .is_some_and(|age| age.as_secs() < 5)
 }
 
-/// Whether process `pid` runs (Linux: `/proc/PID`; elsewhere every holder counts as running, so a
-/// stale lock there must be removed by hand, as the error says).
-fn is_running(pid: u32) -> bool {
+/// Whether process `pid` runs (Linux: `/proc/PID`; elsewhere every process counts as running,
+/// so a stale lock there must be removed by hand, as the error says). This process counts as
+/// running.
+pub fn is_running(pid: u32) -> bool {
     if pid == std::process::id() {
         return true;
     }

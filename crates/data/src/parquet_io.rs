@@ -192,10 +192,10 @@ fn batches_of(bytes: Vec<u8>, path: &Path) -> Result<(Vec<RecordBatch>, Vec<KeyV
             .downcast_ref::<String>()
             .cloned()
             .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
-            .unwrap_or_else(|| "the decoder failed".into());
+            .unwrap_or_else(|| "no message".into());
         Err(DataError::CorruptParquet {
             path: path.to_path_buf(),
-            message: why,
+            message: format!("the Parquet decoder failed on damaged bytes ({why})"),
         })
     })
 }

@@ -387,11 +387,16 @@ fn regression_flipped_bytes_in_a_data_file_went_undetected() {
     let good = std::fs::read(&path).unwrap();
     let original = before.read_episode(1).unwrap();
     let mut flipped = None;
+    let mut decoder_panics = 0;
     for at in 4..good.len() - 8 {
         let mut b = good.clone();
         b[at] ^= 0x04;
         std::fs::write(&path, &b).unwrap();
-        if let Ok(ep) = planguard_data::read_episode_file(&path, before.info(), Some(1)) {
+        let read = planguard_data::read_episode_file(&path, before.info(), Some(1));
+        if let Err(DataError::CorruptParquet { message, .. }) = &read {
+            decoder_panics += message.contains("decoder failed on damaged bytes") as usize;
+        }
+        if let Ok(ep) = read {
             let changed = ep.states != original.states
                 || ep.commands != original.commands
                 || ep.timestamps != original.timestamps;
@@ -403,6 +408,9 @@ fn regression_flipped_bytes_in_a_data_file_went_undetected() {
         }
     }
     assert!(flipped.is_some(), "no byte flip kept the file readable");
+    // regression_a_flipped_bit_panicked_the_parquet_decoder: some flips make the `parquet`
+    // crate's decoders panic; each is a corrupt-file error now (a panic would fail this test).
+    assert!(decoder_panics > 0, "no flip reached a decoder panic");
     let ds = Dataset::open(&dir).unwrap();
     let err = ds.read_episode(1).unwrap_err();
     assert!(

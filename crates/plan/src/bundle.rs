@@ -279,6 +279,26 @@ fn actions_for(task: &Task, controllers: &ControllerRef) -> Vec<PlanAction> {
         .collect()
 }
 
+/// Removes `.NAME.tmp-PID` and `.NAME.old-PID` folders beside a bundle that a save killed
+/// half-way left behind (their process no longer runs); a live save's are kept.
+fn remove_stale_siblings(parent: &Path, name: &str) {
+    let Ok(entries) = std::fs::read_dir(parent) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let file = e.file_name().to_string_lossy().into_owned();
+        let pid = [".tmp-", ".old-"].iter().find_map(|k| {
+            file.strip_prefix(&format!(".{name}{k}"))
+                .and_then(|p| p.parse::<u32>().ok())
+        });
+        if let Some(pid) = pid {
+            if !planguard_data::process_running(pid) {
+                let _ = std::fs::remove_dir_all(e.path());
+            }
+        }
+    }
+}
+
 /// Refuses `dir` as a bundle's output folder unless it is missing, empty or a plan bundle
 /// (what [`FailureAwarePlan::save`] would replace): callers that work long before saving
 /// (`learn`) check it first, so a wrong `--out` is said at once.
@@ -608,6 +628,7 @@ impl FailureAwarePlan {
                 what: "output folder".into(),
                 problem: format!("{} has no folder name", dir.display()),
             })?;
+        remove_stale_siblings(&parent, &name);
         let tmp = parent.join(format!(".{name}.tmp-{}", std::process::id()));
         if tmp.exists() {
             std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;

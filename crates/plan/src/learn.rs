@@ -27,7 +27,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
-use planguard_data::{Dataset, Episode, Verdict as DemoVerdict, UNLABELLED};
+use planguard_data::{Dataset, Episode, EpisodeKind, Verdict as DemoVerdict, UNLABELLED};
 use planguard_nn as nn;
 /// The conformal rule `--alpha` applies (re-exported: it lives in planguard-nn beside the
 /// anomaly models' twin).
@@ -1258,6 +1258,17 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         }
     }
     let (dds, mut demos) = open_dataset(&cfg.demos)?;
+    // And the other way round: random executions as demos were accepted, and their
+    // supervisor labels then stood in for what the Action Model should find.
+    if let Some(ep) = demos.iter().find(|e| e.meta.kind == EpisodeKind::Random) {
+        return Err(PlanError::Dataset {
+            path: cfg.demos.clone(),
+            message: format!(
+                "episode {} is a random execution, not a demonstration: --demos needs demos                  (`planguard demo`, `planguard teleop`, or `data import --kind demo`)",
+                ep.meta.episode_index
+            ),
+        });
+    }
     let names = rds.info().action_labels.clone();
     if dds.info().action_labels != names {
         return Err(PlanError::Dataset {

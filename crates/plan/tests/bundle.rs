@@ -377,3 +377,32 @@ fn regression_an_edited_threshold_in_plan_json_was_shown_but_not_used() {
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Issue 16: a save killed half-way left `.NAME.tmp-PID` (and `.NAME.old-PID`) folders beside
+/// the bundle for good; the next save removes those whose process is gone.
+#[test]
+fn regression_a_save_killed_half_way_left_hidden_folders() {
+    let p = plan(&ActionKind::ALL);
+    let root = tmp("stale-save");
+    let dir = root.join("plan4");
+    // A pid far above any Linux pid_max: no such process.
+    for stale in [".plan4.tmp-4000000000", ".plan4.old-4000000001"] {
+        std::fs::create_dir_all(root.join(stale)).unwrap();
+    }
+    // Another bundle's, and a name that only looks alike, are not touched.
+    std::fs::create_dir_all(root.join(".other.tmp-4000000000")).unwrap();
+    std::fs::create_dir_all(root.join(".plan4.tmp-notapid")).unwrap();
+    p.save(&dir).unwrap();
+    let mut left: Vec<String> = std::fs::read_dir(&root)
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    left.sort();
+    assert_eq!(
+        left,
+        [".other.tmp-4000000000", ".plan4.tmp-notapid", "plan4"]
+    );
+    FailureAwarePlan::load(&dir).unwrap();
+    std::fs::remove_dir_all(&root).unwrap();
+}

@@ -66,6 +66,20 @@ fn tiny_pipeline_writes_a_plan_and_resumes_from_the_cache() {
         e.contains(&demos.display().to_string()) && e.contains("--random needs random executions"),
         "{e}"
     );
+    // ... and random executions passed as the demos (issue 16: accepted, their supervisor
+    // labels standing in for the segmentation).
+    let as_demos = LearnConfig::new(
+        &random,
+        &random,
+        t.clone(),
+        root.join("as-demos"),
+        robot.clone(),
+    );
+    let e = learn(&as_demos, &mut |_| {}).unwrap_err().to_string();
+    assert!(
+        e.contains(&random.display().to_string()) && e.contains("not a demonstration"),
+        "{e}"
+    );
     let out = root.join("plan4");
     let mut cfg = LearnConfig::new(&random, &demos, t.clone(), &out, robot.clone());
     cfg.action = ActionModelSettings {
