@@ -12,7 +12,9 @@
 //! runs anywhere, which lets CI run it.
 //!
 //! `cargo run --release -p planguard-fuzz -- all 1000000` runs every target a million times;
-//! docs/reliability.md has the figures.
+//! docs/reliability.md has the figures. Run it under a memory limit (`ulimit -v 4000000`) with
+//! `PLANGUARD_FUZZ_TRACE=last-input.bin`: an input that exhausts the memory aborts the process
+//! (it cannot be caught like a panic) and is left in that file.
 
 use std::panic::AssertUnwindSafe;
 use std::path::{Path, PathBuf};
@@ -186,9 +188,15 @@ pub fn fuzz(
     };
     let hook = std::panic::take_hook();
     std::panic::set_hook(Box::new(|_| {}));
+    // An abort (memory exhaustion) cannot be caught: with PLANGUARD_FUZZ_TRACE=FILE each input
+    // is written there before it runs, so the one that killed the process is left behind.
+    let trace = std::env::var_os("PLANGUARD_FUZZ_TRACE").map(PathBuf::from);
     for _ in 0..executions {
         let parent = &corpus[rng.below(corpus.len())];
         let input = mutate(parent, &mut rng);
+        if let Some(t) = &trace {
+            std::fs::write(t, &input)?;
+        }
         let run = std::panic::catch_unwind(AssertUnwindSafe(|| (target.run)(&input, &work)));
         report.executions += 1;
         match run {

@@ -44,6 +44,10 @@ impl Default for DetectModelConfig {
     }
 }
 
+/// The largest `window_len x max(d_model, ff_dim)` a Detect Model may have (16 M elements; the
+/// paper's sizes use about 10 k).
+pub const MAX_WINDOW_ELEMENTS: usize = 1 << 24;
+
 impl DetectModelConfig {
     /// Checks that the sizes are usable.
     pub fn validate(&self) -> Result<()> {
@@ -62,6 +66,24 @@ impl DetectModelConfig {
                     reason: "must be > 0".into(),
                 });
             }
+        }
+        // A window's positional table (and every activation) is window_len x d_model: a
+        // config read from a file cannot ask for gigabytes (a damaged one did, and the
+        // allocation aborted the program).
+        if self
+            .window_len
+            .saturating_mul(self.d_model.max(self.ff_dim))
+            > MAX_WINDOW_ELEMENTS
+            || self.layers > 1024
+        {
+            return Err(NnError::Config {
+                field: "window_len",
+                reason: format!(
+                    "window_len {} x max(d_model {}, ff_dim {}) (or {} layers) is beyond any \
+                     usable model (at most {MAX_WINDOW_ELEMENTS} elements per window, 1024 layers)",
+                    self.window_len, self.d_model, self.ff_dim, self.layers
+                ),
+            });
         }
         if !self.d_model.is_multiple_of(self.heads) {
             return Err(NnError::Config {
@@ -242,6 +264,32 @@ mod tests {
     use super::*;
     use crate::params::init_params;
     use crate::rng::Rng;
+
+    /// Issue 16 (found by planguard-fuzz): a detector config.json with a huge `window_len`
+    /// made loading allocate a window_len x d_model positional table, and the process died of
+    /// memory exhaustion instead of an error.
+    #[test]
+    fn regression_a_huge_window_in_a_config_file_exhausted_the_memory() {
+        let cfg = DetectModelConfig {
+            input_dim: 3,
+            window_len: 1 << 40,
+            d_model: 8,
+            heads: 2,
+            layers: 1,
+            ff_dim: 8,
+            num_classes: 2,
+        };
+        let e = DetectModel::new(cfg.clone(), DType::F32)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("window_len") && e.contains("beyond"), "{e}");
+        let many_layers = DetectModelConfig {
+            window_len: 5,
+            layers: 1 << 30,
+            ..cfg
+        };
+        assert!(many_layers.validate().is_err());
+    }
 
     #[test]
     fn forward_shape_and_bad_input_shape() {
