@@ -96,6 +96,12 @@ pub const TARGETS: &[Target] = &[
         run: run_plan,
     },
     Target {
+        name: "action_model_config",
+        about: "an Action Model folder's config.json (load_action_model, then labelling steps)",
+        seeds: action_seeds,
+        run: run_action,
+    },
+    Target {
         name: "detector_config",
         about: "a detector folder's config.json (load_detector)",
         seeds: detector_config_seeds,
@@ -471,6 +477,61 @@ fn use_detector(dir: &Path) -> bool {
                 c.input_dim,
             ) {
                 let _ = d.check(&w);
+            }
+            true
+        }
+        Err(_) => false,
+    }
+}
+
+/// An Action Model folder at `work/action` (once per work folder).
+fn seed_action(work: &Path) -> io::Result<PathBuf> {
+    let dir = work.join("action");
+    if !dir.join("config.json").is_file() {
+        let cfg = planguard_nn::ActionModelConfig {
+            input_dim: 3,
+            hidden: 4,
+            num_classes: 4,
+            window_len: 6,
+            stride: 3,
+            inference_stride: 1,
+        };
+        let model = planguard_nn::ActionModel::new(cfg, DType::F32).map_err(io::Error::other)?;
+        let params = init_params(&model.specs(), DType::F32, &mut planguard_nn::Rng::new(5))
+            .map_err(io::Error::other)?;
+        let m = planguard_nn::TrainedActionModel {
+            model,
+            params,
+            norm: Normalizer::identity(3),
+        };
+        planguard_nn::save_action_model(&m, &dir).map_err(io::Error::other)?;
+        std::fs::copy(
+            dir.join("weights.safetensors"),
+            work.join("action-weights.safetensors"),
+        )?;
+    }
+    Ok(dir)
+}
+
+fn action_seeds(work: &Path) -> io::Result<Vec<Vec<u8>>> {
+    let dir = seed_action(work)?;
+    Ok(vec![std::fs::read(dir.join("config.json"))?])
+}
+
+fn run_action(b: &[u8], work: &Path) -> bool {
+    let dir = work.join("action");
+    let _ = std::fs::copy(
+        work.join("action-weights.safetensors"),
+        dir.join("weights.safetensors"),
+    );
+    if std::fs::write(dir.join("config.json"), b).is_err() {
+        return false;
+    }
+    match planguard_nn::load_action_model(&dir) {
+        Ok(m) => {
+            let dim = m.model.config.input_dim;
+            if let Ok(seq) = planguard_nn::Sequence::new(vec![0.2; dim * 20], dim) {
+                let _ = m.label_steps(&seq);
             }
             true
         }

@@ -63,6 +63,21 @@ impl ActionModelConfig {
                 reason: "need at least 2 action labels".into(),
             });
         }
+        // A window (padded to `window_len`) and the gates are window_len x max(input_dim,
+        // 4 hidden): a config read from a file cannot ask for gigabytes.
+        let width = self.input_dim.max(self.hidden.saturating_mul(4));
+        if self.window_len.saturating_mul(width) > crate::detect::MAX_WINDOW_ELEMENTS
+            || self.num_classes > 1 << 16
+        {
+            return Err(NnError::Config {
+                field: "window_len",
+                reason: format!(
+                    "window_len {} x max(input_dim {}, 4 hidden {}) (or {} classes) is beyond \
+                     any usable model",
+                    self.window_len, self.input_dim, self.hidden, self.num_classes
+                ),
+            });
+        }
         Ok(())
     }
 }
@@ -561,6 +576,20 @@ pub fn vote(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_config_asking_for_gigabytes_is_an_error() {
+        let cfg = ActionModelConfig {
+            input_dim: 3,
+            hidden: 4,
+            num_classes: 4,
+            window_len: 1 << 40,
+            stride: 3,
+            inference_stride: 1,
+        };
+        let e = cfg.validate().unwrap_err().to_string();
+        assert!(e.contains("window_len") && e.contains("beyond"), "{e}");
+    }
 
     #[test]
     fn vote_resolves_a_boundary_from_window_majorities() {
