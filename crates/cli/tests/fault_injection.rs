@@ -204,3 +204,34 @@ fn learn_killed_anywhere_resumes_to_a_complete_plan() {
     assert!(interrupted >= 1, "no kill interrupted learn");
     let _ = std::fs::remove_dir_all(&data);
 }
+
+/// Outputs that cannot be written (under `/proc`, refused even to root) are clear errors naming
+/// the path, with a non-zero exit, never a panic. (Disk-full is not covered: making a small
+/// full filesystem needs privileges a test does not have.)
+#[test]
+fn unwritable_outputs_are_clear_errors() {
+    if !Path::new("/proc/self").exists() {
+        return;
+    }
+    let bad = Path::new("/proc/planguard-cannot-write");
+    for args in [
+        vec!["collect", "--episodes", "1"],
+        vec!["demo", "--count", "1"],
+        vec!["reproduce", "--quick"],
+    ] {
+        let r = Command::new(env!("CARGO_BIN_EXE_planguard"))
+            .current_dir(root())
+            .args(&args)
+            .arg("--out")
+            .arg(bad.join("out"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(1), "{args:?}: {err}");
+        assert!(
+            err.starts_with("error: ") && err.contains("/proc/planguard-cannot-write"),
+            "{args:?}: {err}"
+        );
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+}
