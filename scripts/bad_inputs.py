@@ -188,6 +188,12 @@ case("data", "export of an episode that does not exist", ["data", "export", "$T/
 # Learning.
 case("learn", "demos passed as `--random`", ["learn", "--random", "$T/demos", "--demos", "$T/demos",
                                              "--out", "$T/p1"], "tiny_pipeline_writes_a_plan_and_resumes_from_the_cache")
+case("learn", "random executions passed as `--demos`", ["learn", "--random", "$T/dm", "--demos", "$T/dm",
+                                                        "--out", "$T/p3"],
+     "tiny_pipeline_writes_a_plan_and_resumes_from_the_cache")
+case("collect", "an output folder that cannot be written", ["collect", "--episodes", "1", "--out",
+                                                          "/proc/planguard-cannot-write/out"],
+     "unwritable_outputs_are_clear_errors")
 case("learn", "a missing dataset", ["learn", "--random", "$T/none", "--demos", "$T/demos", "--out", "$T/p2"],
      "missing_and_mismatched_inputs_are_clear_errors")
 case("learn", "`--out` a folder that is not a plan", ["learn", "--random", "$T/dm", "--demos", "$T/demos",

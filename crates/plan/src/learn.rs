@@ -1264,7 +1264,7 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         return Err(PlanError::Dataset {
             path: cfg.demos.clone(),
             message: format!(
-                "episode {} is a random execution, not a demonstration: --demos needs demos                  (`planguard demo`, `planguard teleop`, or `data import --kind demo`)",
+                "episode {} is a random execution, not a demonstration: --demos needs demos (`planguard demo`, `planguard teleop`, or `data import --kind demo`)",
                 ep.meta.episode_index
             ),
         });
