@@ -96,6 +96,13 @@ pub const TARGETS: &[Target] = &[
         run: run_plan,
     },
     Target {
+        name: "controllers",
+        about:
+            "learned controllers JSON (LearnedControllers::from_json_str, checked against the task)",
+        seeds: controllers_seeds,
+        run: run_controllers,
+    },
+    Target {
         name: "action_model_config",
         about: "an Action Model folder's config.json (load_action_model, then labelling steps)",
         seeds: action_seeds,
@@ -535,6 +542,49 @@ fn run_action(b: &[u8], work: &Path) -> bool {
             }
             true
         }
+        Err(_) => false,
+    }
+}
+
+/// Controllers fitted on a few of the scripted skills' successful SeR episodes.
+fn controllers_seeds(_: &Path) -> io::Result<Vec<Vec<u8>>> {
+    use planguard_plan::controllers::{
+        fragments_from_records, ControllersConfig, LearnedControllers,
+    };
+    use planguard_sim::{run_episode, EpisodeConfig, ScriptedFactory};
+    let model = RobotModel::load(assets().join("robots/fetch.urdf")).map_err(io::Error::other)?;
+    let task =
+        Task::load_for(assets().join("tasks/pick_place.toml"), ser()).map_err(io::Error::other)?;
+    let cfg = EpisodeConfig::default();
+    let dt = cfg.world.control_dt();
+    let mut records = Vec::new();
+    let mut seed = 10_000u64;
+    while records.len() < 3 && seed < 10_050 {
+        let mut f = ScriptedFactory::new(model.clone(), cfg.skills.clone(), 0.0, seed, dt);
+        let r = run_episode(&model, ser(), &task, seed, &cfg, &mut f, None)
+            .map_err(io::Error::other)?;
+        if !r.any_failure() {
+            records.push(r);
+        }
+        seed += 1;
+    }
+    let c = LearnedControllers::fit(
+        &fragments_from_records(&records, true),
+        &model,
+        &ControllersConfig::default(),
+    )
+    .map_err(io::Error::other)?;
+    Ok(vec![c.to_json_string().into_bytes()])
+}
+
+fn run_controllers(b: &[u8], _: &Path) -> bool {
+    use planguard_plan::controllers::LearnedControllers;
+    static TASK: OnceLock<Task> = OnceLock::new();
+    let task = TASK.get_or_init(|| {
+        Task::load_for(assets().join("tasks/pick_place.toml"), ser()).expect("the task loads")
+    });
+    match LearnedControllers::from_json_str(&text(b), Path::new("fuzz.json")) {
+        Ok(c) => c.check_task(task).is_ok(),
         Err(_) => false,
     }
 }
