@@ -595,14 +595,9 @@ pub fn run_run(a: RunArgs) -> anyhow::Result<()> {
             a.online_kinds
                 .iter()
                 .map(|n| {
-                    ActionKind::ALL
-                        .into_iter()
-                        .find(|k| k.label() == n)
-                        .with_context(|| {
-                            format!(
-                                "unknown action kind `{n}` (known: move, pick, transport, place)"
-                            )
-                        })
+                    ActionKind::from_label(n).with_context(|| {
+                        format!("unknown action kind `{n}` (known: move, pick, transport, place)")
+                    })
                 })
                 .collect::<anyhow::Result<Vec<_>>>()?,
         )
@@ -717,13 +712,10 @@ fn parse_threshold(s: &str) -> Result<(ActionKind, f64), String> {
     let (k, v) = s
         .split_once('=')
         .ok_or_else(|| format!("`{s}` is not KIND=VALUE (e.g. pick=0.7)"))?;
-    let kind = ActionKind::ALL
-        .into_iter()
-        .find(|a| a.label() == k.trim())
-        .ok_or_else(|| {
-            let kinds: Vec<&str> = ActionKind::ALL.iter().map(|a| a.label()).collect();
-            format!("`{k}` is not an action kind ({})", kinds.join(", "))
-        })?;
+    let kind = ActionKind::from_label(k.trim()).ok_or_else(|| {
+        let kinds: Vec<&str> = ActionKind::ALL.iter().map(|a| a.label()).collect();
+        format!("`{k}` is not an action kind ({})", kinds.join(", "))
+    })?;
     let t: f64 = v
         .trim()
         .parse()

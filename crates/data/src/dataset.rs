@@ -10,7 +10,7 @@ use crate::episode::{Episode, EpisodeMeta, UNLABELLED};
 use crate::error::{DataError, Result};
 use crate::fsutil;
 use crate::info::DatasetInfo;
-use crate::parquet_io::{check_checksum, read_episode_bytes, read_episodes_table, read_file};
+use crate::parquet_io::{read_episode_verified, read_episodes_table, read_file};
 use crate::writer::list_data_files;
 
 /// An opened dataset folder: its description and episode list, with episodes read on demand.
@@ -134,11 +134,7 @@ impl Dataset {
                 episode: index,
             })?;
         let path = self.episode_path(index);
-        let bytes = read_file(&path)?;
-        // First: a file changed since it was written (a flipped byte) is refused before any of
-        // its values is decoded.
-        check_checksum(&path, self.data_checksum(index), &bytes)?;
-        let mut ep = read_episode_bytes(bytes, &path, &self.info, Some(index))?;
+        let mut ep = read_episode_verified(&path, &self.info, index, self.data_checksum(index))?;
         ep.meta = meta.clone();
         ep.check(&self.info, &path)?;
         Ok(ep)
@@ -396,12 +392,7 @@ pub fn validate(dir: impl AsRef<Path>) -> ValidationReport {
     for m in &metas {
         let path = dir.join(info.episode_path(m.episode_index));
         let recorded = checksums.get(&m.episode_index).map(String::as_str);
-        let ep = read_file(&path)
-            .and_then(|bytes| {
-                check_checksum(&path, recorded, &bytes)?;
-                read_episode_bytes(bytes, &path, &info, Some(m.episode_index))
-            })
-            .and_then(|mut ep| {
+        let ep = read_episode_verified(&path, &info, m.episode_index, recorded).and_then(|mut ep| {
             let kv_len = ep.meta.length;
             ep.meta = m.clone();
             if ep.len() != m.length {

@@ -57,19 +57,14 @@ impl FolderLock {
     /// longer runs is taken over.
     pub fn acquire(dir: &Path) -> Result<FolderLock> {
         let path = dir.join(LOCK_FILE);
+        let since_epoch = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap_or_default();
         let me = LockHolder {
             pid: std::process::id(),
             command: std::env::args().collect::<Vec<_>>().join(" "),
-            started: std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map_or(0, |d| d.as_secs()),
-            token: format!(
-                "{}-{}",
-                std::process::id(),
-                std::time::SystemTime::now()
-                    .duration_since(std::time::UNIX_EPOCH)
-                    .map_or(0, |d| d.as_nanos())
-            ),
+            started: since_epoch.as_secs(),
+            token: format!("{}-{}", std::process::id(), since_epoch.as_nanos()),
         };
         let text = serde_json::to_vec(&me).expect("plain data");
         for _ in 0..3 {

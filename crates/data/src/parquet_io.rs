@@ -320,7 +320,7 @@ pub fn read_episode_file(
 }
 
 /// [`read_episode_file`] on the file's bytes, already read from `path`.
-pub(crate) fn read_episode_bytes(
+fn read_episode_bytes(
     bytes: Vec<u8>,
     path: &Path,
     info: &DatasetInfo,
@@ -443,10 +443,23 @@ pub(crate) fn read_episode_bytes(
     Ok(ep)
 }
 
+/// [`read_episode_file`] of a dataset's file whose checksum `meta/episodes.parquet` records
+/// as `recorded`: a file changed since it was written (a flipped byte) is refused before any
+/// of its values is decoded.
+pub(crate) fn read_episode_verified(
+    path: &Path,
+    info: &DatasetInfo,
+    index: u64,
+    recorded: Option<&str>,
+) -> Result<Episode> {
+    let bytes = read_file(path)?;
+    check_checksum(path, recorded, &bytes)?;
+    read_episode_bytes(bytes, path, info, Some(index))
+}
+
 /// A data file whose bytes do not give the `recorded` checksum is [`DataError::Checksum`];
-/// no recorded checksum (older datasets, files written by other tools) passes. Checked before
-/// the bytes are decoded, so a damaged file's values are never used.
-pub(crate) fn check_checksum(path: &Path, recorded: Option<&str>, bytes: &[u8]) -> Result<()> {
+/// no recorded checksum (older datasets, files written by other tools) passes.
+fn check_checksum(path: &Path, recorded: Option<&str>, bytes: &[u8]) -> Result<()> {
     let Some(expected) = recorded else {
         return Ok(());
     };

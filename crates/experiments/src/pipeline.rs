@@ -612,6 +612,40 @@ pub fn reproduce(
     pool.install(|| run(cfg, out, command_line, on))
 }
 
+/// Records `count` demos of `task` in SeR into `dir` (seed `seed`, the protocol's redos), or
+/// reuses them when `dir`'s key matches. `grip` (the operators' grip range, the firm-grip arm)
+/// enters the key only when given, so the paper's demo folders keep theirs.
+fn record_demo_set(
+    cx: &Ctx<'_>,
+    ser: &(PathBuf, Scenario),
+    task: &Task,
+    dir: &Path,
+    count: usize,
+    seed: u64,
+    grip: Option<[f64; 2]>,
+) -> Result<planguard_plan::collect::CollectReport> {
+    let cfg = cx.cfg;
+    let mut dkey = serde_json::json!({"count": count, "seed": seed,
+        "scenario": cfg.assets.ser, "task": cfg.assets.task, "redo_failed": cfg.demo_redos,
+        "code": code_version(), "assets": cx.assets});
+    if let Some(g) = grip {
+        dkey["grip_force"] = serde_json::json!(g);
+    }
+    cache::keyed_dir(dir, &dkey)?;
+    let dcfg = DemoConfig {
+        count: count as u64,
+        seed,
+        jobs: cfg.jobs,
+        scenario_file: Some(cfg.assets.ser.clone()),
+        task_file: Some(cfg.assets.task.clone()),
+        redo_failed: cfg.demo_redos,
+        grip_force: grip,
+        ..DemoConfig::default()
+    };
+    record_demos(&cx.robot, &ser.1, task, dir, &dcfg, &|_, _| {})
+        .map_err(stage(format!("record demos into {}", dir.display())))
+}
+
 /// FNV-1a 64 over the text of every asset file the run reads (robot, scenarios, tasks), each
 /// as loaded (a file on disk, or the built-in copy of a shipped asset).
 fn assets_fingerprint(cfg: &ReproduceConfig) -> Result<String> {
@@ -732,21 +766,7 @@ fn run(
         if count == 0 {
             continue;
         }
-        let dkey = serde_json::json!({"count": count, "seed": seeds.demos,
-            "scenario": cfg.assets.ser, "task": cfg.assets.task, "redo_failed": cfg.demo_redos,
-            "code": code_version(), "assets": cx.assets});
-        cache::keyed_dir(dir, &dkey)?;
-        let dcfg = DemoConfig {
-            count: count as u64,
-            seed: seeds.demos,
-            jobs: cfg.jobs,
-            scenario_file: Some(cfg.assets.ser.clone()),
-            task_file: Some(cfg.assets.task.clone()),
-            redo_failed: cfg.demo_redos,
-            ..DemoConfig::default()
-        };
-        let r = record_demos(&cx.robot, &ser.1, &task, dir, &dcfg, &|_, _| {})
-            .map_err(stage(format!("record demos into {}", dir.display())))?;
+        let r = record_demo_set(&cx, &ser, &task, dir, count, seeds.demos, None)?;
         written += r.written;
         demo_summary.push(format!(
             "{}: {} episodes ({} successful demos, {} failed attempts)",

@@ -234,13 +234,9 @@ pub fn fuzz(
     Ok(report)
 }
 
+/// The datasets' checksum ([`planguard_data::fnv1a64`]) as a number.
 fn fnv(b: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for x in b {
-        h ^= *x as u64;
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    h
+    u64::from_str_radix(&planguard_data::fnv1a64(b), 16).expect("16 hex digits")
 }
 
 /// The repository's `assets/` folder.

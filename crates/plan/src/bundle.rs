@@ -323,7 +323,7 @@ pub fn check_plan_out(dir: &Path) -> Result<()> {
 /// threshold names a kind that does not exist (a misspelt kind would be ignored otherwise).
 fn check_thresholds(m: &PlanManifest, mpath: &Path) -> Result<()> {
     for (kind, t) in &m.thresholds {
-        if !ActionKind::ALL.iter().any(|k| k.label() == kind) {
+        if ActionKind::from_label(kind).is_none() {
             return Err(PlanError::format(
                 mpath,
                 format!("thresholds: `{kind}` is not an action kind"),
@@ -835,12 +835,9 @@ impl FailureAwarePlan {
         };
         let mut monitors = BTreeMap::new();
         for (kind, rel) in &m.monitors {
-            let k = ActionKind::ALL
-                .into_iter()
-                .find(|k| k.label() == kind)
-                .ok_or_else(|| {
-                    PlanError::format(&mpath, format!("monitor for unknown action kind `{kind}`"))
-                })?;
+            let k = ActionKind::from_label(kind).ok_or_else(|| {
+                PlanError::format(&mpath, format!("monitor for unknown action kind `{kind}`"))
+            })?;
             if !m.files.keys().any(|f| f.starts_with(&format!("{rel}/"))) {
                 return Err(PlanError::format(
                     &mpath,

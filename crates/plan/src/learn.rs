@@ -1084,10 +1084,7 @@ pub fn fit_interval_checker(
     let mut ends: BTreeMap<ActionKind, Vec<Vec<f32>>> = BTreeMap::new();
     for (ep, l) in eps.iter().zip(labels) {
         for s in nn::segments(l) {
-            let Some(kind) = ActionKind::ALL
-                .into_iter()
-                .find(|k| k.label() == names[s.label])
-            else {
+            let Some(kind) = ActionKind::from_label(&names[s.label]) else {
                 continue;
             };
             if fragment_success(ep, &names[s.label], s.start, s.end) {
@@ -1139,6 +1136,19 @@ struct Cache {
     dir: PathBuf,
 }
 
+/// A stage's cache against the key of this run.
+#[derive(Debug, Clone, PartialEq, Eq)]
+enum KeyState {
+    /// Nothing cached.
+    Absent,
+    /// Cached with this key, finished: reuse it.
+    Complete,
+    /// Started with this key and interrupted: resume it.
+    Incomplete,
+    /// Cached from other inputs or settings (the reason names what differs): recompute.
+    Stale(String),
+}
+
 #[derive(Serialize, Deserialize, PartialEq)]
 struct KeyFile {
     key: serde_json::Value,
@@ -1149,27 +1159,28 @@ impl Cache {
     fn key_path(&self, stage: &str) -> PathBuf {
         self.dir.join(format!("{stage}.key.json"))
     }
-    /// `Some(complete)` if the stage was started with this key.
-    fn status(&self, stage: &str, key: &serde_json::Value) -> Option<bool> {
-        let text = std::fs::read(self.key_path(stage)).ok()?;
-        let k: KeyFile = serde_json::from_slice(&text).ok()?;
-        (k.key == *key).then_some(k.complete)
-    }
-    /// Why a cached result of `stage` does not match `key` (the differing fields), or `None`
-    /// when there is no cached result or it matches.
-    fn stale_reason(&self, stage: &str, key: &serde_json::Value) -> Option<String> {
-        let text = std::fs::read(self.key_path(stage)).ok()?;
-        let Ok(k) = serde_json::from_slice::<KeyFile>(&text) else {
-            return Some("not reusing the cached result: its key file does not parse".into());
+    /// What the cache holds for `stage` against `key`, from one read of its key file.
+    fn state(&self, stage: &str, key: &serde_json::Value) -> KeyState {
+        let Ok(text) = std::fs::read(self.key_path(stage)) else {
+            return KeyState::Absent;
         };
+        let Ok(k) = serde_json::from_slice::<KeyFile>(&text) else {
+            return KeyState::Stale(
+                "not reusing the cached result: its key file does not parse".into(),
+            );
+        };
+        if k.key == *key {
+            return if k.complete {
+                KeyState::Complete
+            } else {
+                KeyState::Incomplete
+            };
+        }
         let mut diffs = Vec::new();
         key_diff(&k.key, key, "", &mut diffs);
-        if diffs.is_empty() {
-            return None;
-        }
         let n = diffs.len();
         diffs.truncate(4);
-        Some(format!(
+        KeyState::Stale(format!(
             "not reusing the cached result: {} changed{}",
             diffs.join(", "),
             if n > 4 {
@@ -1341,6 +1352,7 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
     let t0 = Instant::now();
     let akey = serde_json::json!({"inputs": inputs, "settings": json(&cfg.action)});
     let adir = cache.dir.join("action_model");
+    let state = cache.state("action_model", &akey);
     let action_model = if let Some(p) = &cfg.action_model {
         on(&LearnEvent::Stage {
             name: "action-model",
@@ -1349,7 +1361,7 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         cached.push("action-model (given)".into());
         nn::load_action_model(p)
             .map_err(|e| PlanError::nn(format!("loading {}", p.display()), e))?
-    } else if cache.status("action_model", &akey) == Some(true) {
+    } else if state == KeyState::Complete {
         on(&LearnEvent::Stage {
             name: "action-model",
             cached: true,
@@ -1358,17 +1370,17 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         nn::load_action_model(&adir)
             .map_err(|e| PlanError::nn(format!("loading {}", adir.display()), e))?
     } else {
-        if let Some(reason) = cache.stale_reason("action_model", &akey) {
+        if let KeyState::Stale(reason) = &state {
             on(&LearnEvent::Stale {
                 stage: "action-model",
-                reason,
+                reason: reason.clone(),
             });
         }
         on(&LearnEvent::Stage {
             name: "action-model",
             cached: false,
         });
-        let resume = cache.status("action_model", &akey) == Some(false);
+        let resume = state == KeyState::Incomplete;
         cache.mark("action_model", &akey, false)?;
         let mut data = Vec::with_capacity(random.len());
         for ep in &random {
@@ -1536,7 +1548,8 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
             Controllers::Scripted(SkillParams::default())
         }
         ControllerChoice::Learned(ccfg) => {
-            if cache.status("controllers", &ckey) == Some(true) {
+            let state = cache.state("controllers", &ckey);
+            if state == KeyState::Complete {
                 on(&LearnEvent::Stage {
                     name: "controllers",
                     cached: true,
@@ -1546,7 +1559,7 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
                     |e| PlanError::controllers(format!("loading {}", cpath.display()), e),
                 )?))
             } else {
-                if let Some(reason) = cache.stale_reason("controllers", &ckey) {
+                if let KeyState::Stale(reason) = state {
                     on(&LearnEvent::Stale {
                         stage: "controllers",
                         reason,
@@ -1660,6 +1673,7 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
     // Whether the meta-model's normalisation was fitted on windows seen through `view`.
     let mut meta_saw_view = cfg.fine_tune.view == DetectorView::Raw;
     let ddir = cache.dir.join("detect_model");
+    let state = cache.state("detect_model", &dkey);
     let meta = if let Some(p) = &cfg.detect_model {
         on(&LearnEvent::Stage {
             name: "detect-model",
@@ -1668,7 +1682,7 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         cached.push("detect-model (given)".into());
         nn::load_detect_model(p)
             .map_err(|e| PlanError::nn(format!("loading {}", p.display()), e))?
-    } else if cache.status("detect_model", &dkey) == Some(true) {
+    } else if state == KeyState::Complete {
         on(&LearnEvent::Stage {
             name: "detect-model",
             cached: true,
@@ -1678,17 +1692,17 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         nn::load_detect_model(&ddir)
             .map_err(|e| PlanError::nn(format!("loading {}", ddir.display()), e))?
     } else {
-        if let Some(reason) = cache.stale_reason("detect_model", &dkey) {
+        if let KeyState::Stale(reason) = &state {
             on(&LearnEvent::Stale {
                 stage: "detect-model",
-                reason,
+                reason: reason.clone(),
             });
         }
         on(&LearnEvent::Stage {
             name: "detect-model",
             cached: false,
         });
-        let resume = cache.status("detect_model", &dkey) == Some(false);
+        let resume = state == KeyState::Incomplete;
         cache.mark("detect_model", &dkey, false)?;
         let d = &cfg.detect;
         let (train_eps, val_eps) = split(random.clone(), d.val_fraction, cfg.seed ^ 0xD5);

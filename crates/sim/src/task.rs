@@ -38,6 +38,11 @@ impl ActionKind {
         }
     }
 
+    /// The kind whose [`label`](Self::label) is `label`, if any.
+    pub fn from_label(label: &str) -> Option<ActionKind> {
+        ActionKind::ALL.into_iter().find(|k| k.label() == label)
+    }
+
     /// Whether the target must be a table (else a cube).
     pub fn targets_table(self) -> bool {
         !matches!(self, ActionKind::Pick)

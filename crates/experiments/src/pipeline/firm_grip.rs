@@ -13,12 +13,11 @@ use std::time::Instant;
 
 use planguard_eval::{GripRow, RequestType, Results};
 use planguard_plan::executor::{ActionChecker, AlwaysSuccess, ExecuteOptions, Recovery};
-use planguard_plan::teleop::{record_demos, DemoConfig, DEFAULT_GRIP_RANGE};
+use planguard_plan::teleop::DEFAULT_GRIP_RANGE;
 use planguard_sim::{Scenario, Task};
 
-use super::{learn_plan, Ctx, PlanSpec, Seeds};
-use crate::cache::{self, code_version};
-use crate::error::{stage, Result};
+use super::{learn_plan, record_demo_set, Ctx, PlanSpec, Seeds};
+use crate::error::Result;
 
 /// What the firm-grip plan is learned from and run on: the main plan's world and settings.
 pub(super) struct FirmGripRuns<'a> {
@@ -53,24 +52,15 @@ pub(super) fn firm_grip_rows(
     let tag = format!("firm-grip-{lo}-{hi}");
     let t0 = Instant::now();
     let demos_dir = cx.out.join("data").join(format!("demos-{tag}"));
-    let dkey = serde_json::json!({"count": a.demo_count, "seed": a.seeds.demos,
-        "scenario": cfg.assets.ser, "task": cfg.assets.task, "redo_failed": cfg.demo_redos,
-        "grip_force": a.grip, "code": code_version(), "assets": cx.assets});
-    cache::keyed_dir(&demos_dir, &dkey)?;
-    let dcfg = DemoConfig {
-        count: a.demo_count as u64,
-        seed: a.seeds.demos,
-        jobs: cfg.jobs,
-        scenario_file: Some(cfg.assets.ser.clone()),
-        task_file: Some(cfg.assets.task.clone()),
-        redo_failed: cfg.demo_redos,
-        grip_force: Some(a.grip),
-        ..DemoConfig::default()
-    };
-    let d =
-        record_demos(&cx.robot, &a.ser.1, a.task, &demos_dir, &dcfg, &|_, _| {}).map_err(stage(
-            format!("record firm-grip demos into {}", demos_dir.display()),
-        ))?;
+    let d = record_demo_set(
+        cx,
+        a.ser,
+        a.task,
+        &demos_dir,
+        a.demo_count,
+        a.seeds.demos,
+        Some(a.grip),
+    )?;
     cx.done(
         "record firm-grip demos",
         t0,
