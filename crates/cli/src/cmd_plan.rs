@@ -88,6 +88,10 @@ pub struct LearnArgs {
     /// Seed of every stage.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Worker threads (0 = all cores): the demos' segmentation, the meta-batch's tasks and the
+    /// per-action fine-tunings run in parallel. The plan does not depend on it.
+    #[arg(long, default_value_t = 0)]
+    jobs: usize,
     #[command(flatten)]
     robot: RobotArg,
     /// Use the scripted skills instead of learned DMP controllers (recorded in plan.json).
@@ -377,45 +381,52 @@ pub fn run_learn(a: LearnArgs) -> anyhow::Result<()> {
         window_s: a.monitor_window,
         ..Default::default()
     };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(planguard_nn::worker_threads(a.jobs))
+        .build()
+        .context("cannot start the worker pool")?;
     let mut pb: Option<ProgressBar> = None;
-    let report = learn(&cfg, &mut |e| match e {
-        LearnEvent::Stage { name, cached } => {
-            if let Some(p) = pb.take() {
-                p.finish_and_clear();
-            }
-            if *cached {
-                eprintln!("{name:>12}: reusing the cached/given result");
-            }
-        }
-        LearnEvent::Stale { stage, reason } => {
-            if let Some(p) = pb.take() {
-                p.finish_and_clear();
-            }
-            eprintln!("{stage:>12}: {reason}");
-        }
-        LearnEvent::Progress {
-            stage,
-            pos,
-            len,
-            message,
-        } => {
-            let p = pb.get_or_insert_with(|| bar(*len, stage));
-            p.set_length(*len);
-            p.set_position(*pos);
-            p.set_message(message.clone());
-        }
-        LearnEvent::Done {
-            stage,
-            seconds,
-            summary,
-        } => {
-            if let Some(p) = pb.take() {
-                p.finish_and_clear();
-            }
-            eprintln!("{stage:>12}: {summary} ({seconds:.1} s)");
-        }
-    })
-    .with_context(|| format!("learning the plan {}", a.out.display()))?;
+    let report = pool
+        .install(|| {
+            learn(&cfg, &mut |e| match e {
+                LearnEvent::Stage { name, cached } => {
+                    if let Some(p) = pb.take() {
+                        p.finish_and_clear();
+                    }
+                    if *cached {
+                        eprintln!("{name:>12}: reusing the cached/given result");
+                    }
+                }
+                LearnEvent::Stale { stage, reason } => {
+                    if let Some(p) = pb.take() {
+                        p.finish_and_clear();
+                    }
+                    eprintln!("{stage:>12}: {reason}");
+                }
+                LearnEvent::Progress {
+                    stage,
+                    pos,
+                    len,
+                    message,
+                } => {
+                    let p = pb.get_or_insert_with(|| bar(*len, stage));
+                    p.set_length(*len);
+                    p.set_position(*pos);
+                    p.set_message(message.clone());
+                }
+                LearnEvent::Done {
+                    stage,
+                    seconds,
+                    summary,
+                } => {
+                    if let Some(p) = pb.take() {
+                        p.finish_and_clear();
+                    }
+                    eprintln!("{stage:>12}: {summary} ({seconds:.1} s)");
+                }
+            })
+        })
+        .with_context(|| format!("learning the plan {}", a.out.display()))?;
     println!(
         "wrote {} ({} actions; detectors: {})",
         a.out.display(),

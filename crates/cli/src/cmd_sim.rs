@@ -249,12 +249,12 @@ fn bench(a: BenchArgs) -> anyhow::Result<()> {
         cfg.world.substeps = n.max(1);
     }
     let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
-    let cpu0 = process_cpu_seconds();
+    let cpu0 = planguard_data::process_cpu_seconds();
     let t0 = Instant::now();
     let records =
         pool.install(|| run_batch(&model, &scenario, &task, 0, a.episodes.max(1), &cfg))?;
     let wall = t0.elapsed().as_secs_f64();
-    let cpu = match (cpu0, process_cpu_seconds()) {
+    let cpu = match (cpu0, planguard_data::process_cpu_seconds()) {
         (Some(a), Some(b)) if b > a => Some(b - a),
         _ => None,
     };
@@ -284,15 +284,4 @@ fn bench(a: BenchArgs) -> anyhow::Result<()> {
         }
     }
     Ok(())
-}
-
-/// User + system CPU seconds of this process (Linux `/proc/self/stat`), to report speed that
-/// does not depend on other load on the machine. `None` elsewhere.
-fn process_cpu_seconds() -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
-    let after = &stat[stat.rfind(')')? + 2..];
-    let f: Vec<&str> = after.split_whitespace().collect();
-    let utime: f64 = f.get(11)?.parse().ok()?;
-    let stime: f64 = f.get(12)?.parse().ok()?;
-    Some((utime + stime) / 100.0)
 }

@@ -25,6 +25,7 @@ mod info;
 mod lock;
 mod merge;
 mod parquet_io;
+mod process;
 mod writer;
 
 pub use crate::checksum::fnv1a64;
@@ -45,4 +46,5 @@ pub use crate::merge::{merge, MergeReport};
 pub use crate::parquet_io::{
     columns, data_schema, episodes_schema, read_episode_file, EPISODE_META_KEY,
 };
+pub use crate::process::cpu_seconds as process_cpu_seconds;
 pub use crate::writer::{DatasetWriter, DEFAULT_FLUSH_EVERY};

@@ -414,6 +414,10 @@ pub struct Provenance {
     pub total_wall_seconds: f64,
     /// Logical cores of the machine the run used.
     pub machine_cores: usize,
+    /// Worker threads the run's pool had (`--jobs`, 0 resolved to the cores); 0 in results
+    /// written before it was kept.
+    #[serde(default)]
+    pub worker_threads: usize,
     /// Commands that rerun (parts of) the experiment, shown under "How to rerun".
     pub rerun_commands: Vec<String>,
 }
@@ -433,7 +437,8 @@ impl Provenance {
     }
 
     /// Runs `f`, records its wall time as a stage named `name`, adds it to the total and
-    /// returns its result. `cached` says the stage only loaded an earlier result.
+    /// returns its result. `cached` says the stage only loaded an earlier result. The CPU time is
+    /// left out (callers that read it record their own [`StageTiming`]).
     pub fn record_stage<T>(&mut self, name: &str, cached: bool, f: impl FnOnce() -> T) -> T {
         let start = std::time::Instant::now();
         let out = f();
@@ -443,6 +448,7 @@ impl Provenance {
             name: name.to_string(),
             wall_seconds,
             cached,
+            cpu_seconds: None,
         });
         out
     }
@@ -490,6 +496,11 @@ pub struct StageTiming {
     pub wall_seconds: f64,
     /// True when the stage's output came from the cache (so its time is only the load).
     pub cached: bool,
+    /// CPU time (user + system, all threads) the process spent in the stage, seconds; divided
+    /// by `wall_seconds`, the cores it kept busy. Absent where the OS does not say (or in
+    /// results written before it was kept).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cpu_seconds: Option<f64>,
 }
 
 /// One row of Table 1.

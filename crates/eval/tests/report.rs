@@ -57,7 +57,7 @@ fn every_section_and_the_papers_numbers_are_present() {
         "Where the errors are",
         "Traces",
         "Provenance",
-        "Wall time per stage",
+        "Time per stage",
         "How to rerun",
         "Notes on the paper's numbers",
     ] {

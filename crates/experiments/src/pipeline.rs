@@ -79,17 +79,44 @@ struct Ctx<'a> {
     on: &'a mut (dyn FnMut(&str) + Send),
 }
 
+/// When a stage started, by the wall clock and by the process's CPU time (all threads), so
+/// its provenance entry says how many cores it kept busy.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct StageStart {
+    wall: Instant,
+    cpu: Option<f64>,
+}
+
+impl StageStart {
+    pub(crate) fn now() -> Self {
+        StageStart {
+            wall: Instant::now(),
+            cpu: planguard_data::process_cpu_seconds(),
+        }
+    }
+
+    pub(crate) fn elapsed(&self) -> std::time::Duration {
+        self.wall.elapsed()
+    }
+
+    /// CPU seconds since the start, if the OS says.
+    pub(crate) fn cpu_seconds(&self) -> Option<f64> {
+        Some(planguard_data::process_cpu_seconds()? - self.cpu?)
+    }
+}
+
 impl Ctx<'_> {
     fn say(&mut self, msg: &str) {
         (self.on)(msg);
     }
     /// Records a stage's wall time and says it is done.
-    fn done(&mut self, name: &str, t0: Instant, cached: bool, summary: &str) {
+    fn done(&mut self, name: &str, t0: StageStart, cached: bool, summary: &str) {
         let s = t0.elapsed().as_secs_f64();
         self.stages.push(StageTiming {
             name: name.to_string(),
             wall_seconds: s,
             cached,
+            cpu_seconds: t0.cpu_seconds(),
         });
         let c = if cached { " (cached)" } else { "" };
         (self.on)(&format!("[{name}] {summary}{c} in {s:.1} s"));
@@ -114,7 +141,7 @@ impl Ctx<'_> {
         experiment: &str,
         maps: bool,
     ) -> Result<RowResult> {
-        let t0 = Instant::now();
+        let t0 = StageStart::now();
         let path = self.out.join("rows").join(format!("{id}.json"));
         let mut key = serde_json::json!({
             "upstream": self.key, "row": id, "scenario": scenario.0, "task": task,
@@ -589,6 +616,12 @@ pub fn reproduce(
     on: &mut (dyn FnMut(&str) + Send),
 ) -> Result<(Results, ReportFiles)> {
     cfg.validate()?;
+    // `--jobs 0` is every core, resolved here: the CLI sets RAYON_NUM_THREADS=1 for candle's
+    // matmuls, and a pool of `num_threads(0)` would read it too.
+    let cfg = &ReproduceConfig {
+        jobs: nn::worker_threads(cfg.jobs),
+        ..cfg.clone()
+    };
     let out = cfg.out.clone();
     if out.exists() && !out.is_dir() {
         return Err(ExperimentError::OutDir {
@@ -676,15 +709,16 @@ fn run(
     command_line: Vec<String>,
     on: &mut (dyn FnMut(&str) + Send),
 ) -> Result<(Results, ReportFiles)> {
-    let total0 = Instant::now();
+    let total0 = StageStart::now();
     // Read at the start: the git commit of the code that runs (others may commit meanwhile).
-    let provenance = Provenance::current(
+    let mut provenance = Provenance::current(
         command_line,
         &format!(
             "{} (pipeline revision {PIPELINE_REVISION})",
             env!("CARGO_PKG_VERSION")
         ),
     );
+    provenance.worker_threads = cfg.jobs;
     let robot = RobotModel::load(&cfg.assets.robot).map_err(stage(format!(
         "loading robot {}",
         cfg.assets.robot.display()
@@ -733,7 +767,7 @@ fn run(
     let seeds = Seeds::new(cfg.seed);
 
     // 1. D_M.
-    let t0 = Instant::now();
+    let t0 = StageStart::now();
     let random_dir = out.join("data").join("random");
     collect_dm(
         &mut cx,
@@ -747,7 +781,7 @@ fn run(
 
     // 2. Demonstrations: the plans' pool (+ held out) and the baselines' set (same seed, so
     // its first demos are the same demos).
-    let t0 = Instant::now();
+    let t0 = StageStart::now();
     let n_plan = cfg.plan_demo_pool() + cfg.heldout_demos;
     // A demo still failed after every redo does not count towards "baseline (N)"'s N
     // successful demos: a tenth more demos, and two, make up for them (measured: 2 of 100
@@ -851,7 +885,7 @@ fn run(
             ablated.push((approach, id, p));
         }
         if cfg.dm_random_world {
-            let t0 = Instant::now();
+            let t0 = StageStart::now();
             let ser_dm = out.join("data").join("random-ser");
             collect_dm(
                 &mut cx,
@@ -1478,13 +1512,14 @@ fn run(
     ];
     results.notes = notes(cfg, main_n);
     results.notes.append(&mut cx.notes);
-    let t0 = Instant::now();
+    let t0 = StageStart::now();
     results.provenance.stages = std::mem::take(&mut cx.stages);
     let files = write_report(&results, &out)?;
     results.provenance.stages.push(StageTiming {
         name: "report".into(),
         wall_seconds: t0.elapsed().as_secs_f64(),
         cached: false,
+        cpu_seconds: t0.cpu_seconds(),
     });
     results.provenance.total_wall_seconds = total0.elapsed().as_secs_f64();
     let files2 = write_report(&results, &out)?;
@@ -1596,7 +1631,7 @@ fn anomaly_baseline(
     task_labels: &[usize],
     wl: usize,
 ) -> Result<AnomalyChecker> {
-    let t0 = Instant::now();
+    let t0 = StageStart::now();
     let n = cx.cfg.main_demos;
     let path = cx
         .out
@@ -1722,7 +1757,7 @@ fn collect_dm(
     task: &Task,
     seed: u64,
     name: &str,
-    t0: Instant,
+    t0: StageStart,
 ) -> Result<()> {
     let cfg = cx.cfg;
     let rkey = serde_json::json!({"episodes": cfg.random_episodes, "seed": seed,
@@ -1816,7 +1851,7 @@ fn learn_plan(
         successful_only,
         no_monitors,
     } = spec;
-    let t0 = Instant::now();
+    let t0 = StageStart::now();
     let dir = cx.out.join("plans").join(&id);
     let key_path = cache::key_file(&dir);
     let mut key = serde_json::json!({"upstream": cx.key, "demos": n, "shared": shared.is_some(),
@@ -1930,7 +1965,7 @@ fn ablation(cx: &mut Ctx<'_>, a: AblationRuns<'_>) -> Result<Vec<AblationRow>> {
     let other = !a.op;
     let tag = if other { "objects" } else { "proprio" };
     let label = features_label(other);
-    let t0 = Instant::now();
+    let t0 = StageStart::now();
     let ecfg = cx.episode_cfg(other);
     let data = cx.out.join("data");
     let random_dir = data.join(format!("random-{tag}"));
@@ -2084,7 +2119,7 @@ fn baseline(
     task: &Task,
     task_labels: &[usize],
 ) -> Result<(DetectorSet, IntervalChecker)> {
-    let t0 = Instant::now();
+    let t0 = StageStart::now();
     let name = format!("baseline ({n})");
     let bdir = cx.out.join("plans").join(format!("baseline-{n}"));
     let rules_path = bdir.join("rules.json");
@@ -2211,7 +2246,7 @@ fn figure3(
     task: &Task,
     task_labels: &[usize],
 ) -> Result<Vec<ConvergenceCurve>> {
-    let t0 = Instant::now();
+    let t0 = StageStart::now();
     let path = cx.out.join("rows").join("figure3.json");
     let key = serde_json::json!({"upstream": cx.key, "figure3": true});
     if let Some((c, notes)) = cache::load::<(Vec<ConvergenceCurve>, Vec<String>)>(&path, &key)? {

@@ -23,8 +23,10 @@ fn tmp(name: &str) -> PathBuf {
 fn without_timings(mut r: Results) -> Results {
     r.provenance.total_wall_seconds = 0.0;
     r.provenance.git_commit = None;
+    r.provenance.worker_threads = 0;
     for s in &mut r.provenance.stages {
         s.wall_seconds = 0.0;
+        s.cpu_seconds = None;
         s.cached = false;
     }
     r
@@ -33,7 +35,10 @@ fn without_timings(mut r: Results) -> Results {
 #[test]
 fn tiny_run_writes_every_table_and_a_rerun_reuses_the_cache() {
     let out = tmp("tiny");
-    let cfg = ReproduceConfig::tiny(&out, AssetPaths::under(&root()));
+    let cfg = ReproduceConfig {
+        jobs: 2,
+        ..ReproduceConfig::tiny(&out, AssetPaths::under(&root()))
+    };
     let mut lines = Vec::new();
     let (r1, files) = reproduce(&cfg, vec!["test".into()], &mut |l| {
         lines.push(l.to_string())
@@ -312,6 +317,25 @@ fn tiny_run_writes_every_table_and_a_rerun_reuses_the_cache() {
         let d = a.lines().zip(b.lines()).find(|(x, y)| x != y);
         panic!("rerun differs: {d:?}");
     }
+
+    // Issue 15: the same results, bit for bit, on one worker thread (every stage recomputed
+    // in another folder) as on two.
+    assert_eq!(r1.provenance.worker_threads, 2);
+    let out1 = tmp("tiny-one-thread");
+    let one = ReproduceConfig {
+        out: out1.clone(),
+        jobs: 1,
+        ..cfg.clone()
+    };
+    let (r1t, _) = reproduce(&one, vec!["test".into()], &mut |_| {}).expect("one thread");
+    assert_eq!(r1t.provenance.worker_threads, 1);
+    let c = without_timings(r1t).to_json();
+    let c = c.replace(&out1.display().to_string(), &out.display().to_string());
+    if a != c {
+        let d = a.lines().zip(c.lines()).find(|(x, y)| x != y);
+        panic!("one thread differs from two: {d:?}");
+    }
+    std::fs::remove_dir_all(&out1).ok();
 
     // `planguard report` rebuilds the same report elsewhere (the maps are copied along).
     let out2 = tmp("tiny-report");

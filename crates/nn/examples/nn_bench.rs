@@ -4,7 +4,8 @@
 //!
 //! Example: `RAYON_NUM_THREADS=1 cargo run --release -p planguard-nn --example nn_bench`
 //! (candle reads RAYON_NUM_THREADS for its matmuls; on 2 shared cores one thread is fastest.)
-//! Options: `--reps N` (default 30), `--only lstm|transformer|check`.
+//! Options: `--reps N` (default 30), `--only lstm|transformer|check`, `--threads N` (the worker
+//! pool the nets' own parallel parts run on: the BiLSTM's two directions; default 1).
 //! Reports the median wall time and the mean on-CPU time of the (single) compute thread; on a
 //! loaded machine the CPU time is the fairer figure.
 
@@ -87,6 +88,20 @@ fn main() {
         .and_then(|i| args.get(i + 1))
         .cloned()
         .unwrap_or_default();
+    let threads = args
+        .iter()
+        .position(|a| a == "--threads")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1usize);
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
+        .install(|| bench(reps, &only, threads));
+}
+
+fn bench(reps: usize, only: &str, threads: usize) {
     let want = |k: &str| only.is_empty() || only == k;
     let skip = (f64::NAN, None);
 
@@ -159,6 +174,7 @@ fn main() {
 
     let out = serde_json::json!({
         "batch": B, "steps": S, "features": F,
+        "pool_threads": threads,
         "rayon_num_threads": std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "unset".into()),
         "bilstm_train_step_ms": {"wall_median": lstm_ms.0, "cpu_mean": lstm_ms.1},
         "transformer_train_step_ms": {"wall_median": tf_ms.0, "cpu_mean": tf_ms.1},

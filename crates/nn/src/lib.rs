@@ -66,7 +66,7 @@ pub use params::{
 };
 pub use pretrain::{pretrain_detect_model, MetaValidation, PretrainConfig};
 pub use rng::Rng;
-pub use runtime::{matmul_threads, set_single_threaded, tune_allocator};
+pub use runtime::{matmul_threads, set_single_threaded, tune_allocator, worker_threads};
 pub use stages::{
     stage_window, stage_windows, windows_tensor, FailedEnds, Fragment, Stage, StageCategories,
     TaskSampler,

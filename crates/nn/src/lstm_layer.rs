@@ -54,56 +54,21 @@ impl CustomOp2 for BiLstm {
             _ => candle_core::bail!("bilstm: f32 only"),
         };
         let (bsz, s, h) = (self.b, self.s, self.h);
-        let g4 = 4 * h;
         let mut acts = vec![0f32; 2 * s * bsz * 6 * h];
         let mut hs = vec![0f32; 2 * s * bsz * h];
         let mut sum = vec![0f32; 2 * bsz * h];
-        let mut gates = vec![0f32; bsz * g4];
-        for d in 0..2 {
-            let wd = &w[d * h * g4..(d + 1) * h * g4];
-            for t in 0..s {
-                for b in 0..bsz {
-                    let src = ((d * bsz + b) * s + t) * g4;
-                    gates[b * g4..(b + 1) * g4].copy_from_slice(&xw[src..src + g4]);
-                }
-                if t > 0 {
-                    let hp = &hs[(d * s + t - 1) * bsz * h..(d * s + t) * bsz * h];
-                    mm(&mut gates, g4, true, bsz, g4, h, hp, h, 1, wd, g4, 1);
-                }
-                let base = (d * s + t) * bsz;
-                for b in 0..bsz {
-                    let gr = &gates[b * g4..(b + 1) * g4];
-                    let row = (base + b) * 6 * h;
-                    for k in 0..3 * h {
-                        acts[row + k] = sigmoid_f32(gr[k]);
-                    }
-                    for k in 3 * h..g4 {
-                        acts[row + k] = tanh_f32(gr[k]);
-                    }
-                }
-                // Cell update, written with explicit indices to keep the borrow checker happy.
-                for b in 0..bsz {
-                    let row = (base + b) * 6 * h;
-                    let prev = if t > 0 {
-                        Some((base - bsz + b) * 6 * h + 4 * h)
-                    } else {
-                        None
-                    };
-                    for j in 0..h {
-                        let cp = prev.map(|o| acts[o + j]).unwrap_or(0.0);
-                        let c = acts[row + h + j] * cp + acts[row + j] * acts[row + 3 * h + j];
-                        acts[row + 4 * h + j] = c;
-                    }
-                    for j in 0..h {
-                        let tc = tanh_f32(acts[row + 4 * h + j]);
-                        acts[row + 5 * h + j] = tc;
-                        let hv = acts[row + 2 * h + j] * tc;
-                        hs[(base + b) * h + j] = hv;
-                        sum[(d * bsz + b) * h + j] += hv;
-                    }
-                }
-            }
-        }
+        // The two directions share nothing: one thread each (the same arithmetic as one after
+        // the other, so the same bits for any pool size).
+        let (xw0, xw1) = xw.split_at(bsz * s * 4 * h);
+        let (w0, w1) = w.split_at(h * 4 * h);
+        let (a0, a1) = acts.split_at_mut(s * bsz * 6 * h);
+        let (h0, h1) = hs.split_at_mut(s * bsz * h);
+        let (s0, s1) = sum.split_at_mut(bsz * h);
+        let dims = (bsz, s, h);
+        rayon::join(
+            || forward_direction(xw0, w0, a0, h0, s0, dims),
+            || forward_direction(xw1, w1, a1, h1, s1, dims),
+        );
         *self.saved.lock().expect("lock") = Some(Saved {
             acts,
             hs,
@@ -129,53 +94,128 @@ impl CustomOp2 for BiLstm {
         let g4 = 4 * h;
         let mut dxw = vec![0f32; 2 * bsz * s * g4];
         let mut dw = vec![0f32; 2 * h * g4];
-        let mut dg = vec![0f32; bsz * g4];
-        let mut dh_rec = vec![0f32; bsz * h];
-        let mut dc_rec = vec![0f32; bsz * h];
-        for d in 0..2 {
-            let wd = &sv.w[d * h * g4..(d + 1) * h * g4];
-            dh_rec.iter_mut().for_each(|v| *v = 0.0);
-            dc_rec.iter_mut().for_each(|v| *v = 0.0);
-            for t in (0..s).rev() {
-                let base = (d * s + t) * bsz;
-                for b in 0..bsz {
-                    let row = (base + b) * 6 * h;
-                    let a = &sv.acts[row..row + 6 * h];
-                    let prev = if t > 0 {
-                        Some((base - bsz + b) * 6 * h + 4 * h)
-                    } else {
-                        None
-                    };
-                    for j in 0..h {
-                        let (i, f, o, gg, tc) =
-                            (a[j], a[h + j], a[2 * h + j], a[3 * h + j], a[5 * h + j]);
-                        let cp = prev.map(|p| sv.acts[p + j]).unwrap_or(0.0);
-                        let dh = dsum[(d * bsz + b) * h + j] + dh_rec[b * h + j];
-                        let dc = dc_rec[b * h + j] + dh * o * (1.0 - tc * tc);
-                        let r = &mut dg[b * g4..(b + 1) * g4];
-                        r[j] = dc * gg * i * (1.0 - i);
-                        r[h + j] = dc * cp * f * (1.0 - f);
-                        r[2 * h + j] = dh * tc * o * (1.0 - o);
-                        r[3 * h + j] = dc * i * (1.0 - gg * gg);
-                        dc_rec[b * h + j] = dc * f;
-                    }
-                    let dst = ((d * bsz + b) * s + t) * g4;
-                    dxw[dst..dst + g4].copy_from_slice(&dg[b * g4..(b + 1) * g4]);
-                }
-                if t > 0 {
-                    // dh_{t-1} = dgates_t @ w_hh^T ; dW_hh += h_{t-1}^T @ dgates_t
-                    mm(&mut dh_rec, h, false, bsz, h, g4, &dg, g4, 1, wd, 1, g4);
-                    let hp = &sv.hs[(d * s + t - 1) * bsz * h..(d * s + t) * bsz * h];
-                    let dwd = &mut dw[d * h * g4..(d + 1) * h * g4];
-                    mm(dwd, g4, true, h, g4, bsz, hp, 1, h, &dg, g4, 1);
-                }
-            }
-        }
+        let (dx0, dx1) = dxw.split_at_mut(bsz * s * g4);
+        let (dw0, dw1) = dw.split_at_mut(h * g4);
+        let (w0, w1) = sv.w.split_at(h * g4);
+        let (a0, a1) = sv.acts.split_at(s * bsz * 6 * h);
+        let (h0, h1) = sv.hs.split_at(s * bsz * h);
+        let (ds0, ds1) = dsum.split_at(bsz * h);
+        let dims = (bsz, s, h);
+        rayon::join(
+            || backward_direction(w0, a0, h0, ds0, dx0, dw0, dims),
+            || backward_direction(w1, a1, h1, ds1, dx1, dw1, dims),
+        );
         let dev = xw.device();
         Ok((
             Some(Tensor::from_vec(dxw, xw.dims(), dev)?),
             Some(Tensor::from_vec(dw, w_hh.dims(), dev)?),
         ))
+    }
+}
+
+/// One direction's recurrence: `xw` `[B, S, 4H]`, `w` `[H, 4H]`; fills `acts` `[S, B, 6H]`,
+/// `hs` `[S, B, H]` and adds the hidden states into `sum` `[B, H]`.
+fn forward_direction(
+    xw: &[f32],
+    w: &[f32],
+    acts: &mut [f32],
+    hs: &mut [f32],
+    sum: &mut [f32],
+    (bsz, s, h): (usize, usize, usize),
+) {
+    let g4 = 4 * h;
+    let mut gates = vec![0f32; bsz * g4];
+    for t in 0..s {
+        for b in 0..bsz {
+            let src = (b * s + t) * g4;
+            gates[b * g4..(b + 1) * g4].copy_from_slice(&xw[src..src + g4]);
+        }
+        if t > 0 {
+            let hp = &hs[(t - 1) * bsz * h..t * bsz * h];
+            mm(&mut gates, g4, true, bsz, g4, h, hp, h, 1, w, g4, 1);
+        }
+        let base = t * bsz;
+        for b in 0..bsz {
+            let gr = &gates[b * g4..(b + 1) * g4];
+            let row = (base + b) * 6 * h;
+            for k in 0..3 * h {
+                acts[row + k] = sigmoid_f32(gr[k]);
+            }
+            for k in 3 * h..g4 {
+                acts[row + k] = tanh_f32(gr[k]);
+            }
+        }
+        // Cell update, written with explicit indices to keep the borrow checker happy.
+        for b in 0..bsz {
+            let row = (base + b) * 6 * h;
+            let prev = if t > 0 {
+                Some((base - bsz + b) * 6 * h + 4 * h)
+            } else {
+                None
+            };
+            for j in 0..h {
+                let cp = prev.map(|o| acts[o + j]).unwrap_or(0.0);
+                let c = acts[row + h + j] * cp + acts[row + j] * acts[row + 3 * h + j];
+                acts[row + 4 * h + j] = c;
+            }
+            for j in 0..h {
+                let tc = tanh_f32(acts[row + 4 * h + j]);
+                acts[row + 5 * h + j] = tc;
+                let hv = acts[row + 2 * h + j] * tc;
+                hs[(base + b) * h + j] = hv;
+                sum[b * h + j] += hv;
+            }
+        }
+    }
+}
+
+/// One direction's backpropagation through time, from its saved `acts` and `hs` (as
+/// [`forward_direction`] wrote them) and the gradient of its sum `dsum` `[B, H]`: writes `dxw`
+/// `[B, S, 4H]` and adds into `dw` `[H, 4H]`.
+fn backward_direction(
+    w: &[f32],
+    acts: &[f32],
+    hs: &[f32],
+    dsum: &[f32],
+    dxw: &mut [f32],
+    dw: &mut [f32],
+    (bsz, s, h): (usize, usize, usize),
+) {
+    let g4 = 4 * h;
+    let mut dg = vec![0f32; bsz * g4];
+    let mut dh_rec = vec![0f32; bsz * h];
+    let mut dc_rec = vec![0f32; bsz * h];
+    for t in (0..s).rev() {
+        let base = t * bsz;
+        for b in 0..bsz {
+            let row = (base + b) * 6 * h;
+            let a = &acts[row..row + 6 * h];
+            let prev = if t > 0 {
+                Some((base - bsz + b) * 6 * h + 4 * h)
+            } else {
+                None
+            };
+            for j in 0..h {
+                let (i, f, o, gg, tc) = (a[j], a[h + j], a[2 * h + j], a[3 * h + j], a[5 * h + j]);
+                let cp = prev.map(|p| acts[p + j]).unwrap_or(0.0);
+                let dh = dsum[b * h + j] + dh_rec[b * h + j];
+                let dc = dc_rec[b * h + j] + dh * o * (1.0 - tc * tc);
+                let r = &mut dg[b * g4..(b + 1) * g4];
+                r[j] = dc * gg * i * (1.0 - i);
+                r[h + j] = dc * cp * f * (1.0 - f);
+                r[2 * h + j] = dh * tc * o * (1.0 - o);
+                r[3 * h + j] = dc * i * (1.0 - gg * gg);
+                dc_rec[b * h + j] = dc * f;
+            }
+            let dst = (b * s + t) * g4;
+            dxw[dst..dst + g4].copy_from_slice(&dg[b * g4..(b + 1) * g4]);
+        }
+        if t > 0 {
+            // dh_{t-1} = dgates_t @ w_hh^T ; dW_hh += h_{t-1}^T @ dgates_t
+            mm(&mut dh_rec, h, false, bsz, h, g4, &dg, g4, 1, w, 1, g4);
+            let hp = &hs[(t - 1) * bsz * h..t * bsz * h];
+            mm(dw, g4, true, h, g4, bsz, hp, 1, h, &dg, g4, 1);
+        }
     }
 }
 

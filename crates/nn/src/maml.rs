@@ -15,6 +15,7 @@ use crate::error::{CandleContext, NnError, Result};
 use crate::layers::{Functional, Loss};
 use crate::params::{axpy, global_norm, scale, value_and_grad, Adam, AdamState};
 use candle_core::{DType, Tensor};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// How the meta-gradient treats the inner updates.
@@ -278,16 +279,22 @@ impl MamlTrainer {
 
     /// One outer Adam step on the mean meta-gradient of `tasks`; returns the mean query loss
     /// after adaptation (before the step).
-    pub fn step<M: Functional>(&mut self, model: &M, tasks: &[Task]) -> Result<f64> {
+    pub fn step<M: Functional + Sync>(&mut self, model: &M, tasks: &[Task]) -> Result<f64> {
         if tasks.is_empty() {
             return Err(NnError::Empty {
                 what: "meta-batch".into(),
             });
         }
+        // The tasks' meta-gradients in parallel over the current pool, summed in task order:
+        // the same sum, bit for bit, for any pool size.
+        let per_task = tasks
+            .par_iter()
+            .with_max_len(1)
+            .map(|task| meta_gradient(model, &self.params, task, &self.config))
+            .collect::<Result<Vec<_>>>()?;
         let mut total: Option<Vec<Tensor>> = None;
         let mut loss = 0.0;
-        for task in tasks {
-            let (l, g) = meta_gradient(model, &self.params, task, &self.config)?;
+        for (l, g) in per_task {
             loss += l;
             total = Some(match total {
                 Some(t) => axpy(&t, 1.0, &g)?,
@@ -320,7 +327,7 @@ pub fn accuracy<M: Functional>(
 }
 
 /// Mean query accuracy over `tasks` after 0..=`steps` inner steps of rate `lr` (meta-validation).
-pub fn adapted_accuracy<M: Functional>(
+pub fn adapted_accuracy<M: Functional + Sync>(
     model: &M,
     params: &[Tensor],
     tasks: &[Task],
@@ -328,19 +335,29 @@ pub fn adapted_accuracy<M: Functional>(
     steps: usize,
     lr: f64,
 ) -> Result<Vec<f64>> {
+    // Per task in parallel, summed in task order (the same for any pool size).
+    let per_task = tasks
+        .par_iter()
+        .with_max_len(1)
+        .map(|task| {
+            let path = adapt_path(
+                model,
+                params,
+                &task.support_x,
+                &task.support_y,
+                loss,
+                steps,
+                lr,
+            )?;
+            path.iter()
+                .map(|p| accuracy(model, p, &task.query_x, &task.query_y))
+                .collect::<Result<Vec<f64>>>()
+        })
+        .collect::<Result<Vec<_>>>()?;
     let mut acc = vec![0.0; steps + 1];
-    for task in tasks {
-        let path = adapt_path(
-            model,
-            params,
-            &task.support_x,
-            &task.support_y,
-            loss,
-            steps,
-            lr,
-        )?;
-        for (k, p) in path.iter().enumerate() {
-            acc[k] += accuracy(model, p, &task.query_x, &task.query_y)?;
+    for task_acc in per_task {
+        for (k, a) in task_acc.into_iter().enumerate() {
+            acc[k] += a;
         }
     }
     let n = tasks.len().max(1) as f64;

@@ -54,3 +54,30 @@ pub fn set_single_threaded() {
         std::env::set_var("RAYON_NUM_THREADS", "1");
     }
 }
+
+/// The worker threads a `--jobs N` option means: `N`, or every core for 0.
+///
+/// Binaries that call [`set_single_threaded`] must size their own pools with this: rayon's
+/// `num_threads(0)` reads the same `RAYON_NUM_THREADS=1` and would run the whole pool on one
+/// core (a default `planguard reproduce` did, before this).
+pub fn worker_threads(jobs: usize) -> usize {
+    if jobs > 0 {
+        return jobs;
+    }
+    std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn regression_jobs_zero_ran_the_reproduction_on_one_core() {
+        // The variable set_single_threaded sets must not shrink "every core".
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        assert_eq!(worker_threads(0), cores);
+        assert_eq!(worker_threads(3), 3);
+    }
+}

@@ -35,6 +35,7 @@ pub use planguard_nn::conformal_threshold;
 use planguard_sim::{
     ActionKind, ActionTargets, FeatureLayout, RobotModel, SkillParams, Task, GOAL_FEATURES,
 };
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::bundle::{FailureAwarePlan, PlanError, PlanProvenance, Result};
@@ -445,6 +446,25 @@ impl DetectorView {
 
 /// The normalisation of a detector reading `view`: the meta-model's if it was pre-trained on
 /// the same view, else the meta-model's with the view's features refitted on `train`.
+/// One action kind's online-monitor windows (viewed): training and held-out, and the
+/// normaliser, built before the kinds are fine-tuned in parallel.
+struct MonitorWindows {
+    set: Vec<nn::LabeledWindow>,
+    held: Vec<nn::LabeledWindow>,
+    norm: nn::Normalizer,
+}
+
+/// One action kind's fine-tuning windows (viewed), their demo groups, the held-out windows and
+/// the normaliser, built before the kinds are fine-tuned in parallel.
+struct KindWindows {
+    kind: ActionKind,
+    act: usize,
+    train: Vec<nn::LabeledWindow>,
+    groups: Vec<nn::WindowGroup>,
+    held: Vec<nn::LabeledWindow>,
+    norm: nn::Normalizer,
+}
+
 fn view_norm(
     view: &nn::InputView,
     meta_saw_view: bool,
@@ -958,13 +978,18 @@ pub fn segment_episodes(
     model: &nn::TrainedActionModel,
     eps: &[Episode],
 ) -> Result<(Vec<Vec<usize>>, Option<nn::SegmentationScores>)> {
-    let mut labels = Vec::with_capacity(eps.len());
-    for ep in eps {
-        let seq = episode_sequence(ep, false)?;
-        labels.push(model.label_steps(&seq).map_err(|e| {
-            PlanError::nn(format!("segmenting episode {}", ep.meta.episode_index), e)
-        })?);
-    }
+    // One episode per task over the current pool; each is labelled on its own, so the labels
+    // do not depend on the pool's size.
+    let labels = eps
+        .par_iter()
+        .with_max_len(1)
+        .map(|ep| {
+            let seq = episode_sequence(ep, false)?;
+            model.label_steps(&seq).map_err(|e| {
+                PlanError::nn(format!("segmenting episode {}", ep.meta.episode_index), e)
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
     let scores = score_segmentation(eps, &labels)?;
     Ok((labels, scores))
 }
@@ -1921,6 +1946,10 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
     let mut monitor_conformal = serde_json::Map::new();
     let mut calibration = serde_json::Map::new();
     let aug_features = AugmentFeatures::of(&rds.info().state_names);
+    // Every kind's windows first, in kind order (they draw from one rng, so the draws are the
+    // same as one kind at a time), then the fine-tunings in parallel over the current pool:
+    // each is a pure function of its windows, so the detectors are the same for any pool size.
+    let mut sets = Vec::with_capacity(kinds.len());
     for (i, kind) in kinds.iter().enumerate() {
         let act = names
             .iter()
@@ -1967,29 +1996,46 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
                 ),
             });
         }
-        let tuned = if cfg.fine_tune.failed_share > 0.0 {
-            let weights = nn::group_weights(&groups, cfg.fine_tune.failed_share);
-            nn::fine_tune_weighted(
-                &meta.model,
-                &meta.params,
-                &norm,
-                &train,
-                &weights,
-                &held,
-                &ft,
-                kind.label(),
-            )
-        } else {
-            nn::fine_tune(
-                &meta.model,
-                &meta.params,
-                &norm,
-                &train,
-                &held,
-                &ft,
-                kind.label(),
-            )
-        };
+        sets.push(KindWindows {
+            kind: *kind,
+            act,
+            train,
+            groups,
+            held,
+            norm,
+        });
+    }
+    let tuned_all: Vec<_> = sets
+        .par_iter()
+        .with_max_len(1)
+        .map(|s| {
+            if cfg.fine_tune.failed_share > 0.0 {
+                let weights = nn::group_weights(&s.groups, cfg.fine_tune.failed_share);
+                nn::fine_tune_weighted(
+                    &meta.model,
+                    &meta.params,
+                    &s.norm,
+                    &s.train,
+                    &weights,
+                    &s.held,
+                    &ft,
+                    s.kind.label(),
+                )
+            } else {
+                nn::fine_tune(
+                    &meta.model,
+                    &meta.params,
+                    &s.norm,
+                    &s.train,
+                    &s.held,
+                    &ft,
+                    s.kind.label(),
+                )
+            }
+        })
+        .collect();
+    for (i, (s, tuned)) in sets.iter().zip(tuned_all).enumerate() {
+        let (kind, act, train) = (&s.kind, s.act, &s.train);
         let (mut det, curve) = tuned
             .and_then(|(d, c)| Ok((d.with_view(view.clone())?, c)))
             .map_err(|e| PlanError::nn(format!("fine-tuning Detector_{kind}"), e))?;
@@ -2153,12 +2199,19 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         }
         let mut mrng = nn::Rng::new(cfg.seed ^ 0x3017);
         let mut msum = Vec::new();
+        // Every kind's windows in kind order (one rng), then the fine-tunings in parallel, then
+        // the calibrations in kind order: the same monitors and notes for any pool size.
+        // `Err(note)`: no monitor for the kind.
+        let mut sets: Vec<(ActionKind, std::result::Result<MonitorWindows, String>)> = Vec::new();
         for (kind, (mut pos, mut neg)) in pools {
             if pos.is_empty() || neg.is_empty() {
-                notes.push(format!(
-                    "no online monitor for `{kind}`: {} healthy and {} physically failed windows",
-                    pos.len(),
-                    neg.len()
+                sets.push((
+                    kind,
+                    Err(format!(
+                        "no online monitor for `{kind}`: {} healthy and {} physically failed windows",
+                        pos.len(),
+                        neg.len()
+                    )),
                 ));
                 continue;
             }
@@ -2183,17 +2236,40 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
             view_all(&view, &mut set)?;
             view_all(&view, &mut held)?;
             let norm = view_norm(&view, meta_saw_view, &meta.norm, &set)?;
-            let (mut m, curve) = nn::fine_tune(
-                &meta.model,
-                &meta.params,
-                &norm,
-                &set,
-                &held,
-                &ft,
-                &format!("monitor_{kind}"),
-            )
-            .and_then(|(d, c)| Ok((d.with_view(view.clone())?, c)))
-            .map_err(|e| PlanError::nn(format!("fine-tuning the online monitor of `{kind}`"), e))?;
+            sets.push((kind, Ok(MonitorWindows { set, held, norm })));
+        }
+        let tuned: Vec<_> = sets
+            .par_iter()
+            .with_max_len(1)
+            .map(|(kind, w)| {
+                let Ok(w) = w else { return None };
+                Some(
+                    nn::fine_tune(
+                        &meta.model,
+                        &meta.params,
+                        &w.norm,
+                        &w.set,
+                        &w.held,
+                        &ft,
+                        &format!("monitor_{kind}"),
+                    )
+                    .and_then(|(d, c)| Ok((d.with_view(view.clone())?, c)))
+                    .map_err(|e| {
+                        PlanError::nn(format!("fine-tuning the online monitor of `{kind}`"), e)
+                    }),
+                )
+            })
+            .collect();
+        for ((kind, w), t) in sets.into_iter().zip(tuned) {
+            let (w, (mut m, curve)) = match (w, t) {
+                (Err(note), _) => {
+                    notes.push(note);
+                    continue;
+                }
+                (Ok(w), Some(t)) => (w, t?),
+                (Ok(_), None) => unreachable!("every kind with windows is fine-tuned"),
+            };
+            let held = w.held;
             msum.push(format!("{kind} {:.3}", curve.chosen_balanced_accuracy()));
             if let Some(alpha) = cfg.fine_tune.alpha {
                 // The held-out healthy windows (already seen through the view, which is

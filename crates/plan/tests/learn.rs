@@ -96,7 +96,7 @@ fn tiny_pipeline_writes_a_plan_and_resumes_from_the_cache() {
         layers: 1,
         ff: 16,
         iterations: 4,
-        meta_batch: 1,
+        meta_batch: 2,
         shots: 2,
         queries: 2,
         val_tasks: 2,
@@ -112,10 +112,16 @@ fn tiny_pipeline_writes_a_plan_and_resumes_from_the_cache() {
     // --alpha: the monitors' thresholds from their held-out healthy windows.
     cfg.fine_tune.alpha = Some(0.2);
     let mut stages = Vec::new();
-    let r = learn(&cfg, &mut |e| {
-        if let LearnEvent::Done { stage, .. } = e {
-            stages.push(*stage)
-        }
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let r = one.install(|| {
+        learn(&cfg, &mut |e| {
+            if let LearnEvent::Done { stage, .. } = e {
+                stages.push(*stage)
+            }
+        })
     });
     let r = r.unwrap();
     assert_eq!(
@@ -156,6 +162,19 @@ fn tiny_pipeline_writes_a_plan_and_resumes_from_the_cache() {
         .notes
         .iter()
         .any(|n| n.contains("scripted")));
+
+    // Issue 15: the segmentation, the meta-batch's tasks and the per-action fine-tunings run
+    // in parallel over the caller's pool; on 2 threads every file of the plan has the same
+    // bits as on 1.
+    let mut cfg2 = cfg.clone();
+    cfg2.out = root.join("plan4-two-threads");
+    let two = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    two.install(|| learn(&cfg2, &mut |_| {})).unwrap();
+    let plan_two = FailureAwarePlan::load(&cfg2.out).unwrap();
+    assert_eq!(plan.manifest().files, plan_two.manifest().files);
 
     // Rerun: the trained stages come from the cache; the detectors are the same bits.
     let r2 = learn(&cfg, &mut |_| {}).unwrap();

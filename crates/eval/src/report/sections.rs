@@ -1088,6 +1088,14 @@ fn provenance(r: &Results, b: &mut Vec<Block>) {
             p.git_commit.clone().unwrap_or_else(|| "unknown".into()),
         ),
         kv("machine cores", p.machine_cores.to_string()),
+        kv(
+            "worker threads",
+            if p.worker_threads == 0 {
+                "not recorded".into()
+            } else {
+                p.worker_threads.to_string()
+            },
+        ),
         kv("quick mode", if r.quick { "yes" } else { "no" }.into()),
         kv("synthetic", if r.synthetic { "yes" } else { "no" }.into()),
         kv("total wall time", format!("{:.1} s", p.total_wall_seconds)),
@@ -1109,10 +1117,16 @@ fn provenance(r: &Results, b: &mut Vec<Block>) {
                 .collect(),
         ));
     }
-    b.push(Block::Heading(3, "Wall time per stage".into()));
+    b.push(Block::Heading(3, "Time per stage".into()));
     if p.stages.is_empty() {
         b.push(Block::Para("No stage timings recorded.".into()));
     } else {
+        // CPU time over wall time: the cores a stage kept busy (1.0 is one core).
+        let cpu = |c: Option<f64>| c.map_or("-".to_string(), |c| format!("{c:.1}"));
+        let busy = |c: Option<f64>, w: f64| match c {
+            Some(c) if w > 0.05 => format!("{:.2}", c / w),
+            _ => "-".into(),
+        };
         let mut rows: Vec<Row> = p
             .stages
             .iter()
@@ -1121,20 +1135,31 @@ fn provenance(r: &Results, b: &mut Vec<Block>) {
                     s.name.clone(),
                     if s.cached { "cached" } else { "computed" }.into(),
                     format!("{:.1}", s.wall_seconds),
+                    cpu(s.cpu_seconds),
+                    busy(s.cpu_seconds, s.wall_seconds),
                 ],
                 paper: false,
             })
             .collect();
+        let total_cpu: Option<f64> = p.stages.iter().map(|s| s.cpu_seconds).sum();
         rows.push(Row {
             cells: vec![
                 "total".into(),
                 String::new(),
                 format!("{:.1}", p.total_wall_seconds),
+                cpu(total_cpu),
+                busy(total_cpu, p.total_wall_seconds),
             ],
             paper: false,
         });
         b.push(Block::Table {
-            head: vec!["Stage".into(), "".into(), "wall time (s)".into()],
+            head: vec![
+                "Stage".into(),
+                "".into(),
+                "wall time (s)".into(),
+                "CPU time (s)".into(),
+                "cores busy".into(),
+            ],
             rows,
             left: 2,
         });

@@ -91,20 +91,24 @@ pub fn synthetic_results(seed: u64, quick: bool) -> Results {
                 name: "collect D_M".into(),
                 wall_seconds: 61.5,
                 cached: false,
+                cpu_seconds: None,
             },
             StageTiming {
                 name: "learn plan (5 demos)".into(),
                 wall_seconds: 120.25,
                 cached: true,
+                cpu_seconds: None,
             },
             StageTiming {
                 name: "table 1".into(),
                 wall_seconds: 300.0,
                 cached: false,
+                cpu_seconds: None,
             },
         ],
         total_wall_seconds: 481.75,
         machine_cores: 2,
+        worker_threads: 2,
         rerun_commands: vec![format!(
             "cargo run --release -p planguard-cli -- reproduce --out report --seed {seed}"
         )],

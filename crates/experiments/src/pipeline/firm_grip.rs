@@ -9,14 +9,13 @@
 //! Table 1 seeds.
 
 use std::path::Path;
-use std::time::Instant;
 
 use planguard_eval::{GripRow, RequestType, Results};
 use planguard_plan::executor::{ActionChecker, AlwaysSuccess, ExecuteOptions, Recovery};
 use planguard_plan::teleop::DEFAULT_GRIP_RANGE;
 use planguard_sim::{Scenario, Task};
 
-use super::{learn_plan, record_demo_set, Ctx, PlanSpec, Seeds};
+use super::{learn_plan, record_demo_set, Ctx, PlanSpec, Seeds, StageStart};
 use crate::error::Result;
 
 /// What the firm-grip plan is learned from and run on: the main plan's world and settings.
@@ -50,7 +49,7 @@ pub(super) fn firm_grip_rows(
     let main_n = cfg.main_demos;
     let [lo, hi] = a.grip;
     let tag = format!("firm-grip-{lo}-{hi}");
-    let t0 = Instant::now();
+    let t0 = StageStart::now();
     let demos_dir = cx.out.join("data").join(format!("demos-{tag}"));
     let d = record_demo_set(
         cx,
