@@ -4,6 +4,7 @@
 //! subcommand lives in its own module and calls into the library crates.
 
 mod cmd_assets;
+mod cmd_bench;
 mod cmd_collect;
 mod cmd_controllers;
 mod cmd_data;
@@ -81,6 +82,8 @@ enum Command {
     Segment(cmd_nn::SegmentArgs),
     /// Write an episode or plan execution as a rerun recording (.rrd) to scrub through.
     Replay(cmd_replay::ReplayArgs),
+    /// Time the world, the nets, a check, a DMP, collection and a dataset read.
+    Bench(cmd_bench::BenchArgs),
 }
 
 fn main() {
@@ -105,6 +108,7 @@ fn main() {
         Command::Plan(a) => cmd_plan::run_plan(a),
         Command::Run(a) => cmd_plan::run_run(a),
         Command::Replay(a) => cmd_replay::run(a),
+        Command::Bench(a) => cmd_bench::run(a),
     };
     if let Err(err) = result {
         eprintln!("error: {}", error_chain(&err));
