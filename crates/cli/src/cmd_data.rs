@@ -73,9 +73,10 @@ Appends to --out if it holds a compatible dataset; refuses a different one.")]
         after_help = "Examples:\n  planguard data export runs/demos --out demos.csv\n  planguard data export runs/dm --episode 3 --out ep3.csv"
     )]
     Export(ExportArgs),
-    /// Merge datasets (for example collection shards) into a new one, re-indexing episodes.
+    /// Merge datasets into a new one, re-indexing episodes; with --shards, join the shards of
+    /// one collection into the dataset one run would have written.
     #[command(
-        after_help = "Examples:\n  planguard data merge runs/dm-0 runs/dm-1 runs/dm-2 --out runs/dm"
+        after_help = "Examples:\n  planguard data merge runs/dm-a runs/dm-b --out runs/dm\n  planguard data merge --shards runs/dm-0 runs/dm-1 runs/dm-2 runs/dm-3 --out runs/dm\n\nWithout --shards the episodes are renumbered 0, 1, 2, ... in input order and each records where it came from (extra.merged_from). With --shards (the outputs of `collect --shard i/n` of one collection) every episode keeps its global index and is written in index order: the result is byte for byte the dataset an unsharded run writes. Shards of other collections, or sharing an index, are refused; missing indices (a shard not there yet) are reported."
     )]
     Merge(MergeArgs),
     /// Accept data files changed on purpose: record each listed file's checksum as it is now
@@ -193,6 +194,9 @@ struct MergeArgs {
     /// The new dataset folder (must not exist or be empty).
     #[arg(long)]
     out: PathBuf,
+    /// The inputs are shards of one collection: keep each episode's global index.
+    #[arg(long)]
+    shards: bool,
 }
 
 /// Runs `planguard data`.
@@ -215,7 +219,11 @@ pub fn run(args: DataArgs) -> anyhow::Result<()> {
             Ok(())
         }
         DataCommand::Merge(a) => {
-            let rep = merge(&a.inputs, &a.out)?;
+            let rep = if a.shards {
+                planguard_data::merge_shards(&a.inputs, &a.out)?
+            } else {
+                merge(&a.inputs, &a.out)?
+            };
             for (p, n) in &rep.per_input {
                 emit!("{:>8} episodes from {}", n, p.display());
             }
@@ -225,6 +233,13 @@ pub fn run(args: DataArgs) -> anyhow::Result<()> {
                 rep.frames,
                 rep.out.display()
             );
+            if !rep.missing.is_empty() {
+                eprintln!(
+                    "warning: {} episode indices below the largest are in no shard (first: {}): a shard is missing or unfinished",
+                    rep.missing.len(),
+                    rep.missing[0]
+                );
+            }
             Ok(())
         }
     }

@@ -42,7 +42,7 @@ pub use crate::info::{
     DatasetInfo, DEFAULT_ACTION_LABELS, DEFAULT_CHUNKS_SIZE, FORMAT_VERSION, STAGE_NAMES,
 };
 pub use crate::lock::{is_running as process_running, FolderLock, LockHolder, LOCK_FILE};
-pub use crate::merge::{merge, MergeReport};
+pub use crate::merge::{merge, merge_shards, MergeReport};
 pub use crate::parquet_io::{
     columns, data_schema, episodes_schema, read_episode_file, EPISODE_META_KEY,
 };

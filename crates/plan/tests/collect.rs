@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use planguard_data::{merge, validate, Dataset, EpisodeKind, UNLABELLED};
+use planguard_data::{merge, merge_shards, validate, Dataset, EpisodeKind, UNLABELLED};
 use planguard_plan::collect::{
     collect, dataset_info, label_of, record_to_episode, AfterFailure, CollectConfig, CollectError,
     RecordSource, Shard,
@@ -146,6 +146,100 @@ fn shards_are_disjoint_and_merge_into_the_whole() {
         assert_eq!(a.labels, b.labels);
     }
     for d in shards.iter().chain([&whole, &merged]) {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}
+
+/// Every file of a dataset folder (relative path, bytes), sorted.
+fn all_files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    fn walk(base: &Path, d: &Path, out: &mut Vec<(String, Vec<u8>)>) {
+        for e in std::fs::read_dir(d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                walk(base, &p, out);
+            } else {
+                let rel = p.strip_prefix(base).unwrap().to_string_lossy().into_owned();
+                out.push((rel, std::fs::read(&p).unwrap()));
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk(dir, dir, &mut out);
+    out.sort();
+    out
+}
+
+#[test]
+fn four_shards_merge_into_the_bytes_of_one_run() {
+    // Issue 15, item 6: a large D_M runs as an array job (`collect --shard k/4`), then
+    // `data merge --shards`; the result must be the dataset one machine would have written.
+    let (model, scenario, _) = setup();
+    let task = move_task(&scenario);
+    let whole = tmp("whole8");
+    collect(&model, &scenario, &task, &whole, &cfg(8, 2), &|_, _| {}).unwrap();
+    let shards: Vec<PathBuf> = (0..4)
+        .map(|k| {
+            let d = tmp(&format!("shard8-{k}"));
+            let c = CollectConfig {
+                shard: Shard { index: k, count: 4 },
+                ..cfg(8, 1)
+            };
+            collect(&model, &scenario, &task, &d, &c, &|_, _| {}).unwrap();
+            d
+        })
+        .collect();
+    let merged = tmp("merged8");
+    // Given in any order: the episodes go in index order.
+    let shuffled = vec![
+        shards[2].clone(),
+        shards[0].clone(),
+        shards[3].clone(),
+        shards[1].clone(),
+    ];
+    let r = merge_shards(&shuffled, &merged).unwrap();
+    assert_eq!((r.episodes, r.missing.len()), (8, 0));
+    let (a, b) = (all_files(&whole), all_files(&merged));
+    assert_eq!(
+        a.iter().map(|f| &f.0).collect::<Vec<_>>(),
+        b.iter().map(|f| &f.0).collect::<Vec<_>>()
+    );
+    for (x, y) in a.iter().zip(&b) {
+        assert!(x.1 == y.1, "{} differs from the one-run dataset's", x.0);
+    }
+    // A shard missing: merged with a gap, and the gap is reported (7, beyond the largest
+    // index held, cannot be known to be missing).
+    let three = tmp("merged8-three");
+    let r = merge_shards(&shards[..3], &three).unwrap();
+    assert_eq!(r.missing, vec![3]);
+    // The same shard twice, or shards of another collection (another seed), are refused.
+    let again = tmp("merged8-again");
+    let other = tmp("shard8-other-seed");
+    collect(
+        &model,
+        &scenario,
+        &task,
+        &other,
+        &CollectConfig {
+            shard: Shard { index: 1, count: 4 },
+            seed: 99,
+            ..cfg(8, 1)
+        },
+        &|_, _| {},
+    )
+    .unwrap();
+    let e = merge_shards(&[shards[1].clone(), whole.clone()], &again)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("both hold episode 1"), "{e}");
+    let e = merge_shards(&[shards[0].clone(), other.clone()], &again)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("not shards of one collection") && e.contains("base_seed"),
+        "{e}"
+    );
+    assert!(!again.exists(), "a refused merge writes nothing");
+    for d in shards.iter().chain([&whole, &merged, &three, &other]) {
         let _ = std::fs::remove_dir_all(d);
     }
 }
