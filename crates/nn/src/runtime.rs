@@ -48,10 +48,20 @@ pub fn matmul_threads() -> usize {
 
 /// Sets `RAYON_NUM_THREADS=1` unless the user set it. Only call this from `main` before any other
 /// thread exists (changing the environment races with threads reading it).
+///
+/// rayon's global pool reads the same variable, so when this sets it, it also sizes the global
+/// pool to every core: the parallel parts of training and learning (segmentation, the
+/// MAML meta-batch, the per-action fine-tunings) keep the cores while candle's matmuls run on
+/// one thread each. A `RAYON_NUM_THREADS` the user set is left to rule both.
 pub fn set_single_threaded() {
     if std::env::var_os("RAYON_NUM_THREADS").is_none() {
         // Edition 2021: set_var is safe; the caller guarantees no other thread is running.
         std::env::set_var("RAYON_NUM_THREADS", "1");
+        // An explicit size does not read the variable. Fails only if the global pool already
+        // exists, which then keeps its size.
+        let _ = rayon::ThreadPoolBuilder::new()
+            .num_threads(worker_threads(0))
+            .build_global();
     }
 }
 

@@ -2261,14 +2261,14 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
             })
             .collect();
         for ((kind, w), t) in sets.into_iter().zip(tuned) {
-            let (w, (mut m, curve)) = match (w, t) {
-                (Err(note), _) => {
+            let w = match w {
+                Ok(w) => w,
+                Err(note) => {
                     notes.push(note);
                     continue;
                 }
-                (Ok(w), Some(t)) => (w, t?),
-                (Ok(_), None) => unreachable!("every kind with windows is fine-tuned"),
             };
+            let (mut m, curve) = t.expect("every kind with windows was fine-tuned")?;
             let held = w.held;
             msum.push(format!("{kind} {:.3}", curve.chosen_balanced_accuracy()));
             if let Some(alpha) = cfg.fine_tune.alpha {
