@@ -349,6 +349,12 @@ fn tiny_run_writes_every_table_and_a_rerun_reuses_the_cache() {
         std::fs::read_to_string(&files.html).unwrap()
     );
     assert!(out2.join(&r1.traces.maps[0].path).is_file());
+    // CI screenshots this real report (instead of running the tiny reproduction again).
+    if let Some(keep) = std::env::var_os("PLANGUARD_KEEP_TINY_REPORT") {
+        let keep = std::path::PathBuf::from(keep);
+        let _ = std::fs::remove_dir_all(&keep);
+        rebuild_report(&files.results_json, &keep).expect("keeping the tiny report");
+    }
 
     // A row cached by another pipeline revision (older code) is recomputed, not reused; so is
     // a row whose map files were deleted. Everything else still comes from the cache.
