@@ -140,6 +140,19 @@ fn train_step<'m, M: Functional>(
     })
 }
 
+/// The bench's transformer: the Detect Model's default shape (2 layers, d_model 64, 4 heads, ff
+/// 128) over windows of S steps of F features.
+fn transformer() -> anyhow::Result<DetectModel> {
+    Ok(DetectModel::new(
+        DetectModelConfig {
+            input_dim: F,
+            window_len: S,
+            ..Default::default()
+        },
+        DType::F32,
+    )?)
+}
+
 fn nets(
     group: &str,
     reps: Option<usize>,
@@ -157,14 +170,7 @@ fn nets(
         },
         DType::F32,
     )?;
-    let tf = DetectModel::new(
-        DetectModelConfig {
-            input_dim: F,
-            window_len: S,
-            ..Default::default()
-        },
-        DType::F32,
-    )?;
+    let tf = transformer()?;
     for &t in threads {
         let (name, what, m) = match group {
             "bilstm" => (
@@ -198,14 +204,7 @@ fn nets(
 }
 
 fn checks(reps: Option<usize>, out: &mut Vec<Item>) -> anyhow::Result<()> {
-    let tf = DetectModel::new(
-        DetectModelConfig {
-            input_dim: F,
-            window_len: S,
-            ..Default::default()
-        },
-        DType::F32,
-    )?;
+    let tf = transformer()?;
     let params = init_params(&tf.specs(), DType::F32, &mut Rng::new(1))?;
     let det = Detector::new("bench", tf, params, Normalizer::identity(F), 0.5)?;
     let mut rng = Rng::new(2);
