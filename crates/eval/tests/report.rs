@@ -9,11 +9,33 @@ use planguard_eval::{
     paper, write_report, ConfusionCounts, EvalError, RequestType, Results, TableRow,
 };
 
-fn fresh_dir(name: &str) -> PathBuf {
+/// A fresh scratch folder, removed when the test ends (they piled up in /tmp, one set per run).
+struct Scratch(PathBuf);
+
+impl std::ops::Deref for Scratch {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<Path> for Scratch {
+    fn as_ref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn fresh_dir(name: &str) -> Scratch {
     let d = std::env::temp_dir().join(format!("planguard-eval-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
-    d
+    Scratch(d)
 }
 
 fn read(p: &Path) -> String {
