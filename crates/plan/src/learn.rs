@@ -444,8 +444,6 @@ impl DetectorView {
     }
 }
 
-/// The normalisation of a detector reading `view`: the meta-model's if it was pre-trained on
-/// the same view, else the meta-model's with the view's features refitted on `train`.
 /// One action kind's online-monitor windows (viewed): training and held-out, and the
 /// normaliser, built before the kinds are fine-tuned in parallel.
 struct MonitorWindows {
@@ -465,6 +463,8 @@ struct KindWindows {
     norm: nn::Normalizer,
 }
 
+/// The normalisation of a detector reading `view`: the meta-model's if it was pre-trained on
+/// the same view, else the meta-model's with the view's features refitted on `train`.
 fn view_norm(
     view: &nn::InputView,
     meta_saw_view: bool,
