@@ -64,51 +64,45 @@ struct Item {
     name: String,
     what: String,
     threads: usize,
-    reps: usize,
-    wall_median_s: f64,
-    cpu_mean_s: Option<f64>,
+    timing: Timing,
     /// Derived rates, (name, value).
     rates: Vec<(&'static str, f64)>,
 }
 
-/// CPU seconds of this process, all threads, at nanosecond resolution where the OS has it.
-fn cpu_now() -> Option<f64> {
-    #[cfg(unix)]
-    {
-        let mut ts = libc::timespec {
-            tv_sec: 0,
-            tv_nsec: 0,
-        };
-        // SAFETY: clock_gettime writes one timespec into the valid, exclusive `ts`.
-        let r = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
-        (r == 0).then_some(ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9)
-    }
-    #[cfg(not(unix))]
-    {
-        planguard_data::process_cpu_seconds()
-    }
+/// What [`measure`] found.
+#[derive(Clone, Copy)]
+struct Timing {
+    reps: usize,
+    wall_median_s: f64,
+    cpu_mean_s: Option<f64>,
 }
 
-/// (median wall seconds, mean CPU seconds) of `reps` runs of `f` after `warmup` runs.
+/// The median wall time and the mean CPU time of `reps` runs of `f` after `warmup` runs.
 fn measure(
     reps: usize,
     warmup: usize,
     mut f: impl FnMut() -> anyhow::Result<()>,
-) -> anyhow::Result<(f64, Option<f64>)> {
+) -> anyhow::Result<Timing> {
     for _ in 0..warmup {
         f()?;
     }
     let reps = reps.max(1);
-    let cpu0 = cpu_now();
+    let cpu0 = planguard_data::process_cpu_seconds();
     let mut walls = Vec::with_capacity(reps);
     for _ in 0..reps {
         let t = Instant::now();
         f()?;
         walls.push(t.elapsed().as_secs_f64());
     }
-    let cpu = cpu0.zip(cpu_now()).map(|(a, b)| (b - a) / reps as f64);
+    let cpu = cpu0
+        .zip(planguard_data::process_cpu_seconds())
+        .map(|(a, b)| (b - a) / reps as f64);
     walls.sort_by(f64::total_cmp);
-    Ok((walls[walls.len() / 2], cpu))
+    Ok(Timing {
+        reps,
+        wall_median_s: walls[walls.len() / 2],
+        cpu_mean_s: cpu,
+    })
 }
 
 fn pool(threads: usize) -> anyhow::Result<rayon::ThreadPool> {
@@ -194,9 +188,7 @@ fn nets(
             name: name.into(),
             what: what.into(),
             threads: t,
-            reps: reps.unwrap_or(30),
-            wall_median_s: m.0,
-            cpu_mean_s: m.1,
+            timing: m,
             rates: vec![],
         });
     }
@@ -224,19 +216,15 @@ fn checks(reps: Option<usize>, out: &mut Vec<Item>) -> anyhow::Result<()> {
         name: "detector-check".into(),
         what: "one Detector check of one 40-step window (the transformer above)".into(),
         threads: 1,
-        reps: n,
-        wall_median_s: one.0,
-        cpu_mean_s: one.1,
-        rates: vec![("checks_per_second", 1.0 / one.0)],
+        timing: one,
+        rates: vec![("checks_per_second", 1.0 / one.wall_median_s)],
     });
     out.push(Item {
         name: "detector-check-32".into(),
         what: "one Detector check of 32 windows at once".into(),
         threads: 1,
-        reps: n32,
-        wall_median_s: batch.0,
-        cpu_mean_s: batch.1,
-        rates: vec![("windows_per_second", B as f64 / batch.0)],
+        timing: batch,
+        rates: vec![("windows_per_second", B as f64 / batch.wall_median_s)],
     });
     Ok(())
 }
@@ -293,19 +281,15 @@ fn dmps(reps: Option<usize>, out: &mut Vec<Item>) -> anyhow::Result<()> {
             dmp.basis().len()
         ),
         threads: 1,
-        reps: n,
-        wall_median_s: fit.0,
-        cpu_mean_s: fit.1,
+        timing: fit,
         rates: vec![],
     });
     out.push(Item {
         name: "dmp-rollout".into(),
         what: "rolling that DMP out for 5 s at 100 Hz".into(),
         threads: 1,
-        reps: nr,
-        wall_median_s: roll.0,
-        cpu_mean_s: roll.1,
-        rates: vec![("samples_per_second", 500.0 / roll.0)],
+        timing: roll,
+        rates: vec![("samples_per_second", 500.0 / roll.wall_median_s)],
     });
     Ok(())
 }
@@ -343,10 +327,10 @@ fn world(w: &World, reps: Option<usize>, out: &mut Vec<Item>) -> anyhow::Result<
     let s = summary.expect("measured at least once");
     let physics = (s.steps * cfg.world.substeps) as f64;
     let mut rates = vec![
-        ("real_time_factor", s.sim_seconds / m.0),
-        ("physics_steps_per_second", physics / m.0),
+        ("real_time_factor", s.sim_seconds / m.wall_median_s),
+        ("physics_steps_per_second", physics / m.wall_median_s),
     ];
-    if let Some(c) = m.1 {
+    if let Some(c) = m.cpu_mean_s {
         rates.push(("real_time_factor_per_cpu_second", s.sim_seconds / c));
     }
     out.push(Item {
@@ -356,9 +340,7 @@ fn world(w: &World, reps: Option<usize>, out: &mut Vec<Item>) -> anyhow::Result<
             w.task.name, w.scenario.name, s.sim_seconds, s.steps
         ),
         threads: 1,
-        reps: n,
-        wall_median_s: m.0,
-        cpu_mean_s: m.1,
+        timing: m,
         rates,
     });
     Ok(())
@@ -405,12 +387,10 @@ fn collect_and_read(
             w.task.name, w.scenario.name
         ),
         threads,
-        reps: n,
-        wall_median_s: m.0,
-        cpu_mean_s: m.1,
+        timing: m,
         rates: vec![
-            ("episodes_per_second", episodes as f64 / m.0),
-            ("real_time_factor", sim_seconds / m.0),
+            ("episodes_per_second", episodes as f64 / m.wall_median_s),
+            ("real_time_factor", sim_seconds / m.wall_median_s),
         ],
     });
     let nr = reps.unwrap_or(5);
@@ -419,10 +399,8 @@ fn collect_and_read(
         name: "dataset-read".into(),
         what: format!("opening that dataset and reading its {frames} frames (checksums checked)"),
         threads: 1,
-        reps: nr,
-        wall_median_s: read.0,
-        cpu_mean_s: read.1,
-        rates: vec![("frames_per_second", frames as f64 / read.0)],
+        timing: read,
+        rates: vec![("frames_per_second", frames as f64 / read.wall_median_s)],
     });
     Ok(())
 }
@@ -479,9 +457,9 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
             "threads": threads,
             "items": items.iter().map(|i| {
                 let mut o = serde_json::json!({
-                    "name": i.name, "what": i.what, "threads": i.threads, "reps": i.reps,
-                    "wall_median_ms": i.wall_median_s * 1e3,
-                    "cpu_mean_ms": i.cpu_mean_s.map(|c| c * 1e3),
+                    "name": i.name, "what": i.what, "threads": i.threads, "reps": i.timing.reps,
+                    "wall_median_ms": i.timing.wall_median_s * 1e3,
+                    "cpu_mean_ms": i.timing.cpu_mean_s.map(|c| c * 1e3),
                 });
                 for (k, v) in &i.rates {
                     o[*k] = serde_json::json!(v);
@@ -512,9 +490,9 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
             "{:<24} {:>7} {:>5} {:>12} {:>12}  {}",
             i.name,
             i.threads,
-            i.reps,
-            fmt_s(i.wall_median_s),
-            i.cpu_mean_s.map_or("-".into(), fmt_s),
+            i.timing.reps,
+            fmt_s(i.timing.wall_median_s),
+            i.timing.cpu_mean_s.map_or("-".into(), fmt_s),
             rates.join(", ")
         );
     }
