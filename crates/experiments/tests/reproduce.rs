@@ -32,6 +32,14 @@ fn without_timings(mut r: Results) -> Results {
     r
 }
 
+/// Panics with the first differing line unless two results' JSON texts are equal.
+fn same_json(a: &str, b: &str, what: &str) {
+    if a != b {
+        let d = a.lines().zip(b.lines()).find(|(x, y)| x != y);
+        panic!("{what} differs: {d:?}");
+    }
+}
+
 #[test]
 fn tiny_run_writes_every_table_and_a_rerun_reuses_the_cache() {
     let out = tmp("tiny");
@@ -313,10 +321,7 @@ fn tiny_run_writes_every_table_and_a_rerun_reuses_the_cache() {
         without_timings(r1.clone()).to_json(),
         without_timings(r2).to_json(),
     );
-    if a != b {
-        let d = a.lines().zip(b.lines()).find(|(x, y)| x != y);
-        panic!("rerun differs: {d:?}");
-    }
+    same_json(&a, &b, "rerun");
 
     // Issue 15: the same results, bit for bit, on one worker thread (every stage recomputed
     // in another folder) as on two.
@@ -331,10 +336,7 @@ fn tiny_run_writes_every_table_and_a_rerun_reuses_the_cache() {
     assert_eq!(r1t.provenance.worker_threads, 1);
     let c = without_timings(r1t).to_json();
     let c = c.replace(&out1.display().to_string(), &out.display().to_string());
-    if a != c {
-        let d = a.lines().zip(c.lines()).find(|(x, y)| x != y);
-        panic!("one thread differs from two: {d:?}");
-    }
+    same_json(&a, &c, "one thread, against two,");
     std::fs::remove_dir_all(&out1).ok();
 
     // `planguard report` rebuilds the same report elsewhere (the maps are copied along).
