@@ -37,7 +37,7 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use planguard_eval::{ConfusionCounts, ErrorCount, IntervalPostcondition, Judgement, TableRow};
-use planguard_nn::{resample, stage_window, Detector, Sequence, Stage, Verdict, Window};
+use planguard_nn::{stage_window, Detector, Sequence, Stage, Verdict, Window};
 use planguard_sim::{
     episode_seed, run_draw_observed, ActionKind, ActionOutcome, ActionTargets, AfterAction,
     ControllerFactory, EpisodeConfig, EpisodeDraw, EpisodeObserver, EpisodeRecord, FeatureLayout,
@@ -49,6 +49,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::bundle::{PlanError, Result};
 use crate::controllers::{LearnedControllers, LearnedFactory};
+use crate::monitor::OnlineWindow;
 
 #[path = "recovery/mod.rs"]
 mod recovery;
@@ -925,14 +926,13 @@ struct PlanObserver<'a> {
     /// The head camera's cube estimate at every recorded step, when recovery reads the camera
     /// outside the plan's state (a plan without the object_perception group).
     camera: Option<Vec<[f64; 5]>>,
-    control_hz: f64,
+    /// With [`Monitor::Online`]: the running action's online window.
+    online: Option<OnlineWindow>,
     checks: Vec<CheckRecord>,
     attempts: BTreeMap<usize, u32>,
-    buffer: Vec<Vec<f32>>,
     /// With a checker that reads the goal features: the localisation's indices in the state.
     goal_loc: Option<[usize; 3]>,
     alarm: Option<(f64, f64)>,
-    failing: u32,
     stop: Option<StopReason>,
     error: Option<PlanError>,
     retries: u32,
@@ -946,43 +946,30 @@ struct PlanObserver<'a> {
 }
 
 impl PlanObserver<'_> {
-    fn online_check(&mut self, view: &StepView) -> Option<(f64, f64)> {
-        let Monitor::Online { period_s, window_s } = self.opts.monitor else {
-            return None;
+    /// Adds the step's row to the online window and runs the due check; `Some((time, p))`
+    /// when it completes an alarm.
+    fn online_check(&mut self, view: &StepView, row: &[f32]) -> Option<(f64, f64)> {
+        let online = self.online.as_mut()?;
+        let w = match online.push(row) {
+            Ok(Some(w)) => w,
+            Ok(None) => return None,
+            Err(e) => {
+                self.error = Some(e);
+                return None;
+            }
         };
-        let period = ((period_s * self.control_hz).round() as usize).max(1);
-        let width = ((window_s * self.control_hz).round() as usize).max(2);
-        let n = self.buffer.len();
-        if n < width || !n.is_multiple_of(period) {
-            return None;
-        }
         if let Some(kinds) = &self.opts.online_kinds {
             if !kinds.contains(&view.targets.kind) {
                 return None;
             }
         }
-        let dim = self.buffer[n - 1].len();
-        let data: Vec<f32> = self.buffer[n - width..].iter().flatten().copied().collect();
-        let seq = Sequence::new(data, dim).ok()?;
-        let w = match resample(&seq, 0, width, self.checker.window_len()) {
-            Ok(w) => w,
-            Err(e) => {
-                self.error = Some(PlanError::nn("online window", e));
-                return None;
-            }
-        };
-        let verdict = self.checker.check_online(view.targets.kind, &w);
-        if let Ok(Some(v)) = &verdict {
-            self.online_probability.push([view.time, v.probability]);
-        }
-        match verdict {
-            Ok(Some(v)) if !v.success => {
-                self.failing += 1;
-                (self.failing >= self.opts.online_confirm).then_some((view.time, v.probability))
-            }
-            Ok(_) => {
-                self.failing = 0;
-                None
+        match self.checker.check_online(view.targets.kind, &w) {
+            Ok(v) => {
+                if let Some(v) = &v {
+                    self.online_probability.push([view.time, v.probability]);
+                }
+                let p = v.as_ref().map_or(f64::NAN, |v| v.probability);
+                online.record(v.as_ref()).then_some((view.time, p))
             }
             Err(e) => {
                 self.error = Some(e);
@@ -1230,16 +1217,13 @@ impl EpisodeObserver for PlanObserver<'_> {
         if self.error.is_some() {
             return StepDecision::StopEpisode;
         }
-        if matches!(self.opts.monitor, Monitor::Online { .. })
-            && view.targets.name != recovery::SEARCH
-        {
+        if self.online.is_some() && view.targets.name != recovery::SEARCH {
             let mut row: Vec<f32> = view.state.iter().map(|v| *v as f32).collect();
             if let Some(loc) = self.goal_loc {
                 let g = view.targets.goal_features(loc.map(|i| view.state[i]));
                 row.extend(g.iter().map(|v| *v as f32));
             }
-            self.buffer.push(row);
-            if let Some(alarm) = self.online_check(view) {
+            if let Some(alarm) = self.online_check(view, &row) {
                 self.alarm = Some(alarm);
                 return StepDecision::EndAction;
             }
@@ -1248,8 +1232,9 @@ impl EpisodeObserver for PlanObserver<'_> {
     }
 
     fn on_action_end(&mut self, outcome: &ActionOutcome, record: &EpisodeRecord) -> AfterAction {
-        self.buffer.clear();
-        self.failing = 0;
+        if let Some(o) = &mut self.online {
+            o.reset();
+        }
         let attempt = *self.attempts.get(&outcome.index).unwrap_or(&0);
         let is_recovery = self.queue.pop_front().is_some();
         if is_recovery {
@@ -1439,13 +1424,20 @@ fn execute_one(
         grip,
         notes: Vec::new(),
         camera: (cfg.world.head_camera && !cfg.world.object_perception).then(Vec::new),
-        control_hz: cfg.world.control_hz,
+        online: match opts.monitor {
+            Monitor::End => None,
+            Monitor::Online { period_s, window_s } => Some(OnlineWindow::new(
+                period_s,
+                window_s,
+                cfg.world.control_hz,
+                checker.window_len(),
+                opts.online_confirm,
+            )?),
+        },
         checks: Vec::new(),
         attempts: BTreeMap::new(),
-        buffer: Vec::new(),
         goal_loc: checker.goal_features().then(loc_indices).transpose()?,
         alarm: None,
-        failing: 0,
         stop: None,
         error: None,
         retries: 0,

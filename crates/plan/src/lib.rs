@@ -6,12 +6,14 @@
 //! - [`learn`]: the learning pipeline, from D_M and a few demonstrations to a plan.
 //! - [`bundle`]: the failure-aware plan as a folder a user keeps, inspects and ships.
 //! - [`executor`]: runs a plan with a check after every action.
+//! - [`monitor`]: the same checks on a stream of states from a robot outside the simulator.
 
 pub mod bundle;
 pub mod collect;
 pub mod controllers;
 pub mod executor;
 pub mod learn;
+pub mod monitor;
 pub mod teleop;
 
 // The names a user reaches for first, flat at the crate root (the paper's vocabulary).
@@ -23,4 +25,5 @@ pub use executor::{
     Recovery, RecoveryDecision, RecoveryNote, StopReason,
 };
 pub use learn::{learn, DetectorView, FineTuneSettings, LearnConfig, LearnReport};
+pub use monitor::{EndCheck, OnlineAlarm, OnlineWindow, StreamMonitor, StreamSettings};
 pub use teleop::{demo_attempt_seed, record_demos, DemoConfig, TeleopFactory};

@@ -2,12 +2,11 @@
 //! composition of the 8-step plan (paper section 4.5) and the refusal of unknown kinds.
 
 mod common;
-use common::asset;
+use common::{asset, tiny_detector as detector, tiny_plan as plan};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
-use candle_core::DType;
-use planguard_nn::{init_params, DetectModel, DetectModelConfig, Detector, Normalizer, Rng};
+use planguard_nn::Detector;
 use planguard_plan::bundle::{FailureAwarePlan, PlanError, PlanProvenance, PLAN_FILE};
 use planguard_plan::executor::{end_window, Controllers};
 use planguard_sim::{ActionKind, FeatureLayout, Scenario, SkillParams, Task, WorldConfig};
@@ -16,44 +15,6 @@ fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("planguard-bundle-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     d
-}
-
-fn detector(kind: ActionKind, dim: usize, seed: u64) -> Detector {
-    let cfg = DetectModelConfig {
-        input_dim: dim,
-        window_len: 6,
-        d_model: 8,
-        heads: 2,
-        layers: 1,
-        ff_dim: 16,
-        num_classes: 2,
-    };
-    let m = DetectModel::new(cfg, DType::F32).unwrap();
-    let p = init_params(&m.specs(), DType::F32, &mut Rng::new(seed)).unwrap();
-    Detector::new(kind.label(), m, p, Normalizer::identity(dim), 0.5).unwrap()
-}
-
-fn plan(kinds: &[ActionKind]) -> FailureAwarePlan {
-    let op = WorldConfig::default().object_perception;
-    let dim = FeatureLayout::new(op).len();
-    let s = Scenario::load(asset("scenarios/ser.toml")).unwrap();
-    let t = Task::load_for(asset("tasks/pick_place.toml"), &s).unwrap();
-    let dets: BTreeMap<_, _> = kinds
-        .iter()
-        .enumerate()
-        .map(|(i, k)| (*k, detector(*k, dim, i as u64)))
-        .collect();
-    FailureAwarePlan::new(
-        t,
-        dets,
-        Controllers::Scripted(SkillParams::default()),
-        op,
-        PlanProvenance {
-            tool_version: "test".into(),
-            ..Default::default()
-        },
-    )
-    .unwrap()
 }
 
 #[test]

@@ -6,7 +6,15 @@
 
 use std::path::{Path, PathBuf};
 
-use planguard_sim::{RobotModel, Scenario, Task};
+use std::collections::BTreeMap;
+
+use candle_core::DType;
+use planguard_nn::{init_params, DetectModel, DetectModelConfig, Detector, Normalizer, Rng};
+use planguard_plan::bundle::{FailureAwarePlan, PlanProvenance};
+use planguard_plan::executor::Controllers;
+use planguard_sim::{
+    ActionKind, FeatureLayout, RobotModel, Scenario, SkillParams, Task, WorldConfig,
+};
 
 /// A file under the repository's `assets/`.
 pub fn asset(p: &str) -> PathBuf {
@@ -21,4 +29,45 @@ pub fn world() -> (RobotModel, Scenario, Task) {
     let s = Scenario::load(asset("scenarios/ser.toml")).unwrap();
     let t = Task::load_for(asset("tasks/pick_place.toml"), &s).unwrap();
     (robot, s, t)
+}
+
+/// A random-weight Detector of `kind` (window 6, a one-layer transformer of width 8): cheap,
+/// and its verdicts vary with the window.
+pub fn tiny_detector(kind: ActionKind, dim: usize, seed: u64) -> Detector {
+    let cfg = DetectModelConfig {
+        input_dim: dim,
+        window_len: 6,
+        d_model: 8,
+        heads: 2,
+        layers: 1,
+        ff_dim: 16,
+        num_classes: 2,
+    };
+    let m = DetectModel::new(cfg, DType::F32).unwrap();
+    let p = init_params(&m.specs(), DType::F32, &mut Rng::new(seed)).unwrap();
+    Detector::new(kind.label(), m, p, Normalizer::identity(dim), 0.5).unwrap()
+}
+
+/// A plan of the pick-and-place task with scripted controllers and a tiny Detector per kind.
+pub fn tiny_plan(kinds: &[ActionKind]) -> FailureAwarePlan {
+    let op = WorldConfig::default().object_perception;
+    let dim = FeatureLayout::new(op).len();
+    let s = Scenario::load(asset("scenarios/ser.toml")).unwrap();
+    let t = Task::load_for(asset("tasks/pick_place.toml"), &s).unwrap();
+    let dets: BTreeMap<_, _> = kinds
+        .iter()
+        .enumerate()
+        .map(|(i, k)| (*k, tiny_detector(*k, dim, i as u64)))
+        .collect();
+    FailureAwarePlan::new(
+        t,
+        dets,
+        Controllers::Scripted(SkillParams::default()),
+        op,
+        PlanProvenance {
+            tool_version: "test".into(),
+            ..Default::default()
+        },
+    )
+    .unwrap()
 }
