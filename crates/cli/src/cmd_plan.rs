@@ -573,6 +573,22 @@ fn print_report(label: &str, r: &ExecutionReport) {
     }
 }
 
+/// `--online-kinds`: `None` when empty (every kind), else each name as a kind.
+pub(crate) fn parse_kinds(names: &[String]) -> anyhow::Result<Option<Vec<ActionKind>>> {
+    if names.is_empty() {
+        return Ok(None);
+    }
+    names
+        .iter()
+        .map(|n| {
+            ActionKind::from_label(n).with_context(|| {
+                format!("unknown action kind `{n}` (known: move, pick, transport, place)")
+            })
+        })
+        .collect::<anyhow::Result<Vec<_>>>()
+        .map(Some)
+}
+
 /// Runs `planguard run`.
 pub fn run_run(a: RunArgs) -> anyhow::Result<()> {
     let plan = FailureAwarePlan::load(&a.plan)?;
@@ -599,20 +615,7 @@ pub fn run_run(a: RunArgs) -> anyhow::Result<()> {
     let monitor: Monitor = a.monitor.parse()?;
     let mut episode = EpisodeConfig::default();
     episode.world.object_perception = plan.manifest().object_perception;
-    let online_kinds = if a.online_kinds.is_empty() {
-        None
-    } else {
-        Some(
-            a.online_kinds
-                .iter()
-                .map(|n| {
-                    ActionKind::from_label(n).with_context(|| {
-                        format!("unknown action kind `{n}` (known: move, pick, transport, place)")
-                    })
-                })
-                .collect::<anyhow::Result<Vec<_>>>()?,
-        )
-    };
+    let online_kinds = parse_kinds(&a.online_kinds)?;
     let mut base = ExecuteOptions::default()
         .runs(a.runs)
         .seed(a.seed)

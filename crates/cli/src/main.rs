@@ -9,6 +9,7 @@ mod cmd_collect;
 mod cmd_controllers;
 mod cmd_data;
 mod cmd_dmp;
+mod cmd_monitor;
 mod cmd_nn;
 mod cmd_plan;
 mod cmd_replay;
@@ -78,6 +79,8 @@ enum Command {
     Plan(cmd_plan::PlanArgs),
     /// Execute a failure-aware plan in the world, with a check after every action.
     Run(cmd_plan::RunArgs),
+    /// Judge a stream of a robot's states with a plan's detectors (JSON lines, CSV or a socket).
+    Monitor(cmd_monitor::MonitorArgs),
     /// Segment demonstrations into action fragments with a trained Action Model.
     Segment(cmd_nn::SegmentArgs),
     /// Write an episode or plan execution as a rerun recording (.rrd) to scrub through.
@@ -107,6 +110,7 @@ fn main() {
         Command::Learn(a) => cmd_plan::run_learn(a),
         Command::Plan(a) => cmd_plan::run_plan(a),
         Command::Run(a) => cmd_plan::run_run(a),
+        Command::Monitor(a) => cmd_monitor::run(a),
         Command::Replay(a) => cmd_replay::run(a),
         Command::Bench(a) => cmd_bench::run(a),
     };
@@ -119,7 +123,7 @@ fn main() {
 /// The error and its causes, joined by `: `, leaving out a cause whose text the message before
 /// it already holds (the library errors print their cause themselves: `plan.json: No such file
 /// or directory` was followed by the same cause again).
-fn error_chain(err: &anyhow::Error) -> String {
+pub(crate) fn error_chain(err: &anyhow::Error) -> String {
     let mut out = String::new();
     for cause in err.chain() {
         let text = cause.to_string();

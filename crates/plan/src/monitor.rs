@@ -196,7 +196,7 @@ pub struct EndCheck {
     pub threshold: f64,
     /// Rows the action had.
     pub rows: usize,
-    /// The first online alarm during the action, if one was raised.
+    /// The online alarm during the action, if one was raised (at most one per action).
     pub alarm: Option<OnlineAlarm>,
 }
 
@@ -319,7 +319,8 @@ impl StreamMonitor {
     }
 
     /// Adds one row to the running action; returns an alarm when an online check completes
-    /// one (the first alarm of an action is also kept in its [`EndCheck`]).
+    /// one. An action raises at most one alarm (kept in its [`EndCheck`] too): after it, no
+    /// more online checks run until the next action.
     pub fn push(&mut self, row: &[f64]) -> Result<Option<OnlineAlarm>> {
         let want = self.input_names().len();
         let r = self
@@ -353,7 +354,9 @@ impl StreamMonitor {
             });
         }
         r.rows.push(row.to_vec());
-        let Some(online) = &mut self.online else {
+        // One alarm per action: the executor ends the action at its alarm; a robot that goes
+        // on gets the end check as usual, without an alarm at every later check.
+        let Some(online) = self.online.as_mut().filter(|_| r.alarm.is_none()) else {
             return Ok(None);
         };
         if let Some(kinds) = &self.settings.online_kinds {
