@@ -10,6 +10,9 @@ use planguard_dmp as dmp;
 use crate::convert::{rows, vector};
 use crate::err;
 
+/// A rollout: times `(n,)` and positions `(n, dofs)`.
+type Rollout<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>);
+
 /// A Dynamic Movement Primitive over named degrees of freedom.
 #[pyclass(module = "planguard", frozen)]
 pub struct Dmp {
@@ -78,7 +81,7 @@ impl Dmp {
         goal: Option<PyArrayLike1<'_, f64, AllowTypeChange>>,
         duration: Option<f64>,
         dt: f64,
-    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>)> {
+    ) -> PyResult<Rollout<'py>> {
         let mut spec = dmp::RolloutSpec::new().with_dt(dt);
         if let Some(s) = start {
             spec = spec.with_start(vector(&s, "start")?);
