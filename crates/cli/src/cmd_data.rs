@@ -5,8 +5,8 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::{Args, Subcommand, ValueEnum};
 use planguard_data::{
-    export_csv, import_csv, merge, validate, CsvImport, Dataset, DatasetSummary, EpisodeKind,
-    Verdict, DEFAULT_ACTION_LABELS,
+    export_csv, export_lerobot, import_csv, merge, validate, CsvImport, Dataset, DatasetSummary, EpisodeKind,
+    LeRobotOptions, Verdict, DEFAULT_ACTION_LABELS,
 };
 
 /// Prints a line to stdout; a closed pipe (`planguard data info x | head`) ends quietly instead
@@ -37,6 +37,7 @@ Examples:
   planguard data validate runs/dm
   planguard data import --csv my_robot.csv --features x,y,yaw --label-column action --kind random --out runs/mine
   planguard data export runs/demos --out demos.csv
+  planguard data export runs/dm --lerobot runs/dm-lerobot
   planguard data merge runs/dm-0 runs/dm-1 --out runs/dm
 
 The format is documented in docs/dataset.md.";
@@ -68,10 +69,19 @@ Examples:
 Labels may be names from --labels or 0-based indices; empty or -1 means unlabelled.
 Appends to --out if it holds a compatible dataset; refuses a different one.")]
     Import(Box<ImportArgs>),
-    /// Export a dataset (or one episode) to CSV: one row per step, states and commands by name.
-    #[command(
-        after_help = "Examples:\n  planguard data export runs/demos --out demos.csv\n  planguard data export runs/dm --episode 3 --out ep3.csv"
-    )]
+    /// Export a dataset to CSV (one row per step, states and commands by name), or the whole
+    /// dataset to the LeRobot v3.0 layout (--lerobot).
+    #[command(after_help = "\
+Examples:
+  planguard data export runs/demos --out demos.csv
+  planguard data export runs/dm --episode 3 --out ep3.csv
+  planguard data export runs/dm --lerobot runs/dm-lerobot
+  python3 -c 'from lerobot.datasets.lerobot_dataset import LeRobotDataset as D; print(D(\"local/dm\", root=\"runs/dm-lerobot\"))'
+
+--lerobot writes meta/info.json, meta/stats.json, meta/tasks.parquet, meta/episodes/ and
+data/chunk-NNN/file-NNN.parquet as LeRobot v3.0 defines them; planguard's labels, stages and
+outcomes become planguard.* features and columns (docs/dataset.md, \"LeRobot export\"). The
+folder must not exist or be empty; it appears only when complete.")]
     Export(ExportArgs),
     /// Merge datasets into a new one, re-indexing episodes; with --shards, join the shards of
     /// one collection into the dataset one run would have written.
@@ -175,15 +185,23 @@ struct ImportArgs {
 }
 
 #[derive(Args, Debug)]
+#[command(group(clap::ArgGroup::new("target").required(true).args(["out", "lerobot"])))]
 struct ExportArgs {
     /// The dataset folder.
     dir: PathBuf,
     /// The CSV file to write.
     #[arg(long)]
-    out: PathBuf,
-    /// Export only this episode.
-    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Write the whole dataset in the LeRobot v3.0 layout into this new folder instead.
+    #[arg(long, value_name = "OUT_DIR")]
+    lerobot: Option<PathBuf>,
+    /// Export only this episode (CSV only).
+    #[arg(long, conflicts_with = "lerobot")]
     episode: Option<u64>,
+    /// With --lerobot: start a new data file before one would pass this size
+    /// (`data_files_size_in_mb`).
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..), requires = "lerobot")]
+    data_file_mb: u64,
 }
 
 #[derive(Args, Debug)]
@@ -205,12 +223,7 @@ pub fn run(args: DataArgs) -> anyhow::Result<()> {
         DataCommand::Info(a) => info(a),
         DataCommand::Validate(a) => run_validate(a),
         DataCommand::Import(a) => import(*a),
-        DataCommand::Export(a) => {
-            let ds = Dataset::open(&a.dir)?;
-            let rows = export_csv(&ds, &a.out, a.episode)?;
-            emit!("wrote {rows} rows to {}", a.out.display());
-            Ok(())
-        }
+        DataCommand::Export(a) => export(a),
         DataCommand::Reseal(a) => {
             let info = planguard_data::DatasetInfo::read(&a.dir)?;
             let w = planguard_data::DatasetWriter::open_or_create(&a.dir, info)?;
@@ -358,6 +371,41 @@ fn run_validate(a: ValidateArgs) -> anyhow::Result<()> {
             r.problems.len()
         );
     }
+    Ok(())
+}
+
+fn export(a: ExportArgs) -> anyhow::Result<()> {
+    let ds = Dataset::open(&a.dir)?;
+    if let Some(out) = &a.lerobot {
+        let opts = LeRobotOptions {
+            data_files_size_in_mb: a.data_file_mb,
+            ..LeRobotOptions::default()
+        };
+        let rep = export_lerobot(&ds, out, &opts)
+            .with_context(|| format!("exporting {} to LeRobot v3.0", a.dir.display()))?;
+        emit!(
+            "wrote {} episodes, {} frames, {} tasks in {} data files to {} (LeRobot {})",
+            rep.episodes,
+            rep.frames,
+            rep.tasks,
+            rep.data_files.len(),
+            rep.out.display(),
+            planguard_data::LEROBOT_CODEBASE_VERSION
+        );
+        if rep.off_grid_frames > 0 {
+            eprintln!(
+                "warning: {} frames have a timestamp off frame_index / fps by more than {} s; LeRobot's delta_timestamps assume the grid",
+                rep.off_grid_frames,
+                planguard_data::LEROBOT_TOLERANCE_S
+            );
+        }
+        return Ok(());
+    }
+    let Some(out) = &a.out else {
+        anyhow::bail!("give --out FILE.csv or --lerobot OUT_DIR");
+    };
+    let rows = export_csv(&ds, out, a.episode)?;
+    emit!("wrote {rows} rows to {}", out.display());
     Ok(())
 }
 

@@ -151,6 +151,21 @@ pub enum DataError {
         /// The output folder.
         path: PathBuf,
     },
+    /// The output folder of a LeRobot export already exists and is not empty; an export writes
+    /// a fresh folder and never mixes with other files.
+    #[error("{path}: already exists and is not empty; the LeRobot export writes a fresh folder, pick a new one or remove this one")]
+    ExportExists {
+        /// The output folder.
+        path: PathBuf,
+    },
+    /// The dataset has something the LeRobot v3.0 format cannot express (a fractional fps).
+    #[error("{path}: cannot be exported in the LeRobot v3.0 layout: {problem}")]
+    LeRobotExport {
+        /// The file holding the offending value.
+        path: PathBuf,
+        /// What cannot be expressed, and why.
+        problem: String,
+    },
     /// An episode index is written twice.
     #[error("{path}: episode {episode} already exists")]
     DuplicateEpisode {

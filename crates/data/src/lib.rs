@@ -13,7 +13,8 @@
 //!
 //! Writing is streaming and resumable ([`DatasetWriter`]), reading is lazy ([`Dataset`]),
 //! [`validate`] lists every problem, [`merge`] joins shards, [`import_csv`] / [`export_csv`]
-//! connect to other tools. The crate does not know the simulator or any ML library.
+//! connect to other tools, [`export_lerobot`] writes the LeRobot v3.0 layout. The crate does
+//! not know the simulator or any ML library.
 
 mod checksum;
 mod csv;
@@ -22,6 +23,7 @@ mod episode;
 mod error;
 mod fsutil;
 mod info;
+mod lerobot;
 mod lock;
 mod merge;
 mod parquet_io;
@@ -40,6 +42,11 @@ pub use crate::episode::{
 pub use crate::error::{DataError, Result};
 pub use crate::info::{
     DatasetInfo, DEFAULT_ACTION_LABELS, DEFAULT_CHUNKS_SIZE, FORMAT_VERSION, STAGE_NAMES,
+};
+pub use crate::lerobot::{
+    export_lerobot, features as lerobot_features, names as lerobot_names, Dtype as LeRobotDtype,
+    Feature as LeRobotFeature, LeRobotOptions, LeRobotReport, LEROBOT_CODEBASE_VERSION,
+    LEROBOT_DATA_PATH, LEROBOT_EPISODES_FILE, LEROBOT_TOLERANCE_S,
 };
 pub use crate::lock::{is_running as process_running, FolderLock, LockHolder, LOCK_FILE};
 pub use crate::merge::{merge, merge_shards, MergeReport};
