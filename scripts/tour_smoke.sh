@@ -11,8 +11,8 @@
 # executions cuts the demos too poorly for the controllers), --count N -> 3, --runs N -> 2,
 # --demos-used N -> 2; `learn` gets tiny model flags; `teleop` (interactive) runs under a
 # pseudo-terminal and is quit with q (it must say it saved nothing). After each command, every
-# --out/--map/--rrd path it names must exist, and every decimal number in the line's trailing
-# comment must appear in its output. A line whose comment says `--features NAME` needs a binary
+# --out/--map/--rrd/--lerobot path it names must exist, and every decimal number in the line's
+# trailing comment must appear in its output. A line whose comment says `--features NAME` needs a binary
 # built with that feature: with one without it, the command must fail saying it was built
 # without NAME (its arguments are still parsed and checked), and counts as skipped; set
 # TOUR_REQUIRE_FEATURES=1 to fail instead. About 10 s in release on 2 cores.
@@ -82,10 +82,10 @@ while IFS= read -r line; do
         fi
     fi
     [[ "$cmd" =~ ^\$pg ]] && ran=$((ran + 1))
-    # Every file or folder the command names with --out/--map/--rrd must now exist (not
-    # teleop's: quitting saves nothing).
+    # Every file or folder the command names with --out/--map/--rrd/--lerobot must now exist
+    # (not teleop's: quitting saves nothing).
     if [[ ! "$cmd" =~ ^\$pg\ teleop ]]; then
-        for p in $(grep -oE -- '--(out|map|rrd) [^ ]+' <<<"$cmd" | awk '{print $2}'); do
+        for p in $(grep -oE -- '--(out|map|rrd|lerobot) [^ ]+' <<<"$cmd" | awk '{print $2}'); do
             [[ -e "$p" ]] || { echo "error: '$cmd' did not write $p" >&2; exit 1; }
         done
     fi
