@@ -14,8 +14,11 @@ For each export it opens `LeRobotDataset(repo_id, root=OUT)` offline and checks:
 - `observation.state` and `action` of every frame equal the data files' float32 values;
 - `delta_timestamps` windows pad at episode boundaries exactly where the episode starts/ends;
 - the per-episode stats in meta/episodes/ equal lerobot's own `compute_episode_stats` on the
-  loaded frames (min, max, count exactly; mean, std to float32 rounding; quantiles within one
-  histogram bin), and meta/stats.json equals lerobot's `aggregate_stats` of them.
+  loaded frames: min, max and count exactly; mean and std equal numpy's float64 ones, and
+  lerobot's (float32 sums, std from E[x^2] - E[x]^2) within the worst case of its float32
+  arithmetic (n frames x float32 eps of the entry's scale; on the variance for std); quantiles
+  within one histogram bin; and
+  meta/stats.json equals lerobot's `aggregate_stats` of them.
 Exits non-zero on the first difference. Tested with lerobot 0.4.4 (torch 2.10).
 """
 
@@ -114,14 +117,22 @@ def check_stats(out, table, info):
             for s in ["min", "max", "count"]:
                 if not np.array_equal(np.asarray(t[s], dtype=np.float64), o[s].astype(np.float64)):
                     fail(out, f"episode {e['episode_index']}: {k} {s} {o[s]} vs lerobot {t[s]}")
-            scale = np.maximum(np.abs(np.asarray(t["max"], dtype=np.float64)),
-                               np.abs(np.asarray(t["min"], dtype=np.float64)))
-            for s in ["mean", "std"]:
-                if not close(o[s], t[s], 1e-5, 1e-6 * np.max(scale) + 1e-12):
-                    fail(out, f"episode {e['episode_index']}: {k} {s} {o[s]} vs lerobot {t[s]}")
-            width = (np.asarray(t["max"], dtype=np.float64) - np.asarray(t["min"], dtype=np.float64)) / 5000
+            x = data[k].astype(np.float64).reshape(len(data[k]), -1)
+            scale = np.abs(x).max(0)
+            # Ours are exact (f64): equal to numpy's float64 mean and std.
+            if not (close(o["mean"], x.mean(0), 1e-9, 1e-12) and close(o["std"], x.std(0), 1e-9, 1e-12)):
+                fail(out, f"episode {e['episode_index']}: {k} mean/std differ from numpy's float64 ones")
+            # lerobot's come from float32 sums down a column (numpy adds them one by one there)
+            # and E[x^2] - E[x]^2: they agree within the worst case of that, n float32 eps.
+            tol = len(x) * float(np.finfo(np.float32).eps)
+            if not np.all(np.abs(o["mean"] - np.asarray(t["mean"], dtype=np.float64)) <= tol * scale + 1e-12):
+                fail(out, f"episode {e['episode_index']}: {k} mean {o['mean']} vs lerobot {t['mean']}")
+            var_t = np.asarray(t["std"], dtype=np.float64) ** 2
+            if not np.all(np.abs(o["std"] ** 2 - var_t) <= tol * (x ** 2).mean(0) + 1e-12):
+                fail(out, f"episode {e['episode_index']}: {k} std {o['std']} vs lerobot {t['std']}")
+            width = (x.max(0) - x.min(0)) / 5000
             for s in QUANTILES:
-                if not np.all(np.abs(o[s] - np.asarray(t[s], dtype=np.float64)) <= width + 1e-6 * scale + 1e-9):
+                if not np.all(np.abs(o[s] - np.asarray(t[s], dtype=np.float64)) <= width + tol * scale + 1e-9):
                     fail(out, f"episode {e['episode_index']}: {k} {s} {o[s]} vs lerobot {t[s]}")
         mine.append({k: {s: np.atleast_1d(v) for s, v in d.items()} for k, d in ours.items()})
     agg = aggregate_stats(mine)
