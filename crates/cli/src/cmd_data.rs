@@ -5,8 +5,8 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::{Args, Subcommand, ValueEnum};
 use planguard_data::{
-    export_csv, export_lerobot, import_csv, merge, validate, CsvImport, Dataset, DatasetSummary, EpisodeKind,
-    LeRobotOptions, Verdict, DEFAULT_ACTION_LABELS,
+    export_csv, export_lerobot, import_csv, merge, validate, CsvImport, Dataset, DatasetSummary,
+    EpisodeKind, LeRobotOptions, Verdict, DEFAULT_ACTION_LABELS,
 };
 
 /// Prints a line to stdout; a closed pipe (`planguard data info x | head`) ends quietly instead

@@ -50,7 +50,9 @@ fn read(path: &Path) -> (RecordBatch, std::collections::HashMap<String, String>)
 }
 
 fn ints(b: &RecordBatch, name: &str) -> Vec<i64> {
-    let c = b.column_by_name(name).unwrap_or_else(|| panic!("no column {name}"));
+    let c = b
+        .column_by_name(name)
+        .unwrap_or_else(|| panic!("no column {name}"));
     c.as_any()
         .downcast_ref::<Int64Array>()
         .unwrap_or_else(|| panic!("{name} is {:?}, not int64", c.data_type()))
@@ -70,7 +72,9 @@ fn floats_of_list(b: &RecordBatch, name: &str) -> Vec<f32> {
 }
 
 fn list_of_f64(b: &RecordBatch, name: &str, row: usize) -> Vec<f64> {
-    let c = b.column_by_name(name).unwrap_or_else(|| panic!("no column {name}"));
+    let c = b
+        .column_by_name(name)
+        .unwrap_or_else(|| panic!("no column {name}"));
     let l = c.as_any().downcast_ref::<ListArray>().unwrap();
     let v = l.value(row);
     v.as_any()
@@ -143,7 +147,10 @@ fn info_json_has_lerobots_keys_and_features() {
     assert_eq!(info["chunks_size"], 1000);
     assert_eq!(info["data_files_size_in_mb"], 100);
     assert_eq!(info["video_files_size_in_mb"], 200);
-    assert!(info["fps"].is_u64() && info["fps"] == 10, "fps must be an integer");
+    assert!(
+        info["fps"].is_u64() && info["fps"] == 10,
+        "fps must be an integer"
+    );
     assert_eq!(info["splits"], json!({"train": "0:3"}));
     assert_eq!(
         info["data_path"],
@@ -231,7 +238,11 @@ fn parquet_schemas_rows_indices_and_values() {
     assert_eq!(ints(&data, "index"), (0..71).collect::<Vec<i64>>());
 
     // Values: the source's, episode after episode, renumbered 0, 1, 2.
-    let (mut at, states, cmds) = (0usize, floats_of_list(&data, "observation.state"), floats_of_list(&data, "action"));
+    let (mut at, states, cmds) = (
+        0usize,
+        floats_of_list(&data, "observation.state"),
+        floats_of_list(&data, "action"),
+    );
     let (ep_idx, frame, label, truth, task) = (
         ints(&data, "episode_index"),
         ints(&data, "frame_index"),
@@ -258,15 +269,27 @@ fn parquet_schemas_rows_indices_and_values() {
         assert_eq!(frame[at..at + n], (0..n as i64).collect::<Vec<_>>()[..]);
         let src_labels: Vec<i64> = src.labels.iter().map(|&l| l as i64).collect();
         assert_eq!(label[at..at + n], src_labels[..]);
-        let src_truth: Vec<i64> = src.truth_labels.unwrap().iter().map(|&l| l as i64).collect();
+        let src_truth: Vec<i64> = src
+            .truth_labels
+            .unwrap()
+            .iter()
+            .map(|&l| l as i64)
+            .collect();
         assert_eq!(truth[at..at + n], src_truth[..]);
-        assert!(task[at..at + n].iter().all(|&t| t == if k == 2 { 1 } else { 0 }));
+        assert!(task[at..at + n]
+            .iter()
+            .all(|&t| t == if k == 2 { 1 } else { 0 }));
         at += n;
     }
 
     // Episodes: LeRobot's columns first, in its recorder's order, then planguard's.
     let (eps, _) = read(&out.join("meta/episodes/chunk-000/file-000.parquet"));
-    let names: Vec<String> = eps.schema().fields().iter().map(|f| f.name().clone()).collect();
+    let names: Vec<String> = eps
+        .schema()
+        .fields()
+        .iter()
+        .map(|f| f.name().clone())
+        .collect();
     let mut want: Vec<String> = [
         "episode_index",
         "tasks",
@@ -288,7 +311,9 @@ fn parquet_schemas_rows_indices_and_values() {
     want.push("meta/episodes/chunk_index".into());
     want.push("meta/episodes/file_index".into());
     assert_eq!(names[..want.len()], want[..]);
-    assert!(names[want.len()..].iter().all(|n| n.starts_with("planguard.")));
+    assert!(names[want.len()..]
+        .iter()
+        .all(|n| n.starts_with("planguard.")));
     let ty = |n: &str| eps.schema().field_with_name(n).unwrap().data_type().clone();
     assert_eq!(ty("tasks"), list(DataType::Utf8));
     assert_eq!(ty("stats/observation.state/min"), list(DataType::Float64));
@@ -311,7 +336,11 @@ fn parquet_schemas_rows_indices_and_values() {
     let tasks = tasks.as_any().downcast_ref::<ListArray>().unwrap();
     let task_of = |r: usize| {
         let v = tasks.value(r);
-        v.as_any().downcast_ref::<StringArray>().unwrap().value(0).to_string()
+        v.as_any()
+            .downcast_ref::<StringArray>()
+            .unwrap()
+            .value(0)
+            .to_string()
     };
     assert_eq!(
         [task_of(0), task_of(1), task_of(2)],
@@ -393,10 +422,19 @@ fn stats_match_a_recomputation_from_the_source() {
         assert_eq!(state["max"][d].as_f64().unwrap(), max);
         for k in ["q01", "q10", "q50", "q90", "q99"] {
             let q = state[k][d].as_f64().unwrap();
-            assert!(q >= min - 1e-9 && q <= max + 1e-9, "{k} {q} outside [{min}, {max}]");
+            assert!(
+                q >= min - 1e-9 && q <= max + 1e-9,
+                "{k} {q} outside [{min}, {max}]"
+            );
         }
         // The first episode's own statistics, in meta/episodes.
-        let e0: Vec<f64> = eps[0].states.iter().skip(d).step_by(3).map(|&x| f64::from(x)).collect();
+        let e0: Vec<f64> = eps[0]
+            .states
+            .iter()
+            .skip(d)
+            .step_by(3)
+            .map(|&x| f64::from(x))
+            .collect();
         let m0 = e0.iter().sum::<f64>() / e0.len() as f64;
         let got = list_of_f64(&eps_table, "stats/observation.state/mean", 0)[d];
         assert!((got - m0).abs() <= 1e-12 * m0.abs().max(1e-300) + 1e-18);
@@ -434,7 +472,10 @@ fn data_files_roll_over_by_size_and_chunk() {
         ]
     );
     let (eps, _) = read(&out.join("meta/episodes/chunk-000/file-000.parquet"));
-    let (chunk, file) = (ints(&eps, "data/chunk_index"), ints(&eps, "data/file_index"));
+    let (chunk, file) = (
+        ints(&eps, "data/chunk_index"),
+        ints(&eps, "data/file_index"),
+    );
     let from = ints(&eps, "dataset_from_index");
     let mut next_index = 0i64;
     for p in &rep.data_files {
@@ -484,8 +525,12 @@ fn refuses_a_non_empty_output_and_a_fractional_fps_leaving_nothing() {
     w.write_episode(&episode(0, 5, false)).unwrap();
     w.finish().unwrap();
     let out = dir.join("odd-out");
-    let e = export_lerobot(&Dataset::open(&odd).unwrap(), &out, &LeRobotOptions::default())
-        .unwrap_err();
+    let e = export_lerobot(
+        &Dataset::open(&odd).unwrap(),
+        &out,
+        &LeRobotOptions::default(),
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("12.5"), "{e}");
     assert!(!out.exists());
     let names: Vec<String> = std::fs::read_dir(&dir)

@@ -275,6 +275,8 @@ mod tests {
         i.state_names = vec!["only".into()];
         let f = features(&i);
         assert!(!f[0].is_list() && !f[1].is_list());
-        assert!(hf_metadata(&f).contains(r#""observation.state":{"_type":"Value","dtype":"float32"}"#));
+        assert!(
+            hf_metadata(&f).contains(r#""observation.state":{"_type":"Value","dtype":"float32"}"#)
+        );
     }
 }

@@ -185,10 +185,7 @@ struct DataFiles<'a> {
 
 impl<'a> DataFiles<'a> {
     fn relative(&self) -> String {
-        format!(
-            "data/chunk-{:03}/file-{:03}.parquet",
-            self.at.0, self.at.1
-        )
+        format!("data/chunk-{:03}/file-{:03}.parquet", self.at.0, self.at.1)
     }
 
     /// Bytes of one frame in memory (the size estimate).
@@ -286,7 +283,12 @@ fn off_grid(ep: &Episode, fps: u64) -> u64 {
 }
 
 /// Writes the whole export into `root` (the staging folder).
-fn write_export(ds: &Dataset, root: &Path, fps: u64, opts: &LeRobotOptions) -> Result<LeRobotReport> {
+fn write_export(
+    ds: &Dataset,
+    root: &Path,
+    fps: u64,
+    opts: &LeRobotOptions,
+) -> Result<LeRobotReport> {
     let info = ds.info();
     let feats = features(info);
     let mut tasks: Vec<String> = Vec::new();

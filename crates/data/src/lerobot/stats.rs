@@ -59,7 +59,7 @@ pub(crate) struct FeatureStats {
 impl FeatureStats {
     /// The statistics of `n` frames of `dim` entries each, row-major in `values`.
     pub fn of_frames(values: &[f64], dim: usize, integer: bool) -> FeatureStats {
-        let n = if dim == 0 { 0 } else { values.len() / dim };
+        let n = values.len().checked_div(dim).unwrap_or(0);
         let column = |d: usize| -> Vec<f64> { (0..n).map(|t| values[t * dim + d]).collect() };
         let cols: Vec<Vec<f64>> = (0..dim).map(column).collect();
         let min: Vec<f64> = cols
@@ -70,7 +70,10 @@ impl FeatureStats {
             .iter()
             .map(|c| c.iter().copied().fold(f64::NEG_INFINITY, f64::max))
             .collect();
-        let mean: Vec<f64> = cols.iter().map(|c| c.iter().sum::<f64>() / n as f64).collect();
+        let mean: Vec<f64> = cols
+            .iter()
+            .map(|c| c.iter().sum::<f64>() / n as f64)
+            .collect();
         let std = cols
             .iter()
             .zip(&mean)
@@ -119,7 +122,13 @@ impl FeatureStats {
             .collect();
         let fold = |f: fn(f64, f64) -> f64, pick: fn(&FeatureStats) -> &Vec<f64>| -> Vec<f64> {
             (0..dim)
-                .map(|d| parts.iter().map(|p| pick(p)[d]).reduce(f).unwrap_or(f64::NAN))
+                .map(|d| {
+                    parts
+                        .iter()
+                        .map(|p| pick(p)[d])
+                        .reduce(f)
+                        .unwrap_or(f64::NAN)
+                })
                 .collect()
         };
         Some(FeatureStats {
@@ -250,7 +259,7 @@ mod tests {
         let v: Vec<f64> = (0..5).map(f64::from).collect();
         let s = FeatureStats::of_frames(&v, 1, true);
         assert_eq!((s.min[0], s.max[0], s.mean[0], s.count), (0.0, 4.0, 2.0, 5));
-        assert!((s.std[0] - 1.41421356).abs() < 1e-8);
+        assert!((s.std[0] - std::f64::consts::SQRT_2).abs() < 1e-12);
         let want = [-1e-10, -1e-10, 2.0004, 3.9996, 3.99996];
         for (k, w) in want.iter().enumerate() {
             assert!(
@@ -304,7 +313,8 @@ mod tests {
         let s = FeatureStats::of_frames(&[3.0, 7.0], 1, true);
         assert_eq!(s.json_values("min"), json!([3]));
         assert_eq!(s.json_values("mean"), json!([5.0]));
-        let keys: Vec<&str> = s.to_json().0.iter().map(|(k, _)| k.as_str()).collect();
+        let json = s.to_json();
+        let keys: Vec<&str> = json.0.iter().map(|(k, _)| k.as_str()).collect();
         assert_eq!(keys, STAT_NAMES);
     }
 }

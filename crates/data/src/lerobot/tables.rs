@@ -8,8 +8,8 @@ use std::sync::Arc;
 
 use arrow_array::builder::{Float64Builder, Int64Builder, ListBuilder, StringBuilder};
 use arrow_array::{
-    ArrayRef, BooleanArray, FixedSizeListArray, Float32Array, Int64Array, RecordBatch,
-    StringArray, UInt64Array,
+    ArrayRef, BooleanArray, FixedSizeListArray, Float32Array, Int64Array, RecordBatch, StringArray,
+    UInt64Array,
 };
 use arrow_schema::{DataType, Field, Schema};
 use parquet::arrow::ArrowWriter;
@@ -166,10 +166,15 @@ fn str_col<'a>(v: impl Iterator<Item = &'a str>) -> ArrayRef {
 }
 
 fn list_col(rows: &[EpisodeRow], k: usize, stat: &str) -> ArrayRef {
-    let integer = rows.first().is_some_and(|r| r.stats[k].is_integer_stat(stat));
+    let integer = rows
+        .first()
+        .is_some_and(|r| r.stats[k].is_integer_stat(stat));
     if integer {
-        let mut b =
-            ListBuilder::new(Int64Builder::new()).with_field(Field::new(LIST_ITEM, DataType::Int64, true));
+        let mut b = ListBuilder::new(Int64Builder::new()).with_field(Field::new(
+            LIST_ITEM,
+            DataType::Int64,
+            true,
+        ));
         for r in rows {
             for x in r.stats[k].values(stat) {
                 b.values().append_value(x as i64);
@@ -178,8 +183,11 @@ fn list_col(rows: &[EpisodeRow], k: usize, stat: &str) -> ArrayRef {
         }
         Arc::new(b.finish())
     } else {
-        let mut b = ListBuilder::new(Float64Builder::new())
-            .with_field(Field::new(LIST_ITEM, DataType::Float64, true));
+        let mut b = ListBuilder::new(Float64Builder::new()).with_field(Field::new(
+            LIST_ITEM,
+            DataType::Float64,
+            true,
+        ));
         for r in rows {
             b.values().append_slice(&r.stats[k].values(stat));
             b.append(true);
@@ -195,33 +203,58 @@ fn to_json<T: serde::Serialize>(v: &T) -> String {
 /// The planguard columns appended to `meta/episodes/` (LeRobot keeps unknown columns).
 fn planguard_columns(rows: &[EpisodeRow]) -> Vec<(&'static str, ArrayRef)> {
     let m = || rows.iter().map(|r| r.source);
-    let success = m().map(|s| s.outcomes.iter().all(|o| o.success) && s.verdict != Some(Verdict::Failure));
+    let success =
+        m().map(|s| s.outcomes.iter().all(|o| o.success) && s.verdict != Some(Verdict::Failure));
     vec![
-        ("planguard.episode_index", int_col(m().map(|s| s.episode_index as i64))),
+        (
+            "planguard.episode_index",
+            int_col(m().map(|s| s.episode_index as i64)),
+        ),
         ("planguard.kind", str_col(m().map(|s| s.kind.name()))),
-        ("planguard.scenario", str_col(m().map(|s| s.scenario.as_str()))),
+        (
+            "planguard.scenario",
+            str_col(m().map(|s| s.scenario.as_str())),
+        ),
         (
             "planguard.scenario_draw",
-            Arc::new(StringArray::from(m().map(|s| to_json(&s.scenario_draw)).collect::<Vec<_>>())),
+            Arc::new(StringArray::from(
+                m().map(|s| to_json(&s.scenario_draw)).collect::<Vec<_>>(),
+            )),
         ),
-        ("planguard.seed", Arc::new(UInt64Array::from(m().map(|s| s.seed).collect::<Vec<_>>()))),
+        (
+            "planguard.seed",
+            Arc::new(UInt64Array::from(m().map(|s| s.seed).collect::<Vec<_>>())),
+        ),
         (
             "planguard.outcomes",
-            Arc::new(StringArray::from(m().map(|s| to_json(&s.outcomes)).collect::<Vec<_>>())),
+            Arc::new(StringArray::from(
+                m().map(|s| to_json(&s.outcomes)).collect::<Vec<_>>(),
+            )),
         ),
-        ("planguard.n_actions", int_col(m().map(|s| s.outcomes.len() as i64))),
+        (
+            "planguard.n_actions",
+            int_col(m().map(|s| s.outcomes.len() as i64)),
+        ),
         (
             "planguard.n_failed",
             int_col(m().map(|s| s.outcomes.iter().filter(|o| !o.success).count() as i64)),
         ),
-        ("planguard.success", Arc::new(BooleanArray::from(success.collect::<Vec<_>>()))),
+        (
+            "planguard.success",
+            Arc::new(BooleanArray::from(success.collect::<Vec<_>>())),
+        ),
         (
             "planguard.verdict",
-            Arc::new(StringArray::from(m().map(|s| s.verdict.map(Verdict::name)).collect::<Vec<_>>())),
+            Arc::new(StringArray::from(
+                m().map(|s| s.verdict.map(Verdict::name))
+                    .collect::<Vec<_>>(),
+            )),
         ),
         (
             "planguard.extra",
-            Arc::new(StringArray::from(m().map(|s| to_json(&s.extra)).collect::<Vec<_>>())),
+            Arc::new(StringArray::from(
+                m().map(|s| to_json(&s.extra)).collect::<Vec<_>>(),
+            )),
         ),
     ]
 }
@@ -233,17 +266,32 @@ pub fn episodes_batch(features: &[Feature], rows: &[EpisodeRow]) -> Result<Recor
     let mut cols: Vec<(String, ArrayRef)> = Vec::new();
     let mut push = |name: &str, a: ArrayRef| cols.push((name.to_string(), a));
     push("episode_index", int_col(0..rows.len() as i64));
-    let mut tasks = ListBuilder::new(StringBuilder::new())
-        .with_field(Field::new(LIST_ITEM, DataType::Utf8, true));
+    let mut tasks = ListBuilder::new(StringBuilder::new()).with_field(Field::new(
+        LIST_ITEM,
+        DataType::Utf8,
+        true,
+    ));
     for r in rows {
         tasks.values().append_value(&r.task);
         tasks.append(true);
     }
     push("tasks", Arc::new(tasks.finish()));
-    push("length", int_col(rows.iter().map(|r| r.to_index - r.from_index)));
-    push("data/chunk_index", int_col(rows.iter().map(|r| r.chunk_index)));
-    push("data/file_index", int_col(rows.iter().map(|r| r.file_index)));
-    push("dataset_from_index", int_col(rows.iter().map(|r| r.from_index)));
+    push(
+        "length",
+        int_col(rows.iter().map(|r| r.to_index - r.from_index)),
+    );
+    push(
+        "data/chunk_index",
+        int_col(rows.iter().map(|r| r.chunk_index)),
+    );
+    push(
+        "data/file_index",
+        int_col(rows.iter().map(|r| r.file_index)),
+    );
+    push(
+        "dataset_from_index",
+        int_col(rows.iter().map(|r| r.from_index)),
+    );
     push("dataset_to_index", int_col(rows.iter().map(|r| r.to_index)));
     for (k, f) in features.iter().enumerate() {
         for stat in STAT_NAMES {
@@ -276,7 +324,10 @@ const TASKS_PANDAS_METADATA: &str = r#"{"index_columns": ["__index_level_0__"], 
 pub fn write_tasks(path: &Path, tasks: &[String]) -> Result<()> {
     let batch = batch_of(vec![
         ("task_index".into(), int_col(0..tasks.len() as i64)),
-        ("__index_level_0__".into(), str_col(tasks.iter().map(String::as_str))),
+        (
+            "__index_level_0__".into(),
+            str_col(tasks.iter().map(String::as_str)),
+        ),
     ])?;
     write_table(
         path,
