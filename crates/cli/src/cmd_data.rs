@@ -198,10 +198,10 @@ struct ExportArgs {
     /// Export only this episode (CSV only).
     #[arg(long, conflicts_with = "lerobot")]
     episode: Option<u64>,
-    /// With --lerobot: start a new data file before one would pass this size
-    /// (`data_files_size_in_mb`).
-    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..), requires = "lerobot")]
-    data_file_mb: u64,
+    /// With --lerobot: start a new data file before one would pass this size in MB
+    /// (`data_files_size_in_mb`; default 100, LeRobot's).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    data_file_mb: Option<u64>,
 }
 
 #[derive(Args, Debug)]
@@ -378,7 +378,9 @@ fn export(a: ExportArgs) -> anyhow::Result<()> {
     let ds = Dataset::open(&a.dir)?;
     if let Some(out) = &a.lerobot {
         let opts = LeRobotOptions {
-            data_files_size_in_mb: a.data_file_mb,
+            data_files_size_in_mb: a
+                .data_file_mb
+                .unwrap_or(LeRobotOptions::default().data_files_size_in_mb),
             ..LeRobotOptions::default()
         };
         let rep = export_lerobot(&ds, out, &opts)
@@ -404,6 +406,9 @@ fn export(a: ExportArgs) -> anyhow::Result<()> {
     let Some(out) = &a.out else {
         anyhow::bail!("give --out FILE.csv or --lerobot OUT_DIR");
     };
+    if a.data_file_mb.is_some() {
+        anyhow::bail!("--data-file-mb sizes the data files of --lerobot; a CSV export is one file");
+    }
     let rows = export_csv(&ds, out, a.episode)?;
     emit!("wrote {rows} rows to {}", out.display());
     Ok(())

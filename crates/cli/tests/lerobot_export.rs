@@ -106,6 +106,23 @@ fn exports_and_refuses_clearly() {
     assert!(!r.status.success());
     assert!(!other.exists());
 
+    let csv = d.join("x.csv");
+    let r = run(&[
+        "data",
+        "export",
+        s,
+        "--out",
+        csv.to_str().unwrap(),
+        "--data-file-mb",
+        "5",
+    ]);
+    assert!(
+        !r.status.success() && text(&r).contains("--data-file-mb"),
+        "{}",
+        text(&r)
+    );
+    assert!(!csv.exists());
+
     let r = run(&["data", "export", "--help"]);
     assert!(
         text(&r).contains("--lerobot runs/dm-lerobot"),
