@@ -30,6 +30,7 @@ pub mod sensors;
 pub mod skills;
 pub mod supervisor;
 pub mod task;
+pub mod urdf;
 pub mod world;
 
 pub use error::{write_atomic, Result, SimError};

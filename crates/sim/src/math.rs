@@ -152,6 +152,73 @@ impl Mat3 {
     pub fn yaw(&self) -> f64 {
         self.0[1][0].atan2(self.0[0][0])
     }
+
+    /// URDF roll-pitch-yaw of this rotation (the inverse of [`Mat3::from_rpy`]), for printing
+    /// poses: pitch in [-pi/2, pi/2]; at pitch = +-pi/2 roll and yaw are not unique.
+    pub fn to_rpy(&self) -> V3 {
+        let r = self.0;
+        let pitch = (-r[2][0]).clamp(-1.0, 1.0).asin();
+        let roll = r[2][1].atan2(r[2][2]);
+        let yaw = r[1][0].atan2(r[0][0]);
+        [roll, pitch, yaw]
+    }
+
+    /// Unit quaternion `[x, y, z, w]` of this rotation with `w >= 0` (ROS's order), so a pose
+    /// can be pasted into tools that take quaternions. Shepperd's method: the largest of the
+    /// four squared components is taken first, which keeps it exact near 180 degrees.
+    pub fn to_quaternion(&self) -> [f64; 4] {
+        let m = self.0;
+        let tr = m[0][0] + m[1][1] + m[2][2];
+        let q = if tr >= m[0][0].max(m[1][1]).max(m[2][2]) {
+            let w = (1.0 + tr).max(0.0).sqrt() / 2.0;
+            let f = 0.25 / w;
+            [
+                (m[2][1] - m[1][2]) * f,
+                (m[0][2] - m[2][0]) * f,
+                (m[1][0] - m[0][1]) * f,
+                w,
+            ]
+        } else if m[0][0] >= m[1][1] && m[0][0] >= m[2][2] {
+            let x = (1.0 + 2.0 * m[0][0] - tr).max(0.0).sqrt() / 2.0;
+            let f = 0.25 / x;
+            [
+                x,
+                (m[0][1] + m[1][0]) * f,
+                (m[0][2] + m[2][0]) * f,
+                (m[2][1] - m[1][2]) * f,
+            ]
+        } else if m[1][1] >= m[2][2] {
+            let y = (1.0 + 2.0 * m[1][1] - tr).max(0.0).sqrt() / 2.0;
+            let f = 0.25 / y;
+            [
+                (m[0][1] + m[1][0]) * f,
+                y,
+                (m[1][2] + m[2][1]) * f,
+                (m[0][2] - m[2][0]) * f,
+            ]
+        } else {
+            let z = (1.0 + 2.0 * m[2][2] - tr).max(0.0).sqrt() / 2.0;
+            let f = 0.25 / z;
+            [
+                (m[0][2] + m[2][0]) * f,
+                (m[1][2] + m[2][1]) * f,
+                z,
+                (m[1][0] - m[0][1]) * f,
+            ]
+        };
+        let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
+        let s = if q[3] < 0.0 { -1.0 / n } else { 1.0 / n };
+        [q[0] * s, q[1] * s, q[2] * s, q[3] * s]
+    }
+
+    /// Angle (rad) of the rotation taking `self` to `o`: how far apart two orientations are.
+    /// atan2 of the sine and cosine parts is exact at every angle (acos of the trace alone
+    /// loses half the digits near zero).
+    pub fn angle_to(&self, o: &Mat3) -> f64 {
+        let m = self.transpose().mul(o).0;
+        let v = [m[2][1] - m[1][2], m[0][2] - m[2][0], m[1][0] - m[0][1]];
+        (norm(v) / 2.0).atan2((m[0][0] + m[1][1] + m[2][2] - 1.0) / 2.0)
+    }
 }
 
 /// A rigid transform: rotation then translation (`p' = R p + t`).
@@ -217,6 +284,30 @@ mod tests {
                 assert!((r.0[i][j] - r2.0[i][j]).abs() < 1e-9);
             }
         }
+    }
+
+    #[test]
+    fn to_rpy_inverts_from_rpy_and_the_quaternion_rotates_the_same() {
+        for (r, p, y) in [
+            (0.3, -0.2, 1.1),
+            (-2.9, 1.2, -3.0),
+            (0.0, 0.0, 3.1),
+            (3.1, 0.1, 0.0),
+        ] {
+            let m = Mat3::from_rpy(r, p, y);
+            let [r2, p2, y2] = m.to_rpy();
+            assert!(Mat3::from_rpy(r2, p2, y2).angle_to(&m) < 1e-12);
+            assert!((r2 - r).abs() < 1e-12 && (p2 - p).abs() < 1e-12 && (y2 - y).abs() < 1e-12);
+            let [qx, qy, qz, qw] = m.to_quaternion();
+            assert!(qw >= 0.0);
+            let angle = 2.0 * qw.clamp(-1.0, 1.0).acos();
+            let axis = [qx, qy, qz];
+            assert!(Mat3::from_axis_angle(axis, angle).angle_to(&m) < 1e-9);
+        }
+        // A different rotation is measurably apart.
+        let a = Mat3::from_rpy(0.3, -0.2, 1.1);
+        assert!((a.angle_to(&Mat3::from_rpy(0.3, -0.2, 1.101)) - 0.001).abs() < 1e-9);
+        assert!((a.angle_to(&a.mul(&Mat3::rot_z(3.0))) - 3.0).abs() < 1e-12);
     }
 
     #[test]

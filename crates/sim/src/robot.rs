@@ -2,80 +2,15 @@
 //! torso + 7-joint arm chain to `gripper_link`, two prismatic fingers, link masses), plus exact
 //! forward kinematics and a damped-least-squares inverse kinematics.
 
-use crate::error::{Result, SimError};
+use crate::error::Result;
 use crate::math::{add, cross, dot, norm, scale, sub, Iso3, Mat3, V3};
+use crate::urdf::{check_joint, joint_spec, structure, v3};
+pub use crate::urdf::{JointKind, JointSpec};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
 /// Default robot description shipped with the repository.
 pub const DEFAULT_ROBOT: &str = "assets/robots/fetch.urdf";
-
-/// Kind of a joint in the chain.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum JointKind {
-    /// Rotation about the axis, with limits.
-    Revolute,
-    /// Rotation about the axis, without limits.
-    Continuous,
-    /// Translation along the axis.
-    Prismatic,
-    /// No motion.
-    Fixed,
-}
-
-/// One joint of the kinematic chain, as in the URDF.
-#[derive(Debug, Clone, Serialize)]
-pub struct JointSpec {
-    /// Joint name.
-    pub name: String,
-    /// Joint kind.
-    pub kind: JointKind,
-    /// Parent link.
-    pub parent: String,
-    /// Child link.
-    pub child: String,
-    /// Origin of the joint in the parent frame.
-    #[serde(skip)]
-    pub origin: Iso3,
-    /// Origin translation (for printing).
-    pub origin_xyz: V3,
-    /// Unit axis in the joint frame.
-    pub axis: V3,
-    /// Lower limit (rad or m; -inf for continuous joints).
-    pub lower: f64,
-    /// Upper limit.
-    pub upper: f64,
-    /// Effort limit (N m or N).
-    pub effort: f64,
-    /// Velocity limit (rad/s or m/s).
-    pub velocity: f64,
-    /// Mass of the child link (kg).
-    pub child_mass: f64,
-    /// Centre of mass of the child link in the child frame.
-    pub child_com: V3,
-}
-
-impl JointSpec {
-    /// Clamps a joint value into the limits (continuous joints are not clamped).
-    pub fn clamp(&self, q: f64) -> f64 {
-        match self.kind {
-            JointKind::Continuous | JointKind::Fixed => q,
-            _ => q.clamp(self.lower, self.upper),
-        }
-    }
-
-    /// The joint's motion transform for value `q`.
-    fn motion(&self, q: f64) -> Iso3 {
-        match self.kind {
-            JointKind::Revolute | JointKind::Continuous => {
-                Iso3::new(Mat3::from_axis_angle(self.axis, q), [0.0; 3])
-            }
-            JointKind::Prismatic => Iso3::new(Mat3::IDENTITY, scale(self.axis, q)),
-            JointKind::Fixed => Iso3::IDENTITY,
-        }
-    }
-}
 
 /// A box collision shape of the gripper (palm or finger pad), in its link frame.
 #[derive(Debug, Clone, Copy, Serialize)]
@@ -116,10 +51,6 @@ pub struct RobotModel {
     pub gripper_com: V3,
 }
 
-fn v3(v: &urdf_rs::Vec3) -> V3 {
-    [v[0], v[1], v[2]]
-}
-
 fn first_box(link: &urdf_rs::Link) -> Option<BoxShape> {
     link.collision.iter().find_map(|c| match &c.geometry {
         urdf_rs::Geometry::Box { size } => Some(BoxShape {
@@ -135,24 +66,13 @@ impl RobotModel {
     /// exactly one prismatic torso plus seven revolute joints, missing finger joints, ...).
     pub fn load(path: impl AsRef<Path>) -> Result<RobotModel> {
         let path = path.as_ref();
-        // A shipped asset's relative path falls back to the built-in copy (crate::assets).
-        let text = crate::assets::read_to_string(path).map_err(|err| SimError::Io {
-            path: path.to_path_buf(),
-            err,
-        })?;
-        Self::from_urdf_str(&text, path)
+        Self::from_urdf_str(&crate::urdf::read(path)?, path)
     }
 
     /// Parses a URDF from a string (`path` is only used in messages).
     pub fn from_urdf_str(text: &str, path: &Path) -> Result<RobotModel> {
-        let robot = urdf_rs::read_from_string(text).map_err(|e| SimError::Urdf {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
-        let serr = |m: String| SimError::RobotStructure {
-            path: path.to_path_buf(),
-            message: m,
-        };
+        let robot = crate::urdf::parse(text, path)?;
+        let serr = |m: String| structure(path, m);
         let link = |name: &str| robot.links.iter().find(|l| l.name == name);
         if link("base_link").is_none() {
             return Err(serr("no link named `base_link`".into()));
@@ -160,43 +80,7 @@ impl RobotModel {
         if link("gripper_link").is_none() {
             return Err(serr("no link named `gripper_link`".into()));
         }
-        check_tree(&robot).map_err(serr)?;
-        let to_spec = |j: &urdf_rs::Joint| -> JointSpec {
-            let kind = match j.joint_type {
-                urdf_rs::JointType::Revolute => JointKind::Revolute,
-                urdf_rs::JointType::Continuous => JointKind::Continuous,
-                urdf_rs::JointType::Prismatic => JointKind::Prismatic,
-                _ => JointKind::Fixed,
-            };
-            let o = &j.origin;
-            let origin = Iso3::new(Mat3::from_rpy(o.rpy[0], o.rpy[1], o.rpy[2]), v3(&o.xyz));
-            let mut axis = v3(&j.axis.xyz);
-            let n = norm(axis);
-            if n > 1e-12 {
-                axis = scale(axis, 1.0 / n);
-            }
-            let (lower, upper) = if kind == JointKind::Continuous {
-                (f64::NEG_INFINITY, f64::INFINITY)
-            } else {
-                (j.limit.lower, j.limit.upper)
-            };
-            let child = link(&j.child.link);
-            JointSpec {
-                name: j.name.clone(),
-                kind,
-                parent: j.parent.link.clone(),
-                child: j.child.link.clone(),
-                origin,
-                origin_xyz: v3(&o.xyz),
-                axis,
-                lower,
-                upper,
-                effort: j.limit.effort,
-                velocity: j.limit.velocity,
-                child_mass: child.map_or(0.0, |l| l.inertial.mass.value),
-                child_com: child.map_or([0.0; 3], |l| v3(&l.inertial.origin.xyz)),
-            }
-        };
+        let to_spec = |j: &urdf_rs::Joint| joint_spec(&robot, j).map_err(serr);
         // Walk back from gripper_link to base_link.
         let mut chain = Vec::new();
         let mut cur = "gripper_link".to_string();
@@ -210,7 +94,7 @@ impl RobotModel {
                         "link `{cur}` has no parent joint; gripper_link must connect to base_link"
                     ))
                 })?;
-            chain.push(to_spec(j));
+            chain.push(to_spec(j)?);
             cur = j.parent.link.clone();
             if chain.len() > 64 {
                 return Err(serr("joint chain has a loop".into()));
@@ -256,7 +140,7 @@ impl RobotModel {
                     && matches!(j.joint_type, urdf_rs::JointType::Prismatic)
             })
             .map(to_spec)
-            .collect();
+            .collect::<Result<_>>()?;
         for j in &fingers {
             check_joint(j).map_err(|m| serr(format!("finger joint `{}` {m}", j.name)))?;
         }
@@ -565,68 +449,6 @@ pub fn gripper_position(model: &RobotModel, torso: f64, q: &[f64; 7]) -> V3 {
 #[allow(dead_code)]
 fn _unused(a: V3, b: V3) -> V3 {
     add(a, b)
-}
-
-/// What is wrong with a movable joint's limits or axis for the kinematics, if anything: a
-/// revolute or prismatic joint needs finite limits with lower <= upper (a continuous one has
-/// none), and every movable joint a non-zero axis.
-/// The joints form a tree: each names links that exist, no link is the child of two joints,
-/// and following parents from any link ends (no cycle).
-fn check_tree(robot: &urdf_rs::Robot) -> std::result::Result<(), String> {
-    let known = |name: &str| robot.links.iter().any(|l| l.name == name);
-    let mut parent_of: std::collections::BTreeMap<&str, (&str, &str)> = Default::default();
-    for j in &robot.joints {
-        for (role, l) in [("parent", &j.parent.link), ("child", &j.child.link)] {
-            if !known(l) {
-                return Err(format!(
-                    "joint `{}` names {role} link `{l}`, which does not exist",
-                    j.name
-                ));
-            }
-        }
-        if let Some((other, _)) = parent_of.insert(&j.child.link, (&j.name, &j.parent.link)) {
-            return Err(format!(
-                "link `{}` is the child of two joints (`{other}` and `{}`): the joints must form a tree",
-                j.child.link, j.name
-            ));
-        }
-    }
-    for start in parent_of.keys() {
-        let mut cur: &str = start;
-        for _ in 0..=robot.joints.len() {
-            match parent_of.get(cur) {
-                Some((_, p)) => cur = p,
-                None => break,
-            }
-        }
-        if parent_of.contains_key(cur) {
-            return Err(format!(
-                "the joints above link `{start}` form a cycle: the joints must form a tree"
-            ));
-        }
-    }
-    Ok(())
-}
-
-fn check_joint(j: &JointSpec) -> std::result::Result<(), String> {
-    if norm(j.axis) < 1e-9 {
-        return Err("has a zero axis".into());
-    }
-    if j.kind != JointKind::Continuous {
-        if !(j.lower.is_finite() && j.upper.is_finite()) {
-            return Err(format!(
-                "has limits {}..{} that are not finite numbers",
-                j.lower, j.upper
-            ));
-        }
-        if j.lower > j.upper {
-            return Err(format!(
-                "has its lower limit {} above its upper limit {}",
-                j.lower, j.upper
-            ));
-        }
-    }
-    Ok(())
 }
 
 #[cfg(test)]
