@@ -79,6 +79,44 @@ pub enum SimError {
         /// What is missing.
         message: String,
     },
+    /// A link asked for (the tip or the base of a chain) is not in the URDF.
+    #[error("{path}: no link named `{name}` (the {role}); the URDF's root link is `{root}` and its leaf links are: {candidates}")]
+    UnknownLink {
+        /// The file.
+        path: PathBuf,
+        /// Which link was asked for (`tip link`, `base link`).
+        role: &'static str,
+        /// The name asked for.
+        name: String,
+        /// The URDF's root link (where a chain starts by default).
+        root: String,
+        /// The links a chain could end at (comma-separated).
+        candidates: String,
+    },
+    /// The tip link of a chain is not below its base link, so no serial chain joins them.
+    #[error("{path}: link `{tip}` is not below `{base}`, so no chain runs from `{base}` to `{tip}`; the leaf links below `{base}` are: {candidates}")]
+    NotBelow {
+        /// The file.
+        path: PathBuf,
+        /// The base link.
+        base: String,
+        /// The tip link.
+        tip: String,
+        /// The leaf links below the base (comma-separated).
+        candidates: String,
+    },
+    /// A chain was given the wrong number of joint values.
+    #[error("{path}: expected {expected} joint values, for {joints}; got {got}")]
+    JointValues {
+        /// The robot file.
+        path: PathBuf,
+        /// How many the chain takes.
+        expected: usize,
+        /// How many were given.
+        got: usize,
+        /// The chain's input joints, in order (comma-separated).
+        joints: String,
+    },
     /// A command-line style input had the wrong shape (e.g. 6 joint values instead of 7).
     #[error("wrong shape for {what}: expected {expected}, got {got}")]
     Shape {

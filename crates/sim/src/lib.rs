@@ -8,6 +8,7 @@
 //!
 //! The flat API:
 //! - files: [`Scenario::load`], [`Task::load`] / [`Task::load_for`], [`RobotModel::load`];
+//! - any URDF's serial chain and its forward kinematics: [`KinematicChain::load`];
 //! - one episode: [`Scenario::draw`] -> [`EpisodeDraw`] -> [`World::new`], [`World::step`] with a
 //!   [`RobotCommand`], [`World::observe`] -> [`Observation`] (layout [`FeatureLayout`]),
 //!   [`World::truth`] -> [`Truth`] (supervisor only);
@@ -19,6 +20,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod assets;
+pub mod chain;
 pub mod error;
 pub mod map;
 pub mod math;
@@ -33,6 +35,7 @@ pub mod task;
 pub mod urdf;
 pub mod world;
 
+pub use chain::{leaf_links, ChainJoint, KinematicChain, Mimic};
 pub use error::{write_atomic, Result, SimError};
 pub use map::{render_map, write_map};
 pub use math::{wrap_angle, Iso3, Mat3, V3};
