@@ -1,7 +1,9 @@
 //! The shipped assets (robot description, scenarios, tasks), built into the binary, so an
 //! installed `planguard` works from any folder: a relative path under `assets/` that does not
 //! exist where the command runs is read from the built-in copy. A file that exists always wins
-//! (edit a copy written by [`export`]); any other missing path is an error as usual.
+//! (edit a copy written by [`export`]); any other missing path is an error as usual. The
+//! third-party arms under `assets/robots/third_party/` (for `robot check --tip`, with their
+//! reference poses) are not built in: the simulator cannot use them, and they are read from disk.
 
 use std::borrow::Cow;
 use std::path::{Path, PathBuf};
@@ -141,7 +143,10 @@ mod tests {
             for e in std::fs::read_dir(&d).unwrap().flatten() {
                 let p = e.path();
                 if p.is_dir() {
-                    stack.push(p);
+                    // Third-party robots are for `robot check --tip` and are read from disk.
+                    if !p.ends_with("robots/third_party") {
+                        stack.push(p);
+                    }
                 } else {
                     let rel = p
                         .strip_prefix(&root)
