@@ -1,4 +1,7 @@
-//! `planguard robot`: inspect a robot description (joint table and forward kinematics).
+//! `planguard robot`: inspect a robot description (joint table and forward kinematics): the
+//! simulator's Fetch-like robot, or with `--tip` any URDF's serial chain (cmd_robot/chain.rs).
+
+mod chain;
 
 use clap::{Args, Subcommand};
 use planguard_sim::{JointKind, RobotModel, SimError};
@@ -13,10 +16,24 @@ pub struct RobotArgs {
 
 #[derive(Subcommand, Debug)]
 enum RobotCommand {
-    /// Print the joint table and the pose of gripper_link in base_link (forward kinematics).
-    #[command(
-        after_help = "Examples:\n  planguard robot check assets/robots/fetch.urdf\n  planguard robot check assets/robots/fetch.urdf --joints 0,-0.6,0,1.6,0,0.6,0 --torso 0.3 --json"
-    )]
+    /// Print the joint table and forward kinematics: for the simulator's Fetch-like robot the
+    /// pose of gripper_link in base_link; with --tip, for any URDF's serial chain, the tip's pose
+    /// in the base link.
+    #[command(after_help = "\
+Examples:
+  planguard robot check assets/robots/fetch.urdf
+  planguard robot check assets/robots/fetch.urdf --joints 0,-0.6,0,1.6,0,0.6,0 --torso 0.3 --json
+  planguard robot check assets/robots/third_party/franka_panda/panda.urdf --tip panda_hand --joints 0,-0.785,0,-2.356,0,1.571,0.785
+  planguard robot check assets/robots/third_party/franka_panda/panda.urdf --tip panda_rightfinger --json
+  planguard robot check assets/robots/third_party/ur5/ur5.urdf --base base_link --tip tool0
+
+Without --tip the file must be Fetch-like (base_link, a prismatic torso, seven arm joints,
+gripper_link with two fingers: docs/robot.md); another robot is refused with its leaf links,
+the candidates for --tip. With --tip, --joints are the chain's joint values in the order the
+table's `input` column numbers them: the non-mimic movable joints from the base to the tip,
+then the joints driving mimic joints of the chain that are not on it (a Panda's right finger
+follows panda_finger_joint1). Mimic joints take no value of their own (value = multiplier x
+driver + offset). Missing --joints means all zeros. The JSON is described in docs/robot.md.")]
     Check(CheckArgs),
 }
 
@@ -24,11 +41,25 @@ enum RobotCommand {
 struct CheckArgs {
     /// The URDF file.
     file: PathBuf,
-    /// Seven arm joint values (rad), comma-separated.
+    /// The chain's tip link, for any robot (see below); without it the file must be Fetch-like.
+    #[arg(long)]
+    tip: Option<String>,
+    /// The chain's base link, in whose frame the tip's pose is given (default: the URDF's root
+    /// link).
+    #[arg(long, requires = "tip")]
+    base: Option<String>,
+    /// Joint values (rad or m), comma-separated: the seven arm joints, or with --tip the chain's
+    /// input joints in order (non-mimic movable joints from base to tip, then drivers of mimic
+    /// joints that are off the chain).
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     joints: Option<Vec<f64>>,
-    /// Torso height (m).
-    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    /// Torso height (m); Fetch-like robots only (without --tip).
+    #[arg(
+        long,
+        default_value_t = 0.0,
+        allow_hyphen_values = true,
+        conflicts_with = "tip"
+    )]
     torso: f64,
     /// Print JSON.
     #[arg(long)]
@@ -38,12 +69,30 @@ struct CheckArgs {
 /// Runs `planguard robot`.
 pub fn run(args: RobotArgs) -> anyhow::Result<()> {
     match args.command {
-        RobotCommand::Check(a) => check(a),
+        RobotCommand::Check(a) => match &a.tip {
+            Some(tip) => chain::check(&a.file, a.base.as_deref(), tip, a.joints.as_deref(), a.json),
+            None => check(a),
+        },
+    }
+}
+
+/// Loads a Fetch-like robot; another robot's error says to give --tip, with the candidates.
+fn load_fetch_like(file: &std::path::Path) -> anyhow::Result<RobotModel> {
+    match RobotModel::load(file) {
+        Ok(m) => Ok(m),
+        Err(e @ SimError::RobotStructure { .. }) => match planguard_sim::leaf_links(file) {
+            Ok(leaves) => Err(anyhow::anyhow!(
+                "{e}; without --tip `robot check` reads only Fetch-like robots (docs/robot.md); for any serial chain give --tip LINK, one of the leaf links: {}",
+                leaves.join(", ")
+            )),
+            Err(_) => Err(e.into()),
+        },
+        Err(e) => Err(e.into()),
     }
 }
 
 fn check(a: CheckArgs) -> anyhow::Result<()> {
-    let m = RobotModel::load(&a.file)?;
+    let m = load_fetch_like(&a.file)?;
     let q: [f64; 7] = match &a.joints {
         None => [0.0; 7],
         Some(v) => {
@@ -83,13 +132,7 @@ fn check(a: CheckArgs) -> anyhow::Result<()> {
         }
     }
     let t = m.fk(a.torso, &q);
-    let rpy = {
-        let r = t.rot.0;
-        let pitch = (-r[2][0]).asin();
-        let roll = r[2][1].atan2(r[2][2]);
-        let yaw = r[1][0].atan2(r[0][0]);
-        [roll, pitch, yaw]
-    };
+    let rpy = t.rot.to_rpy();
     if a.json {
         let v = serde_json::json!({
             "robot": m.name, "file": a.file, "joints": m.chain, "fingers": [m.finger_r, m.finger_l],
