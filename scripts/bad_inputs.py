@@ -126,6 +126,25 @@ case("robot", "malformed XML", ["robot", "check", "$T/xml.urdf"],
      "robot_without_finger_joints_is_rejected_with_the_file_name",
      lambda: write("xml.urdf", URDF[: len(URDF) // 2]))
 
+PANDA_PATH = "assets/robots/third_party/franka_panda/panda.urdf"
+PANDA = (ROOT / PANDA_PATH).read_text()
+case("robot", "another robot (a Panda) without `--tip`", ["robot", "check", PANDA_PATH],
+     "bad_requests_are_errors_naming_what_to_give")
+case("robot", "an unknown `--tip` link", ["robot", "check", PANDA_PATH, "--tip", "hand"],
+     "bad_requests_are_errors_naming_what_to_give")
+case("robot", "a tip not below the base",
+     ["robot", "check", PANDA_PATH, "--base", "panda_hand", "--tip", "panda_link2"],
+     "bad_requests_are_errors_naming_what_to_give")
+case("robot", "2 joint values for a 7-joint chain",
+     ["robot", "check", PANDA_PATH, "--tip", "panda_hand", "--joints", "0,0"],
+     "bad_requests_are_errors_naming_what_to_give")
+case("robot", "a mimic of a missing joint", ["robot", "check", "$T/mimic.urdf", "--tip", "panda_rightfinger"],
+     "bad_trees_axes_limits_and_mimics_are_refused",
+     lambda: write("mimic.urdf", PANDA.replace('<mimic joint="panda_finger_joint1"/>', '<mimic joint="ghost"/>', 1)))
+case("robot", "two root links", ["robot", "check", "$T/roots.urdf", "--tip", "panda_hand"],
+     "bad_trees_axes_limits_and_mimics_are_refused",
+     lambda: write("roots.urdf", PANDA.replace("</robot>", '<link name="stray"/></robot>', 1)))
+
 # Collecting and datasets.
 case("collect", "`--episodes 0`", ["collect", "--episodes", "0", "--out", "$T/c0"],
      "bad_options_are_clear_errors")

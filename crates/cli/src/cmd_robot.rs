@@ -76,18 +76,24 @@ pub fn run(args: RobotArgs) -> anyhow::Result<()> {
     }
 }
 
-/// Loads a Fetch-like robot; another robot's error says to give --tip, with the candidates.
+/// Loads a Fetch-like robot. A robot without Fetch's `base_link` and `gripper_link` (another
+/// robot, not a broken Fetch) is told to give --tip, with its leaf links as the candidates.
 fn load_fetch_like(file: &std::path::Path) -> anyhow::Result<RobotModel> {
-    match RobotModel::load(file) {
-        Ok(m) => Ok(m),
-        Err(e @ SimError::RobotStructure { .. }) => match planguard_sim::leaf_links(file) {
-            Ok(leaves) => Err(anyhow::anyhow!(
-                "{e}; without --tip `robot check` reads only Fetch-like robots (docs/robot.md); for any serial chain give --tip LINK, one of the leaf links: {}",
-                leaves.join(", ")
-            )),
-            Err(_) => Err(e.into()),
-        },
-        Err(e) => Err(e.into()),
+    let e = match RobotModel::load(file) {
+        Ok(m) => return Ok(m),
+        Err(e @ SimError::RobotStructure { .. }) => e,
+        Err(e) => return Err(e.into()),
+    };
+    let other_robot = matches!(
+        planguard_sim::KinematicChain::load(file, Some("base_link"), "gripper_link"),
+        Err(SimError::UnknownLink { .. })
+    );
+    match planguard_sim::leaf_links(file) {
+        Ok(leaves) if other_robot && !leaves.is_empty() => Err(anyhow::anyhow!(
+            "{e}; without --tip `robot check` reads only Fetch-like robots (docs/robot.md); for any serial chain give --tip LINK, one of the leaf links: {}",
+            leaves.join(", ")
+        )),
+        _ => Err(e.into()),
     }
 }
 

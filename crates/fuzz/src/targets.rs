@@ -17,7 +17,9 @@ use planguard_nn::{
 };
 use planguard_plan::bundle::{FailureAwarePlan, PlanProvenance, PLAN_FILE};
 use planguard_plan::executor::Controllers;
-use planguard_sim::{ActionKind, FeatureLayout, RobotModel, Scenario, SkillParams, Task};
+use planguard_sim::{
+    ActionKind, FeatureLayout, KinematicChain, RobotModel, Scenario, SkillParams, Task,
+};
 
 use crate::assets;
 
@@ -52,6 +54,12 @@ pub const TARGETS: &[Target] = &[
         about: "robot description (RobotModel::from_urdf_str, then forward kinematics)",
         seeds: urdf_seeds,
         run: run_urdf,
+    },
+    Target {
+        name: "urdf_chain",
+        about: "any robot's chain (KinematicChain::from_urdf_str on a Panda to its mimic finger, then forward kinematics)",
+        seeds: urdf_chain_seeds,
+        run: run_urdf_chain,
     },
     Target {
         name: "dmp_model",
@@ -181,6 +189,25 @@ fn run_urdf(b: &[u8], _: &Path) -> bool {
     match RobotModel::from_urdf_str(&text(b), Path::new("fuzz.urdf")) {
         Ok(m) => {
             let _ = m.fk(0.3, &[0.1; 7]);
+            true
+        }
+        Err(_) => false,
+    }
+}
+
+fn urdf_chain_seeds(_: &Path) -> io::Result<Vec<Vec<u8>>> {
+    Ok(vec![std::fs::read(
+        assets().join("robots/third_party/franka_panda/panda.urdf"),
+    )?])
+}
+
+fn run_urdf_chain(b: &[u8], _: &Path) -> bool {
+    match KinematicChain::from_urdf_str(&text(b), Path::new("fuzz.urdf"), None, "panda_rightfinger")
+    {
+        Ok(c) => {
+            let q = vec![0.1; c.inputs.len()];
+            let _ = c.fk(&q);
+            let _ = c.limit_warnings(&q);
             true
         }
         Err(_) => false,
