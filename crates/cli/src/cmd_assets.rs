@@ -13,7 +13,13 @@ pub struct AssetsArgs {
 #[derive(Subcommand, Debug)]
 enum AssetsCommand {
     /// List the built-in assets.
-    #[command(after_help = "Examples:\n  planguard assets list")]
+    #[command(after_help = "\
+Examples:
+  planguard assets list
+
+The third-party arms under assets/robots/third_party/ (Panda, iiwa, UR5, xArm6, for
+`planguard robot check FILE --tip LINK`) are not built in: the simulator cannot drive them, and
+they are read from disk like any other file.")]
     List,
     /// Write the built-in assets under DIR, for editing (an existing file with other content is
     /// left alone, and named).
