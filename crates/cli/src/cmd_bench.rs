@@ -15,8 +15,16 @@ use planguard_nn::{
     init_params, value_and_grad, ActionModel, ActionModelConfig, Adam, DetectModel,
     DetectModelConfig, Detector, Functional, Loss, Normalizer, Rng, Window,
 };
+use planguard_plan::bundle::PlanProvenance;
 use planguard_plan::collect::{collect, CollectConfig};
-use planguard_sim::{run_batch, EpisodeConfig, RobotModel, RunSummary, Scenario, Task};
+use planguard_plan::executor::end_window;
+use planguard_plan::{
+    ActionChecker, Controllers, FailureAwarePlan, Monitor, StreamMonitor, StreamSettings,
+};
+use planguard_sim::{
+    run_batch, ActionKind, EpisodeConfig, FeatureLayout, RobotModel, RunSummary, Scenario,
+    SkillParams, Task, WorldConfig,
+};
 
 use crate::world_args::{DEFAULT_SCENARIO, DEFAULT_TASK};
 
@@ -32,7 +40,10 @@ Examples:
 Items (--only takes the groups): world (one SeR pick-and-place episode on one thread: real-time
 factor), bilstm and transformer (a training step, forward + backward + Adam, at batch 32, 40 steps,
 24 features: BiLSTM hidden 64; transformer 2 layers, d_model 64, 4 heads, ff 128), check (one
-Detector check of one window, and of 32), dmp (fitting an 8-DoF DMP on 5 demos of 500 samples,
+Detector check of one window, and of 32), monitor (a stream monitor on a plan with
+Detectors of that shape over the world's 40 state features: the cost of one row of a 500-row
+action with online checks every 0.1 s on the last 1 s at 50 Hz, the same without online
+checks, and the end check of that action), dmp (fitting an 8-DoF DMP on 5 demos of 500 samples,
 and a 5 s rollout at 100 Hz), collect (random executions into a temporary dataset on --threads
 threads, then reading it back). Each is a median of wall times over repeats; the CPU time is the
 process's, all threads, per repeat. Nets run on one thread and again on --threads. Keep the
@@ -41,8 +52,8 @@ pub struct BenchArgs {
     /// Print one JSON object instead of the table.
     #[arg(long)]
     json: bool,
-    /// Comma-separated groups to run (world, bilstm, transformer, check, dmp, collect); all if
-    /// absent.
+    /// Comma-separated groups to run (world, bilstm, transformer, check, monitor, dmp,
+    /// collect); all if absent.
     #[arg(long, value_delimiter = ',')]
     only: Vec<String>,
     /// Repeats of each item (each item has its own default, from 1 world episode's 3 to a
@@ -54,7 +65,15 @@ pub struct BenchArgs {
     threads: usize,
 }
 
-const GROUPS: [&str; 6] = ["world", "bilstm", "transformer", "check", "dmp", "collect"];
+const GROUPS: [&str; 7] = [
+    "world",
+    "bilstm",
+    "transformer",
+    "check",
+    "monitor",
+    "dmp",
+    "collect",
+];
 const B: usize = 32;
 const S: usize = 40;
 const F: usize = 24;
@@ -225,6 +244,124 @@ fn checks(reps: Option<usize>, out: &mut Vec<Item>) -> anyhow::Result<()> {
         threads: 1,
         timing: batch,
         rates: vec![("windows_per_second", B as f64 / batch.wall_median_s)],
+    });
+    Ok(())
+}
+
+/// A plan of the pick-and-place task whose Detectors have the bench's transformer shape over
+/// the world's state features, with threshold 0 (every check passes, so online checks go on
+/// to the action's end, the most work a stream can cost).
+fn bench_plan() -> anyhow::Result<FailureAwarePlan> {
+    let op = WorldConfig::default().object_perception;
+    let dim = FeatureLayout::new(op).len();
+    let scenario = Scenario::load(DEFAULT_SCENARIO)?;
+    let task = Task::load_for(DEFAULT_TASK, &scenario)?;
+    let mut dets = std::collections::BTreeMap::new();
+    for (i, k) in ActionKind::ALL.iter().enumerate() {
+        let m = DetectModel::new(
+            DetectModelConfig {
+                input_dim: dim,
+                window_len: S,
+                ..Default::default()
+            },
+            DType::F32,
+        )?;
+        let p = init_params(&m.specs(), DType::F32, &mut Rng::new(i as u64))?;
+        dets.insert(
+            *k,
+            Detector::new(k.label(), m, p, Normalizer::identity(dim), 0.0)?,
+        );
+    }
+    Ok(FailureAwarePlan::new(
+        task,
+        dets,
+        Controllers::Scripted(SkillParams::default()),
+        op,
+        PlanProvenance {
+            tool_version: "bench".into(),
+            ..Default::default()
+        },
+    )?)
+}
+
+fn monitor(reps: Option<usize>, out: &mut Vec<Item>) -> anyhow::Result<()> {
+    let plan = std::sync::Arc::new(bench_plan()?);
+    let width = plan.manifest().features.len();
+    let mut rng = Rng::new(3);
+    let rows: Vec<Vec<f64>> = (0..500)
+        .map(|_| (0..width).map(|_| rng.normal()).collect())
+        .collect();
+    let n = reps.unwrap_or(10);
+    for (name, what, monitor) in [
+        (
+            "monitor-row-online",
+            "one state row of a 500-row action, online checks every 0.1 s on the last 1 s at 50 Hz",
+            Monitor::Online {
+                period_s: 0.1,
+                window_s: 1.0,
+            },
+        ),
+        (
+            "monitor-row",
+            "one state row of a 500-row action, end check only",
+            Monitor::End,
+        ),
+    ] {
+        let settings = StreamSettings {
+            monitor,
+            ..StreamSettings::default()
+        };
+        let mut m = StreamMonitor::new(plan.clone(), settings)?;
+        // Only the rows are timed: each repeat starts the action before and ends it after.
+        let mut pushes = |timed: bool| -> anyhow::Result<(f64, Option<f64>)> {
+            m.start("pick")?;
+            let cpu0 = planguard_data::process_cpu_seconds();
+            let t = Instant::now();
+            for r in &rows {
+                m.push(r)?;
+            }
+            let wall = t.elapsed().as_secs_f64();
+            let cpu = cpu0
+                .zip(planguard_data::process_cpu_seconds())
+                .map(|(a, b)| b - a);
+            m.end()?;
+            Ok(if timed { (wall, cpu) } else { (0.0, None) })
+        };
+        pushes(false)?;
+        let mut walls = Vec::with_capacity(n);
+        let mut cpu = Some(0.0);
+        for _ in 0..n.max(1) {
+            let (w, c) = pushes(true)?;
+            walls.push(w / rows.len() as f64);
+            cpu = cpu.zip(c).map(|(a, b)| a + b / rows.len() as f64);
+        }
+        walls.sort_by(f64::total_cmp);
+        let median = walls[walls.len() / 2];
+        out.push(Item {
+            name: name.into(),
+            what: what.into(),
+            threads: 1,
+            timing: Timing {
+                reps: walls.len(),
+                wall_median_s: median,
+                cpu_mean_s: cpu.map(|c| c / walls.len() as f64),
+            },
+            rates: vec![("rows_per_second", 1.0 / median)],
+        });
+    }
+    let checker = plan.detectors();
+    let end = measure(reps.unwrap_or(200), 10, || {
+        let w = end_window(&rows, checker.window_len())?;
+        checker.check(ActionKind::Pick, &w)?;
+        Ok(())
+    })?;
+    out.push(Item {
+        name: "monitor-end-check".into(),
+        what: "the end check of that 500-row action (its end-stage window, then the Detector)"
+            .into(),
+        threads: 1,
+        timing: end,
+        rates: vec![("checks_per_second", 1.0 / end.wall_median_s)],
     });
     Ok(())
 }
@@ -447,6 +584,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
             "world" => world(w.as_ref().expect("loaded"), a.reps, &mut items)?,
             "bilstm" | "transformer" => nets(g, a.reps, &net_threads, &mut items)?,
             "check" => checks(a.reps, &mut items)?,
+            "monitor" => monitor(a.reps, &mut items)?,
             "dmp" => dmps(a.reps, &mut items)?,
             _ => collect_and_read(w.as_ref().expect("loaded"), a.reps, threads, &mut items)?,
         }
