@@ -2,6 +2,7 @@
 //! trajectory, and the per-step vote that turns window labels into action fragments.
 
 use crate::data::{pad_to, window_starts, Normalizer, Sequence};
+use crate::decode::{decode_votes, vote_counts, Decoding};
 use crate::error::{CandleContext, NnError, Result};
 use crate::layers::{linear, Functional, Loss};
 use crate::params::{init_params, value_and_grad, Adam, Init, ParamSet, ParamSpec};
@@ -547,6 +548,22 @@ impl TrainedActionModel {
         let (starts, labels, padded_len) = self.window_predictions(seq)?;
         Ok(vote(&starts, &labels, c.window_len, padded_len, c.num_classes)[..seq.len()].to_vec())
     }
+
+    /// One label per step of `seq` read off the same votes by `decoding` (Viterbi with a
+    /// switching penalty, a minimum segment duration; see [`crate::Decoding`]), against the
+    /// over-segmentation of the plain vote. The default decoding gives exactly
+    /// [`Self::label_steps`]. Only the sequence's own steps are decoded (not the padding).
+    pub fn label_steps_with(&self, seq: &Sequence, decoding: &Decoding) -> Result<Vec<usize>> {
+        decoding.validate()?;
+        if decoding.is_vote() {
+            return self.label_steps(seq);
+        }
+        let c = &self.model.config;
+        let (starts, labels, padded_len) = self.window_predictions(seq)?;
+        let mut counts = vote_counts(&starts, &labels, c.window_len, padded_len, c.num_classes);
+        counts.truncate(seq.len() * c.num_classes);
+        decode_votes(&counts, c.num_classes, decoding)
+    }
 }
 
 /// The per-step vote (paper eq. in section 3.2): step i takes the most frequent label among the
@@ -558,19 +575,8 @@ pub fn vote(
     len: usize,
     num_classes: usize,
 ) -> Vec<usize> {
-    let mut counts = vec![0u32; len * num_classes];
-    for (&s, &lab) in starts.iter().zip(labels) {
-        for t in s..(s + width).min(len) {
-            counts[t * num_classes + lab] += 1;
-        }
-    }
-    (0..len)
-        .map(|t| {
-            let row = &counts[t * num_classes..(t + 1) * num_classes];
-            let best = *row.iter().max().unwrap_or(&0);
-            row.iter().position(|&c| c == best).unwrap_or(0)
-        })
-        .collect()
+    let counts = crate::decode::vote_counts(starts, labels, width, len, num_classes);
+    crate::decode::argmax_steps(&counts, num_classes)
 }
 
 #[cfg(test)]

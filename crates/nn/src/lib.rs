@@ -1,7 +1,9 @@
 //! planguard-nn: the paper's two networks and how they are learned.
 //!
 //! * [`ActionModel`] (section 3.2): a bidirectional LSTM over sliding windows whose per-window
-//!   labels are turned into per-step labels by a vote ([`TrainedActionModel::label_steps`]).
+//!   labels are turned into per-step labels by a vote ([`TrainedActionModel::label_steps`]), or
+//!   by a decoding that does not over-segment ([`Decoding`]: Viterbi with a switching penalty,
+//!   a minimum segment duration).
 //! * [`DetectModel`] (section 3.4): a transformer encoder binary classifier, pre-trained with
 //!   MAML ([`MamlTrainer`], true second-order meta-gradient or first-order) on tasks drawn from
 //!   the C x 3 [`Stage`] categories, then fine-tuned per action into a [`Detector`].
@@ -14,6 +16,7 @@ mod action;
 mod anomaly;
 mod conformal;
 mod data;
+mod decode;
 mod detect;
 mod detector;
 mod error;
@@ -39,6 +42,10 @@ pub use action::{
 };
 pub use anomaly::{train_anomaly_model, AnomalyConfig, AnomalyModel, AnomalyModelData};
 pub use conformal::{conformal_score_threshold, conformal_threshold};
+pub use decode::{
+    argmax_steps, decode_votes, merge_short_segments, viterbi, vote_counts, vote_log_shares,
+    DecodeMethod, Decoding,
+};
 pub use data::{check_finite, pad_to, resample, window_starts, Normalizer, Sequence, Window};
 pub use detect::{DetectModel, DetectModelConfig};
 pub use detector::{
