@@ -247,10 +247,16 @@ Examples:
   planguard segment --model models/action --data data/demos
   planguard segment --model models/action --data data/demos --json > fragments.json
   planguard segment --model models/action --data data/demos --out fragments.json
+  planguard segment --model models/action --data data/demos --decode viterbi --switch-penalty 4
+  planguard segment --model models/action --data data/demos --min-segment 10
 
 Each step takes the label most often predicted by the sliding windows covering it; the runs of
-equal labels are the action fragments (D_N). Where the dataset has truth.action_label, each
-episode and the whole set are scored: frame accuracy, segmental edit score, F1@{10,25,50}.")]
+equal labels are the action fragments (D_N). Where the votes are split this can cut an action
+into short spurious segments: --decode viterbi picks the best label path over the smoothed vote
+shares with a cost per label change, --min-segment merges shorter segments into a neighbour
+(docs/models.md \"Decoding\"; the default is the plain vote). Where the dataset has
+truth.action_label, each episode and the whole set are scored: frame accuracy, segmental edit
+score, F1@{10,25,50}.")]
 pub struct SegmentArgs {
     /// Trained Action Model directory.
     #[arg(long)]
@@ -260,6 +266,8 @@ pub struct SegmentArgs {
     data: PathBuf,
     #[command(flatten)]
     features: FeatureArgs,
+    #[command(flatten)]
+    decode: crate::decode_args::DecodeArgs,
     /// Print fragments and scores as JSON on stdout instead of a table.
     #[arg(long)]
     json: bool,
@@ -671,6 +679,7 @@ fn train_detector(a: DetectorArgs) -> anyhow::Result<()> {
 }
 
 fn segment(a: SegmentArgs) -> anyhow::Result<()> {
+    let decoding = a.decode.decoding()?;
     let model = nn::load_action_model(&a.model)
         .with_context(|| format!("loading {}", a.model.display()))?;
     let (ds, eps) = open(&a.data)?;
@@ -691,7 +700,7 @@ fn segment(a: SegmentArgs) -> anyhow::Result<()> {
     let mut scored = 0usize;
     for ep in &eps {
         let seq = sequence(ep, &a.features)?;
-        let pred = model.label_steps(&seq)?;
+        let pred = model.label_steps_with(&seq, &decoding)?;
         let frags: Vec<serde_json::Value> = nn::segments(&pred)
             .iter()
             .map(|s| serde_json::json!({"label": names[s.label], "start": s.start, "end": s.end}))
@@ -724,9 +733,13 @@ fn segment(a: SegmentArgs) -> anyhow::Result<()> {
     } else {
         None
     };
-    let doc = serde_json::json!({
+    let mut doc = serde_json::json!({
         "model": a.model, "data": a.data, "labels": names, "episodes": out, "scores": summary,
     });
+    // Recorded only when it is not the vote, so the default output stays as it was.
+    if !decoding.is_vote() {
+        doc["decoding"] = serde_json::to_value(&decoding)?;
+    }
     if let Some(path) = &a.out {
         write_json(path, &doc)?;
     }
@@ -765,6 +778,9 @@ fn segment(a: SegmentArgs) -> anyhow::Result<()> {
             frags.join(" "),
             score
         );
+    }
+    if !decoding.is_vote() {
+        println!("decoding: {}", decoding.describe());
     }
     match summary {
         Some(s) => println!(

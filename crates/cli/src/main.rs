@@ -15,6 +15,7 @@ mod cmd_replay;
 mod cmd_reproduce;
 mod cmd_robot;
 mod cmd_sim;
+mod decode_args;
 mod model_args;
 mod world_args;
 
