@@ -34,6 +34,8 @@ Examples:
       --detector-view no-pose --dm-fragments 50 --failed-share 0.5 --calibrate 50
   # Beyond the paper: detectors that also see the action's goal against localisation:
   planguard learn --random runs/dm --demos runs/demos --out runs/plan4goal --demos-used 5 --goal-features
+  # Segment the demos with Viterbi over the window votes (fewer spurious segments; docs/models.md):
+  planguard learn --random runs/dm --demos runs/demos --out runs/plan4v --decode viterbi --switch-penalty 32
   # Small and fast (a smoke test):
   planguard learn --random runs/dm --demos runs/demos --task assets/tasks/pick_place.toml --out /tmp/p \\
       --epochs 3 --hidden 16 --iterations 20 --d-model 16 --fine-tune-steps 5
@@ -88,6 +90,8 @@ pub struct LearnArgs {
     /// Seed of every stage.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    #[command(flatten)]
+    decode: crate::decode_args::DecodeArgs,
     /// Worker threads (0 = all cores): the demos' segmentation, the meta-batch's tasks and the
     /// per-action fine-tunings run in parallel. The plan does not depend on it.
     #[arg(long, default_value_t = 0)]
@@ -338,6 +342,7 @@ pub fn run_learn(a: LearnArgs) -> anyhow::Result<()> {
     cfg.demos_used = a.demos_used;
     cfg.successful_demos_only = a.successful_demos_only;
     cfg.seed = a.seed;
+    cfg.segment_decoding = a.decode.decoding()?;
     cfg.action = ActionModelSettings {
         epochs: a.epochs,
         hidden: a.hidden,

@@ -635,6 +635,10 @@ pub struct LearnConfig {
     pub controllers: ControllerChoice,
     /// Online monitors.
     pub monitors: MonitorSettings,
+    /// How the demos' per-step labels are read off the Action Model's window votes (default:
+    /// the paper's vote; Viterbi or a minimum segment duration cut fewer spurious segments,
+    /// docs/models.md "Decoding").
+    pub segment_decoding: nn::Decoding,
 }
 
 impl LearnConfig {
@@ -663,6 +667,7 @@ impl LearnConfig {
             fine_tune: FineTuneSettings::default(),
             controllers: ControllerChoice::Learned(Box::default()),
             monitors: MonitorSettings::default(),
+            segment_decoding: nn::Decoding::default(),
         }
     }
 
@@ -978,6 +983,16 @@ pub fn segment_episodes(
     model: &nn::TrainedActionModel,
     eps: &[Episode],
 ) -> Result<(Vec<Vec<usize>>, Option<nn::SegmentationScores>)> {
+    segment_episodes_with(model, eps, &nn::Decoding::default())
+}
+
+/// [`segment_episodes`] with the votes read by `decoding` (Viterbi, a minimum segment
+/// duration); the default decoding gives exactly [`segment_episodes`]'s labels.
+pub fn segment_episodes_with(
+    model: &nn::TrainedActionModel,
+    eps: &[Episode],
+    decoding: &nn::Decoding,
+) -> Result<(Vec<Vec<usize>>, Option<nn::SegmentationScores>)> {
     // One episode per task over the current pool; each is labelled on its own, so the labels
     // do not depend on the pool's size.
     let labels = eps
@@ -985,7 +1000,7 @@ pub fn segment_episodes(
         .with_max_len(1)
         .map(|ep| {
             let seq = episode_sequence(ep, false)?;
-            model.label_steps(&seq).map_err(|e| {
+            model.label_steps_with(&seq, decoding).map_err(|e| {
                 PlanError::nn(format!("segmenting episode {}", ep.meta.episode_index), e)
             })
         })
@@ -1499,8 +1514,9 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         name: "segment",
         cached: false,
     });
-    let (raw_labels, raw_scores) = segment_episodes(&action_model, &demos)?;
-    let (held_raw, _) = segment_episodes(&action_model, &heldout_demos)?;
+    let decoding = &cfg.segment_decoding;
+    let (raw_labels, raw_scores) = segment_episodes_with(&action_model, &demos, decoding)?;
+    let (held_raw, _) = segment_episodes_with(&action_model, &heldout_demos, decoding)?;
     let task_labels: Vec<usize> = cfg
         .task
         .actions
@@ -1530,6 +1546,12 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         "scores_vote": raw_scores,
         "scores_aligned_to_task": seg_scores,
     });
+    // Recorded (and so part of the controllers' cache key) only when it is not the vote, so the
+    // default files stay as they were.
+    let mut seg_json = seg_json;
+    if !decoding.is_vote() {
+        seg_json["decoding"] = json(decoding);
+    }
     std::fs::create_dir_all(&cache.dir).map_err(|e| PlanError::io(&cache.dir, e))?;
     nn::write_atomic(
         &seg_path,
@@ -1543,8 +1565,9 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         seconds: dt,
         summary: match (&raw_scores, &seg_scores) {
             (Some(r), Some(s)) => format!(
-                "{} demos: vote frame accuracy {:.4}, edit {:.4}, F1@50 {:.4}; aligned to the task: frame accuracy {:.4}, edit {:.4}, F1@10 {:.4}, F1@25 {:.4}, F1@50 {:.4}",
+                "{} demos: {} frame accuracy {:.4}, edit {:.4}, F1@50 {:.4}; aligned to the task: frame accuracy {:.4}, edit {:.4}, F1@10 {:.4}, F1@25 {:.4}, F1@50 {:.4}",
                 demos.len(),
+                decoding.describe(),
                 r.frame_accuracy,
                 r.edit,
                 r.f1_50,
@@ -2365,6 +2388,14 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
     });
     if cfg.fine_tune.goal_features {
         learning["goal_features"] = json(&goal_names);
+    }
+    if !cfg.segment_decoding.is_vote() {
+        // The raw scores are the decoding's, not the vote's: say so under another name.
+        if let Some(m) = learning.as_object_mut() {
+            m.remove("segmentation_vote");
+        }
+        learning["segmentation_decoded"] = json(&raw_scores);
+        learning["segment_decoding"] = json(&cfg.segment_decoding);
     }
     let plan = FailureAwarePlan::new(
         cfg.task.clone(),
