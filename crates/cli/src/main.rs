@@ -74,7 +74,7 @@ enum Command {
     /// Learn DMP action controllers from demonstrations and run them in the world.
     Controllers(cmd_controllers::ControllersArgs),
     /// Learn a failure-aware plan from random executions and a few demonstrations.
-    Learn(cmd_plan::LearnArgs),
+    Learn(Box<cmd_plan::LearnArgs>),
     /// Inspect or compose failure-aware plan bundles.
     Plan(cmd_plan::PlanArgs),
     /// Execute a failure-aware plan in the world, with a check after every action.
@@ -105,7 +105,7 @@ fn main() {
         Command::Demo(a) => cmd_collect::run_demo(a),
         Command::Teleop(a) => cmd_collect::run_teleop(a),
         Command::Controllers(a) => cmd_controllers::run(a),
-        Command::Learn(a) => cmd_plan::run_learn(a),
+        Command::Learn(a) => cmd_plan::run_learn(*a),
         Command::Plan(a) => cmd_plan::run_plan(a),
         Command::Run(a) => cmd_plan::run_run(a),
         Command::Replay(a) => cmd_replay::run(a),

@@ -61,14 +61,25 @@ fn setup(name: &str) -> (PathBuf, String, String) {
     csv(&dir.join("test.csv"), &test);
     let s = |p: PathBuf| p.display().to_string();
     let (train_ds, test_ds, model) = (s(dir.join("dm")), s(dir.join("demo")), s(dir.join("m")));
-    let common = ["--features", "x,y", "--label-column", "label", "--labels", "a,b"];
+    let common = [
+        "--features",
+        "x,y",
+        "--label-column",
+        "label",
+        "--labels",
+        "a,b",
+    ];
     let train_csv = s(dir.join("train.csv"));
     let test_csv = s(dir.join("test.csv"));
-    let mut args = vec!["data", "import", "--csv", &train_csv, "--kind", "random", "--out"];
+    let mut args = vec![
+        "data", "import", "--csv", &train_csv, "--kind", "random", "--out",
+    ];
     args.push(&train_ds);
     args.extend(common);
     ok(&args);
-    let mut args = vec!["data", "import", "--csv", &test_csv, "--kind", "demo", "--out"];
+    let mut args = vec![
+        "data", "import", "--csv", &test_csv, "--kind", "demo", "--out",
+    ];
     args.push(&test_ds);
     args.extend(common);
     ok(&args);
@@ -120,10 +131,18 @@ fn viterbi_and_min_segment_remove_the_spurious_segment_the_vote_keeps() {
     let vote = fragments(&model, &data, &[]);
     assert_eq!(vote.len(), 3, "the vote should cut the burst out: {vote:?}");
     assert_eq!(vote[1].0, "b", "{vote:?}");
-    let zero = fragments(&model, &data, &["--decode", "viterbi", "--switch-penalty", "0"]);
+    let zero = fragments(
+        &model,
+        &data,
+        &["--decode", "viterbi", "--switch-penalty", "0"],
+    );
     assert_eq!(zero, vote, "penalty 0 is the vote");
     let whole = vec![("a".to_string(), 0, 48)];
-    let viterbi = fragments(&model, &data, &["--decode", "viterbi", "--switch-penalty", "30"]);
+    let viterbi = fragments(
+        &model,
+        &data,
+        &["--decode", "viterbi", "--switch-penalty", "30"],
+    );
     assert_eq!(viterbi, whole);
     let merged = fragments(&model, &data, &["--min-segment", "10"]);
     assert_eq!(merged, whole);
@@ -148,7 +167,10 @@ fn viterbi_and_min_segment_remove_the_spurious_segment_the_vote_keeps() {
     ]))
     .unwrap();
     assert!(plain["scores"]["edit"].as_f64().unwrap() < 1.0);
-    assert!(plain.get("decoding").is_none(), "the default output is unchanged");
+    assert!(
+        plain.get("decoding").is_none(),
+        "the default output is unchanged"
+    );
     let _ = std::fs::remove_dir_all(dir);
 }
 
@@ -156,14 +178,26 @@ fn viterbi_and_min_segment_remove_the_spurious_segment_the_vote_keeps() {
 fn inconsistent_decoding_flags_are_errors_naming_the_flag() {
     // Checked before the model is read, so no model is needed.
     for (args, want) in [
-        (vec!["--switch-penalty", "3"], "--switch-penalty is only used by --decode viterbi"),
-        (vec!["--decode", "viterbi"], "--decode viterbi needs --switch-penalty"),
+        (
+            vec!["--switch-penalty", "3"],
+            "--switch-penalty is only used by --decode viterbi",
+        ),
+        (
+            vec!["--decode", "viterbi"],
+            "--decode viterbi needs --switch-penalty",
+        ),
         (
             vec!["--decode", "viterbi", "--switch-penalty=-1"],
             "not a finite value",
         ),
     ] {
-        let mut all = vec!["segment", "--model", "/nonexistent", "--data", "/nonexistent"];
+        let mut all = vec![
+            "segment",
+            "--model",
+            "/nonexistent",
+            "--data",
+            "/nonexistent",
+        ];
         all.extend(args);
         let out = planguard(&all);
         assert!(!out.status.success(), "{all:?} should fail");

@@ -139,7 +139,7 @@ pub fn vote_log_shares(counts: &[u32], num_classes: usize) -> Vec<f64> {
 /// O(len C^2) time, O(len C) memory.
 pub fn viterbi(scores: &[f64], num_classes: usize, penalty: f64) -> Vec<usize> {
     let c = num_classes;
-    let len = if c == 0 { 0 } else { scores.len() / c };
+    let len = scores.len().checked_div(c).unwrap_or(0);
     if len == 0 {
         return Vec::new();
     }
@@ -238,7 +238,7 @@ pub fn merge_short_segments(
 /// Per-step labels from vote counts `[len, num_classes]` under `decoding` (validated first).
 pub fn decode_votes(counts: &[u32], num_classes: usize, decoding: &Decoding) -> Result<Vec<usize>> {
     decoding.validate()?;
-    if num_classes == 0 || counts.len() % num_classes != 0 {
+    if num_classes == 0 || !counts.len().is_multiple_of(num_classes) {
         return Err(NnError::Shape {
             what: "vote counts".into(),
             expected: format!("a multiple of {num_classes} classes"),
@@ -372,9 +372,15 @@ mod tests {
         );
         // all three are short: the first goes right (its only neighbour), then the last joins
         assert_eq!(merge_short_segments(&[0, 1, 0], &counts, 2, 10), [1, 1, 1]);
-        assert_eq!(merge_short_segments(&[0, 0, 1, 0], &counts, 2, 2), [0, 0, 0, 0]);
+        assert_eq!(
+            merge_short_segments(&[0, 0, 1, 0], &counts, 2, 2),
+            [0, 0, 0, 0]
+        );
         assert_eq!(merge_short_segments(&[1, 1], &counts, 2, 10), [1, 1]);
-        assert_eq!(merge_short_segments(&[], &counts, 2, 10), Vec::<usize>::new());
+        assert_eq!(
+            merge_short_segments(&[], &counts, 2, 10),
+            Vec::<usize>::new()
+        );
     }
 
     #[test]
@@ -382,7 +388,10 @@ mod tests {
         let counts = two_label_counts(&[1, 3, 2, 4, 0], 4);
         let d = Decoding::default();
         assert!(d.is_vote());
-        assert_eq!(decode_votes(&counts, 2, &d).unwrap(), argmax_steps(&counts, 2));
+        assert_eq!(
+            decode_votes(&counts, 2, &d).unwrap(),
+            argmax_steps(&counts, 2)
+        );
         for bad in [-1.0, f64::NAN, f64::INFINITY] {
             let d = Decoding {
                 method: DecodeMethod::Viterbi,

@@ -42,11 +42,11 @@ pub use action::{
 };
 pub use anomaly::{train_anomaly_model, AnomalyConfig, AnomalyModel, AnomalyModelData};
 pub use conformal::{conformal_score_threshold, conformal_threshold};
+pub use data::{check_finite, pad_to, resample, window_starts, Normalizer, Sequence, Window};
 pub use decode::{
     argmax_steps, decode_votes, merge_short_segments, viterbi, vote_counts, vote_log_shares,
     DecodeMethod, Decoding,
 };
-pub use data::{check_finite, pad_to, resample, window_starts, Normalizer, Sequence, Window};
 pub use detect::{DetectModel, DetectModelConfig};
 pub use detector::{
     fine_tune, fine_tune_set, fine_tune_set_grouped, fine_tune_weighted, group_weights, Detector,

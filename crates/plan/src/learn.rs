@@ -1550,6 +1550,10 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
     // default files stay as they were.
     let mut seg_json = seg_json;
     if !decoding.is_vote() {
+        if let Some(m) = seg_json.as_object_mut() {
+            m.remove("scores_vote");
+        }
+        seg_json["scores_decoded"] = json(&raw_scores);
         seg_json["decoding"] = json(decoding);
     }
     std::fs::create_dir_all(&cache.dir).map_err(|e| PlanError::io(&cache.dir, e))?;
