@@ -201,6 +201,42 @@ fn tiny_pipeline_writes_a_plan_and_resumes_from_the_cache() {
         );
     }
 
+    // Issue 17: the segment stage can decode the votes with Viterbi (off by default); the
+    // trained stages come from the shared cache, and plan.json and segmentation.json say which
+    // decoding made the fragments and score it under its own name.
+    let learning = &plan.manifest().provenance.learning;
+    assert!(
+        learning.get("segment_decoding").is_none() && learning.get("segmentation_vote").is_some()
+    );
+    let mut cfg3 = cfg.clone();
+    cfg3.out = root.join("plan4-viterbi");
+    cfg3.cache = Some(cfg.cache_dir());
+    cfg3.segment_decoding = planguard_nn::Decoding {
+        method: planguard_nn::DecodeMethod::Viterbi,
+        switch_penalty: 4.0,
+        min_segment: 0,
+    };
+    let r3 = learn(&cfg3, &mut |_| {}).unwrap();
+    assert!(
+        r3.cached.iter().any(|c| c == "action-model"),
+        "{:?}",
+        r3.cached
+    );
+    let plan3 = FailureAwarePlan::load(&cfg3.out).unwrap();
+    let learning = &plan3.manifest().provenance.learning;
+    assert_eq!(learning["segment_decoding"]["method"], "viterbi");
+    assert!(learning.get("segmentation_vote").is_none());
+    let decoded = &learning["segmentation_decoded"];
+    assert!(
+        (0.0..=1.0).contains(&decoded["edit"].as_f64().unwrap()),
+        "{decoded}"
+    );
+    let seg: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(cfg.cache_dir().join("segmentation.json")).unwrap())
+            .unwrap();
+    assert_eq!(seg["decoding"]["switch_penalty"], 4.0);
+    assert!(seg.get("scores_vote").is_none() && seg.get("scores_decoded").is_some());
+
     // Issue 16: an interrupted Action Model training resumes from its best checkpoint, which
     // is not an exact resume; the run says so, and so does plan.json.
     let key = cfg.cache_dir().join("action_model.key.json");
