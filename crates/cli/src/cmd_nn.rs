@@ -247,8 +247,8 @@ Examples:
   planguard segment --model models/action --data data/demos
   planguard segment --model models/action --data data/demos --json > fragments.json
   planguard segment --model models/action --data data/demos --out fragments.json
-  planguard segment --model models/action --data data/demos --decode viterbi --switch-penalty 4
-  planguard segment --model models/action --data data/demos --min-segment 10
+  planguard segment --model models/action --data data/demos --decode viterbi --switch-penalty 16
+  planguard segment --model models/action --data data/demos --min-segment 50
 
 Each step takes the label most often predicted by the sliding windows covering it; the runs of
 equal labels are the action fragments (D_N). Where the votes are split this can cut an action

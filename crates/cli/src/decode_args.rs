@@ -41,7 +41,7 @@ impl DecodeArgs {
                 bail!("--switch-penalty is only used by --decode viterbi")
             }
             (DecodeArg::Viterbi, None) => {
-                bail!("--decode viterbi needs --switch-penalty P (e.g. 4; docs/models.md \"Decoding\")")
+                bail!("--decode viterbi needs --switch-penalty P (e.g. 16; docs/models.md \"Decoding\")")
             }
             (DecodeArg::Vote, None) => nn::DecodeMethod::Vote,
             (DecodeArg::Viterbi, Some(_)) => nn::DecodeMethod::Viterbi,
