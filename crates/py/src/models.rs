@@ -28,6 +28,31 @@ impl ActionModel {
         let data = rows.iter().flatten().map(|v| *v as f32).collect();
         nn::Sequence::new(data, want).map_err(err)
     }
+
+    fn labels(
+        &self,
+        x: &PyArrayLike2<'_, f64, AllowTypeChange>,
+        decode: &str,
+        switch_penalty: f64,
+        min_segment: usize,
+    ) -> PyResult<Vec<usize>> {
+        let method = match decode {
+            "vote" => nn::DecodeMethod::Vote,
+            "viterbi" => nn::DecodeMethod::Viterbi,
+            other => {
+                return Err(err(format!(
+                    "decode: `{other}`; expected `vote` or `viterbi`"
+                )))
+            }
+        };
+        let decoding = nn::Decoding {
+            method,
+            switch_penalty,
+            min_segment,
+        };
+        let seq = self.sequence(x)?;
+        self.inner.label_steps_with(&seq, &decoding).map_err(err)
+    }
 }
 
 #[pymethods]
@@ -52,14 +77,20 @@ impl ActionModel {
         self.inner.model.config.num_classes
     }
 
-    /// One label per step of `sequence` (steps, features), by the paper's window vote.
+    /// One label per step of `sequence` (steps, features): the paper's window vote, or with
+    /// `decode="viterbi"` the best label path under `switch_penalty` per change; segments
+    /// shorter than `min_segment` steps are merged into a neighbour (docs/models.md,
+    /// "Decoding").
+    #[pyo3(signature = (sequence, decode="vote", switch_penalty=0.0, min_segment=0))]
     fn label_steps<'py>(
         &self,
         py: Python<'py>,
         sequence: PyArrayLike2<'_, f64, AllowTypeChange>,
+        decode: &str,
+        switch_penalty: f64,
+        min_segment: usize,
     ) -> PyResult<Bound<'py, PyArray1<i64>>> {
-        let seq = self.sequence(&sequence)?;
-        let labels = self.inner.label_steps(&seq).map_err(err)?;
+        let labels = self.labels(&sequence, decode, switch_penalty, min_segment)?;
         Ok(labels
             .into_iter()
             .map(|l| l as i64)
@@ -68,13 +99,16 @@ impl ActionModel {
     }
 
     /// The action fragments of `sequence`: `(label, start, end)` per run of equal step
-    /// labels, `end` exclusive.
+    /// labels (`end` exclusive), decoded as in `label_steps`.
+    #[pyo3(signature = (sequence, decode="vote", switch_penalty=0.0, min_segment=0))]
     fn segment(
         &self,
         sequence: PyArrayLike2<'_, f64, AllowTypeChange>,
+        decode: &str,
+        switch_penalty: f64,
+        min_segment: usize,
     ) -> PyResult<Vec<(usize, usize, usize)>> {
-        let seq = self.sequence(&sequence)?;
-        let labels = self.inner.label_steps(&seq).map_err(err)?;
+        let labels = self.labels(&sequence, decode, switch_penalty, min_segment)?;
         Ok(runs(&labels))
     }
 }

@@ -105,6 +105,14 @@ def test_action_model_segments_into_runs_of_its_step_labels(work):
         assert (labels[a:b] == l).all()
         if nxt is not None:
             assert nxt[1] == b and nxt[0] != l
+    # Viterbi with a penalty of 0 is the vote; a large penalty leaves no more segments, and a
+    # minimum as long as the sequence leaves one.
+    assert (am.label_steps(x, decode="viterbi", switch_penalty=0.0) == labels).all()
+    smooth = am.segment(x, decode="viterbi", switch_penalty=1e6)
+    assert len(smooth) <= len(segs)
+    assert len(am.segment(x, min_segment=len(x))) == 1
+    with pytest.raises(planguard.PlanguardError, match="expected `vote` or `viterbi`"):
+        am.segment(x, decode="hmm")
 
 
 def test_dmp_fit_reproduces_the_demo_and_moves_to_a_new_goal():
