@@ -15,7 +15,7 @@ use planguard_sim::ActionKind;
 use serde::Serialize;
 
 use crate::bundle::{FailureAwarePlan, PlanError, Result};
-use crate::executor::{end_window, ActionChecker, Monitor};
+use crate::executor::{end_window, kinds_list, ActionChecker, Monitor};
 
 /// The online half of monitoring, shared by the executor and [`StreamMonitor`]: every
 /// `period` rows of an action (once it has `width` of them), the last `width` rows resampled
@@ -284,14 +284,7 @@ impl StreamMonitor {
                 context: "plan".into(),
                 what: "detector".into(),
                 kind: kind.label().into(),
-                available: self
-                    .plan
-                    .detectors()
-                    .detectors()
-                    .keys()
-                    .map(|k| k.label())
-                    .collect::<Vec<_>>()
-                    .join(", "),
+                available: kinds_list(self.plan.detectors().detectors().keys()),
             })?;
         Ok(kind)
     }
