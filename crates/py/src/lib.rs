@@ -6,6 +6,9 @@
 //! dataset as numpy arrays. Every call goes to the same Rust code the `planguard` command runs,
 //! so a verdict in Python is the verdict `planguard run` and `planguard monitor` give.
 //!
+//! The computing calls (a check, a row of a stream, a segmentation) release the GIL, so a
+//! robot's other Python threads keep running meanwhile.
+//!
 //! Arrays come in as anything numpy can turn into float64 (no copy for a C-contiguous float64
 //! array) and go out as numpy arrays. Every error is a `planguard.PlanguardError` carrying the
 //! Rust message (which names the file or the argument that is wrong).

@@ -51,7 +51,10 @@ impl ActionModel {
             min_segment,
         };
         let seq = self.sequence(x)?;
-        self.inner.label_steps_with(&seq, &decoding).map_err(err)
+        let model = &self.inner;
+        x.py()
+            .detach(|| model.label_steps_with(&seq, &decoding))
+            .map_err(err)
     }
 }
 

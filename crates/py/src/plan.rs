@@ -162,7 +162,11 @@ pub struct Detector {
 impl Detector {
     /// Judges an action from its state rows, `(steps, features)`: the end-stage window of
     /// the rows, exactly as the executor checks an action. Returns `(success, probability)`.
-    fn check(&self, states: PyArrayLike2<'_, f64, AllowTypeChange>) -> PyResult<(bool, f64)> {
+    fn check(
+        &self,
+        py: Python<'_>,
+        states: PyArrayLike2<'_, f64, AllowTypeChange>,
+    ) -> PyResult<(bool, f64)> {
         let rows = rows(&states, "states")?;
         let want = input_names(&self.plan).len();
         if rows[0].len() != want {
@@ -171,9 +175,14 @@ impl Detector {
                 rows[0].len()
             )));
         }
-        let checker = self.plan.detectors();
-        let w = end_window(&rows, checker.window_len()).map_err(err)?;
-        let v = checker.check(self.kind, &w).map_err(err)?;
+        // The check runs without the GIL: other Python threads (the robot's control loop) go on.
+        let v = py
+            .detach(|| {
+                let checker = self.plan.detectors();
+                let w = end_window(&rows, checker.window_len())?;
+                checker.check(self.kind, &w)
+            })
+            .map_err(err)?;
         Ok((v.success, v.probability))
     }
 
@@ -222,7 +231,8 @@ impl Monitor {
         row: PyArrayLike1<'_, f64, AllowTypeChange>,
     ) -> PyResult<Option<Bound<'py, PyAny>>> {
         let row = vector(&row, "row")?;
-        match self.inner.push(&row).map_err(err)? {
+        let inner = &mut self.inner;
+        match py.detach(|| inner.push(&row)).map_err(err)? {
             Some(a) => Ok(Some(json_to_py(
                 py,
                 &serde_json::to_value(&a).map_err(err)?,
@@ -234,7 +244,8 @@ impl Monitor {
     /// Ends the running action; returns its verdict as a dict (`action`, `kind`, `success`,
     /// `probability`, `threshold`, `rows`, `alarm`).
     fn end<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let c = self.inner.end().map_err(err)?;
+        let inner = &mut self.inner;
+        let c = py.detach(|| inner.end()).map_err(err)?;
         json_to_py(py, &serde_json::to_value(&c).map_err(err)?)
     }
 
