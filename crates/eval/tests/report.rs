@@ -97,8 +97,15 @@ fn every_section_and_the_papers_numbers_are_present() {
                 &format!("*{:.1}%*", p.row.accuracy_percent),
             ],
         );
-        assert!(row.contains(&format!("*{}*", p.row.cnt)), "{row}");
         assert!(row.contains(&format!("*{}*", p.row.ef)), "{row}");
+        // The raw counts are in the folded counts table, on the row's own line.
+        line_with(
+            &md,
+            &[&format!(
+                "| *{}* | *{}* | *paper* | *{}* | *{}* | *{}* | *{}* | *{}* |",
+                p.approach, p.request, p.row.cnt, p.row.tp, p.row.tn, p.row.fp, p.row.fn_
+            )],
+        );
     }
     for (d, p) in &paper::TABLE2 {
         line_with(
@@ -110,7 +117,8 @@ fn every_section_and_the_papers_numbers_are_present() {
             ],
         );
     }
-    line_with(&md, &["*8-step*", "*paper*", "*88.0%*", "*259*"]);
+    line_with(&md, &["*8-step*", "*paper*", "*88.0%*"]);
+    line_with(&md, &["*8-step*", "*paper*", "*259*"]);
     for inc in paper::PAPER_INCONSISTENCIES {
         assert!(md.contains(inc));
     }
@@ -139,15 +147,20 @@ fn accuracies_carry_correct_wilson_intervals_and_precision_recall() {
     for row in &r.table1 {
         let c = row.row.counts;
         let (lo, hi) = wilson(c.tp + c.tn, c.cnt());
-        let line = line_with(
+        let lead = format!("| {} | {} | ours |", row.approach, row.request);
+        line_with(
             &md,
-            &[
-                &format!("| {} | {} | ours |", row.approach, row.request),
-                &format!("| {} | {} |", c.cnt(), c.tp),
-            ],
+            &[&format!(
+                "{lead} {} | {} | {} | {} | {} |",
+                c.cnt(),
+                c.tp,
+                c.tn,
+                c.fp,
+                c.fn_
+            )],
         );
         let acc = 100.0 * (c.tp + c.tn) as f64 / c.cnt() as f64;
-        assert!(line.contains(&format!("| {acc:.1}% |")), "{line}");
+        let line = line_with(&md, &[&format!("{lead} {acc:.1}% |")]);
         assert!(
             line.contains(&format!("[{:.1}, {:.1}]", lo * 100.0, hi * 100.0)),
             "{line} lacks [{lo}, {hi}]"

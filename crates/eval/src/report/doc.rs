@@ -39,6 +39,15 @@ pub enum Block {
     Code(Vec<String>),
     /// A bulleted list of plain-text items.
     List(Vec<String>),
+    /// Secondary material folded away in HTML (`<details>`, opened by a click) and shown
+    /// after a bold line in Markdown: keeps wide tables' less-read columns out of the way
+    /// without dropping any number.
+    Details {
+        /// The always-visible line (`<summary>`).
+        summary: String,
+        /// The folded blocks.
+        blocks: Vec<Block>,
+    },
 }
 
 fn md_cell(s: &str) -> String {
@@ -49,64 +58,74 @@ fn md_cell(s: &str) -> String {
 pub(crate) fn to_markdown(title: &str, blocks: &[Block], figures: &[Figure]) -> String {
     let mut s = format!("# {title}\n");
     for b in blocks {
-        s.push('\n');
-        match b {
-            Block::Heading(level, text) => {
-                let _ = writeln!(s, "{} {text}", "#".repeat(*level as usize));
-            }
-            Block::Para(text) => {
-                let _ = writeln!(s, "{text}");
-            }
-            Block::Banner(text) => {
-                let _ = writeln!(s, "> **{text}**");
-            }
-            Block::Table { head, rows, left } => {
-                let _ = writeln!(
-                    s,
-                    "| {} |",
-                    head.iter()
-                        .map(|h| md_cell(h))
-                        .collect::<Vec<_>>()
-                        .join(" | ")
-                );
-                let aligns: Vec<&str> = (0..head.len())
-                    .map(|i| if i < *left { ":--" } else { "--:" })
+        md_block(&mut s, b, figures);
+    }
+    s
+}
+
+fn md_block(s: &mut String, b: &Block, figures: &[Figure]) {
+    s.push('\n');
+    match b {
+        Block::Heading(level, text) => {
+            let _ = writeln!(s, "{} {text}", "#".repeat(*level as usize));
+        }
+        Block::Para(text) => {
+            let _ = writeln!(s, "{text}");
+        }
+        Block::Banner(text) => {
+            let _ = writeln!(s, "> **{text}**");
+        }
+        Block::Table { head, rows, left } => {
+            let _ = writeln!(
+                s,
+                "| {} |",
+                head.iter()
+                    .map(|h| md_cell(h))
+                    .collect::<Vec<_>>()
+                    .join(" | ")
+            );
+            let aligns: Vec<&str> = (0..head.len())
+                .map(|i| if i < *left { ":--" } else { "--:" })
+                .collect();
+            let _ = writeln!(s, "|{}|", aligns.join("|"));
+            for r in rows {
+                let cells: Vec<String> = r
+                    .cells
+                    .iter()
+                    .map(|c| {
+                        if r.paper && !c.is_empty() {
+                            format!("*{}*", md_cell(c))
+                        } else {
+                            md_cell(c)
+                        }
+                    })
                     .collect();
-                let _ = writeln!(s, "|{}|", aligns.join("|"));
-                for r in rows {
-                    let cells: Vec<String> = r
-                        .cells
-                        .iter()
-                        .map(|c| {
-                            if r.paper && !c.is_empty() {
-                                format!("*{}*", md_cell(c))
-                            } else {
-                                md_cell(c)
-                            }
-                        })
-                        .collect();
-                    let _ = writeln!(s, "| {} |", cells.join(" | "));
-                }
+                let _ = writeln!(s, "| {} |", cells.join(" | "));
             }
-            Block::Figure(i) => {
-                if let Some(f) = figures.get(*i) {
-                    let _ = writeln!(s, "![{}](figures/{})\n", md_cell(&f.caption), f.file);
-                    let _ = writeln!(s, "*{}*", f.caption);
-                } else {
-                    let _ = writeln!(s, "(figure {i})");
-                }
+        }
+        Block::Figure(i) => {
+            if let Some(f) = figures.get(*i) {
+                let _ = writeln!(s, "![{}](figures/{})\n", md_cell(&f.caption), f.file);
+                let _ = writeln!(s, "*{}*", f.caption);
+            } else {
+                let _ = writeln!(s, "(figure {i})");
             }
-            Block::Code(lines) => {
-                let _ = writeln!(s, "```sh\n{}\n```", lines.join("\n"));
+        }
+        Block::Code(lines) => {
+            let _ = writeln!(s, "```sh\n{}\n```", lines.join("\n"));
+        }
+        Block::List(items) => {
+            for it in items {
+                let _ = writeln!(s, "- {it}");
             }
-            Block::List(items) => {
-                for it in items {
-                    let _ = writeln!(s, "- {it}");
-                }
+        }
+        Block::Details { summary, blocks } => {
+            let _ = writeln!(s, "**{summary}**");
+            for inner in blocks {
+                md_block(s, inner, figures);
             }
         }
     }
-    s
 }
 
 fn esc(s: &str) -> String {
@@ -168,9 +187,11 @@ h1{font-size:1.7em;margin:0.2em 0 0.6em}\
 h2{font-size:1.35em;margin-top:1.8em;border-bottom:1px solid #ddd;padding-bottom:4px}\
 h3{font-size:1.1em;margin-top:1.4em}\
 table{border-collapse:collapse;margin:10px 0 6px;font-size:0.85em}\
-th,td{border:1px solid #d0d0d0;padding:3px 7px;white-space:nowrap}\
+th,td{border:1px solid #d0d0d0;padding:3px 6px}\
 th{background:#f0f0f0;white-space:normal;vertical-align:bottom;max-width:110px}\
-td.num{text-align:right;font-variant-numeric:tabular-nums}\
+td.num{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}\
+\
+details{margin:4px 0 10px}summary{cursor:pointer;font-size:0.9em;color:#333}\
 tr.paper td{color:#666;font-style:italic;background:#f7f7f7}\
 tr.ours td{background:#fff}\
 .banner{background:#fff4ce;border:1px solid #e0b400;padding:6px 10px;margin:8px 0;\
@@ -211,70 +232,81 @@ pub(crate) fn to_html(title: &str, blocks: &[Block], figures: &[Figure]) -> Stri
         s.push_str("</ul></nav>\n");
     }
     for b in blocks {
-        match b {
-            Block::Heading(level, text) => {
-                let _ = writeln!(
-                    s,
-                    "<h{level} id=\"{}\">{}</h{level}>",
-                    slug(text),
-                    esc(text)
-                );
-            }
-            Block::Para(text) => {
-                let _ = writeln!(s, "<p>{}</p>", esc(text));
-            }
-            Block::Banner(text) => {
-                let _ = writeln!(s, "<div class=\"banner\">{}</div>", esc(text));
-            }
-            Block::Table { head, rows, left } => {
-                s.push_str("<div class=\"tablewrap\"><table>\n<thead><tr>");
-                for h in head {
-                    let _ = write!(s, "<th>{}</th>", esc(h));
-                }
-                s.push_str("</tr></thead>\n<tbody>\n");
-                for r in rows {
-                    let _ = write!(
-                        s,
-                        "<tr class=\"{}\">",
-                        if r.paper { "paper" } else { "ours" }
-                    );
-                    for (i, c) in r.cells.iter().enumerate() {
-                        if i < *left {
-                            let _ = write!(s, "<td>{}</td>", esc(c));
-                        } else {
-                            let _ = write!(s, "<td class=\"num\">{}</td>", esc(c));
-                        }
-                    }
-                    s.push_str("</tr>\n");
-                }
-                s.push_str("</tbody></table></div>\n");
-            }
-            Block::Figure(i) => {
-                if let Some(f) = figures.get(*i) {
-                    let _ = writeln!(
-                        s,
-                        "<figure><img alt=\"{}\" src=\"data:image/svg+xml;base64,{}\">\
-                         <figcaption>{}</figcaption></figure>",
-                        esc(&f.file),
-                        base64(f.svg.as_bytes()),
-                        esc(&f.caption)
-                    );
-                }
-            }
-            Block::Code(lines) => {
-                let _ = writeln!(s, "<pre><code>{}</code></pre>", esc(&lines.join("\n")));
-            }
-            Block::List(items) => {
-                s.push_str("<ul>\n");
-                for it in items {
-                    let _ = writeln!(s, "<li>{}</li>", esc(it));
-                }
-                s.push_str("</ul>\n");
-            }
-        }
+        html_block(&mut s, b, figures);
     }
     s.push_str("</main>\n</body>\n</html>\n");
     s
+}
+
+fn html_block(s: &mut String, b: &Block, figures: &[Figure]) {
+    match b {
+        Block::Heading(level, text) => {
+            let _ = writeln!(
+                s,
+                "<h{level} id=\"{}\">{}</h{level}>",
+                slug(text),
+                esc(text)
+            );
+        }
+        Block::Para(text) => {
+            let _ = writeln!(s, "<p>{}</p>", esc(text));
+        }
+        Block::Banner(text) => {
+            let _ = writeln!(s, "<div class=\"banner\">{}</div>", esc(text));
+        }
+        Block::Table { head, rows, left } => {
+            s.push_str("<div class=\"tablewrap\"><table>\n<thead><tr>");
+            for h in head {
+                let _ = write!(s, "<th>{}</th>", esc(h));
+            }
+            s.push_str("</tr></thead>\n<tbody>\n");
+            for r in rows {
+                let _ = write!(
+                    s,
+                    "<tr class=\"{}\">",
+                    if r.paper { "paper" } else { "ours" }
+                );
+                for (i, c) in r.cells.iter().enumerate() {
+                    if i < *left {
+                        let _ = write!(s, "<td>{}</td>", esc(c));
+                    } else {
+                        let _ = write!(s, "<td class=\"num\">{}</td>", esc(c));
+                    }
+                }
+                s.push_str("</tr>\n");
+            }
+            s.push_str("</tbody></table></div>\n");
+        }
+        Block::Figure(i) => {
+            if let Some(f) = figures.get(*i) {
+                let _ = writeln!(
+                    s,
+                    "<figure><img alt=\"{}\" src=\"data:image/svg+xml;base64,{}\">\
+                         <figcaption>{}</figcaption></figure>",
+                    esc(&f.file),
+                    base64(f.svg.as_bytes()),
+                    esc(&f.caption)
+                );
+            }
+        }
+        Block::Code(lines) => {
+            let _ = writeln!(s, "<pre><code>{}</code></pre>", esc(&lines.join("\n")));
+        }
+        Block::List(items) => {
+            s.push_str("<ul>\n");
+            for it in items {
+                let _ = writeln!(s, "<li>{}</li>", esc(it));
+            }
+            s.push_str("</ul>\n");
+        }
+        Block::Details { summary, blocks } => {
+            let _ = writeln!(s, "<details><summary>{}</summary>", esc(summary));
+            for inner in blocks {
+                html_block(s, inner, figures);
+            }
+            s.push_str("</details>\n");
+        }
+    }
 }
 
 #[cfg(test)]

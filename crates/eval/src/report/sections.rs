@@ -101,10 +101,61 @@ fn paper_cells(p: &PaperRow) -> Vec<String> {
     ]
 }
 
+/// The count cells of a row that did not run: "not run" under cnt and under Accuracy, so
+/// both halves of a split table ([`count_tables`]) say so.
 fn not_run_cells() -> Vec<String> {
-    let mut v = vec!["not run".to_string()];
-    v.extend((1..COUNT_HEAD.len()).map(|_| String::new()));
+    (0..COUNT_HEAD.len())
+        .map(|i| if i == 0 || i == 5 { "not run".into() } else { String::new() })
+        .collect()
+}
+
+/// Which columns of a full count table (`lead` text columns, [`COUNT_HEAD`], then `Δ` when
+/// `delta`) go into the main table: the text, Accuracy, 95% CI, Δ, failure precision and
+/// recall, #ES, #EF and executions.
+fn main_columns(lead: usize, delta: bool) -> Vec<usize> {
+    let mut v: Vec<usize> = (0..lead).collect();
+    v.extend([lead + 5, lead + 6]);
+    if delta {
+        v.push(lead + COUNT_HEAD.len());
+    }
+    v.extend((7..12).map(|i| lead + i));
     v
+}
+
+/// The columns of the folded counts table: the text, then cnt, #TP, #TN, #FP, #FN.
+fn count_columns(lead: usize) -> Vec<usize> {
+    (0..lead).chain((0..5).map(|i| lead + i)).collect()
+}
+
+fn pick(cells: &[String], cols: &[usize]) -> Vec<String> {
+    cols.iter()
+        .map(|&i| cells.get(i).cloned().unwrap_or_default())
+        .collect()
+}
+
+/// A full count table split in two so that it fits a 1280-px window: the main table
+/// ([`main_columns`]) and, folded under it, the raw counts ([`count_columns`]). No number is
+/// dropped; each row keeps its text columns in both halves.
+fn count_tables(head: Vec<String>, rows: Vec<Row>, left: usize) -> Vec<Block> {
+    let delta = head.len() > left + COUNT_HEAD.len();
+    let half = |cols: &[usize]| Block::Table {
+        head: pick(&head, cols),
+        rows: rows
+            .iter()
+            .map(|r| Row {
+                cells: pick(&r.cells, cols),
+                paper: r.paper,
+            })
+            .collect(),
+        left,
+    };
+    vec![
+        half(&main_columns(left, delta)),
+        Block::Details {
+            summary: "Counts: cnt, #TP, #TN, #FP, #FN per row".into(),
+            blocks: vec![half(&count_columns(left))],
+        },
+    ]
 }
 
 /// Difference of our accuracy to the paper's printed one, in percentage points.
@@ -252,7 +303,7 @@ fn failed_note(failed: Option<u32>) -> String {
 fn head(lead: &[&str]) -> Vec<String> {
     lead.iter()
         .chain(COUNT_HEAD.iter())
-        .chain(std::iter::once(&"Δ acc. vs paper"))
+        .chain(std::iter::once(&"Δ vs paper"))
         .map(|s| s.to_string())
         .collect()
 }
@@ -274,8 +325,9 @@ fn paper_row(lead: Vec<String>, p: &PaperRow) -> Row {
     Row { cells, paper: true }
 }
 
-/// A count table without the "Δ acc. vs paper" column, for rows the paper does not have.
-fn table_without_delta(lead: &[&str], rows: Vec<Row>) -> Block {
+/// A count table without the "Δ vs paper" column, for rows the paper does not have
+/// (split as [`count_tables`]).
+fn table_without_delta(lead: &[&str], rows: Vec<Row>) -> Vec<Block> {
     let mut h = head(lead);
     h.pop();
     let rows = rows
@@ -285,11 +337,7 @@ fn table_without_delta(lead: &[&str], rows: Vec<Row>) -> Block {
             r
         })
         .collect();
-    Block::Table {
-        head: h,
-        rows,
-        left: lead.len(),
-    }
+    count_tables(h, rows, lead.len())
 }
 
 /// Our rows for one table entry (or a "not run" row when there are none), then the paper's
@@ -497,11 +545,7 @@ fn table1(r: &Results, b: &mut Vec<Block>) {
             push_comparison(&mut rows, lead, &ours, p);
         }
     }
-    b.push(Block::Table {
-        head: head(&["Approach", "Request", "Source"]),
-        rows,
-        left: 3,
-    });
+    b.extend(count_tables(head(&["Approach", "Request", "Source"]), rows, 3));
 }
 
 fn table2(r: &Results, b: &mut Vec<Block>) {
@@ -538,11 +582,7 @@ fn table2(r: &Results, b: &mut Vec<Block>) {
             .collect();
         push_comparison(&mut rows, lead, &ours, p);
     }
-    b.push(Block::Table {
-        head: head(&["#demos", "Source"]),
-        rows,
-        left: 2,
-    });
+    b.extend(count_tables(head(&["#demos", "Source"]), rows, 2));
 }
 
 fn table3(r: &Results, b: &mut Vec<Block>) {
@@ -589,11 +629,7 @@ fn table3(r: &Results, b: &mut Vec<Block>) {
         vec![pd.to_string(), "8-step".into(), "paper".into()],
         &pr,
     ));
-    b.push(Block::Table {
-        head: head(&["#demos", "Task", "Source"]),
-        rows,
-        left: 3,
-    });
+    b.extend(count_tables(head(&["#demos", "Task", "Source"]), rows, 3));
 }
 
 fn figure3(r: &Results, figures: &[Figure], b: &mut Vec<Block>) {
@@ -812,7 +848,7 @@ fn beyond(r: &Results, b: &mut Vec<Block>) {
                  action and online alarms):"
                     .into(),
             ));
-            b.push(table_without_delta(
+            b.extend(table_without_delta(
                 &["Approach", "Request", "Monitor"],
                 end_rows,
             ));
@@ -842,7 +878,7 @@ fn beyond(r: &Results, b: &mut Vec<Block>) {
                 )
             })
             .collect();
-        b.push(table_without_delta(
+        b.extend(table_without_delta(
             &["Features", "Request", "#demos"],
             rows,
         ));
@@ -885,11 +921,7 @@ fn heldout_scenes(r: &Results, b: &mut Vec<Block>) {
             }
         })
         .collect();
-    b.push(Block::Table {
-        head: h,
-        rows,
-        left: 2,
-    });
+    b.extend(count_tables(h, rows, 2));
 }
 
 /// Conformal thresholds: the false-alarm rate asked (alpha), what the calibration achieved on
