@@ -11,7 +11,8 @@ layout, in the browser itself:
   - the page: document.documentElement.scrollWidth must not exceed the window's width;
   - every table's and code block's scroll box (the report wraps tables in a `.tablewrap` with
     `overflow-x:auto`, so a too-wide table scrolls inside its box instead of widening the page):
-    its scrollWidth must not exceed its clientWidth (1 px of rounding allowed).
+    its scrollWidth must not exceed its clientWidth (1 px of rounding allowed). Folded
+    <details> are opened first, so the tables inside them are measured too.
 The measurement runs as a small script appended to a temporary copy of the page; it writes its
 findings as JSON into the DOM, which Chromium prints with --dump-dom. The report itself holds
 no script and is not modified. Exit 0 with one summary line when everything fits; exit 1
@@ -41,11 +42,15 @@ PROBE = """
     return "(top)";
   }
   function measure() {
+    // Folded tables count too: open every <details> before measuring.
+    var folds = document.querySelectorAll("details");
+    for (var k = 0; k < folds.length; k++) folds[k].open = true;
     var out = {window: window.innerWidth, page: document.documentElement.scrollWidth,
                boxes: 0, over: []};
     var boxes = document.querySelectorAll(".tablewrap, pre, table");
     for (var i = 0; i < boxes.length; i++) {
       var b = boxes[i];
+      if (b.id === "%(mark)s") continue;
       // A table in a scroll box is measured by its box.
       if (b.tagName === "TABLE" && b.parentElement.classList.contains("tablewrap")) continue;
       out.boxes++;
