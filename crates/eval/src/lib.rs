@@ -24,7 +24,9 @@
 //! let dir = std::env::temp_dir().join(format!("planguard-eval-doc-{}", std::process::id()));
 //! let files = write_report(&results, &dir)?;
 //! let md = std::fs::read_to_string(&files.markdown).unwrap();
-//! assert!(md.contains("| Ours (5) | SeR | ours | 6 | 5 | 1 | 0 | 0 | 100.0% |"));
+//! assert!(md.contains("| Ours (5) | SeR | ours | 100.0% |")); // accuracy, 95% CI, ...
+//! assert!(md.contains("| Ours (5) | SeR | ours | 6 | 5 | 1 | 0 | 0 |")); // the counts
+//! assert!(md.contains("](figures/summary_table1.svg)")); // the summary chart
 //! assert!(md.contains("*90.8%*")); // the paper's row beside it
 //! # std::fs::remove_dir_all(&dir).ok();
 //! # Ok(())
@@ -42,8 +44,8 @@ pub use baseline::{BaselineError, IntervalOptions, IntervalPostcondition};
 pub use metrics::{wilson_interval, ConfusionCounts, ExecutionSummary, Judgement, TableRow};
 pub use paper::{PaperRow, PaperTable1Row, PAPER_INCONSISTENCIES};
 pub use plots::{
-    convergence_bands, errors_svg, figure3_svg, probability_svg, segmentation_svg, ConvergenceBand,
-    DETECTOR_ORDER,
+    convergence_bands, errors_svg, figure3_svg, forest_svg, probability_svg, segmentation_svg,
+    ConvergenceBand, ForestLayout, ForestMark, ForestRow, DETECTOR_ORDER,
 };
 pub use report::{render_report, write_report, Figure, RenderedReport, ReportFiles};
 pub use results::{

@@ -4,6 +4,8 @@
 //! so the same results give the same SVG bytes. Text uses the SVG backend's built-in layout
 //! estimate (no font files), so the figures render the same on any machine.
 
+mod forest;
+
 use std::error::Error as StdError;
 
 use plotters::coord::types::RangedCoordf64;
@@ -13,6 +15,8 @@ use plotters::prelude::*;
 use crate::results::{
     ConvergenceCurve, ErrorCount, EvalError, ProbabilityTrace, SegmentationTrace,
 };
+
+pub use forest::{forest_svg, ForestLayout, ForestMark, ForestRow};
 
 /// The paper's detectors, in plan order: panels and bars follow this order, other detector
 /// names come after, alphabetically.

@@ -10,6 +10,7 @@ mod completion;
 mod doc;
 mod grip;
 mod sections;
+mod summary;
 
 use std::path::{Path, PathBuf};
 
@@ -100,9 +101,9 @@ pub fn write_report(results: &Results, dir: &Path) -> Result<ReportFiles, EvalEr
     Ok(files)
 }
 
-/// Draws every figure the results have data for, and reads the simulator's map SVGs.
+/// Draws every figure the results have data for (the summary charts first), and reads the simulator's map SVGs.
 fn make_figures(results: &Results, dir: &Path) -> Result<Vec<Figure>, EvalError> {
-    let mut figs = Vec::new();
+    let mut figs = summary::figures(results)?;
     if !results.figure3.is_empty() {
         figs.push(Figure {
             file: "figure3.svg".into(),

@@ -123,7 +123,7 @@ fn every_section_and_the_papers_numbers_are_present() {
         assert!(md.contains(inc));
     }
     // One figure file per figure, each referenced from the Markdown and embedded in the HTML.
-    assert_eq!(files.figures.len(), 6);
+    assert_eq!(files.figures.len(), 3 + 6);
     for f in &files.figures {
         let name = f.file_name().unwrap().to_string_lossy();
         assert!(md.contains(&format!("](figures/{name})")), "{name}");
@@ -405,7 +405,13 @@ fn empty_results_say_not_run_and_still_show_the_paper() {
     });
     let files = write_report(&r, &dir).unwrap();
     let md = read(&files.markdown);
-    assert!(files.figures.is_empty());
+    // Only the summary chart of Table 1, the one table with a measured row.
+    let names: Vec<_> = files
+        .figures
+        .iter()
+        .map(|f| f.file_name().unwrap())
+        .collect();
+    assert_eq!(names, ["summary_table1.svg"]);
     assert!(md.contains("Table 3 (RQ3): not run."));
     assert!(md.contains("Recovery: not run."));
     // The measured row, with its difference to the paper's 90.8%: 100.0 - 90.8 = +9.2 pp.
@@ -425,4 +431,57 @@ fn empty_results_say_not_run_and_still_show_the_paper() {
     line_with(&md, &["| Ours (5) | VeR | ours | not run |"]);
     line_with(&md, &["| baseline (100) | SeR | ours | not run |"]);
     assert!(!md.contains("SYNTHETIC"));
+}
+
+#[test]
+fn the_summary_charts_come_first_before_any_table() {
+    let dir = fresh_dir("summary_first");
+    let r = synthetic::synthetic_results(5, false);
+    let rendered = planguard_eval::render_report(&r, &dir).unwrap();
+    let names: Vec<&str> = rendered.figures.iter().map(|f| f.file.as_str()).collect();
+    assert_eq!(
+        names[..3],
+        [
+            "summary_table1.svg",
+            "summary_table2.svg",
+            "summary_table3.svg"
+        ]
+    );
+    for (text, table1, what_ran, first_table) in [
+        (
+            &rendered.html,
+            "<h2 id=\"table-1-rq1-accuracy-of-failure-detection\">",
+            "<h2 id=\"what-ran\">",
+            "<table>",
+        ),
+        (
+            &rendered.markdown,
+            "## Table 1 (RQ1)",
+            "## What ran",
+            "\n| ",
+        ),
+    ] {
+        let charts: Vec<usize> = names[..3]
+            .iter()
+            .map(|n| {
+                text.find(&format!("{n}"))
+                    .unwrap_or_else(|| panic!("{n} missing"))
+            })
+            .collect();
+        let last_chart = *charts.iter().max().unwrap();
+        assert!(charts.windows(2).all(|w| w[0] < w[1]), "in table order");
+        for later in [table1, what_ran, first_table] {
+            let at = text
+                .find(later)
+                .unwrap_or_else(|| panic!("{later} missing"));
+            assert!(last_chart < at, "the summary charts come before {later:?}");
+        }
+    }
+    // One dot per measured Table 1 row (plus held-out scenes) and one or two in the legend.
+    let t1 = &rendered.figures[0].svg;
+    let legend = 1 + usize::from(!r.heldout_scenes.is_empty());
+    assert_eq!(
+        t1.matches("<circle").count(),
+        r.table1.len() + r.heldout_scenes.len() + legend
+    );
 }

@@ -105,7 +105,13 @@ fn paper_cells(p: &PaperRow) -> Vec<String> {
 /// both halves of a split table ([`count_tables`]) say so.
 fn not_run_cells() -> Vec<String> {
     (0..COUNT_HEAD.len())
-        .map(|i| if i == 0 || i == 5 { "not run".into() } else { String::new() })
+        .map(|i| {
+            if i == 0 || i == 5 {
+                "not run".into()
+            } else {
+                String::new()
+            }
+        })
         .collect()
 }
 
@@ -203,7 +209,8 @@ pub(crate) fn comparison(ours: &TableRow, paper: Option<&PaperRow>) -> Option<Co
     })
 }
 
-fn summary(r: &Results, b: &mut Vec<Block>) {
+/// The summary: the forest plots (`summary_table*.svg`) first, then one line per row.
+fn summary(r: &Results, figures: &[Figure], b: &mut Vec<Block>) {
     let mut items = Vec::new();
     let mut say = |name: String, row: &TableRow, p: Option<&PaperRow>| {
         if let (Some(p), Some(c), Some(a)) = (p, comparison(row, p), row.counts.accuracy()) {
@@ -262,13 +269,17 @@ fn summary(r: &Results, b: &mut Vec<Block>) {
             paper::table3_row(t.demos),
         );
     }
-    if items.is_empty() {
+    let charts: Vec<usize> = (0..figures.len())
+        .filter(|&i| figures[i].file.starts_with("summary_table"))
+        .collect();
+    if items.is_empty() && charts.is_empty() {
         return;
     }
     b.push(Block::Heading(2, "Summary against the paper".into()));
     if r.quick {
         b.push(Block::Banner(QUICK_TABLE_BANNER.into()));
     }
+    b.extend(charts.into_iter().map(Block::Figure));
     b.push(Block::Para(
         "\"Matches\" means the paper's printed accuracy lies inside our 95% interval; \
          \"beats\" or \"misses\" that it lies below or above it."
@@ -388,8 +399,8 @@ pub(crate) fn build(r: &Results, figures: &[Figure]) -> Vec<Block> {
     if r.quick {
         b.push(Block::Banner(QUICK_BANNER.into()));
     }
+    summary(r, figures, &mut b);
     what_ran(r, &mut b);
-    summary(r, &mut b);
     table1(r, &mut b);
     table2(r, &mut b);
     figure3(r, figures, &mut b);
@@ -461,22 +472,9 @@ fn what_ran(r: &Results, b: &mut Vec<Block>) {
     ));
 }
 
-fn table1(r: &Results, b: &mut Vec<Block>) {
-    b.push(Block::Heading(
-        2,
-        "Table 1 (RQ1): accuracy of failure detection".into(),
-    ));
-    quick(r, b);
-    b.push(Block::Para(
-        "Each approach on stationary (SeR) and variable (VeR) requests. baseline = the paper's \
-         rule-based baseline (postconditions learned by rules, a network trained from scratch \
-         on the rule-labelled windows); baseline-rules = the bare interval postconditions; \
-         Ours (no-ft) = the pre-trained Detect Model without fine-tuning. Ours+ (beyond the \
-         paper, when run) = Ours with the improved detector options (no-pose view, D_M \
-         fragments in fine-tuning, failed-end weighting, calibrated thresholds), judging the \
-         same executions; its Δ compares with the paper's Ours row."
-            .into(),
-    ));
+/// Table 1's approaches in table order: the paper's, each variant right after the last
+/// approach sharing its first word.
+pub(crate) fn table1_approaches(r: &Results) -> Vec<String> {
     let mut approaches: Vec<String> = Vec::new();
     for p in &paper::TABLE1 {
         if !approaches.iter().any(|a| a == p.approach) {
@@ -500,6 +498,26 @@ fn table1(r: &Results, b: &mut Vec<Block>) {
             }
         }
     }
+    approaches
+}
+
+fn table1(r: &Results, b: &mut Vec<Block>) {
+    b.push(Block::Heading(
+        2,
+        "Table 1 (RQ1): accuracy of failure detection".into(),
+    ));
+    quick(r, b);
+    b.push(Block::Para(
+        "Each approach on stationary (SeR) and variable (VeR) requests. baseline = the paper's \
+         rule-based baseline (postconditions learned by rules, a network trained from scratch \
+         on the rule-labelled windows); baseline-rules = the bare interval postconditions; \
+         Ours (no-ft) = the pre-trained Detect Model without fine-tuning. Ours+ (beyond the \
+         paper, when run) = Ours with the improved detector options (no-pose view, D_M \
+         fragments in fine-tuning, failed-end weighting, calibrated thresholds), judging the \
+         same executions; its Δ compares with the paper's Ours row."
+            .into(),
+    ));
+    let approaches = table1_approaches(r);
     let mut rows = Vec::new();
     for a in &approaches {
         for req in [RequestType::SeR, RequestType::VeR] {
@@ -545,7 +563,11 @@ fn table1(r: &Results, b: &mut Vec<Block>) {
             push_comparison(&mut rows, lead, &ours, p);
         }
     }
-    b.extend(count_tables(head(&["Approach", "Request", "Source"]), rows, 3));
+    b.extend(count_tables(
+        head(&["Approach", "Request", "Source"]),
+        rows,
+        3,
+    ));
 }
 
 fn table2(r: &Results, b: &mut Vec<Block>) {
