@@ -179,6 +179,20 @@ pub(crate) fn base64(bytes: &[u8]) -> String {
     o
 }
 
+/// Longer than this, a cell in a number column is prose (a note, a list of failures) and
+/// wraps like text, so that one long cell cannot widen its table past the page.
+const LONG_CELL: usize = 40;
+
+/// The class of a cell in a number column: `num` (right-aligned, one line) or, for long
+/// prose, `num long` (left-aligned, wrapping).
+fn num_class(cell: &str) -> &'static str {
+    if cell.chars().count() > LONG_CELL {
+        "num long"
+    } else {
+        "num"
+    }
+}
+
 const CSS: &str = "\
 body{font-family:-apple-system,'Segoe UI',Helvetica,Arial,sans-serif;margin:0;color:#1d1d1f;\
 background:#fafafa;line-height:1.45}\
@@ -190,6 +204,7 @@ table{border-collapse:collapse;margin:10px 0 6px;font-size:0.85em}\
 th,td{border:1px solid #d0d0d0;padding:3px 6px}\
 th{background:#f0f0f0;white-space:normal;vertical-align:bottom;max-width:110px}\
 td.num{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}\
+td.long{text-align:left;white-space:normal;min-width:14em}\
 \
 details{margin:4px 0 10px}summary{cursor:pointer;font-size:0.9em;color:#333}\
 tr.paper td{color:#666;font-style:italic;background:#f7f7f7}\
@@ -270,7 +285,7 @@ fn html_block(s: &mut String, b: &Block, figures: &[Figure]) {
                     if i < *left {
                         let _ = write!(s, "<td>{}</td>", esc(c));
                     } else {
-                        let _ = write!(s, "<td class=\"num\">{}</td>", esc(c));
+                        let _ = write!(s, "<td class=\"{}\">{}</td>", num_class(c), esc(c));
                     }
                 }
                 s.push_str("</tr>\n");
@@ -336,6 +351,37 @@ mod tests {
             "&lt;a href=&quot;x&quot;&gt;&amp;&lt;/a&gt;"
         );
         assert_eq!(md_cell("a|b"), "a\\|b");
+    }
+
+    #[test]
+    fn long_prose_in_a_number_column_wraps() {
+        let blocks = vec![Block::Table {
+            head: vec!["a".into(), "n".into(), "note".into()],
+            rows: vec![Row {
+                cells: vec![
+                    "x".into(),
+                    "37 (74.0% [60.4, 84.1]) (retry:2)".into(),
+                    "1 held-out successful end windows cannot bound the rate".into(),
+                ],
+                paper: false,
+            }],
+            left: 1,
+        }];
+        let html = to_html("t", &blocks, &[]);
+        assert!(html.contains("<td class=\"num\">37 (74.0%"), "{html}");
+        assert!(html.contains("<td class=\"num long\">1 held-out"), "{html}");
+    }
+
+    #[test]
+    fn details_fold_in_html_and_follow_a_bold_line_in_markdown() {
+        let blocks = vec![Block::Details {
+            summary: "Counts".into(),
+            blocks: vec![Block::Para("inner".into())],
+        }];
+        let html = to_html("t", &blocks, &[]);
+        assert!(html.contains("<details><summary>Counts</summary>\n<p>inner</p>\n</details>"));
+        let md = to_markdown("t", &blocks, &[]);
+        assert!(md.contains("**Counts**\n\ninner\n"), "{md}");
     }
 
     #[test]

@@ -55,7 +55,8 @@ pub(crate) fn table1_rows(r: &Results) -> Vec<ForestRow> {
     }
     for s in &r.heldout_scenes {
         let p = paper::table1_row(&paper_approach(&s.approach), RequestType::VeR).map(|p| &p.row);
-        let label = format!("held-out {} · {}", s.scene, s.approach);
+        let scene = s.scene.strip_prefix("heldout-").unwrap_or(&s.scene);
+        let label = format!("held-out: {scene} · {}", s.approach);
         rows.extend(forest_row(label, &s.row, p, true));
     }
     rows
@@ -95,10 +96,20 @@ pub(crate) fn table3_rows(r: &Results) -> Vec<ForestRow> {
 
 /// The summary figures, one per table that has measured rows, in table order.
 pub(crate) fn figures(r: &Results) -> Result<Vec<Figure>, EvalError> {
+    let t1_note = if r.heldout_scenes.is_empty() {
+        "Ours+ rows are compared with the paper's Ours row."
+    } else {
+        "Ours+ rows are compared with the paper's Ours row; held-out scene rows (green) with \
+         the paper's VeR row of the same approach, as the paper has no held-out scenes."
+    };
     let tables = [
-        ("Table 1 (RQ1)", table1_rows(r), "Ours+ rows are compared with the paper's Ours row; held-out scene rows (green) with the paper's VeR row of the same approach, as the paper has no held-out scenes."),
+        ("Table 1 (RQ1)", table1_rows(r), t1_note),
         ("Table 2 (RQ2)", table2_rows(r), ""),
-        ("Table 3 (RQ3)", table3_rows(r), "Ours+ is compared with the paper's Ours row."),
+        (
+            "Table 3 (RQ3)",
+            table3_rows(r),
+            "Ours+ is compared with the paper's Ours row.",
+        ),
     ];
     let mut figs = Vec::new();
     for (k, (name, rows, note)) in tables.into_iter().enumerate() {
@@ -172,7 +183,7 @@ mod tests {
             [
                 "Ours+ (5) · SeR (vs the paper's Ours (5))",
                 "Ours (5) · VeR",
-                "held-out heldout-noise · Ours+ (5)"
+                "held-out: noise · Ours+ (5)"
             ]
         );
         let ours_ver = &rows[1];
