@@ -463,10 +463,7 @@ fn the_summary_charts_come_first_before_any_table() {
     ] {
         let charts: Vec<usize> = names[..3]
             .iter()
-            .map(|n| {
-                text.find(&format!("{n}"))
-                    .unwrap_or_else(|| panic!("{n} missing"))
-            })
+            .map(|n| text.find(*n).unwrap_or_else(|| panic!("{n} missing")))
             .collect();
         let last_chart = *charts.iter().max().unwrap();
         assert!(charts.windows(2).all(|w| w[0] < w[1]), "in table order");
