@@ -68,7 +68,8 @@ pub(crate) fn table2_rows(r: &Results) -> Vec<ForestRow> {
     t2.sort_by_key(|t| t.demos);
     t2.iter()
         .filter_map(|t| {
-            let label = format!("{} demos · SeR", demos_label(t.demos, t.failed_demos));
+            let unit = if t.demos == 1 { "demo" } else { "demos" };
+            let label = format!("{} {unit} · SeR", demos_label(t.demos, t.failed_demos));
             forest_row(label, &t.row, paper::table2_row(t.demos), false)
         })
         .collect()
