@@ -4,17 +4,13 @@ use std::fmt::Write as _;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
-use serde::Serialize;
-
 use crate::dataset::Dataset;
-use crate::episode::{
-    Episode, EpisodeBuilder, EpisodeKind, EpisodeMeta, Stage, Verdict, UNLABELLED,
-};
+use crate::episode::{Episode, EpisodeKind, EpisodeMeta, Stage, Verdict, UNLABELLED};
 use crate::error::{DataError, Result};
 use crate::fsutil;
+use crate::import::{build_episode, parse_label, write_episodes, ImportReport, ImportRow};
 use crate::info::{DatasetInfo, DEFAULT_ACTION_LABELS};
 use crate::parquet_io::columns;
-use crate::writer::DatasetWriter;
 
 /// Options of [`import_csv`]. Build with `CsvImport::new(features)` and struct update syntax.
 #[derive(Debug, Clone, PartialEq)]
@@ -83,17 +79,6 @@ impl CsvImport {
     }
 }
 
-/// What [`import_csv`] wrote.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
-pub struct ImportReport {
-    /// The dataset folder.
-    pub out: PathBuf,
-    /// Indices of the new episodes.
-    pub episodes: Vec<u64>,
-    /// Frames imported.
-    pub frames: u64,
-}
-
 /// Splits one CSV line into fields (RFC 4180 quoting: `"a,b"` and `""` inside quotes).
 fn split_line(line: &str) -> std::result::Result<Vec<String>, String> {
     let mut out = Vec::new();
@@ -128,15 +113,8 @@ fn quote(field: &str) -> String {
 }
 
 struct Parsed {
-    /// (episode key, steps): state, command, label, timestamp.
-    episodes: Vec<(String, Vec<Row>)>,
-}
-
-struct Row {
-    state: Vec<f32>,
-    command: Vec<f32>,
-    label: i32,
-    timestamp: Option<f32>,
+    /// (episode key, steps).
+    episodes: Vec<(String, Vec<ImportRow>)>,
 }
 
 fn parse_file(path: &Path, opts: &CsvImport) -> Result<Parsed> {
@@ -200,7 +178,6 @@ fn parse_file(path: &Path, opts: &CsvImport) -> Result<Parsed> {
         "episode",
     )?;
     let timestamp = pick_default(&opts.timestamp_column, &["timestamp"], "timestamp")?;
-    let k = opts.action_labels.len() as i64;
     let mut parsed = Parsed {
         episodes: Vec::new(),
     };
@@ -238,34 +215,7 @@ fn parse_file(path: &Path, opts: &CsvImport) -> Result<Parsed> {
         let command = cmd.iter().map(|&i| num(i)).collect::<Result<Vec<_>>>()?;
         let label = match label {
             None => UNLABELLED,
-            Some(i) => {
-                let s = fields[i].trim();
-                if s.is_empty() || s == "-1" {
-                    UNLABELLED
-                } else if let Ok(n) = s.parse::<i64>() {
-                    if !(0..k).contains(&n) {
-                        return Err(DataError::UnknownLabel {
-                            path: path.to_path_buf(),
-                            episode: None,
-                            row: Some(line_no),
-                            label: s.to_string(),
-                            known: opts.action_labels.join(","),
-                        });
-                    }
-                    n as i32
-                } else {
-                    opts.action_labels
-                        .iter()
-                        .position(|l| l == s)
-                        .ok_or_else(|| DataError::UnknownLabel {
-                            path: path.to_path_buf(),
-                            episode: None,
-                            row: Some(line_no),
-                            label: s.to_string(),
-                            known: opts.action_labels.join(","),
-                        })? as i32
-                }
-            }
+            Some(i) => parse_label(&fields[i], &opts.action_labels, path, line_no)?,
         };
         let timestamp = timestamp.map(num).transpose()?;
         let key = episode.map_or(String::new(), |i| fields[i].trim().to_string());
@@ -286,7 +236,7 @@ fn parse_file(path: &Path, opts: &CsvImport) -> Result<Parsed> {
             .last_mut()
             .expect("pushed above")
             .1
-            .push(Row {
+            .push(ImportRow {
                 state,
                 command,
                 label,
@@ -317,14 +267,6 @@ pub fn import_csv(files: &[PathBuf], opts: &CsvImport, out: &Path) -> Result<Imp
     for f in files {
         let parsed = parse_file(f, opts)?;
         for (key, rows) in parsed.episodes {
-            let mut b = EpisodeBuilder::for_info(&info);
-            for r in &rows {
-                if info.truth_labels {
-                    b.push_with_truth(&r.state, &r.command, UNLABELLED, r.label)?;
-                } else {
-                    b.push(&r.state, &r.command, r.label)?;
-                }
-            }
             let mut extra = serde_json::Map::new();
             extra.insert("source".into(), f.display().to_string().into());
             if !key.is_empty() {
@@ -338,29 +280,10 @@ pub fn import_csv(files: &[PathBuf], opts: &CsvImport, out: &Path) -> Result<Imp
                 extra,
                 ..Default::default()
             };
-            let mut ep = b.finish(meta, opts.fps);
-            if rows.iter().any(|r| r.timestamp.is_some()) {
-                ep.timestamps = rows.iter().map(|r| r.timestamp.unwrap_or(0.0)).collect();
-            }
-            ep.check(&info, f)?;
-            episodes.push(ep);
+            episodes.push(build_episode(&info, &rows, meta, f)?);
         }
     }
-    let writer = DatasetWriter::open_or_create(out, info)?;
-    let start = writer.next_index();
-    let mut report = ImportReport {
-        out: out.to_path_buf(),
-        episodes: Vec::new(),
-        frames: 0,
-    };
-    for (i, mut ep) in episodes.into_iter().enumerate() {
-        ep.meta.episode_index = start + i as u64;
-        writer.write_episode(&ep)?;
-        report.episodes.push(ep.meta.episode_index);
-        report.frames += ep.len() as u64;
-    }
-    writer.finish()?;
-    Ok(report)
+    write_episodes(out, info, episodes)
 }
 
 /// Exports a dataset (or one episode of it) to one CSV file: `episode_index, frame_index,

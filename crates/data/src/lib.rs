@@ -22,6 +22,7 @@ mod dataset;
 mod episode;
 mod error;
 mod fsutil;
+mod import;
 mod info;
 mod lerobot;
 mod lock;
@@ -31,7 +32,7 @@ mod process;
 mod writer;
 
 pub use crate::checksum::fnv1a64;
-pub use crate::csv::{export_csv, import_csv, CsvImport, ImportReport};
+pub use crate::csv::{export_csv, import_csv, CsvImport};
 pub use crate::dataset::{
     validate, Dataset, DatasetSummary, OutcomeCounts, Problem, ValidationReport,
 };
@@ -40,6 +41,7 @@ pub use crate::episode::{
     EpisodeKind, EpisodeMeta, Fragment, Stage, Verdict, UNLABELLED,
 };
 pub use crate::error::{DataError, Result};
+pub use crate::import::ImportReport;
 pub use crate::info::{
     DatasetInfo, DEFAULT_ACTION_LABELS, DEFAULT_CHUNKS_SIZE, FORMAT_VERSION, STAGE_NAMES,
 };
