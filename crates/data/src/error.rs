@@ -212,6 +212,24 @@ pub enum DataError {
         /// What is wrong.
         problem: String,
     },
+    /// An MCAP mapping file (`data import --mcap --mapping`) is unreadable or asks for something
+    /// its topics cannot give.
+    #[error("{path}: {problem}")]
+    Mapping {
+        /// The mapping file.
+        path: PathBuf,
+        /// What is wrong, naming the key (`state[3] ("odom_x")`).
+        problem: String,
+    },
+    /// An MCAP file cannot be imported: not MCAP, damaged, compressed in a way planguard does
+    /// not read, or its topics do not fit the mapping.
+    #[error("{path}: {problem}")]
+    Mcap {
+        /// The MCAP file.
+        path: PathBuf,
+        /// What is wrong, naming the topic or mapping key.
+        problem: String,
+    },
     /// An argument to a library function is unusable (for example an empty merge input list).
     #[error("invalid argument: {0}")]
     InvalidArgument(String),

@@ -13,7 +13,8 @@
 //!
 //! Writing is streaming and resumable ([`DatasetWriter`]), reading is lazy ([`Dataset`]),
 //! [`validate`] lists every problem, [`merge`] joins shards, [`import_csv`] / [`export_csv`]
-//! connect to other tools, [`export_lerobot`] writes the LeRobot v3.0 layout. The crate does
+//! connect to other tools, [`import_mcap`] / [`export_mcap`] read and write ROS 2 logs (MCAP),
+//! [`export_lerobot`] writes the LeRobot v3.0 layout. The crate does
 //! not know the simulator or any ML library.
 
 mod checksum;
@@ -29,6 +30,7 @@ mod lock;
 mod merge;
 mod parquet_io;
 mod process;
+mod ros2;
 mod writer;
 
 pub use crate::checksum::fnv1a64;
@@ -56,4 +58,7 @@ pub use crate::parquet_io::{
     columns, data_schema, episodes_schema, read_episode_file, EPISODE_META_KEY,
 };
 pub use crate::process::cpu_seconds as process_cpu_seconds;
+pub use crate::ros2::{
+    export_mcap, import_mcap, McapExportReport, McapImport, McapMapping, MappingEntry,
+};
 pub use crate::writer::{DatasetWriter, DEFAULT_FLUSH_EVERY};
