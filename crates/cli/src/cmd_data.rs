@@ -5,8 +5,9 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::{Args, Subcommand, ValueEnum};
 use planguard_data::{
-    export_csv, export_lerobot, import_csv, merge, validate, CsvImport, Dataset, DatasetSummary,
-    EpisodeKind, LeRobotOptions, Verdict, DEFAULT_ACTION_LABELS,
+    export_csv, export_lerobot, export_mcap, import_csv, import_mcap, merge, validate, CsvImport,
+    Dataset, DatasetSummary, EpisodeKind, LeRobotOptions, McapImport, McapMapping, Verdict,
+    DEFAULT_ACTION_LABELS,
 };
 
 /// Prints a line to stdout; a closed pipe (`planguard data info x | head`) ends quietly instead
@@ -38,6 +39,8 @@ Examples:
   planguard data import --csv my_robot.csv --features x,y,yaw --label-column action --kind random --out runs/mine
   planguard data export runs/demos --out demos.csv
   planguard data export runs/dm --lerobot runs/dm-lerobot
+  planguard data import --mcap run.mcap --mapping my_robot.toml --fps 20 --out runs/mine
+  planguard data export runs/dm --mcap dm.mcap
   planguard data merge runs/dm-0 runs/dm-1 --out runs/dm
 
 The format is documented in docs/dataset.md.";
@@ -54,7 +57,7 @@ enum DataCommand {
         after_help = "Examples:\n  planguard data validate runs/dm\n  planguard data validate runs/demos --json"
     )]
     Validate(ValidateArgs),
-    /// Import CSV logs (one row per step, with a header) into a dataset.
+    /// Import CSV logs (one row per step, with a header) or ROS 2 logs (MCAP) into a dataset.
     #[command(after_help = "\
 Examples:
   # One episode per file, states from three columns, 20 Hz:
@@ -66,7 +69,17 @@ Examples:
   planguard data import --csv demos.csv --features x,y,yaw --label-column action --kind demo \\
       --verdict success --out runs/demos-mine
 
+  # ROS 2 logs: topics resampled at 20 Hz onto the state a mapping file names:
+  planguard data import --mcap run1.mcap --mcap run2.mcap --mapping my_robot.toml --fps 20 \\
+      --kind random --out runs/mine
+  # A planguard export back into a dataset (assets/mcap/planguard.toml maps planguard's state):
+  planguard data import --mcap dm.mcap --mapping assets/mcap/planguard.toml --fps 10 \\
+      --kind random --robot fetch --out runs/dm-again
+
 Labels may be names from --labels or 0-based indices; empty or -1 means unlabelled.
+With --mcap, each file is one episode (or one per message on the mapping's [episode] topic);
+each tick takes the last value logged at or before it (zero-order hold); docs/dataset.md,
+\"ROS 2 logs (MCAP)\", documents the mapping file.
 Appends to --out if it holds a compatible dataset; refuses a different one.")]
     Import(Box<ImportArgs>),
     /// Export a dataset to CSV (one row per step, states and commands by name), or the whole
@@ -76,12 +89,17 @@ Examples:
   planguard data export runs/demos --out demos.csv
   planguard data export runs/dm --episode 3 --out ep3.csv
   planguard data export runs/dm --lerobot runs/dm-lerobot
+  planguard data export runs/dm --mcap dm.mcap
   python3 -c 'from lerobot.datasets.lerobot_dataset import LeRobotDataset as D; print(D(\"local/dm\", root=\"runs/dm-lerobot\"))'
 
 --lerobot writes meta/info.json, meta/stats.json, meta/tasks.parquet, meta/episodes/ and
 data/chunk-NNN/file-NNN.parquet as LeRobot v3.0 defines them; planguard's labels, stages and
 outcomes become planguard.* features and columns (docs/dataset.md, \"LeRobot export\"). The
-folder must not exist or be empty; it appears only when complete.")]
+folder must not exist or be empty; it appears only when complete.
+--mcap writes one ROS 2 log (ros2msg schemas, CDR, zstd) that Foxglove opens: the state and
+commands as sensor_msgs/JointState by name, odometry, joints and wrench as typed topics where
+the state names allow, labels and episode starts as std_msgs/String (docs/dataset.md,
+\"ROS 2 logs (MCAP)\").")]
     Export(ExportArgs),
     /// Merge datasets into a new one, re-indexing episodes; with --shards, join the shards of
     /// one collection into the dataset one run would have written.
@@ -138,31 +156,40 @@ enum VerdictArg {
 }
 
 #[derive(Args, Debug)]
+#[command(group(clap::ArgGroup::new("input").required(true).args(["csv", "mcap"])))]
 struct ImportArgs {
     /// CSV file(s) to import; repeat the flag for several files.
-    #[arg(long = "csv", required = true)]
+    #[arg(long = "csv")]
     csv: Vec<PathBuf>,
+    /// MCAP file(s) (ROS 2 logs) to import, one episode each; repeat the flag for several.
+    #[arg(long = "mcap", conflicts_with = "csv", requires = "mapping")]
+    mcap: Vec<PathBuf>,
+    /// With --mcap: the mapping file (TOML) saying which topic and field feeds each state
+    /// feature (docs/dataset.md, "ROS 2 logs (MCAP)").
+    #[arg(long, requires = "mcap")]
+    mapping: Option<PathBuf>,
     /// Columns forming the state vector, in order (comma-separated).
-    #[arg(long, value_delimiter = ',', required = true)]
+    #[arg(long, value_delimiter = ',', required_unless_present = "mcap", conflicts_with = "mcap")]
     features: Vec<String>,
     /// Columns forming the command vector, in order (comma-separated).
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, value_delimiter = ',', conflicts_with = "mcap")]
     commands: Vec<String>,
     /// The dataset folder to create or append to.
     #[arg(long)]
     out: PathBuf,
-    /// Frames per second of the log.
-    #[arg(long, default_value_t = 10.0)]
-    fps: f64,
-    /// Column holding the action label of each row.
+    /// Frames per second of the log (CSV; default 10), or the rate the MCAP topics are
+    /// resampled at (required with --mcap).
     #[arg(long)]
+    fps: Option<f64>,
+    /// Column holding the action label of each row.
+    #[arg(long, conflicts_with = "mcap")]
     label_column: Option<String>,
     /// Column separating episodes (default: `episode_index` or `episode` if present, else one
     /// episode per file).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "mcap")]
     episode_column: Option<String>,
     /// Column of timestamps in seconds (default: `timestamp` if present, else frame / fps).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "mcap")]
     timestamp_column: Option<String>,
     /// The action label set (comma-separated).
     #[arg(long, value_delimiter = ',', default_values_t = DEFAULT_ACTION_LABELS.map(String::from))]
@@ -185,7 +212,7 @@ struct ImportArgs {
 }
 
 #[derive(Args, Debug)]
-#[command(group(clap::ArgGroup::new("target").required(true).args(["out", "lerobot"])))]
+#[command(group(clap::ArgGroup::new("target").required(true).args(["out", "lerobot", "mcap"])))]
 struct ExportArgs {
     /// The dataset folder.
     dir: PathBuf,
@@ -195,8 +222,11 @@ struct ExportArgs {
     /// Write the whole dataset in the LeRobot v3.0 layout into this new folder instead.
     #[arg(long, value_name = "OUT_DIR")]
     lerobot: Option<PathBuf>,
+    /// Write the whole dataset as one ROS 2 log (MCAP) that Foxglove opens instead.
+    #[arg(long, value_name = "OUT.mcap")]
+    mcap: Option<PathBuf>,
     /// Export only this episode (CSV only).
-    #[arg(long, conflicts_with = "lerobot")]
+    #[arg(long, conflicts_with_all = ["lerobot", "mcap"])]
     episode: Option<u64>,
     /// With --lerobot: start a new data file before one would pass this size in MB
     /// (`data_files_size_in_mb`; default 100, LeRobot's).
@@ -403,8 +433,25 @@ fn export(a: ExportArgs) -> anyhow::Result<()> {
         }
         return Ok(());
     }
+    if let Some(out) = &a.mcap {
+        if a.data_file_mb.is_some() {
+            anyhow::bail!("--data-file-mb sizes the data files of --lerobot; an MCAP export is one file");
+        }
+        let rep = export_mcap(&ds, out)
+            .with_context(|| format!("exporting {} to MCAP", a.dir.display()))?;
+        emit!(
+            "wrote {} episodes, {} frames as {} messages on {} topics to {} ({})",
+            rep.episodes,
+            rep.frames,
+            rep.messages,
+            rep.topics.len(),
+            rep.out.display(),
+            rep.topics.join(", ")
+        );
+        return Ok(());
+    }
     let Some(out) = &a.out else {
-        anyhow::bail!("give --out FILE.csv or --lerobot OUT_DIR");
+        anyhow::bail!("give --out FILE.csv, --lerobot OUT_DIR or --mcap OUT.mcap");
     };
     if a.data_file_mb.is_some() {
         anyhow::bail!("--data-file-mb sizes the data files of --lerobot; a CSV export is one file");
@@ -415,28 +462,51 @@ fn export(a: ExportArgs) -> anyhow::Result<()> {
 }
 
 fn import(a: ImportArgs) -> anyhow::Result<()> {
-    let opts = CsvImport {
-        commands: a.commands,
-        label_column: a.label_column,
-        episode_column: a.episode_column,
-        timestamp_column: a.timestamp_column,
-        fps: a.fps,
-        robot: a.robot,
-        task: a.task,
-        scenario: a.scenario,
-        kind: match a.kind {
-            KindArg::Random => EpisodeKind::Random,
-            KindArg::Demo => EpisodeKind::Demo,
-        },
-        verdict: a.verdict.map(|v| match v {
-            VerdictArg::Success => Verdict::Success,
-            VerdictArg::Failure => Verdict::Failure,
-        }),
-        action_labels: a.labels,
-        ..CsvImport::new(a.features)
+    let kind = match a.kind {
+        KindArg::Random => EpisodeKind::Random,
+        KindArg::Demo => EpisodeKind::Demo,
     };
-    let rep = import_csv(&a.csv, &opts, &a.out)
-        .with_context(|| format!("importing into {}", a.out.display()))?;
+    let verdict = a.verdict.map(|v| match v {
+        VerdictArg::Success => Verdict::Success,
+        VerdictArg::Failure => Verdict::Failure,
+    });
+    let rep = if a.mcap.is_empty() {
+        let opts = CsvImport {
+            commands: a.commands,
+            label_column: a.label_column,
+            episode_column: a.episode_column,
+            timestamp_column: a.timestamp_column,
+            fps: a.fps.unwrap_or(10.0),
+            robot: a.robot,
+            task: a.task,
+            scenario: a.scenario,
+            kind,
+            verdict,
+            action_labels: a.labels,
+            ..CsvImport::new(a.features)
+        };
+        import_csv(&a.csv, &opts, &a.out)
+    } else {
+        let Some(fps) = a.fps else {
+            anyhow::bail!("--mcap needs --fps HZ, the rate the topics are resampled at");
+        };
+        let map_path = a.mapping.as_deref().expect("clap requires --mapping");
+        // The shipped mapping (assets/mcap/planguard.toml) is built in, like the scenarios.
+        let text = planguard_sim::assets::read_to_string(map_path)
+            .with_context(|| format!("cannot read the mapping file {}", map_path.display()))?;
+        let mapping = McapMapping::parse(&text, map_path)?;
+        let opts = McapImport {
+            robot: a.robot,
+            task: a.task,
+            scenario: a.scenario,
+            kind,
+            verdict,
+            action_labels: a.labels,
+            ..McapImport::new(fps)
+        };
+        import_mcap(&a.mcap, &mapping, &opts, &a.out)
+    }
+    .with_context(|| format!("importing into {}", a.out.display()))?;
     let (first, last) = (rep.episodes.first(), rep.episodes.last());
     emit!(
         "imported {} episodes ({} frames) into {} as episodes {}..={}",

@@ -1,4 +1,5 @@
-//! The shipped assets (robot description, scenarios, tasks), built into the binary, so an
+//! The shipped assets (robot description, scenarios, tasks, the MCAP mapping of planguard's
+//! own state layout), built into the binary, so an
 //! installed `planguard` works from any folder: a relative path under `assets/` that does not
 //! exist where the command runs is read from the built-in copy. A file that exists always wins
 //! (edit a copy written by [`export`]); any other missing path is an error as usual. The
@@ -10,6 +11,10 @@ use std::path::{Path, PathBuf};
 
 /// Every shipped asset: its path under `assets/` and its text.
 pub const FILES: &[(&str, &str)] = &[
+    (
+        "mcap/planguard.toml",
+        include_str!("../../../assets/mcap/planguard.toml"),
+    ),
     (
         "robots/fetch.urdf",
         include_str!("../../../assets/robots/fetch.urdf"),
