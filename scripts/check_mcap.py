@@ -45,6 +45,9 @@ def check(path, src):
     info, eps, want = source_states(src)
     names = info["state_names"]
     at = {n: i for i, n in enumerate(names)}
+    # The prefixes the exporter picked the typed topics from (the first that has all parts).
+    odom = next((n[:-2] for n in names if n.endswith("_x") and {n[:-2] + "_y", n[:-2] + "_yaw"} <= at.keys()), None)
+    wrench = next((n[:-3] for n in names if n.endswith("_fx")), None)
     counts = Counter()
     markers, rows = [], defaultdict(list)
     for m in read_ros2_messages(str(path)):
@@ -64,7 +67,7 @@ def check(path, src):
             s = rows[ep][-1]
             p = msg.pose.pose
             got = [p.position.x, p.position.y, yaw(p.orientation)]
-            exp = [s[at["odom_x"]], s[at["odom_y"]], s[at["odom_yaw"]]]
+            exp = [s[at[f"{odom}_x"]], s[at[f"{odom}_y"]], s[at[f"{odom}_yaw"]]]
             d = [abs(math.remainder(g - e, 2 * math.pi)) if k == 2 else abs(g - e)
                  for k, (g, e) in enumerate(zip(got, exp))]
             if max(d) > 1e-9:
@@ -79,7 +82,7 @@ def check(path, src):
             s = rows[ep][-1]
             w = msg.wrench
             got = [w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z]
-            if got != [s[at[f"wrist_{k}"]] for k in ("fx", "fy", "fz", "tx", "ty", "tz")]:
+            if got != [s[at[f"{wrench}_{k}"]] for k in ("fx", "fy", "fz", "tx", "ty", "tz")]:
                 fail(f"{path}: episode {ep}: wrench differs from the state")
     frames = sum(len(w) for w in want)
     if len(markers) != len(eps):
