@@ -169,7 +169,12 @@ struct ImportArgs {
     #[arg(long, requires = "mcap")]
     mapping: Option<PathBuf>,
     /// Columns forming the state vector, in order (comma-separated).
-    #[arg(long, value_delimiter = ',', required_unless_present = "mcap", conflicts_with = "mcap")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        required_unless_present = "mcap",
+        conflicts_with = "mcap"
+    )]
     features: Vec<String>,
     /// Columns forming the command vector, in order (comma-separated).
     #[arg(long, value_delimiter = ',', conflicts_with = "mcap")]
@@ -435,7 +440,9 @@ fn export(a: ExportArgs) -> anyhow::Result<()> {
     }
     if let Some(out) = &a.mcap {
         if a.data_file_mb.is_some() {
-            anyhow::bail!("--data-file-mb sizes the data files of --lerobot; an MCAP export is one file");
+            anyhow::bail!(
+                "--data-file-mb sizes the data files of --lerobot; an MCAP export is one file"
+            );
         }
         let rep = export_mcap(&ds, out)
             .with_context(|| format!("exporting {} to MCAP", a.dir.display()))?;

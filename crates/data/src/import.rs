@@ -123,7 +123,10 @@ mod tests {
         assert_eq!(parse_label("", &labels, p, 2).unwrap(), UNLABELLED);
         assert_eq!(parse_label("-1", &labels, p, 2).unwrap(), UNLABELLED);
         let e = parse_label("fly", &labels, p, 7).unwrap_err().to_string();
-        assert!(e.contains("x.csv") && e.contains("row 7") && e.contains("fly"), "{e}");
+        assert!(
+            e.contains("x.csv") && e.contains("row 7") && e.contains("fly"),
+            "{e}"
+        );
         assert!(parse_label("2", &labels, p, 2).is_err());
     }
 }

@@ -59,6 +59,6 @@ pub use crate::parquet_io::{
 };
 pub use crate::process::cpu_seconds as process_cpu_seconds;
 pub use crate::ros2::{
-    export_mcap, import_mcap, McapExportReport, McapImport, McapMapping, MappingEntry,
+    export_mcap, import_mcap, MappingEntry, McapExportReport, McapImport, McapMapping,
 };
 pub use crate::writer::{DatasetWriter, DEFAULT_FLUSH_EVERY};

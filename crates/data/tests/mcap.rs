@@ -20,7 +20,12 @@ fn expected() -> Value {
     serde_json::from_str(&std::fs::read_to_string(fixture("expected.json")).unwrap()).unwrap()
 }
 
-fn import(files: &[PathBuf], mapping: &McapMapping, opts: &McapImport, out: &Path) -> Result<ImportReport> {
+fn import(
+    files: &[PathBuf],
+    mapping: &McapMapping,
+    opts: &McapImport,
+    out: &Path,
+) -> Result<ImportReport> {
     import_mcap(files, mapping, opts, out)
 }
 
@@ -35,7 +40,12 @@ fn the_official_writers_file_imports_as_the_script_resampled_it() {
     };
     let rep = import(&[fixture("robot.mcap")], &mapping, &opts, &out).unwrap();
     let ds = Dataset::open(&out).unwrap();
-    let names: Vec<&str> = exp["state_names"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
+    let names: Vec<&str> = exp["state_names"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
     assert_eq!(ds.info().state_names, names);
     let ep = ds.read_episode(rep.episodes[0]).unwrap();
     let rows = exp["states"].as_array().unwrap();
@@ -63,8 +73,14 @@ fn the_official_writers_file_imports_as_the_script_resampled_it() {
         })
         .collect();
     assert_eq!(ep.labels, labels);
-    assert!(labels.contains(&UNLABELLED) && labels.contains(&1), "the fixture has both");
-    assert_eq!(ep.meta.extra["source"], fixture("robot.mcap").display().to_string());
+    assert!(
+        labels.contains(&UNLABELLED) && labels.contains(&1),
+        "the fixture has both"
+    );
+    assert_eq!(
+        ep.meta.extra["source"],
+        fixture("robot.mcap").display().to_string()
+    );
     assert!(validate(&out).is_valid());
 }
 
@@ -99,15 +115,24 @@ fn err_of(mapping_text: &str, file: &Path, name: &str) -> String {
 #[test]
 fn bad_mappings_are_refused_naming_the_file_and_key() {
     let robot = fixture("robot.mcap");
-    let e = err_of("state = [{ name = \"a\", topic = \"/nope\" }]", &robot, "mcap-topic");
-    assert!(e.contains("robot.mcap") && e.contains("/nope") && e.contains("/joint_states"), "{e}");
+    let e = err_of(
+        "state = [{ name = \"a\", topic = \"/nope\" }]",
+        &robot,
+        "mcap-topic",
+    );
+    assert!(
+        e.contains("robot.mcap") && e.contains("/nope") && e.contains("/joint_states"),
+        "{e}"
+    );
     let e = err_of(
         "state = [{ name = \"a\", topic = \"/joint_states\", joint = \"wrist\" }]",
         &robot,
         "mcap-joint",
     );
     assert!(
-        e.contains("state[0] (\"a\")") && e.contains("\"wrist\"") && e.contains("elbow, gripper, shoulder"),
+        e.contains("state[0] (\"a\")")
+            && e.contains("\"wrist\"")
+            && e.contains("elbow, gripper, shoulder"),
         "{e}"
     );
     let e = err_of(
@@ -115,21 +140,37 @@ fn bad_mappings_are_refused_naming_the_file_and_key() {
         &robot,
         "mcap-field",
     );
-    assert!(e.contains("map.toml") && e.contains("state[0]") && e.contains("pose.roll") && e.contains("pose.yaw"), "{e}");
+    assert!(
+        e.contains("map.toml")
+            && e.contains("state[0]")
+            && e.contains("pose.roll")
+            && e.contains("pose.yaw"),
+        "{e}"
+    );
     let e = err_of(
         "state = [{ name = \"a\", topic = \"/tf\", parent = \"map\", child = \"hand\", field = \"x\" }]",
         &robot,
         "mcap-tf",
     );
-    assert!(e.contains("map -> hand") && e.contains("map -> odom"), "{e}");
-    let e = err_of("state = [{ name = \"a\", topik = \"/odom\" }]", &robot, "mcap-key");
+    assert!(
+        e.contains("map -> hand") && e.contains("map -> odom"),
+        "{e}"
+    );
+    let e = err_of(
+        "state = [{ name = \"a\", topik = \"/odom\" }]",
+        &robot,
+        "mcap-key",
+    );
     assert!(e.contains("map.toml") && e.contains("topik"), "{e}");
     let e = err_of(
         "state = [{ name = \"a\", topic = \"/odom\", field = \"pose.x\" }]\n[label]\ntopic = \"/odom\"",
         &robot,
         "mcap-label",
     );
-    assert!(e.contains("[label]") && e.contains("std_msgs/msg/String"), "{e}");
+    assert!(
+        e.contains("[label]") && e.contains("std_msgs/msg/String"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -139,11 +180,20 @@ fn files_planguard_cannot_read_are_refused_by_name() {
     let text = dir.join("notes.mcap");
     std::fs::write(&text, "timestamp,x\n0,1\n").unwrap();
     let e = err_of(map, &text, "mcap-notmcap-run");
-    assert!(e.contains("notes.mcap") && e.contains("not an MCAP file"), "{e}");
+    assert!(
+        e.contains("notes.mcap") && e.contains("not an MCAP file"),
+        "{e}"
+    );
     let e = err_of(map, &fixture("json_encoding.mcap"), "mcap-json");
-    assert!(e.contains("json_encoding.mcap") && e.contains("\"json\"") && e.contains("cdr"), "{e}");
+    assert!(
+        e.contains("json_encoding.mcap") && e.contains("\"json\"") && e.contains("cdr"),
+        "{e}"
+    );
     let e = err_of(map, &fixture("lz4.mcap"), "mcap-lz4");
-    assert!(e.contains("lz4.mcap") && e.contains("lz4") && e.contains("zstd"), "{e}");
+    assert!(
+        e.contains("lz4.mcap") && e.contains("lz4") && e.contains("zstd"),
+        "{e}"
+    );
     let bytes = std::fs::read(fixture("robot.mcap")).unwrap();
     let cut = dir.join("cut.mcap");
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
@@ -180,14 +230,22 @@ fn export_then_import_gives_the_same_episodes() {
         assert_eq!((rep.episodes, rep.frames), (3, 51));
         let again = dir.join("again.mcap");
         export_mcap(&ds, &again).unwrap();
-        assert_eq!(std::fs::read(&file).unwrap(), std::fs::read(&again).unwrap(), "same bytes");
+        assert_eq!(
+            std::fs::read(&file).unwrap(),
+            std::fs::read(&again).unwrap(),
+            "same bytes"
+        );
         let opts = McapImport {
             robot: "fetch".into(),
-            kind: if truth { EpisodeKind::Demo } else { EpisodeKind::Random },
+            kind: if truth {
+                EpisodeKind::Demo
+            } else {
+                EpisodeKind::Random
+            },
             ..McapImport::new(10.0)
         };
         let back = dir.join("back");
-        import(&[file.clone()], &mapping_for(ds.info()), &opts, &back).unwrap();
+        import(&[file], &mapping_for(ds.info()), &opts, &back).unwrap();
         let back = Dataset::open(&back).unwrap();
         assert_eq!(back.len(), 3);
         for m in ds.episodes() {
@@ -200,12 +258,24 @@ fn export_then_import_gives_the_same_episodes() {
             assert_eq!(a.truth_labels, b.truth_labels);
             assert_eq!(a.timestamps, b.timestamps);
             assert_eq!(a.meta.outcomes, b.meta.outcomes);
-            assert_eq!((a.meta.seed, &a.meta.scenario_draw), (b.meta.seed, &b.meta.scenario_draw));
-            assert_eq!((&a.meta.task, a.meta.verdict), (&b.meta.task, b.meta.verdict));
+            assert_eq!(
+                (a.meta.seed, &a.meta.scenario_draw),
+                (b.meta.seed, &b.meta.scenario_draw)
+            );
+            assert_eq!(
+                (&a.meta.task, a.meta.verdict),
+                (&b.meta.task, b.meta.verdict)
+            );
         }
         let tmp_left = std::fs::read_dir(&dir)
             .unwrap()
-            .filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().contains(".tmp."))
+            .filter(|e| {
+                e.as_ref()
+                    .unwrap()
+                    .file_name()
+                    .to_string_lossy()
+                    .contains(".tmp.")
+            })
             .count();
         assert_eq!(tmp_left, 0, "the export renames its temp file into place");
     }

@@ -202,8 +202,14 @@ mod tests {
 
     #[test]
     fn other_encapsulations_and_damaged_counts_are_refused() {
-        assert!(CdrReader::new(&[0, 0, 0, 0]).err().unwrap().contains("big-endian"));
-        assert!(CdrReader::new(&[0, 7, 0, 0]).err().unwrap().contains("XCDR2"));
+        assert!(CdrReader::new(&[0, 0, 0, 0])
+            .err()
+            .unwrap()
+            .contains("big-endian"));
+        assert!(CdrReader::new(&[0, 7, 0, 0])
+            .err()
+            .unwrap()
+            .contains("XCDR2"));
         assert!(CdrReader::new(&[0, 1]).err().unwrap().contains("header"));
         let mut r = CdrReader::new(&[0, 1, 0, 0, 0xff, 0xff, 0xff, 0x7f]).unwrap();
         assert!(r.f64_seq("position").unwrap_err().contains("announced"));

@@ -23,8 +23,7 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use super::msgs::{
-    encode_string, Header, JointState, MsgType, Odometry, Pose, TfMessage, Transform,
-    WrenchStamped,
+    encode_string, Header, JointState, MsgType, Odometry, Pose, TfMessage, Transform, WrenchStamped,
 };
 use crate::dataset::Dataset;
 use crate::episode::{Episode, UNLABELLED};
@@ -71,7 +70,11 @@ impl Layout {
                     (at(n), at(&format!("{p}_y")), at(&format!("{p}_yaw")))
                 {
                     if l.odom.is_none() {
-                        l.odom = Some(([x, y, yaw], at(&format!("{p}_v")), at(&format!("{p}_omega"))));
+                        l.odom = Some((
+                            [x, y, yaw],
+                            at(&format!("{p}_v")),
+                            at(&format!("{p}_omega")),
+                        ));
                     }
                 }
             }
@@ -246,7 +249,13 @@ impl<W: std::io::Write + std::io::Seek> FrameWriter<'_, W> {
     }
 
     /// Writes one episode from log time `start`; returns the log time of its last frame.
-    fn episode(&mut self, ep: &Episode, info: &DatasetInfo, layout: &Layout, start: u64) -> Result<u64> {
+    fn episode(
+        &mut self,
+        ep: &Episode,
+        info: &DatasetInfo,
+        layout: &Layout,
+        start: u64,
+    ) -> Result<u64> {
         let meta = serde_json::to_string(&ep.meta).map_err(|e| DataError::Json {
             path: self.path.to_path_buf(),
             row: None,
@@ -255,19 +264,27 @@ impl<W: std::io::Write + std::io::Seek> FrameWriter<'_, W> {
         self.put("/planguard/episode", start, &encode_string(&meta))?;
         let labels = ep.truth_labels.as_ref().unwrap_or(&ep.labels);
         let mut time = start;
-        for t in 0..ep.len() {
+        for (t, &label) in labels.iter().enumerate() {
             time = start + (t as f64 * 1e9 / info.fps).round() as u64;
             let header = Header {
                 stamp_ns: time as i64,
                 frame_id: String::new(),
             };
             let state: Vec<f64> = ep.state(t).iter().map(|&v| f64::from(v)).collect();
-            self.put("/planguard/state", time, &named(&header, &info.state_names, &state))?;
+            self.put(
+                "/planguard/state",
+                time,
+                &named(&header, &info.state_names, &state),
+            )?;
             if !info.command_names.is_empty() {
                 let cmd: Vec<f64> = ep.command(t).iter().map(|&v| f64::from(v)).collect();
-                self.put("/planguard/command", time, &named(&header, &info.command_names, &cmd))?;
+                self.put(
+                    "/planguard/command",
+                    time,
+                    &named(&header, &info.command_names, &cmd),
+                )?;
             }
-            let label = match labels[t] {
+            let label = match label {
                 UNLABELLED => "",
                 l => info.label_name(l).unwrap_or(""),
             };

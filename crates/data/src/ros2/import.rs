@@ -163,7 +163,10 @@ fn check_channel(path: &Path, ch: &mcap::Channel) -> Result<MsgType> {
         ));
     }
     let schema = ch.schema.as_ref().ok_or_else(|| {
-        mcap_err(path, format!("topic {topic} has no schema, so its type is unknown"))
+        mcap_err(
+            path,
+            format!("topic {topic} has no schema, so its type is unknown"),
+        )
     })?;
     if schema.encoding != "ros2msg" && schema.encoding != "ros2idl" {
         return Err(mcap_err(
@@ -218,7 +221,10 @@ fn read_log(path: &Path, mapping: &McapMapping) -> Result<Log> {
         let decoded = Decoded::decode(plan.ty, &msg.data).map_err(|p| {
             mcap_err(
                 path,
-                format!("topic {topic}, message at log time {} ns: {p}", msg.log_time),
+                format!(
+                    "topic {topic}, message at log time {} ns: {p}",
+                    msg.log_time
+                ),
             )
         })?;
         for (slot, sel) in &plan.entries {
@@ -377,8 +383,16 @@ impl Log {
                 format!("{key} has no message on {} in an episode{}", e.topic, at()),
             ));
         }
-        let first = inside.iter().map(|s| s[0].0).max().expect("at least one entry");
-        let last = inside.iter().map(|s| s[s.len() - 1].0).max().expect("at least one entry");
+        let first = inside
+            .iter()
+            .map(|s| s[0].0)
+            .max()
+            .expect("at least one entry");
+        let last = inside
+            .iter()
+            .map(|s| s[s.len() - 1].0)
+            .max()
+            .expect("at least one entry");
         let labels = in_window(&self.labels, w.start, w.end, |p| p.0);
         let n_state = mapping.state.len();
         let mut cursors = vec![0usize; inside.len()];
@@ -477,7 +491,15 @@ mod tests {
             .collect();
         assert_eq!(
             got,
-            [None, Some(1.0), Some(1.0), Some(3.0), Some(3.0), Some(4.0), Some(4.0)]
+            [
+                None,
+                Some(1.0),
+                Some(1.0),
+                Some(3.0),
+                Some(3.0),
+                Some(4.0),
+                Some(4.0)
+            ]
         );
         assert_eq!(in_window(&s, 15, 35, |p| p.0), &s[1..3]);
     }

@@ -153,7 +153,11 @@ impl Selector {
     pub(crate) fn resolve(e: &MappingEntry, ty: MsgType) -> std::result::Result<Selector, String> {
         let pick = |fields: &[&str], default: Option<&str>| -> std::result::Result<usize, String> {
             let f = e.field.as_deref().or(default).ok_or_else(|| {
-                format!("needs `field`, one of {} ({})", fields.join(", "), ty.name())
+                format!(
+                    "needs `field`, one of {} ({})",
+                    fields.join(", "),
+                    ty.name()
+                )
             })?;
             fields.iter().position(|x| *x == f).ok_or_else(|| {
                 format!(
@@ -164,7 +168,11 @@ impl Selector {
             })
         };
         let only = |allowed: &[&str]| -> std::result::Result<(), String> {
-            for (k, v) in [("joint", &e.joint), ("parent", &e.parent), ("child", &e.child)] {
+            for (k, v) in [
+                ("joint", &e.joint),
+                ("parent", &e.parent),
+                ("child", &e.child),
+            ] {
                 if v.is_some() && !allowed.contains(&k) {
                     return Err(format!("`{k}` does not apply to {}", ty.name()));
                 }
@@ -233,7 +241,9 @@ impl Decoded {
         match (self, s) {
             (Decoded::Joint(m), Selector::Joint { joint, array }) => {
                 let i = m.name.iter().position(|n| n == joint)?;
-                [&m.position, &m.velocity, &m.effort][*array].get(i).copied()
+                [&m.position, &m.velocity, &m.effort][*array]
+                    .get(i)
+                    .copied()
             }
             (Decoded::Odom(m), Selector::Odom(k)) => Some(match k {
                 0..=2 => m.pose.position[*k],
@@ -244,7 +254,14 @@ impl Decoded {
             (Decoded::Wrench(m), Selector::Wrench(k)) => {
                 Some(if *k < 3 { m.force[*k] } else { m.torque[k - 3] })
             }
-            (Decoded::Tf(m), Selector::Tf { parent, child, part }) => {
+            (
+                Decoded::Tf(m),
+                Selector::Tf {
+                    parent,
+                    child,
+                    part,
+                },
+            ) => {
                 let t = m
                     .transforms
                     .iter()
@@ -293,11 +310,15 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("labels"), "{e}");
-        let e = parse("state = [{ name = \"a\", topic = \"/j\" }, { name = \"a\", topic = \"/k\" }]")
-            .unwrap_err()
-            .to_string();
+        let e =
+            parse("state = [{ name = \"a\", topic = \"/j\" }, { name = \"a\", topic = \"/k\" }]")
+                .unwrap_err()
+                .to_string();
         assert!(e.contains("state[1] (\"a\")") && e.contains("twice"), "{e}");
-        assert!(parse("state = []").unwrap_err().to_string().contains("at least one"));
+        assert!(parse("state = []")
+            .unwrap_err()
+            .to_string()
+            .contains("at least one"));
     }
 
     #[test]
@@ -309,11 +330,16 @@ mod tests {
         assert_eq!(m.label_topic.as_deref(), Some("/l"));
         assert_eq!(
             Selector::resolve(&m.state[0], MsgType::JointState).unwrap(),
-            Selector::Joint { joint: "a".into(), array: 0 }
+            Selector::Joint {
+                joint: "a".into(),
+                array: 0
+            }
         );
         let e = Selector::resolve(&m.state[1], MsgType::Odometry).unwrap_err();
         assert!(e.contains("pose.q") && e.contains("pose.yaw"), "{e}");
-        assert!(Selector::resolve(&m.state[0], MsgType::TfMessage).unwrap_err().contains("parent"));
+        assert!(Selector::resolve(&m.state[0], MsgType::TfMessage)
+            .unwrap_err()
+            .contains("parent"));
         assert!(Selector::resolve(&m.state[0], MsgType::String).is_err());
     }
 }

@@ -11,4 +11,4 @@ mod msgs;
 
 pub use export::{export_mcap, McapExportReport};
 pub use import::{import_mcap, McapImport};
-pub use mapping::{McapMapping, MappingEntry};
+pub use mapping::{MappingEntry, McapMapping};

@@ -356,7 +356,11 @@ mod tests {
 
     fn samples() -> Vec<Value> {
         let text = include_str!("../../tests/fixtures/mcap/cdr_samples.json");
-        serde_json::from_str::<Value>(text).unwrap().as_array().unwrap().clone()
+        serde_json::from_str::<Value>(text)
+            .unwrap()
+            .as_array()
+            .unwrap()
+            .clone()
     }
 
     fn hex(s: &str) -> Vec<u8> {
@@ -403,11 +407,22 @@ mod tests {
         let (bytes, m) = sample(MsgType::JointState);
         let js = JointState::decode(&bytes).unwrap();
         assert_eq!(js.header, header_of(&m["header"]));
-        let names: Vec<&str> = m["name"].as_array().unwrap().iter().map(|n| n.as_str().unwrap()).collect();
+        let names: Vec<&str> = m["name"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|n| n.as_str().unwrap())
+            .collect();
         assert_eq!(js.name, names);
-        for (a, b) in [(&js.position, "position"), (&js.velocity, "velocity"), (&js.effort, "effort")] {
+        for (a, b) in [
+            (&js.position, "position"),
+            (&js.velocity, "velocity"),
+            (&js.effort, "effort"),
+        ] {
             assert_eq!(a.len(), floats(&m[b]).len());
-            a.iter().zip(floats(&m[b])).for_each(|(x, y)| close([*x], [y]));
+            a.iter()
+                .zip(floats(&m[b]))
+                .for_each(|(x, y)| close([*x], [y]));
         }
         assert_eq!(js.encode(), bytes, "our encoder writes the same bytes");
     }
@@ -419,11 +434,24 @@ mod tests {
         assert_eq!(od.header, header_of(&m["header"]));
         assert_eq!(od.child_frame_id, m["child_frame_id"].as_str().unwrap());
         let p = &m["pose"]["pose"];
-        close(od.pose.position, [f(&p["position"]["x"]), f(&p["position"]["y"]), f(&p["position"]["z"])]);
+        close(
+            od.pose.position,
+            [
+                f(&p["position"]["x"]),
+                f(&p["position"]["y"]),
+                f(&p["position"]["z"]),
+            ],
+        );
         let q = &p["orientation"];
-        close(od.pose.orientation, [f(&q["x"]), f(&q["y"]), f(&q["z"]), f(&q["w"])]);
+        close(
+            od.pose.orientation,
+            [f(&q["x"]), f(&q["y"]), f(&q["z"]), f(&q["w"])],
+        );
         let t = &m["twist"]["twist"];
-        close([od.linear[0], od.angular[2]], [f(&t["linear"]["x"]), f(&t["angular"]["z"])]);
+        close(
+            [od.linear[0], od.angular[2]],
+            [f(&t["linear"]["x"]), f(&t["angular"]["z"])],
+        );
         // The fixture's covariances are not zero, so re-encoding differs only there.
         assert_eq!(Odometry::decode(&od.encode()).unwrap(), od);
     }
@@ -446,7 +474,10 @@ mod tests {
             assert_eq!(t.child_frame_id, v["child_frame_id"].as_str().unwrap());
             close(
                 [t.pose.position[0], t.pose.orientation[3]],
-                [f(&v["transform"]["translation"]["x"]), f(&v["transform"]["rotation"]["w"])],
+                [
+                    f(&v["transform"]["translation"]["x"]),
+                    f(&v["transform"]["rotation"]["w"]),
+                ],
             );
         }
         assert_eq!(tf.encode(), bytes);
@@ -470,8 +501,14 @@ mod tests {
     fn yaw_and_type_names() {
         let p = Pose::planar(1.0, 2.0, 0.0, -3.0);
         assert!((p.yaw() + 3.0).abs() < 1e-12);
-        assert_eq!(MsgType::from_schema_name("sensor_msgs/JointState"), Some(MsgType::JointState));
-        assert_eq!(MsgType::from_schema_name("tf2_msgs/msg/TFMessage"), Some(MsgType::TfMessage));
+        assert_eq!(
+            MsgType::from_schema_name("sensor_msgs/JointState"),
+            Some(MsgType::JointState)
+        );
+        assert_eq!(
+            MsgType::from_schema_name("tf2_msgs/msg/TFMessage"),
+            Some(MsgType::TfMessage)
+        );
         assert_eq!(MsgType::from_schema_name("sensor_msgs/msg/Image"), None);
     }
 }
