@@ -73,7 +73,7 @@ Examples:
   planguard data import --mcap run1.mcap --mcap run2.mcap --mapping my_robot.toml --fps 20 \\
       --kind random --out runs/mine
   # A planguard export back into a dataset (assets/mcap/planguard.toml maps planguard's state):
-  planguard data import --mcap dm.mcap --mapping assets/mcap/planguard.toml --fps 10 \\
+  planguard data import --mcap dm.mcap --mapping assets/mcap/planguard.toml --fps 50 \\
       --kind random --robot fetch --out runs/dm-again
 
 Labels may be names from --labels or 0-based indices; empty or -1 means unlabelled.
