@@ -141,8 +141,8 @@ fn explain(path: &Path, e: mcap::McapError) -> DataError {
             path,
             format!(
                 "its chunks are compressed with `{c}`, which planguard does not read (it reads zstd, \
-                 the official writers' default, and uncompressed chunks); recompress it with zstd, \
-                 e.g. with the mcap CLI's `mcap compress`"
+                 the official Python writers' default, and uncompressed chunks); rewrite it with \
+                 zstd chunks"
             ),
         ),
         mcap::McapError::Io(io) => DataError::io(path, io),
