@@ -166,3 +166,70 @@ def test_errors_are_planguard_errors_with_the_rust_message(work, tmp_path):
         m.push(np.zeros(len(plan.features)))
     with pytest.raises(planguard.PlanguardError, match="not a positive finite"):
         plan.monitor(online=True, rate_hz=0.0)
+
+
+def write_official_mcap(path, dataset, ep):
+    """One episode as an MCAP file written by the official ROS 2 writer (mcap_ros2), in the
+    topics of assets/mcap/planguard.toml: the episode's metadata, the state and the command as
+    JointState by name, the action label as a String."""
+    import importlib.util
+
+    from mcap_ros2.writer import Writer
+
+    spec = importlib.util.spec_from_file_location("fixture", ROOT / "scripts" / "make_mcap_fixture.py")
+    fixture = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(fixture)
+    info = dataset.info
+    with open(path, "wb") as f:
+        w = Writer(f)
+        js = w.register_msgdef("sensor_msgs/msg/JointState", fixture.JOINT_STATE)
+        st = w.register_msgdef("std_msgs/msg/String", fixture.STRING)
+        # The episode's metadata (outcomes, seed, ...), as `data export --mcap` writes it.
+        w.write_message("/planguard/episode", st, {"data": json.dumps(ep["meta"])}, log_time=0, publish_time=0)
+        for k in range(len(ep["timestamps"])):
+            t = round(k * 1e9 / info["fps"])
+            for topic, names, values in [
+                ("/planguard/state", info["state_names"], ep["states"][k]),
+                ("/planguard/command", info["command_names"], ep["commands"][k]),
+            ]:
+                msg = {"header": fixture.header(t, ""), "name": names,
+                       "position": [float(v) for v in values], "velocity": [], "effort": []}
+                w.write_message(topic, js, msg, log_time=t, publish_time=t)
+            l = int(ep["labels"][k])
+            label = dataset.action_labels[l] if l >= 0 else ""
+            w.write_message("/planguard/action_label", st, {"data": label}, log_time=t, publish_time=t)
+        w.finish()
+
+
+def test_mcap_logs_from_the_official_writer_import_and_learn_a_plan(work, tmp_path):
+    """Issue 17's "an MCAP file written by the official writer imports, and the result learns a
+    plan": the fixture's random executions and demos, written by mcap_ros2's writer, imported
+    with the shipped mapping, give back the same states and learn a plan."""
+    pytest.importorskip("mcap_ros2.writer")
+    out = {}
+    for name in ["random", "demos"]:
+        ds = planguard.Dataset.open(work / "data" / name)
+        files = []
+        for ep in ds.episodes():
+            p = tmp_path / f"{name}-{ep['index']}.mcap"
+            write_official_mcap(p, ds, ep)
+            files += ["--mcap", str(p)]
+        kind = ["--kind", "random"] if name == "random" else ["--kind", "demo", "--verdict", "success"]
+        out[name] = tmp_path / f"{name}-from-mcap"
+        pg("data", "import", *files, "--mapping", "assets/mcap/planguard.toml", "--fps", "50",
+           *kind, "--robot", "fetch", "--out", str(out[name]), cwd=work)
+        back = planguard.Dataset.open(out[name])
+        assert len(back) == len(ds)
+        for i, j in zip(ds.indices(), back.indices()):
+            a, b = ds.episode(i), back.episode(j)
+            np.testing.assert_array_equal(a["states"], b["states"])
+            np.testing.assert_array_equal(a["commands"], b["commands"])
+        if name == "random":
+            np.testing.assert_array_equal(ds.episode(0)["labels"], back.episode(0)["labels"])
+    plan_dir = tmp_path / "plan-from-mcap"
+    pg("learn", "--random", str(out["random"]), "--demos", str(out["demos"]), "--task", TASK,
+       "--demos-used", "2", "--out", str(plan_dir), "--epochs", "1", "--hidden", "8",
+       "--iterations", "4", "--d-model", "8", "--window", "12", "--fine-tune-steps", "2",
+       "--crops", "1", cwd=work)
+    plan = planguard.FailureAwarePlan.load(plan_dir)
+    assert plan.actions == ["move", "pick", "transport", "place"]
