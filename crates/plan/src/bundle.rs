@@ -491,6 +491,43 @@ impl FailureAwarePlan {
         &self.manifest.task
     }
 
+    /// The names of a detector input row's values, in order: the state features, then the
+    /// columns the detectors read after them (the action's goal, `detector_view.appended`).
+    pub fn input_names(&self) -> Vec<String> {
+        let m = &self.manifest;
+        let mut names = m.features.clone();
+        names.extend(m.detector_view.appended.iter().cloned());
+        names
+    }
+
+    /// Resolves an action name of the plan's task (`pick_2`) or a kind (`pick`) to the kind
+    /// whose Detector judges it; an unknown name, or a kind without a Detector, is an error.
+    pub fn action_kind(&self, action: &str) -> Result<ActionKind> {
+        let m = &self.manifest;
+        if let Some(a) = m.actions.iter().find(|a| a.name == action) {
+            return Ok(a.kind);
+        }
+        let kind = ActionKind::from_label(action).ok_or_else(|| PlanError::InvalidArgument {
+            what: "action".into(),
+            problem: format!(
+                "`{action}` is neither an action of task `{}` ({}) nor an action kind",
+                m.task.name,
+                m.actions
+                    .iter()
+                    .map(|a| a.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        })?;
+        self.detector(kind).ok_or_else(|| PlanError::UnknownKind {
+            context: "plan".into(),
+            what: "detector".into(),
+            kind: kind.label().into(),
+            available: crate::executor::kinds_list(self.detectors.detectors().keys()),
+        })?;
+        Ok(kind)
+    }
+
     /// The Detector of an action kind (`Detector_move` serves every move of the plan).
     pub fn detector(&self, kind: ActionKind) -> Option<&Detector> {
         self.detectors.get(kind)

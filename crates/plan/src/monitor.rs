@@ -15,7 +15,7 @@ use planguard_sim::ActionKind;
 use serde::Serialize;
 
 use crate::bundle::{FailureAwarePlan, PlanError, Result};
-use crate::executor::{end_window, kinds_list, ActionChecker, Monitor};
+use crate::executor::{end_window, ActionChecker, Monitor};
 
 /// The online half of monitoring, shared by the executor and [`StreamMonitor`]: every
 /// `period` rows of an action (once it has `width` of them), the last `width` rows resampled
@@ -219,6 +219,8 @@ pub struct StreamMonitor {
     settings: StreamSettings,
     online: Option<OnlineWindow>,
     running: Option<Running>,
+    /// Values per row (the plan's inputs), fixed with the plan.
+    width: usize,
 }
 
 impl StreamMonitor {
@@ -235,6 +237,7 @@ impl StreamMonitor {
             )?),
         };
         Ok(Self {
+            width: plan.input_names().len(),
             plan,
             settings,
             online,
@@ -247,46 +250,14 @@ impl StreamMonitor {
         &self.plan
     }
 
-    /// The names of a row's values, in order: the plan's features, then the appended ones.
+    /// The names of a row's values ([`FailureAwarePlan::input_names`]).
     pub fn input_names(&self) -> Vec<String> {
-        let m = self.plan.manifest();
-        let mut names = m.features.clone();
-        names.extend(m.detector_view.appended.iter().cloned());
-        names
+        self.plan.input_names()
     }
 
     /// The running action's name, if one is running.
     pub fn running(&self) -> Option<&str> {
         self.running.as_ref().map(|r| r.name.as_str())
-    }
-
-    /// Resolves an action name of the plan's task (`pick_2`) or a kind (`pick`) to its kind.
-    pub fn kind_of(&self, action: &str) -> Result<ActionKind> {
-        let m = self.plan.manifest();
-        if let Some(a) = m.actions.iter().find(|a| a.name == action) {
-            return Ok(a.kind);
-        }
-        let kind = ActionKind::from_label(action).ok_or_else(|| PlanError::InvalidArgument {
-            what: "action".into(),
-            problem: format!(
-                "`{action}` is neither an action of task `{}` ({}) nor an action kind",
-                m.task.name,
-                m.actions
-                    .iter()
-                    .map(|a| a.name.as_str())
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            ),
-        })?;
-        self.plan
-            .detector(kind)
-            .ok_or_else(|| PlanError::UnknownKind {
-                context: "plan".into(),
-                what: "detector".into(),
-                kind: kind.label().into(),
-                available: kinds_list(self.plan.detectors().detectors().keys()),
-            })?;
-        Ok(kind)
     }
 
     /// Starts an action (an action name of the plan's task, or a kind); the previous one must
@@ -298,7 +269,7 @@ impl StreamMonitor {
                 problem: format!("`{}` is still running: end it first", r.name),
             });
         }
-        let kind = self.kind_of(action)?;
+        let kind = self.plan.action_kind(action)?;
         if let Some(o) = &mut self.online {
             o.reset();
         }
@@ -315,7 +286,7 @@ impl StreamMonitor {
     /// one. An action raises at most one alarm (kept in its [`EndCheck`] too): after it, no
     /// more online checks run until the next action.
     pub fn push(&mut self, row: &[f64]) -> Result<Option<OnlineAlarm>> {
-        let want = self.input_names().len();
+        let want = self.width;
         let r = self
             .running
             .as_mut()

@@ -46,7 +46,7 @@ impl FailureAwarePlan {
     /// the detectors read after them (the action's goal).
     #[getter]
     fn features(&self) -> Vec<String> {
-        input_names(&self.inner)
+        self.inner.input_names()
     }
 
     /// Steps per detector window.
@@ -74,9 +74,7 @@ impl FailureAwarePlan {
 
     /// The Detector that judges `action`: an action name of the task (`pick_2`) or a kind.
     fn detector(&self, action: &str) -> PyResult<Detector> {
-        let m = pl::StreamMonitor::new(self.inner.clone(), pl::StreamSettings::default())
-            .map_err(err)?;
-        let kind = m.kind_of(action).map_err(err)?;
+        let kind = self.inner.action_kind(action).map_err(err)?;
         Ok(Detector {
             plan: self.inner.clone(),
             kind,
@@ -137,17 +135,10 @@ impl FailureAwarePlan {
             "FailureAwarePlan(task={:?}, actions={:?}, features={}, window_len={})",
             m.task.name,
             self.actions(),
-            input_names(&self.inner).len(),
+            self.inner.input_names().len(),
             m.window_len
         )
     }
-}
-
-fn input_names(plan: &pl::FailureAwarePlan) -> Vec<String> {
-    let m = plan.manifest();
-    let mut names = m.features.clone();
-    names.extend(m.detector_view.appended.iter().cloned());
-    names
 }
 
 /// One action kind's Detector in a plan.
@@ -168,7 +159,7 @@ impl Detector {
         states: PyArrayLike2<'_, f64, AllowTypeChange>,
     ) -> PyResult<(bool, f64)> {
         let rows = rows(&states, "states")?;
-        let want = input_names(&self.plan).len();
+        let want = self.plan.input_names().len();
         if rows[0].len() != want {
             return Err(err(format!(
                 "states: {} columns, but the plan reads {want} (plan.features)",
