@@ -10,14 +10,14 @@ use std::time::Instant;
 use anyhow::Context;
 use candle_core::{DType, Device, Tensor};
 use clap::Args;
+use planguard_collect::{collect, CollectConfig};
 use planguard_dmp::{Dmp, DmpConfig, RolloutSpec, Trajectory, ARM_TORSO_DOFS};
 use planguard_nn::{
     init_params, value_and_grad, ActionModel, ActionModelConfig, Adam, DetectModel,
     DetectModelConfig, Detector, Functional, Loss, Normalizer, Rng, Window,
 };
-use planguard_plan::bundle::PlanProvenance;
-use planguard_plan::collect::{collect, CollectConfig};
-use planguard_plan::executor::end_window;
+use planguard_plan::end_window;
+use planguard_plan::PlanProvenance;
 use planguard_plan::{
     ActionChecker, Controllers, FailureAwarePlan, Monitor, StreamMonitor, StreamSettings,
 };

@@ -9,11 +9,11 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use planguard_plan::collect::{
+use planguard_collect::{
     collect, AfterFailure, CollectConfig, CollectReport, Perturbation, Shard, DEFAULT_PERTURB,
     DEFAULT_PER_KIND,
 };
-use planguard_plan::teleop::{record_demos, DemoConfig};
+use planguard_collect::{record_demos, DemoConfig};
 use planguard_sim::EpisodeConfig;
 
 use crate::world_args::{World, WorldArgs};

@@ -3,7 +3,7 @@
 
 use anyhow::Context;
 use clap::{Args, Subcommand, ValueEnum};
-use planguard_plan::controllers::{
+use planguard_controllers::{
     fragments_from_dataset, fragments_from_records, ControllersConfig, LabelSource,
     LearnedController, LearnedControllers, LearnedFactory,
 };

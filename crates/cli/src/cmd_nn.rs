@@ -11,8 +11,8 @@ use anyhow::{bail, Context as _};
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use planguard_data::{Dataset, Episode};
+use planguard_learn as learn;
 use planguard_nn as nn;
-use planguard_plan::learn;
 
 /// Arguments of `planguard train`.
 #[derive(Args, Debug)]
@@ -299,7 +299,7 @@ fn prepare_runtime() {
     nn::tune_allocator();
 }
 
-/// The dataset -> sequence glue lives in the library (`planguard_plan::learn`), shared with
+/// The dataset -> sequence glue lives in the library (`planguard_learn`), shared with
 /// `planguard learn`; these wrappers only adapt it to this module's options.
 fn open(dir: &Path) -> anyhow::Result<(Dataset, Vec<Episode>)> {
     Ok(learn::open_dataset(dir)?)

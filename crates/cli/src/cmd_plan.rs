@@ -7,16 +7,14 @@ use std::path::PathBuf;
 use anyhow::Context as _;
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
+use planguard_controllers::ControllersConfig;
 use planguard_eval::{ConfusionCounts, DelayStats};
-use planguard_plan::bundle::FailureAwarePlan;
-use planguard_plan::controllers::ControllersConfig;
-use planguard_plan::executor::{
-    execute, AlwaysSuccess, ExecuteOptions, ExecutionReport, Monitor, Recovery,
-};
-use planguard_plan::learn::{
+use planguard_learn::{
     learn, ActionModelSettings, ControllerChoice, DetectModelSettings, FineTuneSettings,
     LearnConfig, LearnEvent, MonitorSettings,
 };
+use planguard_plan::FailureAwarePlan;
+use planguard_plan::{execute, AlwaysSuccess, ExecuteOptions, ExecutionReport, Monitor, Recovery};
 use planguard_sim::{ActionKind, EpisodeConfig, Scenario, Task};
 
 use crate::world_args::{RobotArg, DEFAULT_SCENARIO, DEFAULT_TASK};
@@ -142,7 +140,7 @@ pub struct LearnArgs {
     /// stand does not matter); `no-pose` = those poses not seen at all. Also used by the MAML
     /// pre-training this command runs.
     #[arg(long, default_value = "raw")]
-    detector_view: planguard_plan::learn::DetectorView,
+    detector_view: planguard_learn::DetectorView,
     /// Detectors, beyond the paper: also read the action's goal in the robot's frame after the
     /// state (goal_dx, goal_dy, goal_dyaw: the map's work pose of the action against
     /// localisation, at every step), so a move or transport that stopped short of its table is
@@ -597,10 +595,7 @@ pub(crate) fn parse_kinds(names: &[String]) -> anyhow::Result<Option<Vec<ActionK
 /// Runs `planguard run`.
 pub fn run_run(a: RunArgs) -> anyhow::Result<()> {
     let plan = FailureAwarePlan::load(&a.plan)?;
-    if matches!(
-        plan.controllers(),
-        planguard_plan::executor::Controllers::Scripted(_)
-    ) {
+    if matches!(plan.controllers(), planguard_plan::Controllers::Scripted(_)) {
         // Easy to miss: `reproduce` learns only detectors for its other plans (every row runs
         // plans/ours-N's controllers), so running one of those alone runs scripted skills.
         eprintln!(

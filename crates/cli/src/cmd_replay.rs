@@ -3,8 +3,8 @@
 use crate::world_args::RobotArg;
 use anyhow::Context;
 use clap::Args;
-use planguard_plan::executor::{Monitor, Recovery};
 use planguard_plan::ExecuteOptions;
+use planguard_plan::{Monitor, Recovery};
 use planguard_replay::{build_replay, require_rerun, write_rrd, ReplayRequest};
 use std::path::PathBuf;
 

@@ -8,7 +8,7 @@ use std::sync::Arc;
 
 use candle_core::DType;
 use planguard_nn::{init_params, DetectModel, DetectModelConfig, Detector, Normalizer, Rng};
-use planguard_plan::bundle::PlanProvenance;
+use planguard_plan::PlanProvenance;
 use planguard_plan::{Controllers, FailureAwarePlan, StreamMonitor, StreamSettings};
 use planguard_sim::{ActionKind, FeatureLayout, Scenario, SkillParams, Task, WorldConfig};
 

@@ -8,8 +8,8 @@
 use std::collections::BTreeMap;
 
 use planguard_nn::{self as nn, AnomalyConfig, AnomalyModel, Verdict, Window};
-use planguard_plan::executor::{kinds_list, ActionChecker};
 use planguard_plan::PlanError;
+use planguard_plan::{kinds_list, ActionChecker};
 use planguard_sim::ActionKind;
 
 use crate::error::{ExperimentError, Result};
@@ -129,7 +129,7 @@ impl ActionChecker for AnomalyChecker {
 
     /// Success when the reconstruction error is at most the threshold; the "probability" is
     /// `t / (t + score)`, 0.5 at the threshold.
-    fn check(&self, kind: ActionKind, window: &Window) -> planguard_plan::bundle::Result<Verdict> {
+    fn check(&self, kind: ActionKind, window: &Window) -> planguard_plan::Result<Verdict> {
         let (m, t) = self
             .models
             .get(&kind)
@@ -152,7 +152,7 @@ impl ActionChecker for AnomalyChecker {
         &self,
         _kind: ActionKind,
         _window: &Window,
-    ) -> planguard_plan::bundle::Result<Option<Verdict>> {
+    ) -> planguard_plan::Result<Option<Verdict>> {
         // Trained on end windows only: a running action's window is no end.
         Ok(None)
     }

@@ -3,10 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
+use planguard_learn::{ActionModelSettings, DetectModelSettings, DetectorView, FineTuneSettings};
 use planguard_nn::FailedEnds;
-use planguard_plan::learn::{
-    ActionModelSettings, DetectModelSettings, DetectorView, FineTuneSettings,
-};
 use serde::Serialize;
 
 use crate::error::{ExperimentError, Result};
@@ -126,7 +124,7 @@ pub struct ReproduceConfig {
     /// (Figure 3).
     pub heldout_demos: usize,
     /// How many times the scripted operator redoes a failed demonstration before keeping it
-    /// as a failure ([`planguard_plan::DemoConfig::redo_failed`]): the paper's users give
+    /// as a failure ([`planguard_collect::DemoConfig::redo_failed`]): the paper's users give
     /// demonstrations of the task done, and SeR's physics makes some first attempts slip.
     pub demo_redos: u32,
     /// Demo counts of the baselines ("baseline (5)", "baseline (100)").
@@ -250,7 +248,7 @@ impl ReproduceConfig {
             feature_ablation: true,
             ours_plus: None,
             alpha: Some(0.1),
-            firm_grip: Some(planguard_plan::teleop::FIRM_GRIP_RANGE),
+            firm_grip: Some(planguard_collect::FIRM_GRIP_RANGE),
         }
         .with_ours_plus()
     }

@@ -4,25 +4,25 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use planguard_collect::{collect, CollectConfig};
+use planguard_collect::{record_demos, DemoConfig};
 use planguard_eval::{
     write_report, AblationRow, ActionSegment, AlphaRow, CompletionRow, ConvergenceCurve,
     ErrorCount, FirstFailure, MapFigure, MonitoringRow, NamedSeed, ProbabilityTrace, Provenance,
     RecoveryRow, ReportFiles, RequestType, Results, SceneRow, SegmentationTrace, StageTiming,
     Table1Row, Table2Row, Table3Row, TableRow,
 };
-use planguard_nn::{self as nn, Functional as _};
-use planguard_plan::bundle::FailureAwarePlan;
-use planguard_plan::collect::{collect, CollectConfig};
-use planguard_plan::executor::{
-    execute, ActionChecker, AlwaysSuccess, CheckRecord, Controllers, DetectorSet, ExecuteOptions,
-    ExecutionTrace, IntervalChecker, Monitor, MonitoringStats, Recovery,
-};
-use planguard_plan::learn::{
+use planguard_learn::{
     align_to_task, demo_groups, episode_fragments, episode_labels, episode_sequence,
     fit_interval_checker, learn, open_dataset, segment_episodes, select_demos, ControllerChoice,
     FineTuneSettings, LearnConfig,
 };
-use planguard_plan::teleop::{record_demos, DemoConfig};
+use planguard_nn::{self as nn, Functional as _};
+use planguard_plan::FailureAwarePlan;
+use planguard_plan::{
+    execute, ActionChecker, AlwaysSuccess, CheckRecord, Controllers, DetectorSet, ExecuteOptions,
+    ExecutionTrace, IntervalChecker, Monitor, MonitoringStats, Recovery,
+};
 use planguard_sim::{ActionKind, EpisodeConfig, EpisodeRecord, RobotModel, Scenario, Task};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -656,7 +656,7 @@ fn record_demo_set(
     count: usize,
     seed: u64,
     grip: Option<[f64; 2]>,
-) -> Result<planguard_plan::collect::CollectReport> {
+) -> Result<planguard_collect::CollectReport> {
     let cfg = cx.cfg;
     let mut dkey = serde_json::json!({"count": count, "seed": seed,
         "scenario": cfg.assets.ser, "task": cfg.assets.task, "redo_failed": cfg.demo_redos,
@@ -752,7 +752,7 @@ fn run(
         "settings": serde_json::to_value(cfg).map_err(stage("settings key"))?,
         "code": code_version(),
         "assets": assets,
-        "controllers": planguard_plan::controllers::ControllersConfig::default(),
+        "controllers": planguard_controllers::ControllersConfig::default(),
     });
     let mut cx = Ctx {
         cfg,
@@ -969,8 +969,7 @@ fn run(
         nn::load_detect_model(&dm_dir).map_err(stage(format!("loading {}", dm_dir.display())))?;
     let op = main_plan.manifest().object_perception;
     let (_, plan_demos) = open_dataset(&demos_dir).map_err(stage("reading the demos"))?;
-    let (rds, _) =
-        planguard_plan::learn::open_dataset(&random_dir).map_err(stage("reading D_M"))?;
+    let (rds, _) = planguard_learn::open_dataset(&random_dir).map_err(stage("reading D_M"))?;
     let names = rds.info().action_labels.clone();
     let task_labels: Vec<usize> = task
         .actions
@@ -1899,7 +1898,7 @@ fn learn_plan(
     }
     let mut lines = Vec::new();
     let res = learn(&lc, &mut |e| {
-        if let planguard_plan::learn::LearnEvent::Done {
+        if let planguard_learn::LearnEvent::Done {
             stage,
             seconds,
             summary,
@@ -2423,7 +2422,7 @@ fn recovery_row(
 mod tests {
     use super::*;
     use planguard_eval::Judgement;
-    use planguard_plan::executor::{CheckRecord, StopReason};
+    use planguard_plan::{CheckRecord, StopReason};
 
     fn check(action: &str, i: usize, verdict: bool, truth: Option<&str>) -> CheckRecord {
         CheckRecord {

@@ -15,8 +15,8 @@ use planguard_dmp::{Dmp, DmpConfig, RolloutSpec, Trajectory};
 use planguard_nn::{
     init_params, load_detector, DetectModel, DetectModelConfig, Detector, Normalizer,
 };
-use planguard_plan::bundle::{FailureAwarePlan, PlanProvenance, PLAN_FILE};
-use planguard_plan::executor::Controllers;
+use planguard_plan::Controllers;
+use planguard_plan::{FailureAwarePlan, PlanProvenance, PLAN_FILE};
 use planguard_sim::{
     ActionKind, FeatureLayout, KinematicChain, RobotModel, Scenario, SkillParams, Task,
 };
@@ -575,9 +575,7 @@ fn run_action(b: &[u8], work: &Path) -> bool {
 
 /// Controllers fitted on a few of the scripted skills' successful SeR episodes.
 fn controllers_seeds(_: &Path) -> io::Result<Vec<Vec<u8>>> {
-    use planguard_plan::controllers::{
-        fragments_from_records, ControllersConfig, LearnedControllers,
-    };
+    use planguard_controllers::{fragments_from_records, ControllersConfig, LearnedControllers};
     use planguard_sim::{run_episode, EpisodeConfig, ScriptedFactory};
     let model = RobotModel::load(assets().join("robots/fetch.urdf")).map_err(io::Error::other)?;
     let task =
@@ -605,7 +603,7 @@ fn controllers_seeds(_: &Path) -> io::Result<Vec<Vec<u8>>> {
 }
 
 fn run_controllers(b: &[u8], _: &Path) -> bool {
-    use planguard_plan::controllers::LearnedControllers;
+    use planguard_controllers::LearnedControllers;
     static TASK: OnceLock<Task> = OnceLock::new();
     let task = TASK.get_or_init(|| {
         Task::load_for(assets().join("tasks/pick_place.toml"), ser()).expect("the task loads")

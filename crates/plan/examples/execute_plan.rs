@@ -5,8 +5,8 @@
 //! cargo run --release -p planguard-plan --example execute_plan -- PLAN [SCENARIO] [RUNS]
 //! ```
 
-use planguard_plan::bundle::FailureAwarePlan;
-use planguard_plan::executor::{end_window, ExecuteOptions};
+use planguard_plan::FailureAwarePlan;
+use planguard_plan::{end_window, ExecuteOptions};
 use planguard_sim::{ActionKind, EpisodeConfig, RobotModel, Scenario, DEFAULT_ROBOT};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

@@ -17,22 +17,19 @@
 //! [`FailureAwarePlan::save`] writes into a temporary folder and renames it into place, so a
 //! bundle is never half-written.
 
-mod error;
-
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use planguard_nn::{load_detector, save_detector, Detector, InputView};
-use planguard_sim::{ActionKind, FeatureLayout, RobotModel, Scenario, SkillParams, Task};
+use planguard_sim::{ActionKind, FeatureLayout, SkillParams, Task};
 use serde::{Deserialize, Serialize};
 
-pub use error::{PlanError, Result};
+pub use crate::error::{PlanError, Result};
 
-use crate::controllers::LearnedControllers;
-use crate::executor::{
-    execute, Controllers, DetectorSet, ExecuteOptions, ExecutionReport, Monitor,
-};
+use crate::checks::DetectorSet;
+use crate::controllers::Controllers;
+use planguard_controllers::LearnedControllers;
 
 /// The `format` tag of plan.json.
 pub const PLAN_FORMAT: &str = "planguard-plan";
@@ -523,7 +520,7 @@ impl FailureAwarePlan {
             context: "plan".into(),
             what: "detector".into(),
             kind: kind.label().into(),
-            available: crate::executor::kinds_list(self.detectors.detectors().keys()),
+            available: crate::checks::kinds_list(self.detectors.detectors().keys()),
         })?;
         Ok(kind)
     }
@@ -600,53 +597,6 @@ impl FailureAwarePlan {
             Some(w) if !monitors.is_empty() => plan.with_monitors(monitors, w),
             _ => Ok(plan),
         }
-    }
-
-    /// Executes the plan's own task in worlds drawn from `scenario`.
-    pub fn execute(
-        &self,
-        robot: &RobotModel,
-        scenario: &Scenario,
-        options: &ExecuteOptions,
-    ) -> Result<ExecutionReport> {
-        self.execute_task(robot, scenario, self.task(), options, &|| {})
-    }
-
-    /// Executes `task` (which must only use the plan's action kinds) with progress.
-    pub fn execute_task(
-        &self,
-        robot: &RobotModel,
-        scenario: &Scenario,
-        task: &Task,
-        options: &ExecuteOptions,
-        progress: &(dyn Fn() + Sync),
-    ) -> Result<ExecutionReport> {
-        self.check_task(task)?;
-        if options.episode.world.object_perception != self.manifest.object_perception {
-            return Err(PlanError::FeatureLayout {
-                context: "execute".into(),
-                message: format!(
-                    "the plan's detectors read object perception = {}, the world is set to {}",
-                    self.manifest.object_perception, options.episode.world.object_perception
-                ),
-            });
-        }
-        // Online windows must span what the monitors were trained on.
-        let mut opts = options.clone();
-        if let (Monitor::Online { window_s, .. }, Some(w)) =
-            (&mut opts.monitor, self.manifest.monitor_window_s)
-        {
-            *window_s = w;
-        }
-        execute(
-            robot,
-            scenario,
-            task,
-            &self.controllers,
-            &self.detectors,
-            &opts,
-            progress,
-        )
     }
 
     /// Writes the bundle to `dir` atomically (a temporary sibling folder renamed into place).
@@ -1066,7 +1016,7 @@ fn describe_view(v: &DetectorViewSpec) -> String {
 }
 
 fn planguard_nn_window(set: &DetectorSet) -> usize {
-    use crate::executor::ActionChecker;
+    use crate::checks::ActionChecker;
     set.window_len()
 }
 

@@ -1,29 +1,41 @@
-//! planguard-plan: from the world and the data to a failure-aware plan.
+//! planguard-plan: the failure-aware plan and how it runs.
 //!
-//! - [`collect`]: random robot executions (the paper's D_M), labelled per step by the supervisor.
-//! - [`teleop`]: user demonstrations, by a scripted teleoperator (like a person with a remote).
-//! - [`controllers`]: one Dynamic Movement Primitive controller per action, learned from D_N.
-//! - [`learn`]: the learning pipeline, from D_M and a few demonstrations to a plan.
-//! - [`bundle`]: the failure-aware plan as a folder a user keeps, inspects and ships.
-//! - [`executor`]: runs a plan with a check after every action.
-//! - [`monitor`]: the same checks on a stream of states from a robot outside the simulator.
+//! - The failure-aware plan as a folder a user keeps, inspects and ships ([`FailureAwarePlan`]).
+//! - The checks it runs after every action: the [`ActionChecker`] seam, the plan's Detectors
+//!   ([`DetectorSet`]) and the rule-based baseline ([`IntervalChecker`]).
+//! - The executor: runs a plan with a check after every action ([`execute`], [`ExecuteOptions`]),
+//!   with recovery after a detected failure ([`Recovery`]) and online monitoring ([`Monitor`]).
+//! - The same checks on a stream of states from a robot outside the simulator
+//!   ([`StreamMonitor`]).
+//!
+//! Learning a plan is `planguard-learn`'s job; its controllers are `planguard-controllers`'.
 
-pub mod bundle;
-pub mod collect;
-pub mod controllers;
-pub mod executor;
-pub mod learn;
-pub mod monitor;
-pub mod teleop;
+mod bundle;
+mod checks;
+mod controllers;
+mod error;
+mod executor;
+mod monitor;
+mod observer;
+mod options;
+mod recovery;
+mod trace;
 
-// The names a user reaches for first, flat at the crate root (the paper's vocabulary).
-pub use bundle::{DetectorViewSpec, FailureAwarePlan, PlanError};
-pub use collect::{collect, CollectConfig, CollectError, CollectReport};
-pub use controllers::{ControllersError, LearnedControllers, LearnedFactory};
-pub use executor::{
-    execute, ActionChecker, Controllers, DetectorSet, ExecuteOptions, ExecutionReport, Monitor,
-    Recovery, RecoveryDecision, RecoveryNote, StopReason,
+pub use bundle::{
+    check_plan_out, fnv1a64, manifest_checksum, ControllerRef, DetectorViewSpec, FailureAwarePlan,
+    PlanAction, PlanManifest, PlanProvenance, CONTROLLERS_FILE, DETECTORS_DIR, MONITORS_DIR,
+    PLAN_FILE, PLAN_FORMAT, PLAN_VERSION,
 };
-pub use learn::{learn, DetectorView, FineTuneSettings, LearnConfig, LearnReport};
+pub use checks::{
+    end_window, kinds_list, with_goal_features, ActionChecker, AlwaysSuccess, DetectorSet,
+    IntervalChecker,
+};
+pub use controllers::Controllers;
+pub use error::{PlanError, Result};
+pub use executor::execute;
 pub use monitor::{EndCheck, OnlineAlarm, OnlineWindow, StreamMonitor, StreamSettings};
-pub use teleop::{demo_attempt_seed, record_demos, DemoConfig, TeleopFactory};
+pub use options::{ExecuteOptions, Monitor, Recovery};
+pub use trace::{
+    CheckRecord, ExecutionReport, ExecutionTrace, MonitoringStats, RecoveryDecision, RecoveryNote,
+    StopReason,
+};

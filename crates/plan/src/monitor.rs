@@ -14,8 +14,10 @@ use planguard_nn::{resample, Sequence, Verdict, Window};
 use planguard_sim::ActionKind;
 use serde::Serialize;
 
-use crate::bundle::{FailureAwarePlan, PlanError, Result};
-use crate::executor::{end_window, ActionChecker, Monitor};
+use crate::bundle::FailureAwarePlan;
+use crate::checks::{end_window, ActionChecker};
+use crate::error::{PlanError, Result};
+use crate::options::{ExecuteOptions, Monitor};
 
 /// The online half of monitoring, shared by the executor and [`StreamMonitor`]: every
 /// `period` rows of an action (once it has `width` of them), the last `width` rows resampled
@@ -160,7 +162,7 @@ pub struct StreamSettings {
 
 impl Default for StreamSettings {
     fn default() -> Self {
-        let opts = crate::ExecuteOptions::default();
+        let opts = ExecuteOptions::default();
         Self {
             monitor: Monitor::End,
             rate_hz: opts.episode.world.control_hz,

@@ -7,8 +7,8 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use planguard_nn::Detector;
-use planguard_plan::bundle::{FailureAwarePlan, PlanError, PlanProvenance, PLAN_FILE};
-use planguard_plan::executor::{end_window, Controllers};
+use planguard_plan::{end_window, Controllers};
+use planguard_plan::{FailureAwarePlan, PlanError, PlanProvenance, PLAN_FILE};
 use planguard_sim::{ActionKind, FeatureLayout, Scenario, SkillParams, Task, WorldConfig};
 
 fn tmp(name: &str) -> PathBuf {
@@ -236,11 +236,11 @@ fn detector_view_is_recorded_and_a_mismatch_is_refused() {
     for f in ["config.json", "weights.safetensors"] {
         let bytes = std::fs::read(ddir.join(f)).unwrap();
         m["files"][format!("detectors/pick/{f}")] =
-            serde_json::Value::String(planguard_plan::bundle::fnv1a64(&bytes));
+            serde_json::Value::String(planguard_plan::fnv1a64(&bytes));
     }
     // ... and plan.json's own checksum resealed.
-    let mut sealed: planguard_plan::bundle::PlanManifest = serde_json::from_value(m).unwrap();
-    sealed.checksum = Some(planguard_plan::bundle::manifest_checksum(&sealed).unwrap());
+    let mut sealed: planguard_plan::PlanManifest = serde_json::from_value(m).unwrap();
+    sealed.checksum = Some(planguard_plan::manifest_checksum(&sealed).unwrap());
     std::fs::write(&mpath, serde_json::to_vec_pretty(&sealed).unwrap()).unwrap();
     let e = FailureAwarePlan::load(&dir).unwrap_err();
     let msg = e.to_string();

@@ -6,8 +6,8 @@ use common::world;
 
 use planguard_eval::Judgement;
 use planguard_nn::{Verdict, Window};
-use planguard_plan::bundle::Result;
-use planguard_plan::executor::{
+use planguard_plan::Result;
+use planguard_plan::{
     execute, ActionChecker, AlwaysSuccess, Controllers, ExecuteOptions, Monitor, Recovery,
     StopReason,
 };

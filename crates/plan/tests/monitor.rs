@@ -5,7 +5,7 @@ mod common;
 use common::{tiny_plan, world};
 use std::sync::Arc;
 
-use planguard_plan::executor::CheckRecord;
+use planguard_plan::CheckRecord;
 use planguard_plan::{ExecuteOptions, Monitor, StreamMonitor, StreamSettings};
 use planguard_sim::ActionKind;
 

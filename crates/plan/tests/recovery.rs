@@ -7,8 +7,8 @@ use std::sync::atomic::{AtomicU32, Ordering};
 
 use planguard_eval::Judgement;
 use planguard_nn::{Verdict, Window};
-use planguard_plan::bundle::Result;
-use planguard_plan::executor::{
+use planguard_plan::Result;
+use planguard_plan::{
     execute, ActionChecker, AlwaysSuccess, Controllers, ExecuteOptions, Recovery, RecoveryDecision,
     StopReason,
 };
@@ -43,7 +43,7 @@ fn with_perception(opts: ExecuteOptions) -> ExecuteOptions {
 }
 
 /// `action#attempt:truth` of every check of a trace.
-fn checks_summary(tr: &planguard_plan::executor::ExecutionTrace) -> Vec<String> {
+fn checks_summary(tr: &planguard_plan::ExecutionTrace) -> Vec<String> {
     tr.checks
         .iter()
         .map(|c| {
@@ -58,14 +58,14 @@ fn checks_summary(tr: &planguard_plan::executor::ExecutionTrace) -> Vec<String> 
 }
 
 /// [`checks_summary`] of the first execution.
-fn summary(r: &planguard_plan::executor::ExecutionReport) -> Vec<String> {
+fn summary(r: &planguard_plan::ExecutionReport) -> Vec<String> {
     checks_summary(&r.traces[0])
 }
 
 /// `runs` executions (seed 0) with a weak scripted grip (7 N) kept at the plan's own force
 /// (recovery_grip 1), object perception on, records kept, and every transport check failing:
 /// the cube slips out by physics and recovery goes after it until the attempts run out.
-fn weak_grip_lost_cube(runs: usize) -> planguard_plan::executor::ExecutionReport {
+fn weak_grip_lost_cube(runs: usize) -> planguard_plan::ExecutionReport {
     let (robot, s, t) = world();
     let c = Controllers::Scripted(SkillParams {
         grip_force: 7.0,
@@ -303,7 +303,7 @@ fn without_recovery_nothing_changes() {
     let fail = FailFirst::new(ActionKind::Place, 1);
     let stop = execute(&robot, &s, &t, &c, &fail, &base, &|| {}).unwrap();
     assert_eq!(stop.traces[0].stop, StopReason::DetectedFailure);
-    let truth = |cs: &[planguard_plan::executor::CheckRecord]| -> Vec<_> {
+    let truth = |cs: &[planguard_plan::CheckRecord]| -> Vec<_> {
         cs.iter()
             .map(|c| {
                 (
@@ -378,7 +378,7 @@ fn a_cube_dropped_on_the_floor_is_picked_up_with_the_torso_lowered() {
 }
 
 /// One execution with a scripted grip of `force` N, the first transport check failing.
-fn fetched(force: f64, seed: u64) -> planguard_plan::executor::ExecutionReport {
+fn fetched(force: f64, seed: u64) -> planguard_plan::ExecutionReport {
     let (robot, s, t) = world();
     let c = Controllers::Scripted(SkillParams {
         grip_force: force,

@@ -7,7 +7,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use planguard_plan as pl;
-use planguard_plan::executor::{end_window, ActionChecker};
+use planguard_plan::{end_window, ActionChecker};
 use planguard_sim::ActionKind;
 
 use crate::convert::{json_to_py, rows, vector};

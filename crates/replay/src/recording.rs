@@ -7,7 +7,7 @@
 //! episode seed), and [`ExecutionRecording`] keeps one on disk (JSON) for a later replay.
 
 use crate::error::{invalid, io, ReplayError, Result};
-use planguard_plan::executor::ExecutionTrace;
+use planguard_plan::ExecutionTrace;
 use planguard_plan::{ExecuteOptions, FailureAwarePlan};
 use planguard_sim::{episode_seed, ActionKind, EpisodeRecord, RobotModel, Scenario};
 use serde::{Deserialize, Serialize};

@@ -4,8 +4,8 @@
 use crate::error::{invalid, ReplayError, Result};
 use crate::scene::{robot_boxes, scene_boxes, Box3, RobotPose};
 use planguard_data::{Dataset, EpisodeKind, UNLABELLED};
-use planguard_plan::executor::{end_window, ExecutionTrace};
 use planguard_plan::FailureAwarePlan;
+use planguard_plan::{end_window, ExecutionTrace};
 use planguard_sim::{
     run_draw, ActionKind, EpisodeConfig, EpisodeDraw, EpisodeRecord, FeatureLayout, RobotModel,
     Task, ARM_NAMES,
@@ -232,7 +232,7 @@ pub fn resimulate_random(
     draw: &EpisodeDraw,
     robot: &RobotModel,
 ) -> std::result::Result<EpisodeRecord, String> {
-    use planguard_plan::collect::{AfterFailure, Perturbation, RandomExecutionFactory};
+    use planguard_collect::{AfterFailure, Perturbation, RandomExecutionFactory};
     let extra = &meta.extra;
     if extra.get("collector").and_then(|v| v.as_str()) != Some("random") {
         return Err("not a random execution of `planguard collect`".into());

@@ -5,7 +5,7 @@ use planguard_data::{
     ActionOutcome, Dataset, DatasetWriter, EpisodeBuilder, EpisodeKind, EpisodeMeta,
 };
 use planguard_eval::Judgement;
-use planguard_plan::executor::{CheckRecord, ExecutionTrace, StopReason};
+use planguard_plan::{CheckRecord, ExecutionTrace, StopReason};
 use planguard_replay::*;
 use planguard_sim::{
     run_episode, ActionKind, EpisodeConfig, FeatureLayout, RobotModel, Scenario, ScriptedFactory,
@@ -48,7 +48,7 @@ fn temp_dir(name: &str) -> PathBuf {
 /// drives along x (localisation), true labels move/pick/transport, a failed pick.
 fn tiny_dataset(dir: &Path) -> Dataset {
     let layout = FeatureLayout::new(false);
-    let info = planguard_plan::collect::dataset_info(&layout, 10.0, true);
+    let info = planguard_collect::dataset_info(&layout, 10.0, true);
     let w = DatasetWriter::open_or_create(dir, info.clone()).unwrap();
     let mut b = EpisodeBuilder::for_info(&info);
     let idx = |n: &str| layout.index(n).unwrap();
@@ -442,7 +442,7 @@ fn tiny_plan() -> planguard_plan::FailureAwarePlan {
         dets,
         planguard_plan::Controllers::Scripted(planguard_sim::SkillParams::default()),
         op,
-        planguard_plan::bundle::PlanProvenance {
+        planguard_plan::PlanProvenance {
             tool_version: "test".into(),
             ..Default::default()
         },
@@ -525,7 +525,7 @@ fn execute_run_repeats_execution_n_of_planguard_run() {
 
 #[test]
 fn a_random_execution_is_re_simulated_for_its_truth() {
-    use planguard_plan::collect::{collect, CollectConfig};
+    use planguard_collect::{collect, CollectConfig};
     let dir = temp_dir("resim");
     let task_file = root().join("assets/tasks/pick_place.toml");
     let task = Task::load_for(&task_file, &scenario()).unwrap();

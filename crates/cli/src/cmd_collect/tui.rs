@@ -7,11 +7,9 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use crossterm::event::{self, Event, KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 use crossterm::{execute, terminal};
+use planguard_collect::dataset_info;
+use planguard_collect::{run_keyboard, Key, KeySource, KeyboardSession, SessionPhase};
 use planguard_data::DatasetWriter;
-use planguard_plan::collect::dataset_info;
-use planguard_plan::teleop::keyboard::{
-    run_keyboard, Key, KeySource, KeyboardSession, SessionPhase,
-};
 use planguard_sim::{EpisodeConfig, FeatureLayout};
 
 use super::TeleopArgs;
@@ -148,7 +146,7 @@ pub(crate) fn run(a: TeleopArgs) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use planguard_plan::teleop::keyboard::{map_key, Input};
+    use planguard_collect::{map_key, Input};
 
     #[test]
     fn crossterm_keys_map_to_remote_buttons() {

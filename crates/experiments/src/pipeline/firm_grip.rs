@@ -10,9 +10,9 @@
 
 use std::path::Path;
 
+use planguard_collect::DEFAULT_GRIP_RANGE;
 use planguard_eval::{GripRow, RequestType, Results};
-use planguard_plan::executor::{ActionChecker, AlwaysSuccess, ExecuteOptions, Recovery};
-use planguard_plan::teleop::DEFAULT_GRIP_RANGE;
+use planguard_plan::{ActionChecker, AlwaysSuccess, ExecuteOptions, Recovery};
 use planguard_sim::{Scenario, Task};
 
 use super::{learn_plan, record_demo_set, Ctx, PlanSpec, Seeds, StageStart};

@@ -10,8 +10,8 @@ use std::collections::BTreeMap;
 
 use candle_core::DType;
 use planguard_nn::{init_params, DetectModel, DetectModelConfig, Detector, Normalizer, Rng};
-use planguard_plan::bundle::{FailureAwarePlan, PlanProvenance};
-use planguard_plan::executor::Controllers;
+use planguard_plan::Controllers;
+use planguard_plan::{FailureAwarePlan, PlanProvenance};
 use planguard_sim::{
     ActionKind, FeatureLayout, RobotModel, Scenario, SkillParams, Task, WorldConfig,
 };
