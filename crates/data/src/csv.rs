@@ -256,6 +256,13 @@ fn parse_file(path: &Path, opts: &CsvImport) -> Result<Parsed> {
 /// file is parsed and every episode checked before anything is written, so bad input leaves
 /// `out` untouched.
 pub fn import_csv(files: &[PathBuf], opts: &CsvImport, out: &Path) -> Result<ImportReport> {
+    let episodes = read_csv(files, opts)?;
+    write_episodes(out, opts.info(), episodes)
+}
+
+/// Reads CSV logs into checked episodes without writing anything: what [`import_csv`] writes,
+/// numbered from 0. Useful to look at a log before importing it, and cheap enough to fuzz.
+pub fn read_csv(files: &[PathBuf], opts: &CsvImport) -> Result<Vec<Episode>> {
     if files.is_empty() {
         return Err(DataError::InvalidArgument(
             "import needs at least one CSV file".into(),
@@ -273,6 +280,7 @@ pub fn import_csv(files: &[PathBuf], opts: &CsvImport, out: &Path) -> Result<Imp
                 extra.insert("source_episode".into(), key.into());
             }
             let meta = EpisodeMeta {
+                episode_index: episodes.len() as u64,
                 task: opts.task.clone(),
                 scenario: opts.scenario.clone(),
                 kind: opts.kind,
@@ -283,7 +291,7 @@ pub fn import_csv(files: &[PathBuf], opts: &CsvImport, out: &Path) -> Result<Imp
             episodes.push(build_episode(&info, &rows, meta, f)?);
         }
     }
-    write_episodes(out, info, episodes)
+    Ok(episodes)
 }
 
 /// Exports a dataset (or one episode of it) to one CSV file: `episode_index, frame_index,

@@ -34,7 +34,7 @@ mod ros2;
 mod writer;
 
 pub use crate::checksum::fnv1a64;
-pub use crate::csv::{export_csv, import_csv, CsvImport};
+pub use crate::csv::{export_csv, import_csv, read_csv, CsvImport};
 pub use crate::dataset::{
     validate, Dataset, DatasetSummary, OutcomeCounts, Problem, ValidationReport,
 };

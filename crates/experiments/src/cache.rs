@@ -99,7 +99,8 @@ pub(crate) fn store<T: Serialize>(path: &Path, key: &serde_json::Value, value: &
     write_atomic(path, &bytes)
 }
 
-/// Writes through a temporary sibling and a rename, creating the parent folder.
+/// Writes through a temporary sibling and a rename, creating the parent folder; the temporary
+/// file is removed if either fails.
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     if let Some(parent) = path.parent() {
         mkdir(parent)?;
@@ -109,16 +110,23 @@ pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
     let tmp = path.with_file_name(format!(".{name}.tmp"));
-    std::fs::write(&tmp, bytes).map_err(|source| ExperimentError::Io {
-        action: "writing",
-        path: tmp.clone(),
-        source,
-    })?;
-    std::fs::rename(&tmp, path).map_err(|source| ExperimentError::Io {
-        action: "renaming onto",
-        path: path.to_path_buf(),
-        source,
-    })
+    let result = std::fs::write(&tmp, bytes)
+        .map_err(|source| ExperimentError::Io {
+            action: "writing",
+            path: tmp.clone(),
+            source,
+        })
+        .and_then(|()| {
+            std::fs::rename(&tmp, path).map_err(|source| ExperimentError::Io {
+                action: "renaming onto",
+                path: path.to_path_buf(),
+                source,
+            })
+        });
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
 }
 
 /// Creates a folder and its parents.

@@ -1,5 +1,6 @@
 //! End-to-end: a tiny reproduction writes a report with every table, a rerun reuses the cache
-//! bit for bit, and bad output folders / corrupt cached files are clear errors.
+//! bit for bit, a run killed part-way resumes to the same results, and bad output folders /
+//! corrupt cached files are clear errors.
 
 use std::path::{Path, PathBuf};
 
@@ -38,6 +39,49 @@ fn same_json(a: &str, b: &str, what: &str) {
         let d = a.lines().zip(b.lines()).find(|(x, y)| x != y);
         panic!("{what} differs: {d:?}");
     }
+}
+
+/// Set in a child's environment to the folder it reproduces into, and the thread count.
+const CHILD_OUT: &str = "PLANGUARD_REPRODUCE_CHILD_OUT";
+const CHILD_JOBS: &str = "PLANGUARD_REPRODUCE_CHILD_JOBS";
+
+/// Not a test on its own: runs the tiny reproduction when this test binary is started again by
+/// [`kill_child_after`] (so a kill hits a real process mid-work), and does nothing otherwise.
+#[test]
+fn child_reproduction() {
+    let Some(out) = std::env::var_os(CHILD_OUT) else {
+        return;
+    };
+    let jobs = std::env::var(CHILD_JOBS).unwrap().parse().unwrap();
+    let cfg = ReproduceConfig {
+        jobs,
+        ..ReproduceConfig::tiny(PathBuf::from(out), AssetPaths::under(&root()))
+    };
+    reproduce(&cfg, vec!["test".into()], &mut |_| {}).expect("child reproduction");
+}
+
+/// Starts the tiny reproduction into `out` on `jobs` threads in a child process and kills it
+/// (SIGKILL) after `seconds`; true if it was still running then.
+fn kill_child_after(out: &Path, jobs: usize, seconds: f64) -> bool {
+    use std::time::{Duration, Instant};
+    let mut child = std::process::Command::new(std::env::current_exe().unwrap())
+        .args(["--exact", "child_reproduction", "--test-threads", "1"])
+        .env(CHILD_OUT, out)
+        .env(CHILD_JOBS, jobs.to_string())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while t0.elapsed().as_secs_f64() < seconds {
+        if child.try_wait().unwrap().is_some() {
+            return false;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    true
 }
 
 #[test]
@@ -324,20 +368,43 @@ fn tiny_run_writes_every_table_and_a_rerun_reuses_the_cache() {
     same_json(&a, &b, "rerun");
 
     // Issue 15: the same results, bit for bit, on one worker thread (every stage recomputed
-    // in another folder) as on two.
+    // in another folder) as on two. Issue 16: that one-thread run is killed with SIGKILL part-way
+    // (a child process, see `child_reproduction`) and then resumed in the same folder, which
+    // must not change a number either.
     assert_eq!(r1.provenance.worker_threads, 2);
+    let run = r1.provenance.total_wall_seconds;
     let out1 = tmp("tiny-one-thread");
     let one = ReproduceConfig {
         out: out1.clone(),
         jobs: 1,
         ..cfg.clone()
     };
+    assert!(
+        kill_child_after(&out1, 1, run * 0.35),
+        "the kill did not interrupt the one-thread reproduction"
+    );
     let (r1t, _) = reproduce(&one, vec!["test".into()], &mut |_| {}).expect("one thread");
     assert_eq!(r1t.provenance.worker_threads, 1);
     let c = without_timings(r1t).to_json();
     let c = c.replace(&out1.display().to_string(), &out.display().to_string());
-    same_json(&a, &c, "one thread, against two,");
+    same_json(&a, &c, "one thread, killed and resumed, against two,");
     std::fs::remove_dir_all(&out1).ok();
+    // Killed late (the rows and the report), on two threads.
+    let out_late = tmp("tiny-killed-late");
+    let late = ReproduceConfig {
+        out: out_late.clone(),
+        ..cfg.clone()
+    };
+    let interrupted = kill_child_after(&out_late, 2, run * 0.8);
+    let (rl, _) = reproduce(&late, vec!["test".into()], &mut |_| {}).expect("resumed");
+    let l = without_timings(rl).to_json();
+    let l = l.replace(&out_late.display().to_string(), &out.display().to_string());
+    same_json(
+        &a,
+        &l,
+        &format!("killed late (interrupted: {interrupted}) and resumed,"),
+    );
+    std::fs::remove_dir_all(&out_late).ok();
 
     // `planguard report` rebuilds the same report elsewhere (the maps are copied along).
     let out2 = tmp("tiny-report");

@@ -8,8 +8,8 @@ use std::sync::OnceLock;
 
 use candle_core::DType;
 use planguard_data::{
-    import_csv, read_episode_file, validate, CsvImport, Dataset, DatasetInfo, DatasetWriter,
-    EpisodeBuilder, EpisodeKind, EpisodeMeta,
+    import_csv, read_csv, read_episode_file, validate, CsvImport, Dataset, DatasetInfo,
+    DatasetWriter, EpisodeBuilder, EpisodeKind, EpisodeMeta,
 };
 use planguard_dmp::{Dmp, DmpConfig, RolloutSpec, Trajectory};
 use planguard_nn::{
@@ -378,18 +378,39 @@ fn csv_seeds(_: &Path) -> io::Result<Vec<Vec<u8>>> {
     Ok(vec![s.into_bytes()])
 }
 
+/// Reads every input ([`read_csv`]: parse, build and check, in memory) and imports one
+/// accepted input in [`CSV_WRITE_EVERY`] into a new dataset too, so the writer is fuzzed as well
+/// without a dataset per input (which bound the million-input run at about 2 ms per input).
 fn run_csv(b: &[u8], work: &Path) -> bool {
     let file = work.join("in.csv");
-    let out = work.join("csv-out");
-    let _ = std::fs::remove_dir_all(&out);
     if std::fs::write(&file, b).is_err() {
         return false;
     }
     let mut opts = CsvImport::new(vec!["x".into(), "y".into()]);
     opts.label_column = Some("action".into());
     opts.kind = EpisodeKind::Random;
-    import_csv(&[file], &opts, &out).is_ok()
+    let files = [file];
+    let Ok(episodes) = read_csv(&files, &opts) else {
+        return false;
+    };
+    let hash = u64::from_str_radix(&planguard_data::fnv1a64(b), 16).unwrap_or(0);
+    if !hash.is_multiple_of(CSV_WRITE_EVERY) {
+        return true;
+    }
+    let out = work.join("csv-out");
+    let _ = std::fs::remove_dir_all(&out);
+    let report = import_csv(&files, &opts, &out).expect("read_csv accepted this input");
+    assert_eq!(
+        report.episodes.len(),
+        episodes.len(),
+        "import_csv and read_csv disagree"
+    );
+    true
 }
+
+/// One accepted CSV input in this many (chosen by the input's hash, so a seed reproduces it)
+/// is also written as a dataset.
+const CSV_WRITE_EVERY: u64 = 32;
 
 fn tiny_detector(kind: ActionKind, dim: usize, seed: u64) -> io::Result<Detector> {
     let cfg = DetectModelConfig {

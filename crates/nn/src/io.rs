@@ -101,11 +101,17 @@ fn bad(path: &Path, reason: impl Into<String>) -> NnError {
     }
 }
 
-/// Writes `bytes` to `path` through a temporary file and a rename.
+/// Writes `bytes` to `path` through a temporary file and a rename. The temporary file is
+/// removed if either fails (a full disk leaves nothing behind).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let tmp = path.with_extension("tmp-write");
-    std::fs::write(&tmp, bytes).map_err(io_err(&tmp))?;
-    std::fs::rename(&tmp, path).map_err(io_err(path))
+    let result = std::fs::write(&tmp, bytes)
+        .map_err(io_err(&tmp))
+        .and_then(|()| std::fs::rename(&tmp, path).map_err(io_err(path)));
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
 }
 
 fn save(
@@ -131,10 +137,17 @@ fn save(
     }
     let wpath = dir.join(WEIGHTS_FILE);
     let tmp = dir.join(format!("{WEIGHTS_FILE}.tmp-write"));
-    candle_core::safetensors::save(&map, &tmp)
-        .map_err(|e| bad(&tmp, format!("writing weights: {e}")))?;
-    let bytes = std::fs::read(&tmp).map_err(io_err(&tmp))?;
-    std::fs::rename(&tmp, &wpath).map_err(io_err(&wpath))?;
+    let written = candle_core::safetensors::save(&map, &tmp)
+        .map_err(|e| bad(&tmp, format!("writing weights: {e}")))
+        .and_then(|()| std::fs::read(&tmp).map_err(io_err(&tmp)))
+        .and_then(|bytes| {
+            std::fs::rename(&tmp, &wpath).map_err(io_err(&wpath))?;
+            Ok(bytes)
+        });
+    if written.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    let bytes = written?;
     let cfg = FileConfig {
         format_version: FORMAT_VERSION,
         kind: kind.to_string(),

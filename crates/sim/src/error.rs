@@ -149,7 +149,7 @@ pub enum SimError {
 pub type Result<T> = std::result::Result<T, SimError>;
 
 /// Writes `contents` to `path` through a temp file and a rename, so a reader never sees a
-/// half-written file.
+/// half-written file; the temp file is removed if either fails.
 pub fn write_atomic(path: &std::path::Path, contents: &[u8]) -> Result<()> {
     let tmp = path.with_extension(format!(
         "{}.tmp",
@@ -159,8 +159,11 @@ pub fn write_atomic(path: &std::path::Path, contents: &[u8]) -> Result<()> {
         path: path.to_path_buf(),
         err,
     };
-    std::fs::write(&tmp, contents).map_err(werr)?;
-    std::fs::rename(&tmp, path).map_err(werr)
+    let result = std::fs::write(&tmp, contents).and_then(|()| std::fs::rename(&tmp, path));
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result.map_err(werr)
 }
 
 impl SimError {

@@ -105,10 +105,21 @@ struct Channels {
     topics: Vec<String>,
 }
 
+/// An MCAP writer's error, with the system's reason for an I/O failure (a full disk says "No
+/// space left on device", not only mcap's "I/O error from writing").
 fn mcap_err(path: &Path, e: mcap::McapError) -> DataError {
+    if let mcap::McapError::Io(io) = e {
+        return DataError::io(path, io);
+    }
+    let mut problem = format!("writing MCAP: {e}");
+    let mut cause = std::error::Error::source(&e);
+    while let Some(c) = cause {
+        problem.push_str(&format!(": {c}"));
+        cause = c.source();
+    }
     DataError::Mcap {
         path: path.to_path_buf(),
-        problem: format!("writing MCAP: {e}"),
+        problem,
     }
 }
 

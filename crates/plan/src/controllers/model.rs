@@ -538,7 +538,8 @@ impl LearnedControllers {
         Ok(c)
     }
 
-    /// Writes the file atomically (temporary file, then rename).
+    /// Writes the file atomically (temporary file, then rename; the temporary file is removed
+    /// if either fails).
     pub fn save_json(&self, path: impl AsRef<Path>) -> Result<()> {
         let path = path.as_ref();
         let tmp = path.with_extension("json.tmp");
@@ -546,8 +547,12 @@ impl LearnedControllers {
             path: path.to_path_buf(),
             source,
         };
-        std::fs::write(&tmp, self.to_json_string()).map_err(io)?;
-        std::fs::rename(&tmp, path).map_err(io)
+        std::fs::write(&tmp, self.to_json_string())
+            .and_then(|()| std::fs::rename(&tmp, path))
+            .map_err(|e| {
+                let _ = std::fs::remove_file(&tmp);
+                io(e)
+            })
     }
 
     /// Reads and validates a file.
