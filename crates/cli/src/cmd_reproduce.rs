@@ -58,16 +58,30 @@ pub struct ReproduceArgs {
 Examples:
   planguard report --results report/results.json --out report
   planguard report --results report/results.json --out /tmp/report-copy
+  planguard report --fill RESULTS.md          # regenerate its blocks from results/*.json
+  planguard report --fill RESULTS.md --check  # exit 1 if a block differs (CI runs this)
 
 Writes report.md, index.html, results.json and figures/ into --out from the numbers in
---results, without rerunning anything.")]
+--results, without rerunning anything.
+
+--fill regenerates the blocks of a Markdown document that start with
+`<!-- planguard report: KIND FILE... -->` and end with `<!-- end of planguard report -->`
+(KIND: runs, accuracy, completion or tables; FILEs relative to the document), and leaves the
+prose around them alone. It also says, in a git checkout, which files that compute results
+changed since the commit each results file was run at.")]
 pub struct ReportArgs {
     /// A results.json written by `planguard reproduce`.
-    #[arg(long)]
-    results: PathBuf,
+    #[arg(long, required_unless_present = "fill", conflicts_with = "fill")]
+    results: Option<PathBuf>,
     /// Output folder of the report.
-    #[arg(long)]
-    out: PathBuf,
+    #[arg(long, required_unless_present = "fill", conflicts_with = "fill")]
+    out: Option<PathBuf>,
+    /// A Markdown document whose generated blocks to regenerate in place (e.g. RESULTS.md).
+    #[arg(long, value_name = "DOC")]
+    fill: Option<PathBuf>,
+    /// With --fill: change nothing; exit 1 if a block differs from what its results give.
+    #[arg(long, requires = "fill")]
+    check: bool,
 }
 
 /// Runs `planguard reproduce`.
@@ -102,8 +116,14 @@ pub fn run_reproduce(a: ReproduceArgs) -> anyhow::Result<()> {
 
 /// Runs `planguard report`.
 pub fn run_report(a: ReportArgs) -> anyhow::Result<()> {
-    let files = rebuild_report(&a.results, &a.out)
-        .with_context(|| format!("rebuilding the report from {}", a.results.display()))?;
+    if let Some(doc) = &a.fill {
+        return crate::cmd_report_fill::run(doc, a.check);
+    }
+    let (Some(results), Some(out)) = (&a.results, &a.out) else {
+        anyhow::bail!("--results and --out are needed (or --fill DOC)");
+    };
+    let files = rebuild_report(results, out)
+        .with_context(|| format!("rebuilding the report from {}", results.display()))?;
     println!(
         "wrote {} and {}",
         files.markdown.display(),

@@ -13,6 +13,7 @@ mod cmd_monitor;
 mod cmd_nn;
 mod cmd_plan;
 mod cmd_replay;
+mod cmd_report_fill;
 mod cmd_reproduce;
 mod cmd_robot;
 mod cmd_sim;

@@ -47,7 +47,10 @@ pub use plots::{
     convergence_bands, errors_svg, figure3_svg, forest_svg, probability_svg, segmentation_svg,
     ConvergenceBand, ForestLayout, ForestMark, ForestRow, DETECTOR_ORDER,
 };
-pub use report::{render_report, write_report, Figure, RenderedReport, ReportFiles};
+pub use report::{
+    fill_document, render_report, seeds_accuracy_markdown, seeds_completion_markdown, write_report,
+    Figure, FilledDocument, RenderedReport, ReportFiles, SourceRun, BLOCK_END, BLOCK_START,
+};
 pub use results::{
     demos_label, git_commit_of, AblationRow, ActionSegment, AlphaCalibration, AlphaRow,
     CompletionRow, ConvergenceCurve, DelayStats, ErrorCount, EvalError, FirstFailure, GripRow,

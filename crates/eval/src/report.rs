@@ -8,11 +8,16 @@
 
 mod completion;
 mod doc;
+mod fill;
 mod grip;
 mod sections;
+mod seeds;
 mod summary;
 
 use std::path::{Path, PathBuf};
+
+pub use fill::{fill_document, FilledDocument, SourceRun, BLOCK_END, BLOCK_START};
+pub use seeds::{seeds_accuracy_markdown, seeds_completion_markdown};
 
 use crate::plots;
 use crate::results::{write_atomic, EvalError, Results};

@@ -67,6 +67,17 @@ pub enum EvalError {
         /// The plotting library's message.
         message: String,
     },
+    /// A document's generated block ([`crate::fill_document`]) is malformed or names a
+    /// results file that cannot be used.
+    #[error("{path}, line {line}: {problem}")]
+    Document {
+        /// The document (e.g. RESULTS.md).
+        path: PathBuf,
+        /// The 1-based line of the block's start.
+        line: usize,
+        /// What is wrong.
+        problem: String,
+    },
 }
 
 /// The two request types of the paper's section 4.3.
