@@ -61,6 +61,8 @@ fn computes_results(path: &str) -> bool {
         && !path.ends_with(".md")
         && !under("crates/fuzz/")
         && !under("crates/py/")
+        && !under("assets/mcap/")
+        && !path.contains("third_party")
 }
 
 /// One line on whether code changed under a results file since its run.
@@ -121,5 +123,8 @@ mod tests {
         assert!(!computes_results("crates/eval/README.md"));
         assert!(!computes_results("crates/fuzz/src/lib.rs"));
         assert!(!computes_results("docs/plan.md"));
+        assert!(!computes_results(
+            "assets/robots/third_party/kuka_iiwa/model.urdf"
+        ));
     }
 }

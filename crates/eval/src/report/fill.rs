@@ -107,6 +107,13 @@ pub fn fill_document(text: &str, doc: &Path) -> Result<FilledDocument, EvalError
         let end = (i + 1..lines.len())
             .find(|&j| lines[j].trim() == BLOCK_END)
             .ok_or_else(|| doc_err(doc, start, format!("no `{BLOCK_END}` after this block")))?;
+        if let Some(j) = (i + 1..end).find(|&j| lines[j].trim().starts_with(BLOCK_START)) {
+            return Err(doc_err(
+                doc,
+                j + 1,
+                format!("a block starts inside the block of line {start}; end that one first"),
+            ));
+        }
         let old: String = lines[i + 1..end].concat();
         let new = format!("\n{}\n", body.trim_end());
         if old != new {
@@ -233,10 +240,16 @@ fn tables_markdown(r: &Results) -> Result<String, EvalError> {
     Ok(sections(&md, 2, &["Table ", "Figure ", "Beyond the paper"]))
 }
 
-/// One run's "Demos that grip firmly" rows, as in its report.md.
+/// One run's "Demos that grip firmly" table, as in its report.md, without the heading and the
+/// caption (the document says which run it is and what the columns mean).
 fn grip_markdown(r: &Results) -> Result<String, EvalError> {
     let md = report_markdown(r)?;
-    Ok(sections(&md, 3, &["Demos that grip firmly"]))
+    let section = sections(&md, 3, &["Demos that grip firmly"]);
+    Ok(section
+        .lines()
+        .filter(|l| l.starts_with('|'))
+        .collect::<Vec<_>>()
+        .join("\n"))
 }
 
 #[cfg(test)]
@@ -339,6 +352,11 @@ mod tests {
                 "file",
                 "\n\n<!-- planguard report: runs results/seed-9.json -->\n<!-- end of planguard report -->\n",
                 "line 3: results/seed-9.json: reading",
+            ),
+            (
+                "nested",
+                "<!-- planguard report: runs results/seed-3.json -->\n<!-- planguard report: runs results/seed-3.json -->\n<!-- end of planguard report -->\n",
+                "line 2: a block starts inside the block of line 1",
             ),
             (
                 "none",
