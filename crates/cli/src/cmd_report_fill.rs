@@ -50,8 +50,8 @@ pub fn run(doc: &Path, check: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Paths under which a change can alter a published number (tests, docs, benches, the fuzzer,
-/// the Python bindings and the CLI's own tests cannot).
+/// Paths under which a change can alter a published number (tests, docs, benches, examples, the
+/// fuzzer, the debugging tools, the Python bindings and the CLI's own tests cannot).
 fn computes_results(path: &str) -> bool {
     let under = |p: &str| path.starts_with(p);
     (under("crates/") || under("assets/") || path == "Cargo.lock")
@@ -60,6 +60,7 @@ fn computes_results(path: &str) -> bool {
         && !path.contains("/examples/")
         && !path.ends_with(".md")
         && !under("crates/fuzz/")
+        && !under("crates/tools/")
         && !under("crates/py/")
         && !under("assets/mcap/")
         && !path.contains("third_party")
@@ -122,6 +123,10 @@ mod tests {
         assert!(!computes_results("crates/sim/tests/world.rs"));
         assert!(!computes_results("crates/eval/README.md"));
         assert!(!computes_results("crates/fuzz/src/lib.rs"));
+        assert!(!computes_results(
+            "crates/tools/src/bin/controllers_drop.rs"
+        ));
+        assert!(computes_results("crates/learn/src/lib.rs"));
         assert!(!computes_results("docs/plan.md"));
         assert!(!computes_results(
             "assets/robots/third_party/kuka_iiwa/model.urdf"
