@@ -203,6 +203,10 @@ case("data", "CSV import: a header and no rows", ["data", "import", "--csv", "$T
 case("data", "export of an episode that does not exist", ["data", "export", "$T/dm", "--episode", "99",
                                                           "--out", "$T/e.csv"],
      "unknown_episode_and_unknown_input_name_the_path")
+for flag, fmt in [("--out", "CSV"), ("--mcap", "MCAP"), ("--lerobot", "LeRobot")]:
+    case("data", f"{fmt} export into a folder that cannot be written",
+         ["data", "export", "$T/dm", flag, "/proc/planguard-cannot-write/out"],
+         "unwritable_outputs_are_clear_errors")
 
 # Learning.
 case("learn", "demos passed as `--random`", ["learn", "--random", "$T/demos", "--demos", "$T/demos",

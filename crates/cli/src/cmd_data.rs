@@ -463,7 +463,8 @@ fn export(a: ExportArgs) -> anyhow::Result<()> {
     if a.data_file_mb.is_some() {
         anyhow::bail!("--data-file-mb sizes the data files of --lerobot; a CSV export is one file");
     }
-    let rows = export_csv(&ds, out, a.episode)?;
+    let rows = export_csv(&ds, out, a.episode)
+        .with_context(|| format!("exporting {} to CSV", a.dir.display()))?;
     emit!("wrote {rows} rows to {}", out.display());
     Ok(())
 }

@@ -206,23 +206,39 @@ fn learn_killed_anywhere_resumes_to_a_complete_plan() {
 }
 
 /// Outputs that cannot be written (under `/proc`, refused even to root) are clear errors naming
-/// the path, with a non-zero exit, never a panic. (Disk-full is not covered: making a small
-/// full filesystem needs privileges a test does not have.)
+/// the path, with a non-zero exit, never a panic: the writers of datasets and reports, and the
+/// three export formats. (A full disk is `tests/disk_full.rs`.)
 #[test]
 fn unwritable_outputs_are_clear_errors() {
     if !Path::new("/proc/self").exists() {
         return;
     }
     let bad = Path::new("/proc/planguard-cannot-write");
-    for args in [
-        vec!["collect", "--episodes", "1"],
-        vec!["demo", "--count", "1"],
-        vec!["reproduce", "--quick"],
+    let data = tmp("unwritable-src");
+    let made = Command::new(env!("CARGO_BIN_EXE_planguard"))
+        .current_dir(root())
+        .args(["collect", "--episodes", "1", "--out"])
+        .arg(&data)
+        .output()
+        .unwrap();
+    assert!(
+        made.status.success(),
+        "{}",
+        String::from_utf8_lossy(&made.stderr)
+    );
+    let data = data.to_str().unwrap();
+    for (args, flag) in [
+        (vec!["collect", "--episodes", "1"], "--out"),
+        (vec!["demo", "--count", "1"], "--out"),
+        (vec!["reproduce", "--quick"], "--out"),
+        (vec!["data", "export", data], "--out"),
+        (vec!["data", "export", data], "--mcap"),
+        (vec!["data", "export", data], "--lerobot"),
     ] {
         let r = Command::new(env!("CARGO_BIN_EXE_planguard"))
             .current_dir(root())
             .args(&args)
-            .arg("--out")
+            .arg(flag)
             .arg(bad.join("out"))
             .output()
             .unwrap();
@@ -234,4 +250,5 @@ fn unwritable_outputs_are_clear_errors() {
         );
         assert!(!err.contains("panicked"), "{args:?}: {err}");
     }
+    let _ = std::fs::remove_dir_all(data);
 }

@@ -165,6 +165,120 @@ pub fn fuzz(
     seed: u64,
     crashes: Option<&Path>,
 ) -> std::io::Result<FuzzReport> {
+    FuzzRun {
+        executions,
+        seed,
+        crashes: crashes.map(Path::to_path_buf),
+        ..FuzzRun::default()
+    }
+    .run(target)
+}
+
+/// The settings of one fuzzing run beyond the target: how many inputs, from which seed, where
+/// crashes go, and which kept corpus it starts from and saves to.
+#[derive(Debug, Clone, Default)]
+pub struct FuzzRun {
+    /// Inputs to run.
+    pub executions: u64,
+    /// The seed of the mutations; the same seed and corpus give the same inputs.
+    pub seed: u64,
+    /// Where an input that panics is saved (`TARGET-HASH.bin`).
+    pub crashes: Option<PathBuf>,
+    /// A kept corpus to start from as well as the target's own seeds: the inputs in
+    /// `DIR/TARGET/`, in file-name order ([`load_corpus`]).
+    pub start_corpus: Option<PathBuf>,
+    /// Where to keep the corpus at the end, written as `DIR/TARGET/HASH.bin` ([`keep_corpus`]).
+    pub save_corpus: Option<KeepCorpus>,
+}
+
+/// Where and how much of a run's corpus to keep.
+#[derive(Debug, Clone)]
+pub struct KeepCorpus {
+    /// The corpora folder (one subfolder per target).
+    pub dir: PathBuf,
+    /// How many inputs to keep per target.
+    pub count: usize,
+    /// The largest input to keep, in bytes: the kept corpora live in the repository.
+    pub max_bytes: usize,
+}
+
+/// The default of [`KeepCorpus::max_bytes`].
+pub const KEEP_MAX_BYTES: usize = 64 * 1024;
+
+impl FuzzRun {
+    /// Fuzzes `target` with these settings.
+    pub fn run(&self, target: &Target) -> std::io::Result<FuzzReport> {
+        let work = work_dir(target)?;
+        let mut corpus = (target.seeds)(&work)?;
+        let own_seeds = corpus.clone();
+        if let Some(dir) = &self.start_corpus {
+            corpus.extend(load_corpus(dir, target)?);
+        }
+        if corpus.is_empty() {
+            return Err(std::io::Error::other(format!(
+                "target {} has no seed inputs",
+                target.name
+            )));
+        }
+        let mut rng = Rng::new(self.seed ^ fnv(target.name.as_bytes()));
+        let mut report = FuzzReport {
+            target: target.name,
+            executions: 0,
+            accepted: 0,
+            panics: Vec::new(),
+        };
+        let hook = std::panic::take_hook();
+        std::panic::set_hook(Box::new(|_| {}));
+        // An abort (memory exhaustion) cannot be caught: with PLANGUARD_FUZZ_TRACE=FILE each
+        // input is written there before it runs, so the one that killed the process is left.
+        let trace = std::env::var_os("PLANGUARD_FUZZ_TRACE").map(PathBuf::from);
+        let result = (|| {
+            for _ in 0..self.executions {
+                let parent = &corpus[rng.below(corpus.len())];
+                let input = mutate(parent, &mut rng);
+                if let Some(t) = &trace {
+                    std::fs::write(t, &input)?;
+                }
+                report.executions += 1;
+                match run_one(target, &input, &work) {
+                    Ok(true) => {
+                        report.accepted += 1;
+                        if corpus.len() < CORPUS_LIMIT {
+                            corpus.push(input);
+                        } else {
+                            let i = rng.below(CORPUS_LIMIT);
+                            corpus[i] = input;
+                        }
+                    }
+                    Ok(false) => {}
+                    Err(message) => {
+                        let saved = match &self.crashes {
+                            Some(dir) => Some(save_input(dir, target.name, &input)?),
+                            None => None,
+                        };
+                        report.panics.push(Crash { message, saved });
+                    }
+                }
+            }
+            Ok::<_, std::io::Error>(())
+        })();
+        std::panic::set_hook(hook);
+        let _ = std::fs::remove_dir_all(&work);
+        result?;
+        if let Some(keep) = &self.save_corpus {
+            // The target's own seeds are rebuilt at every run; keep only what the run found.
+            let found: Vec<Vec<u8>> = corpus
+                .into_iter()
+                .filter(|b| !own_seeds.contains(b))
+                .collect();
+            keep_corpus(keep, target, &found)?;
+        }
+        Ok(report)
+    }
+}
+
+/// A fresh scratch folder for one target's helper files.
+fn work_dir(target: &Target) -> std::io::Result<PathBuf> {
     let work = std::env::temp_dir().join(format!(
         "planguard-fuzz-{}-{}",
         std::process::id(),
@@ -172,66 +286,92 @@ pub fn fuzz(
     ));
     let _ = std::fs::remove_dir_all(&work);
     std::fs::create_dir_all(&work)?;
-    let mut corpus = (target.seeds)(&work)?;
-    if corpus.is_empty() {
-        return Err(std::io::Error::other(format!(
-            "target {} has no seed inputs",
-            target.name
-        )));
+    Ok(work)
+}
+
+/// Runs one input: `Ok(accepted)`, or `Err(panic message)`.
+fn run_one(target: &Target, input: &[u8], work: &Path) -> Result<bool, String> {
+    std::panic::catch_unwind(AssertUnwindSafe(|| (target.run)(input, work))).map_err(|p| {
+        p.downcast_ref::<String>()
+            .cloned()
+            .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
+            .unwrap_or_else(|| "a panic".into())
+    })
+}
+
+/// Writes `input` as `dir/NAME-HASH.bin` and returns the path.
+fn save_input(dir: &Path, name: &str, input: &[u8]) -> std::io::Result<PathBuf> {
+    std::fs::create_dir_all(dir)?;
+    let f = dir.join(format!("{name}-{:016x}.bin", fnv(input)));
+    std::fs::write(&f, input)?;
+    Ok(f)
+}
+
+/// The kept inputs of `target` under `dir` (`dir/TARGET/*`, in file-name order); none when
+/// that folder does not exist.
+pub fn load_corpus(dir: &Path, target: &Target) -> std::io::Result<Vec<Vec<u8>>> {
+    let sub = dir.join(target.name);
+    if !sub.is_dir() {
+        return Ok(Vec::new());
     }
-    let mut rng = Rng::new(seed ^ fnv(target.name.as_bytes()));
-    let mut report = FuzzReport {
-        target: target.name,
-        executions: 0,
-        accepted: 0,
-        panics: Vec::new(),
-    };
+    let mut names: Vec<PathBuf> = std::fs::read_dir(&sub)?
+        .map(|e| e.map(|e| e.path()))
+        .collect::<Result<_, _>>()?;
+    names.retain(|p| p.is_file());
+    names.sort();
+    names.iter().map(std::fs::read).collect()
+}
+
+/// Keeps up to `keep.count` of `inputs` (at most `keep.max_bytes` each, the smallest first,
+/// ties in order) as `DIR/TARGET/HASH.bin`, replacing what the folder held, and returns how
+/// many. Small inputs are kept because they are cheap to store and to replay, and the folder is
+/// reviewed in the repository.
+pub fn keep_corpus(
+    keep: &KeepCorpus,
+    target: &Target,
+    inputs: &[Vec<u8>],
+) -> std::io::Result<usize> {
+    let mut chosen: Vec<&Vec<u8>> = inputs
+        .iter()
+        .filter(|b| b.len() <= keep.max_bytes)
+        .collect();
+    chosen.sort_by_key(|b| b.len());
+    chosen.dedup();
+    chosen.truncate(keep.count);
+    let sub = keep.dir.join(target.name);
+    if sub.is_dir() {
+        std::fs::remove_dir_all(&sub)?;
+    }
+    std::fs::create_dir_all(&sub)?;
+    for b in &chosen {
+        std::fs::write(sub.join(format!("{:016x}.bin", fnv(b))), b)?;
+    }
+    Ok(chosen.len())
+}
+
+/// Runs every kept input of `target` under `dir` once (no mutation) and returns the ones that
+/// panicked: the kept corpus and any saved crash become a regression test this way.
+pub fn replay(target: &Target, inputs: &[Vec<u8>]) -> std::io::Result<Vec<Crash>> {
+    let work = work_dir(target)?;
+    (target.seeds)(&work)?;
     let hook = std::panic::take_hook();
     std::panic::set_hook(Box::new(|_| {}));
-    // An abort (memory exhaustion) cannot be caught: with PLANGUARD_FUZZ_TRACE=FILE each input
-    // is written there before it runs, so the one that killed the process is left behind.
-    let trace = std::env::var_os("PLANGUARD_FUZZ_TRACE").map(PathBuf::from);
-    for _ in 0..executions {
-        let parent = &corpus[rng.below(corpus.len())];
-        let input = mutate(parent, &mut rng);
-        if let Some(t) = &trace {
-            std::fs::write(t, &input)?;
-        }
-        let run = std::panic::catch_unwind(AssertUnwindSafe(|| (target.run)(&input, &work)));
-        report.executions += 1;
-        match run {
-            Ok(true) => {
-                report.accepted += 1;
-                if corpus.len() < CORPUS_LIMIT {
-                    corpus.push(input);
-                } else {
-                    let i = rng.below(CORPUS_LIMIT);
-                    corpus[i] = input;
-                }
-            }
-            Ok(false) => {}
-            Err(p) => {
-                let message = p
-                    .downcast_ref::<String>()
-                    .cloned()
-                    .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
-                    .unwrap_or_else(|| "a panic".into());
-                let saved = match crashes {
-                    Some(dir) => {
-                        std::fs::create_dir_all(dir)?;
-                        let f = dir.join(format!("{}-{:016x}.bin", target.name, fnv(&input)));
-                        std::fs::write(&f, &input)?;
-                        Some(f)
-                    }
-                    None => None,
-                };
-                report.panics.push(Crash { message, saved });
-            }
-        }
-    }
+    let crashes = inputs
+        .iter()
+        .filter_map(|b| run_one(target, b, &work).err())
+        .map(|message| Crash {
+            message,
+            saved: None,
+        })
+        .collect();
     std::panic::set_hook(hook);
     let _ = std::fs::remove_dir_all(&work);
-    Ok(report)
+    Ok(crashes)
+}
+
+/// The kept corpora in the repository (`crates/fuzz/corpus/`).
+pub fn kept_corpora() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("corpus")
 }
 
 /// The datasets' checksum ([`planguard_data::fnv1a64`]) as a number.
@@ -261,5 +401,58 @@ mod tests {
         };
         assert_eq!(a, b);
         assert!(a.iter().filter(|m| m.as_slice() != input).count() >= 15);
+    }
+
+    #[test]
+    fn a_kept_corpus_holds_the_smallest_found_inputs_and_loads_back_in_name_order() {
+        let dir = std::env::temp_dir().join(format!("pg-fuzz-keep-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let t = &TARGETS[0];
+        let big = vec![b'x'; KEEP_MAX_BYTES + 1];
+        let inputs = vec![
+            b"ccc".to_vec(),
+            b"a".to_vec(),
+            big,
+            b"bb".to_vec(),
+            b"a".to_vec(),
+        ];
+        let keep = |count| KeepCorpus {
+            dir: dir.clone(),
+            count,
+            max_bytes: KEEP_MAX_BYTES,
+        };
+        assert_eq!(keep_corpus(&keep(2), t, &inputs).unwrap(), 2);
+        let mut back = load_corpus(&dir, t).unwrap();
+        back.sort();
+        assert_eq!(back, vec![b"a".to_vec(), b"bb".to_vec()]);
+        // Saving again replaces the folder rather than adding to it.
+        keep_corpus(&keep(8), t, &[b"z".to_vec()]).unwrap();
+        assert_eq!(load_corpus(&dir, t).unwrap(), vec![b"z".to_vec()]);
+        assert!(load_corpus(&dir, &TARGETS[1]).unwrap().is_empty());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_saved_corpus_leaves_out_the_targets_own_seeds() {
+        let dir = std::env::temp_dir().join(format!("pg-fuzz-save-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let t = TARGETS.iter().find(|t| t.name == "task").unwrap();
+        let run = FuzzRun {
+            executions: 50,
+            save_corpus: Some(KeepCorpus {
+                dir: dir.clone(),
+                count: 1000,
+                max_bytes: KEEP_MAX_BYTES,
+            }),
+            ..FuzzRun::default()
+        };
+        let r = run.run(t).unwrap();
+        let kept = load_corpus(&dir, t).unwrap();
+        let work = std::env::temp_dir();
+        let seeds = (t.seeds)(&work).unwrap();
+        assert!(r.accepted > 0 && !kept.is_empty());
+        assert!(kept.len() as u64 <= r.accepted);
+        assert!(kept.iter().all(|k| !seeds.contains(k)));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -1,52 +1,140 @@
-//! `planguard-fuzz [TARGET|all] [EXECUTIONS] [SEED]`: fuzzes the inputs planguard reads and
-//! prints, per target, executions, accepted inputs, panics and wall time; exits 1 if anything
-//! panicked (the inputs are saved under `fuzz-crashes/`).
+//! `planguard-fuzz [TARGET|all] [EXECUTIONS] [SEED] [--corpus DIR] [--save-corpus DIR]`:
+//! fuzzes the inputs planguard reads and prints, per target, executions, accepted inputs,
+//! panics and wall time; exits 1 if anything panicked (the inputs are saved under
+//! `fuzz-crashes/`). `planguard-fuzz replay TARGET PATH...` runs saved inputs once.
 
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use planguard_fuzz::{fuzz, TARGETS};
+use planguard_fuzz::{load_corpus, replay, FuzzRun, KeepCorpus, Target, KEEP_MAX_BYTES, TARGETS};
+
+const HELP: &str = "\
+Usage: planguard-fuzz [TARGET|all] [EXECUTIONS] [SEED] [OPTIONS]
+       planguard-fuzz replay TARGET PATH...
+
+Mutates valid inputs and checks that no parser panics. The same seed and starting corpus give
+the same inputs, on any machine.
+
+Options:
+  --corpus DIR        also start from the kept inputs in DIR/TARGET/ (the repository keeps
+                      some in crates/fuzz/corpus)
+  --save-corpus DIR   at the end, keep up to --keep accepted inputs per target (the smallest,
+                      at most --keep-max-kib each) in DIR/TARGET/, replacing what it held
+  --keep N            how many inputs --save-corpus keeps per target (default 32)
+  --keep-max-kib K    the largest input --save-corpus keeps, in KiB (default 64)
+
+replay runs each input once, without mutating it: PATH is a file, or a folder whose files
+(or whose TARGET/ subfolder's files) are inputs. It exits 1 if any input panics.
+
+Examples:
+  cargo run --release -p planguard-fuzz -- all 1000000
+  cargo run --release -p planguard-fuzz -- urdf 20000 7
+  cargo run --release -p planguard-fuzz -- task 1000000 0 --save-corpus crates/fuzz/corpus
+  cargo run --release -p planguard-fuzz -- replay scenario fuzz-crashes/scenario-1f2e.bin
+  cargo run --release -p planguard-fuzz -- replay task crates/fuzz/corpus
+
+Targets:";
 
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
+    let args: Vec<String> = std::env::args().skip(1).collect();
     if args.iter().any(|a| a == "-h" || a == "--help") {
-        println!(
-            "Usage: planguard-fuzz [TARGET|all] [EXECUTIONS] [SEED]\n\n\
-             Mutates valid inputs and checks that no parser panics.\n\n\
-             Examples:\n  cargo run --release -p planguard-fuzz -- all 1000000\n  \
-             cargo run --release -p planguard-fuzz -- urdf 20000 7\n\nTargets:"
-        );
+        println!("{HELP}");
         for t in TARGETS {
-            println!("  {:<17} {}", t.name, t.about);
+            println!("  {:<19} {}", t.name, t.about);
         }
         return;
     }
-    let which = args.get(1).map_or("all", |s| s.as_str());
-    let parse = |i: usize, default: u64| -> u64 {
-        args.get(i)
-            .map_or(Ok(default), |s| s.parse())
-            .unwrap_or_else(|_| {
-                eprintln!("error: `{}` is not a whole number", args[i]);
-                std::process::exit(2)
-            })
+    let code = if args.first().is_some_and(|a| a == "replay") {
+        replay_main(&args[1..])
+    } else {
+        fuzz_main(&args)
     };
-    let n = parse(2, 10_000);
-    let seed = parse(3, 0);
-    let chosen: Vec<_> = TARGETS
-        .iter()
-        .filter(|t| which == "all" || t.name == which)
-        .collect();
-    if chosen.is_empty() {
+    std::process::exit(code);
+}
+
+fn fail(msg: String) -> ! {
+    eprintln!("error: {msg}");
+    std::process::exit(2)
+}
+
+fn target_named(name: &str) -> &'static Target {
+    TARGETS.iter().find(|t| t.name == name).unwrap_or_else(|| {
         let names: Vec<&str> = TARGETS.iter().map(|t| t.name).collect();
-        eprintln!("error: no target `{which}` (targets: {})", names.join(", "));
-        std::process::exit(2);
+        fail(format!(
+            "no target `{name}` (targets: {})",
+            names.join(", ")
+        ))
+    })
+}
+
+fn fuzz_main(args: &[String]) -> i32 {
+    let mut positional = Vec::new();
+    let mut run = FuzzRun {
+        executions: 10_000,
+        crashes: Some(PathBuf::from("fuzz-crashes")),
+        ..FuzzRun::default()
+    };
+    let mut save = None;
+    let mut keep = 32usize;
+    let mut keep_max = KEEP_MAX_BYTES;
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        let mut value = |flag: &str| {
+            it.next()
+                .cloned()
+                .unwrap_or_else(|| fail(format!("{flag} needs a value")))
+        };
+        match a.as_str() {
+            "--corpus" => run.start_corpus = Some(PathBuf::from(value(a))),
+            "--save-corpus" => save = Some(PathBuf::from(value(a))),
+            "--keep" => {
+                let v = value(a);
+                keep = v
+                    .parse()
+                    .unwrap_or_else(|_| fail(format!("--keep: `{v}` is not a whole number")));
+            }
+            "--keep-max-kib" => {
+                let v = value(a);
+                keep_max = v.parse::<usize>().map(|k| k * 1024).unwrap_or_else(|_| {
+                    fail(format!("--keep-max-kib: `{v}` is not a whole number"))
+                });
+            }
+            f if f.starts_with("--") => fail(format!("unknown option `{f}` (see --help)")),
+            _ => positional.push(a.clone()),
+        }
     }
+    if positional.len() > 3 {
+        fail(format!(
+            "unexpected argument `{}` (see --help)",
+            positional[3]
+        ));
+    }
+    let number = |i: usize, default: u64| -> u64 {
+        positional.get(i).map_or(default, |s| {
+            s.parse()
+                .unwrap_or_else(|_| fail(format!("`{s}` is not a whole number")))
+        })
+    };
+    run.executions = number(1, 10_000);
+    run.seed = number(2, 0);
+    run.save_corpus = save.map(|dir| KeepCorpus {
+        dir,
+        count: keep,
+        max_bytes: keep_max,
+    });
+    let which = positional.first().map_or("all", |s| s.as_str());
+    let chosen: Vec<&Target> = if which == "all" {
+        TARGETS.iter().collect()
+    } else {
+        vec![target_named(which)]
+    };
     let mut failed = false;
     for t in chosen {
         let t0 = Instant::now();
-        match fuzz(t, n, seed, Some(std::path::Path::new("fuzz-crashes"))) {
+        match run.run(t) {
             Ok(r) => {
                 println!(
-                    "{:<17} {:>9} executions  {:>9} accepted  {:>3} panics  {:>8.1} s",
+                    "{:<19} {:>9} executions  {:>9} accepted  {:>3} panics  {:>8.1} s",
                     r.target,
                     r.executions,
                     r.accepted,
@@ -64,7 +152,54 @@ fn main() {
             }
         }
     }
-    if failed {
-        std::process::exit(1);
+    i32::from(failed)
+}
+
+fn replay_main(args: &[String]) -> i32 {
+    let Some((name, paths)) = args.split_first() else {
+        fail("replay needs a TARGET and at least one PATH (see --help)".into())
+    };
+    let target = target_named(name);
+    if paths.is_empty() {
+        fail("replay needs at least one PATH (see --help)".into());
     }
+    let mut inputs = Vec::new();
+    for p in paths.iter().map(Path::new) {
+        let read = if p.is_dir() && p.join(target.name).is_dir() {
+            load_corpus(p, target)
+        } else if p.is_dir() {
+            read_folder(p)
+        } else {
+            std::fs::read(p).map(|b| vec![b])
+        };
+        match read {
+            Ok(v) => inputs.extend(v),
+            Err(e) => fail(format!("{}: {e}", p.display())),
+        }
+    }
+    match replay(target, &inputs) {
+        Ok(crashes) => {
+            println!(
+                "{}: {} inputs, {} panics",
+                target.name,
+                inputs.len(),
+                crashes.len()
+            );
+            for c in crashes.iter().take(5) {
+                println!("    panic: {}", c.message);
+            }
+            i32::from(!crashes.is_empty())
+        }
+        Err(e) => fail(format!("{}: {e}", target.name)),
+    }
+}
+
+/// The files directly in `dir`, in name order.
+fn read_folder(dir: &Path) -> std::io::Result<Vec<Vec<u8>>> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)?
+        .map(|e| e.map(|e| e.path()))
+        .collect::<Result<_, _>>()?;
+    files.retain(|f| f.is_file());
+    files.sort();
+    files.iter().map(std::fs::read).collect()
 }
