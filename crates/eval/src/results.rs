@@ -467,22 +467,37 @@ impl Provenance {
 
 /// The commit checked out in the git work tree containing `dir` (searching upwards), read
 /// from `.git/HEAD`, the ref file or `packed-refs`; `None` if there is none or it is unreadable.
+/// A linked work tree (`git worktree add`) has a `.git` file naming its own git folder, which
+/// holds HEAD, while the refs live in the repository's common folder (its `commondir` file).
 pub fn git_commit_of(dir: &Path) -> Option<String> {
     let is_hash = |s: &str| s.len() == 40 && s.bytes().all(|b| b.is_ascii_hexdigit());
-    let git = dir
+    let dot_git = dir
         .ancestors()
         .map(|d| d.join(".git"))
-        .find(|g| g.is_dir())?;
+        .find(|g| g.exists())?;
+    let git = if dot_git.is_dir() {
+        dot_git
+    } else {
+        let text = std::fs::read_to_string(&dot_git).ok()?;
+        let target = Path::new(text.trim().strip_prefix("gitdir:")?.trim());
+        dot_git.parent()?.join(target)
+    };
+    let common = match std::fs::read_to_string(git.join("commondir")) {
+        Ok(c) => git.join(c.trim()),
+        Err(_) => git.clone(),
+    };
     let head = std::fs::read_to_string(git.join("HEAD")).ok()?;
     let head = head.trim();
     let Some(reference) = head.strip_prefix("ref: ") else {
         return is_hash(head).then(|| head.to_string());
     };
-    if let Ok(h) = std::fs::read_to_string(git.join(reference)) {
-        let h = h.trim();
-        return is_hash(h).then(|| h.to_string());
+    for folder in [&git, &common] {
+        if let Ok(h) = std::fs::read_to_string(folder.join(reference)) {
+            let h = h.trim();
+            return is_hash(h).then(|| h.to_string());
+        }
     }
-    let packed = std::fs::read_to_string(git.join("packed-refs")).ok()?;
+    let packed = std::fs::read_to_string(common.join("packed-refs")).ok()?;
     packed.lines().find_map(|l| {
         let (hash, name) = l.split_once(' ')?;
         (name == reference && is_hash(hash)).then(|| hash.to_string())
@@ -1086,6 +1101,36 @@ mod tests {
         assert_eq!(git_commit_of(&root).as_deref(), Some(h1));
         std::fs::write(git.join("HEAD"), "garbage").unwrap();
         assert_eq!(git_commit_of(&root), None);
+        std::fs::remove_dir_all(&root).unwrap();
+    }
+
+    /// A run in a linked work tree (`git worktree add`) recorded no commit: there `.git` is a
+    /// file, and only a `.git` folder was looked for.
+    #[test]
+    fn regression_a_linked_work_tree_recorded_no_commit() {
+        let root =
+            std::env::temp_dir().join(format!("planguard-eval-worktree-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let main_git = root.join("main/.git");
+        let wt_git = main_git.join("worktrees/wt");
+        std::fs::create_dir_all(main_git.join("refs/heads")).unwrap();
+        std::fs::create_dir_all(&wt_git).unwrap();
+        std::fs::create_dir_all(root.join("wt/sub")).unwrap();
+        let h = "0123456789abcdef0123456789abcdef01234567";
+        std::fs::write(root.join("wt/.git"), "gitdir: ../main/.git/worktrees/wt\n").unwrap();
+        std::fs::write(wt_git.join("commondir"), "../..\n").unwrap();
+        std::fs::write(wt_git.join("HEAD"), "ref: refs/heads/split\n").unwrap();
+        std::fs::write(main_git.join("refs/heads/split"), format!("{h}\n")).unwrap();
+        assert_eq!(git_commit_of(&root.join("wt/sub")).as_deref(), Some(h));
+        std::fs::remove_file(main_git.join("refs/heads/split")).unwrap();
+        std::fs::write(
+            main_git.join("packed-refs"),
+            format!("{h} refs/heads/split\n"),
+        )
+        .unwrap();
+        assert_eq!(git_commit_of(&root.join("wt")).as_deref(), Some(h));
+        std::fs::write(root.join("wt/.git"), "not a gitdir line").unwrap();
+        assert_eq!(git_commit_of(&root.join("wt")), None);
         std::fs::remove_dir_all(&root).unwrap();
     }
 
