@@ -34,12 +34,7 @@ pub fn run(doc: &Path, check: bool) -> anyhow::Result<()> {
         return Ok(());
     }
     if filled.text != text {
-        let tmp = doc.with_extension("md.tmp");
-        std::fs::write(&tmp, &filled.text)
-            .and_then(|()| std::fs::rename(&tmp, doc))
-            .inspect_err(|_| {
-                let _ = std::fs::remove_file(&tmp);
-            })
+        planguard_nn::write_atomic(doc, filled.text.as_bytes())
             .with_context(|| format!("writing {}", doc.display()))?;
     }
     println!(
@@ -68,10 +63,9 @@ fn computes_results(path: &str) -> bool {
 
 /// One line on whether code changed under a results file since its run.
 fn staleness(doc: &Path, s: &SourceRun) -> String {
-    let Some(commit) = &s.commit else {
+    let (Some(commit), Some(short)) = (&s.commit, s.short_commit()) else {
         return format!("{}: the run did not record its commit", s.file);
     };
-    let short = &commit[..commit.len().min(7)];
     let dir = doc.parent().filter(|p| !p.as_os_str().is_empty());
     let out = Command::new("git")
         .args(["diff", "--name-only", commit, "HEAD", "--", "."])

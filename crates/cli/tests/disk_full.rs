@@ -13,9 +13,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
+mod common;
+use common::{files, root};
 
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("planguard-diskfull-{}-{name}", std::process::id()));
@@ -44,29 +43,6 @@ fn ok(args: &[&str]) {
         "{args:?}: {}",
         String::from_utf8_lossy(&r.stderr)
     );
-}
-
-/// Every file under `dir` by relative path (the lock file excluded: it exists only while a
-/// writer runs).
-fn files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
-    let mut out = BTreeMap::new();
-    if dir.is_file() {
-        out.insert(String::new(), std::fs::read(dir).unwrap());
-        return out;
-    }
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap().flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                stack.push(p);
-            } else if e.file_name() != ".planguard.lock" {
-                let rel = p.strip_prefix(dir).unwrap().display().to_string();
-                out.insert(rel, std::fs::read(&p).unwrap());
-            }
-        }
-    }
-    out
 }
 
 fn total_bytes(dir: &Path) -> u64 {

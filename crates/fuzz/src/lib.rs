@@ -227,12 +227,10 @@ impl FuzzRun {
             accepted: 0,
             panics: Vec::new(),
         };
-        let hook = std::panic::take_hook();
-        std::panic::set_hook(Box::new(|_| {}));
         // An abort (memory exhaustion) cannot be caught: with PLANGUARD_FUZZ_TRACE=FILE each
         // input is written there before it runs, so the one that killed the process is left.
         let trace = std::env::var_os("PLANGUARD_FUZZ_TRACE").map(PathBuf::from);
-        let result = (|| {
+        let result = with_silent_panics(|| {
             for _ in 0..self.executions {
                 let parent = &corpus[rng.below(corpus.len())];
                 let input = mutate(parent, &mut rng);
@@ -261,8 +259,7 @@ impl FuzzRun {
                 }
             }
             Ok::<_, std::io::Error>(())
-        })();
-        std::panic::set_hook(hook);
+        });
         let _ = std::fs::remove_dir_all(&work);
         result?;
         if let Some(keep) = &self.save_corpus {
@@ -275,6 +272,16 @@ impl FuzzRun {
         }
         Ok(report)
     }
+}
+
+/// Runs `f` with a silent panic hook, so caught panics of the libraries below (which planguard
+/// turns into errors) do not fill the terminal; the previous hook is back afterwards.
+fn with_silent_panics<T>(f: impl FnOnce() -> T) -> T {
+    let hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(|_| {}));
+    let out = f();
+    std::panic::set_hook(hook);
+    out
 }
 
 /// A fresh scratch folder for one target's helper files.
@@ -314,7 +321,13 @@ pub fn load_corpus(dir: &Path, target: &Target) -> std::io::Result<Vec<Vec<u8>>>
     if !sub.is_dir() {
         return Ok(Vec::new());
     }
-    let mut names: Vec<PathBuf> = std::fs::read_dir(&sub)?
+    read_inputs(&sub)
+}
+
+/// The files directly in `dir` (not in its subfolders), in file-name order: a folder of saved
+/// inputs.
+pub fn read_inputs(dir: &Path) -> std::io::Result<Vec<Vec<u8>>> {
+    let mut names: Vec<PathBuf> = std::fs::read_dir(dir)?
         .map(|e| e.map(|e| e.path()))
         .collect::<Result<_, _>>()?;
     names.retain(|p| p.is_file());
@@ -349,22 +362,21 @@ pub fn keep_corpus(
     Ok(chosen.len())
 }
 
-/// Runs every kept input of `target` under `dir` once (no mutation) and returns the ones that
+/// Runs each of `inputs` through `target` once (no mutation) and returns the ones that
 /// panicked: the kept corpus and any saved crash become a regression test this way.
 pub fn replay(target: &Target, inputs: &[Vec<u8>]) -> std::io::Result<Vec<Crash>> {
     let work = work_dir(target)?;
     (target.seeds)(&work)?;
-    let hook = std::panic::take_hook();
-    std::panic::set_hook(Box::new(|_| {}));
-    let crashes = inputs
-        .iter()
-        .filter_map(|b| run_one(target, b, &work).err())
-        .map(|message| Crash {
-            message,
-            saved: None,
-        })
-        .collect();
-    std::panic::set_hook(hook);
+    let crashes = with_silent_panics(|| {
+        inputs
+            .iter()
+            .filter_map(|b| run_one(target, b, &work).err())
+            .map(|message| Crash {
+                message,
+                saved: None,
+            })
+            .collect()
+    });
     let _ = std::fs::remove_dir_all(&work);
     Ok(crashes)
 }
@@ -375,7 +387,7 @@ pub fn kept_corpora() -> PathBuf {
 }
 
 /// The datasets' checksum ([`planguard_data::fnv1a64`]) as a number.
-fn fnv(b: &[u8]) -> u64 {
+pub(crate) fn fnv(b: &[u8]) -> u64 {
     u64::from_str_radix(&planguard_data::fnv1a64(b), 16).expect("16 hex digits")
 }
 

@@ -6,7 +6,9 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use planguard_fuzz::{load_corpus, replay, FuzzRun, KeepCorpus, Target, KEEP_MAX_BYTES, TARGETS};
+use planguard_fuzz::{
+    load_corpus, read_inputs, replay, FuzzRun, KeepCorpus, Target, KEEP_MAX_BYTES, TARGETS,
+};
 
 const HELP: &str = "\
 Usage: planguard-fuzz [TARGET|all] [EXECUTIONS] [SEED] [OPTIONS]
@@ -168,7 +170,7 @@ fn replay_main(args: &[String]) -> i32 {
         let read = if p.is_dir() && p.join(target.name).is_dir() {
             load_corpus(p, target)
         } else if p.is_dir() {
-            read_folder(p)
+            read_inputs(p)
         } else {
             std::fs::read(p).map(|b| vec![b])
         };
@@ -192,14 +194,4 @@ fn replay_main(args: &[String]) -> i32 {
         }
         Err(e) => fail(format!("{}: {e}", target.name)),
     }
-}
-
-/// The files directly in `dir`, in name order.
-fn read_folder(dir: &Path) -> std::io::Result<Vec<Vec<u8>>> {
-    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)?
-        .map(|e| e.map(|e| e.path()))
-        .collect::<Result<_, _>>()?;
-    files.retain(|f| f.is_file());
-    files.sort();
-    files.iter().map(std::fs::read).collect()
 }

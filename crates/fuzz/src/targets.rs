@@ -393,8 +393,7 @@ fn run_csv(b: &[u8], work: &Path) -> bool {
     let Ok(episodes) = read_csv(&files, &opts) else {
         return false;
     };
-    let hash = u64::from_str_radix(&planguard_data::fnv1a64(b), 16).unwrap_or(0);
-    if !hash.is_multiple_of(CSV_WRITE_EVERY) {
+    if !crate::fnv(b).is_multiple_of(CSV_WRITE_EVERY) {
         return true;
     }
     let out = work.join("csv-out");

@@ -36,6 +36,19 @@ pub struct SourceRun {
     pub commit: Option<String>,
 }
 
+impl SourceRun {
+    /// The recorded commit, shortened to 7 characters as git shows it.
+    pub fn short_commit(&self) -> Option<&str> {
+        self.commit.as_deref().map(short_commit)
+    }
+}
+
+/// `commit`'s first 7 characters (the whole of it when shorter, or when a results file holds
+/// something that is not a hash and 7 bytes would split a character).
+fn short_commit(commit: &str) -> &str {
+    commit.get(..7).unwrap_or(commit)
+}
+
 /// A document with its blocks generated.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct FilledDocument {
@@ -168,7 +181,7 @@ fn runs_markdown(runs: &[(String, &Results)]) -> String {
             .git_commit
             .as_deref()
             .map_or("a commit it did not record".to_string(), |c| {
-                format!("commit `{}`", &c[..c.len().min(7)])
+                format!("commit `{}`", short_commit(c))
             });
         let cached = p.stages.iter().filter(|s| s.cached).count();
         let threads = match p.worker_threads {
@@ -332,6 +345,25 @@ mod tests {
         assert!(again.changed_blocks.is_empty());
         assert_eq!(again.text, f.text);
         let _ = std::fs::remove_dir_all(doc.parent().unwrap());
+    }
+
+    /// A results file is input: a commit field that is not a hash (here 7 bytes would split a
+    /// character) is shown as it is, not a panic.
+    #[test]
+    fn regression_a_commit_that_is_not_a_hash_panicked_the_runs_line() {
+        let mut r = results();
+        r.provenance.git_commit = Some("ééééé".into());
+        let body = "<!-- planguard report: runs results/seed-3.json -->\n<!-- end of planguard report -->\n";
+        let (doc, text) = doc_with(&r, "commit", body);
+        let filled = fill_document(&text, &doc).unwrap();
+        assert!(filled.text.contains("at commit `ééééé`"), "{}", filled.text);
+        assert_eq!(filled.sources[0].short_commit(), Some("ééééé"));
+        let _ = std::fs::remove_dir_all(doc.parent().unwrap());
+        let full = SourceRun {
+            file: "x".into(),
+            commit: Some("0123456789abcdef".into()),
+        };
+        assert_eq!(full.short_commit(), Some("0123456"));
     }
 
     #[test]

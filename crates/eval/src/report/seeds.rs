@@ -6,14 +6,13 @@ use crate::metrics::TableRow;
 use crate::results::Results;
 
 use super::completion::first_failures_of;
+use super::sections::opt_pct;
 
 /// `acc% [lo, hi] (TN n, FP n, FN n; caught k/n)`: the accuracy with its Wilson interval, the
 /// failures caught (true negatives), false alarms and missed failures.
 fn accuracy_cell(row: &TableRow) -> String {
     let c = &row.counts;
-    let acc = c
-        .accuracy()
-        .map_or("n/a".into(), |a| format!("{:.1}%", a * 100.0));
+    let acc = opt_pct(c.accuracy());
     let ci = c.accuracy_interval().map_or(String::new(), |(lo, hi)| {
         format!(" [{:.1}, {:.1}]", lo * 100.0, hi * 100.0)
     });
