@@ -3,6 +3,7 @@
 
 use super::config::{
     base_poses, checked_columns, dmp_err, fit_dmp, learned_grip_force, ControllersConfig,
+    TURN_IN_PLACE_SPEED,
 };
 use super::error::{ControllersError, Result};
 use super::fragments::ActionFragment;
@@ -633,6 +634,26 @@ pub(crate) fn reversing(reference: [f64; 3], velocity: [f64; 3], previous: bool)
     }
 }
 
+/// Whether the base should turn towards the reference's heading rather than track the point
+/// ahead of it: the reference stands almost still ([`TURN_IN_PLACE_SPEED`]) and the heading
+/// error exceeds `cfg.turn_in_place_yaw`; once turning, until the error is below half of that
+/// or the reference moves off (hysteresis, so the switch does not chatter). See
+/// [`ControllersConfig::turn_in_place_yaw`].
+fn turning(
+    reference: [f64; 3],
+    velocity: [f64; 3],
+    pose: [f64; 3],
+    cfg: &ControllersConfig,
+    previous: bool,
+) -> bool {
+    if cfg.turn_in_place_yaw <= 0.0 || velocity[0].hypot(velocity[1]) >= TURN_IN_PLACE_SPEED {
+        return false;
+    }
+    let e = wrap_angle(reference[2] - pose[2]).abs();
+    let limit = if previous { 0.5 } else { 1.0 } * cfg.turn_in_place_yaw;
+    e > limit
+}
+
 /// The fastest the time budget may play the demos' motion: twice their speed.
 const MIN_BUDGET_FACTOR: f64 = 0.5;
 
@@ -734,6 +755,9 @@ pub struct BaseController {
     failed: bool,
     /// Tracking a point behind the base (the reference backs up); see [`reversing`].
     reverse: bool,
+    /// Turning towards the reference's heading instead of tracking the point (see
+    /// [`ControllersConfig::turn_in_place_yaw`]).
+    turning: bool,
     /// The last reference (pose, velocity), for [`BaseController::progress`].
     last_ref: ([f64; 3], [f64; 3]),
     /// Factor (<= 1) on every segment's duration so the route fits the time budget.
@@ -777,6 +801,7 @@ impl BaseController {
             hold: (0.0, [0.0; 7]),
             failed: false,
             reverse: false,
+            turning: false,
             last_ref: ([0.0; 3], [0.0; 3]),
             budget_factor: 1.0,
             docking: false,
@@ -923,8 +948,9 @@ impl BaseController {
         at_rest: bool,
     ) -> (f64, f64) {
         self.reverse = reversing(reference, velocity, self.reverse);
+        self.turning = turning(reference, velocity, pose, &self.cfg, self.turning);
         self.last_ref = (reference, velocity);
-        let (v, w) = if self.cfg.lookahead > 0.0 && !at_rest {
+        let (v, w) = if self.cfg.lookahead > 0.0 && !at_rest && !self.turning {
             let l = if self.reverse {
                 -self.cfg.lookahead
             } else {
@@ -1366,6 +1392,90 @@ mod tests {
             assert!(f[2].abs() < 1e-12, "{f:?}");
         }
         assert_ne!(a[2], b[2]);
+    }
+
+    /// A unicycle following a reference that drives along +x at 0.3 m/s for 2 s, then turns in
+    /// place to -pi/2 in 1.5 s while creeping on along +x (sideways to its new heading) at
+    /// 0.04 m/s for 4 s, then stands: a doorway waypoint reached from the side, as seed 1's
+    /// learned transport met it in the north-door layout. Tracked as `BaseController::track`
+    /// does with `cfg`; returns the final heading error and distance to the reference.
+    fn turn_at_a_waypoint(cfg: &ControllersConfig) -> (f64, f64) {
+        let dt = 0.02;
+        let kanayama = UnicycleTracker::default();
+        let (mut pose, mut turn) = ([-0.05, 0.0, 0.0], false);
+        let mut reference = [0.0; 3];
+        let w_ref = -std::f64::consts::FRAC_PI_2 / 1.5;
+        for k in 1..=500 {
+            let t = k as f64 * dt;
+            let velocity = match t {
+                t if t < 2.0 => [0.3, 0.0, 0.0],
+                t if t < 3.5 => [0.04, 0.0, w_ref],
+                t if t < 6.0 => [0.04, 0.0, 0.0],
+                _ => [0.0; 3],
+            };
+            for (r, v) in reference.iter_mut().zip(velocity) {
+                *r += v * dt;
+            }
+            turn = turning(reference, velocity, pose, cfg, turn);
+            let (v, w) = if turn {
+                let c = kanayama.command(reference, velocity, pose);
+                (c.linear, c.angular)
+            } else {
+                point_tracking(reference, velocity, pose, cfg.lookahead, cfg.point_gain)
+            };
+            let (v, w) = (
+                v.clamp(-cfg.max_linear, cfg.max_linear),
+                w.clamp(-cfg.max_angular, cfg.max_angular),
+            );
+            pose = [
+                pose[0] + v * pose[2].cos() * dt,
+                pose[1] + v * pose[2].sin() * dt,
+                pose[2] + w * dt,
+            ];
+        }
+        (
+            wrap_angle(reference[2] - pose[2]).abs(),
+            (reference[0] - pose[0]).hypot(reference[1] - pose[1]),
+        )
+    }
+
+    #[test]
+    fn regression_the_base_reached_a_turning_reference_still_facing_the_old_way() {
+        // The bug: the tracked point ahead of the base can be brought onto the reference's
+        // point with the base still facing the old way, beside the reference (seed 1's learned
+        // transport at the north-door layout's doorway: 11 of 20 ended off target).
+        let off = ControllersConfig {
+            turn_in_place_yaw: 0.0,
+            ..ControllersConfig::default()
+        };
+        let (yaw, dist) = turn_at_a_waypoint(&off);
+        assert!(
+            yaw > 0.5 && dist > 0.05,
+            "expected the heading left behind: yaw {yaw} dist {dist}"
+        );
+        // The fix: turn towards the heading while the reference stands. The sideways offset
+        // the creep left is the next segment's to remove (its point tracking, driving).
+        let (yaw, _) = turn_at_a_waypoint(&ControllersConfig::default());
+        assert!(yaw < 0.16, "yaw {yaw}");
+    }
+
+    #[test]
+    fn turning_needs_a_standing_reference_and_has_hysteresis() {
+        let cfg = ControllersConfig::default();
+        let pose = [0.0; 3];
+        assert!(turning([0.0, 0.0, 0.4], [0.0; 3], pose, &cfg, false));
+        assert!(!turning([0.0, 0.0, 0.2], [0.0; 3], pose, &cfg, false));
+        // Once turning, until half the threshold.
+        assert!(turning([0.0, 0.0, 0.2], [0.0; 3], pose, &cfg, true));
+        assert!(!turning([0.0, 0.0, 0.1], [0.0; 3], pose, &cfg, true));
+        // A moving reference is tracked by its point, whatever the heading error.
+        assert!(!turning([0.0, 0.0, 1.0], [0.1, 0.0, 0.0], pose, &cfg, true));
+        // Off.
+        let off = ControllersConfig {
+            turn_in_place_yaw: 0.0,
+            ..cfg
+        };
+        assert!(!turning([0.0, 0.0, 1.0], [0.0; 3], pose, &off, false));
     }
 
     #[test]

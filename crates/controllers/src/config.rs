@@ -109,6 +109,18 @@ pub struct ControllersConfig {
     /// Distance ahead of the base centre of the tracked point while a base DMP runs (m; 0 uses
     /// the Kanayama law throughout). At rest on the goal the Kanayama law finishes the heading.
     pub lookahead: f64,
+    /// Heading error (rad) above which the base turns towards the reference's heading (the
+    /// Kanayama law) instead of tracking the point ahead of it, while the reference stands
+    /// almost still (below [`TURN_IN_PLACE_SPEED`]); it goes back to the point once the error
+    /// is below half of this (0 = never; files without this field never do, as before it
+    /// existed). Why: the tracked point controls where the base goes, not its heading, so when
+    /// a reference turns in place (at a doorway waypoint reached from the side, as in a
+    /// layout whose doorway is in another wall than the demos') the point could be reached
+    /// with the base still facing the old way, 15 cm beside the reference, and the next
+    /// segment then started from there: seed 1's learned transport ended off target in 11 of
+    /// 20 executions of the north-door layout (seed 9000).
+    #[serde(default)]
+    pub turn_in_place_yaw: f64,
     /// Gain of the point tracking (1/s).
     pub point_gain: f64,
     /// Speed limit of the base tracker (m/s).
@@ -123,6 +135,10 @@ pub struct ControllersConfig {
 
 /// The most a Fetch finger pushes (N, the robot's actuator limit).
 pub const MAX_GRIP_FORCE: f64 = 60.0;
+
+/// Reference speed (m/s) below which a reference counts as standing still for
+/// [`ControllersConfig::turn_in_place_yaw`].
+pub const TURN_IN_PLACE_SPEED: f64 = 0.05;
 
 /// The grip margin of a controllers file written before the option existed.
 fn one() -> f64 {
@@ -175,6 +191,7 @@ impl Default for ControllersConfig {
             table_steer: 10.0,
             reapproach_distance: 0.25,
             lookahead: 0.15,
+            turn_in_place_yaw: 0.3,
             point_gain: 2.0,
             max_linear: 0.6,
             max_angular: 0.8,
@@ -244,6 +261,7 @@ impl ControllersConfig {
             ("table_damping", self.table_damping),
             ("arm_smoothing", self.arm_smoothing),
             ("reapproach_distance", self.reapproach_distance),
+            ("turn_in_place_yaw", self.turn_in_place_yaw),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(bad(format!("{what} must be finite and >= 0, got {v}")));

@@ -36,7 +36,7 @@ mod reapproach;
 
 pub use arm::{ArmController, ArmModel, ArmPhase, ObjectKind, RelativePose};
 pub use base::{BaseController, BaseModel, BaseProgress, BaseSegment, SegmentFrame};
-pub use config::{ControllersConfig, MAX_GRIP_FORCE};
+pub use config::{ControllersConfig, MAX_GRIP_FORCE, TURN_IN_PLACE_SPEED};
 pub use error::{ControllersError, Result};
 pub use fragments::recorded_draw;
 pub use fragments::{

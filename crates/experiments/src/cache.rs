@@ -28,8 +28,10 @@ use crate::error::{ExperimentError, Result};
 /// held-out scenes and learning ablations; 11 = the learned controllers go round walls as
 /// well as tables (via-points) and re-approach a goal they ended beside, the completion rows;
 /// 12 = a base action started near its goal docks, a route that cannot fit its time at twice
-/// the demos' speed may go about three times as fast, the south-corner-door layout.
-pub const PIPELINE_REVISION: u32 = 12;
+/// the demos' speed may go about three times as fast, the south-corner-door layout; 13 = the
+/// learned base turns towards a reference that turns in place instead of tracking the point
+/// ahead of it (`ControllersConfig::turn_in_place_yaw`).
+pub const PIPELINE_REVISION: u32 = 13;
 
 /// The version of recovery's behaviour, in the keys of the rows that recover only (so a change
 /// to recovery reruns those rows, not the whole pipeline). History: absent = session 3's first
