@@ -948,7 +948,15 @@ impl BaseController {
         at_rest: bool,
     ) -> (f64, f64) {
         self.reverse = reversing(reference, velocity, self.reverse);
-        self.turning = turning(reference, velocity, pose, &self.cfg, self.turning);
+        // Only on the way to a doorway waypoint (or a via-point): the approach and goal
+        // segments creep in slowly, where the point's sideways correction is what ends the
+        // action on target. Measured with turning there too: seed 0's `move_2` of the
+        // eight-step task ended off target in 33 of 50 (SeR, seed 1000), against 13 without.
+        let to_waypoint = !self.docking
+            && self.seg_of_frame.get(self.seg).is_some_and(|&k| {
+                matches!(self.model.segments[k].frame, SegmentFrame::Waypoint { .. })
+            });
+        self.turning = to_waypoint && turning(reference, velocity, pose, &self.cfg, self.turning);
         self.last_ref = (reference, velocity);
         let (v, w) = if self.cfg.lookahead > 0.0 && !at_rest && !self.turning {
             let l = if self.reverse {

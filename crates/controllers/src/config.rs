@@ -111,9 +111,10 @@ pub struct ControllersConfig {
     pub lookahead: f64,
     /// Heading error (rad) above which the base turns towards the reference's heading (the
     /// Kanayama law) instead of tracking the point ahead of it, while the reference stands
-    /// almost still (below [`TURN_IN_PLACE_SPEED`]); it goes back to the point once the error
-    /// is below half of this (0 = never; files without this field never do, as before it
-    /// existed). Why: the tracked point controls where the base goes, not its heading, so when
+    /// almost still (below [`TURN_IN_PLACE_SPEED`]) on the way to a doorway waypoint or a
+    /// via-point (not in the approach and goal segments); it goes back to the point once the
+    /// error is below half of this (0 = never; files without this field never do, as before
+    /// it existed). Why: the tracked point controls where the base goes, not its heading, so when
     /// a reference turns in place (at a doorway waypoint reached from the side, as in a
     /// layout whose doorway is in another wall than the demos') the point could be reached
     /// with the base still facing the old way, 15 cm beside the reference, and the next
