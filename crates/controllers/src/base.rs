@@ -953,9 +953,10 @@ impl BaseController {
         // action on target. Measured with turning there too: seed 0's `move_2` of the
         // eight-step task ended off target in 33 of 50 (SeR, seed 1000), against 13 without.
         let to_waypoint = !self.docking
-            && self.seg_of_frame.get(self.seg).is_some_and(|&k| {
-                matches!(self.model.segments[k].frame, SegmentFrame::Waypoint { .. })
-            });
+            && self
+                .seg_of_frame
+                .get(self.seg)
+                .is_some_and(|&k| self.leads_to_waypoint(k));
         self.turning = to_waypoint && turning(reference, velocity, pose, &self.cfg, self.turning);
         self.last_ref = (reference, velocity);
         let (v, w) = if self.cfg.lookahead > 0.0 && !at_rest && !self.turning {
@@ -1006,10 +1007,7 @@ impl BaseController {
             // Only legs to a doorway waypoint: the legs into the approach pose and the goal keep
             // the demos' arrival (a straight leg into the approach pose left move_2 of the
             // eight-step task 8 cm off TableA's work pose).
-            let to_waypoint = matches!(
-                self.model.segments[seg].frame,
-                SegmentFrame::Waypoint { .. }
-            );
+            let to_waypoint = self.leads_to_waypoint(seg);
             let rollout = to_waypoint
                 .then(|| self.leg_rollout(here, frame, seg))
                 .flatten();
@@ -1041,6 +1039,15 @@ impl BaseController {
         self.frames = frames;
         self.seg_of_frame = segs;
         self.via_frame = via;
+    }
+
+    /// Whether learned segment `seg` ends at a doorway waypoint (its frame is one), as the
+    /// legs split at via-points do; the approach and goal segments do not.
+    fn leads_to_waypoint(&self, seg: usize) -> bool {
+        matches!(
+            self.model.segments[seg].frame,
+            SegmentFrame::Waypoint { .. }
+        )
     }
 
     /// Segment `seg`'s DMP rolled out from `from` to `frame` without couplings, as map points
@@ -1166,6 +1173,7 @@ impl ActionController for BaseController {
         self.elapsed = 0.0;
         self.base_done = false;
         self.reverse = false;
+        self.turning = false;
         self.failed = self.try_start(obs, targets).is_err();
     }
 
