@@ -184,6 +184,33 @@ struct DetectArgs {
     resume: bool,
 }
 
+impl DetectArgs {
+    /// The flags as the learning pipeline's settings, so `nn train-detect` and `learn` build
+    /// the same model, meta-learner and schedule from the same values.
+    fn settings(&self) -> learn::DetectModelSettings {
+        learn::DetectModelSettings {
+            window: self.window,
+            d_model: self.model.d_model,
+            heads: self.model.heads,
+            layers: self.model.layers,
+            ff: self.model.ff,
+            iterations: self.iterations,
+            inner_steps: self.inner_steps,
+            inner_lr: self.inner_lr,
+            outer_lr: self.outer_lr,
+            meta_batch: self.meta_batch,
+            shots: self.shots,
+            queries: self.queries,
+            crops: self.crops,
+            first_order: self.first_order,
+            val_fraction: self.val_fraction,
+            val_tasks: self.val_tasks,
+            val_every: self.val_every,
+            failed_ends: self.model.failed_ends.into(),
+        }
+    }
+}
+
 #[derive(Args, Debug)]
 struct DetectorArgs {
     /// Meta-learned Detect Model directory (from `train detect-model`).
@@ -326,16 +353,7 @@ fn bar(len: u64, what: &str) -> ProgressBar {
 
 fn write_json(path: &Path, value: &serde_json::Value) -> anyhow::Result<()> {
     let text = serde_json::to_vec_pretty(value)?;
-    nn::write_atomic(path, &text).with_context(|| format!("writing {}", path.display()))
-}
-
-fn split<T>(mut items: Vec<T>, fraction: f64, seed: u64) -> (Vec<T>, Vec<T>) {
-    let mut rng = nn::Rng::new(seed);
-    rng.shuffle(&mut items);
-    let n_val =
-        ((items.len() as f64 * fraction).round() as usize).min(items.len().saturating_sub(1));
-    let val = items.split_off(items.len() - n_val);
-    (items, val)
+    planguard_util::write_atomic(path, &text).with_context(|| format!("writing {}", path.display()))
 }
 
 fn train_action(a: ActionArgs) -> anyhow::Result<()> {
@@ -423,7 +441,8 @@ fn train_action(a: ActionArgs) -> anyhow::Result<()> {
 fn train_detect(a: DetectArgs) -> anyhow::Result<()> {
     let (ds, eps) = open(&a.data)?;
     let names = ds.info().action_labels.clone();
-    let (train_eps, val_eps) = split(eps, a.val_fraction, a.seed ^ 0xD5);
+    let settings = a.settings();
+    let (train_eps, val_eps) = settings.split_episodes(eps, a.seed);
     let mut rng = nn::Rng::new(a.seed);
     let mut cats_of = |eps: &[Episode]| -> anyhow::Result<Option<nn::StageCategories>> {
         if eps.is_empty() {
@@ -453,37 +472,9 @@ fn train_detect(a: DetectArgs) -> anyhow::Result<()> {
         .next()
         .map(|w| w.dim)
         .context("no fragments in the data")?;
-    let mcfg = nn::DetectModelConfig {
-        input_dim: dim,
-        window_len: a.window,
-        d_model: a.model.d_model,
-        heads: a.model.heads,
-        layers: a.model.layers,
-        ff_dim: a.model.ff,
-        num_classes: 2,
-    };
-    let maml = nn::MamlConfig {
-        inner_steps: a.inner_steps,
-        inner_lr: a.inner_lr,
-        outer_lr: a.outer_lr,
-        meta_batch: a.meta_batch,
-        mode: if a.first_order {
-            nn::MetaGradient::FirstOrder
-        } else {
-            nn::MetaGradient::SecondOrder
-        },
-        hvp_eps: None,
-        loss: nn::Loss::CrossEntropy,
-        clip_norm: Some(10.0),
-    };
-    let pc = nn::PretrainConfig {
-        iterations: a.iterations,
-        shots: a.shots,
-        queries: a.queries,
-        val_tasks: a.val_tasks,
-        val_every: a.val_every,
-        seed: a.seed,
-    };
+    let mcfg = settings.model_config(dim);
+    let maml = settings.maml_config();
+    let pc = settings.pretrain_config(a.seed);
     let log_path = a.out.join("meta_log.json");
     let mut history: Vec<serde_json::Value> = Vec::new();
     let init = if a.resume {
@@ -532,7 +523,7 @@ fn train_detect(a: DetectArgs) -> anyhow::Result<()> {
             let mut log = header.clone();
             log["validation"] = serde_json::Value::Array(history.clone());
             let text = serde_json::to_vec_pretty(&log).expect("plain data");
-            nn::write_atomic(&log_path, &text)
+            Ok(planguard_util::write_atomic(&log_path, &text)?)
         },
     )?;
     pb.finish();
@@ -579,7 +570,7 @@ fn train_detector(a: DetectorArgs) -> anyhow::Result<()> {
     };
     let (mut train_eps, held_eps) = match &a.heldout {
         Some(h) => (eps, open(h)?.1),
-        None => split(eps, a.heldout_fraction, a.seed ^ 0x4E1D),
+        None => learn::split_validation(eps, a.heldout_fraction, a.seed ^ 0x4E1D),
     };
     if let Some(k) = a.demos {
         train_eps.truncate(k.max(1));

@@ -34,7 +34,7 @@ pub fn run(doc: &Path, check: bool) -> anyhow::Result<()> {
         return Ok(());
     }
     if filled.text != text {
-        planguard_nn::write_atomic(doc, filled.text.as_bytes())
+        planguard_util::write_atomic(doc, filled.text.as_bytes())
             .with_context(|| format!("writing {}", doc.display()))?;
     }
     println!(

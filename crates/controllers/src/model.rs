@@ -259,17 +259,12 @@ impl LearnedControllers {
     /// if either fails).
     pub fn save_json(&self, path: impl AsRef<Path>) -> Result<()> {
         let path = path.as_ref();
-        let tmp = path.with_extension("json.tmp");
-        let io = |source| ControllersError::Io {
-            path: path.to_path_buf(),
-            source,
-        };
-        std::fs::write(&tmp, self.to_json_string())
-            .and_then(|()| std::fs::rename(&tmp, path))
-            .map_err(|e| {
-                let _ = std::fs::remove_file(&tmp);
-                io(e)
-            })
+        planguard_util::write_atomic(path, self.to_json_string().as_bytes()).map_err(|e| {
+            ControllersError::Io {
+                path: e.path().to_path_buf(),
+                source: e.into_io(),
+            }
+        })
     }
 
     /// Reads and validates a file.

@@ -166,7 +166,14 @@ fn controllers_file_round_trips() {
     let back = LearnedControllers::load_json(&path).expect("load");
     assert_eq!(&back, fx.learned.as_ref());
     assert_eq!(back.to_json_string(), fx.learned.to_json_string());
-    assert!(!dir.join("controllers.json.tmp").exists());
+    let names: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(
+        !names.iter().any(|n| planguard_util::is_temp_name(n)),
+        "{names:?}"
+    );
 
     let text = fx.learned.to_json_string();
     let bad_version = text.replacen(

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
-use crate::checksum::fnv1a64_raw;
+use crate::checksum::Fnv1a64;
 use crate::episode::{Episode, EpisodeMeta, UNLABELLED};
 use crate::error::{DataError, Result};
 use crate::fsutil;
@@ -105,24 +105,22 @@ impl Dataset {
     /// recorded). Another dataset at the same path, or a changed file, gives another
     /// fingerprint, so caches keyed by it are not reused for data that is no longer there.
     pub fn fingerprint(&self) -> Result<String> {
-        let mut h = fnv1a64_raw(
-            0xcbf2_9ce4_8422_2325,
-            &read_file(&self.dir.join("meta").join("info.json"))?,
-        );
+        let mut h = Fnv1a64::new();
+        h.write(&read_file(&self.dir.join("meta").join("info.json"))?);
         for m in &self.episodes {
             let meta = serde_json::to_vec(m).map_err(|e| DataError::Json {
                 path: self.dir.join("meta").join("episodes.parquet"),
                 row: None,
                 message: e.to_string(),
             })?;
-            h = fnv1a64_raw(h, &meta);
+            h.write(&meta);
             let sum = match self.data_checksum(m.episode_index) {
                 Some(s) => s.to_string(),
                 None => crate::fnv1a64(&read_file(&self.episode_path(m.episode_index))?),
             };
-            h = fnv1a64_raw(h, sum.as_bytes());
+            h.write(sum.as_bytes());
         }
-        Ok(format!("{h:016x}"))
+        Ok(h.hex())
     }
 
     /// Reads and checks episode `index` (shapes, NaN, labels, stages, frame order, length).

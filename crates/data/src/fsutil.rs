@@ -1,25 +1,11 @@
 //! Atomic file writes: write a hidden temp file next to the target, then rename it over.
 
 use std::fs::File;
-use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use crate::error::{DataError, Result};
 
-/// The temp file used while writing `path`: hidden, in the same folder (so rename is atomic),
-/// and tagged with the process id so two processes never share one.
-pub(crate) fn temp_path(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    path.with_file_name(format!(".{name}.tmp.{}", std::process::id()))
-}
-
-/// Whether a file name is one of our temp files (left behind by a crash).
-pub(crate) fn is_temp_name(name: &str) -> bool {
-    name.starts_with('.') && name.contains(".tmp.")
-}
+pub(crate) use planguard_util::{is_temp_name, temp_path};
 
 /// Creates the parent folder of `path`.
 pub(crate) fn ensure_parent(path: &Path) -> Result<()> {
@@ -50,30 +36,18 @@ where
     })
 }
 
-/// Writes `bytes` to `path` atomically.
+/// Writes `bytes` to `path` atomically ([`planguard_util::write_atomic`]), creating the
+/// parent folder.
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    write_with(path, |mut f, tmp| {
-        f.write_all(bytes).map_err(|e| DataError::io(tmp, e))?;
-        f.sync_all().map_err(|e| DataError::io(tmp, e))
-    })
+    ensure_parent(path)?;
+    planguard_util::write_atomic(path, bytes)
+        .map_err(|e| DataError::io(e.path().to_path_buf(), e.into_io()))
 }
 
 /// Removes temp files left by an interrupted writer in `dir` (not recursive).
 pub(crate) fn remove_stale_temps(dir: &Path) -> Result<()> {
-    let entries = match std::fs::read_dir(dir) {
-        Ok(e) => e,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
-        Err(e) => return Err(DataError::io(dir, e)),
-    };
-    for entry in entries {
-        let entry = entry.map_err(|e| DataError::io(dir, e))?;
-        let name = entry.file_name().to_string_lossy().into_owned();
-        if is_temp_name(&name) {
-            let p = entry.path();
-            std::fs::remove_file(&p).map_err(|e| DataError::io(&p, e))?;
-        }
-    }
-    Ok(())
+    planguard_util::remove_stale_temps(dir)
+        .map_err(|e| DataError::io(e.path().to_path_buf(), e.into_io()))
 }
 
 #[cfg(test)]

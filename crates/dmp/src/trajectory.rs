@@ -1,8 +1,7 @@
 //! Time-stamped multi-DoF trajectories, their CSV form, finite differences and angle helpers.
 
-use std::f64::consts::PI;
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use crate::error::{DmpError, Result};
 
@@ -376,46 +375,22 @@ fn check_names(names: &[String]) -> std::result::Result<(), String> {
     Ok(())
 }
 
-/// Writes `bytes` to `path` through a temporary sibling file and a rename, so a crash or a full
-/// disk never leaves a truncated output behind.
+/// [`planguard_util::write_atomic`] with this crate's error.
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let io = |source| DmpError::Io {
-        path: path.to_path_buf(),
-        source,
-    };
-    let file_name = path.file_name().ok_or_else(|| DmpError::Io {
-        path: path.to_path_buf(),
-        source: std::io::Error::new(std::io::ErrorKind::InvalidInput, "not a file path"),
-    })?;
-    let mut tmp_name = std::ffi::OsString::from(".");
-    tmp_name.push(file_name);
-    tmp_name.push(format!(".tmp{}", std::process::id()));
-    let tmp: PathBuf = path.with_file_name(tmp_name);
-    std::fs::write(&tmp, bytes)
-        .and_then(|()| std::fs::rename(&tmp, path))
-        .map_err(|e| {
-            let _ = std::fs::remove_file(&tmp);
-            io(e)
-        })
+    planguard_util::write_atomic(path, bytes).map_err(|e| DmpError::Io {
+        path: e.path().to_path_buf(),
+        source: e.into_io(),
+    })
 }
 
-/// Wraps an angle to (-pi, pi].
+/// Wraps an angle to (-pi, pi] (the one definition, [`planguard_util::wrap_angle`]).
 ///
 /// ```
 /// use planguard_dmp::wrap_angle;
 /// assert!((wrap_angle(3.5) - (3.5 - 2.0 * std::f64::consts::PI)).abs() < 1e-12);
 /// assert_eq!(wrap_angle(std::f64::consts::PI), std::f64::consts::PI);
 /// ```
-pub fn wrap_angle(a: f64) -> f64 {
-    let two_pi = 2.0 * PI;
-    let mut w = a - two_pi * (a / two_pi).round();
-    if w <= -PI {
-        w += two_pi;
-    } else if w > PI {
-        w -= two_pi;
-    }
-    w
-}
+pub use planguard_util::wrap_angle;
 
 /// Unwraps a sequence of angles in place: adds multiples of 2 pi so that consecutive values never
 /// differ by more than pi. A yaw recorded as 3.1, -3.1 becomes 3.1, 3.183..., so a DMP fitted to

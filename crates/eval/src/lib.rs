@@ -33,19 +33,19 @@
 //! # }
 //! ```
 
-mod baseline;
-mod metrics;
 pub mod paper;
 pub mod plots;
 mod report;
 mod results;
 
-pub use baseline::{BaselineError, IntervalOptions, IntervalPostcondition};
-pub use metrics::{wilson_interval, ConfusionCounts, ExecutionSummary, Judgement, TableRow};
 pub use paper::{PaperRow, PaperTable1Row, PAPER_INCONSISTENCIES};
+pub use planguard_metrics::{
+    wilson_interval, ConfusionCounts, ErrorCount, ExecutionSummary, Judgement, TableRow,
+    DETECTOR_ORDER,
+};
 pub use plots::{
     convergence_bands, errors_svg, figure3_svg, forest_svg, probability_svg, segmentation_svg,
-    ConvergenceBand, ForestLayout, ForestMark, ForestRow, DETECTOR_ORDER,
+    ConvergenceBand, ForestLayout, ForestMark, ForestRow,
 };
 pub use report::{
     fill_document, render_report, seeds_accuracy_markdown, seeds_completion_markdown, write_report,
@@ -53,8 +53,8 @@ pub use report::{
 };
 pub use results::{
     demos_label, git_commit_of, AblationRow, ActionSegment, AlphaCalibration, AlphaRow,
-    CompletionRow, ConvergenceCurve, DelayStats, ErrorCount, EvalError, FirstFailure, GripRow,
-    MapFigure, MonitoringRow, NamedSeed, ProbabilityTrace, Provenance, RecoveryRow, RequestType,
-    Results, SceneRow, SegmentationTrace, StageTiming, Table1Row, Table2Row, Table3Row, Traces,
+    CompletionRow, ConvergenceCurve, DelayStats, EvalError, FirstFailure, GripRow, MapFigure,
+    MonitoringRow, NamedSeed, ProbabilityTrace, Provenance, RecoveryRow, RequestType, Results,
+    SceneRow, SegmentationTrace, StageTiming, Table1Row, Table2Row, Table3Row, Traces,
     RESULTS_FORMAT_VERSION,
 };

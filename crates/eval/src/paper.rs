@@ -4,8 +4,8 @@
 //! inconsistency we found (see [`PAPER_INCONSISTENCIES`]). Accuracies are kept as the printed
 //! percentages; [`PaperRow::computed_accuracy`] recomputes them from the counts.
 
-use crate::metrics::ConfusionCounts;
 use crate::results::RequestType;
+use planguard_metrics::ConfusionCounts;
 
 /// One printed row of the paper's tables.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -12,15 +12,12 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use crate::results::{
-    ConvergenceCurve, ErrorCount, EvalError, ProbabilityTrace, SegmentationTrace,
-};
+use crate::results::{ConvergenceCurve, EvalError, ProbabilityTrace, SegmentationTrace};
+use planguard_metrics::ErrorCount;
 
 pub use forest::{forest_svg, ForestLayout, ForestMark, ForestRow};
 
-/// The paper's detectors, in plan order: panels and bars follow this order, other detector
-/// names come after, alphabetically.
-pub const DETECTOR_ORDER: [&str; 4] = ["move", "pick", "transport", "place"];
+pub use planguard_metrics::DETECTOR_ORDER;
 
 /// Colour-blind-friendly palette (Okabe-Ito), cycled.
 const PALETTE: [RGBColor; 8] = [

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::metrics::{Judgement, TableRow};
+use planguard_metrics::{ErrorCount, TableRow};
 
 /// Version of the `results.json` layout. Bump it when a field changes meaning or is removed;
 /// [`Results::load`] refuses other versions rather than misreading them.
@@ -828,64 +828,6 @@ pub struct ConvergenceCurve {
     pub accuracy: Vec<f64>,
 }
 
-/// How many errors one detector made on one kind of case, in one experiment.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub struct ErrorCount {
-    /// The experiment (e.g. `Ours (5) SeR`).
-    pub experiment: String,
-    /// The detector (action) that judged.
-    pub detector: String,
-    /// The supervisor's failure reason for missed failures (FN); `None` for false alarms on
-    /// actions that truly succeeded (FP have no failure reason).
-    pub reason: Option<String>,
-    /// False alarms (FP).
-    pub fp: u64,
-    /// Missed failures (FN).
-    pub fn_: u64,
-}
-
-impl ErrorCount {
-    /// Tallies the errors among `checks` (detector, judgement, the supervisor's failure reason
-    /// of the action if it failed) into rows: one per detector and reason for missed failures
-    /// (FN), one per detector for false alarms (FP, reason `None`). Correct verdicts are
-    /// skipped. Rows come in a fixed order (detectors in [`crate::DETECTOR_ORDER`], then by
-    /// reason), so the same checks give the same rows whatever order they arrive in.
-    pub fn tally<'a>(
-        experiment: &str,
-        checks: impl IntoIterator<Item = (&'a str, Judgement, Option<&'a str>)>,
-    ) -> Vec<ErrorCount> {
-        let mut map: BTreeMap<(usize, String, Option<String>), (u64, u64)> = BTreeMap::new();
-        for (det, j, reason) in checks {
-            let order = crate::plots::DETECTOR_ORDER
-                .iter()
-                .position(|d| *d == det)
-                .unwrap_or(crate::plots::DETECTOR_ORDER.len());
-            match j {
-                Judgement::Fp => map.entry((order, det.to_string(), None)).or_default().0 += 1,
-                Judgement::Fn => {
-                    map.entry((
-                        order,
-                        det.to_string(),
-                        Some(reason.unwrap_or("unknown").to_string()),
-                    ))
-                    .or_default()
-                    .1 += 1
-                }
-                Judgement::Tp | Judgement::Tn => {}
-            }
-        }
-        map.into_iter()
-            .map(|((_, detector, reason), (fp, fn_))| ErrorCount {
-                experiment: experiment.to_string(),
-                detector,
-                reason,
-                fp,
-                fn_,
-            })
-            .collect()
-    }
-}
-
 /// Per-frame traces for the figures; all optional.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Traces {
@@ -1044,34 +986,25 @@ pub struct MapFigure {
     pub path: PathBuf,
 }
 
-/// Writes `bytes` to `path` through a temp file in the same directory and a rename, so readers
-/// never see a half-written file. The temp file is removed if writing fails.
+/// [`planguard_util::write_atomic`] with this crate's error: readers never see a half-written
+/// file, and a failed write leaves none behind.
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), EvalError> {
-    use std::io::Write as _;
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "out".into());
-    let tmp = path.with_file_name(format!(".{name}.tmp"));
-    let io = |action: &'static str, p: &Path| {
-        let p = p.to_path_buf();
-        move |source| EvalError::Io {
+    planguard_util::write_atomic(path, bytes).map_err(|e| match e {
+        planguard_util::UtilError::Io {
             action,
-            path: p,
+            path,
             source,
-        }
-    };
-    let result = (|| {
-        let mut f = std::fs::File::create(&tmp).map_err(io("writing", path))?;
-        f.write_all(bytes).map_err(io("writing", path))?;
-        f.sync_all().map_err(io("writing", path))?;
-        drop(f);
-        std::fs::rename(&tmp, path).map_err(io("renaming temp file onto", path))
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
+        } => EvalError::Io {
+            action,
+            path,
+            source,
+        },
+        other => EvalError::Io {
+            action: "writing",
+            path: other.path().to_path_buf(),
+            source: other.into_io(),
+        },
+    })
 }
 
 #[cfg(test)]
@@ -1239,36 +1172,6 @@ mod tests {
     #[test]
     fn request_type_serialises_as_the_papers_abbreviation() {
         assert_eq!(serde_json::to_string(&RequestType::VeR).unwrap(), "\"VeR\"");
-    }
-
-    #[test]
-    fn error_tally_is_ordered_and_skips_correct_verdicts() {
-        use Judgement::*;
-        let checks = [
-            ("transport", Fn, Some("slipped")),
-            ("move", Fp, None),
-            ("transport", Fn, Some("dropped")),
-            ("move", Tp, None),
-            ("pick", Tn, Some("missed")),
-            ("transport", Fn, Some("slipped")),
-            ("move", Fp, None),
-        ];
-        let rows = ErrorCount::tally("x", checks);
-        let got: Vec<(&str, Option<&str>, u64, u64)> = rows
-            .iter()
-            .map(|r| (r.detector.as_str(), r.reason.as_deref(), r.fp, r.fn_))
-            .collect();
-        assert_eq!(
-            got,
-            vec![
-                ("move", None, 2, 0),
-                ("transport", Some("dropped"), 0, 1),
-                ("transport", Some("slipped"), 0, 2),
-            ]
-        );
-        let mut rev = checks;
-        rev.reverse();
-        assert_eq!(ErrorCount::tally("x", rev), rows);
     }
 
     #[test]

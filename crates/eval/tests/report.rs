@@ -378,7 +378,7 @@ fn invalid_results_leave_an_existing_report_untouched() {
     assert_eq!(read(&files.markdown), before_md);
     assert_eq!(read(&files.results_json), before_json);
     assert!(
-        !report_files(&dir).iter().any(|f| f.ends_with(".tmp")),
+        !report_files(&dir).iter().any(|f| f.contains(".tmp")),
         "temp files left behind"
     );
 }

@@ -107,28 +107,22 @@ pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     if let Some(parent) = path.parent() {
         mkdir(parent)?;
     }
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{name}.tmp"));
-    let result = std::fs::write(&tmp, bytes)
-        .map_err(|source| ExperimentError::Io {
-            action: "writing",
-            path: tmp.clone(),
+    planguard_util::write_atomic(path, bytes).map_err(|e| match e {
+        planguard_util::UtilError::Io {
+            action,
+            path,
             source,
-        })
-        .and_then(|()| {
-            std::fs::rename(&tmp, path).map_err(|source| ExperimentError::Io {
-                action: "renaming onto",
-                path: path.to_path_buf(),
-                source,
-            })
-        });
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
+        } => ExperimentError::Io {
+            action,
+            path,
+            source,
+        },
+        other => ExperimentError::Io {
+            action: "writing",
+            path: other.path().to_path_buf(),
+            source: other.into_io(),
+        },
+    })
 }
 
 /// Creates a folder and its parents.

@@ -2100,7 +2100,7 @@ fn demo_fragments(
 
 #[derive(Serialize, Deserialize)]
 struct BaselineCache {
-    rules: BTreeMap<ActionKind, planguard_eval::IntervalPostcondition>,
+    rules: BTreeMap<ActionKind, planguard_plan::IntervalPostcondition>,
     window_len: usize,
 }
 
@@ -2156,7 +2156,7 @@ fn baseline(
         &eps,
         &labels,
         names,
-        &planguard_eval::IntervalOptions::default(),
+        &planguard_plan::IntervalOptions::default(),
         wl,
     )
     .map_err(stage(name.clone()))?;

@@ -124,6 +124,59 @@ pub struct DetectModelSettings {
     pub failed_ends: nn::FailedEnds,
 }
 
+impl DetectModelSettings {
+    /// The transformer these settings describe, for state rows of `input_dim` features.
+    pub fn model_config(&self, input_dim: usize) -> nn::DetectModelConfig {
+        nn::DetectModelConfig {
+            input_dim,
+            window_len: self.window,
+            d_model: self.d_model,
+            heads: self.heads,
+            layers: self.layers,
+            ff_dim: self.ff,
+            num_classes: 2,
+        }
+    }
+
+    /// The meta-learner: the exact second-order meta-gradient unless `first_order`,
+    /// cross-entropy, and the meta-gradient clipped at norm 10 (a few early tasks otherwise
+    /// throw the outer step far off).
+    pub fn maml_config(&self) -> nn::MamlConfig {
+        nn::MamlConfig {
+            inner_steps: self.inner_steps,
+            inner_lr: self.inner_lr,
+            outer_lr: self.outer_lr,
+            meta_batch: self.meta_batch,
+            mode: if self.first_order {
+                nn::MetaGradient::FirstOrder
+            } else {
+                nn::MetaGradient::SecondOrder
+            },
+            hvp_eps: None,
+            loss: nn::Loss::CrossEntropy,
+            clip_norm: Some(10.0),
+        }
+    }
+
+    /// The pre-training schedule, its tasks drawn from `seed`.
+    pub fn pretrain_config(&self, seed: u64) -> nn::PretrainConfig {
+        nn::PretrainConfig {
+            iterations: self.iterations,
+            shots: self.shots,
+            queries: self.queries,
+            val_tasks: self.val_tasks,
+            val_every: self.val_every,
+            seed,
+        }
+    }
+
+    /// D_M's episodes split into meta-training and validation ones (`val_fraction` of them,
+    /// shuffled by `seed`; see [`split_validation`]).
+    pub fn split_episodes<T>(&self, episodes: Vec<T>, seed: u64) -> (Vec<T>, Vec<T>) {
+        split_validation(episodes, self.val_fraction, seed ^ 0xD5)
+    }
+}
+
 fn is_mixed(f: &nn::FailedEnds) -> bool {
     *f == nn::FailedEnds::Mixed
 }
@@ -1119,7 +1172,7 @@ pub fn fit_interval_checker(
     eps: &[Episode],
     labels: &[Vec<usize>],
     names: &[String],
-    opts: &planguard_eval::IntervalOptions,
+    opts: &planguard_plan::IntervalOptions,
     window_len: usize,
 ) -> Result<IntervalChecker> {
     let mut ends: BTreeMap<ActionKind, Vec<Vec<f32>>> = BTreeMap::new();
@@ -1138,7 +1191,7 @@ pub fn fit_interval_checker(
     let mut rules = BTreeMap::new();
     for (k, e) in ends {
         let r =
-            planguard_eval::IntervalPostcondition::fit(&e, opts).map_err(|e| PlanError::Stage {
+            planguard_plan::IntervalPostcondition::fit(&e, opts).map_err(|e| PlanError::Stage {
                 stage: "baseline".into(),
                 message: format!("postcondition of `{k}`: {e}"),
             })?;
@@ -1147,7 +1200,9 @@ pub fn fit_interval_checker(
     Ok(IntervalChecker { rules, window_len })
 }
 
-fn split<T>(mut items: Vec<T>, fraction: f64, seed: u64) -> (Vec<T>, Vec<T>) {
+/// `items` shuffled by `seed` and split into (training, validation), the validation part
+/// `fraction` of them, rounded, but never all of them: at least one item is left to train on.
+pub fn split_validation<T>(mut items: Vec<T>, fraction: f64, seed: u64) -> (Vec<T>, Vec<T>) {
     let mut rng = nn::Rng::new(seed);
     rng.shuffle(&mut items);
     let n_val =
@@ -1239,8 +1294,7 @@ impl Cache {
             complete,
         })
         .expect("plain data");
-        nn::write_atomic(&p, &text)
-            .map_err(|e| PlanError::nn(format!("writing {}", p.display()), e))
+        planguard_util::write_atomic(&p, &text).map_err(|e| PlanError::io(&p, e.into_io()))
     }
 }
 
@@ -1558,11 +1612,11 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         seg_json["decoding"] = json(decoding);
     }
     std::fs::create_dir_all(&cache.dir).map_err(|e| PlanError::io(&cache.dir, e))?;
-    nn::write_atomic(
+    planguard_util::write_atomic(
         &seg_path,
         &serde_json::to_vec_pretty(&seg_json).expect("plain data"),
     )
-    .map_err(|e| PlanError::nn(format!("writing {}", seg_path.display()), e))?;
+    .map_err(|e| PlanError::io(&seg_path, e.into_io()))?;
     let dt = t0.elapsed().as_secs_f64();
     timings.insert("segment".to_string(), dt);
     on(&LearnEvent::Done {
@@ -1758,7 +1812,7 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         let resume = state == KeyState::Incomplete;
         cache.mark("detect_model", &dkey, false)?;
         let d = &cfg.detect;
-        let (train_eps, val_eps) = split(random.clone(), d.val_fraction, cfg.seed ^ 0xD5);
+        let (train_eps, val_eps) = d.split_episodes(random.clone(), cfg.seed);
         let mut rng = nn::Rng::new(cfg.seed);
         let mut cats_of = |eps: &[Episode]| -> Result<Option<nn::StageCategories>> {
             if eps.is_empty() {
@@ -1791,37 +1845,9 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
             message: "no training episodes".into(),
         })?;
         let val_cats = cats_of(&val_eps)?;
-        let mcfg = nn::DetectModelConfig {
-            input_dim,
-            window_len: d.window,
-            d_model: d.d_model,
-            heads: d.heads,
-            layers: d.layers,
-            ff_dim: d.ff,
-            num_classes: 2,
-        };
-        let maml = nn::MamlConfig {
-            inner_steps: d.inner_steps,
-            inner_lr: d.inner_lr,
-            outer_lr: d.outer_lr,
-            meta_batch: d.meta_batch,
-            mode: if d.first_order {
-                nn::MetaGradient::FirstOrder
-            } else {
-                nn::MetaGradient::SecondOrder
-            },
-            hvp_eps: None,
-            loss: nn::Loss::CrossEntropy,
-            clip_norm: Some(10.0),
-        };
-        let pc = nn::PretrainConfig {
-            iterations: d.iterations,
-            shots: d.shots,
-            queries: d.queries,
-            val_tasks: d.val_tasks,
-            val_every: d.val_every,
-            seed: cfg.seed,
-        };
+        let mcfg = d.model_config(input_dim);
+        let maml = d.maml_config();
+        let pc = d.pretrain_config(cfg.seed);
         let init = if resume {
             nn::load_detect_model(&ddir)
                 .ok()
@@ -2584,10 +2610,10 @@ mod tests {
 
     #[test]
     fn split_keeps_at_least_one_training_item() {
-        let (a, b) = split(vec![1, 2], 0.9, 0);
+        let (a, b) = split_validation(vec![1, 2], 0.9, 0);
         assert_eq!(a.len(), 1);
         assert_eq!(b.len(), 1);
-        let (a, b) = split(vec![1], 0.5, 0);
+        let (a, b) = split_validation(vec![1], 0.5, 0);
         assert_eq!((a.len(), b.len()), (1, 0));
     }
 

@@ -96,6 +96,15 @@ impl From<candle_core::Error> for NnError {
     }
 }
 
+impl From<planguard_util::UtilError> for NnError {
+    fn from(e: planguard_util::UtilError) -> Self {
+        NnError::Io {
+            path: e.path().to_path_buf(),
+            error: e.into_io(),
+        }
+    }
+}
+
 /// Attach a context to a candle result (the context names the step that failed).
 pub(crate) trait CandleContext<T> {
     fn ctx(self, context: &'static str) -> Result<T, NnError>;

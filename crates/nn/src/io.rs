@@ -78,13 +78,9 @@ struct DetectorExtra {
     view: InputView,
 }
 
-fn fnv1a64(bytes: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for &b in bytes {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    h
+/// [`planguard_util::write_atomic`] with this crate's error.
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    Ok(planguard_util::write_atomic(path, bytes)?)
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> NnError + '_ {
@@ -99,19 +95,6 @@ fn bad(path: &Path, reason: impl Into<String>) -> NnError {
         path: path.to_path_buf(),
         reason: reason.into(),
     }
-}
-
-/// Writes `bytes` to `path` through a temporary file and a rename. The temporary file is
-/// removed if either fails (a full disk leaves nothing behind).
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = path.with_extension("tmp-write");
-    let result = std::fs::write(&tmp, bytes)
-        .map_err(io_err(&tmp))
-        .and_then(|()| std::fs::rename(&tmp, path).map_err(io_err(path)));
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
 }
 
 fn save(
@@ -136,25 +119,19 @@ fn save(
         map.insert(n.clone(), t32);
     }
     let wpath = dir.join(WEIGHTS_FILE);
-    let tmp = dir.join(format!("{WEIGHTS_FILE}.tmp-write"));
-    let written = candle_core::safetensors::save(&map, &tmp)
-        .map_err(|e| bad(&tmp, format!("writing weights: {e}")))
-        .and_then(|()| std::fs::read(&tmp).map_err(io_err(&tmp)))
-        .and_then(|bytes| {
-            std::fs::rename(&tmp, &wpath).map_err(io_err(&wpath))?;
-            Ok(bytes)
-        });
-    if written.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    let bytes = written?;
+    // Serialised in memory (what candle's `safetensors::save` writes, byte for byte), then
+    // written like every other file: whole or not at all, and readable as the umask allows
+    // (candle's own writer left weights owner-only, 0600).
+    let bytes = safetensors::serialize(&map, None)
+        .map_err(|e| bad(&wpath, format!("serialising weights: {e}")))?;
+    write_atomic(&wpath, &bytes)?;
     let cfg = FileConfig {
         format_version: FORMAT_VERSION,
         kind: kind.to_string(),
         model,
         norm: norm.clone(),
         extra,
-        weights_fnv1a64: format!("{:016x}", fnv1a64(&bytes)),
+        weights_fnv1a64: planguard_util::fnv1a64(&bytes),
         tensors,
     };
     let json = serde_json::to_vec_pretty(&cfg)
@@ -195,7 +172,7 @@ fn load(dir: &Path, kind: &str) -> Result<Loaded> {
     }
     let wpath = dir.join(WEIGHTS_FILE);
     let bytes = std::fs::read(&wpath).map_err(io_err(&wpath))?;
-    let sum = format!("{:016x}", fnv1a64(&bytes));
+    let sum = planguard_util::fnv1a64(&bytes);
     if sum != cfg.weights_fnv1a64 {
         return Err(bad(
             &wpath,

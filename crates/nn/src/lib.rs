@@ -56,7 +56,7 @@ pub use error::{NnError, Result};
 pub use fastmath::{exp_f32, sigmoid as fast_sigmoid, sigmoid_f32, tanh as fast_tanh, tanh_f32};
 pub use io::{
     load_action_model, load_detect_model, load_detector, save_action_model, save_detect_model,
-    save_detector, write_atomic, MetaDetectModel, CONFIG_FILE, FORMAT_VERSION, WEIGHTS_FILE,
+    save_detector, MetaDetectModel, CONFIG_FILE, FORMAT_VERSION, WEIGHTS_FILE,
 };
 pub use layers::{gelu, layer_norm, linear, softmax_last, Activation, Functional, Loss, Mlp};
 pub use maml::{

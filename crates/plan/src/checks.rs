@@ -4,7 +4,7 @@
 
 use std::collections::BTreeMap;
 
-use planguard_eval::IntervalPostcondition;
+use crate::baseline::IntervalPostcondition;
 use planguard_nn::{stage_window, Detector, Sequence, Stage, Verdict, Window};
 use planguard_sim::{ActionKind, ActionTargets, FeatureLayout, GOAL_FEATURES};
 

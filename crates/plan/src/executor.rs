@@ -35,7 +35,7 @@
 
 use std::collections::BTreeMap;
 
-use planguard_eval::{ConfusionCounts, ErrorCount, Judgement, TableRow};
+use planguard_metrics::{ConfusionCounts, ErrorCount, Judgement, TableRow};
 use planguard_sim::{
     episode_seed, run_draw_observed, ActionKind, ActionOutcome, EpisodeConfig, EpisodeRecord,
     RobotModel, Scenario, Task,

@@ -2,7 +2,8 @@
 //!
 //! - The failure-aware plan as a folder a user keeps, inspects and ships ([`FailureAwarePlan`]).
 //! - The checks it runs after every action: the [`ActionChecker`] seam, the plan's Detectors
-//!   ([`DetectorSet`]) and the rule-based baseline ([`IntervalChecker`]).
+//!   ([`DetectorSet`]) and the rule-based baseline ([`IntervalChecker`], with postconditions
+//!   learned as boxes around the demos' end states by [`IntervalPostcondition`]).
 //! - The executor: runs a plan with a check after every action ([`execute`], [`ExecuteOptions`]),
 //!   with recovery after a detected failure ([`Recovery`]) and online monitoring ([`Monitor`]).
 //! - The same checks on a stream of states from a robot outside the simulator
@@ -10,6 +11,7 @@
 //!
 //! Learning a plan is `planguard-learn`'s job; its controllers are `planguard-controllers`'.
 
+mod baseline;
 mod bundle;
 mod checks;
 mod controllers;
@@ -21,6 +23,7 @@ mod options;
 mod recovery;
 mod trace;
 
+pub use baseline::{BaselineError, IntervalOptions, IntervalPostcondition};
 pub use bundle::{
     check_plan_out, fnv1a64, manifest_checksum, ControllerRef, DetectorViewSpec, FailureAwarePlan,
     PlanAction, PlanManifest, PlanProvenance, CONTROLLERS_FILE, DETECTORS_DIR, MONITORS_DIR,

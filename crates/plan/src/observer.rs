@@ -4,7 +4,7 @@
 
 use std::collections::BTreeMap;
 
-use planguard_eval::Judgement;
+use planguard_metrics::Judgement;
 use planguard_sim::{
     ActionKind, ActionOutcome, ActionTargets, AfterAction, EpisodeDraw, EpisodeObserver,
     EpisodeRecord, FeatureLayout, RobotModel, SkillParams, StepDecision, StepView,

@@ -3,7 +3,7 @@
 
 use std::collections::BTreeMap;
 
-use planguard_eval::{ConfusionCounts, ErrorCount, Judgement, TableRow};
+use planguard_metrics::{ConfusionCounts, ErrorCount, Judgement, TableRow};
 use planguard_sim::{ActionKind, EpisodeRecord};
 use serde::{Deserialize, Serialize};
 

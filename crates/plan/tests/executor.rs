@@ -4,7 +4,7 @@
 mod common;
 use common::world;
 
-use planguard_eval::Judgement;
+use planguard_metrics::Judgement;
 use planguard_nn::{Verdict, Window};
 use planguard_plan::Result;
 use planguard_plan::{

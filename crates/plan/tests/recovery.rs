@@ -5,7 +5,7 @@ mod common;
 use common::world;
 use std::sync::atomic::{AtomicU32, Ordering};
 
-use planguard_eval::Judgement;
+use planguard_metrics::Judgement;
 use planguard_nn::{Verdict, Window};
 use planguard_plan::Result;
 use planguard_plan::{

@@ -82,6 +82,15 @@ pub enum ReplayError {
 /// Shorthand for results of this crate.
 pub type Result<T> = std::result::Result<T, ReplayError>;
 
+impl From<planguard_util::UtilError> for ReplayError {
+    fn from(e: planguard_util::UtilError) -> Self {
+        ReplayError::Io {
+            path: e.path().to_path_buf(),
+            err: e.into_io(),
+        }
+    }
+}
+
 /// Maps an io error to [`ReplayError::Io`] for `path`.
 pub(crate) fn io(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> ReplayError {
     let path = path.into();

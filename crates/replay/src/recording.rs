@@ -70,7 +70,7 @@ impl ExecutionRecording {
     pub fn save(&self, path: &Path) -> Result<()> {
         let text = serde_json::to_string(self)
             .map_err(|e| invalid(path, format!("cannot encode the recording: {e}")))?;
-        planguard_sim::write_atomic(path, text.as_bytes())?;
+        planguard_util::write_atomic(path, text.as_bytes())?;
         Ok(())
     }
 

@@ -137,30 +137,8 @@ mod imp {
     pub fn write_rrd(replay: &Replay, path: &Path) -> Result<RrdSummary> {
         let bytes = encode(replay, path)?;
         let summary = summarize_bytes(&bytes, path)?;
-        let dir = path
-            .parent()
-            .filter(|p| !p.as_os_str().is_empty())
-            .unwrap_or(Path::new("."));
-        let name = path
-            .file_name()
-            .ok_or_else(|| crate::error::invalid(path, "not a file name"))?;
-        let tmp = dir.join(format!(
-            ".{}.tmp.{}",
-            name.to_string_lossy(),
-            std::process::id()
-        ));
         // A failed write names the file asked for (the temp file is an implementation detail).
-        if let Err(e) = std::fs::write(&tmp, &bytes) {
-            let _ = std::fs::remove_file(&tmp);
-            return Err(io(path)(e));
-        }
-        std::fs::rename(&tmp, path).map_err(|e| {
-            let _ = std::fs::remove_file(&tmp);
-            ReplayError::Io {
-                path: path.to_path_buf(),
-                err: e,
-            }
-        })?;
+        planguard_util::write_atomic(path, &bytes)?;
         Ok(summary)
     }
 

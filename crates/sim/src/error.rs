@@ -148,22 +148,13 @@ pub enum SimError {
 /// Result alias of this crate.
 pub type Result<T> = std::result::Result<T, SimError>;
 
-/// Writes `contents` to `path` through a temp file and a rename, so a reader never sees a
-/// half-written file; the temp file is removed if either fails.
-pub fn write_atomic(path: &std::path::Path, contents: &[u8]) -> Result<()> {
-    let tmp = path.with_extension(format!(
-        "{}.tmp",
-        path.extension().and_then(|e| e.to_str()).unwrap_or("out")
-    ));
-    let werr = |err| SimError::Write {
-        path: path.to_path_buf(),
-        err,
-    };
-    let result = std::fs::write(&tmp, contents).and_then(|()| std::fs::rename(&tmp, path));
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
+impl From<planguard_util::UtilError> for SimError {
+    fn from(e: planguard_util::UtilError) -> Self {
+        SimError::Write {
+            path: e.path().to_path_buf(),
+            err: e.into_io(),
+        }
     }
-    result.map_err(werr)
 }
 
 impl SimError {

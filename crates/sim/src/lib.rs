@@ -36,7 +36,7 @@ pub mod urdf;
 pub mod world;
 
 pub use chain::{leaf_links, ChainJoint, KinematicChain, Mimic};
-pub use error::{write_atomic, Result, SimError};
+pub use error::{Result, SimError};
 pub use map::{render_map, write_map};
 pub use math::{wrap_angle, Iso3, Mat3, V3};
 pub use rng::{derive_seed, Rng};

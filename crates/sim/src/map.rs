@@ -2,7 +2,7 @@
 //! doorway, tables, the robot's true path, the cube's true path and where each action ended
 //! (green: success, red: failure, labelled with the reason), plus a side view of the arm.
 
-use crate::error::{write_atomic, Result};
+use crate::error::Result;
 use crate::robot::RobotModel;
 use crate::runner::EpisodeRecord;
 use std::fmt::Write as _;
@@ -198,5 +198,8 @@ pub fn render_map(records: &[EpisodeRecord], model: &RobotModel) -> String {
 
 /// Writes the map to `path` (atomically).
 pub fn write_map(records: &[EpisodeRecord], model: &RobotModel, path: &Path) -> Result<()> {
-    write_atomic(path, render_map(records, model).as_bytes())
+    Ok(planguard_util::write_atomic(
+        path,
+        render_map(records, model).as_bytes(),
+    )?)
 }

@@ -35,16 +35,7 @@ pub fn norm(a: V3) -> f64 {
     dot(a, a).sqrt()
 }
 
-/// Wraps an angle to (-pi, pi].
-pub fn wrap_angle(a: f64) -> f64 {
-    let mut x = a % (2.0 * std::f64::consts::PI);
-    if x > std::f64::consts::PI {
-        x -= 2.0 * std::f64::consts::PI;
-    } else if x <= -std::f64::consts::PI {
-        x += 2.0 * std::f64::consts::PI;
-    }
-    x
-}
+pub use planguard_util::wrap_angle;
 
 /// A 3x3 rotation matrix, row-major.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

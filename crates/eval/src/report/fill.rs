@@ -268,8 +268,8 @@ fn grip_markdown(r: &Results) -> Result<String, EvalError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::metrics::{Judgement, TableRow};
     use crate::results::{NamedSeed, Provenance, RequestType, Table1Row};
+    use planguard_metrics::{Judgement, TableRow};
 
     fn doc_with(results: &Results, name: &str, body: &str) -> (PathBuf, String) {
         let dir =

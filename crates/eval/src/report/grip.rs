@@ -71,8 +71,8 @@ fn grip_row(g: &GripRow) -> Row {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::metrics::{ConfusionCounts, TableRow};
     use crate::results::{FirstFailure, Provenance, RequestType};
+    use planguard_metrics::{ConfusionCounts, TableRow};
 
     #[test]
     fn a_grip_row_shows_the_failures_caught_against_the_failures_there_were() {

@@ -2,9 +2,9 @@
 
 use super::doc::{Block, Row};
 use super::Figure;
-use crate::metrics::{wilson_interval, ConfusionCounts, TableRow};
 use crate::paper::{self, PaperRow, PAPER_INCONSISTENCIES};
 use crate::results::{RequestType, Results};
+use planguard_metrics::{wilson_interval, ConfusionCounts, TableRow};
 
 const QUICK_BANNER: &str = "Quick mode: reduced counts. These numbers come from a shortened run \
      (fewer executions, demos or seeds than the paper's protocol) and are not comparable with \

@@ -2,8 +2,8 @@
 //! the first run, one column per run, so a reader sees at once which results hold across
 //! seeds. Rows are matched by name; a row one run lacks shows `-`.
 
-use crate::metrics::TableRow;
 use crate::results::Results;
+use planguard_metrics::TableRow;
 
 use super::completion::first_failures_of;
 use super::sections::opt_pct;
@@ -134,8 +134,8 @@ pub fn seeds_completion_markdown(runs: &[(&str, &Results)]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::metrics::Judgement;
     use crate::results::{Provenance, RequestType, Table1Row};
+    use planguard_metrics::Judgement;
 
     fn run(tn: usize) -> Results {
         let mut r = Results::new("t", Provenance::default());

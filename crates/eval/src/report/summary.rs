@@ -4,10 +4,10 @@
 
 use super::sections::{is_beyond_paper, paper_approach, table1_approaches};
 use super::Figure;
-use crate::metrics::TableRow;
 use crate::paper::{self, PaperRow};
 use crate::plots::{forest_svg, ForestRow};
 use crate::results::{demos_label, EvalError, RequestType, Results};
+use planguard_metrics::TableRow;
 
 /// How the whiskers are computed, said in every caption: results.json stores counts, not
 /// intervals.
@@ -137,8 +137,8 @@ pub(crate) fn figures(r: &Results) -> Result<Vec<Figure>, EvalError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::metrics::ConfusionCounts;
     use crate::results::{Provenance, SceneRow, Table1Row, Table2Row};
+    use planguard_metrics::ConfusionCounts;
 
     fn row(tp: u64, tn: u64, fp: u64, fn_: u64) -> TableRow {
         TableRow {
@@ -191,7 +191,7 @@ mod tests {
         assert!((ours_ver.accuracy - 0.9).abs() < 1e-12);
         assert_eq!(
             Some(ours_ver.interval),
-            crate::metrics::wilson_interval(90, 100, 1.959_963_984_540_054)
+            planguard_metrics::wilson_interval(90, 100, 1.959_963_984_540_054)
         );
         let p = paper::table1_row("Ours (5)", RequestType::VeR).unwrap();
         assert_eq!(ours_ver.paper, Some(p.row.accuracy_percent / 100.0));

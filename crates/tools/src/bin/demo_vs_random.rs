@@ -173,9 +173,7 @@ fn main() {
     if let Some(dir) = std::path::Path::new(&out).parent() {
         std::fs::create_dir_all(dir).expect("output folder");
     }
-    let tmp = format!("{out}.tmp");
-    std::fs::write(&tmp, svg).expect("write");
-    std::fs::rename(&tmp, &out).expect("rename");
+    planguard_util::write_atomic(std::path::Path::new(&out), svg.as_bytes()).expect("write");
     println!(
         "wrote {out}: demo {:.0} s ({} steps, {}), random {:.0} s ({} steps, {})",
         demo.sim_seconds,
