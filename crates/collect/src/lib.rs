@@ -11,7 +11,7 @@
 //!
 //! Its own crate because collecting is the first stage of the pipeline: it needs the simulator
 //! and the dataset format, and nothing learned (only the fingers' force limit,
-//! [`planguard_controllers::MAX_GRIP_FORCE`]).
+//! [`planguard_sim::MAX_GRIP_FORCE`]).
 
 mod batch;
 mod episode;

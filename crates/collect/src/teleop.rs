@@ -30,7 +30,7 @@ use crate::batch::{
 };
 use crate::episode::{dataset_info, record_to_episode, RecordSource};
 use crate::error::{CollectError, Result};
-use planguard_controllers::MAX_GRIP_FORCE;
+use planguard_sim::MAX_GRIP_FORCE;
 
 /// How one simulated person operates the remote in one demo: drawn from the demo's seed, so
 /// every demo has its own timing and habits.

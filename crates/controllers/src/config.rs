@@ -134,8 +134,9 @@ pub struct ControllersConfig {
     pub loc_average_steps: usize,
 }
 
-/// The most a Fetch finger pushes (N, the robot's actuator limit).
-pub const MAX_GRIP_FORCE: f64 = 60.0;
+/// The most a Fetch finger pushes (N, the robot's actuator limit; the world's
+/// [`planguard_sim::MAX_GRIP_FORCE`]): a learned grip never asks for more.
+pub use planguard_sim::MAX_GRIP_FORCE;
 
 /// Reference speed (m/s) below which a reference counts as standing still for
 /// [`ControllersConfig::turn_in_place_yaw`].

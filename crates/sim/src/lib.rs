@@ -59,5 +59,5 @@ pub use supervisor::{ActionMonitor, FailureReason, Tolerances, Verdict};
 pub use task::{ActionKind, ActionSpec, Task};
 pub use world::{
     BaseCollision, CubeTruth, GripperCommand, RobotCommand, Support, Truth, World, WorldConfig,
-    STOW_ARM, WORK_TORSO,
+    MAX_GRIP_FORCE, STOW_ARM, WORK_TORSO,
 };

@@ -97,7 +97,7 @@ impl SkillParams {
         p.goal_offset = [g(0.02), g(0.02), g(0.02)];
         p.grasp_offset = [g(0.015), g(0.015)];
         p.grasp_dz += g(0.01);
-        p.grip_force = (p.grip_force * (1.0 + g(0.4))).clamp(1.0, 60.0);
+        p.grip_force = (p.grip_force * (1.0 + g(0.4))).clamp(1.0, crate::world::MAX_GRIP_FORCE);
         p.lift_height = (p.lift_height + g(0.04)).max(0.0);
         p.descend_speed = (p.descend_speed * (1.0 + g(0.4))).clamp(0.01, 0.3);
         p.release_clearance = (p.release_clearance + g(0.02).abs()).max(0.0);

@@ -317,14 +317,18 @@ pub struct World {
 
 const G: f64 = 9.81;
 const FINGER_MAX: f64 = 0.05;
+
+/// The most a Fetch finger pushes (N, the robot's actuator limit): a gripper command's force
+/// is clamped to it, and the mirror finger holds with it.
+pub const MAX_GRIP_FORCE: f64 = 60.0;
 const EXTRA_FINGER_ITERS: usize = 0;
 /// Physics hooks of the gripper's colliders (pads and palm). Rapier never recycles the
 /// contacts of a pair with active hooks, and the default hooks (`()`) keep every contact, so
 /// the only effect is that grip contacts are recomputed every substep. Why: a recycled pair
 /// keeps its solver arms and normal frozen in world space until a body has turned by about 11
 /// degrees; a cube carried while the base turns then crept out of the fingers (measured with
-/// the `grip_creep` example: 3 cm in 20 s of turning at 0.8 rad/s, more with more friction, for
-/// a grip that holds it with a wide margin).
+/// the `sim_grip_creep` tool in `planguard-tools`: 3 cm in 20 s of turning at 0.8 rad/s, more
+/// with more friction, for a grip that holds it with a wide margin).
 const FRESH_CONTACTS: ActiveHooks = ActiveHooks::FILTER_CONTACT_PAIRS;
 /// Contact distance under which two shapes count as touching (m).
 const TOUCH_DIST: Real = 0.002;
@@ -630,9 +634,10 @@ impl World {
         let q_r = self.finger_positions()[0];
         let (mode_r, force) = match self.gripper_cmd {
             GripperCommand::Open => (None, 40.0),
-            GripperCommand::Close { force } => {
-                (Some(()), (force.clamp(0.0, 60.0) * gain).min(60.0))
-            }
+            GripperCommand::Close { force } => (
+                Some(()),
+                (force.clamp(0.0, MAX_GRIP_FORCE) * gain).min(MAX_GRIP_FORCE),
+            ),
         };
         if let Some(j) = self
             .phys
@@ -657,7 +662,7 @@ impl World {
             // stays centred (like a coupled parallel gripper) and the grip force is the first
             // finger's force.
             d.set_motor_position(JointAxis::LinX, q_r as Real, 8000.0, 300.0);
-            d.set_motor_max_force(JointAxis::LinX, 60.0);
+            d.set_motor_max_force(JointAxis::LinX, MAX_GRIP_FORCE as Real);
         }
     }
 

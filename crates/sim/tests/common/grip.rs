@@ -1,6 +1,6 @@
 //! A cube held in the gripper while the base turns in place: the setup shared by the grip
-//! regression tests in `tests/world.rs` and the `grip_creep` example (included by both with
-//! `#[path]`, so the example measures exactly what the tests check).
+//! regression tests in `tests/world.rs` and the `sim_grip_creep` tool of `planguard-tools`
+//! (included by both with `#[path]`, so the tool measures exactly what the tests check).
 
 use planguard_sim::{
     robot, EpisodeDraw, GripperCommand, Iso3, Pose2, RobotCommand, RobotModel, Scenario, World,

@@ -1,12 +1,12 @@
 //! Measures how far a held cube creeps in the fingers while the base turns in place (debugging
 //! aid for the grip physics): grasps the SeR cube with a top-down grasp, lifts it, turns the
 //! base at `W` rad/s for `T` seconds and prints the cube's position in the gripper frame.
-//! The setup is the one of the grip regression tests (`tests/common/grip.rs`), with a 0.35 kg
+//! The setup is the one of the grip regression tests (`crates/sim/tests/common/grip.rs`), with a 0.35 kg
 //! cube and the friction and force given here.
-//! `cargo run --release -p planguard-sim --example grip_creep -- [W] [T] [FRICTION] [FORCE]`
+//! `cargo run --release -p planguard-tools --bin sim_grip_creep -- [W] [T] [FRICTION] [FORCE]`
 use planguard_sim::*;
 
-#[path = "../tests/common/grip.rs"]
+#[path = "../../../sim/tests/common/grip.rs"]
 mod grip;
 
 fn main() {

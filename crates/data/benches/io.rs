@@ -2,7 +2,7 @@
 //! disk per 1000 episodes, read and validate speed. Synthetic episodes shaped like D_M.
 //!
 //! ```sh
-//! cargo run --release -p planguard-data --example io_bench -- [EPISODES] [STEPS] [STATE_DIM] [THREADS]
+//! cargo bench -p planguard-data --bench io -- [EPISODES] [STEPS] [STATE_DIM] [THREADS]
 //! ```
 
 use std::time::Instant;

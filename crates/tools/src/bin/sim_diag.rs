@@ -2,7 +2,7 @@
 //! force gain, the resulting friction capacity 2·mu·F/(m·g), localisation bias) and each
 //! action's outcome, base error and duration, then the summary.
 //!
-//! `cargo run --release -p planguard-sim --example diag -- assets/scenarios/ser.toml 100`
+//! `cargo run --release -p planguard-tools --bin sim_diag -- assets/scenarios/ser.toml 100`
 //! (set QUIET=1 for the summary only; SUBSTEPS / ITERS override the physics settings).
 use planguard_sim::*;
 

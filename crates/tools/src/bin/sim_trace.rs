@@ -1,5 +1,5 @@
 //! Prints ground truth around a chosen time window of one episode (debugging aid).
-//! `cargo run --release -p planguard-sim --example trace -- assets/scenarios/ver.toml 9 transport 0 1.0`
+//! `cargo run --release -p planguard-tools --bin sim_trace -- assets/scenarios/ver.toml 9 transport 0 1.0`
 use planguard_sim::*;
 
 fn main() {
