@@ -7,7 +7,6 @@ use serde::{Deserialize, Serialize};
 use crate::config::{Basis, DmpConfig, Formulation, Regression};
 use crate::error::{DmpError, Result};
 use crate::regression::{least_squares, locally_weighted, ForcingSample};
-use crate::runner::{DmpRunner, RolloutSpec};
 use crate::trajectory::{
     finite_differences, nearest_equivalent_angle, smoothed_derivatives, write_atomic, Trajectory,
 };
@@ -335,46 +334,6 @@ impl Dmp {
             w.iter_mut().for_each(|v| *v = 0.0);
         }
         d
-    }
-
-    /// A step-wise runner for closed-loop execution (see [`DmpRunner`]).
-    pub fn runner(&self, spec: &RolloutSpec) -> Result<DmpRunner> {
-        DmpRunner::new(self, spec)
-    }
-
-    /// Rolls the DMP out from `spec.start` to `spec.goal` over `spec.duration`, sampled every
-    /// `spec.dt` seconds (the last sample is exactly at the duration), starting at `t = 0`.
-    /// Unset fields default to the demos' mean start, goal and duration. Angular DoFs come out
-    /// unwrapped (continuous); wrap them with [`crate::wrap_angle`] if you need (-pi, pi].
-    pub fn rollout(&self, spec: &RolloutSpec) -> Result<Trajectory> {
-        let mut runner = self.runner(spec)?;
-        let tau = runner.duration();
-        let dt = spec.dt;
-        let samples = ((tau / dt) - 1e-9).ceil().max(1.0);
-        if samples > MAX_ROLLOUT_SAMPLES as f64 {
-            return Err(DmpError::InvalidArgument {
-                what: "dt",
-                message: format!(
-                    "a {tau} s rollout every {dt} s is {samples:.3e} samples, more than the \
-                     {MAX_ROLLOUT_SAMPLES} a rollout may hold (use a larger dt or a shorter \
-                     duration, or step a DmpRunner)"
-                ),
-            });
-        }
-        let steps = samples as usize;
-        let mut times = Vec::with_capacity(steps + 1);
-        let mut rows = Vec::with_capacity(steps + 1);
-        times.push(0.0);
-        rows.push(runner.state().position.clone());
-        let mut prev = 0.0;
-        for k in 1..=steps {
-            let t = if k == steps { tau } else { k as f64 * dt };
-            runner.step(t - prev)?;
-            prev = t;
-            times.push(t);
-            rows.push(runner.state().position.clone());
-        }
-        Trajectory::with_source(self.names.clone(), times, rows, "rollout")
     }
 
     /// Checks internal consistency (shapes, finite numbers, known angular names); used on load.

@@ -1,8 +1,8 @@
 //! Step-wise DMP execution for closed loop: state, runner, rollout spec and coupling terms.
 
-use crate::dmp::Dmp;
+use crate::dmp::{Dmp, MAX_ROLLOUT_SAMPLES};
 use crate::error::{DmpError, Result};
-use crate::trajectory::nearest_equivalent_angle;
+use crate::trajectory::{nearest_equivalent_angle, Trajectory};
 
 /// Internal integration substeps per `tau`: `step(dt)` splits `dt` into RK4 substeps no longer
 /// than `tau / SUBSTEPS_PER_TAU`, so any caller `dt` (even one longer than the motion's fastest
@@ -605,5 +605,49 @@ impl DmpRunner {
         }
         self.refresh_acceleration();
         Ok(&self.state)
+    }
+}
+
+/// Rolling a [`Dmp`] out, written here beside the runner that does it (so the model's file
+/// never needs the runner's).
+impl Dmp {
+    /// A step-wise runner for closed-loop execution (see [`DmpRunner`]).
+    pub fn runner(&self, spec: &RolloutSpec) -> Result<DmpRunner> {
+        DmpRunner::new(self, spec)
+    }
+
+    /// Rolls the DMP out from `spec.start` to `spec.goal` over `spec.duration`, sampled every
+    /// `spec.dt` seconds (the last sample is exactly at the duration), starting at `t = 0`.
+    /// Unset fields default to the demos' mean start, goal and duration. Angular DoFs come out
+    /// unwrapped (continuous); wrap them with [`crate::wrap_angle`] if you need (-pi, pi].
+    pub fn rollout(&self, spec: &RolloutSpec) -> Result<Trajectory> {
+        let mut runner = self.runner(spec)?;
+        let tau = runner.duration();
+        let dt = spec.dt;
+        let samples = ((tau / dt) - 1e-9).ceil().max(1.0);
+        if samples > MAX_ROLLOUT_SAMPLES as f64 {
+            return Err(DmpError::InvalidArgument {
+                what: "dt",
+                message: format!(
+                    "a {tau} s rollout every {dt} s is {samples:.3e} samples, more than the \
+                     {MAX_ROLLOUT_SAMPLES} a rollout may hold (use a larger dt or a shorter \
+                     duration, or step a DmpRunner)"
+                ),
+            });
+        }
+        let steps = samples as usize;
+        let mut times = Vec::with_capacity(steps + 1);
+        let mut rows = Vec::with_capacity(steps + 1);
+        times.push(0.0);
+        rows.push(runner.state().position.clone());
+        let mut prev = 0.0;
+        for k in 1..=steps {
+            let t = if k == steps { tau } else { k as f64 * dt };
+            runner.step(t - prev)?;
+            prev = t;
+            times.push(t);
+            rows.push(runner.state().position.clone());
+        }
+        Trajectory::with_source(self.names().to_vec(), times, rows, "rollout")
     }
 }

@@ -12,6 +12,7 @@ mod fill;
 mod grip;
 mod sections;
 mod seeds;
+mod shared;
 mod summary;
 
 use std::path::{Path, PathBuf};

@@ -7,7 +7,7 @@
 //! finite-difference Hessian-vector products need), checked against finite differences in f64.
 
 use crate::fastmath::exp_f32;
-use crate::infer::{mm, Unit};
+use crate::matmul::{mm, Unit};
 use candle_core::{CpuStorage, CustomOp1, CustomOp3, Layout, Shape, Tensor};
 
 trait Real:

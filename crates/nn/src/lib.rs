@@ -28,6 +28,7 @@ mod layers;
 mod lstm_cell;
 mod lstm_layer;
 mod maml;
+mod matmul;
 mod metrics;
 mod params;
 mod pretrain;

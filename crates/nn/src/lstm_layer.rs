@@ -10,7 +10,7 @@
 //! per-step fused-cell graph.
 
 use crate::fastmath::{sigmoid_f32, tanh_f32};
-use crate::infer::mm;
+use crate::matmul::mm;
 use candle_core::{CpuStorage, CustomOp2, Layout, Shape, Tensor};
 use std::sync::Mutex;
 

@@ -660,7 +660,7 @@ impl Scenario {
             |a: [f64; 4], b: [f64; 4]| a[0] < b[2] && b[0] < a[2] && a[1] < b[3] && b[1] < a[3];
         let fmt = |r: [f64; 4]| format!("x {:.2}..{:.2}, y {:.2}..{:.2}", r[0], r[2], r[1], r[3]);
         // The walls depend on the room alone (a varied doorway only moves the gap).
-        let walls = crate::world::walls(&self.draw(0));
+        let walls = walls(&self.draw(0));
         for (i, t) in self.tables.iter().enumerate() {
             let a = swept(t);
             for (name, lo, hi) in &walls {
@@ -857,6 +857,73 @@ impl Scenario {
             noise,
         }
     }
+}
+
+/// The wall rectangles of a draw as (name, [xmin, ymin], [xmax, ymax]): the room's four walls,
+/// the door wall as two pieces either side of the doorway. The world's obstacles, the maps and
+/// the scenario check all use these.
+pub fn walls(draw: &EpisodeDraw) -> Vec<(String, [f64; 2], [f64; 2])> {
+    let r = &draw.room;
+    let t = r.wall_thickness / 2.0;
+    let mut out = Vec::new();
+    let lo = r.door_center - r.door_width / 2.0;
+    let hi = r.door_center + r.door_width / 2.0;
+    let mut push = |name: &str, along_x: bool, at: f64, a: f64, b: f64, door: bool| {
+        let segs: Vec<(f64, f64)> = if door {
+            vec![(a, lo), (hi, b)]
+        } else {
+            vec![(a, b)]
+        };
+        for (k, (s0, s1)) in segs.into_iter().enumerate() {
+            let nm = if door {
+                format!("{name}_{}", ["a", "b"][k])
+            } else {
+                name.to_string()
+            };
+            // Extend by half the thickness at the corners only, not into the doorway.
+            let e0 = if s0 == a { t } else { 0.0 };
+            let e1 = if s1 == b { t } else { 0.0 };
+            let (min, max) = if along_x {
+                ([s0 - e0, at - t], [s1 + e1, at + t])
+            } else {
+                ([at - t, s0 - e0], [at + t, s1 + e1])
+            };
+            out.push((nm, min, max));
+        }
+    };
+    push(
+        "wall_x_min",
+        false,
+        r.x_min,
+        r.y_min,
+        r.y_max,
+        r.door_wall == "x_min",
+    );
+    push(
+        "wall_x_max",
+        false,
+        r.x_max,
+        r.y_min,
+        r.y_max,
+        r.door_wall == "x_max",
+    );
+    push(
+        "wall_y_min",
+        true,
+        r.y_min,
+        r.x_min,
+        r.x_max,
+        r.door_wall == "y_min",
+    );
+    push(
+        "wall_y_max",
+        true,
+        r.y_max,
+        r.x_min,
+        r.x_max,
+        r.door_wall == "y_max",
+    );
+    out
 }
 
 #[cfg(test)]

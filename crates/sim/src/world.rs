@@ -13,6 +13,7 @@ use crate::error::{Result, SimError};
 use crate::math::{norm, scale, sub, wrap_angle, Iso3, Mat3, V3};
 use crate::rng::{derive_seed, Rng};
 use crate::robot::RobotModel;
+pub use crate::scenario::walls;
 use crate::scenario::{EpisodeDraw, Pose2};
 use crate::sensors::{FeatureLayout, Observation};
 use rapier3d::prelude::*;
@@ -1147,74 +1148,10 @@ impl World {
     }
 }
 
+/// The room's walls as the world's obstacles ([`walls`]).
 fn wall_obstacles(draw: &EpisodeDraw) -> Vec<Obstacle> {
-    let r = &draw.room;
-    let t = r.wall_thickness / 2.0;
-    let mut out = Vec::new();
-    let lo = r.door_center - r.door_width / 2.0;
-    let hi = r.door_center + r.door_width / 2.0;
-    let mut push = |name: &str, along_x: bool, at: f64, a: f64, b: f64, door: bool| {
-        let segs: Vec<(f64, f64)> = if door {
-            vec![(a, lo), (hi, b)]
-        } else {
-            vec![(a, b)]
-        };
-        for (k, (s0, s1)) in segs.into_iter().enumerate() {
-            let nm = if door {
-                format!("{name}_{}", ["a", "b"][k])
-            } else {
-                name.to_string()
-            };
-            // Extend by half the thickness at the corners only, not into the doorway.
-            let e0 = if s0 == a { t } else { 0.0 };
-            let e1 = if s1 == b { t } else { 0.0 };
-            let (min, max) = if along_x {
-                ([s0 - e0, at - t], [s1 + e1, at + t])
-            } else {
-                ([at - t, s0 - e0], [at + t, s1 + e1])
-            };
-            out.push(Obstacle { name: nm, min, max });
-        }
-    };
-    push(
-        "wall_x_min",
-        false,
-        r.x_min,
-        r.y_min,
-        r.y_max,
-        r.door_wall == "x_min",
-    );
-    push(
-        "wall_x_max",
-        false,
-        r.x_max,
-        r.y_min,
-        r.y_max,
-        r.door_wall == "x_max",
-    );
-    push(
-        "wall_y_min",
-        true,
-        r.y_min,
-        r.x_min,
-        r.x_max,
-        r.door_wall == "y_min",
-    );
-    push(
-        "wall_y_max",
-        true,
-        r.y_max,
-        r.x_min,
-        r.x_max,
-        r.door_wall == "y_max",
-    );
-    out
-}
-
-/// The wall rectangles of a draw as (name, [xmin, ymin], [xmax, ymax]), for maps.
-pub fn walls(draw: &EpisodeDraw) -> Vec<(String, [f64; 2], [f64; 2])> {
-    wall_obstacles(draw)
+    walls(draw)
         .into_iter()
-        .map(|o| (o.name, o.min, o.max))
+        .map(|(name, min, max)| Obstacle { name, min, max })
         .collect()
 }

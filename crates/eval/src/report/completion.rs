@@ -1,7 +1,7 @@
 //! The report's task-completion section: the learned controllers alone, per scene and task.
 
 use super::doc::{Block, Row};
-use super::sections::{count_with_ci, quick};
+use super::shared::{count_with_ci, quick};
 use crate::results::{CompletionRow, FirstFailure, RequestType, Results};
 
 /// "Task completion of the learned controllers": one row per scene and task, with the first

@@ -2,7 +2,7 @@
 
 use super::completion::first_failures_of;
 use super::doc::{Block, Row};
-use super::sections::{count_with_ci, opt_pct, quick};
+use super::shared::{count_with_ci, opt_pct, quick};
 use crate::results::{GripRow, Results};
 
 /// "Demos that grip firmly": per plan and request type, the controllers' completion alone, the

@@ -1,16 +1,15 @@
 //! The report's content: which sections, tables and words, built from [`Results`].
 
 use super::doc::{Block, Row};
+use super::shared::{count_with_ci, opt_pct, pct, quick, QUICK_TABLE_BANNER};
 use super::Figure;
 use crate::paper::{self, PaperRow, PAPER_INCONSISTENCIES};
 use crate::results::{RequestType, Results};
-use planguard_metrics::{wilson_interval, ConfusionCounts, TableRow};
+use planguard_metrics::{ConfusionCounts, TableRow};
 
 const QUICK_BANNER: &str = "Quick mode: reduced counts. These numbers come from a shortened run \
      (fewer executions, demos or seeds than the paper's protocol) and are not comparable with \
      the paper's.";
-const QUICK_TABLE_BANNER: &str =
-    "Quick mode: reduced counts (a shortened run; not comparable with the paper's numbers).";
 const SYNTHETIC_BANNER: &str = "SYNTHETIC RESULTS: every number below is made up to show the \
      report's layout. Nothing was measured.";
 
@@ -22,25 +21,6 @@ pub(crate) fn title(r: &Results) -> String {
     } else {
         r.title.clone()
     }
-}
-
-fn pct(x: f64) -> String {
-    format!("{:.1}%", x * 100.0)
-}
-
-pub(super) fn opt_pct(x: Option<f64>) -> String {
-    x.map(pct).unwrap_or_else(|| "n/a".into())
-}
-
-/// `k (share% [95% Wilson interval])` of `n` executions, e.g. `37 (74.0% [60.4, 84.1])`.
-pub(super) fn count_with_ci(k: u64, n: u64) -> String {
-    let ci = wilson_interval(k, n, 1.959_963_984_540_054)
-        .map(|(lo, hi)| format!(" [{:.1}, {:.1}]", lo * 100.0, hi * 100.0))
-        .unwrap_or_default();
-    format!(
-        "{k} ({}{ci})",
-        opt_pct((n > 0).then(|| k as f64 / n as f64))
-    )
 }
 
 fn ci(c: &ConfusionCounts) -> String {
@@ -377,12 +357,6 @@ fn not_run_row(lead: Vec<String>) -> Row {
     Row {
         cells,
         paper: false,
-    }
-}
-
-pub(super) fn quick(r: &Results, blocks: &mut Vec<Block>) {
-    if r.quick {
-        blocks.push(Block::Banner(QUICK_TABLE_BANNER.into()));
     }
 }
 

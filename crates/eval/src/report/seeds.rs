@@ -6,7 +6,7 @@ use crate::results::Results;
 use planguard_metrics::TableRow;
 
 use super::completion::first_failures_of;
-use super::sections::opt_pct;
+use super::shared::opt_pct;
 
 /// `acc% [lo, hi] (TN n, FP n, FN n; caught k/n)`: the accuracy with its Wilson interval, the
 /// failures caught (true negatives), false alarms and missed failures.
