@@ -41,6 +41,8 @@ use serde::{Deserialize, Serialize};
 use planguard_controllers::{
     fragments_from_episodes, recorded_draw, ControllersConfig, LabelSource, LearnedControllers,
 };
+mod stages;
+
 use planguard_plan::{
     Controllers, FailureAwarePlan, IntervalChecker, PlanError, PlanProvenance, Result,
 };
@@ -1343,9 +1345,6 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
     let cache = Cache {
         dir: cfg.cache_dir(),
     };
-    let mut timings = BTreeMap::new();
-    let mut cached = Vec::new();
-    let mut notes = Vec::new();
 
     // Inputs.
     let (rds, random) = open_dataset(&cfg.random)?;
@@ -1443,320 +1442,42 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
     std::fs::create_dir_all(&cache.dir).map_err(|e| PlanError::io(&cache.dir, e))?;
     let _lock = planguard_data::FolderLock::acquire(&cache.dir)?;
 
+    let mut run = stages::Run {
+        cfg,
+        cache,
+        on,
+        timings: BTreeMap::new(),
+        cached: Vec::new(),
+        notes: Vec::new(),
+    };
     // 1. Action Model.
-    let t0 = Instant::now();
-    let akey = serde_json::json!({"inputs": inputs, "settings": json(&cfg.action)});
-    let adir = cache.dir.join("action_model");
-    let state = cache.state("action_model", &akey);
-    let action_model = if let Some(p) = &cfg.action_model {
-        on(&LearnEvent::Stage {
-            name: "action-model",
-            cached: true,
-        });
-        cached.push("action-model (given)".into());
-        nn::load_action_model(p)
-            .map_err(|e| PlanError::nn(format!("loading {}", p.display()), e))?
-    } else if state == KeyState::Complete {
-        on(&LearnEvent::Stage {
-            name: "action-model",
-            cached: true,
-        });
-        cached.push("action-model".into());
-        nn::load_action_model(&adir)
-            .map_err(|e| PlanError::nn(format!("loading {}", adir.display()), e))?
-    } else {
-        if let KeyState::Stale(reason) = &state {
-            on(&LearnEvent::Stale {
-                stage: "action-model",
-                reason: reason.clone(),
-            });
-        }
-        on(&LearnEvent::Stage {
-            name: "action-model",
-            cached: false,
-        });
-        let resume = state == KeyState::Incomplete;
-        cache.mark("action_model", &akey, false)?;
-        let mut data = Vec::with_capacity(random.len());
-        for ep in &random {
-            data.push(nn::LabeledSequence {
-                seq: episode_sequence(ep, false)?,
-                labels: episode_labels(ep, names.len())?,
-            });
-        }
-        let mc = nn::ActionModelConfig {
-            input_dim: data[0].seq.dim,
-            hidden: cfg.action.hidden,
-            num_classes: names.len(),
-            window_len: cfg.action.window,
-            stride: cfg.action.stride,
-            inference_stride: 1,
-        };
-        let tc = nn::ActionTrainConfig {
-            epochs: cfg.action.epochs,
-            batch_size: cfg.action.batch_size,
-            lr: cfg.action.lr,
-            val_fraction: cfg.action.val_fraction,
-            patience: cfg.action.patience,
-            seed: cfg.seed,
-        };
-        let init = if resume {
-            nn::load_action_model(&adir)
-                .ok()
-                .filter(|m| m.model.config == mc)
-        } else {
-            None
-        };
-        if init.is_some() {
-            // Not an exact resume: the optimiser's state and the epoch count are not kept.
-            let why = "an interrupted training resumes from its best checkpoint so far, training \
-                       all epochs again: the weights differ from an uninterrupted run's"
-                .to_string();
-            on(&LearnEvent::Stale {
-                stage: "action-model",
-                reason: why.clone(),
-            });
-            notes.push(format!("action-model: {why}"));
-        }
-        let mut save_err = None;
-        let epochs = cfg.action.epochs as u64;
-        let (model, _) = nn::train_action_model(mc, &data, &tc, init.as_ref(), &mut |r, best| {
-            on(&LearnEvent::Progress {
-                stage: "action-model",
-                pos: r.epoch as u64 + 1,
-                len: epochs,
-                message: format!(
-                    "loss {:.4} val frame acc {:.4}",
-                    r.train_loss, r.val_frame_accuracy
-                ),
-            });
-            if r.improved {
-                if let Err(e) = nn::save_action_model(best, &adir) {
-                    save_err = Some(e);
-                }
-            }
-        })
-        .map_err(|e| PlanError::nn("training the Action Model", e))?;
-        if let Some(e) = save_err {
-            return Err(PlanError::nn("checkpointing the Action Model", e));
-        }
-        nn::save_action_model(&model, &adir)
-            .map_err(|e| PlanError::nn(format!("saving {}", adir.display()), e))?;
-        cache.mark("action_model", &akey, true)?;
-        model
-    };
-    if action_model.model.config.num_classes != names.len() {
-        return Err(PlanError::Stage {
-            stage: "action-model".into(),
-            message: format!(
-                "the Action Model has {} classes, the datasets {} labels",
-                action_model.model.config.num_classes,
-                names.len()
-            ),
-        });
-    }
-    let dt = t0.elapsed().as_secs_f64();
-    timings.insert("action_model".to_string(), dt);
-    on(&LearnEvent::Done {
-        stage: "action-model",
-        seconds: dt,
-        summary: format!("{} classes", names.len()),
-    });
-
+    let action_model = stages::action_model::run(&mut run, &inputs, &random, &names)?;
     // 2. Segmentation of the demos (D_N).
-    let t0 = Instant::now();
-    on(&LearnEvent::Stage {
-        name: "segment",
-        cached: false,
-    });
-    let decoding = &cfg.segment_decoding;
-    let (raw_labels, raw_scores) = segment_episodes_with(&action_model, &demos, decoding)?;
-    let (held_raw, _) = segment_episodes_with(&action_model, &heldout_demos, decoding)?;
-    let task_labels: Vec<usize> = cfg
-        .task
-        .actions
-        .iter()
-        .map(|a| {
-            names
-                .iter()
-                .position(|n| n == a.kind.label())
-                .expect("checked against the labels above")
-        })
-        .collect();
-    let seg_labels: Vec<Vec<usize>> = raw_labels
-        .iter()
-        .map(|l| align_to_task(l, &task_labels))
-        .collect();
-    let held_labels: Vec<Vec<usize>> = held_raw
-        .iter()
-        .map(|l| align_to_task(l, &task_labels))
-        .collect();
-    let seg_scores = score_segmentation(&demos, &seg_labels)?;
-    let seg_path = cache.dir.join("segmentation.json");
-    let seg_json = serde_json::json!({
-        "labels": names, "episodes": demos.iter().zip(&seg_labels).map(|(ep, l)| serde_json::json!({
-            "episode_index": ep.meta.episode_index,
-            "fragments": nn::segments(l).iter().map(|s| serde_json::json!({"label": names[s.label], "start": s.start, "end": s.end})).collect::<Vec<_>>(),
-        })).collect::<Vec<_>>(),
-        "scores_vote": raw_scores,
-        "scores_aligned_to_task": seg_scores,
-    });
-    // Recorded (and so part of the controllers' cache key) only when it is not the vote, so the
-    // default files stay as they were.
-    let mut seg_json = seg_json;
-    if !decoding.is_vote() {
-        if let Some(m) = seg_json.as_object_mut() {
-            m.remove("scores_vote");
-        }
-        seg_json["scores_decoded"] = json(&raw_scores);
-        seg_json["decoding"] = json(decoding);
-    }
-    std::fs::create_dir_all(&cache.dir).map_err(|e| PlanError::io(&cache.dir, e))?;
-    planguard_util::write_atomic(
-        &seg_path,
-        &serde_json::to_vec_pretty(&seg_json).expect("plain data"),
-    )
-    .map_err(|e| PlanError::io(&seg_path, e.into_io()))?;
-    let dt = t0.elapsed().as_secs_f64();
-    timings.insert("segment".to_string(), dt);
-    on(&LearnEvent::Done {
-        stage: "segment",
-        seconds: dt,
-        summary: match (&raw_scores, &seg_scores) {
-            (Some(r), Some(s)) => format!(
-                "{} demos: {} frame accuracy {:.4}, edit {:.4}, F1@50 {:.4}; aligned to the task: frame accuracy {:.4}, edit {:.4}, F1@10 {:.4}, F1@25 {:.4}, F1@50 {:.4}",
-                demos.len(),
-                decoding.describe(),
-                r.frame_accuracy,
-                r.edit,
-                r.f1_50,
-                s.frame_accuracy,
-                s.edit,
-                s.f1_10,
-                s.f1_25,
-                s.f1_50
-            ),
-            _ => format!("{} demos (no truth labels: not scored)", demos.len()),
-        },
-    });
-
+    let seg = stages::segment::run(&mut run, &action_model, &demos, &heldout_demos, &names)?;
     // 3. Controllers.
-    let t0 = Instant::now();
-    let ckey = serde_json::json!({"inputs": inputs, "segmented_by": json(&action_model.model.config),
-        "segmentation": seg_json, "controllers": json(&cfg.controllers), "task": json(&cfg.task)});
-    let cpath = cache.dir.join("controllers.json");
-    let controllers = match &cfg.controllers {
-        ControllerChoice::Scripted => {
-            on(&LearnEvent::Stage {
-                name: "controllers",
-                cached: false,
-            });
-            notes.push("controllers: the simulator's scripted skills (asked for with --scripted-controllers), not learned DMPs".to_string());
-            Controllers::Scripted(SkillParams::default())
-        }
-        ControllerChoice::Learned(ccfg) => {
-            let state = cache.state("controllers", &ckey);
-            if state == KeyState::Complete {
-                on(&LearnEvent::Stage {
-                    name: "controllers",
-                    cached: true,
-                });
-                cached.push("controllers".into());
-                Controllers::Learned(Arc::new(LearnedControllers::load_json(&cpath).map_err(
-                    |e| PlanError::controllers(format!("loading {}", cpath.display()), e),
-                )?))
-            } else {
-                if let KeyState::Stale(reason) = state {
-                    on(&LearnEvent::Stale {
-                        stage: "controllers",
-                        reason,
-                    });
-                }
-                on(&LearnEvent::Stage {
-                    name: "controllers",
-                    cached: false,
-                });
-                let mut eps: Vec<Episode> = Vec::new();
-                for (ep, l) in demos.iter().zip(&seg_labels) {
-                    if ep.meta.verdict == Some(DemoVerdict::Failure) {
-                        continue;
-                    }
-                    let mut e = ep.clone();
-                    e.set_labels(l.iter().map(|&x| x as i32).collect())
-                        .map_err(|e| PlanError::Stage {
-                            stage: "controllers".into(),
-                            message: e.to_string(),
-                        })?;
-                    eps.push(e);
-                }
-                if eps.is_empty() {
-                    return Err(PlanError::Stage {
-                        stage: "controllers".into(),
-                        message: format!(
-                            "none of the {} demos used is a successful demonstration",
-                            demos.len()
-                        ),
-                    });
-                }
-                let info = dds.info();
-                let frags = fragments_from_episodes(
-                    &eps,
-                    &info.state_names,
-                    &info.command_names,
-                    &names,
-                    LabelSource::Visible,
-                    &cfg.task,
-                    &cfg.robot,
-                    &cfg.demos.display().to_string(),
-                )
-                .map_err(|e| PlanError::controllers("cutting the segmented demos", e))?;
-                let c = LearnedControllers::fit(&frags, &cfg.robot, ccfg).map_err(|e| {
-                    PlanError::controllers(
-                        "fitting the DMP controllers (use --scripted-controllers to run with the scripted skills)",
-                        e,
-                    )
-                })?;
-                c.save_json(&cpath).map_err(|e| {
-                    PlanError::controllers(format!("saving {}", cpath.display()), e)
-                })?;
-                cache.mark("controllers", &ckey, true)?;
-                Controllers::Learned(Arc::new(c))
-            }
-        }
-    };
-    controllers.check_task(&cfg.task)?;
-    let dt = t0.elapsed().as_secs_f64();
-    timings.insert("controllers".to_string(), dt);
-    on(&LearnEvent::Done {
-        stage: "controllers",
-        seconds: dt,
-        summary: match &controllers {
-            Controllers::Learned(c) => format!(
-                "learned: {}",
-                c.fragments_used
-                    .iter()
-                    .map(|(k, n)| format!("{k} from {n} fragments"))
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            ),
-            Controllers::Scripted(_) => "scripted skills".into(),
-        },
-    });
-
+    let controllers =
+        stages::controllers::run(&mut run, &inputs, &action_model, &seg, &demos, &dds, &names)?;
     // 4. Detect Model (MAML on D_M).
-    let t0 = Instant::now();
-    let goal_names: Vec<String> = if cfg.fine_tune.goal_features {
-        GOAL_FEATURES.iter().map(|s| s.to_string()).collect()
-    } else {
-        Vec::new()
-    };
-    let view = cfg
-        .fine_tune
-        .view
-        .input_view(&rds.info().state_names)?
-        .appending(goal_names.clone());
-    // The detectors' input: the state, then the goal features if asked for.
-    let input_dim = rds.info().state_names.len() + goal_names.len();
+    let stages::detect_model::MetaModel {
+        meta,
+        meta_saw_view,
+        view,
+        goal_names,
+    } = stages::detect_model::run(&mut run, &inputs, &rds, &random, &names)?;
+    let stages::segment::Segmentation {
+        seg_labels,
+        held_labels,
+        raw_scores,
+        seg_scores,
+        ..
+    } = seg;
+    let stages::Run {
+        on,
+        mut timings,
+        cached,
+        mut notes,
+        ..
+    } = run;
     let gctx = GoalContext {
         task: &cfg.task,
         robot: &cfg.robot,
@@ -1769,143 +1490,6 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
             episode_sequence(ep, false)
         }
     };
-    let mut dkey = serde_json::json!({"inputs": inputs, "settings": json(&cfg.detect)});
-    if cfg.fine_tune.view != DetectorView::Raw {
-        // Only a non-raw view enters the key, so caches of raw runs stay valid.
-        dkey["view"] = json(&cfg.fine_tune.view);
-    }
-    if cfg.fine_tune.goal_features {
-        dkey["goal_features"] = json(&goal_names);
-    }
-    // Whether the meta-model's normalisation was fitted on windows seen through `view`.
-    let mut meta_saw_view = cfg.fine_tune.view == DetectorView::Raw;
-    let ddir = cache.dir.join("detect_model");
-    let state = cache.state("detect_model", &dkey);
-    let meta = if let Some(p) = &cfg.detect_model {
-        on(&LearnEvent::Stage {
-            name: "detect-model",
-            cached: true,
-        });
-        cached.push("detect-model (given)".into());
-        nn::load_detect_model(p)
-            .map_err(|e| PlanError::nn(format!("loading {}", p.display()), e))?
-    } else if state == KeyState::Complete {
-        on(&LearnEvent::Stage {
-            name: "detect-model",
-            cached: true,
-        });
-        cached.push("detect-model".into());
-        meta_saw_view = true;
-        nn::load_detect_model(&ddir)
-            .map_err(|e| PlanError::nn(format!("loading {}", ddir.display()), e))?
-    } else {
-        if let KeyState::Stale(reason) = &state {
-            on(&LearnEvent::Stale {
-                stage: "detect-model",
-                reason: reason.clone(),
-            });
-        }
-        on(&LearnEvent::Stage {
-            name: "detect-model",
-            cached: false,
-        });
-        let resume = state == KeyState::Incomplete;
-        cache.mark("detect_model", &dkey, false)?;
-        let d = &cfg.detect;
-        let (train_eps, val_eps) = d.split_episodes(random.clone(), cfg.seed);
-        let mut rng = nn::Rng::new(cfg.seed);
-        let mut cats_of = |eps: &[Episode]| -> Result<Option<nn::StageCategories>> {
-            if eps.is_empty() {
-                return Ok(None);
-            }
-            let mut frags = Vec::new();
-            for ep in eps {
-                let labels = episode_labels(ep, names.len())?;
-                let seq = detector_sequence(ep, &labels)?;
-                frags.extend(episode_fragments(ep, &seq, &labels, &names));
-            }
-            let mut c = nn::StageCategories::from_fragments_with(
-                &frags,
-                names.len(),
-                d.window,
-                d.crops + 1,
-                &mut rng,
-                d.failed_ends,
-            )
-            .map_err(|e| PlanError::nn("stage categories of D_M", e))?;
-            for w in c.windows.iter_mut().flatten() {
-                *w = view
-                    .apply(w)
-                    .map_err(|e| PlanError::nn("detector view of D_M", e))?;
-            }
-            Ok(Some(c))
-        };
-        let cats = cats_of(&train_eps)?.ok_or_else(|| PlanError::Stage {
-            stage: "detect-model".into(),
-            message: "no training episodes".into(),
-        })?;
-        let val_cats = cats_of(&val_eps)?;
-        let mcfg = d.model_config(input_dim);
-        let maml = d.maml_config();
-        let pc = d.pretrain_config(cfg.seed);
-        let init = if resume {
-            nn::load_detect_model(&ddir)
-                .ok()
-                .filter(|m| m.model.config == mcfg)
-        } else {
-            None
-        };
-        let iters = d.iterations as u64;
-        let (m, _) = nn::pretrain_detect_model(
-            &cats,
-            val_cats.as_ref(),
-            mcfg,
-            maml,
-            &pc,
-            init,
-            &mut |v, m| {
-                on(&LearnEvent::Progress {
-                    stage: "detect-model",
-                    pos: v.iteration as u64,
-                    len: iters,
-                    message: format!(
-                        "query loss {:.4}, accuracy after adaptation {:.3}",
-                        v.train_query_loss,
-                        v.accuracy_after_steps.last().copied().unwrap_or(f64::NAN)
-                    ),
-                });
-                nn::save_detect_model(m, &ddir)
-            },
-        )
-        .map_err(|e| PlanError::nn("pre-training the Detect Model", e))?;
-        nn::save_detect_model(&m, &ddir)
-            .map_err(|e| PlanError::nn(format!("saving {}", ddir.display()), e))?;
-        cache.mark("detect_model", &dkey, true)?;
-        meta_saw_view = true;
-        m
-    };
-    if meta.model.config.input_dim != input_dim {
-        return Err(PlanError::FeatureLayout {
-            context: "Detect Model".into(),
-            message: format!(
-                "it reads {} features, the datasets have {}{}",
-                meta.model.config.input_dim,
-                rds.info().state_names.len(),
-                if goal_names.is_empty() {
-                    String::new()
-                } else {
-                    format!(" plus {} goal features", goal_names.len())
-                }
-            ),
-        });
-    }
-    let dt = t0.elapsed().as_secs_f64();
-    timings.insert("detect_model".to_string(), dt);
-    on(&LearnEvent::Done {
-        stage: "detect-model",
-        seconds: dt,
-        summary: format!("{} meta-steps", meta.iteration),
-    });
 
     // 5. One Detector per action kind of the task, fine-tuned on D_N.
     let t0 = Instant::now();
