@@ -41,18 +41,8 @@ pub(crate) fn run(
         .appending(goal_names.clone());
     // The detectors' input: the state, then the goal features if asked for.
     let input_dim = rds.info().state_names.len() + goal_names.len();
-    let gctx = GoalContext {
-        task: &cfg.task,
-        robot: &cfg.robot,
-        names,
-    };
-    let detector_sequence = |ep: &Episode, labels: &[usize]| -> Result<nn::Sequence> {
-        if cfg.fine_tune.goal_features {
-            goal_sequence(ep, labels, &gctx)
-        } else {
-            episode_sequence(ep, false)
-        }
-    };
+    let detector_sequence =
+        |ep: &Episode, labels: &[usize]| super::detector_sequence(cfg, names, ep, labels);
     let mut dkey = serde_json::json!({"inputs": inputs, "settings": json(&cfg.detect)});
     if cfg.fine_tune.view != DetectorView::Raw {
         // Only a non-raw view enters the key, so caches of raw runs stay valid.

@@ -4,11 +4,18 @@
 
 use std::collections::BTreeMap;
 
-use crate::{Cache, LearnConfig, LearnEvent};
+use planguard_data::Episode;
+use planguard_nn as nn;
+use planguard_plan::Result;
+
+use crate::{episode_sequence, goal_sequence, Cache, GoalContext, LearnConfig, LearnEvent};
 
 pub(crate) mod action_model;
+pub(crate) mod bundle;
 pub(crate) mod controllers;
 pub(crate) mod detect_model;
+pub(crate) mod detectors;
+pub(crate) mod monitors;
 pub(crate) mod segment;
 
 /// What every stage of one learning run shares.
@@ -25,4 +32,24 @@ pub(crate) struct Run<'a> {
     pub cached: Vec<String>,
     /// Notes for plan.json's provenance.
     pub notes: Vec<String>,
+}
+
+/// The sequence a Detector (and the Detect Model) reads of an episode: its state, then the
+/// action's goal in the robot's frame when `cfg.fine_tune.goal_features` asks for it.
+pub(crate) fn detector_sequence(
+    cfg: &LearnConfig,
+    names: &[String],
+    ep: &Episode,
+    labels: &[usize],
+) -> Result<nn::Sequence> {
+    if cfg.fine_tune.goal_features {
+        let g = GoalContext {
+            task: &cfg.task,
+            robot: &cfg.robot,
+            names,
+        };
+        goal_sequence(ep, labels, &g)
+    } else {
+        episode_sequence(ep, false)
+    }
 }

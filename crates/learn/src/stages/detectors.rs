@@ -1,0 +1,348 @@
+//! Stage 5, `detectors`: one Detector per action kind of the task, fine-tuned from the
+//! meta-learned Detect Model on D_N (and, if asked, fragments of D_M), each with its threshold
+//! (calibrated or conformal, if asked).
+
+use super::detect_model::MetaModel;
+use super::segment::Segmentation;
+use super::Run;
+use crate::*;
+
+/// The fine-tuned Detectors and what the plan records about them.
+pub(crate) struct Detectors {
+    /// One per action kind of the task.
+    pub detectors: BTreeMap<ActionKind, nn::Detector>,
+    /// Their held-out curves, by kind.
+    pub curves: BTreeMap<String, nn::FineTuneCurve>,
+    /// The conformal thresholds, by kind (with `--alpha`).
+    pub conformal: serde_json::Map<String, serde_json::Value>,
+    /// The calibrated thresholds, by kind (with `--calibrate`).
+    pub calibration: serde_json::Map<String, serde_json::Value>,
+    /// The fine-tuning settings used (the monitors use them too).
+    pub ft: nn::FineTuneConfig,
+    /// What the curves were measured on.
+    pub held_on: &'static str,
+    /// The task's action kinds, sorted, once each.
+    pub kinds: Vec<ActionKind>,
+}
+
+/// Fine-tunes one Detector per action kind of the task.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn run(
+    run: &mut Run,
+    meta: &MetaModel,
+    seg: &Segmentation,
+    demos: &[Episode],
+    heldout_demos: &[Episode],
+    random: &[Episode],
+    rds: &Dataset,
+    names: &[String],
+) -> Result<Detectors> {
+    let cfg = run.cfg;
+    let on = &mut *run.on;
+    let (notes, timings) = (&mut run.notes, &mut run.timings);
+    let (seg_labels, held_labels) = (&seg.seg_labels, &seg.held_labels);
+    let MetaModel {
+        meta,
+        meta_saw_view,
+        view,
+        ..
+    } = meta;
+    let meta_saw_view = *meta_saw_view;
+    let detector_sequence =
+        |ep: &Episode, labels: &[usize]| super::detector_sequence(cfg, names, ep, labels);
+    let t0 = Instant::now();
+    on(&LearnEvent::Stage {
+        name: "detectors",
+        cached: false,
+    });
+    let wl = meta.model.config.window_len;
+    let to_frags = |eps: &[Episode], labels: &[Vec<usize>]| -> Result<Vec<nn::Fragment>> {
+        let mut out = Vec::new();
+        for (ep, l) in eps.iter().zip(labels) {
+            let seq = detector_sequence(ep, l)?;
+            out.extend(episode_fragments(ep, &seq, l, names));
+        }
+        Ok(out)
+    };
+    let train_frags = to_frags(demos, seg_labels)?;
+    let mut dm_frags = Vec::new();
+    let mut calib_frags: Vec<(nn::Fragment, bool)> = Vec::new();
+    let mut dm_added = 0usize;
+    if cfg.fine_tune.dm_fragments > 0 || cfg.fine_tune.calibrate > 0 {
+        // Each fragment with whether it failed for a physical reason (PHYSICAL_REASONS).
+        let mut pool: Vec<(nn::Fragment, bool)> = Vec::new();
+        for ep in random {
+            let l = episode_labels(ep, names.len())?;
+            let seq = detector_sequence(ep, &l)?;
+            for (f, sg) in episode_fragments(ep, &seq, &l, names)
+                .into_iter()
+                .zip(nn::segments(&l))
+            {
+                let physical = fragment_reason(ep, &names[sg.label], sg.start, sg.end)
+                    .is_some_and(|r| PHYSICAL_REASONS.contains(&r));
+                pool.push((f, physical));
+            }
+        }
+        let mut prng = nn::Rng::new(cfg.seed ^ 0xD3);
+        prng.shuffle(&mut pool);
+        let mut taken: BTreeMap<(usize, bool), usize> = BTreeMap::new();
+        for (f, physical) in pool {
+            let n = taken.entry((f.action, f.success)).or_insert(0);
+            if *n < cfg.fine_tune.dm_fragments {
+                *n += 1;
+                dm_added += 1;
+                dm_frags.push(f);
+            } else if *n < cfg.fine_tune.dm_fragments + cfg.fine_tune.calibrate {
+                // Disjoint from the fine-tuning fragments: the calibration set.
+                *n += 1;
+                calib_frags.push((f, physical));
+            }
+        }
+        if cfg.fine_tune.calibrate > 0 {
+            notes.push(format!(
+                "detector thresholds calibrated on {} other fragments of D_M (up to {} successful and {} failed per kind, failures with a physical reason only; end stages)",
+                calib_frags.len(),
+                cfg.fine_tune.calibrate,
+                cfg.fine_tune.calibrate
+            ));
+        }
+    }
+    if cfg.fine_tune.dm_fragments > 0 {
+        notes.push(format!(
+            "detectors fine-tuned on the demos plus {dm_added} fragments of D_M (up to {} successful and {} failed per kind)",
+            cfg.fine_tune.dm_fragments, cfg.fine_tune.dm_fragments
+        ));
+    }
+    let (held_frags, held_on) = if heldout_demos.is_empty() {
+        (
+            train_frags.clone(),
+            "the training demos (no other demos in the dataset)",
+        )
+    } else {
+        (
+            to_frags(heldout_demos, held_labels)?,
+            "the demos beyond --demos-used",
+        )
+    };
+    let ft = nn::FineTuneConfig {
+        steps: cfg.fine_tune.steps,
+        lr: cfg.fine_tune.lr.unwrap_or(meta.maml.inner_lr),
+        threshold: cfg.fine_tune.threshold,
+        keep_best: cfg.fine_tune.keep_best && !heldout_demos.is_empty(),
+    };
+    let mut rng = nn::Rng::new(cfg.seed ^ 0xF1);
+    let mut detectors = BTreeMap::new();
+    let mut curves = BTreeMap::new();
+    let mut kinds: Vec<ActionKind> = cfg.task.actions.iter().map(|a| a.kind).collect();
+    kinds.sort();
+    kinds.dedup();
+    let mut summary = Vec::new();
+    let mut warnings: Vec<String> = Vec::new();
+    let mut conformal = serde_json::Map::new();
+    let mut calibration = serde_json::Map::new();
+    let aug_features = AugmentFeatures::of(&rds.info().state_names);
+    // Every kind's windows first, in kind order (they draw from one rng, so the draws are the
+    // same as one kind at a time), then the fine-tunings in parallel over the current pool:
+    // each is a pure function of its windows, so the detectors are the same for any pool size.
+    let mut sets = Vec::with_capacity(kinds.len());
+    for (i, kind) in kinds.iter().enumerate() {
+        let act = names
+            .iter()
+            .position(|n| n == kind.label())
+            .expect("checked against the labels above");
+        let mut grouped =
+            nn::fine_tune_set_grouped(&train_frags, act, wl, cfg.fine_tune.crops + 1, &mut rng)
+                .map_err(|e| PlanError::nn(format!("fine-tuning set of `{kind}`"), e))?;
+        // D_M fragments (if asked for) without extra crops: they are many already.
+        grouped.extend(
+            nn::fine_tune_set_grouped(&dm_frags, act, wl, 1, &mut rng)
+                .map_err(|e| PlanError::nn(format!("D_M fine-tuning set of `{kind}`"), e))?,
+        );
+        if cfg.fine_tune.augment > 0 {
+            let mut arng = nn::Rng::new(cfg.seed ^ 0xA6 ^ ((i as u64) << 8));
+            let n0 = grouped.len();
+            for _ in 0..cfg.fine_tune.augment {
+                for k in 0..n0 {
+                    let (w, g) = &grouped[k];
+                    let aug = augment_window(&w.window, &aug_features, &mut arng);
+                    grouped.push((
+                        nn::LabeledWindow {
+                            window: aug,
+                            success: w.success,
+                        },
+                        *g,
+                    ));
+                }
+            }
+        }
+        let (mut train, groups): (Vec<nn::LabeledWindow>, Vec<nn::WindowGroup>) =
+            grouped.into_iter().unzip();
+        let mut held = nn::fine_tune_set(&held_frags, act, wl, 1, &mut rng)
+            .map_err(|e| PlanError::nn(format!("held-out set of `{kind}`"), e))?;
+        view_all(view, &mut train)?;
+        view_all(view, &mut held)?;
+        let norm = view_norm(view, meta_saw_view, &meta.norm, &train)?;
+        if !train.iter().any(|w| w.success) {
+            return Err(PlanError::Stage {
+                stage: "detectors".into(),
+                message: format!(
+                    "no successful `{kind}` fragment in the {} segmented demos: cannot fine-tune Detector_{kind}",
+                    demos.len()
+                ),
+            });
+        }
+        sets.push(KindWindows {
+            kind: *kind,
+            act,
+            train,
+            groups,
+            held,
+            norm,
+        });
+    }
+    let tuned_all: Vec<_> = sets
+        .par_iter()
+        .with_max_len(1)
+        .map(|s| {
+            if cfg.fine_tune.failed_share > 0.0 {
+                let weights = nn::group_weights(&s.groups, cfg.fine_tune.failed_share);
+                nn::fine_tune_weighted(
+                    &meta.model,
+                    &meta.params,
+                    &s.norm,
+                    &s.train,
+                    &weights,
+                    &s.held,
+                    &ft,
+                    s.kind.label(),
+                )
+            } else {
+                nn::fine_tune(
+                    &meta.model,
+                    &meta.params,
+                    &s.norm,
+                    &s.train,
+                    &s.held,
+                    &ft,
+                    s.kind.label(),
+                )
+            }
+        })
+        .collect();
+    for (i, (s, tuned)) in sets.iter().zip(tuned_all).enumerate() {
+        let (kind, act, train) = (&s.kind, s.act, &s.train);
+        let (mut det, curve) = tuned
+            .and_then(|(d, c)| Ok((d.with_view(view.clone())?, c)))
+            .map_err(|e| PlanError::nn(format!("fine-tuning Detector_{kind}"), e))?;
+        if cfg.fine_tune.calibrate > 0 {
+            let (mut pos, mut neg) = (Vec::new(), Vec::new());
+            for (f, physical) in calib_frags.iter().filter(|(f, _)| f.action == act) {
+                if !f.success && !physical {
+                    // An `off_target` end looks like a success to every detector of the state
+                    // (nothing in it says where the goal was): calibrating on it only moves
+                    // the threshold at random (measured: docs/plan.md).
+                    continue;
+                }
+                let w = nn::stage_window(&f.seq, nn::Stage::End, wl)
+                    .map_err(|e| PlanError::nn(format!("calibration window of `{kind}`"), e))?;
+                if f.success {
+                    pos.push(w);
+                } else {
+                    neg.push(w);
+                }
+            }
+            let prob = |ws: &[nn::Window]| -> Result<Vec<f64>> {
+                if ws.is_empty() {
+                    return Ok(Vec::new());
+                }
+                Ok(det
+                    .check_many(ws)
+                    .map_err(|e| PlanError::nn(format!("calibrating Detector_{kind}"), e))?
+                    .iter()
+                    .map(|v| v.probability)
+                    .collect())
+            };
+            let (pp, pn) = (prob(&pos)?, prob(&neg)?);
+            if let Some(t) = calibrate_threshold(&pp, &pn) {
+                calibration.insert(
+                    kind.label().to_string(),
+                    serde_json::json!({"threshold": t, "successful": pp.len(), "failed": pn.len()}),
+                );
+                det.threshold = t;
+            }
+        }
+        if let Some(alpha) = cfg.fine_tune.alpha {
+            let c = successful_end_windows(&held_frags, act, wl)
+                .and_then(|ws| {
+                    conformal_calibration(
+                        &det,
+                        &ws,
+                        "held-out successful end windows",
+                        alpha,
+                        !heldout_demos.is_empty(),
+                    )
+                })
+                .map_err(|e| PlanError::nn(format!("conformal threshold of Detector_{kind}"), e))?;
+            if let Some(t) = c.threshold {
+                det.threshold = t;
+            } else {
+                let w = format!(
+                    "warning: Detector_{kind} keeps threshold {:.3}: {}",
+                    det.threshold, c.why
+                );
+                warnings.push(w.clone());
+                notes.push(w);
+            }
+            conformal.insert(kind.label().to_string(), json(&c));
+        }
+        on(&LearnEvent::Progress {
+            stage: "detectors",
+            pos: i as u64 + 1,
+            len: kinds.len() as u64,
+            message: format!(
+                "Detector_{kind}: {} windows ({} positive), held-out balanced accuracy {:.3} -> {:.3} (step {} of {} kept)",
+                train.len(),
+                train.iter().filter(|w| w.success).count(),
+                curve.balanced_accuracy.first().copied().unwrap_or(f64::NAN),
+                curve.chosen_balanced_accuracy(),
+                curve.chosen_step,
+                ft.steps
+            ),
+        });
+        let chosen = curve.chosen_balanced_accuracy();
+        summary.push(format!("{kind} {chosen:.3}"));
+        if chosen <= CHANCE_WARNING {
+            let w = format!(
+                "warning: Detector_{kind}'s held-out balanced accuracy is {chosen:.3} at step {} (at most {CHANCE_WARNING}, near chance): it would false-alarm or miss on most executions; record more demos (with failures) or check the segmentation",
+                curve.chosen_step
+            );
+            warnings.push(w.clone());
+            notes.push(w);
+        }
+        detectors.insert(*kind, det);
+        curves.insert(kind.label().to_string(), curve);
+    }
+    let dt = t0.elapsed().as_secs_f64();
+    timings.insert("detectors".to_string(), dt);
+    on(&LearnEvent::Done {
+        stage: "detectors",
+        seconds: dt,
+        summary: format!(
+            "held-out balanced accuracy ({held_on}): {}{}",
+            summary.join(", "),
+            warnings
+                .iter()
+                .map(|w| format!("\n  {w}"))
+                .collect::<String>()
+        ),
+    });
+    Ok(Detectors {
+        detectors,
+        curves,
+        conformal,
+        calibration,
+        ft,
+        held_on,
+        kinds,
+    })
+}
