@@ -14,8 +14,8 @@ use planguard_learn::{
     LearnConfig, LearnEvent, MonitorSettings,
 };
 use planguard_plan::FailureAwarePlan;
-use planguard_plan::{execute, AlwaysSuccess, ExecuteOptions, ExecutionReport, Monitor, Recovery};
-use planguard_sim::{ActionKind, EpisodeConfig, Scenario, Task};
+use planguard_plan::{execute, AlwaysSuccess, ExecutionReport, Monitor, Recovery};
+use planguard_sim::{ActionKind, Scenario, Task};
 
 use crate::world_args::{RobotArg, DEFAULT_SCENARIO, DEFAULT_TASK};
 
@@ -613,15 +613,16 @@ pub fn run_run(a: RunArgs) -> anyhow::Result<()> {
     let robot = a.robot.load()?;
     let recover: Recovery = a.recover.parse()?;
     let monitor: Monitor = a.monitor.parse()?;
-    let mut episode = EpisodeConfig::default();
-    episode.world.object_perception = plan.manifest().object_perception;
     let online_kinds = parse_kinds(&a.online_kinds)?;
-    let mut base = ExecuteOptions::default()
+    // The plan's executor sets the world as its detectors read it.
+    let mut base = plan
+        .executor()
         .runs(a.runs)
         .seed(a.seed)
         .monitor(monitor)
         .online_confirm(a.confirm)
-        .episode(episode);
+        .options()
+        .clone();
     base.online_kinds = online_kinds;
     let mut arms = vec![("without recovery", base.clone())];
     if recover != Recovery::None {

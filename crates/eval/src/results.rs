@@ -989,21 +989,13 @@ pub struct MapFigure {
 /// [`planguard_util::write_atomic`] with this crate's error: readers never see a half-written
 /// file, and a failed write leaves none behind.
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), EvalError> {
-    planguard_util::write_atomic(path, bytes).map_err(|e| match e {
-        planguard_util::UtilError::Io {
+    planguard_util::write_atomic(path, bytes).map_err(|e| {
+        let (action, path, source) = e.into_parts();
+        EvalError::Io {
             action,
             path,
             source,
-        } => EvalError::Io {
-            action,
-            path,
-            source,
-        },
-        other => EvalError::Io {
-            action: "writing",
-            path: other.path().to_path_buf(),
-            source: other.into_io(),
-        },
+        }
     })
 }
 

@@ -107,21 +107,13 @@ pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     if let Some(parent) = path.parent() {
         mkdir(parent)?;
     }
-    planguard_util::write_atomic(path, bytes).map_err(|e| match e {
-        planguard_util::UtilError::Io {
+    planguard_util::write_atomic(path, bytes).map_err(|e| {
+        let (action, path, source) = e.into_parts();
+        ExperimentError::Io {
             action,
             path,
             source,
-        } => ExperimentError::Io {
-            action,
-            path,
-            source,
-        },
-        other => ExperimentError::Io {
-            action: "writing",
-            path: other.path().to_path_buf(),
-            source: other.into_io(),
-        },
+        }
     })
 }
 

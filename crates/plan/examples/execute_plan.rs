@@ -5,9 +5,9 @@
 //! cargo run --release -p planguard-plan --example execute_plan -- PLAN [SCENARIO] [RUNS]
 //! ```
 
+use planguard_plan::end_window;
 use planguard_plan::FailureAwarePlan;
-use planguard_plan::{end_window, ExecuteOptions};
-use planguard_sim::{ActionKind, EpisodeConfig, RobotModel, Scenario, DEFAULT_ROBOT};
+use planguard_sim::{ActionKind, RobotModel, Scenario, DEFAULT_ROBOT};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
@@ -38,13 +38,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // Executions: each action is judged when it ends; a failure stops the execution.
     let robot = RobotModel::load(DEFAULT_ROBOT)?;
     let scenario = Scenario::load(&scenario)?;
-    let mut episode = EpisodeConfig::default();
-    episode.world.object_perception = plan.manifest().object_perception;
-    let opts = ExecuteOptions::default()
-        .runs(runs)
-        .seed(0)
-        .episode(episode);
-    let report = plan.execute(&robot, &scenario, &opts)?;
+    // The executor sets the world as the plan's detectors read it (object perception).
+    let report = plan.executor().runs(runs).seed(0).run(&robot, &scenario)?;
     let c = &report.row.counts;
     println!(
         "{} executions: cnt {} TP {} TN {} FP {} FN {} accuracy {:.1}% #ES {} #EF {}",

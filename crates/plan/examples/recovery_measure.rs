@@ -9,7 +9,7 @@
 use std::collections::BTreeMap;
 
 use planguard_plan::FailureAwarePlan;
-use planguard_plan::{ExecuteOptions, ExecutionReport, Recovery};
+use planguard_plan::{ExecutionReport, Recovery};
 use planguard_sim::{ActionKind, RobotModel, Scenario};
 
 fn env<T: std::str::FromStr>(name: &str, default: T) -> T {
@@ -124,10 +124,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let robot = RobotModel::load(
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/robots/fetch.urdf"),
     )?;
-    let mut opts = ExecuteOptions::default()
+    let opts = plan
+        .executor()
         .runs(env("RUNS", 50))
-        .seed(env("SEED", 0));
-    opts.episode.world.object_perception = plan.manifest().object_perception;
+        .seed(env("SEED", 0))
+        .options()
+        .clone();
     let none = plan.execute(&robot, &scenario, &opts)?;
     tally("without recovery", &none);
     let grips: String = env("GRIP", "1".to_string());

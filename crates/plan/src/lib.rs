@@ -4,8 +4,9 @@
 //! - The checks it runs after every action: the [`ActionChecker`] seam, the plan's Detectors
 //!   ([`DetectorSet`]) and the rule-based baseline ([`IntervalChecker`], with postconditions
 //!   learned as boxes around the demos' end states by [`IntervalPostcondition`]).
-//! - The executor: runs a plan with a check after every action ([`execute`], [`ExecuteOptions`]),
-//!   with recovery after a detected failure ([`Recovery`]) and online monitoring ([`Monitor`]).
+//! - The executor: runs a plan with a check after every action (`plan.executor().runs(50).run(..)`,
+//!   [`PlanExecutor`]; underneath, [`execute`] with [`ExecuteOptions`]), with recovery after a
+//!   detected failure ([`Recovery`]) and online monitoring ([`Monitor`]).
 //! - The same checks on a stream of states from a robot outside the simulator
 //!   ([`StreamMonitor`]).
 //!
@@ -16,6 +17,7 @@ mod bundle;
 mod checks;
 mod controllers;
 mod error;
+mod execution;
 mod executor;
 mod monitor;
 mod observer;
@@ -35,6 +37,7 @@ pub use checks::{
 };
 pub use controllers::Controllers;
 pub use error::{PlanError, Result};
+pub use execution::PlanExecutor;
 pub use executor::execute;
 pub use monitor::{EndCheck, OnlineAlarm, OnlineWindow, StreamMonitor, StreamSettings};
 pub use options::{ExecuteOptions, Monitor, Recovery};

@@ -228,3 +228,49 @@ fn kept_records_belong_to_their_traces_and_change_nothing_else() {
         .unwrap()
         .contains("keep_records"));
 }
+
+/// The executor builder sets the world as the plan's detectors read it: with plain
+/// `ExecuteOptions` a plan whose detectors read the other object-perception layout is refused,
+/// and callers copied `manifest().object_perception` into the options by hand.
+#[test]
+fn the_executor_takes_the_worlds_object_perception_from_the_plan() {
+    let (robot, scenario, _) = world();
+    let op = !planguard_sim::WorldConfig::default().object_perception;
+    let plan = common::tiny_plan_with(&ActionKind::ALL, op);
+    let e = plan
+        .execute(&robot, &scenario, &ExecuteOptions::default().runs(1))
+        .unwrap_err();
+    assert!(e.to_string().contains("object perception"), "{e}");
+
+    let mut episode = planguard_sim::EpisodeConfig::default();
+    episode.world.object_perception = op;
+    let by_hand = plan
+        .execute(
+            &robot,
+            &scenario,
+            &ExecuteOptions::default().runs(2).seed(3).episode(episode),
+        )
+        .unwrap();
+    let executor = plan.executor().runs(2).seed(3);
+    assert_eq!(executor.options().episode.world.object_perception, op);
+    let built = executor.run(&robot, &scenario).unwrap();
+    assert_eq!(built.traces, by_hand.traces);
+    assert_eq!(built.row, by_hand.row);
+
+    // Another task of the plan's kinds, and a world set against the plan, through the builder.
+    let again = plan
+        .executor()
+        .runs(2)
+        .seed(3)
+        .task(plan.task().clone())
+        .run(&robot, &scenario)
+        .unwrap();
+    assert_eq!(again.traces, by_hand.traces);
+    let e = plan
+        .executor()
+        .runs(1)
+        .episode(|e| e.world.object_perception = !op)
+        .run(&robot, &scenario)
+        .unwrap_err();
+    assert!(e.to_string().contains("object perception"), "{e}");
+}

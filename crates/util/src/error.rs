@@ -27,6 +27,18 @@ impl UtilError {
         }
     }
 
+    /// What was being done, the file and the OS error, taken apart (for crates whose own error
+    /// has an `Io { action, path, source }` of its own).
+    pub fn into_parts(self) -> (&'static str, PathBuf, std::io::Error) {
+        match self {
+            UtilError::Io {
+                action,
+                path,
+                source,
+            } => (action, path, source),
+        }
+    }
+
     /// The OS error, taken out (for crates whose own error holds one).
     pub fn into_io(self) -> std::io::Error {
         match self {

@@ -50,7 +50,11 @@ pub fn tiny_detector(kind: ActionKind, dim: usize, seed: u64) -> Detector {
 
 /// A plan of the pick-and-place task with scripted controllers and a tiny Detector per kind.
 pub fn tiny_plan(kinds: &[ActionKind]) -> FailureAwarePlan {
-    let op = WorldConfig::default().object_perception;
+    tiny_plan_with(kinds, WorldConfig::default().object_perception)
+}
+
+/// [`tiny_plan`] whose detectors read the state with object perception `op`.
+pub fn tiny_plan_with(kinds: &[ActionKind], op: bool) -> FailureAwarePlan {
     let dim = FeatureLayout::new(op).len();
     let s = Scenario::load(asset("scenarios/ser.toml")).unwrap();
     let t = Task::load_for(asset("tasks/pick_place.toml"), &s).unwrap();
