@@ -552,8 +552,8 @@ fn read_all(dir: &Path) -> anyhow::Result<()> {
 
 /// Runs `planguard bench`.
 pub fn run(a: BenchArgs) -> anyhow::Result<()> {
-    planguard_nn::set_single_threaded();
-    planguard_nn::tune_allocator();
+    planguard_nn::runtime::set_single_threaded();
+    planguard_nn::runtime::tune_allocator();
     for g in &a.only {
         if !GROUPS.contains(&g.as_str()) {
             anyhow::bail!("--only: unknown group `{g}` (known: {})", GROUPS.join(", "));
@@ -563,7 +563,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
         anyhow::bail!("--reps must be at least 1");
     }
     let want = |g: &str| a.only.is_empty() || a.only.iter().any(|x| x == g);
-    let threads = planguard_nn::worker_threads(a.threads);
+    let threads = planguard_nn::runtime::worker_threads(a.threads);
     let net_threads: Vec<usize> = if threads > 1 {
         vec![1, threads]
     } else {
@@ -591,7 +591,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<()> {
     }
     if a.json {
         let v = serde_json::json!({
-            "machine_cores": planguard_nn::worker_threads(0),
+            "machine_cores": planguard_nn::runtime::worker_threads(0),
             "threads": threads,
             "items": items.iter().map(|i| {
                 let mut o = serde_json::json!({

@@ -92,7 +92,7 @@ enum Format {
 
 /// Runs `planguard monitor`.
 pub fn run(a: MonitorArgs) -> anyhow::Result<()> {
-    planguard_nn::set_single_threaded();
+    planguard_nn::runtime::set_single_threaded();
     let plan = Arc::new(FailureAwarePlan::load(&a.plan)?);
     let settings = settings(&a, &plan)?;
     // Refuse bad settings before any input is read.

@@ -322,8 +322,8 @@ pub fn run_segment(args: SegmentArgs) -> anyhow::Result<()> {
 /// One matmul thread unless the user chose otherwise, and an allocator that keeps freed tensors.
 fn prepare_runtime() {
     // main() has spawned no thread when a subcommand starts, so setting the variable is safe.
-    nn::set_single_threaded();
-    nn::tune_allocator();
+    nn::runtime::set_single_threaded();
+    nn::runtime::tune_allocator();
 }
 
 /// The dataset -> sequence glue lives in the library (`planguard_learn`), shared with

@@ -329,8 +329,8 @@ fn bar(len: u64, what: &str) -> ProgressBar {
 
 /// Runs `planguard learn`.
 pub fn run_learn(a: LearnArgs) -> anyhow::Result<()> {
-    planguard_nn::set_single_threaded();
-    planguard_nn::tune_allocator();
+    planguard_nn::runtime::set_single_threaded();
+    planguard_nn::runtime::tune_allocator();
     let task = Task::load(&a.task)?;
     let robot = a.robot.load()?;
     let mut cfg = LearnConfig::new(&a.random, &a.demos, task, &a.out, robot);
@@ -385,7 +385,7 @@ pub fn run_learn(a: LearnArgs) -> anyhow::Result<()> {
         ..Default::default()
     };
     let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(planguard_nn::worker_threads(a.jobs))
+        .num_threads(planguard_nn::runtime::worker_threads(a.jobs))
         .build()
         .context("cannot start the worker pool")?;
     let mut pb: Option<ProgressBar> = None;

@@ -86,8 +86,8 @@ pub struct ReportArgs {
 
 /// Runs `planguard reproduce`.
 pub fn run_reproduce(a: ReproduceArgs) -> anyhow::Result<()> {
-    planguard_nn::set_single_threaded();
-    planguard_nn::tune_allocator();
+    planguard_nn::runtime::set_single_threaded();
+    planguard_nn::runtime::tune_allocator();
     let mut cfg = if a.quick {
         ReproduceConfig::quick(&a.out)
     } else {

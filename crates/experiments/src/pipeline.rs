@@ -619,7 +619,7 @@ pub fn reproduce(
     // `--jobs 0` is every core, resolved here: the CLI sets RAYON_NUM_THREADS=1 for candle's
     // matmuls, and a pool of `num_threads(0)` would read it too.
     let cfg = &ReproduceConfig {
-        jobs: nn::worker_threads(cfg.jobs),
+        jobs: nn::runtime::worker_threads(cfg.jobs),
         ..cfg.clone()
     };
     let out = cfg.out.clone();

@@ -10,9 +10,10 @@
 //! `--test-tasks N` (100).
 
 use candle_core::{DType, Device, Tensor};
+use planguard_nn::layers::{Activation, Mlp};
+use planguard_nn::maml::{adapt_path, task_loss};
 use planguard_nn::{
-    adapt_path, init_params, task_loss, value_and_grad, Activation, Adam, Loss, MamlConfig,
-    MamlTrainer, MetaGradient, Mlp, Rng, Task,
+    init_params, value_and_grad, Adam, Loss, MamlConfig, MamlTrainer, MetaGradient, Rng, Task,
 };
 use std::time::Instant;
 
@@ -93,8 +94,8 @@ fn evaluate(net: &Mlp, params: &[Tensor], tests: &[Task]) -> serde_json::Value {
 }
 
 fn main() {
-    planguard_nn::set_single_threaded();
-    planguard_nn::tune_allocator();
+    planguard_nn::runtime::set_single_threaded();
+    planguard_nn::runtime::tune_allocator();
     let args: Vec<String> = std::env::args().collect();
     let get = |name: &str, default: u64| -> u64 {
         args.iter()

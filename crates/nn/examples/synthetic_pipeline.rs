@@ -116,8 +116,8 @@ fn arg(args: &[String], name: &str, default: usize) -> usize {
 }
 
 fn main() -> Result<()> {
-    set_single_threaded();
-    tune_allocator();
+    planguard_nn::runtime::set_single_threaded();
+    planguard_nn::runtime::tune_allocator();
     let args: Vec<String> = std::env::args().collect();
     let iterations = arg(&args, "--iterations", 300);
     let n_demos = arg(&args, "--demos", 5);

@@ -3,9 +3,10 @@
 //! must be measurably different (otherwise the "second-order" path would be untested).
 
 use candle_core::{DType, Device, Tensor};
+use planguard_nn::maml::{meta_gradient, outer_loss};
 use planguard_nn::{
-    flatten, init_params, meta_gradient, outer_loss, DetectModel, DetectModelConfig, Loss,
-    MamlConfig, MetaGradient, ParamSet, Rng, Task,
+    flatten, init_params, DetectModel, DetectModelConfig, Loss, MamlConfig, MetaGradient, ParamSet,
+    Rng, Task,
 };
 
 fn tiny() -> DetectModelConfig {

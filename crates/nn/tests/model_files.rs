@@ -2,11 +2,12 @@
 //! errors naming the file.
 
 use candle_core::DType;
+use planguard_nn::io::{CONFIG_FILE, WEIGHTS_FILE};
 use planguard_nn::{
     flatten, init_params, load_action_model, load_detect_model, load_detector, save_action_model,
     save_detect_model, save_detector, ActionModel, ActionModelConfig, DetectModel,
     DetectModelConfig, Detector, InputView, MamlConfig, MetaDetectModel, NnError, Normalizer, Rng,
-    TrainedActionModel, Window, CONFIG_FILE, WEIGHTS_FILE,
+    TrainedActionModel, Window,
 };
 use std::path::PathBuf;
 
