@@ -1,7 +1,7 @@
 //! Learning input: per action label, the demonstration fragments of that action.
 
 use super::error::{ControllersError, Result};
-use planguard_data::{Dataset, Episode, UNLABELLED};
+use planguard_data::{Dataset, DatasetInfo, Episode, UNLABELLED};
 use planguard_sim::{
     ActionTargets, EpisodeDraw, EpisodeRecord, RobotCommand, RobotModel, SkillParams, Task,
 };
@@ -168,48 +168,22 @@ const MIN_SEGMENT_STEPS: usize = 10;
 /// Fragments of dataset episodes cut by `labels` (truth or visible). Each fragment is matched
 /// to the task action of the same kind in order of appearance (the k-th `pick` fragment is the
 /// task's k-th pick), whose targets are computed from the episode's recorded map
-/// (`scenario_draw`). `state_names`, `command_names` and `label_names` are the dataset's;
-/// `source` names it. Every fragment is kept, failed actions included; see
-/// [`fragments_from_episodes_filtered`] to leave those out.
-#[allow(clippy::too_many_arguments)]
+/// (`scenario_draw`). `info` is the dataset's (its state, command and action-label names);
+/// `source` names it. With `only_successful` a fragment that overlaps an action outcome the
+/// episode's metadata records as failed is left out (the paper's demonstrations are labelled
+/// success or failure; a failed place is no example of placing); without it every fragment is
+/// kept, failed actions included.
 pub fn fragments_from_episodes(
     episodes: &[Episode],
-    state_names: &[String],
-    command_names: &[String],
-    label_names: &[String],
-    labels: LabelSource,
-    task: &Task,
-    model: &RobotModel,
-    source: &str,
-) -> Result<FragmentSet> {
-    fragments_from_episodes_filtered(
-        episodes,
-        state_names,
-        command_names,
-        label_names,
-        labels,
-        task,
-        model,
-        source,
-        false,
-    )
-}
-
-/// [`fragments_from_episodes`], but with `only_successful` a fragment that overlaps an action
-/// outcome the episode's metadata records as failed is left out (the paper's demonstrations
-/// are labelled success or failure; a failed place is no example of placing).
-#[allow(clippy::too_many_arguments)]
-pub fn fragments_from_episodes_filtered(
-    episodes: &[Episode],
-    state_names: &[String],
-    command_names: &[String],
-    label_names: &[String],
+    info: &DatasetInfo,
     labels: LabelSource,
     task: &Task,
     model: &RobotModel,
     source: &str,
     only_successful: bool,
 ) -> Result<FragmentSet> {
+    let (state_names, command_names, label_names) =
+        (&info.state_names, &info.command_names, &info.action_labels);
     let mut out = FragmentSet::new();
     let params = SkillParams::default();
     let mut names = state_names.to_vec();
@@ -342,11 +316,9 @@ pub fn fragments_from_dataset(
     for meta in ds.episodes().iter().take(n) {
         episodes.push(ds.read_episode(meta.episode_index)?);
     }
-    fragments_from_episodes_filtered(
+    fragments_from_episodes(
         &episodes,
-        &ds.info().state_names,
-        &ds.info().command_names,
-        &ds.info().action_labels,
+        ds.info(),
         labels,
         task,
         model,

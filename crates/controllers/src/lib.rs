@@ -40,8 +40,8 @@ pub use config::{ControllersConfig, MAX_GRIP_FORCE, TURN_IN_PLACE_SPEED};
 pub use error::{ControllersError, Result};
 pub use fragments::recorded_draw;
 pub use fragments::{
-    fragments_from_dataset, fragments_from_episodes, fragments_from_episodes_filtered,
-    fragments_from_records, ActionFragment, FragmentSet, LabelSource,
+    fragments_from_dataset, fragments_from_episodes, fragments_from_records, ActionFragment,
+    FragmentSet, LabelSource,
 };
 pub use model::{
     ActionModelKind, LearnedController, LearnedControllers, LearnedFactory, CONTROLLERS_FORMAT,

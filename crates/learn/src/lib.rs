@@ -1456,7 +1456,7 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
     let seg = stages::segment::run(&mut run, &action_model, &demos, &heldout_demos, &names)?;
     // 3. Controllers.
     let controllers =
-        stages::controllers::run(&mut run, &inputs, &action_model, &seg, &demos, &dds, &names)?;
+        stages::controllers::run(&mut run, &inputs, &action_model, &seg, &demos, &dds)?;
     // 4. Detect Model (MAML on D_M).
     let meta = stages::detect_model::run(&mut run, &inputs, &rds, &random, &names)?;
     // 5. One Detector per action kind of the task, fine-tuned on D_N.

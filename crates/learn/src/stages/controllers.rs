@@ -5,7 +5,6 @@ use super::Run;
 use crate::*;
 
 /// Fits (or reuses from the cache) the plan's controllers.
-#[allow(clippy::too_many_arguments)]
 pub(crate) fn run(
     run: &mut Run,
     inputs: &serde_json::Value,
@@ -13,7 +12,6 @@ pub(crate) fn run(
     seg: &super::segment::Segmentation,
     demos: &[Episode],
     dds: &Dataset,
-    names: &[String],
 ) -> Result<Controllers> {
     let cfg = run.cfg;
     let cache = &run.cache;
@@ -80,13 +78,12 @@ pub(crate) fn run(
                 let info = dds.info();
                 let frags = fragments_from_episodes(
                     &eps,
-                    &info.state_names,
-                    &info.command_names,
-                    names,
+                    info,
                     LabelSource::Visible,
                     &cfg.task,
                     &cfg.robot,
                     &cfg.demos.display().to_string(),
+                    false,
                 )
                 .map_err(|e| PlanError::controllers("cutting the segmented demos", e))?;
                 let c = LearnedControllers::fit(&frags, &cfg.robot, ccfg).map_err(|e| {
