@@ -185,8 +185,8 @@ struct DetectArgs {
 }
 
 impl DetectArgs {
-    /// The flags as the learning pipeline's settings, so `nn train-detect` and `learn` build
-    /// the same model, meta-learner and schedule from the same values.
+    /// The flags as the learning pipeline's settings, so `train detect-model` and `learn` build
+    /// the stage categories, model, meta-learner and schedule from the same values.
     fn settings(&self) -> learn::DetectModelSettings {
         learn::DetectModelSettings {
             window: self.window,
@@ -457,10 +457,10 @@ fn train_detect(a: DetectArgs) -> anyhow::Result<()> {
         Ok(Some(nn::StageCategories::from_fragments_with(
             &frags,
             names.len(),
-            a.window,
-            a.crops + 1,
+            settings.window,
+            settings.crops + 1,
             &mut rng,
-            a.model.failed_ends.into(),
+            settings.failed_ends,
         )?))
     };
     let cats = cats_of(&train_eps)?.expect("at least one training episode");
