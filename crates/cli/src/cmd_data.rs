@@ -6,7 +6,7 @@ use anyhow::Context;
 use clap::{Args, Subcommand, ValueEnum};
 use planguard_data::{
     export_csv, export_lerobot, export_mcap, import_csv, import_mcap, merge, validate, CsvImport,
-    Dataset, DatasetSummary, EpisodeKind, LeRobotOptions, McapImport, McapMapping, Verdict,
+    Dataset, DatasetSummary, DemoVerdict, EpisodeKind, LeRobotOptions, McapImport, McapMapping,
     DEFAULT_ACTION_LABELS,
 };
 
@@ -475,8 +475,8 @@ fn import(a: ImportArgs) -> anyhow::Result<()> {
         KindArg::Demo => EpisodeKind::Demo,
     };
     let verdict = a.verdict.map(|v| match v {
-        VerdictArg::Success => Verdict::Success,
-        VerdictArg::Failure => Verdict::Failure,
+        VerdictArg::Success => DemoVerdict::Success,
+        VerdictArg::Failure => DemoVerdict::Failure,
     });
     let rep = if a.mcap.is_empty() {
         let opts = CsvImport {

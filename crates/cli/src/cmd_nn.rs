@@ -692,9 +692,9 @@ fn segment(a: SegmentArgs) -> anyhow::Result<()> {
     for ep in &eps {
         let seq = sequence(ep, &a.features)?;
         let pred = model.label_steps_with(&seq, &decoding)?;
-        let frags: Vec<serde_json::Value> = nn::segments(&pred)
+        let frags: Vec<serde_json::Value> = nn::label_runs(&pred)
             .iter()
-            .map(|s| serde_json::json!({"label": names[s.label], "start": s.start, "end": s.end}))
+            .map(|s| serde_json::json!({"label": names[s.label], "start": s.start(), "end": s.end()}))
             .collect();
         let mut entry = serde_json::json!({"episode_index": ep.meta.episode_index, "length": ep.len(), "fragments": frags});
         if let Some(truth) = &ep.truth_labels {

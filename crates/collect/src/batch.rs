@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use planguard_data::{Dataset, DatasetWriter, Episode, EpisodeKind, Verdict};
+use planguard_data::{Dataset, DatasetWriter, DemoVerdict, Episode, EpisodeKind};
 use planguard_sim::EpisodeRecord;
 use rayon::prelude::*;
 
@@ -241,7 +241,7 @@ pub(crate) fn report(
     let successful_demos = ds
         .episodes()
         .iter()
-        .filter(|m| m.kind == EpisodeKind::Demo && m.verdict == Some(Verdict::Success))
+        .filter(|m| m.kind == EpisodeKind::Demo && m.verdict == Some(DemoVerdict::Success))
         .count() as u64;
     Ok(CollectReport {
         out: out.to_path_buf(),

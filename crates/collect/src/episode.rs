@@ -3,8 +3,8 @@
 //! [`dataset_info`].
 
 use planguard_data::{
-    ActionOutcome as DataOutcome, DatasetInfo, Episode, EpisodeBuilder, EpisodeKind, EpisodeMeta,
-    Verdict, UNLABELLED,
+    ActionOutcome as DataOutcome, DatasetInfo, DemoVerdict, Episode, EpisodeBuilder, EpisodeKind,
+    EpisodeMeta, Span, UNLABELLED,
 };
 use planguard_sim::{ActionKind, EpisodeRecord, FeatureLayout, RobotCommand, Task};
 
@@ -110,8 +110,7 @@ pub fn record_to_episode(
         if a.end_step > a.start_step {
             outcomes.push(DataOutcome {
                 action: a.kind.label().to_string(),
-                start: a.start_step,
-                end: a.end_step,
+                span: Span::new(a.start_step, a.end_step),
                 success: a.success,
                 reason: a.reason.map(|r| r.label().to_string()),
             });
@@ -141,9 +140,9 @@ pub fn record_to_episode(
     }
     let verdict = demo.then(|| {
         if rec.any_failure() || rec.actions.len() < task.actions.len() {
-            Verdict::Failure
+            DemoVerdict::Failure
         } else {
-            Verdict::Success
+            DemoVerdict::Success
         }
     });
     let draw = serde_json::to_value(&rec.draw).map_err(|e| CollectError::InvalidArgument {

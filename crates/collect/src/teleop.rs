@@ -1025,7 +1025,7 @@ pub fn record_demos(
         }
         (0..=cfg.redo_failed).any(|k| {
             writer.episode_meta(index_of(i, k)).is_some_and(|m| {
-                m.verdict == Some(planguard_data::Verdict::Success) || k == cfg.redo_failed
+                m.verdict == Some(planguard_data::DemoVerdict::Success) || k == cfg.redo_failed
             })
         })
     };

@@ -270,7 +270,7 @@ fn full_task_collection_validates_and_has_both_outcomes_for_every_action() {
         assert!(ep.truth_labels.is_none());
         for o in &m.outcomes {
             let l = ds.info().label_index(&o.action).unwrap() as i32;
-            assert!(ep.labels[o.start..o.end].iter().all(|&x| x == l));
+            assert!(ep.labels[o.span.start..o.span.end].iter().all(|&x| x == l));
         }
     }
     let _ = std::fs::remove_dir_all(&out);

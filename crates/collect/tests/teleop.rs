@@ -9,7 +9,7 @@ use planguard_collect::{
     map_key, run_keyboard, Input, Key, KeyboardSession, ScriptedKeys, SessionPhase,
 };
 use planguard_collect::{record_demos, DemoConfig};
-use planguard_data::{validate, Dataset, EpisodeKind, Verdict, UNLABELLED};
+use planguard_data::{validate, Dataset, DemoVerdict, EpisodeKind, UNLABELLED};
 use planguard_sim::{EpisodeConfig, RobotModel, Scenario, Task};
 
 fn root() -> PathBuf {
@@ -69,9 +69,9 @@ fn demos_hide_their_labels_keep_truth_and_carry_a_verdict() {
             m.episode_index
         );
         let expected = if m.outcomes.iter().all(|o| o.success) && m.outcomes.len() == 4 {
-            Verdict::Success
+            DemoVerdict::Success
         } else {
-            Verdict::Failure
+            DemoVerdict::Failure
         };
         assert_eq!(m.verdict, Some(expected), "the supervisor's verdict stands");
         assert_eq!(m.extra["collector"], "scripted_teleoperator");
@@ -249,7 +249,7 @@ fn scripted_key_sequence_drives_records_and_saves_a_demo() {
     keys.push((230, Key::Char('y')));
     let mut screen = Vec::new();
     let phase = run_keyboard(&mut s, &mut ScriptedKeys::new(keys), &mut screen, 10).unwrap();
-    assert_eq!(phase, SessionPhase::Saved(Verdict::Success));
+    assert_eq!(phase, SessionPhase::Saved(DemoVerdict::Success));
     let text = String::from_utf8_lossy(&screen);
     assert!(text.contains("planguard teleop") && text.contains("cube1  on TableA"));
     assert!(text.contains("did the demo succeed?"));
@@ -261,8 +261,8 @@ fn scripted_key_sequence_drives_records_and_saves_a_demo() {
         (0.35..0.6).contains(&x_end),
         "the base drove {x_end:.2} m in 2 s at 0.25 m/s"
     );
-    let ep = s.to_episode(0, Verdict::Success).unwrap();
-    assert_eq!(ep.meta.verdict, Some(Verdict::Success));
+    let ep = s.to_episode(0, DemoVerdict::Success).unwrap();
+    assert_eq!(ep.meta.verdict, Some(DemoVerdict::Success));
     assert!(ep.labels.iter().all(|&l| l == UNLABELLED));
     let truth = ep.truth_labels.as_ref().unwrap();
     assert!(truth[..150].iter().all(|&l| l == 0), "move until n");
@@ -270,7 +270,7 @@ fn scripted_key_sequence_drives_records_and_saves_a_demo() {
     assert_eq!(ep.meta.outcomes.len(), 2);
     assert_eq!(ep.meta.outcomes[0].action, "move");
     assert_eq!(
-        (ep.meta.outcomes[1].start, ep.meta.outcomes[1].end),
+        (ep.meta.outcomes[1].span.start, ep.meta.outcomes[1].span.end),
         (150, 220)
     );
     // Commands: base speed 0.25 m/s while driving, torso raised, shoulder lift moved by ten
@@ -377,14 +377,18 @@ fn failed_demo_attempts_are_kept_before_the_redo_and_labelled_failure() {
             assert_eq!(m.extra["demo"].as_u64(), Some(i));
             if k < k_end {
                 failed_kept += 1;
-                assert_eq!(m.verdict, Some(Verdict::Failure), "demo {i} attempt {k}");
+                assert_eq!(
+                    m.verdict,
+                    Some(DemoVerdict::Failure),
+                    "demo {i} attempt {k}"
+                );
                 let failed = m.extra["failed_action"].as_str().unwrap();
                 let first_failed = m.outcomes.iter().find(|o| !o.success).unwrap();
                 assert_eq!(failed, first_failed.action, "demo {i} attempt {k}");
             }
         }
         assert!(
-            *k_end == 3 || m_end.verdict == Some(Verdict::Success),
+            *k_end == 3 || m_end.verdict == Some(DemoVerdict::Success),
             "demo {i}"
         );
         // Attempt 0 is the demo recorded without redos, bit for bit.

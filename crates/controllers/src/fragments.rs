@@ -206,7 +206,7 @@ pub fn fragments_from_episodes(
             problem: format!("{problem}: the targets are unknown"),
         })?;
         let mut seen: BTreeMap<String, usize> = BTreeMap::new();
-        for f in planguard_data::fragments(lab) {
+        for f in planguard_data::label_runs(lab) {
             if f.label == UNLABELLED {
                 continue;
             }
@@ -234,23 +234,19 @@ pub fn fragments_from_episodes(
                     problem: format!(
                         "fragment {} of `{label}` (steps {}..{}) but task `{}` has only {} such action(s)",
                         *k + 1,
-                        f.start,
-                        f.end,
+                        f.start(),
+                        f.end(),
                         task.name,
                         *k
                     ),
                 })?;
             *k += 1;
-            let failed = ep
-                .meta
-                .outcomes
-                .iter()
-                .any(|o| !o.success && o.start < f.end && f.start < o.end.max(o.start + 1));
+            let failed = !ep.fragment_succeeded(&label, f.span);
             if only_successful && failed {
                 continue;
             }
             let targets = ActionTargets::compute(task, index, &draw, model, &params);
-            let rows = (f.start..f.end)
+            let rows = (f.start()..f.end())
                 .map(|t| {
                     let cmd: &[f32] = if ep.command_dim > 0 {
                         ep.command(t)
@@ -264,13 +260,13 @@ pub fn fragments_from_episodes(
                         .collect()
                 })
                 .collect();
-            let times = ep.timestamps[f.start..f.end]
+            let times = ep.timestamps[f.start()..f.end()]
                 .iter()
                 .map(|&v| f64::from(v))
                 .collect();
             out.entry(label.clone()).or_default().push(ActionFragment {
                 label,
-                source: format!("{name} steps {}..{}", f.start, f.end),
+                source: format!("{name} steps {}..{}", f.start(), f.end()),
                 names: names.clone(),
                 times,
                 rows,

@@ -70,16 +70,15 @@ fn main() -> Result<()> {
                     .enumerate()
                     .map(|(k, a)| ActionOutcome {
                         action: a.to_string(),
-                        start: k * n / 4,
-                        end: (k + 1) * n / 4,
+                        span: Span::new(k * n / 4, (k + 1) * n / 4),
                         success: ok || k != 1,
                         reason: (!ok && k == 1).then(|| "grasp missed".into()),
                     })
                     .collect(),
                 verdict: truth.then_some(if ok {
-                    Verdict::Success
+                    DemoVerdict::Success
                 } else {
-                    Verdict::Failure
+                    DemoVerdict::Failure
                 }),
                 ..Default::default()
             };

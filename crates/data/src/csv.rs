@@ -5,7 +5,7 @@ use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 use crate::dataset::Dataset;
-use crate::episode::{Episode, EpisodeKind, EpisodeMeta, Stage, Verdict, UNLABELLED};
+use crate::episode::{DemoVerdict, Episode, EpisodeKind, EpisodeMeta, Stage, UNLABELLED};
 use crate::error::{DataError, Result};
 use crate::fsutil;
 use crate::import::{build_episode, parse_label, write_episodes, ImportReport, ImportRow};
@@ -38,7 +38,7 @@ pub struct CsvImport {
     /// Random executions (labels visible) or demonstrations (labels hidden as truth).
     pub kind: EpisodeKind,
     /// Verdict given to every imported episode (demos).
-    pub verdict: Option<Verdict>,
+    pub verdict: Option<DemoVerdict>,
     /// The action label set.
     pub action_labels: Vec<String>,
 }

@@ -10,104 +10,23 @@ use crate::info::DatasetInfo;
 /// The `action_label` value of a step whose label is unknown (demos before segmentation).
 pub const UNLABELLED: i32 = -1;
 
-/// Where a step lies inside its action fragment: the paper's Detect Model learns "the state
-/// features of various actions at different stages", and the stage is that position in thirds.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Stage {
-    /// First third of the fragment.
-    Start,
-    /// Second third.
-    Middle,
-    /// Last third.
-    End,
+pub use planguard_vocab::{label_runs, LabeledSpan, Span, Stage};
+
+/// The `stage` column's value of a step: the stage's index, or -1 for a step without a stage.
+pub(crate) fn stage_column(stage: Option<Stage>) -> i32 {
+    stage.map_or(-1, |s| s.index() as i32)
 }
 
-impl Stage {
-    /// All stages in index order (the order of `meta/info.json` `stages`).
-    pub const ALL: [Stage; 3] = [Stage::Start, Stage::Middle, Stage::End];
-
-    /// The integer stored in the `stage` column.
-    pub fn index(self) -> i32 {
-        match self {
-            Stage::Start => 0,
-            Stage::Middle => 1,
-            Stage::End => 2,
-        }
-    }
-
-    /// The stage of a `stage` column value; `None` for -1 (unlabelled) or anything else.
-    pub fn from_index(i: i32) -> Option<Stage> {
-        match i {
-            0 => Some(Stage::Start),
-            1 => Some(Stage::Middle),
-            2 => Some(Stage::End),
-            _ => None,
-        }
-    }
-
-    /// The stage name, as in `meta/info.json`.
-    pub fn name(self) -> &'static str {
-        crate::info::STAGE_NAMES[self.index() as usize]
-    }
-
-    /// The stage of a name (`start`, `middle`, `end`).
-    pub fn from_name(name: &str) -> Option<Stage> {
-        Stage::ALL.into_iter().find(|s| s.name() == name)
-    }
-
-    /// The stage of step `k` (0-based) of a fragment of `len` steps: `floor(3k/len)`.
-    pub fn of_step(k: usize, len: usize) -> Stage {
-        let third = (3 * k) / len.max(1);
-        Stage::ALL[third.min(2)]
-    }
-}
-
-/// One contiguous run of equal labels in a label sequence.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Fragment {
-    /// The label of the run (may be [`UNLABELLED`]).
-    pub label: i32,
-    /// First frame of the run.
-    pub start: usize,
-    /// One past the last frame of the run.
-    pub end: usize,
-}
-
-impl Fragment {
-    /// Number of steps in the fragment.
-    pub fn len(&self) -> usize {
-        self.end - self.start
-    }
-
-    /// Whether the fragment has no steps (never true for fragments from [`fragments`]).
-    pub fn is_empty(&self) -> bool {
-        self.end == self.start
-    }
-}
-
-/// Splits a label sequence into its contiguous runs, in order.
-pub fn fragments(labels: &[i32]) -> Vec<Fragment> {
-    let mut out = Vec::new();
-    let mut start = 0;
-    for i in 1..=labels.len() {
-        if i == labels.len() || labels[i] != labels[start] {
-            out.push(Fragment {
-                label: labels[start],
-                start,
-                end: i,
-            });
-            start = i;
-        }
-    }
-    out
+/// The stage of a `stage` column value; `None` for -1 (unlabelled) or anything else.
+pub(crate) fn stage_of_column(value: i32) -> Option<Stage> {
+    usize::try_from(value).ok().and_then(Stage::from_index)
 }
 
 /// Computes the stage of every step from a label sequence: each contiguous fragment of one label
 /// is cut into thirds (start, middle, end); unlabelled steps have no stage.
 pub fn compute_stages(labels: &[i32]) -> Vec<Option<Stage>> {
     let mut out = Vec::with_capacity(labels.len());
-    for f in fragments(labels) {
+    for f in label_runs(labels) {
         for k in 0..f.len() {
             out.push((f.label != UNLABELLED).then(|| Stage::of_step(k, f.len())));
         }
@@ -144,30 +63,32 @@ impl EpisodeKind {
     }
 }
 
-/// The user's verdict on a whole demonstration.
+/// The user's verdict on a whole demonstration (the paper's demos "labeled as either success or
+/// failure"). Named by who gives it, beside the simulator's `SupervisorVerdict` on each action
+/// and a Detector's `DetectorVerdict`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
-pub enum Verdict {
+pub enum DemoVerdict {
     /// The demonstration achieved the task.
     Success,
     /// It did not (kept: failed demos teach the Detect Model what failure looks like).
     Failure,
 }
 
-impl Verdict {
+impl DemoVerdict {
     /// The name stored in `meta/episodes.parquet`.
     pub fn name(self) -> &'static str {
         match self {
-            Verdict::Success => "success",
-            Verdict::Failure => "failure",
+            DemoVerdict::Success => "success",
+            DemoVerdict::Failure => "failure",
         }
     }
 
     /// Parses a stored name.
-    pub fn from_name(s: &str) -> Option<Verdict> {
+    pub fn from_name(s: &str) -> Option<DemoVerdict> {
         match s {
-            "success" => Some(Verdict::Success),
-            "failure" => Some(Verdict::Failure),
+            "success" => Some(DemoVerdict::Success),
+            "failure" => Some(DemoVerdict::Failure),
             _ => None,
         }
     }
@@ -178,10 +99,9 @@ impl Verdict {
 pub struct ActionOutcome {
     /// The action label name (one of `meta/info.json` `action_labels`).
     pub action: String,
-    /// First frame of the action.
-    pub start: usize,
-    /// One past its last frame.
-    pub end: usize,
+    /// The action's frames (stored flat, as `start` and `end`).
+    #[serde(flatten)]
+    pub span: Span,
     /// Whether the action achieved its effect.
     pub success: bool,
     /// Why it failed (for example `cube slipped`); `None` on success.
@@ -218,7 +138,7 @@ pub struct EpisodeMeta {
     /// Per-action outcomes from the supervisor, in execution order.
     pub outcomes: Vec<ActionOutcome>,
     /// The user's verdict (demos only).
-    pub verdict: Option<Verdict>,
+    pub verdict: Option<DemoVerdict>,
     /// Anything else worth keeping (collector settings, provenance after a merge, ...).
     pub extra: serde_json::Map<String, serde_json::Value>,
 }
@@ -285,8 +205,40 @@ impl Episode {
     }
 
     /// The contiguous runs of the visible labels (the action fragments, once labelled).
-    pub fn fragments(&self) -> Vec<Fragment> {
-        fragments(&self.labels)
+    pub fn fragments(&self) -> Vec<LabeledSpan<i32>> {
+        label_runs(&self.labels)
+    }
+
+    /// The supervisor's outcome of `action` that shares the most steps with `span` (of several
+    /// equally good, the last); `None` if no outcome of that action overlaps it. This is how a
+    /// fragment cut by a segmentation, whose edges need not match the recorded actions', finds
+    /// the action it is a fragment of.
+    pub fn outcome_of(&self, action: &str, span: Span) -> Option<&ActionOutcome> {
+        self.meta
+            .outcomes
+            .iter()
+            .filter(|o| o.action == action)
+            .map(|o| (o.span.overlap(&span), o))
+            .filter(|(ov, _)| *ov > 0)
+            .max_by_key(|(ov, _)| *ov)
+            .map(|(_, o)| o)
+    }
+
+    /// Whether the fragment of `action` over `span` succeeded: the [`Episode::outcome_of`] it,
+    /// else the demo's verdict, else success. The one rule every learner uses to tell a
+    /// successful fragment from a failed one.
+    pub fn fragment_succeeded(&self, action: &str, span: Span) -> bool {
+        match self.outcome_of(action, span) {
+            Some(o) => o.success,
+            None => self.meta.verdict != Some(DemoVerdict::Failure),
+        }
+    }
+
+    /// The supervisor's failure reason of the fragment of `action` over `span`, if its
+    /// [`Episode::outcome_of`] failed.
+    pub fn fragment_reason(&self, action: &str, span: Span) -> Option<&str> {
+        self.outcome_of(action, span)
+            .and_then(|o| if o.success { None } else { o.reason.as_deref() })
     }
 
     /// Replaces the visible labels (for example with a segmentation) and recomputes the stages.
@@ -447,13 +399,13 @@ impl Episode {
                     known: info.action_labels.join(","),
                 });
             }
-            if o.start >= o.end || o.end > n {
+            if o.span.is_empty() || o.span.end > n {
                 return Err(self.invalid(
                     path,
                     None,
                     format!(
                         "outcome of {} spans frames {}..{} outside 0..{n}",
-                        o.action, o.start, o.end
+                        o.action, o.span.start, o.span.end
                     ),
                 ));
             }
@@ -578,7 +530,7 @@ mod tests {
     #[test]
     fn stages_are_thirds_of_each_fragment() {
         let labels = [0, 0, 0, 0, 0, 0, 1, 1, 1, -1, -1, 2];
-        let s: Vec<Option<i32>> = compute_stages(&labels)
+        let s: Vec<Option<usize>> = compute_stages(&labels)
             .iter()
             .map(|s| s.map(Stage::index))
             .collect();
@@ -627,9 +579,9 @@ mod tests {
 
     #[test]
     fn fragments_split_runs() {
-        let f = fragments(&[3, 3, 1, 1, 1, 3]);
+        let f = label_runs(&[3, 3, 1, 1, 1, 3]);
         assert_eq!(f.len(), 3);
-        assert_eq!((f[1].label, f[1].start, f[1].end), (1, 2, 5));
+        assert_eq!((f[1].label, f[1].start(), f[1].end()), (1, 2, 5));
     }
 
     #[test]

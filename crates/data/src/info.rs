@@ -13,7 +13,7 @@ pub const FORMAT_VERSION: &str = "planguard-dataset/1.0";
 pub const DEFAULT_ACTION_LABELS: [&str; 4] = ["move", "pick", "transport", "place"];
 
 /// Stage names in stage-index order: the thirds of every action fragment.
-pub const STAGE_NAMES: [&str; 3] = ["start", "middle", "end"];
+pub const STAGE_NAMES: [&str; 3] = planguard_vocab::Stage::NAMES;
 
 /// How many episodes share one `data/chunk-NNN/` folder (as in LeRobot v2).
 pub const DEFAULT_CHUNKS_SIZE: u64 = 1000;

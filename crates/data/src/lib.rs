@@ -39,8 +39,8 @@ pub use crate::dataset::{
     validate, Dataset, DatasetSummary, OutcomeCounts, Problem, ValidationReport,
 };
 pub use crate::episode::{
-    compute_stages, demo_episode_index, fragments, ActionOutcome, Episode, EpisodeBuilder,
-    EpisodeKind, EpisodeMeta, Fragment, Stage, Verdict, UNLABELLED,
+    compute_stages, demo_episode_index, label_runs, ActionOutcome, DemoVerdict, Episode,
+    EpisodeBuilder, EpisodeKind, EpisodeMeta, LabeledSpan, Span, Stage, UNLABELLED,
 };
 pub use crate::error::{DataError, Result};
 pub use crate::import::ImportReport;

@@ -17,7 +17,9 @@ use parquet::file::metadata::KeyValue;
 use parquet::file::properties::WriterProperties;
 
 use crate::checksum::fnv1a64;
-use crate::episode::{ActionOutcome, Episode, EpisodeKind, EpisodeMeta, Stage, Verdict};
+use crate::episode::{
+    stage_column, stage_of_column, ActionOutcome, DemoVerdict, Episode, EpisodeKind, EpisodeMeta,
+};
 use crate::error::{DataError, Result};
 use crate::fsutil;
 use crate::info::DatasetInfo;
@@ -143,7 +145,7 @@ pub fn write_episode_file(path: &Path, info: &DatasetInfo, ep: &Episode) -> Resu
         Arc::new(Int32Array::from(
             ep.stages
                 .iter()
-                .map(|s| s.map_or(-1, Stage::index))
+                .map(|&s| stage_column(s))
                 .collect::<Vec<_>>(),
         )),
     ];
@@ -396,8 +398,8 @@ fn read_episode_bytes(
         ep.timestamps.extend_from_slice(ts.values());
         ep.labels.extend_from_slice(labels.values());
         for &s in stages.values() {
-            ep.stages.push(Stage::from_index(s));
-            if s != -1 && Stage::from_index(s).is_none() {
+            ep.stages.push(stage_of_column(s));
+            if s != -1 && stage_of_column(s).is_none() {
                 return Err(DataError::InvalidEpisode {
                     path: path.to_path_buf(),
                     episode: episode_index.unwrap_or(0),
@@ -557,14 +559,14 @@ pub fn write_episodes_table(
             metas
                 .iter()
                 .map(|m| {
-                    m.outcomes.iter().all(|o| o.success) && m.verdict != Some(Verdict::Failure)
+                    m.outcomes.iter().all(|o| o.success) && m.verdict != Some(DemoVerdict::Failure)
                 })
                 .collect::<Vec<_>>(),
         )),
         Arc::new(StringArray::from(
             metas
                 .iter()
-                .map(|m| m.verdict.map(Verdict::name))
+                .map(|m| m.verdict.map(DemoVerdict::name))
                 .collect::<Vec<_>>(),
         )),
         Arc::new(StringArray::from(extras)),
@@ -631,7 +633,7 @@ pub fn read_episodes_table(path: &Path) -> Result<(Vec<EpisodeMeta>, BTreeMap<u6
             let verdict = if verdict.is_null(i) {
                 None
             } else {
-                Some(Verdict::from_name(verdict.value(i)).ok_or_else(|| {
+                Some(DemoVerdict::from_name(verdict.value(i)).ok_or_else(|| {
                     bad(
                         "verdict",
                         format!("{:?} is not success or failure", verdict.value(i)),

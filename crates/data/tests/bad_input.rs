@@ -32,7 +32,7 @@ impl Raw {
             stages: ep
                 .stages
                 .iter()
-                .map(|s| s.map_or(-1, Stage::index))
+                .map(|s| s.map_or(-1, |s| s.index() as i32))
                 .collect(),
         }
     }

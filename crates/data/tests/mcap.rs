@@ -89,14 +89,14 @@ fn demos_keep_the_labels_as_hidden_truth() {
     let mapping = McapMapping::read(&fixture("robot.toml")).unwrap();
     let out = tmp("mcap-demo").join("ds");
     let opts = McapImport {
-        verdict: Some(Verdict::Success),
+        verdict: Some(DemoVerdict::Success),
         ..McapImport::new(10.0)
     };
     import(&[fixture("robot.mcap")], &mapping, &opts, &out).unwrap();
     let ep = Dataset::open(&out).unwrap().read_episode(0).unwrap();
     assert!(ep.labels.iter().all(|&l| l == UNLABELLED));
     assert!(ep.truth_labels.unwrap().contains(&1));
-    assert_eq!(ep.meta.verdict, Some(Verdict::Success));
+    assert_eq!(ep.meta.verdict, Some(DemoVerdict::Success));
 }
 
 fn err_of(mapping_text: &str, file: &Path, name: &str) -> String {

@@ -52,7 +52,7 @@ pub use report::{
     Figure, FilledDocument, RenderedReport, ReportFiles, SourceRun, BLOCK_END, BLOCK_START,
 };
 pub use results::{
-    demos_label, git_commit_of, AblationRow, ActionSegment, AlphaCalibration, AlphaRow,
+    demos_label, git_commit_of, AblationRow, ActionInterval, AlphaCalibration, AlphaRow,
     CompletionRow, ConvergenceCurve, DelayStats, EvalError, FirstFailure, GripRow, MapFigure,
     MonitoringRow, NamedSeed, ProbabilityTrace, Provenance, RecoveryRow, RequestType, Results,
     SceneRow, SegmentationTrace, StageTiming, Table1Row, Table2Row, Table3Row, Traces,

@@ -911,7 +911,7 @@ pub struct ProbabilityTrace {
     /// The decision threshold (below it, the verdict is "failure").
     pub threshold: f64,
     /// The actions of the execution, in order.
-    pub segments: Vec<ActionSegment>,
+    pub segments: Vec<ActionInterval>,
     /// When the supervisor saw the physical failure, if any.
     pub failure_time: Option<f64>,
 }
@@ -962,9 +962,10 @@ impl ProbabilityTrace {
     }
 }
 
-/// One action inside a [`ProbabilityTrace`].
+/// One action inside a [`ProbabilityTrace`], in seconds of simulated time (a plot's x axis;
+/// the steps of an action are a `planguard_data::Span`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct ActionSegment {
+pub struct ActionInterval {
     /// The action (e.g. `transport`).
     pub action: String,
     /// Start, seconds.

@@ -7,7 +7,7 @@
 
 use std::collections::BTreeMap;
 
-use planguard_nn::{self as nn, AnomalyConfig, AnomalyModel, Verdict, Window};
+use planguard_nn::{self as nn, AnomalyConfig, AnomalyModel, DetectorVerdict, Window};
 use planguard_plan::PlanError;
 use planguard_plan::{kinds_list, ActionChecker};
 use planguard_sim::ActionKind;
@@ -129,7 +129,7 @@ impl ActionChecker for AnomalyChecker {
 
     /// Success when the reconstruction error is at most the threshold; the "probability" is
     /// `t / (t + score)`, 0.5 at the threshold.
-    fn check(&self, kind: ActionKind, window: &Window) -> planguard_plan::Result<Verdict> {
+    fn check(&self, kind: ActionKind, window: &Window) -> planguard_plan::Result<DetectorVerdict> {
         let (m, t) = self
             .models
             .get(&kind)
@@ -142,7 +142,7 @@ impl ActionChecker for AnomalyChecker {
         let s = m
             .scores(std::slice::from_ref(window))
             .map_err(|e| PlanError::nn("anomaly score", e))?[0];
-        Ok(Verdict {
+        Ok(DetectorVerdict {
             success: s <= *t,
             probability: t / (t + s.max(0.0)).max(f64::MIN_POSITIVE),
         })
@@ -152,7 +152,7 @@ impl ActionChecker for AnomalyChecker {
         &self,
         _kind: ActionKind,
         _window: &Window,
-    ) -> planguard_plan::Result<Option<Verdict>> {
+    ) -> planguard_plan::Result<Option<DetectorVerdict>> {
         // Trained on end windows only: a running action's window is no end.
         Ok(None)
     }

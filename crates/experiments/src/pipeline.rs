@@ -7,7 +7,7 @@ use std::time::Instant;
 use planguard_collect::{collect, CollectConfig};
 use planguard_collect::{record_demos, DemoConfig};
 use planguard_eval::{
-    write_report, AblationRow, ActionSegment, AlphaRow, CompletionRow, ConvergenceCurve,
+    write_report, AblationRow, ActionInterval, AlphaRow, CompletionRow, ConvergenceCurve,
     ErrorCount, FirstFailure, MapFigure, MonitoringRow, NamedSeed, ProbabilityTrace, Provenance,
     RecoveryRow, ReportFiles, RequestType, Results, SceneRow, SegmentationTrace, StageTiming,
     Table1Row, Table2Row, Table3Row, TableRow,
@@ -575,7 +575,7 @@ fn probability_traces(
         let segments = t
             .checks
             .iter()
-            .map(|c| ActionSegment {
+            .map(|c| ActionInterval {
                 action: c.action.clone(),
                 start: c.steps.0 as f64 * dt,
                 end: (c.steps.1 as f64 * dt).max(c.steps.0 as f64 * dt),

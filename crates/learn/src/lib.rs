@@ -27,7 +27,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
-use planguard_data::{Dataset, Episode, EpisodeKind, Verdict as DemoVerdict, UNLABELLED};
+use planguard_data::{Dataset, DemoVerdict, Episode, EpisodeKind, UNLABELLED};
 use planguard_nn as nn;
 /// The conformal rule `--alpha` applies (re-exported: it lives in planguard-nn beside the
 /// anomaly models' twin).
@@ -927,7 +927,7 @@ pub fn goal_sequence(ep: &Episode, labels: &[usize], g: &GoalContext) -> Result<
     let mut seen: BTreeMap<usize, usize> = BTreeMap::new();
     let dim = ep.state_dim + GOAL_FEATURES.len();
     let mut data = Vec::with_capacity(ep.len() * dim);
-    for sg in nn::segments(labels) {
+    for sg in nn::label_runs(labels) {
         let name = g
             .names
             .get(sg.label)
@@ -947,7 +947,7 @@ pub fn goal_sequence(ep: &Episode, labels: &[usize], g: &GoalContext) -> Result<
             .ok_or_else(|| bad(format!("`{name}` is no action of task `{}`", g.task.name)))?;
         *k += 1;
         let targets = ActionTargets::compute(g.task, index, &draw, g.robot, &params);
-        for t in sg.start..sg.end {
+        for t in sg.start()..sg.end() {
             let st = ep.state(t);
             data.extend_from_slice(st);
             let l = loc.map(|i| f64::from(st[i]));
@@ -980,41 +980,6 @@ pub fn episode_labels(ep: &Episode, n: usize) -> Result<Vec<usize>> {
         .collect()
 }
 
-/// Whether the action of steps `start..end` succeeded: the supervisor's outcome that overlaps it
-/// most, else the demo's verdict, else success.
-pub fn fragment_success(ep: &Episode, action: &str, start: usize, end: usize) -> bool {
-    let best = ep
-        .meta
-        .outcomes
-        .iter()
-        .filter(|o| o.action == action)
-        .map(|o| (o.end.min(end).saturating_sub(o.start.max(start)), o.success))
-        .filter(|(ov, _)| *ov > 0)
-        .max_by_key(|(ov, _)| *ov);
-    match best {
-        Some((_, s)) => s,
-        None => ep.meta.verdict != Some(DemoVerdict::Failure),
-    }
-}
-
-/// The supervisor's failure reason of the outcome of `action` overlapping steps `start..end`
-/// most, if that outcome failed.
-pub fn fragment_reason<'a>(
-    ep: &'a Episode,
-    action: &str,
-    start: usize,
-    end: usize,
-) -> Option<&'a str> {
-    ep.meta
-        .outcomes
-        .iter()
-        .filter(|o| o.action == action)
-        .map(|o| (o.end.min(end).saturating_sub(o.start.max(start)), o))
-        .filter(|(ov, _)| *ov > 0)
-        .max_by_key(|(ov, _)| *ov)
-        .and_then(|(_, o)| if o.success { None } else { o.reason.as_deref() })
-}
-
 /// The action fragments of an episode cut by `labels` (runs of equal labels).
 pub fn episode_fragments(
     ep: &Episode,
@@ -1022,12 +987,12 @@ pub fn episode_fragments(
     labels: &[usize],
     names: &[String],
 ) -> Vec<nn::Fragment> {
-    nn::segments(labels)
+    nn::label_runs(labels)
         .into_iter()
         .map(|s| nn::Fragment {
             action: s.label,
-            seq: seq.slice(s.start, s.end),
-            success: fragment_success(ep, &names[s.label], s.start, s.end),
+            seq: seq.slice(s.start(), s.end()),
+            success: ep.fragment_succeeded(&names[s.label], s.span),
         })
         .collect()
 }
@@ -1179,14 +1144,14 @@ pub fn fit_interval_checker(
 ) -> Result<IntervalChecker> {
     let mut ends: BTreeMap<ActionKind, Vec<Vec<f32>>> = BTreeMap::new();
     for (ep, l) in eps.iter().zip(labels) {
-        for s in nn::segments(l) {
+        for s in nn::label_runs(l) {
             let Some(kind) = ActionKind::from_label(&names[s.label]) else {
                 continue;
             };
-            if fragment_success(ep, &names[s.label], s.start, s.end) {
+            if ep.fragment_succeeded(&names[s.label], s.span) {
                 ends.entry(kind)
                     .or_default()
-                    .push(ep.state(s.end - 1).to_vec());
+                    .push(ep.state(s.end() - 1).to_vec());
             }
         }
     }

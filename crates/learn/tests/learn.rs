@@ -400,13 +400,13 @@ fn tiny_pipeline_writes_a_plan_and_resumes_from_the_cache() {
     };
     let seq = goal_sequence(ep, &labels, &g).unwrap();
     let draw: EpisodeDraw = serde_json::from_value(ep.meta.scenario_draw.clone()).unwrap();
-    for (i, sg) in planguard_nn::segments(&labels).iter().enumerate() {
+    for (i, sg) in planguard_nn::label_runs(&labels).iter().enumerate() {
         let targets = ActionTargets::compute(&t, i, &draw, &robot, &SkillParams::default());
-        let states: Vec<Vec<f64>> = (sg.start..sg.end)
+        let states: Vec<Vec<f64>> = (sg.start()..sg.end())
             .map(|k| ep.state(k).iter().map(|v| f64::from(*v)).collect())
             .collect();
         let rows = planguard_plan::with_goal_features(&states, &targets).unwrap();
-        for (k, row) in (sg.start..sg.end).zip(&rows) {
+        for (k, row) in (sg.start()..sg.end()).zip(&rows) {
             let learned = &seq.data[k * seq.dim..(k + 1) * seq.dim];
             for (a, b) in learned.iter().zip(row) {
                 assert_eq!(*a, *b as f32, "episode 0 step {k}");

@@ -162,13 +162,13 @@ fn main() -> Result<()> {
         f1[1] += s.f1_25;
         f1[2] += s.f1_50;
         // D_N from the predicted segmentation; success from the true fragment it overlaps most.
-        for seg in segments(&pred) {
+        for seg in label_runs(&pred) {
             let mut t = 0;
             let mut success = true;
             let mut best = 0;
             for f in frags {
                 let (s0, s1) = (t, t + f.seq.len());
-                let ov = seg.end.min(s1).saturating_sub(seg.start.max(s0));
+                let ov = seg.end().min(s1).saturating_sub(seg.start().max(s0));
                 if ov > best && f.action == seg.label {
                     best = ov;
                     success = f.success;
@@ -177,7 +177,7 @@ fn main() -> Result<()> {
             }
             seg_demo_frags.push(Fragment {
                 action: seg.label,
-                seq: ls.seq.slice(seg.start, seg.end),
+                seq: ls.seq.slice(seg.start(), seg.end()),
                 success,
             });
         }

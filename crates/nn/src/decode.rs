@@ -14,7 +14,7 @@
 //! give the same labels, bit for bit. The default [`Decoding`] is the paper's vote, unchanged.
 
 use crate::error::{NnError, Result};
-use crate::metrics::segments;
+use planguard_vocab::{label_runs, LabeledSpan};
 use serde::{Deserialize, Serialize};
 
 /// How per-step labels are read off the votes.
@@ -201,19 +201,19 @@ pub fn merge_short_segments(
 ) -> Vec<usize> {
     let mut out = labels.to_vec();
     loop {
-        let segs = segments(&out);
+        let segs = label_runs(&out);
         if segs.len() <= 1 {
             return out;
         }
         let Some(k) = (0..segs.len())
-            .filter(|&k| segs[k].end - segs[k].start < min_len)
-            .min_by_key(|&k| (segs[k].end - segs[k].start, k))
+            .filter(|&k| segs[k].end() - segs[k].start() < min_len)
+            .min_by_key(|&k| (segs[k].end() - segs[k].start(), k))
         else {
             return out;
         };
         let s = segs[k];
         let votes = |label: usize| -> u64 {
-            (s.start..s.end)
+            (s.start()..s.end())
                 .map(|t| u64::from(counts[t * num_classes + label]))
                 .sum()
         };
@@ -221,7 +221,7 @@ pub fn merge_short_segments(
         let right = segs.get(k + 1).copied();
         let into = match (left, right) {
             (Some(l), Some(r)) => {
-                let key = |n: crate::metrics::Segment| (votes(n.label), n.end - n.start);
+                let key = |n: LabeledSpan| (votes(n.label), n.end() - n.start());
                 if key(r) > key(l) {
                     r.label
                 } else {
@@ -231,7 +231,7 @@ pub fn merge_short_segments(
             (Some(n), None) | (None, Some(n)) => n.label,
             (None, None) => return out,
         };
-        out[s.start..s.end].fill(into);
+        out[s.start()..s.end()].fill(into);
     }
 }
 
@@ -281,7 +281,7 @@ mod tests {
         let counts = two_label_counts(&ones, 10);
         let vote = argmax_steps(&counts, 2);
         assert_eq!(vote[5], 1, "the vote keeps the blip");
-        assert_eq!(segments(&vote).len(), 4);
+        assert_eq!(label_runs(&vote).len(), 4);
         let smooth = viterbi(&vote_log_shares(&counts, 2), 2, 2.0);
         let want: Vec<usize> = (0..20).map(|t| usize::from(t >= 10)).collect();
         assert_eq!(smooth, want);
@@ -296,7 +296,7 @@ mod tests {
         }
         let counts = two_label_counts(&ones, 10);
         let path = viterbi(&vote_log_shares(&counts, 2), 2, 100.0);
-        assert_eq!(segments(&path).len(), 1);
+        assert_eq!(label_runs(&path).len(), 1);
     }
 
     #[test]

@@ -172,7 +172,7 @@ impl FineTuneCurve {
 
 /// The answer of a check.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Verdict {
+pub struct DetectorVerdict {
     /// True if the action is judged successful (`probability >= threshold`).
     pub success: bool,
     /// Probability of success from the network.
@@ -289,15 +289,15 @@ impl Detector {
         crate::data::check_finite(&w.data, "window given to a detector")
     }
 
-    fn verdict(&self, p: f64) -> Verdict {
-        Verdict {
+    fn verdict(&self, p: f64) -> DetectorVerdict {
+        DetectorVerdict {
             success: p >= self.threshold,
             probability: p,
         }
     }
 
     /// Checks one window (the end stage of an execution, see [`crate::stage_window`]).
-    pub fn check(&self, window: &Window) -> Result<Verdict> {
+    pub fn check(&self, window: &Window) -> Result<DetectorVerdict> {
         self.check_window(0, window)?;
         match &self.fast {
             Some(f) => {
@@ -309,7 +309,7 @@ impl Detector {
     }
 
     /// Checks several windows in one batch (through candle).
-    pub fn check_many(&self, windows: &[Window]) -> Result<Vec<Verdict>> {
+    pub fn check_many(&self, windows: &[Window]) -> Result<Vec<DetectorVerdict>> {
         let mut seen = Vec::with_capacity(windows.len());
         for (k, w) in windows.iter().enumerate() {
             self.check_window(k, w)?;

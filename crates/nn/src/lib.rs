@@ -54,7 +54,7 @@ pub use decode::{viterbi, DecodeMethod, Decoding};
 pub use detect::{DetectModel, DetectModelConfig};
 pub use detector::{
     fine_tune, fine_tune_set, fine_tune_set_grouped, fine_tune_weighted, group_weights, Detector,
-    FineTuneConfig, FineTuneCurve, LabeledWindow, Verdict, WindowGroup,
+    DetectorVerdict, FineTuneConfig, FineTuneCurve, LabeledWindow, WindowGroup,
 };
 pub use error::{NnError, Result};
 pub use io::{
@@ -64,11 +64,11 @@ pub use io::{
 pub use layers::{Functional, Loss};
 pub use maml::{accuracy, adapt, MamlConfig, MamlTrainer, MetaGradient, Task};
 pub use metrics::{
-    edit_score, f1_at_overlap, frame_accuracy, segmentation_scores, segments, Segment,
-    SegmentationScores,
+    edit_score, f1_at_overlap, frame_accuracy, segmentation_scores, SegmentationScores,
 };
 pub use params::{flatten, init_params, value_and_grad, Adam, ParamSet, ParamSpec};
+pub use planguard_vocab::{label_runs, LabeledSpan, Span, Stage};
 pub use pretrain::{pretrain_detect_model, MetaValidation, PretrainConfig};
 pub use rng::Rng;
-pub use stages::{stage_window, stage_windows, FailedEnds, Fragment, Stage, StageCategories};
+pub use stages::{stage_window, stage_windows, FailedEnds, Fragment, StageCategories};
 pub use view::InputView;

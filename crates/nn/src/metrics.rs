@@ -3,34 +3,8 @@
 //! [0, 1].
 
 use crate::error::{NnError, Result};
+use planguard_vocab::label_runs;
 use serde::{Deserialize, Serialize};
-
-/// A maximal run of one label: steps `start..end`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Segment {
-    /// The label.
-    pub label: usize,
-    /// First step.
-    pub start: usize,
-    /// One past the last step.
-    pub end: usize,
-}
-
-/// The runs of equal labels, in order (these are the action fragments D_N of a demonstration).
-pub fn segments(labels: &[usize]) -> Vec<Segment> {
-    let mut out: Vec<Segment> = Vec::new();
-    for (t, &l) in labels.iter().enumerate() {
-        match out.last_mut() {
-            Some(s) if s.label == l => s.end = t + 1,
-            _ => out.push(Segment {
-                label: l,
-                start: t,
-                end: t + 1,
-            }),
-        }
-    }
-    out
-}
 
 fn check(pred: &[usize], truth: &[usize]) -> Result<()> {
     if pred.len() != truth.len() {
@@ -59,8 +33,8 @@ pub fn frame_accuracy(pred: &[usize], truth: &[usize]) -> Result<f64> {
 /// over-segmentation that frame accuracy hides.
 pub fn edit_score(pred: &[usize], truth: &[usize]) -> Result<f64> {
     check(pred, truth)?;
-    let p: Vec<usize> = segments(pred).iter().map(|s| s.label).collect();
-    let t: Vec<usize> = segments(truth).iter().map(|s| s.label).collect();
+    let p: Vec<usize> = label_runs(pred).iter().map(|s| s.label).collect();
+    let t: Vec<usize> = label_runs(truth).iter().map(|s| s.label).collect();
     let mut prev: Vec<usize> = (0..=t.len()).collect();
     for i in 1..=p.len() {
         let mut cur = vec![i; t.len() + 1];
@@ -78,8 +52,8 @@ pub fn edit_score(pred: &[usize], truth: &[usize]) -> Result<f64> {
 /// already matched.
 pub fn f1_at_overlap(pred: &[usize], truth: &[usize], overlap: f64) -> Result<f64> {
     check(pred, truth)?;
-    let ps = segments(pred);
-    let ts = segments(truth);
+    let ps = label_runs(pred);
+    let ts = label_runs(truth);
     let mut used = vec![false; ts.len()];
     let mut tp = 0usize;
     for p in &ps {
@@ -88,8 +62,11 @@ pub fn f1_at_overlap(pred: &[usize], truth: &[usize], overlap: f64) -> Result<f6
             if t.label != p.label {
                 continue;
             }
-            let inter = p.end.min(t.end).saturating_sub(p.start.max(t.start));
-            let union = p.end.max(t.end) - p.start.min(t.start);
+            let inter = p
+                .end()
+                .min(t.end())
+                .saturating_sub(p.start().max(t.start()));
+            let union = p.end().max(t.end()) - p.start().min(t.start());
             let iou = inter as f64 / union as f64;
             if iou > best.0 {
                 best = (iou, Some(j));

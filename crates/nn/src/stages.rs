@@ -6,48 +6,8 @@ use crate::error::{CandleContext, NnError, Result};
 use crate::maml::Task;
 use crate::rng::Rng;
 use candle_core::{DType, Device, Tensor};
+pub use planguard_vocab::Stage;
 use serde::{Deserialize, Serialize};
-
-/// The three stages of an action execution.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-pub enum Stage {
-    /// The first third: the action is starting.
-    Start,
-    /// The middle third: the motion itself.
-    Middle,
-    /// The last third: the state the action should have produced (what a Detector checks).
-    End,
-}
-
-impl Stage {
-    /// All stages in order.
-    pub const ALL: [Stage; 3] = [Stage::Start, Stage::Middle, Stage::End];
-
-    /// 0, 1, 2.
-    pub fn index(self) -> usize {
-        self as usize
-    }
-
-    /// Steps `start..end` of this stage in a fragment of `len` steps: step k is in stage
-    /// `floor(3k / len)` (the dataset crate's `stage` column uses the same rule); each range has
-    /// at least one step, so very short fragments give overlapping stages.
-    pub fn range(self, len: usize) -> (usize, usize) {
-        let len = len.max(1);
-        let a = len.div_ceil(3);
-        let b = (2 * len).div_ceil(3);
-        let (s, e) = match self {
-            Stage::Start => (0, a),
-            Stage::Middle => (a, b),
-            Stage::End => (b, len),
-        };
-        if e > s {
-            (s, e)
-        } else {
-            let s = s.min(len - 1);
-            (s, s + 1)
-        }
-    }
-}
 
 /// One action fragment: the steps of one execution of one action, and whether it succeeded.
 #[derive(Debug, Clone)]

@@ -5,7 +5,7 @@
 use std::collections::BTreeMap;
 
 use crate::baseline::IntervalPostcondition;
-use planguard_nn::{stage_window, Detector, Sequence, Stage, Verdict, Window};
+use planguard_nn::{stage_window, Detector, DetectorVerdict, Sequence, Stage, Window};
 use planguard_sim::{ActionKind, ActionTargets, FeatureLayout, GOAL_FEATURES};
 
 use crate::error::{PlanError, Result};
@@ -18,10 +18,10 @@ pub trait ActionChecker: Send + Sync {
     /// The steps per window this checker expects.
     fn window_len(&self) -> usize;
     /// Judges a window of an action of `kind`.
-    fn check(&self, kind: ActionKind, window: &Window) -> Result<Verdict>;
+    fn check(&self, kind: ActionKind, window: &Window) -> Result<DetectorVerdict>;
     /// Judges a window taken *during* an action of `kind` (online monitoring); `None` when
     /// this checker does not monitor `kind` online. Defaults to [`ActionChecker::check`].
-    fn check_online(&self, kind: ActionKind, window: &Window) -> Result<Option<Verdict>> {
+    fn check_online(&self, kind: ActionKind, window: &Window) -> Result<Option<DetectorVerdict>> {
         self.check(kind, window).map(Some)
     }
     /// The name of the detector that judges `kind` (for the per-detector breakdown).
@@ -216,7 +216,7 @@ impl ActionChecker for DetectorSet {
     fn window_len(&self) -> usize {
         self.window_len
     }
-    fn check(&self, kind: ActionKind, window: &Window) -> Result<Verdict> {
+    fn check(&self, kind: ActionKind, window: &Window) -> Result<DetectorVerdict> {
         let d = self
             .detectors
             .get(&kind)
@@ -229,7 +229,7 @@ impl ActionChecker for DetectorSet {
         d.check(window)
             .map_err(|e| PlanError::nn(format!("detector `{kind}`"), e))
     }
-    fn check_online(&self, kind: ActionKind, window: &Window) -> Result<Option<Verdict>> {
+    fn check_online(&self, kind: ActionKind, window: &Window) -> Result<Option<DetectorVerdict>> {
         if self.monitors.is_empty() {
             return self.check(kind, window).map(Some);
         }
@@ -260,7 +260,7 @@ impl ActionChecker for IntervalChecker {
     fn window_len(&self) -> usize {
         self.window_len
     }
-    fn check(&self, kind: ActionKind, window: &Window) -> Result<Verdict> {
+    fn check(&self, kind: ActionKind, window: &Window) -> Result<DetectorVerdict> {
         let rule = self
             .rules
             .get(&kind)
@@ -272,7 +272,7 @@ impl ActionChecker for IntervalChecker {
             })?;
         let last = &window.data[(window.len - 1) * window.dim..window.len * window.dim];
         let ok = rule.holds(last);
-        Ok(Verdict {
+        Ok(DetectorVerdict {
             success: ok,
             probability: if ok { 1.0 } else { 0.0 },
         })
@@ -294,8 +294,8 @@ impl ActionChecker for AlwaysSuccess {
     fn window_len(&self) -> usize {
         self.window_len
     }
-    fn check(&self, _kind: ActionKind, _window: &Window) -> Result<Verdict> {
-        Ok(Verdict {
+    fn check(&self, _kind: ActionKind, _window: &Window) -> Result<DetectorVerdict> {
+        Ok(DetectorVerdict {
             success: true,
             probability: 1.0,
         })

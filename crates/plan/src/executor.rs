@@ -2,7 +2,7 @@
 //! with their controllers; after each action the Detector of its kind judges the end-stage
 //! window of the action's *sensor* states, and on "failure" the execution stops.
 //!
-//! The supervisor's ground truth (the simulator's [`ActionOutcome`]) is recorded beside every
+//! The supervisor's ground truth (the simulator's [`ActionRecord`]) is recorded beside every
 //! verdict, for scoring only: the decision to go on, stop or retry is taken from the verdict
 //! alone. Every check becomes a [`Judgement`] with the paper's meanings (TN = a failure
 //! correctly detected), and all executions together give the paper's [`TableRow`].
@@ -37,7 +37,7 @@ use std::collections::BTreeMap;
 
 use planguard_metrics::{ConfusionCounts, ErrorCount, Judgement, TableRow};
 use planguard_sim::{
-    episode_seed, run_draw_observed, ActionKind, ActionOutcome, EpisodeConfig, EpisodeRecord,
+    episode_seed, run_draw_observed, ActionKind, ActionRecord, EpisodeConfig, EpisodeRecord,
     RobotModel, Scenario, Task,
 };
 use rayon::prelude::*;
@@ -128,7 +128,7 @@ fn execute_one(
     // that truly picked the cube up stands in for the earlier move and pick of that cube
     // (their purpose, the cube in the hand, is achieved); other recovery actions only lead to
     // the re-attempt of the failed action, whose own truth counts.
-    let is_recovery = |a: &ActionOutcome| obs.recovery_starts.contains(&a.start_step);
+    let is_recovery = |a: &ActionRecord| obs.recovery_starts.contains(&a.start_step);
     let mut last: BTreeMap<usize, bool> = BTreeMap::new();
     for a in &rec.actions {
         if !is_recovery(a) {

@@ -10,7 +10,7 @@
 
 use std::sync::Arc;
 
-use planguard_nn::{resample, Sequence, Verdict, Window};
+use planguard_nn::{resample, DetectorVerdict, Sequence, Window};
 use planguard_sim::ActionKind;
 use serde::Serialize;
 
@@ -121,7 +121,7 @@ impl OnlineWindow {
 
     /// Records the verdict of the due check (`None`: the checker does not monitor this kind);
     /// true when it completes an alarm.
-    pub fn record(&mut self, verdict: Option<&Verdict>) -> bool {
+    pub fn record(&mut self, verdict: Option<&DetectorVerdict>) -> bool {
         match verdict {
             Some(v) if !v.success => {
                 self.failing += 1;
@@ -382,8 +382,8 @@ impl StreamMonitor {
 mod tests {
     use super::*;
 
-    fn verdict(success: bool) -> Verdict {
-        Verdict {
+    fn verdict(success: bool) -> DetectorVerdict {
+        DetectorVerdict {
             success,
             probability: if success { 0.9 } else { 0.1 },
         }

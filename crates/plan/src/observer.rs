@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 
 use planguard_metrics::Judgement;
 use planguard_sim::{
-    ActionKind, ActionOutcome, ActionTargets, AfterAction, EpisodeDraw, EpisodeObserver,
+    ActionKind, ActionRecord, ActionTargets, AfterAction, EpisodeDraw, EpisodeObserver,
     EpisodeRecord, FeatureLayout, RobotModel, SkillParams, StepDecision, StepView,
 };
 
@@ -20,7 +20,7 @@ use crate::trace::{CheckRecord, MonitoringStats, RecoveryDecision, RecoveryNote,
 
 /// The states of an action for its end check: its recorded steps, or (if it recorded none) the
 /// last state before it.
-fn action_states<'a>(outcome: &ActionOutcome, record: &'a EpisodeRecord) -> &'a [Vec<f64>] {
+fn action_states<'a>(outcome: &ActionRecord, record: &'a EpisodeRecord) -> &'a [Vec<f64>] {
     let end = outcome.end_step.min(record.states.len());
     let start = outcome.start_step.min(end);
     if end > start {
@@ -116,7 +116,7 @@ impl PlanObserver<'_> {
     /// recovery action if `is_recovery`), with at most `n` attempts.
     fn recover(
         &mut self,
-        outcome: &ActionOutcome,
+        outcome: &ActionRecord,
         record: &EpisodeRecord,
         attempt: u32,
         n: u32,
@@ -209,7 +209,7 @@ impl PlanObserver<'_> {
 
     /// After the search for a lost cube ([`recovery::SEARCH`]): decides again from what the
     /// camera saw during it, without another search.
-    fn after_search(&mut self, outcome: &ActionOutcome, record: &EpisodeRecord) -> AfterAction {
+    fn after_search(&mut self, outcome: &ActionRecord, record: &EpisodeRecord) -> AfterAction {
         let Some(target) = self.fetching.clone() else {
             return AfterAction::Continue;
         };
@@ -222,7 +222,7 @@ impl PlanObserver<'_> {
     fn replan(
         &mut self,
         target: ActionTargets,
-        outcome: &ActionOutcome,
+        outcome: &ActionRecord,
         record: &EpisodeRecord,
         attempt: u32,
         is_recovery: bool,
@@ -244,7 +244,7 @@ impl PlanObserver<'_> {
     /// Notes a recovery decision about `outcome`'s action.
     fn note(
         &mut self,
-        outcome: &ActionOutcome,
+        outcome: &ActionRecord,
         attempt: u32,
         decision: RecoveryDecision,
         detail: String,
@@ -263,7 +263,7 @@ impl PlanObserver<'_> {
         &mut self,
         plan: RecoveryPlan,
         target: ActionTargets,
-        outcome: &ActionOutcome,
+        outcome: &ActionRecord,
         attempt: u32,
         is_recovery: bool,
     ) -> AfterAction {
@@ -355,7 +355,7 @@ impl EpisodeObserver for PlanObserver<'_> {
         StepDecision::Continue
     }
 
-    fn on_action_end(&mut self, outcome: &ActionOutcome, record: &EpisodeRecord) -> AfterAction {
+    fn on_action_end(&mut self, outcome: &ActionRecord, record: &EpisodeRecord) -> AfterAction {
         if let Some(o) = &mut self.online {
             o.reset();
         }
@@ -480,7 +480,7 @@ impl PlanObserver<'_> {
     /// plus the head camera's estimate when it was read outside the state.
     fn recovery_view(
         &self,
-        outcome: &ActionOutcome,
+        outcome: &ActionRecord,
         record: &EpisodeRecord,
     ) -> (Vec<Vec<f64>>, Vec<String>) {
         let rows = action_states(outcome, record);

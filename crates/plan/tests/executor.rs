@@ -5,7 +5,7 @@ mod common;
 use common::world;
 
 use planguard_metrics::Judgement;
-use planguard_nn::{Verdict, Window};
+use planguard_nn::{DetectorVerdict, Window};
 use planguard_plan::Result;
 use planguard_plan::{
     execute, ActionChecker, AlwaysSuccess, Controllers, ExecuteOptions, Monitor, Recovery,
@@ -20,10 +20,10 @@ impl ActionChecker for FailOn {
     fn window_len(&self) -> usize {
         8
     }
-    fn check(&self, kind: ActionKind, window: &Window) -> Result<Verdict> {
+    fn check(&self, kind: ActionKind, window: &Window) -> Result<DetectorVerdict> {
         assert_eq!(window.len, 8);
         let fail = self.0.contains(&kind);
-        Ok(Verdict {
+        Ok(DetectorVerdict {
             success: !fail,
             probability: if fail { 0.1 } else { 0.9 },
         })

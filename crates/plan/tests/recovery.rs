@@ -6,7 +6,7 @@ use common::world;
 use std::sync::atomic::{AtomicU32, Ordering};
 
 use planguard_metrics::Judgement;
-use planguard_nn::{Verdict, Window};
+use planguard_nn::{DetectorVerdict, Window};
 use planguard_plan::Result;
 use planguard_plan::{
     execute, ActionChecker, AlwaysSuccess, Controllers, ExecuteOptions, Recovery, RecoveryDecision,
@@ -27,9 +27,9 @@ impl ActionChecker for FailFirst {
     fn window_len(&self) -> usize {
         8
     }
-    fn check(&self, kind: ActionKind, _window: &Window) -> Result<Verdict> {
+    fn check(&self, kind: ActionKind, _window: &Window) -> Result<DetectorVerdict> {
         let fail = kind == self.0 && self.2.fetch_add(1, Ordering::SeqCst) < self.1;
-        Ok(Verdict {
+        Ok(DetectorVerdict {
             success: !fail,
             probability: if fail { 0.1 } else { 0.9 },
         })

@@ -28,7 +28,7 @@ pub mod source;
 pub use error::{ReplayError, Result};
 pub use recording::{execute_run, single_run_seed, ExecutionRecording, RECORDING_FORMAT};
 pub use replay::{
-    resimulate_random, Check, CubeTrack, PoseSource, ProbabilityPoint, Replay, Segment,
+    resimulate_random, Check, CubeTrack, PoseSource, ProbabilityPoint, Replay, TrackSpan,
 };
 pub use rrd::{read_rrd_summary, require_rerun, write_rrd, RrdSummary, RERUN_ENABLED};
 pub use scene::{quaternion, robot_boxes, scene_boxes, Box3, RobotPose};

@@ -3,7 +3,7 @@
 
 use crate::error::{invalid, ReplayError, Result};
 use crate::scene::{robot_boxes, scene_boxes, Box3, RobotPose};
-use planguard_data::{Dataset, EpisodeKind, UNLABELLED};
+use planguard_data::{Dataset, EpisodeKind, Span, UNLABELLED};
 use planguard_plan::FailureAwarePlan;
 use planguard_plan::{end_window, ExecutionTrace};
 use planguard_sim::{
@@ -22,19 +22,18 @@ pub enum PoseSource {
     Estimated,
 }
 
-/// A contiguous run of one action on one track (`truth`, `visible`, `supervisor`, `plan`).
+/// A contiguous run of one action on one track (`truth`, `visible`, `supervisor`, `plan`): the
+/// dataset's [`Span`] of steps, named and placed on its track for drawing.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Segment {
+pub struct TrackSpan {
     /// The track (`truth` = hidden true labels of a demo, `visible` = the labels models see
     /// (supervisor labels of D_M, segmentation of demos), `supervisor` = the per-action
     /// outcomes).
     pub track: String,
     /// The action's name (`move`, `pick_2`, ...).
     pub action: String,
-    /// First step.
-    pub start: usize,
-    /// One past the last step.
-    pub end: usize,
+    /// The steps.
+    pub span: Span,
     /// The supervisor's verdict, where the track has one.
     pub success: Option<bool>,
     /// The supervisor's failure reason.
@@ -102,7 +101,7 @@ pub struct Replay {
     /// Tables and walls (static).
     pub scene: Vec<Box3>,
     /// Action segments on every track.
-    pub segments: Vec<Segment>,
+    pub segments: Vec<TrackSpan>,
     /// Detector probabilities while the actions run.
     pub probabilities: Vec<ProbabilityPoint>,
     /// The executor's own online checks (`--monitor online`), by the kind of the action then
@@ -204,18 +203,17 @@ fn abbreviate(indices: &[u64]) -> String {
 }
 
 /// Contiguous runs of labels (>= 0) as segments on `track`.
-fn label_segments(track: &str, labels: &[i32], names: &[String]) -> Vec<Segment> {
-    planguard_data::fragments(labels)
+fn label_segments(track: &str, labels: &[i32], names: &[String]) -> Vec<TrackSpan> {
+    planguard_data::label_runs(labels)
         .into_iter()
         .filter(|f| f.label != UNLABELLED)
-        .map(|f| Segment {
+        .map(|f| TrackSpan {
             track: track.into(),
             action: names
                 .get(f.label as usize)
                 .cloned()
                 .unwrap_or_else(|| format!("label {}", f.label)),
-            start: f.start,
-            end: f.end,
+            span: f.span,
             success: None,
             reason: None,
         })
@@ -417,11 +415,10 @@ impl Replay {
             segments.extend(label_segments("truth", truth, labels));
         }
         for o in &ep.meta.outcomes {
-            segments.push(Segment {
+            segments.push(TrackSpan {
                 track: "supervisor".into(),
                 action: o.action.clone(),
-                start: o.start.min(n),
-                end: o.end.min(n),
+                span: Span::new(o.span.start.min(n), o.span.end.min(n)),
                 success: Some(o.success),
                 reason: o.reason.clone(),
             });
@@ -538,14 +535,13 @@ impl Replay {
                 positions: record.truth_cubes.iter().map(|row| row[k]).collect(),
             })
             .collect();
-        let mut segments: Vec<Segment> = record
+        let mut segments: Vec<TrackSpan> = record
             .actions
             .iter()
-            .map(|a| Segment {
+            .map(|a| TrackSpan {
                 track: "supervisor".into(),
                 action: a.name.clone(),
-                start: a.start_step.min(n),
-                end: a.end_step.min(n),
+                span: Span::new(a.start_step.min(n), a.end_step.min(n)),
                 success: Some(a.success),
                 reason: a.reason.map(|r| r.label().to_string()),
             })
@@ -563,11 +559,10 @@ impl Replay {
                 truth_success: Some(c.truth_success),
                 online: c.online,
             });
-            segments.push(Segment {
+            segments.push(TrackSpan {
                 track: "plan".into(),
                 action: c.action.clone(),
-                start: c.steps.0.min(n),
-                end: c.steps.1.min(n),
+                span: Span::new(c.steps.0.min(n), c.steps.1.min(n)),
                 success: Some(c.verdict),
                 reason: (!c.verdict)
                     .then(|| format!("judged failed (p = {:.3} < {threshold})", c.probability)),
@@ -609,7 +604,7 @@ impl Replay {
             let kind = self
                 .segments
                 .iter()
-                .find(|s| s.track == "supervisor" && s.start <= step && step < s.end)
+                .find(|s| s.track == "supervisor" && s.span.start <= step && step < s.span.end)
                 .and_then(|s| {
                     ActionKind::ALL
                         .into_iter()
@@ -668,7 +663,7 @@ impl Replay {
                 .push("no labelled fragments: no detector probabilities".into());
             return Ok(());
         };
-        let fragments: Vec<Segment> = self
+        let fragments: Vec<TrackSpan> = self
             .segments
             .iter()
             .filter(|s| s.track == track)
@@ -684,13 +679,15 @@ impl Replay {
                 continue;
             };
             let Some(det) = set.get(kind) else { continue };
-            if f.end <= f.start {
+            if f.span.end <= f.span.start {
                 continue;
             }
-            let mut steps: Vec<usize> = (f.start + every - 1..f.end - 1).step_by(every).collect();
-            steps.push(f.end - 1);
+            let mut steps: Vec<usize> = (f.span.start + every - 1..f.span.end - 1)
+                .step_by(every)
+                .collect();
+            steps.push(f.span.end - 1);
             for t in steps {
-                let w = end_window(&self.states[f.start..=t], window_len).map_err(|e| {
+                let w = end_window(&self.states[f.span.start..=t], window_len).map_err(|e| {
                     ReplayError::Plan {
                         context: format!("{}: window of `{}`", plan_dir.display(), f.action),
                         err: e,
@@ -705,11 +702,15 @@ impl Replay {
                     time: self.times[t],
                     probability: v.probability,
                 });
-                if add_checks && t == f.end - 1 {
+                if add_checks && t == f.span.end - 1 {
                     let truth = self
                         .segments
                         .iter()
-                        .find(|s| s.track == "supervisor" && s.start == f.start && s.end == f.end)
+                        .find(|s| {
+                            s.track == "supervisor"
+                                && s.span.start == f.span.start
+                                && s.span.end == f.span.end
+                        })
                         .and_then(|s| s.success);
                     self.checks.push(Check {
                         action: f.action.clone(),
@@ -749,8 +750,14 @@ mod tests {
         let names = vec!["move".to_string(), "pick".to_string()];
         let s = label_segments("truth", &[-1, 0, 0, 1, 1, 1, -1], &names);
         assert_eq!(s.len(), 2);
-        assert_eq!((s[0].action.as_str(), s[0].start, s[0].end), ("move", 1, 3));
-        assert_eq!((s[1].action.as_str(), s[1].start, s[1].end), ("pick", 3, 6));
+        assert_eq!(
+            (s[0].action.as_str(), s[0].span.start, s[0].span.end),
+            ("move", 1, 3)
+        );
+        assert_eq!(
+            (s[1].action.as_str(), s[1].span.start, s[1].span.end),
+            ("pick", 3, 6)
+        );
     }
 
     #[test]

@@ -53,7 +53,7 @@ pub struct RrdSummary {
 }
 
 /// The text of a segment's state lane: the action, and the verdict where the track has one.
-pub fn segment_label(s: &crate::replay::Segment) -> String {
+pub fn segment_label(s: &crate::replay::TrackSpan) -> String {
     match (s.success, &s.reason) {
         (Some(true), _) => format!("{}: ok", s.action),
         (Some(false), Some(r)) => format!("{}: FAILED ({r})", s.action),

@@ -2,7 +2,7 @@
 //! feature, their recordings are written and read back with rerun's own decoder.
 
 use planguard_data::{
-    ActionOutcome, Dataset, DatasetWriter, EpisodeBuilder, EpisodeKind, EpisodeMeta,
+    ActionOutcome, Dataset, DatasetWriter, EpisodeBuilder, EpisodeKind, EpisodeMeta, Span,
 };
 use planguard_eval::Judgement;
 use planguard_plan::{CheckRecord, ExecutionTrace, StopReason};
@@ -76,15 +76,13 @@ fn tiny_dataset(dir: &Path) -> Dataset {
         outcomes: vec![
             ActionOutcome {
                 action: "move".into(),
-                start: 0,
-                end: 10,
+                span: Span::new(0, 10),
                 success: true,
                 reason: None,
             },
             ActionOutcome {
                 action: "pick".into(),
-                start: 10,
-                end: 20,
+                span: Span::new(10, 20),
                 success: false,
                 reason: Some("missed".into()),
             },
@@ -125,7 +123,11 @@ fn dataset_episode_has_scene_robot_labels_and_outcomes() {
     let truth: Vec<_> = r.segments.iter().filter(|s| s.track == "truth").collect();
     assert_eq!(truth.len(), 3);
     assert_eq!(
-        (truth[2].action.as_str(), truth[2].start, truth[2].end),
+        (
+            truth[2].action.as_str(),
+            truth[2].span.start,
+            truth[2].span.end
+        ),
         ("transport", 20, 30)
     );
     let sup: Vec<_> = r

@@ -13,7 +13,7 @@
 //!   [`RobotCommand`], [`World::observe`] -> [`Observation`] (layout [`FeatureLayout`]),
 //!   [`World::truth`] -> [`Truth`] (supervisor only);
 //! - skills: [`ActionController`], [`ScriptedController`], [`SkillParams`], [`ActionTargets`];
-//! - supervisor: [`ActionMonitor`], [`Verdict`], [`FailureReason`];
+//! - supervisor: [`ActionMonitor`], [`SupervisorVerdict`], [`FailureReason`];
 //! - episodes: [`run_episode`], [`run_batch`], [`EpisodeRecord`], [`RunSummary`], [`write_map`].
 
 // Index loops over small fixed-size arrays read like the maths they implement.
@@ -42,7 +42,7 @@ pub use math::{wrap_angle, Iso3, Mat3, V3};
 pub use rng::{derive_seed, Rng};
 pub use robot::{JointKind, JointSpec, RobotModel, DEFAULT_ROBOT};
 pub use runner::{
-    episode_seed, run_batch, run_draw, run_draw_observed, run_episode, ActionOutcome, ActionStats,
+    episode_seed, run_batch, run_draw, run_draw_observed, run_episode, ActionRecord, ActionStats,
     AfterAction, ControllerFactory, EpisodeConfig, EpisodeObserver, EpisodeRecord, RunSummary,
     ScriptedFactory, StepDecision, StepView,
 };
@@ -55,7 +55,7 @@ pub use skills::{
     ActionController, ActionTargets, BaseObstacle, ControlOutput, ScriptedController, SkillParams,
     GOAL_FEATURES, GOAL_FEATURE_SCALE,
 };
-pub use supervisor::{ActionMonitor, FailureReason, Tolerances, Verdict};
+pub use supervisor::{ActionMonitor, FailureReason, SupervisorVerdict, Tolerances};
 pub use task::{ActionKind, ActionSpec, Task};
 pub use world::{
     BaseCollision, CubeTruth, GripperCommand, RobotCommand, Support, Truth, World, WorldConfig,

@@ -46,7 +46,7 @@ impl Default for EpisodeConfig {
 
 /// The outcome of one action of an episode.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ActionOutcome {
+pub struct ActionRecord {
     /// Index in the task.
     pub index: usize,
     /// Display name (`move`, `pick_2`, ...).
@@ -106,7 +106,7 @@ pub struct EpisodeRecord {
     /// Per step: index of the cube held (ground truth), if any.
     pub truth_held: Vec<Option<usize>>,
     /// Per action outcomes (only the actions that ran).
-    pub actions: Vec<ActionOutcome>,
+    pub actions: Vec<ActionRecord>,
     /// Set when the episode could not complete (e.g. exploding physics), with the reason.
     pub invalid: Option<String>,
     /// Simulated seconds.
@@ -268,7 +268,7 @@ pub trait EpisodeObserver {
     /// Called when an action has ended, with its supervisor outcome (for evaluation) and the
     /// record so far (`record.states[outcome.start_step..outcome.end_step]` are its states when
     /// steps are recorded).
-    fn on_action_end(&mut self, _outcome: &ActionOutcome, _record: &EpisodeRecord) -> AfterAction {
+    fn on_action_end(&mut self, _outcome: &ActionRecord, _record: &EpisodeRecord) -> AfterAction {
         AfterAction::Continue
     }
 }
@@ -422,7 +422,7 @@ pub fn run_draw_observed(
             monitor.update(&truth);
         }
         let v = monitor.verdict(&truth, timed_out);
-        rec.actions.push(ActionOutcome {
+        rec.actions.push(ActionRecord {
             index,
             name: targets.name.clone(),
             kind: targets.kind,
@@ -595,7 +595,7 @@ mod tests {
     struct Answers(Vec<AfterAction>, Vec<(usize, String)>);
 
     impl EpisodeObserver for Answers {
-        fn on_action_end(&mut self, o: &ActionOutcome, _r: &EpisodeRecord) -> AfterAction {
+        fn on_action_end(&mut self, o: &ActionRecord, _r: &EpisodeRecord) -> AfterAction {
             self.1.push((o.index, o.name.clone()));
             if self.0.is_empty() {
                 AfterAction::Continue

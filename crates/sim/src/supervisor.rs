@@ -61,24 +61,25 @@ impl std::fmt::Display for FailureReason {
     }
 }
 
-/// A supervisor verdict.
+/// The supervisor's verdict on one action (named by who gives it, beside the dataset's
+/// `DemoVerdict` on a whole demo and a Detector's `DetectorVerdict`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Verdict {
+pub struct SupervisorVerdict {
     /// The action achieved its effect.
     pub success: bool,
     /// Why not (None on success).
     pub reason: Option<FailureReason>,
 }
 
-impl Verdict {
+impl SupervisorVerdict {
     fn ok() -> Self {
-        Verdict {
+        SupervisorVerdict {
             success: true,
             reason: None,
         }
     }
     fn fail(r: FailureReason) -> Self {
-        Verdict {
+        SupervisorVerdict {
             success: false,
             reason: Some(r),
         }
@@ -211,7 +212,7 @@ impl ActionMonitor {
     }
 
     /// The verdict from the truth now (normally at the action's end; also usable mid-action).
-    pub fn verdict(&self, truth: &Truth, timed_out: bool) -> Verdict {
+    pub fn verdict(&self, truth: &Truth, timed_out: bool) -> SupervisorVerdict {
         let tol = &self.tol;
         let cube = self.cube.as_deref().and_then(|c| truth.cube(c));
         let base_ok = || {
@@ -223,98 +224,98 @@ impl ActionMonitor {
         match self.kind {
             ActionKind::Move => {
                 if self.collision_at.is_some() {
-                    Verdict::fail(FailureReason::Collision)
+                    SupervisorVerdict::fail(FailureReason::Collision)
                 } else if timed_out {
-                    Verdict::fail(FailureReason::Stalled)
+                    SupervisorVerdict::fail(FailureReason::Stalled)
                 } else if !base_ok() {
-                    Verdict::fail(FailureReason::OffTarget)
+                    SupervisorVerdict::fail(FailureReason::OffTarget)
                 } else {
-                    Verdict::ok()
+                    SupervisorVerdict::ok()
                 }
             }
             ActionKind::Pick => {
                 let Some(c) = cube else {
-                    return Verdict::fail(FailureReason::Missed);
+                    return SupervisorVerdict::fail(FailureReason::Missed);
                 };
                 let bottom = c.pos[2] - c.size / 2.0;
                 if c.held() && bottom > self.table_height + tol.lift_clear && c.upright_or_held() {
-                    return Verdict::ok();
+                    return SupervisorVerdict::ok();
                 }
                 if c.support == Support::Floor {
                     if self.first_held.is_some() {
-                        Verdict::fail(FailureReason::Dropped)
+                        SupervisorVerdict::fail(FailureReason::Dropped)
                     } else {
-                        Verdict::fail(FailureReason::FellOffTable)
+                        SupervisorVerdict::fail(FailureReason::FellOffTable)
                     }
                 } else if self.first_held.is_some() || self.first_pinched.is_some() {
-                    Verdict::fail(FailureReason::Slipped)
+                    SupervisorVerdict::fail(FailureReason::Slipped)
                 } else if !c.upright() {
-                    Verdict::fail(FailureReason::Toppled)
+                    SupervisorVerdict::fail(FailureReason::Toppled)
                 } else if timed_out {
-                    Verdict::fail(FailureReason::Stalled)
+                    SupervisorVerdict::fail(FailureReason::Stalled)
                 } else {
-                    Verdict::fail(FailureReason::Missed)
+                    SupervisorVerdict::fail(FailureReason::Missed)
                 }
             }
             ActionKind::Transport => {
                 let Some(c) = cube else {
-                    return Verdict::fail(FailureReason::NotHeld);
+                    return SupervisorVerdict::fail(FailureReason::NotHeld);
                 };
                 if !self.held_at_start {
-                    Verdict::fail(FailureReason::NotHeld)
+                    SupervisorVerdict::fail(FailureReason::NotHeld)
                 } else if !c.held() {
                     if c.support == Support::Floor {
-                        Verdict::fail(FailureReason::Dropped)
+                        SupervisorVerdict::fail(FailureReason::Dropped)
                     } else {
-                        Verdict::fail(FailureReason::Slipped)
+                        SupervisorVerdict::fail(FailureReason::Slipped)
                     }
                 } else if self.collision_at.is_some() {
-                    Verdict::fail(FailureReason::Collision)
+                    SupervisorVerdict::fail(FailureReason::Collision)
                 } else if timed_out {
-                    Verdict::fail(FailureReason::Stalled)
+                    SupervisorVerdict::fail(FailureReason::Stalled)
                 } else if !base_ok() {
-                    Verdict::fail(FailureReason::OffTarget)
+                    SupervisorVerdict::fail(FailureReason::OffTarget)
                 } else {
-                    Verdict::ok()
+                    SupervisorVerdict::ok()
                 }
             }
             ActionKind::Place => {
                 let Some(c) = cube else {
-                    return Verdict::fail(FailureReason::NotHeld);
+                    return SupervisorVerdict::fail(FailureReason::NotHeld);
                 };
                 if !self.held_at_start {
-                    return Verdict::fail(FailureReason::NotHeld);
+                    return SupervisorVerdict::fail(FailureReason::NotHeld);
                 }
                 let on_table = c.support == Support::Table(self.table.clone());
                 if c.pinched() {
-                    return Verdict::fail(FailureReason::NotReleased);
+                    return SupervisorVerdict::fail(FailureReason::NotReleased);
                 }
                 if c.support == Support::Floor {
-                    return Verdict::fail(FailureReason::FellOffTable);
+                    return SupervisorVerdict::fail(FailureReason::FellOffTable);
                 }
                 if !c.upright() {
-                    return Verdict::fail(FailureReason::Toppled);
+                    return SupervisorVerdict::fail(FailureReason::Toppled);
                 }
                 if !on_table {
                     return if c.touch_r || c.touch_l {
-                        Verdict::fail(FailureReason::NotReleased)
+                        SupervisorVerdict::fail(FailureReason::NotReleased)
                     } else {
-                        Verdict::fail(FailureReason::Unsettled)
+                        SupervisorVerdict::fail(FailureReason::Unsettled)
                     };
                 }
                 if c.speed() > tol.rest_speed {
-                    return Verdict::fail(FailureReason::Unsettled);
+                    return SupervisorVerdict::fail(FailureReason::Unsettled);
                 }
                 if let Some(p) = self.place_point {
                     let d = ((c.pos[0] - p[0]).powi(2) + (c.pos[1] - p[1]).powi(2)).sqrt();
                     if d > tol.place_pos {
-                        return Verdict::fail(FailureReason::OffTarget);
+                        return SupervisorVerdict::fail(FailureReason::OffTarget);
                     }
                 }
                 if timed_out {
-                    return Verdict::fail(FailureReason::Stalled);
+                    return SupervisorVerdict::fail(FailureReason::Stalled);
                 }
-                Verdict::ok()
+                SupervisorVerdict::ok()
             }
         }
     }

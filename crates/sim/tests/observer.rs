@@ -30,7 +30,7 @@ impl EpisodeObserver for Scripted {
         self.steps += 1;
         StepDecision::Continue
     }
-    fn on_action_end(&mut self, outcome: &ActionOutcome, record: &EpisodeRecord) -> AfterAction {
+    fn on_action_end(&mut self, outcome: &ActionRecord, record: &EpisodeRecord) -> AfterAction {
         assert!(outcome.end_step <= record.states.len());
         self.seen
             .push((outcome.index, outcome.start_step, outcome.end_step));

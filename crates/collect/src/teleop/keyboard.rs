@@ -15,9 +15,9 @@
 
 use std::io::Write;
 
-use planguard_data::{Episode, EpisodeKind, Verdict};
+use planguard_data::{DemoVerdict, Episode, EpisodeKind};
 use planguard_sim::{
-    ActionMonitor, ActionOutcome, ActionTargets, EpisodeConfig, EpisodeRecord, FeatureLayout,
+    ActionMonitor, ActionRecord, ActionTargets, EpisodeConfig, EpisodeRecord, FeatureLayout,
     GripperCommand, Observation, RobotCommand, RobotModel, Scenario, Support, Task, Truth, World,
     STOW_ARM, WORK_TORSO,
 };
@@ -128,7 +128,7 @@ pub enum SessionPhase {
     /// `f` was pressed: waiting for `y` or `n`.
     AskVerdict,
     /// Finished with the person's verdict: save.
-    Saved(Verdict),
+    Saved(DemoVerdict),
     /// Quit without saving.
     Discarded,
 }
@@ -248,8 +248,10 @@ impl KeyboardSession {
     pub fn handle(&mut self, input: Input) {
         if self.phase == SessionPhase::AskVerdict {
             match input {
-                Input::Yes => self.phase = SessionPhase::Saved(Verdict::Success),
-                Input::No | Input::NextAction => self.phase = SessionPhase::Saved(Verdict::Failure),
+                Input::Yes => self.phase = SessionPhase::Saved(DemoVerdict::Success),
+                Input::No | Input::NextAction => {
+                    self.phase = SessionPhase::Saved(DemoVerdict::Failure)
+                }
                 Input::Quit => self.phase = SessionPhase::Discarded,
                 _ => self.message = "did the demo succeed? y = yes, N = no, q = discard".into(),
             }
@@ -318,7 +320,7 @@ impl KeyboardSession {
                 format!("failure ({})", v.reason.map_or("?", |r| r.label()))
             }
         );
-        self.rec.actions.push(ActionOutcome {
+        self.rec.actions.push(ActionRecord {
             index: self.action,
             name: self.targets.name.clone(),
             kind: self.targets.kind,
@@ -461,7 +463,7 @@ impl KeyboardSession {
 
     /// The recording as a demo episode with the person's verdict (visible labels unlabelled,
     /// the marked actions as truth labels, the supervisor's per-action outcomes).
-    pub fn to_episode(&self, episode_index: u64, verdict: Verdict) -> Result<Episode> {
+    pub fn to_episode(&self, episode_index: u64, verdict: DemoVerdict) -> Result<Episode> {
         let info = dataset_info(&self.layout, self.cfg.world.control_hz, true);
         let mut extra = serde_json::Map::new();
         extra.insert("collector".into(), serde_json::json!("keyboard"));

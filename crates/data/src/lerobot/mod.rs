@@ -33,7 +33,7 @@ use self::features::{hf_metadata, InfoJson, InfoTotals};
 use self::stats::FeatureStats;
 use self::tables::{EpisodeRow, ParquetBuffer, Values};
 use crate::dataset::Dataset;
-use crate::episode::{Episode, Stage};
+use crate::episode::{stage_column, Episode};
 use crate::error::{DataError, Result};
 use crate::fsutil;
 
@@ -261,7 +261,7 @@ fn episode_values(
             names::STAGE => Values::I64(
                 ep.stages
                     .iter()
-                    .map(|s| i64::from(s.map_or(-1, Stage::index)))
+                    .map(|&s| i64::from(stage_column(s)))
                     .collect(),
             ),
             names::TRUTH_LABEL => labels(ep.truth_labels.as_deref().unwrap_or(&[])),

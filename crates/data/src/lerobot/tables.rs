@@ -18,7 +18,7 @@ use parquet::file::properties::WriterProperties;
 
 use super::features::{Dtype, Feature};
 use super::stats::{FeatureStats, STAT_NAMES};
-use crate::episode::{EpisodeMeta, Verdict};
+use crate::episode::{DemoVerdict, EpisodeMeta};
 use crate::error::{DataError, Result};
 
 /// The name pyarrow (and so LeRobot) gives list children.
@@ -203,8 +203,8 @@ fn to_json<T: serde::Serialize>(v: &T) -> String {
 /// The planguard columns appended to `meta/episodes/` (LeRobot keeps unknown columns).
 fn planguard_columns(rows: &[EpisodeRow]) -> Vec<(&'static str, ArrayRef)> {
     let m = || rows.iter().map(|r| r.source);
-    let success =
-        m().map(|s| s.outcomes.iter().all(|o| o.success) && s.verdict != Some(Verdict::Failure));
+    let success = m()
+        .map(|s| s.outcomes.iter().all(|o| o.success) && s.verdict != Some(DemoVerdict::Failure));
     vec![
         (
             "planguard.episode_index",
@@ -246,7 +246,7 @@ fn planguard_columns(rows: &[EpisodeRow]) -> Vec<(&'static str, ArrayRef)> {
         (
             "planguard.verdict",
             Arc::new(StringArray::from(
-                m().map(|s| s.verdict.map(Verdict::name))
+                m().map(|s| s.verdict.map(DemoVerdict::name))
                     .collect::<Vec<_>>(),
             )),
         ),

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 
 use super::mapping::{Decoded, McapMapping, Selector};
 use super::msgs::MsgType;
-use crate::episode::{EpisodeKind, EpisodeMeta, Verdict};
+use crate::episode::{DemoVerdict, EpisodeKind, EpisodeMeta};
 use crate::error::{DataError, Result};
 use crate::import::{build_episode, parse_label, write_episodes, ImportReport, ImportRow};
 use crate::info::{DatasetInfo, DEFAULT_ACTION_LABELS};
@@ -31,7 +31,7 @@ pub struct McapImport {
     /// Random executions (labels visible) or demonstrations (labels hidden as truth).
     pub kind: EpisodeKind,
     /// Verdict given to every imported episode (demos).
-    pub verdict: Option<Verdict>,
+    pub verdict: Option<DemoVerdict>,
     /// The action label set.
     pub action_labels: Vec<String>,
 }

@@ -53,23 +53,21 @@ pub fn episode(index: u64, n: usize, truth: bool) -> Episode {
         outcomes: vec![
             ActionOutcome {
                 action: "move".into(),
-                start: 0,
-                end: n / 4,
+                span: Span::new(0, n / 4),
                 success: true,
                 reason: None,
             },
             ActionOutcome {
                 action: "pick".into(),
-                start: n / 4,
-                end: n / 2,
+                span: Span::new(n / 4, n / 2),
                 success: index.is_multiple_of(2),
                 reason: (!index.is_multiple_of(2)).then(|| "cube slipped".to_string()),
             },
         ],
         verdict: truth.then_some(if index.is_multiple_of(2) {
-            Verdict::Success
+            DemoVerdict::Success
         } else {
-            Verdict::Failure
+            DemoVerdict::Failure
         }),
         ..Default::default()
     };

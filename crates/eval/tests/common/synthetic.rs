@@ -9,7 +9,7 @@
 use std::path::{Path, PathBuf};
 
 use planguard_eval::{
-    AblationRow, ActionSegment, ConvergenceCurve, ErrorCount, Judgement, MapFigure, MonitoringRow,
+    AblationRow, ActionInterval, ConvergenceCurve, ErrorCount, Judgement, MapFigure, MonitoringRow,
     NamedSeed, ProbabilityTrace, Provenance, RecoveryRow, RequestType, Results, SegmentationTrace,
     StageTiming, Table1Row, Table2Row, Table3Row, TableRow,
 };
@@ -266,7 +266,7 @@ pub fn synthetic_results(seed: u64, quick: bool) -> Results {
         }
         let segments = (0..4)
             .filter(|&k| bounds[k] < end)
-            .map(|k| ActionSegment {
+            .map(|k| ActionInterval {
                 action: names[k].into(),
                 start: bounds[k],
                 end: bounds[k + 1].min(end),

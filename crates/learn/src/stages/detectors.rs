@@ -76,9 +76,10 @@ pub(crate) fn run(
             let seq = detector_sequence(ep, &l)?;
             for (f, sg) in episode_fragments(ep, &seq, &l, names)
                 .into_iter()
-                .zip(nn::segments(&l))
+                .zip(nn::label_runs(&l))
             {
-                let physical = fragment_reason(ep, &names[sg.label], sg.start, sg.end)
+                let physical = ep
+                    .fragment_reason(&names[sg.label], sg.span)
                     .is_some_and(|r| PHYSICAL_REASONS.contains(&r));
                 pool.push((f, physical));
             }

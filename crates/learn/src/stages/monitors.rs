@@ -53,7 +53,7 @@ pub(crate) fn run(
         let mut pools: BTreeMap<ActionKind, (Vec<nn::Window>, Vec<nn::Window>)> = BTreeMap::new();
         let mut add = |ep: &Episode, labels: &[usize]| -> Result<()> {
             let seq = detector_sequence(ep, labels)?;
-            for sgm in nn::segments(labels) {
+            for sgm in nn::label_runs(labels) {
                 let Some(kind) = kinds
                     .iter()
                     .copied()
@@ -62,27 +62,28 @@ pub(crate) fn run(
                     continue;
                 };
                 let (pos, neg) = pools.entry(kind).or_default();
-                let len = sgm.end - sgm.start;
+                let len = sgm.end() - sgm.start();
                 let win = |a: usize, b: usize| {
                     nn::resample(&seq, a, b, wl).map_err(|e| PlanError::nn("monitor window", e))
                 };
-                if fragment_success(ep, kind.label(), sgm.start, sgm.end) {
+                if ep.fragment_succeeded(kind.label(), sgm.span) {
                     if len <= width {
-                        pos.push(win(sgm.start, sgm.end)?);
+                        pos.push(win(sgm.start(), sgm.end())?);
                     } else {
-                        let mut a = sgm.start;
-                        while a + width <= sgm.end {
+                        let mut a = sgm.start();
+                        while a + width <= sgm.end() {
                             pos.push(win(a, a + width)?);
                             a += (width / 2).max(1);
                         }
                     }
-                } else if fragment_reason(ep, kind.label(), sgm.start, sgm.end)
+                } else if ep
+                    .fragment_reason(kind.label(), sgm.span)
                     .is_some_and(|r| PHYSICAL_REASONS.contains(&r))
                 {
-                    let b = sgm.end;
+                    let b = sgm.end();
                     for back in [0, width / 4, width / 2] {
-                        let e = b.saturating_sub(back).max(sgm.start + 1);
-                        let s0 = e.saturating_sub(width).max(sgm.start);
+                        let e = b.saturating_sub(back).max(sgm.start() + 1);
+                        let s0 = e.saturating_sub(width).max(sgm.start());
                         neg.push(win(s0, e)?);
                     }
                 }

@@ -62,7 +62,7 @@ pub(crate) fn run(
     let seg_json = serde_json::json!({
         "labels": names, "episodes": demos.iter().zip(&seg_labels).map(|(ep, l)| serde_json::json!({
             "episode_index": ep.meta.episode_index,
-            "fragments": nn::segments(l).iter().map(|s| serde_json::json!({"label": names[s.label], "start": s.start, "end": s.end})).collect::<Vec<_>>(),
+            "fragments": nn::label_runs(l).iter().map(|s| serde_json::json!({"label": names[s.label], "start": s.start(), "end": s.end()})).collect::<Vec<_>>(),
         })).collect::<Vec<_>>(),
         "scores_vote": raw_scores,
         "scores_aligned_to_task": seg_scores,
