@@ -444,25 +444,9 @@ fn train_detect(a: DetectArgs) -> anyhow::Result<()> {
     let settings = a.settings();
     let (train_eps, val_eps) = settings.split_episodes(eps, a.seed);
     let mut rng = nn::Rng::new(a.seed);
-    let mut cats_of = |eps: &[Episode]| -> anyhow::Result<Option<nn::StageCategories>> {
-        if eps.is_empty() {
-            return Ok(None);
-        }
-        let mut frags = Vec::new();
-        for ep in eps {
-            let seq = sequence(ep, &a.features)?;
-            let labels = labels_of(ep, names.len())?;
-            frags.extend(learn::episode_fragments(ep, &seq, &labels, &names));
-        }
-        Ok(Some(nn::StageCategories::from_fragments_with(
-            &frags,
-            names.len(),
-            settings.window,
-            settings.crops + 1,
-            &mut rng,
-            settings.failed_ends,
-        )?))
-    };
+    let with_commands = a.features.with_commands;
+    let sequence = |ep: &Episode, _: &[usize]| learn::episode_sequence(ep, with_commands);
+    let mut cats_of = |eps: &[Episode]| settings.stage_categories(eps, &names, &sequence, &mut rng);
     let cats = cats_of(&train_eps)?.expect("at least one training episode");
     let val_cats = cats_of(&val_eps)?;
     let dim = cats

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use serde::de::DeserializeOwned;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
 use crate::error::{ExperimentError, Result};
 
@@ -50,54 +50,36 @@ pub(crate) fn code_version() -> serde_json::Value {
     })
 }
 
-/// A cached value with the key (settings) it was computed from.
-#[derive(Serialize, Deserialize)]
-struct Entry<T> {
-    key: serde_json::Value,
-    value: T,
-}
-
-/// Reads the cached value at `path` if it was made with `key`. A missing file or another key
-/// gives `None` (recompute); a file that does not parse is a [`ExperimentError::CorruptCache`]
-/// naming it (never silently recomputed: the user may want to look at it).
+/// Reads the cached value at `path` if it was made with `key` ([`planguard_util::cache`]). A
+/// missing file or another key gives `None` (recompute); a file that does not parse is a
+/// [`ExperimentError::CorruptCache`] naming it (never silently recomputed: the user may want to
+/// look at it).
 pub(crate) fn load<T: DeserializeOwned>(path: &Path, key: &serde_json::Value) -> Result<Option<T>> {
-    let text = match std::fs::read(path) {
-        Ok(t) => t,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-        Err(source) => {
-            return Err(ExperimentError::Io {
-                action: "reading",
-                path: path.to_path_buf(),
-                source,
-            })
+    use planguard_util::cache::{lookup, Lookup};
+    match lookup::<T>(path, key).map_err(|e| {
+        let (action, path, source) = e.into_parts();
+        ExperimentError::Io {
+            action,
+            path,
+            source,
         }
-    };
-    #[derive(Deserialize)]
-    struct KeyOnly {
-        key: serde_json::Value,
+    })? {
+        Lookup::Hit(v) => Ok(Some(v)),
+        Lookup::Absent | Lookup::Unfinished | Lookup::Stale(_) => Ok(None),
+        Lookup::Corrupt(problem) => Err(ExperimentError::CorruptCache {
+            path: path.to_path_buf(),
+            problem,
+        }),
     }
-    let corrupt = |e: serde_json::Error| ExperimentError::CorruptCache {
-        path: path.to_path_buf(),
-        problem: e.to_string(),
-    };
-    let k: KeyOnly = serde_json::from_slice(&text).map_err(corrupt)?;
-    if k.key != *key {
-        return Ok(None);
-    }
-    let e: Entry<T> = serde_json::from_slice(&text).map_err(corrupt)?;
-    Ok(Some(e.value))
 }
 
 /// Writes `value` with its `key` to `path` atomically (temp file + rename).
 pub(crate) fn store<T: Serialize>(path: &Path, key: &serde_json::Value, value: &T) -> Result<()> {
-    let bytes = serde_json::to_vec_pretty(&Entry {
-        key: key.clone(),
-        value,
-    })
-    .map_err(|e| ExperimentError::Stage {
-        stage: format!("serialising {}", path.display()),
-        message: e.to_string(),
-    })?;
+    let bytes =
+        planguard_util::cache::entry_bytes(key, value).map_err(|e| ExperimentError::Stage {
+            stage: format!("serialising {}", path.display()),
+            message: e.to_string(),
+        })?;
     write_atomic(path, &bytes)
 }
 

@@ -5,12 +5,15 @@
 //!   crate so that a random stream never changes with a dependency's version (same seed, same
 //!   episode, bit for bit);
 //! - [`wrap_angle`]: one convention for headings, (-pi, pi];
-//! - [`fnv1a64`]: the integrity checksum of datasets, plan bundles and model files.
+//! - [`fnv1a64`]: the integrity checksum of datasets, plan bundles and model files;
+//! - [`cache`]: the keyed cache of every reusable stage (learning's stages, the reproduction's
+//!   rows), reused only when the key it was made with is this run's.
 //!
 //! It depends on nothing of planguard, so every crate can use it; each maps [`UtilError`] into
 //! its own error enum.
 
 mod angle;
+pub mod cache;
 mod checksum;
 mod error;
 mod fs;

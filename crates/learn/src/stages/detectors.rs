@@ -41,30 +41,132 @@ pub(crate) fn run(
     let on = &mut *run.on;
     let (notes, timings) = (&mut run.notes, &mut run.timings);
     let (seg_labels, held_labels) = (&seg.seg_labels, &seg.held_labels);
-    let MetaModel {
-        meta,
-        meta_saw_view,
-        view,
-        ..
-    } = meta;
-    let meta_saw_view = *meta_saw_view;
-    let detector_sequence =
-        |ep: &Episode, labels: &[usize]| super::detector_sequence(cfg, names, ep, labels);
     let t0 = Instant::now();
     on(&LearnEvent::Stage {
         name: "detectors",
         cached: false,
     });
-    let wl = meta.model.config.window_len;
+    let wl = meta.meta.model.config.window_len;
     let to_frags = |eps: &[Episode], labels: &[Vec<usize>]| -> Result<Vec<nn::Fragment>> {
         let mut out = Vec::new();
         for (ep, l) in eps.iter().zip(labels) {
-            let seq = detector_sequence(ep, l)?;
+            let seq = super::detector_sequence(cfg, names, ep, l)?;
             out.extend(episode_fragments(ep, &seq, l, names));
         }
         Ok(out)
     };
     let train_frags = to_frags(demos, seg_labels)?;
+    let (dm_frags, calib_frags) = dm_fragments(cfg, random, names, notes)?;
+    let (held_frags, held_on) = if heldout_demos.is_empty() {
+        (
+            train_frags.clone(),
+            "the training demos (no other demos in the dataset)",
+        )
+    } else {
+        (
+            to_frags(heldout_demos, held_labels)?,
+            "the demos beyond --demos-used",
+        )
+    };
+    let ft = nn::FineTuneConfig {
+        steps: cfg.fine_tune.steps,
+        lr: cfg.fine_tune.lr.unwrap_or(meta.meta.maml.inner_lr),
+        threshold: cfg.fine_tune.threshold,
+        keep_best: cfg.fine_tune.keep_best && !heldout_demos.is_empty(),
+    };
+    let mut kinds: Vec<ActionKind> = cfg.task.actions.iter().map(|a| a.kind).collect();
+    kinds.sort();
+    kinds.dedup();
+    // Every kind's windows first, in kind order (they draw from one rng, so the draws are the
+    // same as one kind at a time), then the fine-tunings in parallel over the current pool:
+    // each is a pure function of its windows, so the detectors are the same for any pool size.
+    let sets = WindowSets {
+        train: &train_frags,
+        dm: &dm_frags,
+        held: &held_frags,
+        demos: demos.len(),
+    }
+    .per_kind(cfg, meta, &kinds, names, rds)?;
+    let tuned_all = fine_tune_all(cfg, &meta.meta, &sets, &ft);
+    let mut out = Detectors {
+        detectors: BTreeMap::new(),
+        curves: BTreeMap::new(),
+        conformal: serde_json::Map::new(),
+        calibration: serde_json::Map::new(),
+        ft,
+        held_on,
+        kinds,
+    };
+    let (mut summary, mut warnings) = (Vec::new(), Vec::new());
+    for (i, (s, tuned)) in sets.iter().zip(tuned_all).enumerate() {
+        let (kind, train) = (&s.kind, &s.train);
+        let (mut det, curve) = tuned
+            .and_then(|(d, c)| Ok((d.with_view(meta.view.clone())?, c)))
+            .map_err(|e| PlanError::nn(format!("fine-tuning Detector_{kind}"), e))?;
+        let checks = ThresholdChecks {
+            calib_frags: &calib_frags,
+            held_frags: &held_frags,
+            held_out_demos: !heldout_demos.is_empty(),
+            wl,
+        };
+        for w in checks.set_threshold(cfg, &mut det, s, &mut out)? {
+            warnings.push(w.clone());
+            notes.push(w);
+        }
+        on(&LearnEvent::Progress {
+            stage: "detectors",
+            pos: i as u64 + 1,
+            len: out.kinds.len() as u64,
+            message: format!(
+                "Detector_{kind}: {} windows ({} positive), held-out balanced accuracy {:.3} -> {:.3} (step {} of {} kept)",
+                train.len(),
+                train.iter().filter(|w| w.success).count(),
+                curve.balanced_accuracy.first().copied().unwrap_or(f64::NAN),
+                curve.chosen_balanced_accuracy(),
+                curve.chosen_step,
+                out.ft.steps
+            ),
+        });
+        let chosen = curve.chosen_balanced_accuracy();
+        summary.push(format!("{kind} {chosen:.3}"));
+        if chosen <= CHANCE_WARNING {
+            let w = format!(
+                "warning: Detector_{kind}'s held-out balanced accuracy is {chosen:.3} at step {} (at most {CHANCE_WARNING}, near chance): it would false-alarm or miss on most executions; record more demos (with failures) or check the segmentation",
+                curve.chosen_step
+            );
+            warnings.push(w.clone());
+            notes.push(w);
+        }
+        out.detectors.insert(*kind, det);
+        out.curves.insert(kind.label().to_string(), curve);
+    }
+    let dt = t0.elapsed().as_secs_f64();
+    timings.insert("detectors".to_string(), dt);
+    on(&LearnEvent::Done {
+        stage: "detectors",
+        seconds: dt,
+        summary: format!(
+            "held-out balanced accuracy ({held_on}): {}{}",
+            summary.join(", "),
+            warnings
+                .iter()
+                .map(|w| format!("\n  {w}"))
+                .collect::<String>()
+        ),
+    });
+    Ok(out)
+}
+
+/// Fragments of D_M, when asked for: up to `dm_fragments` per action and outcome to fine-tune
+/// on, and the next `calibrate` per action and outcome (disjoint) to calibrate the thresholds
+/// on, each with whether it failed for a physical reason ([`PHYSICAL_REASONS`]).
+#[allow(clippy::type_complexity)]
+fn dm_fragments(
+    cfg: &LearnConfig,
+    random: &[Episode],
+    names: &[String],
+    notes: &mut Vec<String>,
+) -> Result<(Vec<nn::Fragment>, Vec<(nn::Fragment, bool)>)> {
     let mut dm_frags = Vec::new();
     let mut calib_frags: Vec<(nn::Fragment, bool)> = Vec::new();
     let mut dm_added = 0usize;
@@ -73,7 +175,7 @@ pub(crate) fn run(
         let mut pool: Vec<(nn::Fragment, bool)> = Vec::new();
         for ep in random {
             let l = episode_labels(ep, names.len())?;
-            let seq = detector_sequence(ep, &l)?;
+            let seq = super::detector_sequence(cfg, names, ep, &l)?;
             for (f, sg) in episode_fragments(ep, &seq, &l, names)
                 .into_iter()
                 .zip(nn::label_runs(&l))
@@ -114,95 +216,103 @@ pub(crate) fn run(
             cfg.fine_tune.dm_fragments, cfg.fine_tune.dm_fragments
         ));
     }
-    let (held_frags, held_on) = if heldout_demos.is_empty() {
-        (
-            train_frags.clone(),
-            "the training demos (no other demos in the dataset)",
-        )
-    } else {
-        (
-            to_frags(heldout_demos, held_labels)?,
-            "the demos beyond --demos-used",
-        )
-    };
-    let ft = nn::FineTuneConfig {
-        steps: cfg.fine_tune.steps,
-        lr: cfg.fine_tune.lr.unwrap_or(meta.maml.inner_lr),
-        threshold: cfg.fine_tune.threshold,
-        keep_best: cfg.fine_tune.keep_best && !heldout_demos.is_empty(),
-    };
-    let mut rng = nn::Rng::new(cfg.seed ^ 0xF1);
-    let mut detectors = BTreeMap::new();
-    let mut curves = BTreeMap::new();
-    let mut kinds: Vec<ActionKind> = cfg.task.actions.iter().map(|a| a.kind).collect();
-    kinds.sort();
-    kinds.dedup();
-    let mut summary = Vec::new();
-    let mut warnings: Vec<String> = Vec::new();
-    let mut conformal = serde_json::Map::new();
-    let mut calibration = serde_json::Map::new();
-    let aug_features = AugmentFeatures::of(&rds.info().state_names);
-    // Every kind's windows first, in kind order (they draw from one rng, so the draws are the
-    // same as one kind at a time), then the fine-tunings in parallel over the current pool:
-    // each is a pure function of its windows, so the detectors are the same for any pool size.
-    let mut sets = Vec::with_capacity(kinds.len());
-    for (i, kind) in kinds.iter().enumerate() {
-        let act = names
-            .iter()
-            .position(|n| n == kind.label())
-            .expect("checked against the labels above");
-        let mut grouped =
-            nn::fine_tune_set_grouped(&train_frags, act, wl, cfg.fine_tune.crops + 1, &mut rng)
-                .map_err(|e| PlanError::nn(format!("fine-tuning set of `{kind}`"), e))?;
-        // D_M fragments (if asked for) without extra crops: they are many already.
-        grouped.extend(
-            nn::fine_tune_set_grouped(&dm_frags, act, wl, 1, &mut rng)
-                .map_err(|e| PlanError::nn(format!("D_M fine-tuning set of `{kind}`"), e))?,
-        );
-        if cfg.fine_tune.augment > 0 {
-            let mut arng = nn::Rng::new(cfg.seed ^ 0xA6 ^ ((i as u64) << 8));
-            let n0 = grouped.len();
-            for _ in 0..cfg.fine_tune.augment {
-                for k in 0..n0 {
-                    let (w, g) = &grouped[k];
-                    let aug = augment_window(&w.window, &aug_features, &mut arng);
-                    grouped.push((
-                        nn::LabeledWindow {
-                            window: aug,
-                            success: w.success,
-                        },
-                        *g,
-                    ));
+    Ok((dm_frags, calib_frags))
+}
+
+/// The fragments one Detector's windows are cut from.
+struct WindowSets<'a> {
+    /// The segmented demos' fragments (D_N).
+    train: &'a [nn::Fragment],
+    /// D_M's fragments to fine-tune on (may be empty).
+    dm: &'a [nn::Fragment],
+    /// The held-out fragments (the curves and `keep_best`).
+    held: &'a [nn::Fragment],
+    /// How many demos were segmented (for the error message).
+    demos: usize,
+}
+
+impl WindowSets<'_> {
+    /// Every kind's training windows (with crops and augmentation), groups, held-out windows
+    /// and normalisation, through the meta-model's view, drawn in kind order from one rng.
+    fn per_kind(
+        &self,
+        cfg: &LearnConfig,
+        meta: &MetaModel,
+        kinds: &[ActionKind],
+        names: &[String],
+        rds: &Dataset,
+    ) -> Result<Vec<KindWindows>> {
+        let (train_frags, dm_frags, held_frags) = (self.train, self.dm, self.held);
+        let wl = meta.meta.model.config.window_len;
+        let mut rng = nn::Rng::new(cfg.seed ^ 0xF1);
+        let aug_features = AugmentFeatures::of(&rds.info().state_names);
+        let mut sets = Vec::with_capacity(kinds.len());
+        for (i, kind) in kinds.iter().enumerate() {
+            let act = names
+                .iter()
+                .position(|n| n == kind.label())
+                .expect("checked against the labels above");
+            let mut grouped =
+                nn::fine_tune_set_grouped(train_frags, act, wl, cfg.fine_tune.crops + 1, &mut rng)
+                    .map_err(|e| PlanError::nn(format!("fine-tuning set of `{kind}`"), e))?;
+            // D_M fragments (if asked for) without extra crops: they are many already.
+            grouped.extend(
+                nn::fine_tune_set_grouped(dm_frags, act, wl, 1, &mut rng)
+                    .map_err(|e| PlanError::nn(format!("D_M fine-tuning set of `{kind}`"), e))?,
+            );
+            if cfg.fine_tune.augment > 0 {
+                let mut arng = nn::Rng::new(cfg.seed ^ 0xA6 ^ ((i as u64) << 8));
+                let n0 = grouped.len();
+                for _ in 0..cfg.fine_tune.augment {
+                    for k in 0..n0 {
+                        let (w, g) = &grouped[k];
+                        let aug = augment_window(&w.window, &aug_features, &mut arng);
+                        grouped.push((
+                            nn::LabeledWindow {
+                                window: aug,
+                                success: w.success,
+                            },
+                            *g,
+                        ));
+                    }
                 }
             }
-        }
-        let (mut train, groups): (Vec<nn::LabeledWindow>, Vec<nn::WindowGroup>) =
-            grouped.into_iter().unzip();
-        let mut held = nn::fine_tune_set(&held_frags, act, wl, 1, &mut rng)
-            .map_err(|e| PlanError::nn(format!("held-out set of `{kind}`"), e))?;
-        view_all(view, &mut train)?;
-        view_all(view, &mut held)?;
-        let norm = view_norm(view, meta_saw_view, &meta.norm, &train)?;
-        if !train.iter().any(|w| w.success) {
-            return Err(PlanError::Stage {
-                stage: "detectors".into(),
-                message: format!(
-                    "no successful `{kind}` fragment in the {} segmented demos: cannot fine-tune Detector_{kind}",
-                    demos.len()
-                ),
+            let (mut train, groups): (Vec<nn::LabeledWindow>, Vec<nn::WindowGroup>) =
+                grouped.into_iter().unzip();
+            let mut held = nn::fine_tune_set(held_frags, act, wl, 1, &mut rng)
+                .map_err(|e| PlanError::nn(format!("held-out set of `{kind}`"), e))?;
+            let norm = meta.prepare(&mut train, &mut held)?;
+            if !train.iter().any(|w| w.success) {
+                return Err(PlanError::Stage {
+                    stage: "detectors".into(),
+                    message: format!(
+                        "no successful `{kind}` fragment in the {} segmented demos: cannot fine-tune Detector_{kind}",
+                        self.demos
+                    ),
+                });
+            }
+            sets.push(KindWindows {
+                kind: *kind,
+                act,
+                train,
+                groups,
+                held,
+                norm,
             });
         }
-        sets.push(KindWindows {
-            kind: *kind,
-            act,
-            train,
-            groups,
-            held,
-            norm,
-        });
+        Ok(sets)
     }
-    let tuned_all: Vec<_> = sets
-        .par_iter()
+}
+
+/// Fine-tunes every kind's Detector in parallel over the current pool (each is a pure function
+/// of its windows, so the result is the same for any pool size).
+fn fine_tune_all(
+    cfg: &LearnConfig,
+    meta: &nn::MetaDetectModel,
+    sets: &[KindWindows],
+    ft: &nn::FineTuneConfig,
+) -> Vec<nn::Result<(nn::Detector, nn::FineTuneCurve)>> {
+    sets.par_iter()
         .with_max_len(1)
         .map(|s| {
             if cfg.fine_tune.failed_share > 0.0 {
@@ -214,7 +324,7 @@ pub(crate) fn run(
                     &s.train,
                     &weights,
                     &s.held,
-                    &ft,
+                    ft,
                     s.kind.label(),
                 )
             } else {
@@ -224,48 +334,42 @@ pub(crate) fn run(
                     &s.norm,
                     &s.train,
                     &s.held,
-                    &ft,
+                    ft,
                     s.kind.label(),
                 )
             }
         })
-        .collect();
-    for (i, (s, tuned)) in sets.iter().zip(tuned_all).enumerate() {
-        let (kind, act, train) = (&s.kind, s.act, &s.train);
-        let (mut det, curve) = tuned
-            .and_then(|(d, c)| Ok((d.with_view(view.clone())?, c)))
-            .map_err(|e| PlanError::nn(format!("fine-tuning Detector_{kind}"), e))?;
+        .collect()
+}
+
+/// What a Detector's threshold is set from, beyond the fine-tuning's default.
+struct ThresholdChecks<'a> {
+    /// D_M's calibration fragments, with whether each failed physically.
+    calib_frags: &'a [(nn::Fragment, bool)],
+    /// The held-out fragments (conformal thresholds).
+    held_frags: &'a [nn::Fragment],
+    /// Whether the held-out fragments are other demos than the training ones.
+    held_out_demos: bool,
+    /// The window length.
+    wl: usize,
+}
+
+impl ThresholdChecks<'_> {
+    /// Sets `det`'s threshold by calibration on D_M (`--calibrate`) and then conformally
+    /// (`--alpha`), recording both in `out`; returns the warnings.
+    fn set_threshold(
+        &self,
+        cfg: &LearnConfig,
+        det: &mut nn::Detector,
+        s: &KindWindows,
+        out: &mut Detectors,
+    ) -> Result<Vec<String>> {
+        let (kind, act, wl) = (&s.kind, s.act, self.wl);
+        let mut warnings = Vec::new();
         if cfg.fine_tune.calibrate > 0 {
-            let (mut pos, mut neg) = (Vec::new(), Vec::new());
-            for (f, physical) in calib_frags.iter().filter(|(f, _)| f.action == act) {
-                if !f.success && !physical {
-                    // An `off_target` end looks like a success to every detector of the state
-                    // (nothing in it says where the goal was): calibrating on it only moves
-                    // the threshold at random (measured: docs/plan.md).
-                    continue;
-                }
-                let w = nn::stage_window(&f.seq, nn::Stage::End, wl)
-                    .map_err(|e| PlanError::nn(format!("calibration window of `{kind}`"), e))?;
-                if f.success {
-                    pos.push(w);
-                } else {
-                    neg.push(w);
-                }
-            }
-            let prob = |ws: &[nn::Window]| -> Result<Vec<f64>> {
-                if ws.is_empty() {
-                    return Ok(Vec::new());
-                }
-                Ok(det
-                    .check_many(ws)
-                    .map_err(|e| PlanError::nn(format!("calibrating Detector_{kind}"), e))?
-                    .iter()
-                    .map(|v| v.probability)
-                    .collect())
-            };
-            let (pp, pn) = (prob(&pos)?, prob(&neg)?);
+            let (pp, pn) = self.calibration_probabilities(det, s)?;
             if let Some(t) = calibrate_threshold(&pp, &pn) {
-                calibration.insert(
+                out.calibration.insert(
                     kind.label().to_string(),
                     serde_json::json!({"threshold": t, "successful": pp.len(), "failed": pn.len()}),
                 );
@@ -273,77 +377,65 @@ pub(crate) fn run(
             }
         }
         if let Some(alpha) = cfg.fine_tune.alpha {
-            let c = successful_end_windows(&held_frags, act, wl)
+            let c = successful_end_windows(self.held_frags, act, wl)
                 .and_then(|ws| {
                     conformal_calibration(
-                        &det,
+                        det,
                         &ws,
                         "held-out successful end windows",
                         alpha,
-                        !heldout_demos.is_empty(),
+                        self.held_out_demos,
                     )
                 })
                 .map_err(|e| PlanError::nn(format!("conformal threshold of Detector_{kind}"), e))?;
             if let Some(t) = c.threshold {
                 det.threshold = t;
             } else {
-                let w = format!(
+                warnings.push(format!(
                     "warning: Detector_{kind} keeps threshold {:.3}: {}",
                     det.threshold, c.why
-                );
-                warnings.push(w.clone());
-                notes.push(w);
+                ));
             }
-            conformal.insert(kind.label().to_string(), json(&c));
+            out.conformal.insert(kind.label().to_string(), json(&c));
         }
-        on(&LearnEvent::Progress {
-            stage: "detectors",
-            pos: i as u64 + 1,
-            len: kinds.len() as u64,
-            message: format!(
-                "Detector_{kind}: {} windows ({} positive), held-out balanced accuracy {:.3} -> {:.3} (step {} of {} kept)",
-                train.len(),
-                train.iter().filter(|w| w.success).count(),
-                curve.balanced_accuracy.first().copied().unwrap_or(f64::NAN),
-                curve.chosen_balanced_accuracy(),
-                curve.chosen_step,
-                ft.steps
-            ),
-        });
-        let chosen = curve.chosen_balanced_accuracy();
-        summary.push(format!("{kind} {chosen:.3}"));
-        if chosen <= CHANCE_WARNING {
-            let w = format!(
-                "warning: Detector_{kind}'s held-out balanced accuracy is {chosen:.3} at step {} (at most {CHANCE_WARNING}, near chance): it would false-alarm or miss on most executions; record more demos (with failures) or check the segmentation",
-                curve.chosen_step
-            );
-            warnings.push(w.clone());
-            notes.push(w);
-        }
-        detectors.insert(*kind, det);
-        curves.insert(kind.label().to_string(), curve);
+        Ok(warnings)
     }
-    let dt = t0.elapsed().as_secs_f64();
-    timings.insert("detectors".to_string(), dt);
-    on(&LearnEvent::Done {
-        stage: "detectors",
-        seconds: dt,
-        summary: format!(
-            "held-out balanced accuracy ({held_on}): {}{}",
-            summary.join(", "),
-            warnings
+
+    /// The Detector's success probabilities on the end windows of D_M's successful and
+    /// physically failed calibration fragments of its action.
+    fn calibration_probabilities(
+        &self,
+        det: &nn::Detector,
+        s: &KindWindows,
+    ) -> Result<(Vec<f64>, Vec<f64>)> {
+        let (kind, act, wl, calib_frags) = (&s.kind, s.act, self.wl, self.calib_frags);
+        let (mut pos, mut neg) = (Vec::new(), Vec::new());
+        for (f, physical) in calib_frags.iter().filter(|(f, _)| f.action == act) {
+            if !f.success && !physical {
+                // An `off_target` end looks like a success to every detector of the state
+                // (nothing in it says where the goal was): calibrating on it only moves
+                // the threshold at random (measured: docs/plan.md).
+                continue;
+            }
+            let w = nn::stage_window(&f.seq, nn::Stage::End, wl)
+                .map_err(|e| PlanError::nn(format!("calibration window of `{kind}`"), e))?;
+            if f.success {
+                pos.push(w);
+            } else {
+                neg.push(w);
+            }
+        }
+        let prob = |ws: &[nn::Window]| -> Result<Vec<f64>> {
+            if ws.is_empty() {
+                return Ok(Vec::new());
+            }
+            Ok(det
+                .check_many(ws)
+                .map_err(|e| PlanError::nn(format!("calibrating Detector_{kind}"), e))?
                 .iter()
-                .map(|w| format!("\n  {w}"))
-                .collect::<String>()
-        ),
-    });
-    Ok(Detectors {
-        detectors,
-        curves,
-        conformal,
-        calibration,
-        ft,
-        held_on,
-        kinds,
-    })
+                .map(|v| v.probability)
+                .collect())
+        };
+        Ok((prob(&pos)?, prob(&neg)?))
+    }
 }
