@@ -213,6 +213,190 @@ fn phase_bounds(
     Ok((bounds, names, closing))
 }
 
+/// One phase's sums over the kept demos: its trajectories, and the gripper's end pose relative
+/// to the object, torso height and joint seed (summed, averaged in [`fit_phases`]).
+struct PhaseAcc {
+    name: &'static str,
+    demos: Vec<Trajectory>,
+    pos: [f64; 3],
+    rot: [[f64; 3]; 3],
+    torso: f64,
+    seed: [f64; 7],
+    closed: bool,
+}
+
+/// The phase structure of every fragment first: the majority's structure is fitted and a
+/// fragment with another one (a segmentation that cut the action elsewhere, a demo whose
+/// gripper closed twice) is left out and named in the second list, rather than failing the
+/// whole plan on one odd demo.
+fn majority_structure<'f>(
+    action: &str,
+    frags: &'f [ActionFragment],
+    model: &RobotModel,
+    cfg: &ControllersConfig,
+) -> Result<(Vec<&'f ActionFragment>, Vec<String>)> {
+    let mut structures: Vec<Vec<&'static str>> = Vec::with_capacity(frags.len());
+    for f in frags {
+        let acols = f.columns(&cfg.arm_features)?;
+        let fcols = f.columns(&cfg.finger_features)?;
+        let mut used = acols.clone();
+        used.extend(&fcols);
+        f.check(&used, 6)?;
+        let (_, grip_base, fingers) = grip_track(f, &acols, &fcols, model);
+        let grip_pos: Vec<[f64; 3]> = grip_base.iter().map(|g| g.trans).collect();
+        structures.push(phase_bounds(action, f, &grip_pos, &fingers, cfg)?.1);
+    }
+    // The most common structure; on a tie the one that appears first.
+    let majority = structures
+        .iter()
+        .max_by_key(|s| {
+            let count = structures.iter().filter(|o| o == s).count();
+            let first = structures.iter().position(|o| o == *s).unwrap_or(0);
+            (count, std::cmp::Reverse(first))
+        })
+        .cloned()
+        .unwrap_or_default();
+    let mut skipped = Vec::new();
+    let mut kept: Vec<&ActionFragment> = Vec::with_capacity(frags.len());
+    for (f, st) in frags.iter().zip(&structures) {
+        if *st == majority {
+            kept.push(f);
+        } else {
+            skipped.push(format!("{}: phases {}", f.source, st.join(",")));
+        }
+    }
+    Ok((kept, skipped))
+}
+
+/// Each kept demo cut into the majority's phases, summed per phase.
+fn accumulate_phases(
+    action: &str,
+    object: ObjectKind,
+    kept: &[&ActionFragment],
+    model: &RobotModel,
+    cfg: &ControllersConfig,
+) -> Result<Vec<PhaseAcc>> {
+    let mut acc: Vec<PhaseAcc> = Vec::new();
+    for &f in kept {
+        let (bcols, acols, fcols) = checked_columns(f, cfg, 6)?;
+        let poses = base_poses(f, &bcols);
+        let n = poses.len();
+        // The base stands still during an arm action: average its localisation.
+        let mean = |k: usize| poses.iter().map(|p| p[k]).sum::<f64>() / n as f64;
+        let base = [mean(0), mean(1), mean(2)];
+        let base_iso = Iso3::planar(base[0], base[1], base[2], 0.0);
+        let obj = object_frame(object, &f.targets, base[2]).ok_or_else(|| {
+            ControllersError::MissingEvent {
+                action: action.to_string(),
+                source_name: f.source.clone(),
+                problem: "the demo's targets have no object pose (cube or place point)".into(),
+            }
+        })?;
+        let obj_inv = obj.inverse();
+        let (joints, grip_base, fingers) = grip_track(f, &acols, &fcols, model);
+        let grip_pos: Vec<[f64; 3]> = grip_base.iter().map(|g| g.trans).collect();
+        let (bounds, names, _closing) = phase_bounds(action, f, &grip_pos, &fingers, cfg)?;
+        let closed0 = fingers[0] < cfg.open_finger;
+        if acc.is_empty() {
+            acc = names
+                .iter()
+                .map(|nm| PhaseAcc {
+                    name: nm,
+                    demos: Vec::new(),
+                    pos: [0.0; 3],
+                    rot: [[0.0; 3]; 3],
+                    torso: 0.0,
+                    seed: [0.0; 7],
+                    closed: false,
+                })
+                .collect();
+        } else if acc.len() != names.len() || acc.iter().zip(&names).any(|(a, b)| a.name != *b) {
+            return Err(ControllersError::StructureMismatch {
+                action: action.to_string(),
+                source_name: f.source.clone(),
+                what: "phases",
+                expected: acc.len(),
+                found: names.len(),
+            });
+        }
+        // The gripper event is at the start of the grip/release phase.
+        let event_phase = names
+            .iter()
+            .position(|n| *n == "grip" || *n == "release")
+            .unwrap_or(names.len());
+        for (k, a) in acc.iter_mut().enumerate() {
+            let (s, e) = (bounds[k], bounds[k + 1]);
+            let rows: Vec<Vec<f64>> = f.rows[s..=e]
+                .iter()
+                .map(|r| acols.iter().map(|&c| r[c]).collect())
+                .collect();
+            a.demos.push(
+                Trajectory::with_source(
+                    cfg.arm_features.clone(),
+                    f.times[s..=e].to_vec(),
+                    rows,
+                    format!("{} phase {}", f.source, a.name),
+                )
+                .map_err(|err| dmp_err(action, format!("phase {}", a.name), err))?,
+            );
+            let rel = obj_inv.mul(&base_iso.mul(&grip_base[e]));
+            for i in 0..3 {
+                a.pos[i] += rel.trans[i];
+                for j in 0..3 {
+                    a.rot[i][j] += rel.rot.0[i][j];
+                }
+            }
+            a.torso += joints[e].0;
+            for i in 0..7 {
+                a.seed[i] += joints[e].1[i];
+            }
+            a.closed = if k >= event_phase { !closed0 } else { closed0 };
+        }
+    }
+    Ok(acc)
+}
+
+/// One DMP per phase from its demos, and its averaged targets over the `kept` demos.
+fn fit_phases(
+    action: &str,
+    acc: Vec<PhaseAcc>,
+    kept: usize,
+    cfg: &ControllersConfig,
+) -> Result<Vec<ArmPhase>> {
+    let m = kept as f64;
+    let dcfg = DmpConfig::arm_torso()
+        .with_basis(cfg.n_basis)
+        .with_regression(cfg.regression)
+        .with_smoothing_window(cfg.arm_smoothing);
+    let mut phases = Vec::with_capacity(acc.len());
+    for a in acc {
+        let dmp = fit_dmp(action, &format!("phase {}", a.name), &dcfg, &a.demos)?;
+        let mut rot = Mat3(a.rot);
+        for row in rot.0.iter_mut() {
+            for v in row.iter_mut() {
+                *v /= m;
+            }
+        }
+        let rot = orthonormalise(rot);
+        let mut seed = a.seed;
+        for v in seed.iter_mut() {
+            *v /= m;
+        }
+        phases.push(ArmPhase {
+            name: a.name.to_string(),
+            dmp,
+            target: RelativePose {
+                position: [a.pos[0] / m, a.pos[1] / m, a.pos[2] / m],
+                rotation: rot.0,
+            },
+            torso: a.torso / m,
+            seed,
+            gripper_closed: a.closed,
+        });
+    }
+    Ok(phases)
+}
+
 impl ArmModel {
     /// Fits an arm action of kind `object` from its fragments, with the robot `model` for the
     /// forward kinematics of the demos' joints.
@@ -228,158 +412,9 @@ impl ArmModel {
                 action: action.to_string(),
             });
         }
-        struct PhaseAcc {
-            name: &'static str,
-            demos: Vec<Trajectory>,
-            pos: [f64; 3],
-            rot: [[f64; 3]; 3],
-            torso: f64,
-            seed: [f64; 7],
-            closed: bool,
-        }
-        // The phase structure of every fragment first: the majority's structure is fitted and
-        // a fragment with another one (a segmentation that cut the action elsewhere, a demo
-        // whose gripper closed twice) is left out and named in `skipped`, rather than failing
-        // the whole plan on one odd demo.
-        let mut structures: Vec<Vec<&'static str>> = Vec::with_capacity(frags.len());
-        for f in frags {
-            let acols = f.columns(&cfg.arm_features)?;
-            let fcols = f.columns(&cfg.finger_features)?;
-            let mut used = acols.clone();
-            used.extend(&fcols);
-            f.check(&used, 6)?;
-            let (_, grip_base, fingers) = grip_track(f, &acols, &fcols, model);
-            let grip_pos: Vec<[f64; 3]> = grip_base.iter().map(|g| g.trans).collect();
-            structures.push(phase_bounds(action, f, &grip_pos, &fingers, cfg)?.1);
-        }
-        // The most common structure; on a tie the one that appears first.
-        let majority = structures
-            .iter()
-            .max_by_key(|s| {
-                let count = structures.iter().filter(|o| o == s).count();
-                let first = structures.iter().position(|o| o == *s).unwrap_or(0);
-                (count, std::cmp::Reverse(first))
-            })
-            .cloned()
-            .unwrap_or_default();
-        let mut skipped = Vec::new();
-        let mut kept: Vec<&ActionFragment> = Vec::with_capacity(frags.len());
-        for (f, st) in frags.iter().zip(&structures) {
-            if *st == majority {
-                kept.push(f);
-            } else {
-                skipped.push(format!("{}: phases {}", f.source, st.join(",")));
-            }
-        }
-        let mut acc: Vec<PhaseAcc> = Vec::new();
-        for &f in &kept {
-            let (bcols, acols, fcols) = checked_columns(f, cfg, 6)?;
-            let poses = base_poses(f, &bcols);
-            let n = poses.len();
-            // The base stands still during an arm action: average its localisation.
-            let mean = |k: usize| poses.iter().map(|p| p[k]).sum::<f64>() / n as f64;
-            let base = [mean(0), mean(1), mean(2)];
-            let base_iso = Iso3::planar(base[0], base[1], base[2], 0.0);
-            let obj = object_frame(object, &f.targets, base[2]).ok_or_else(|| {
-                ControllersError::MissingEvent {
-                    action: action.to_string(),
-                    source_name: f.source.clone(),
-                    problem: "the demo's targets have no object pose (cube or place point)".into(),
-                }
-            })?;
-            let obj_inv = obj.inverse();
-            let (joints, grip_base, fingers) = grip_track(f, &acols, &fcols, model);
-            let grip_pos: Vec<[f64; 3]> = grip_base.iter().map(|g| g.trans).collect();
-            let (bounds, names, _closing) = phase_bounds(action, f, &grip_pos, &fingers, cfg)?;
-            let closed0 = fingers[0] < cfg.open_finger;
-            if acc.is_empty() {
-                acc = names
-                    .iter()
-                    .map(|nm| PhaseAcc {
-                        name: nm,
-                        demos: Vec::new(),
-                        pos: [0.0; 3],
-                        rot: [[0.0; 3]; 3],
-                        torso: 0.0,
-                        seed: [0.0; 7],
-                        closed: false,
-                    })
-                    .collect();
-            } else if acc.len() != names.len() || acc.iter().zip(&names).any(|(a, b)| a.name != *b)
-            {
-                return Err(ControllersError::StructureMismatch {
-                    action: action.to_string(),
-                    source_name: f.source.clone(),
-                    what: "phases",
-                    expected: acc.len(),
-                    found: names.len(),
-                });
-            }
-            // The gripper event is at the start of the grip/release phase.
-            let event_phase = names
-                .iter()
-                .position(|n| *n == "grip" || *n == "release")
-                .unwrap_or(names.len());
-            for (k, a) in acc.iter_mut().enumerate() {
-                let (s, e) = (bounds[k], bounds[k + 1]);
-                let rows: Vec<Vec<f64>> = f.rows[s..=e]
-                    .iter()
-                    .map(|r| acols.iter().map(|&c| r[c]).collect())
-                    .collect();
-                a.demos.push(
-                    Trajectory::with_source(
-                        cfg.arm_features.clone(),
-                        f.times[s..=e].to_vec(),
-                        rows,
-                        format!("{} phase {}", f.source, a.name),
-                    )
-                    .map_err(|err| dmp_err(action, format!("phase {}", a.name), err))?,
-                );
-                let rel = obj_inv.mul(&base_iso.mul(&grip_base[e]));
-                for i in 0..3 {
-                    a.pos[i] += rel.trans[i];
-                    for j in 0..3 {
-                        a.rot[i][j] += rel.rot.0[i][j];
-                    }
-                }
-                a.torso += joints[e].0;
-                for i in 0..7 {
-                    a.seed[i] += joints[e].1[i];
-                }
-                a.closed = if k >= event_phase { !closed0 } else { closed0 };
-            }
-        }
-        let m = kept.len() as f64;
-        let dcfg = DmpConfig::arm_torso()
-            .with_basis(cfg.n_basis)
-            .with_regression(cfg.regression)
-            .with_smoothing_window(cfg.arm_smoothing);
-        let mut phases = Vec::with_capacity(acc.len());
-        for a in acc {
-            let dmp = fit_dmp(action, &format!("phase {}", a.name), &dcfg, &a.demos)?;
-            let mut rot = Mat3(a.rot);
-            for row in rot.0.iter_mut() {
-                for v in row.iter_mut() {
-                    *v /= m;
-                }
-            }
-            let rot = orthonormalise(rot);
-            let mut seed = a.seed;
-            for v in seed.iter_mut() {
-                *v /= m;
-            }
-            phases.push(ArmPhase {
-                name: a.name.to_string(),
-                dmp,
-                target: RelativePose {
-                    position: [a.pos[0] / m, a.pos[1] / m, a.pos[2] / m],
-                    rotation: rot.0,
-                },
-                torso: a.torso / m,
-                seed,
-                gripper_closed: a.closed,
-            });
-        }
+        let (kept, skipped) = majority_structure(action, frags, model, cfg)?;
+        let acc = accumulate_phases(action, object, &kept, model, cfg)?;
+        let phases = fit_phases(action, acc, kept.len(), cfg)?;
         let grip_force = cfg.grip_force_from(|| learned_grip_force(frags, cfg));
         Ok(ArmModel {
             object,

@@ -316,6 +316,164 @@ pub fn check_plan_out(dir: &Path) -> Result<()> {
     Ok(())
 }
 
+/// plan.json read and checked: JSON, format, version, and its own checksum.
+fn read_manifest(mpath: &Path) -> Result<PlanManifest> {
+    let text = std::fs::read(mpath).map_err(io(mpath))?;
+    let v: serde_json::Value = serde_json::from_slice(&text)
+        .map_err(|e| PlanError::format(mpath, format!("not JSON: {e}")))?;
+    if v.get("format").and_then(|f| f.as_str()) != Some(PLAN_FORMAT) {
+        return Err(PlanError::format(
+            mpath,
+            format!(
+                "format is {}, expected \"{PLAN_FORMAT}\"",
+                v.get("format").map_or("missing".into(), |f| f.to_string())
+            ),
+        ));
+    }
+    match v.get("version").and_then(|x| x.as_u64()) {
+        Some(PLAN_VERSION) => {}
+        Some(found) => {
+            return Err(PlanError::Version {
+                path: mpath.to_path_buf(),
+                found,
+                expected: PLAN_VERSION,
+            })
+        }
+        None => return Err(PlanError::format(mpath, "no version")),
+    }
+    let m: PlanManifest =
+        serde_json::from_value(v).map_err(|e| PlanError::format(mpath, e.to_string()))?;
+    if let Some(expected) = &m.checksum {
+        let found = manifest_checksum(&m)?;
+        if &found != expected {
+            return Err(PlanError::ManifestEdited {
+                path: mpath.to_path_buf(),
+                expected: expected.clone(),
+                found,
+            });
+        }
+    }
+    Ok(m)
+}
+
+/// The thresholds, every listed file's place and checksum, and the feature layout against the
+/// world's.
+fn check_files(m: &PlanManifest, dir: &Path, mpath: &Path) -> Result<()> {
+    check_thresholds(m, mpath)?;
+    for (rel, sum) in &m.files {
+        if rel.contains("..") || Path::new(rel).is_absolute() {
+            return Err(PlanError::format(
+                mpath,
+                format!("file path `{rel}` leaves the bundle"),
+            ));
+        }
+        let p = dir.join(rel);
+        if !p.is_file() {
+            return Err(PlanError::Missing { path: p });
+        }
+        let bytes = std::fs::read(&p).map_err(io(&p))?;
+        let found = fnv1a64(&bytes);
+        if &found != sum {
+            return Err(PlanError::Checksum {
+                path: p,
+                expected: sum.clone(),
+                found,
+            });
+        }
+    }
+    let world = FeatureLayout::new(m.object_perception).names();
+    if world != m.features {
+        let first = world
+            .iter()
+            .zip(&m.features)
+            .position(|(a, b)| a != b)
+            .unwrap_or(world.len().min(m.features.len()));
+        return Err(PlanError::FeatureLayout {
+            context: mpath.display().to_string(),
+            message: format!(
+                "the plan lists {} features, the world has {} (first difference at {first}: plan `{}`, world `{}`)",
+                m.features.len(),
+                world.len(),
+                m.features.get(first).map_or("-", |s| s.as_str()),
+                world.get(first).map_or("-", |s| s.as_str()),
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// One Detector per action kind, each checked against the plan's layout and view.
+fn load_detectors(
+    m: &PlanManifest,
+    dir: &Path,
+    mpath: &Path,
+) -> Result<BTreeMap<ActionKind, Detector>> {
+    let mut detectors = BTreeMap::new();
+    for a in &m.actions {
+        if detectors.contains_key(&a.kind) {
+            continue;
+        }
+        let ddir = dir.join(&a.detector);
+        let listed = m
+            .files
+            .keys()
+            .any(|f| f.starts_with(&format!("{}/", a.detector)));
+        if !listed {
+            return Err(PlanError::format(
+                mpath,
+                format!(
+                    "action `{}` uses detector {} whose files have no checksum",
+                    a.name, a.detector
+                ),
+            ));
+        }
+        let mut d = load_detector(&ddir)
+            .map_err(|e| PlanError::nn(format!("loading {}", ddir.display()), e))?;
+        // plan.json's threshold is the one the plan uses (checked by `check_thresholds`).
+        d.threshold = m.thresholds[a.kind.label()];
+        let c = &d.model().config;
+        let dim = m.features.len() + m.detector_view.appended.len();
+        if c.input_dim != dim || c.window_len != m.window_len {
+            return Err(PlanError::FeatureLayout {
+                context: ddir.display().to_string(),
+                message: format!(
+                    "detector reads {} x {}, plan.json says {} x {}",
+                    c.window_len, c.input_dim, m.window_len, dim
+                ),
+            });
+        }
+        check_view(&d, m, &ddir)?;
+        detectors.insert(a.kind, d);
+    }
+    Ok(detectors)
+}
+
+/// The online monitors by action kind, each checked against the plan's view.
+fn load_monitors(
+    m: &PlanManifest,
+    dir: &Path,
+    mpath: &Path,
+) -> Result<BTreeMap<ActionKind, Detector>> {
+    let mut monitors = BTreeMap::new();
+    for (kind, rel) in &m.monitors {
+        let k = ActionKind::from_label(kind).ok_or_else(|| {
+            PlanError::format(mpath, format!("monitor for unknown action kind `{kind}`"))
+        })?;
+        if !m.files.keys().any(|f| f.starts_with(&format!("{rel}/"))) {
+            return Err(PlanError::format(
+                mpath,
+                format!("monitor {rel} has no checksummed files"),
+            ));
+        }
+        let p = dir.join(rel);
+        let d =
+            load_detector(&p).map_err(|e| PlanError::nn(format!("loading {}", p.display()), e))?;
+        check_view(&d, m, &p)?;
+        monitors.insert(k, d);
+    }
+    Ok(monitors)
+}
+
 /// Every action's kind has a threshold in plan.json, each a probability in [0, 1], and no
 /// threshold names a kind that does not exist (a misspelt kind would be ignored otherwise).
 fn check_thresholds(m: &PlanManifest, mpath: &Path) -> Result<()> {
@@ -693,118 +851,9 @@ impl FailureAwarePlan {
     pub fn load(dir: impl AsRef<Path>) -> Result<Self> {
         let dir = dir.as_ref();
         let mpath = dir.join(PLAN_FILE);
-        let text = std::fs::read(&mpath).map_err(io(&mpath))?;
-        let v: serde_json::Value = serde_json::from_slice(&text)
-            .map_err(|e| PlanError::format(&mpath, format!("not JSON: {e}")))?;
-        if v.get("format").and_then(|f| f.as_str()) != Some(PLAN_FORMAT) {
-            return Err(PlanError::format(
-                &mpath,
-                format!(
-                    "format is {}, expected \"{PLAN_FORMAT}\"",
-                    v.get("format").map_or("missing".into(), |f| f.to_string())
-                ),
-            ));
-        }
-        match v.get("version").and_then(|x| x.as_u64()) {
-            Some(PLAN_VERSION) => {}
-            Some(found) => {
-                return Err(PlanError::Version {
-                    path: mpath,
-                    found,
-                    expected: PLAN_VERSION,
-                })
-            }
-            None => return Err(PlanError::format(&mpath, "no version")),
-        }
-        let m: PlanManifest =
-            serde_json::from_value(v).map_err(|e| PlanError::format(&mpath, e.to_string()))?;
-        if let Some(expected) = &m.checksum {
-            let found = manifest_checksum(&m)?;
-            if &found != expected {
-                return Err(PlanError::ManifestEdited {
-                    path: mpath,
-                    expected: expected.clone(),
-                    found,
-                });
-            }
-        }
-        check_thresholds(&m, &mpath)?;
-        for (rel, sum) in &m.files {
-            if rel.contains("..") || Path::new(rel).is_absolute() {
-                return Err(PlanError::format(
-                    &mpath,
-                    format!("file path `{rel}` leaves the bundle"),
-                ));
-            }
-            let p = dir.join(rel);
-            if !p.is_file() {
-                return Err(PlanError::Missing { path: p });
-            }
-            let bytes = std::fs::read(&p).map_err(io(&p))?;
-            let found = fnv1a64(&bytes);
-            if &found != sum {
-                return Err(PlanError::Checksum {
-                    path: p,
-                    expected: sum.clone(),
-                    found,
-                });
-            }
-        }
-        let world = FeatureLayout::new(m.object_perception).names();
-        if world != m.features {
-            let first = world
-                .iter()
-                .zip(&m.features)
-                .position(|(a, b)| a != b)
-                .unwrap_or(world.len().min(m.features.len()));
-            return Err(PlanError::FeatureLayout {
-                context: mpath.display().to_string(),
-                message: format!(
-                    "the plan lists {} features, the world has {} (first difference at {first}: plan `{}`, world `{}`)",
-                    m.features.len(),
-                    world.len(),
-                    m.features.get(first).map_or("-", |s| s.as_str()),
-                    world.get(first).map_or("-", |s| s.as_str()),
-                ),
-            });
-        }
-        let mut detectors = BTreeMap::new();
-        for a in &m.actions {
-            if detectors.contains_key(&a.kind) {
-                continue;
-            }
-            let ddir = dir.join(&a.detector);
-            let listed = m
-                .files
-                .keys()
-                .any(|f| f.starts_with(&format!("{}/", a.detector)));
-            if !listed {
-                return Err(PlanError::format(
-                    &mpath,
-                    format!(
-                        "action `{}` uses detector {} whose files have no checksum",
-                        a.name, a.detector
-                    ),
-                ));
-            }
-            let mut d = load_detector(&ddir)
-                .map_err(|e| PlanError::nn(format!("loading {}", ddir.display()), e))?;
-            // plan.json's threshold is the one the plan uses (checked by `check_thresholds`).
-            d.threshold = m.thresholds[a.kind.label()];
-            let c = &d.model().config;
-            let dim = m.features.len() + m.detector_view.appended.len();
-            if c.input_dim != dim || c.window_len != m.window_len {
-                return Err(PlanError::FeatureLayout {
-                    context: ddir.display().to_string(),
-                    message: format!(
-                        "detector reads {} x {}, plan.json says {} x {}",
-                        c.window_len, c.input_dim, m.window_len, dim
-                    ),
-                });
-            }
-            check_view(&d, &m, &ddir)?;
-            detectors.insert(a.kind, d);
-        }
+        let m = read_manifest(&mpath)?;
+        check_files(&m, dir, &mpath)?;
+        let detectors = load_detectors(&m, dir, &mpath)?;
         let controllers = match &m.controllers {
             ControllerRef::Scripted { params } => Controllers::Scripted(params.clone()),
             ControllerRef::Learned { file } => {
@@ -820,23 +869,7 @@ impl FailureAwarePlan {
                 Controllers::Learned(Arc::new(c))
             }
         };
-        let mut monitors = BTreeMap::new();
-        for (kind, rel) in &m.monitors {
-            let k = ActionKind::from_label(kind).ok_or_else(|| {
-                PlanError::format(&mpath, format!("monitor for unknown action kind `{kind}`"))
-            })?;
-            if !m.files.keys().any(|f| f.starts_with(&format!("{rel}/"))) {
-                return Err(PlanError::format(
-                    &mpath,
-                    format!("monitor {rel} has no checksummed files"),
-                ));
-            }
-            let p = dir.join(rel);
-            let d = load_detector(&p)
-                .map_err(|e| PlanError::nn(format!("loading {}", p.display()), e))?;
-            check_view(&d, &m, &p)?;
-            monitors.insert(k, d);
-        }
+        let monitors = load_monitors(&m, dir, &mpath)?;
         let set = DetectorSet::new(detectors)?.with_monitors(monitors)?;
         let plan = Self {
             manifest: m,

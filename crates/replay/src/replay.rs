@@ -202,6 +202,101 @@ fn abbreviate(indices: &[u64]) -> String {
     }
 }
 
+/// The simulator's record of a random execution run again from its seed and collector
+/// settings, if it reproduces the recorded `states` bit for bit (the reason it does not goes to
+/// `notes`); `None` without `resimulate`, a draw, or for a demo.
+fn resimulated_truth(
+    ep: &planguard_data::Episode,
+    states: &[Vec<f64>],
+    draw: Option<&EpisodeDraw>,
+    robot: &RobotModel,
+    resimulate: bool,
+    notes: &mut Vec<String>,
+) -> Option<EpisodeRecord> {
+    match (draw, resimulate) {
+        (Some(d), true) if ep.meta.kind == EpisodeKind::Random => {
+            match resimulate_random(&ep.meta, states, d, robot) {
+                Ok(rec) => {
+                    notes.push(
+                        "re-simulated from the episode's seed and collector settings (every \
+                         recorded state reproduced bit for bit): base and cubes are the \
+                         simulator's truth; the arm is drawn from the measured joint \
+                         positions"
+                            .into(),
+                    );
+                    Some(rec)
+                }
+                Err(why) => {
+                    notes.push(format!("not re-simulated: {why}"));
+                    None
+                }
+            }
+        }
+        _ => None,
+    }
+}
+
+/// The robot's boxes at every step, posed from its localisation features (or the re-simulated
+/// truth); empty, with a note saying why, when the features are missing.
+fn episode_robot(
+    names: &[String],
+    states: &[Vec<f64>],
+    truth: Option<&EpisodeRecord>,
+    robot: &RobotModel,
+    notes: &mut Vec<String>,
+) -> Vec<Vec<Box3>> {
+    let boxes: Vec<Vec<Box3>> = match PoseColumns::find(names) {
+        Ok(cols) if cols.base.is_some() || truth.is_some() => states
+            .iter()
+            .enumerate()
+            .map(|(t, s)| {
+                let base = truth.map(|r| r.truth_base[t]);
+                cols.pose(s, base)
+                    .map_or_else(Vec::new, |p| robot_boxes(robot, &p))
+            })
+            .collect(),
+        Ok(_) => {
+            notes.push("no loc_x/loc_y/loc_yaw features: the robot is not drawn".into());
+            Vec::new()
+        }
+        Err(missing) => {
+            notes.push(format!("no `{missing}` feature: the robot is not drawn"));
+            Vec::new()
+        }
+    };
+    if !boxes.is_empty() && truth.is_none() {
+        notes.push(
+            "the robot base is drawn at its localisation estimate (a dataset keeps no true \
+             pose)"
+                .into(),
+        );
+    }
+    boxes
+}
+
+/// The episode's tracks: its visible labels, its true labels (if kept) and the supervisor's
+/// outcomes, each span clipped to the episode's `n` steps.
+fn episode_tracks(ep: &planguard_data::Episode, labels: &[String], n: usize) -> Vec<TrackSpan> {
+    let visible_track = match ep.meta.kind {
+        EpisodeKind::Random => "visible (supervisor labels)",
+        EpisodeKind::Demo => "visible (segmented)",
+    };
+    let mut segments = label_segments(visible_track, &ep.labels, labels);
+    if let Some(truth) = &ep.truth_labels {
+        segments.extend(label_segments("truth", truth, labels));
+    }
+    for o in &ep.meta.outcomes {
+        segments.push(TrackSpan {
+            track: "supervisor".into(),
+            action: o.action.clone(),
+            span: Span::new(o.span.start.min(n), o.span.end.min(n)),
+            success: Some(o.success),
+            reason: o.reason.clone(),
+        });
+    }
+    segments
+}
+
 /// Contiguous runs of labels (>= 0) as segments on `track`.
 fn label_segments(track: &str, labels: &[i32], names: &[String]) -> Vec<TrackSpan> {
     planguard_data::label_runs(labels)
@@ -336,53 +431,9 @@ impl Replay {
         let names = info.state_names.clone();
         let n = states.len();
         // The truth, if the episode can be re-simulated exactly.
-        let truth: Option<EpisodeRecord> = match (&draw, resimulate) {
-            (Some(d), true) if ep.meta.kind == EpisodeKind::Random => {
-                match resimulate_random(&ep.meta, &states, d, robot) {
-                    Ok(rec) => {
-                        notes.push(
-                            "re-simulated from the episode's seed and collector settings (every \
-                             recorded state reproduced bit for bit): base and cubes are the \
-                             simulator's truth; the arm is drawn from the measured joint \
-                             positions"
-                                .into(),
-                        );
-                        Some(rec)
-                    }
-                    Err(why) => {
-                        notes.push(format!("not re-simulated: {why}"));
-                        None
-                    }
-                }
-            }
-            _ => None,
-        };
-        let robot_boxes_per_step = match PoseColumns::find(&names) {
-            Ok(cols) if cols.base.is_some() || truth.is_some() => states
-                .iter()
-                .enumerate()
-                .map(|(t, s)| {
-                    let base = truth.as_ref().map(|r| r.truth_base[t]);
-                    cols.pose(s, base)
-                        .map_or_else(Vec::new, |p| robot_boxes(robot, &p))
-                })
-                .collect(),
-            Ok(_) => {
-                notes.push("no loc_x/loc_y/loc_yaw features: the robot is not drawn".into());
-                Vec::new()
-            }
-            Err(missing) => {
-                notes.push(format!("no `{missing}` feature: the robot is not drawn"));
-                Vec::new()
-            }
-        };
-        if !robot_boxes_per_step.is_empty() && truth.is_none() {
-            notes.push(
-                "the robot base is drawn at its localisation estimate (a dataset keeps no true \
-                 pose)"
-                    .into(),
-            );
-        }
+        let truth = resimulated_truth(&ep, &states, draw.as_ref(), robot, resimulate, &mut notes);
+        let robot_boxes_per_step =
+            episode_robot(&names, &states, truth.as_ref(), robot, &mut notes);
         let cubes = draw.as_ref().map_or_else(Vec::new, |d| {
             d.cubes
                 .iter()
@@ -405,24 +456,7 @@ impl Replay {
                     .into(),
             );
         }
-        let labels = &info.action_labels;
-        let visible_track = match ep.meta.kind {
-            EpisodeKind::Random => "visible (supervisor labels)",
-            EpisodeKind::Demo => "visible (segmented)",
-        };
-        let mut segments = label_segments(visible_track, &ep.labels, labels);
-        if let Some(truth) = &ep.truth_labels {
-            segments.extend(label_segments("truth", truth, labels));
-        }
-        for o in &ep.meta.outcomes {
-            segments.push(TrackSpan {
-                track: "supervisor".into(),
-                action: o.action.clone(),
-                span: Span::new(o.span.start.min(n), o.span.end.min(n)),
-                success: Some(o.success),
-                reason: o.reason.clone(),
-            });
-        }
+        let segments = episode_tracks(&ep, &info.action_labels, n);
         Ok(Replay {
             title: format!(
                 "{} episode {} ({}, {})",

@@ -142,6 +142,41 @@ mod imp {
         Ok(summary)
     }
 
+    /// What every part of a recording is written through: the stream, the replay and its
+    /// steps (`all` = every step, the time axis of per-step columns).
+    struct Encoder<'a> {
+        rec: &'a re_sdk::RecordingStream,
+        replay: &'a Replay,
+        path: &'a Path,
+        n: usize,
+        all: Vec<usize>,
+    }
+
+    impl Encoder<'_> {
+        /// Sends `cols` at steps `idx` on both timelines (step and time).
+        fn send(
+            &self,
+            entity: &str,
+            idx: &[usize],
+            cols: Vec<re_sdk::SerializedComponentColumn>,
+        ) -> Result<()> {
+            let steps = TimeColumn::new_sequence("step", idx.iter().map(|&i| i as i64));
+            let secs =
+                TimeColumn::new_duration_secs("time", idx.iter().map(|&i| self.replay.times[i]));
+            self.rec
+                .send_columns(entity, [steps, secs], cols)
+                .map_err(|e| rr(self.path)(format!("{entity}: {e}")))
+        }
+
+        /// The step of a time (the first at or after it, within the episode).
+        fn step_of(&self, time: f64) -> usize {
+            self.replay
+                .times
+                .partition_point(|t| *t < time - 1e-9)
+                .min(self.n.saturating_sub(1))
+        }
+    }
+
     fn encode(replay: &Replay, path: &Path) -> Result<Vec<u8>> {
         let err = rr(path);
         let (rec, storage) = RecordingStreamBuilder::new("planguard")
@@ -151,16 +186,6 @@ mod imp {
             .memory()
             .map_err(|e| err(e.to_string()))?;
         let n = replay.times.len();
-        let steps = |idx: &[usize]| TimeColumn::new_sequence("step", idx.iter().map(|&i| i as i64));
-        let secs = |idx: &[usize]| {
-            TimeColumn::new_duration_secs("time", idx.iter().map(|&i| replay.times[i]))
-        };
-        let all: Vec<usize> = (0..n).collect();
-        let send = |entity: &str, idx: &[usize], cols: Vec<re_sdk::SerializedComponentColumn>| {
-            rec.send_columns(entity, [steps(idx), secs(idx)], cols)
-                .map_err(|e| err(format!("{entity}: {e}")))
-        };
-        let ser = |what: &str, e: re_sdk::SerializationError| err(format!("{what}: {e}"));
 
         rec.log_static("world", &ViewCoordinates::RIGHT_HAND_Z_UP())
             .map_err(|e| err(e.to_string()))?;
@@ -171,6 +196,30 @@ mod imp {
         rec.log_static("notes", &TextDocument::from_markdown(md))
             .map_err(|e| err(e.to_string()))?;
 
+        let enc = Encoder {
+            rec: &rec,
+            replay,
+            path,
+            n,
+            all: (0..n).collect(),
+        };
+        log_scene(&enc)?;
+        log_robot(&enc)?;
+        log_cubes(&enc)?;
+        log_states(&enc)?;
+        log_segments(&enc)?;
+        log_detectors(&enc)?;
+        log_checks(&enc)?;
+        rec.flush_blocking().map_err(|e| err(e.to_string()))?;
+        let bytes = storage.drain_as_bytes().map_err(|e| err(e.to_string()))?;
+        drop(rec);
+        Ok(bytes)
+    }
+
+    /// The scene: tables (labelled) and walls, static.
+    fn log_scene(enc: &Encoder<'_>) -> Result<()> {
+        let (rec, replay, path) = (enc.rec, enc.replay, enc.path);
+        let err = rr(path);
         // The scene.
         for (entity, walls) in [("world/scene/tables", false), ("world/scene/walls", true)] {
             let boxes: Vec<_> = replay
@@ -193,7 +242,18 @@ mod imp {
             rec.log_static(entity, &arch)
                 .map_err(|e| err(e.to_string()))?;
         }
+        Ok(())
+    }
 
+    /// The robot: its boxes per step; names and colours are static.
+    fn log_robot(enc: &Encoder<'_>) -> Result<()> {
+        let (rec, replay, path, n) = (enc.rec, enc.replay, enc.path, enc.n);
+        let all: &[usize] = &enc.all;
+        let err = rr(path);
+        let send = |entity: &str, idx: &[usize], cols: Vec<re_sdk::SerializedComponentColumn>| {
+            enc.send(entity, idx, cols)
+        };
+        let ser = |what: &str, e: re_sdk::SerializationError| err(format!("{what}: {e}"));
         // The robot: boxes per step; names and colours are static.
         if let Some(first) = replay.robot.first().filter(|b| !b.is_empty()) {
             let k = first.len();
@@ -219,9 +279,20 @@ mod imp {
                 .with_quaternions(flat.map(|b| b.quaternion()))
                 .columns(std::iter::repeat_n(k, n))
                 .map_err(|e| ser("world/robot", e))?;
-            send("world/robot", &all, cols.collect())?;
+            send("world/robot", all, cols.collect())?;
         }
+        Ok(())
+    }
 
+    /// Each cube: its path, green while held.
+    fn log_cubes(enc: &Encoder<'_>) -> Result<()> {
+        let (rec, replay, path, n) = (enc.rec, enc.replay, enc.path, enc.n);
+        let all: &[usize] = &enc.all;
+        let err = rr(path);
+        let send = |entity: &str, idx: &[usize], cols: Vec<re_sdk::SerializedComponentColumn>| {
+            enc.send(entity, idx, cols)
+        };
+        let ser = |what: &str, e: re_sdk::SerializationError| err(format!("{what}: {e}"));
         // The cubes.
         for c in &replay.cubes {
             if c.positions.len() != n {
@@ -263,18 +334,39 @@ mod imp {
                 .with_colors(colours)
                 .columns_of_unit_batches()
                 .map_err(|e| ser(&entity, e))?;
-            send(&entity, &all, cols.collect())?;
+            send(&entity, all, cols.collect())?;
         }
+        Ok(())
+    }
 
+    /// Every state feature as a scalar series under its group.
+    fn log_states(enc: &Encoder<'_>) -> Result<()> {
+        let (replay, path) = (enc.replay, enc.path);
+        let all: &[usize] = &enc.all;
+        let err = rr(path);
+        let send = |entity: &str, idx: &[usize], cols: Vec<re_sdk::SerializedComponentColumn>| {
+            enc.send(entity, idx, cols)
+        };
+        let ser = |what: &str, e: re_sdk::SerializationError| err(format!("{what}: {e}"));
         // State features.
         for (j, name) in replay.state_names.iter().enumerate() {
             let entity = format!("state/{}/{}", replay.state_groups[j], name);
             let cols = Scalars::new(replay.states.iter().map(|s| s[j]))
                 .columns_of_unit_batches()
                 .map_err(|e| ser(&entity, e))?;
-            send(&entity, &all, cols.collect())?;
+            send(&entity, all, cols.collect())?;
         }
+        Ok(())
+    }
 
+    /// Segments per track: state lanes, and a log line at every start and end.
+    fn log_segments(enc: &Encoder<'_>) -> Result<()> {
+        let (replay, path, n) = (enc.replay, enc.path, enc.n);
+        let err = rr(path);
+        let send = |entity: &str, idx: &[usize], cols: Vec<re_sdk::SerializedComponentColumn>| {
+            enc.send(entity, idx, cols)
+        };
+        let ser = |what: &str, e: re_sdk::SerializationError| err(format!("{what}: {e}"));
         // Segments per track: state lanes, and a log line at every start and end.
         let tracks: BTreeSet<&str> = replay.segments.iter().map(|s| s.track.as_str()).collect();
         for track in tracks {
@@ -284,25 +376,29 @@ mod imp {
                 .iter()
                 .filter(|s| s.track == track)
                 .collect();
-            segs.sort_by_key(|s| (s.start, s.end));
+            segs.sort_by_key(|s| (s.span.start, s.span.end));
             // The lane: the segment's label from its start, a reset where nothing follows.
             // (An empty state is a reset; rerun's verifier refuses null states.)
             let mut lane: Vec<(usize, String)> = Vec::new();
             let mut events: Vec<(usize, String, &str)> = Vec::new();
             for (i, s) in segs.iter().enumerate() {
-                if s.start >= n {
+                if s.span.start >= n {
                     continue;
                 }
-                if lane.last().is_some_and(|(t, _)| *t == s.start) {
+                if lane.last().is_some_and(|(t, _)| *t == s.span.start) {
                     lane.pop();
                 }
-                lane.push((s.start, segment_label(s)));
-                let next_starts_here = segs.get(i + 1).is_some_and(|x| x.start == s.end);
-                if s.end < n && !next_starts_here {
-                    lane.push((s.end, String::new()));
+                lane.push((s.span.start, segment_label(s)));
+                let next_starts_here = segs.get(i + 1).is_some_and(|x| x.span.start == s.span.end);
+                if s.span.end < n && !next_starts_here {
+                    lane.push((s.span.end, String::new()));
                 }
-                events.push((s.start, format!("{track}: {} starts", s.action), "INFO"));
-                let last = s.end.clamp(s.start + 1, n) - 1;
+                events.push((
+                    s.span.start,
+                    format!("{track}: {} starts", s.action),
+                    "INFO",
+                ));
+                let last = s.span.end.clamp(s.span.start + 1, n) - 1;
                 let level = if s.success == Some(false) {
                     "WARN"
                 } else {
@@ -330,14 +426,19 @@ mod imp {
                 .map_err(|e| ser(&entity, e))?;
             send(&entity, &idx, cols.collect())?;
         }
+        Ok(())
+    }
 
-        // Detector probabilities and verdicts.
-        let step_of = |time: f64| -> usize {
-            replay
-                .times
-                .partition_point(|t| *t < time - 1e-9)
-                .min(n.saturating_sub(1))
+    /// Detector probabilities (running and online), verdicts and thresholds.
+    fn log_detectors(enc: &Encoder<'_>) -> Result<()> {
+        let (rec, replay, path, n) = (enc.rec, enc.replay, enc.path, enc.n);
+        let err = rr(path);
+        let send = |entity: &str, idx: &[usize], cols: Vec<re_sdk::SerializedComponentColumn>| {
+            enc.send(entity, idx, cols)
         };
+        let ser = |what: &str, e: re_sdk::SerializationError| err(format!("{what}: {e}"));
+        // Detector probabilities and verdicts.
+        let step_of = |time: f64| enc.step_of(time);
         let detectors: BTreeSet<&str> = replay
             .probabilities
             .iter()
@@ -409,6 +510,18 @@ mod imp {
                 send(&entity, &idx, cols.collect())?;
             }
         }
+        Ok(())
+    }
+
+    /// Every check as a log line, an error where the verdict is wrong.
+    fn log_checks(enc: &Encoder<'_>) -> Result<()> {
+        let (replay, path) = (enc.replay, enc.path);
+        let err = rr(path);
+        let send = |entity: &str, idx: &[usize], cols: Vec<re_sdk::SerializedComponentColumn>| {
+            enc.send(entity, idx, cols)
+        };
+        let ser = |what: &str, e: re_sdk::SerializationError| err(format!("{what}: {e}"));
+        let step_of = |time: f64| enc.step_of(time);
         if !replay.checks.is_empty() {
             let mut checks: Vec<_> = replay.checks.iter().collect();
             checks.sort_by(|a, b| a.time.total_cmp(&b.time));
@@ -445,10 +558,7 @@ mod imp {
                 .map_err(|e| ser("events/checks", e))?;
             send("events/checks", &idx, cols.collect())?;
         }
-        rec.flush_blocking().map_err(|e| err(e.to_string()))?;
-        let bytes = storage.drain_as_bytes().map_err(|e| err(e.to_string()))?;
-        drop(rec);
-        Ok(bytes)
+        Ok(())
     }
 
     /// Decodes a recording's bytes and summarises them.

@@ -20,8 +20,8 @@ pub fn render_map(records: &[EpisodeRecord], model: &RobotModel) -> String {
     let s = 100.0;
     let w = (x1 - x0) * s;
     let h = (y1 - y0) * s;
-    let px = |x: f64| (x - x0) * s;
-    let py = |y: f64| (y1 - y) * s;
+    let f = Frame { x0, y1, s, w, h };
+    let (px, py) = (|x: f64| f.px(x), |y: f64| f.py(y));
     let side_h = 260.0;
     let mut o = String::new();
     let _ = writeln!(
@@ -38,6 +38,49 @@ pub fn render_map(records: &[EpisodeRecord], model: &RobotModel) -> String {
         records.len(),
         first.seed
     );
+    draw_scene(&mut o, &f, records);
+    draw_paths(&mut o, &f, records);
+    let _ = writeln!(
+        o,
+        "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"5\" fill=\"none\" stroke=\"black\"/><text x=\"{:.1}\" y=\"{:.1}\">start</text>",
+        px(d.start.x),
+        py(d.start.y),
+        px(d.start.x) + 7.0,
+        py(d.start.y) + 4.0
+    );
+    let _ = writeln!(
+        o,
+        "<text x=\"6\" y=\"{:.0}\">blue: robot path · orange dashed: cube path · dots: action ends (green success, red failure)</text>",
+        h - 6.0
+    );
+    draw_arm_views(&mut o, &f, first, model, side_h);
+    o.push_str("</svg>\n");
+    o
+}
+
+/// The map's drawing frame: metres to pixels (`s` per metre, y up), and the top view's size.
+struct Frame {
+    x0: f64,
+    y1: f64,
+    s: f64,
+    w: f64,
+    h: f64,
+}
+
+impl Frame {
+    fn px(&self, x: f64) -> f64 {
+        (x - self.x0) * self.s
+    }
+    fn py(&self, y: f64) -> f64 {
+        (self.y1 - y) * self.s
+    }
+}
+
+/// The walls of the first episode, and the tables of every episode whose tables differ from
+/// the first's (faint).
+fn draw_scene(o: &mut String, f: &Frame, records: &[EpisodeRecord]) {
+    let (first, d, s) = (&records[0], &records[0].draw, f.s);
+    let (px, py) = (|x: f64| f.px(x), |y: f64| f.py(y));
     for (name, lo, hi) in crate::world::walls(d) {
         let _ = writeln!(
             o,
@@ -74,6 +117,11 @@ pub fn render_map(records: &[EpisodeRecord], model: &RobotModel) -> String {
             }
         }
     }
+}
+
+/// Every episode's robot and cube paths and its action ends (the first bold, drawn last).
+fn draw_paths(o: &mut String, f: &Frame, records: &[EpisodeRecord]) {
+    let (px, py) = (|x: f64| f.px(x), |y: f64| f.py(y));
     for (k, rec) in records.iter().enumerate().rev() {
         let (op, wd) = if k == 0 { (0.9, 2.0) } else { (0.25, 1.0) };
         let mut path = String::new();
@@ -132,20 +180,17 @@ pub fn render_map(records: &[EpisodeRecord], model: &RobotModel) -> String {
             }
         }
     }
-    let _ = writeln!(
-        o,
-        "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"5\" fill=\"none\" stroke=\"black\"/><text x=\"{:.1}\" y=\"{:.1}\">start</text>",
-        px(d.start.x),
-        py(d.start.y),
-        px(d.start.x) + 7.0,
-        py(d.start.y) + 4.0
-    );
-    let _ = writeln!(
-        o,
-        "<text x=\"6\" y=\"{:.0}\">blue: robot path · orange dashed: cube path · dots: action ends (green success, red failure)</text>",
-        h - 6.0
-    );
-    // Side view of the arm (base frame x-z) at the end of each action of the first episode.
+}
+
+/// Side views of the arm (base frame x-z) at the end of each action of the first episode.
+fn draw_arm_views(
+    o: &mut String,
+    f: &Frame,
+    first: &EpisodeRecord,
+    model: &RobotModel,
+    side_h: f64,
+) {
+    let (w, h) = (f.w, f.h);
     let arm_idx = first
         .feature_names
         .iter()
@@ -192,8 +237,6 @@ pub fn render_map(records: &[EpisodeRecord], model: &RobotModel) -> String {
             );
         }
     }
-    o.push_str("</svg>\n");
-    o
 }
 
 /// Writes the map to `path` (atomically).

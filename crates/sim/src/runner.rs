@@ -314,23 +314,7 @@ pub fn run_draw_observed(
 ) -> Result<EpisodeRecord> {
     let mut world = World::new(model.clone(), draw.clone(), cfg.world.clone())?;
     let layout: FeatureLayout = world.layout().clone();
-    let mut rec = EpisodeRecord {
-        seed: draw.seed,
-        task: task.name.clone(),
-        draw: draw.clone(),
-        feature_names: layout.names(),
-        time: Vec::new(),
-        states: Vec::new(),
-        commands: Vec::new(),
-        action_index: Vec::new(),
-        truth_base: Vec::new(),
-        truth_cubes: Vec::new(),
-        truth_held: Vec::new(),
-        actions: Vec::new(),
-        invalid: None,
-        sim_seconds: 0.0,
-        steps: 0,
-    };
+    let mut rec = EpisodeRecord::empty(&draw, task, &layout);
     if let Some(why) = crate::skills::unreachable_target(task, &draw, model, &cfg.skills) {
         rec.invalid = Some(why);
         return Ok(rec);
@@ -398,16 +382,7 @@ pub fn run_draw_observed(
                 }
             }
             if cfg.record_steps {
-                rec.time.push(world.time());
-                rec.states.push(state);
-                rec.commands.push(out.command.to_vec());
-                rec.action_index.push(index);
-                rec.truth_base
-                    .push([truth.base.x, truth.base.y, truth.base.yaw]);
-                rec.truth_cubes
-                    .push(truth.cubes.iter().map(|c| c.pos).collect());
-                rec.truth_held
-                    .push(truth.cubes.iter().position(|c| c.held()));
+                rec.push_step(world.time(), state, &out.command, index, &truth);
             }
             rec.steps += 1;
             if aborted {
@@ -475,6 +450,51 @@ pub fn run_draw_observed(
     }
     rec.sim_seconds = world.time();
     Ok(rec)
+}
+
+impl EpisodeRecord {
+    /// A record of no steps yet for an episode of `task` in `draw`, with `layout`'s features.
+    fn empty(draw: &EpisodeDraw, task: &Task, layout: &FeatureLayout) -> EpisodeRecord {
+        EpisodeRecord {
+            seed: draw.seed,
+            task: task.name.clone(),
+            draw: draw.clone(),
+            feature_names: layout.names(),
+            time: Vec::new(),
+            states: Vec::new(),
+            commands: Vec::new(),
+            action_index: Vec::new(),
+            truth_base: Vec::new(),
+            truth_cubes: Vec::new(),
+            truth_held: Vec::new(),
+            actions: Vec::new(),
+            invalid: None,
+            sim_seconds: 0.0,
+            steps: 0,
+        }
+    }
+
+    /// Records one control step: its time, state, command and action, and the truth beside
+    /// them (kept for the supervisor and the replay, never shown to a model).
+    fn push_step(
+        &mut self,
+        time: f64,
+        state: Vec<f64>,
+        command: &RobotCommand,
+        index: usize,
+        truth: &Truth,
+    ) {
+        self.time.push(time);
+        self.states.push(state);
+        self.commands.push(command.to_vec());
+        self.action_index.push(index);
+        self.truth_base
+            .push([truth.base.x, truth.base.y, truth.base.yaw]);
+        self.truth_cubes
+            .push(truth.cubes.iter().map(|c| c.pos).collect());
+        self.truth_held
+            .push(truth.cubes.iter().position(|c| c.held()));
+    }
 }
 
 /// Per-action failure statistics over many episodes.

@@ -14,7 +14,7 @@ use crate::math::{norm, scale, sub, wrap_angle, Iso3, Mat3, V3};
 use crate::rng::{derive_seed, Rng};
 use crate::robot::RobotModel;
 pub use crate::scenario::walls;
-use crate::scenario::{EpisodeDraw, Pose2};
+use crate::scenario::{EpisodeDraw, PhysicsDraw, Pose2};
 use crate::sensors::{FeatureLayout, Observation};
 use rapier3d::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -385,6 +385,191 @@ pub const STOW_ARM: [f64; 7] = [0.0, -1.2, 0.0, 1.7, 0.0, 1.07, 0.0];
 /// Torso height used for manipulation.
 pub const WORK_TORSO: f64 = 0.3;
 
+/// A command with a non-finite field is refused before it reaches the physics.
+fn check_command(cmd: &RobotCommand) -> Result<()> {
+    let bad = |what: &str| -> Result<()> {
+        Err(SimError::Physics {
+            step: 0,
+            message: format!("non-finite command field `{what}`"),
+        })
+    };
+    if !(cmd.base_v.is_finite() && cmd.base_omega.is_finite() && cmd.torso.is_finite()) {
+        return bad("base/torso");
+    }
+    if cmd.arm.iter().any(|v| !v.is_finite())
+        || cmd
+            .arm_velocity
+            .is_some_and(|v| v.iter().any(|x| !x.is_finite()))
+    {
+        return bad("arm");
+    }
+    if let GripperCommand::Close { force } = cmd.gripper {
+        if !force.is_finite() {
+            return bad("grip force");
+        }
+    }
+    Ok(())
+}
+
+/// The floor and the tables (fixed colliders, in the draw's order), and the obstacles the base
+/// must avoid (the tables' footprints, then the walls').
+fn insert_scene(
+    phys: &mut PhysicsWorld,
+    draw: &EpisodeDraw,
+) -> (ColliderHandle, Vec<(String, ColliderHandle)>, Vec<Obstacle>) {
+    let ph = &draw.physics;
+    // Floor.
+    let fixed = phys.insert_body(RigidBodyBuilder::fixed());
+    let floor = phys.insert_collider(
+        ColliderBuilder::cuboid(20.0, 20.0, 0.05)
+            .translation(Vec3::new(0.0, 0.0, -0.05))
+            .friction(0.6)
+            .friction_combine_rule(CoefficientCombineRule::Multiply),
+        Some(fixed),
+    );
+    let mut obstacles = Vec::new();
+    let mut tables = Vec::new();
+    for t in &draw.tables {
+        let h = t.height;
+        let c = phys.insert_collider(
+            ColliderBuilder::cuboid(
+                (t.length / 2.0) as Real,
+                (t.width / 2.0) as Real,
+                (h / 2.0) as Real,
+            )
+            .translation(Vec3::new(t.x as Real, t.y as Real, (h / 2.0) as Real))
+            .friction(ph.table_friction as Real)
+            .friction_combine_rule(CoefficientCombineRule::Multiply),
+            Some(fixed),
+        );
+        tables.push((t.name.clone(), c));
+        obstacles.push(Obstacle {
+            name: t.name.clone(),
+            min: [t.x - t.length / 2.0, t.y - t.width / 2.0],
+            max: [t.x + t.length / 2.0, t.y + t.width / 2.0],
+        });
+    }
+    obstacles.extend(wall_obstacles(draw));
+    (floor, tables, obstacles)
+}
+
+/// The cubes (dynamic bodies), in the draw's order.
+fn insert_cubes(phys: &mut PhysicsWorld, draw: &EpisodeDraw) -> Vec<CubeBody> {
+    let mut cubes = Vec::new();
+    for c in &draw.cubes {
+        let body = phys.insert_body(
+            RigidBodyBuilder::dynamic()
+                .pose(to_pose(&Iso3::new(Mat3::rot_z(c.yaw), [c.x, c.y, c.z]))),
+        );
+        let h = (c.size / 2.0) as Real;
+        let collider = phys.insert_collider(
+            ColliderBuilder::cuboid(h, h, h)
+                .mass(c.mass as Real)
+                .friction(1.0)
+                .friction_combine_rule(CoefficientCombineRule::Multiply),
+            Some(body),
+        );
+        cubes.push(CubeBody {
+            name: c.name.clone(),
+            size: c.size,
+            body,
+            collider,
+        });
+    }
+    cubes
+}
+
+/// The gripper's bodies: the kinematic palm and the two force-limited fingers on prismatic
+/// joints (multibody arms on a kinematic base do not work in rapier 0.36).
+struct GripperBodies {
+    palm: RigidBodyHandle,
+    palm_col: ColliderHandle,
+    fingers: Vec<RigidBodyHandle>,
+    pads: Vec<ColliderHandle>,
+    joints: Vec<ImpulseJointHandle>,
+}
+
+/// Inserts the palm at `gpose` and the fingers, open, with pads of friction `grip_friction`.
+fn insert_gripper(
+    phys: &mut PhysicsWorld,
+    model: &RobotModel,
+    gpose: &Iso3,
+    robot_group: InteractionGroups,
+    grip_friction: f64,
+) -> GripperBodies {
+    let palm = phys.insert_body(RigidBodyBuilder::kinematic_position_based().pose(to_pose(gpose)));
+    let pb = model.palm;
+    let palm_col = phys.insert_collider(
+        ColliderBuilder::cuboid(pb.half[0] as Real, pb.half[1] as Real, pb.half[2] as Real)
+            .translation(Vec3::new(
+                pb.center[0] as Real,
+                pb.center[1] as Real,
+                pb.center[2] as Real,
+            ))
+            .collision_groups(robot_group)
+            .active_hooks(FRESH_CONTACTS)
+            .friction(0.5),
+        Some(palm),
+    );
+    let mut fingers = Vec::new();
+    let mut pads = Vec::new();
+    let mut joints = Vec::new();
+    for spec in [&model.finger_r, &model.finger_l] {
+        let q0 = FINGER_MAX;
+        let local = Iso3::new(
+            Mat3::IDENTITY,
+            crate::math::add(spec.origin_xyz, scale(spec.axis, q0)),
+        );
+        let fpose = gpose.mul(&local);
+        let fb = phys.insert_body(
+            RigidBodyBuilder::dynamic()
+                .pose(to_pose(&fpose))
+                .can_sleep(false)
+                .additional_solver_iterations(EXTRA_FINGER_ITERS),
+        );
+        let pad = model.pad;
+        let col = phys.insert_collider(
+            ColliderBuilder::cuboid(
+                pad.half[0] as Real,
+                pad.half[1] as Real,
+                pad.half[2] as Real,
+            )
+            .translation(Vec3::new(
+                pad.center[0] as Real,
+                pad.center[1] as Real,
+                pad.center[2] as Real,
+            ))
+            .mass(spec.child_mass.max(0.05) as Real)
+            .friction(grip_friction as Real)
+            .friction_combine_rule(CoefficientCombineRule::Multiply)
+            .collision_groups(robot_group)
+            .active_hooks(FRESH_CONTACTS),
+            Some(fb),
+        );
+        let a = spec.axis;
+        let o = spec.origin_xyz;
+        let mut joint =
+            PrismaticJointBuilder::new(Vec3::new(a[0] as Real, a[1] as Real, a[2] as Real))
+                .local_anchor1(Vec3::new(o[0] as Real, o[1] as Real, o[2] as Real))
+                .local_anchor2(Vec3::ZERO)
+                .limits([0.0, FINGER_MAX as Real])
+                .motor_model(MotorModel::ForceBased)
+                .build();
+        joint.set_contacts_enabled(false);
+        let jh = phys.insert_impulse_joint(palm, fb, joint);
+        fingers.push(fb);
+        pads.push(col);
+        joints.push(jh);
+    }
+    GripperBodies {
+        palm,
+        palm_col,
+        fingers,
+        pads,
+        joints,
+    }
+}
+
 impl World {
     /// Builds the world of one episode from a robot and a draw. The robot starts at the draw's
     /// start pose with the arm stowed, torso at [`WORK_TORSO`], gripper open.
@@ -408,132 +593,16 @@ impl World {
             InteractionGroups::new(Group::GROUP_1, !Group::GROUP_1, InteractionTestMode::And);
         let ph = &draw.physics;
 
-        // Floor.
-        let fixed = phys.insert_body(RigidBodyBuilder::fixed());
-        let floor = phys.insert_collider(
-            ColliderBuilder::cuboid(20.0, 20.0, 0.05)
-                .translation(Vec3::new(0.0, 0.0, -0.05))
-                .friction(0.6)
-                .friction_combine_rule(CoefficientCombineRule::Multiply),
-            Some(fixed),
-        );
-        let mut obstacles = Vec::new();
-        let mut tables = Vec::new();
-        for t in &draw.tables {
-            let h = t.height;
-            let c = phys.insert_collider(
-                ColliderBuilder::cuboid(
-                    (t.length / 2.0) as Real,
-                    (t.width / 2.0) as Real,
-                    (h / 2.0) as Real,
-                )
-                .translation(Vec3::new(t.x as Real, t.y as Real, (h / 2.0) as Real))
-                .friction(ph.table_friction as Real)
-                .friction_combine_rule(CoefficientCombineRule::Multiply),
-                Some(fixed),
-            );
-            tables.push((t.name.clone(), c));
-            obstacles.push(Obstacle {
-                name: t.name.clone(),
-                min: [t.x - t.length / 2.0, t.y - t.width / 2.0],
-                max: [t.x + t.length / 2.0, t.y + t.width / 2.0],
-            });
-        }
-        obstacles.extend(wall_obstacles(&draw));
-
-        // Cubes.
-        let mut cubes = Vec::new();
-        for c in &draw.cubes {
-            let body = phys.insert_body(
-                RigidBodyBuilder::dynamic()
-                    .pose(to_pose(&Iso3::new(Mat3::rot_z(c.yaw), [c.x, c.y, c.z]))),
-            );
-            let h = (c.size / 2.0) as Real;
-            let collider = phys.insert_collider(
-                ColliderBuilder::cuboid(h, h, h)
-                    .mass(c.mass as Real)
-                    .friction(1.0)
-                    .friction_combine_rule(CoefficientCombineRule::Multiply),
-                Some(body),
-            );
-            cubes.push(CubeBody {
-                name: c.name.clone(),
-                size: c.size,
-                body,
-                collider,
-            });
-        }
-
+        let (floor, tables, obstacles) = insert_scene(&mut phys, &draw);
+        let cubes = insert_cubes(&mut phys, &draw);
         // Palm (kinematic) and fingers (dynamic, prismatic joints).
         let base = draw.start;
         let torso = WORK_TORSO;
         let q = STOW_ARM;
         let gpose = Self::gripper_world(&model, &draw, &base, 0.0, torso, &q);
-        let palm =
-            phys.insert_body(RigidBodyBuilder::kinematic_position_based().pose(to_pose(&gpose)));
-        let pb = model.palm;
-        let palm_col = phys.insert_collider(
-            ColliderBuilder::cuboid(pb.half[0] as Real, pb.half[1] as Real, pb.half[2] as Real)
-                .translation(Vec3::new(
-                    pb.center[0] as Real,
-                    pb.center[1] as Real,
-                    pb.center[2] as Real,
-                ))
-                .collision_groups(robot_group)
-                .active_hooks(FRESH_CONTACTS)
-                .friction(0.5),
-            Some(palm),
-        );
-        let mut fingers = Vec::new();
-        let mut pads = Vec::new();
-        let mut joints = Vec::new();
-        for spec in [&model.finger_r, &model.finger_l] {
-            let q0 = FINGER_MAX;
-            let local = Iso3::new(
-                Mat3::IDENTITY,
-                crate::math::add(spec.origin_xyz, scale(spec.axis, q0)),
-            );
-            let fpose = gpose.mul(&local);
-            let fb = phys.insert_body(
-                RigidBodyBuilder::dynamic()
-                    .pose(to_pose(&fpose))
-                    .can_sleep(false)
-                    .additional_solver_iterations(EXTRA_FINGER_ITERS),
-            );
-            let pad = model.pad;
-            let col = phys.insert_collider(
-                ColliderBuilder::cuboid(
-                    pad.half[0] as Real,
-                    pad.half[1] as Real,
-                    pad.half[2] as Real,
-                )
-                .translation(Vec3::new(
-                    pad.center[0] as Real,
-                    pad.center[1] as Real,
-                    pad.center[2] as Real,
-                ))
-                .mass(spec.child_mass.max(0.05) as Real)
-                .friction(ph.grip_friction as Real)
-                .friction_combine_rule(CoefficientCombineRule::Multiply)
-                .collision_groups(robot_group)
-                .active_hooks(FRESH_CONTACTS),
-                Some(fb),
-            );
-            let a = spec.axis;
-            let o = spec.origin_xyz;
-            let mut joint =
-                PrismaticJointBuilder::new(Vec3::new(a[0] as Real, a[1] as Real, a[2] as Real))
-                    .local_anchor1(Vec3::new(o[0] as Real, o[1] as Real, o[2] as Real))
-                    .local_anchor2(Vec3::ZERO)
-                    .limits([0.0, FINGER_MAX as Real])
-                    .motor_model(MotorModel::ForceBased)
-                    .build();
-            joint.set_contacts_enabled(false);
-            let jh = phys.insert_impulse_joint(palm, fb, joint);
-            fingers.push(fb);
-            pads.push(col);
-            joints.push(jh);
-        }
+        let gripper = insert_gripper(&mut phys, &model, &gpose, robot_group, ph.grip_friction);
+        let (palm, palm_col) = (gripper.palm, gripper.palm_col);
+        let (fingers, pads, joints) = (gripper.fingers, gripper.pads, gripper.joints);
         let layout = FeatureLayout::new(cfg.object_perception);
         let n_cubes = cubes.len();
         let noise = Rng::new(derive_seed(draw.seed, "sensor-noise"));
@@ -740,27 +809,7 @@ impl World {
 
     /// Advances one control step with `cmd`. Errors if the physics becomes non-finite.
     pub fn step(&mut self, cmd: &RobotCommand) -> Result<()> {
-        let bad = |what: &str| -> Result<()> {
-            Err(SimError::Physics {
-                step: 0,
-                message: format!("non-finite command field `{what}`"),
-            })
-        };
-        if !(cmd.base_v.is_finite() && cmd.base_omega.is_finite() && cmd.torso.is_finite()) {
-            return bad("base/torso");
-        }
-        if cmd.arm.iter().any(|v| !v.is_finite())
-            || cmd
-                .arm_velocity
-                .is_some_and(|v| v.iter().any(|x| !x.is_finite()))
-        {
-            return bad("arm");
-        }
-        if let GripperCommand::Close { force } = cmd.gripper {
-            if !force.is_finite() {
-                return bad("grip force");
-            }
-        }
+        check_command(cmd)?;
         self.last_cmd = *cmd;
         if cmd.gripper != self.gripper_cmd {
             self.gripper_cmd = cmd.gripper;
@@ -768,7 +817,6 @@ impl World {
         let n = self.cfg.substeps;
         let dt = self.cfg.control_dt() / n as f64;
         let ph = self.draw.physics.clone();
-        let mut wrist = [0.0; 3];
         let mut ff = [0.0; 2];
         // Encoder noise of this control step (the wheel speeds the odometry integrates).
         let enc = [
@@ -777,77 +825,11 @@ impl World {
         ];
         let mut touching = None;
         for _ in 0..n {
-            // Base: acceleration-limited wheel twist, slip, collisions.
-            let tv = cmd.base_v.clamp(-self.cfg.base_max_v, self.cfg.base_max_v);
-            let tw = cmd
-                .base_omega
-                .clamp(-self.cfg.base_max_omega, self.cfg.base_max_omega);
-            self.wheel[0] +=
-                (tv - self.wheel[0]).clamp(-self.cfg.base_accel * dt, self.cfg.base_accel * dt);
-            self.wheel[1] += (tw - self.wheel[1])
-                .clamp(-self.cfg.base_ang_accel * dt, self.cfg.base_ang_accel * dt);
-            let v = self.wheel[0] * (1.0 + ph.wheel_slip);
-            let w = self.wheel[1] * (1.0 + ph.turn_slip);
-            let yaw = self.base.yaw + 0.5 * w * dt;
-            let mut nx = self.base.x + v * yaw.cos() * dt;
-            let mut ny = self.base.y + v * yaw.sin() * dt;
-            let r = self.model.base_radius;
-            for o in &self.obstacles {
-                let cx = nx.clamp(o.min[0], o.max[0]);
-                let cy = ny.clamp(o.min[1], o.max[1]);
-                let (dx, dy) = (nx - cx, ny - cy);
-                let d = (dx * dx + dy * dy).sqrt();
-                if d < r {
-                    let (ux, uy) = if d > 1e-9 {
-                        (dx / d, dy / d)
-                    } else {
-                        (-yaw.cos(), -yaw.sin())
-                    };
-                    nx += ux * (r - d);
-                    ny += uy * (r - d);
-                    touching = Some(o.name.clone());
-                }
+            if let Some(o) = self.substep_base(cmd, dt, &ph, enc) {
+                touching = Some(o);
             }
-            let moved = ((nx - self.base.x).powi(2) + (ny - self.base.y).powi(2)).sqrt() / dt;
-            self.actual_twist = [moved * v.signum(), w];
-            self.base = Pose2 {
-                x: nx,
-                y: ny,
-                yaw: wrap_angle(self.base.yaw + w * dt),
-            };
-            // Odometry integrates the wheel speeds (which keep turning against a wall).
-            let ov = self.wheel[0] * enc[0];
-            let ow = self.wheel[1] * enc[1];
-            let oyaw = self.odom.yaw + 0.5 * ow * dt;
-            self.odom = Pose2 {
-                x: self.odom.x + ov * oyaw.cos() * dt,
-                y: self.odom.y + ov * oyaw.sin() * dt,
-                yaw: wrap_angle(self.odom.yaw + ow * dt),
-            };
-            self.odom_twist = [ov, ow];
 
-            // Torso and arm servos.
-            let tj = self.model.torso_joint();
-            let t_target = tj.clamp(cmd.torso);
-            let des =
-                ((t_target - self.torso) * self.cfg.joint_gain).clamp(-tj.velocity, tj.velocity);
-            self.torso_v += (des - self.torso_v).clamp(-0.5 * dt, 0.5 * dt);
-            self.torso = tj.clamp(self.torso + self.torso_v * dt);
-            for k in 0..7 {
-                let j = &self.model.chain[self.model.arm_indices[k]];
-                let vdes = match cmd.arm_velocity {
-                    Some(v) => v[k],
-                    None => (j.clamp(cmd.arm[k]) - self.q[k]) * self.cfg.joint_gain,
-                }
-                .clamp(-j.velocity, j.velocity);
-                let a = self.cfg.joint_accel * dt;
-                self.dq[k] += (vdes - self.dq[k]).clamp(-a, a);
-                let nq = j.clamp(self.q[k] + self.dq[k] * dt);
-                if nq != self.q[k] + self.dq[k] * dt {
-                    self.dq[k] = 0.0;
-                }
-                self.q[k] = nq;
-            }
+            self.substep_joints(cmd, dt);
 
             // Palm pose, with the floor vibration of a moving base.
             self.time += dt;
@@ -870,8 +852,113 @@ impl World {
                 }
             }
         }
-        // Wrist load: the force the gripper exerts to carry whatever hangs in it (cubes touching
-        // a pad and resting on nothing), from their momentum change over the control step.
+        let wrist = self.wrist_load();
+        self.step += 1;
+        self.wrist_force = wrist;
+        self.finger_force = [ff[0] / n as f64, ff[1] / n as f64];
+        if touching.is_some() && touching != self.contact {
+            self.collisions.push(BaseCollision {
+                step: self.step,
+                time: self.time,
+                obstacle: touching.clone().unwrap_or_default(),
+            });
+        }
+        self.contact = touching;
+        self.check_cubes()?;
+        Ok(())
+    }
+
+    /// One physics substep of the base: the acceleration-limited wheel twist with slip, pushed
+    /// out of any obstacle it would enter, and the odometry integrating the wheel speeds with
+    /// this control step's encoder noise `enc`. Returns the last obstacle touched, if any.
+    fn substep_base(
+        &mut self,
+        cmd: &RobotCommand,
+        dt: f64,
+        ph: &PhysicsDraw,
+        enc: [f64; 2],
+    ) -> Option<String> {
+        let mut touching = None;
+        // Base: acceleration-limited wheel twist, slip, collisions.
+        let tv = cmd.base_v.clamp(-self.cfg.base_max_v, self.cfg.base_max_v);
+        let tw = cmd
+            .base_omega
+            .clamp(-self.cfg.base_max_omega, self.cfg.base_max_omega);
+        self.wheel[0] +=
+            (tv - self.wheel[0]).clamp(-self.cfg.base_accel * dt, self.cfg.base_accel * dt);
+        self.wheel[1] +=
+            (tw - self.wheel[1]).clamp(-self.cfg.base_ang_accel * dt, self.cfg.base_ang_accel * dt);
+        let v = self.wheel[0] * (1.0 + ph.wheel_slip);
+        let w = self.wheel[1] * (1.0 + ph.turn_slip);
+        let yaw = self.base.yaw + 0.5 * w * dt;
+        let mut nx = self.base.x + v * yaw.cos() * dt;
+        let mut ny = self.base.y + v * yaw.sin() * dt;
+        let r = self.model.base_radius;
+        for o in &self.obstacles {
+            let cx = nx.clamp(o.min[0], o.max[0]);
+            let cy = ny.clamp(o.min[1], o.max[1]);
+            let (dx, dy) = (nx - cx, ny - cy);
+            let d = (dx * dx + dy * dy).sqrt();
+            if d < r {
+                let (ux, uy) = if d > 1e-9 {
+                    (dx / d, dy / d)
+                } else {
+                    (-yaw.cos(), -yaw.sin())
+                };
+                nx += ux * (r - d);
+                ny += uy * (r - d);
+                touching = Some(o.name.clone());
+            }
+        }
+        let moved = ((nx - self.base.x).powi(2) + (ny - self.base.y).powi(2)).sqrt() / dt;
+        self.actual_twist = [moved * v.signum(), w];
+        self.base = Pose2 {
+            x: nx,
+            y: ny,
+            yaw: wrap_angle(self.base.yaw + w * dt),
+        };
+        // Odometry integrates the wheel speeds (which keep turning against a wall).
+        let ov = self.wheel[0] * enc[0];
+        let ow = self.wheel[1] * enc[1];
+        let oyaw = self.odom.yaw + 0.5 * ow * dt;
+        self.odom = Pose2 {
+            x: self.odom.x + ov * oyaw.cos() * dt,
+            y: self.odom.y + ov * oyaw.sin() * dt,
+            yaw: wrap_angle(self.odom.yaw + ow * dt),
+        };
+        self.odom_twist = [ov, ow];
+        touching
+    }
+
+    /// One physics substep of the torso and arm servos (velocity- and acceleration-limited).
+    fn substep_joints(&mut self, cmd: &RobotCommand, dt: f64) {
+        // Torso and arm servos.
+        let tj = self.model.torso_joint();
+        let t_target = tj.clamp(cmd.torso);
+        let des = ((t_target - self.torso) * self.cfg.joint_gain).clamp(-tj.velocity, tj.velocity);
+        self.torso_v += (des - self.torso_v).clamp(-0.5 * dt, 0.5 * dt);
+        self.torso = tj.clamp(self.torso + self.torso_v * dt);
+        for k in 0..7 {
+            let j = &self.model.chain[self.model.arm_indices[k]];
+            let vdes = match cmd.arm_velocity {
+                Some(v) => v[k],
+                None => (j.clamp(cmd.arm[k]) - self.q[k]) * self.cfg.joint_gain,
+            }
+            .clamp(-j.velocity, j.velocity);
+            let a = self.cfg.joint_accel * dt;
+            self.dq[k] += (vdes - self.dq[k]).clamp(-a, a);
+            let nq = j.clamp(self.q[k] + self.dq[k] * dt);
+            if nq != self.q[k] + self.dq[k] * dt {
+                self.dq[k] = 0.0;
+            }
+            self.q[k] = nq;
+        }
+    }
+
+    /// Wrist load: the force the gripper exerts to carry whatever hangs in it (cubes touching a
+    /// pad and resting on nothing), from their momentum change over the control step.
+    fn wrist_load(&mut self) -> [f64; 3] {
+        let mut wrist = [0.0; 3];
         let cdt = self.cfg.control_dt();
         let mut cube_vel = std::mem::take(&mut self.cube_vel);
         for (c, prev) in self.cubes.iter().zip(cube_vel.iter_mut()) {
@@ -894,17 +981,11 @@ impl World {
             *prev = v;
         }
         self.cube_vel = cube_vel;
-        self.step += 1;
-        self.wrist_force = wrist;
-        self.finger_force = [ff[0] / n as f64, ff[1] / n as f64];
-        if touching.is_some() && touching != self.contact {
-            self.collisions.push(BaseCollision {
-                step: self.step,
-                time: self.time,
-                obstacle: touching.clone().unwrap_or_default(),
-            });
-        }
-        self.contact = touching;
+        wrist
+    }
+
+    /// A cube that left the world or moves absurdly fast means the physics blew up.
+    fn check_cubes(&self) -> Result<()> {
         for c in &self.cubes {
             let b = &self.phys.bodies[c.body];
             let p = b.translation();

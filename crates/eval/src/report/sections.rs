@@ -695,6 +695,17 @@ fn figure3(r: &Results, figures: &[Figure], b: &mut Vec<Block>) {
 
 fn beyond(r: &Results, b: &mut Vec<Block>) {
     b.push(Block::Heading(2, "Beyond the paper".into()));
+    recovery(r, b);
+    monitoring(r, b);
+    heldout_scenes(r, b);
+    super::completion::section(r, b);
+    super::grip::section(r, b);
+    alpha_rows(r, b);
+    feature_ablation(r, b);
+}
+
+/// Recovery rows: completion without and with the retry policy.
+fn recovery(r: &Results, b: &mut Vec<Block>) {
     b.push(Block::Heading(3, "Recovery (--recover)".into()));
     if r.recovery.is_empty() {
         b.push(Block::Para("Not run.".into()));
@@ -748,6 +759,11 @@ fn beyond(r: &Results, b: &mut Vec<Block>) {
             left: 4,
         });
     }
+}
+
+/// Online monitoring: detection delays and false alarms, then the same executions counted the
+/// paper's way.
+fn monitoring(r: &Results, b: &mut Vec<Block>) {
     b.push(Block::Heading(
         3,
         "Online monitoring (--monitor online)".into(),
@@ -850,10 +866,10 @@ fn beyond(r: &Results, b: &mut Vec<Block>) {
             ));
         }
     }
-    heldout_scenes(r, b);
-    super::completion::section(r, b);
-    super::grip::section(r, b);
-    alpha_rows(r, b);
+}
+
+/// The feature-group ablation's rows.
+fn feature_ablation(r: &Results, b: &mut Vec<Block>) {
     b.push(Block::Heading(3, "Feature-group ablation".into()));
     if r.ablation.is_empty() {
         b.push(Block::Para("Not run.".into()));
