@@ -6,6 +6,8 @@
 //! only then are the files written, each through a temp file and a rename, so an error never
 //! leaves a half-written file behind.
 
+mod beyond;
+mod cells;
 mod completion;
 mod doc;
 mod fill;
