@@ -10,6 +10,10 @@
 //! per-demo style drawn from the seed). It is implemented as one [`ActionController`] per task
 //! action, so the runner knows which action every step belongs to: that becomes the hidden
 //! `truth.action_label` of the demo, while its visible labels stay unlabelled.
+//!
+//! Why one file this long (about 1110 lines): the scripted teleoperator is one controller per task
+//! action. They share the operator's style (drawn per demo), the remote's discrete commands and
+//! the recorder that turns a session into a demo. The keyboard session is in `teleop/keyboard.rs`.
 
 pub mod keyboard;
 

@@ -1,5 +1,9 @@
 //! Base actions (`move`, `transport`): a base-pose DMP per route segment, tracked by a unicycle
 //! controller, plus an arm DMP and a fixed gripper state.
+//!
+//! Why one file this long (about 1300 lines of code, 430 of tests): the fitted base model (route
+//! segments, via-points, the doorway) and its tracker share the private segment and route types
+//! and their invariants. Fitting and tracking are the split to make when it grows further.
 
 use super::config::{
     base_poses, checked_columns, dmp_err, fit_dmp, learned_grip_force, ControllersConfig,

@@ -4,6 +4,10 @@
 //! HTML and figures. Scripts read the JSON directly, so the schema is versioned
 //! ([`RESULTS_FORMAT_VERSION`]) and every field is documented here. Lists keep the order in
 //! which they were filled (no maps), so the same run gives the same bytes.
+//!
+//! Why one file this long (about 1000 lines of code, 185 of tests): it is the results.json schema,
+//! one documented type per report section, kept together so the schema reads as one document under
+//! one `RESULTS_FORMAT_VERSION`.
 
 use std::collections::BTreeMap;
 use std::fmt;

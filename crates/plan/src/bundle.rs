@@ -16,6 +16,10 @@
 //! feature layout is the one the simulated world produces, and that every detector fits it.
 //! [`FailureAwarePlan::save`] writes into a temporary folder and renames it into place, so a
 //! bundle is never half-written.
+//!
+//! Why one file this long (about 1050 lines): the bundle's manifest format, its writer and its
+//! loader check each other. The loader refuses what the writer would not write, so they are kept
+//! side by side.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

@@ -1,6 +1,10 @@
 //! Scenario files (TOML): the room, the tables, the cubes, the robot start, noise levels and
 //! randomisation ranges; and the per-episode *draw* that turns a scenario plus a seed into
 //! concrete poses and physical parameters.
+//!
+//! Why one file this long (about 930 lines of code, 200 of tests): the scenario file's schema and
+//! the per-episode draw are one subject. A draw is the file's ranges sampled, and each validates
+//! against the other.
 
 use crate::error::{Result, SimError};
 use crate::rng::{derive_seed, Rng};

@@ -4,6 +4,10 @@
 //! Controllers read only the [`Observation`] (localisation, joints, fingers) and the
 //! [`ActionTargets`] computed from the map (the episode draw as planned: where the tables and
 //! cubes were put, not where they are now).
+//!
+//! Why one file this long (about 1170 lines of code, 110 of tests): the four scripted skills share
+//! their motion helpers (approach, reach, the grasp's phases) and one tuning struct,
+//! `SkillParams`, that a scenario and the teleoperator both read.
 
 use crate::math::{add, norm, sub, wrap_angle, Iso3, V3};
 use crate::rng::Rng;

@@ -8,6 +8,10 @@
 //! by forward kinematics, and the palm is a kinematic rapier body at gripper_link. The two
 //! fingers are dynamic bodies on prismatic joints with force-limited motors; the second
 //! finger is servoed to mirror the first. Objects are held by friction only.
+//!
+//! Why one file this long (about 1240 lines): it is one type, `World`, and its physics state.
+//! Every method reads the same rapier handles and private fields. The sensors (`sensors.rs`), the
+//! scene geometry (`scenario::walls`) and the map (`map.rs`) are in files of their own.
 
 use crate::error::{Result, SimError};
 use crate::math::{norm, scale, sub, wrap_angle, Iso3, Mat3, V3};

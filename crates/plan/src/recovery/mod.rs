@@ -22,6 +22,8 @@
 //! again. The camera
 //! follows the cube of the running action (`planguard_sim::World::track_cube`), so a second
 //! cube lost in the eight-step task is looked for like the first.
+//!
+//! Why one file this long: about 650 lines of code, with 200 lines of unit tests beside it.
 
 use planguard_sim::skills::{
     clear_standoff, table_under, top_down_reach_errors, work_pose, ActionController, ControlOutput,
