@@ -169,10 +169,11 @@ const MIN_SEGMENT_STEPS: usize = 10;
 /// to the task action of the same kind in order of appearance (the k-th `pick` fragment is the
 /// task's k-th pick), whose targets are computed from the episode's recorded map
 /// (`scenario_draw`). `info` is the dataset's (its state, command and action-label names);
-/// `source` names it. With `only_successful` a fragment that overlaps an action outcome the
-/// episode's metadata records as failed is left out (the paper's demonstrations are labelled
-/// success or failure; a failed place is no example of placing); without it every fragment is
-/// kept, failed actions included.
+/// `source` names it. With `only_successful` a fragment whose action failed is left out, by the
+/// one rule every learner uses ([`Episode::fragment_succeeded`]: the supervisor's outcome of
+/// that action overlapping the fragment most, else the demo's verdict). The paper's
+/// demonstrations are labelled success or failure, and a failed place is no example of placing.
+/// Without it every fragment is kept, failed actions included.
 pub fn fragments_from_episodes(
     episodes: &[Episode],
     info: &DatasetInfo,
