@@ -1,23 +1,11 @@
 //! The stages' cache folder: one key file per stage ([`planguard_util::cache`]).
 
 use crate::*;
+use planguard_util::cache::{lookup, Lookup};
 
 /// A stage's cache key file.
 pub(crate) struct Cache {
     pub(crate) dir: PathBuf,
-}
-
-/// A stage's cache against the key of this run.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub(crate) enum KeyState {
-    /// Nothing cached.
-    Absent,
-    /// Cached with this key, finished: reuse it.
-    Complete,
-    /// Started with this key and interrupted: resume it.
-    Incomplete,
-    /// Cached from other inputs or settings (the reason names what differs): recompute.
-    Stale(String),
 }
 
 impl Cache {
@@ -25,17 +13,15 @@ impl Cache {
         self.dir.join(format!("{stage}.key.json"))
     }
     /// What the cache holds for `stage` against `key`, from one read of its key file
-    /// ([`planguard_util::cache`]).
-    pub(crate) fn state(&self, stage: &str, key: &serde_json::Value) -> KeyState {
-        use planguard_util::cache::{lookup, Lookup};
+    /// ([`planguard_util::cache::lookup`]). A key file that does not parse is stale (recomputed
+    /// with a reason); one that cannot be read is absent.
+    pub(crate) fn state(&self, stage: &str, key: &serde_json::Value) -> Lookup<()> {
         match lookup::<()>(&self.key_path(stage), key) {
-            Ok(Lookup::Hit(())) => KeyState::Complete,
-            Ok(Lookup::Unfinished) => KeyState::Incomplete,
-            Ok(Lookup::Stale(reason)) => KeyState::Stale(reason),
             Ok(Lookup::Corrupt(_)) => {
-                KeyState::Stale("not reusing the cached result: its key file does not parse".into())
+                Lookup::Stale("not reusing the cached result: its key file does not parse".into())
             }
-            Ok(Lookup::Absent) | Err(_) => KeyState::Absent,
+            Ok(l) => l,
+            Err(_) => Lookup::Absent,
         }
     }
     pub(crate) fn mark(&self, stage: &str, key: &serde_json::Value, complete: bool) -> Result<()> {

@@ -48,7 +48,7 @@ mod stages;
 mod thresholds;
 mod windows;
 
-use cache::{canon, json, Cache, KeyState};
+use cache::{canon, json, Cache};
 use episodes::perception_of;
 pub use episodes::{
     align_to_task, demo_groups, episode_fragments, episode_labels, episode_sequence,

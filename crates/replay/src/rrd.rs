@@ -165,7 +165,17 @@ mod imp {
                 TimeColumn::new_duration_secs("time", idx.iter().map(|&i| self.replay.times[i]));
             self.rec
                 .send_columns(entity, [steps, secs], cols)
-                .map_err(|e| rr(self.path)(format!("{entity}: {e}")))
+                .map_err(|e| self.err(format!("{entity}: {e}")))
+        }
+
+        /// An error of the rerun SDK, naming the recording's file.
+        fn err(&self, message: String) -> ReplayError {
+            rr(self.path)(message)
+        }
+
+        /// A serialisation error of `what`'s columns.
+        fn ser(&self, what: &str, e: re_sdk::SerializationError) -> ReplayError {
+            self.err(format!("{what}: {e}"))
         }
 
         /// The step of a time (the first at or after it, within the episode).
@@ -218,8 +228,7 @@ mod imp {
 
     /// The scene: tables (labelled) and walls, static.
     fn log_scene(enc: &Encoder<'_>) -> Result<()> {
-        let (rec, replay, path) = (enc.rec, enc.replay, enc.path);
-        let err = rr(path);
+        let (rec, replay) = (enc.rec, enc.replay);
         // The scene.
         for (entity, walls) in [("world/scene/tables", false), ("world/scene/walls", true)] {
             let boxes: Vec<_> = replay
@@ -240,7 +249,7 @@ mod imp {
             .with_show_labels(!walls)
             .with_fill_mode(FillMode::Solid);
             rec.log_static(entity, &arch)
-                .map_err(|e| err(e.to_string()))?;
+                .map_err(|e| enc.err(e.to_string()))?;
         }
         Ok(())
     }
@@ -249,11 +258,6 @@ mod imp {
     fn log_robot(enc: &Encoder<'_>) -> Result<()> {
         let (rec, replay, path, n) = (enc.rec, enc.replay, enc.path, enc.n);
         let all: &[usize] = &enc.all;
-        let err = rr(path);
-        let send = |entity: &str, idx: &[usize], cols: Vec<re_sdk::SerializedComponentColumn>| {
-            enc.send(entity, idx, cols)
-        };
-        let ser = |what: &str, e: re_sdk::SerializationError| err(format!("{what}: {e}"));
         // The robot: boxes per step; names and colours are static.
         if let Some(first) = replay.robot.first().filter(|b| !b.is_empty()) {
             let k = first.len();
@@ -271,15 +275,15 @@ mod imp {
                     .with_colors(first.iter().map(|b| colour_of(&b.name)))
                     .with_fill_mode(FillMode::Solid),
             )
-            .map_err(|e| err(e.to_string()))?;
+            .map_err(|e| enc.err(e.to_string()))?;
             let flat = replay.robot.iter().flatten();
             let cols = Boxes3D::update_fields()
                 .with_centers(flat.clone().map(|b| b.center.map(|v| v as f32)))
                 .with_half_sizes(flat.clone().map(|b| b.half.map(|v| v as f32)))
                 .with_quaternions(flat.map(|b| b.quaternion()))
                 .columns(std::iter::repeat_n(k, n))
-                .map_err(|e| ser("world/robot", e))?;
-            send("world/robot", all, cols.collect())?;
+                .map_err(|e| enc.ser("world/robot", e))?;
+            enc.send("world/robot", all, cols.collect())?;
         }
         Ok(())
     }
@@ -288,11 +292,6 @@ mod imp {
     fn log_cubes(enc: &Encoder<'_>) -> Result<()> {
         let (rec, replay, path, n) = (enc.rec, enc.replay, enc.path, enc.n);
         let all: &[usize] = &enc.all;
-        let err = rr(path);
-        let send = |entity: &str, idx: &[usize], cols: Vec<re_sdk::SerializedComponentColumn>| {
-            enc.send(entity, idx, cols)
-        };
-        let ser = |what: &str, e: re_sdk::SerializationError| err(format!("{what}: {e}"));
         // The cubes.
         for c in &replay.cubes {
             if c.positions.len() != n {
@@ -316,7 +315,7 @@ mod imp {
                     .with_labels([c.name.clone()])
                     .with_fill_mode(FillMode::Solid),
             )
-            .map_err(|e| err(e.to_string()))?;
+            .map_err(|e| enc.err(e.to_string()))?;
             let ci = replay.cubes.iter().position(|x| x.name == c.name);
             let colours = (0..n).map(|t| {
                 let held = replay
@@ -333,40 +332,30 @@ mod imp {
                 .with_centers(c.positions.iter().map(|p| p.map(|v| v as f32)))
                 .with_colors(colours)
                 .columns_of_unit_batches()
-                .map_err(|e| ser(&entity, e))?;
-            send(&entity, all, cols.collect())?;
+                .map_err(|e| enc.ser(&entity, e))?;
+            enc.send(&entity, all, cols.collect())?;
         }
         Ok(())
     }
 
     /// Every state feature as a scalar series under its group.
     fn log_states(enc: &Encoder<'_>) -> Result<()> {
-        let (replay, path) = (enc.replay, enc.path);
+        let replay = enc.replay;
         let all: &[usize] = &enc.all;
-        let err = rr(path);
-        let send = |entity: &str, idx: &[usize], cols: Vec<re_sdk::SerializedComponentColumn>| {
-            enc.send(entity, idx, cols)
-        };
-        let ser = |what: &str, e: re_sdk::SerializationError| err(format!("{what}: {e}"));
         // State features.
         for (j, name) in replay.state_names.iter().enumerate() {
             let entity = format!("state/{}/{}", replay.state_groups[j], name);
             let cols = Scalars::new(replay.states.iter().map(|s| s[j]))
                 .columns_of_unit_batches()
-                .map_err(|e| ser(&entity, e))?;
-            send(&entity, all, cols.collect())?;
+                .map_err(|e| enc.ser(&entity, e))?;
+            enc.send(&entity, all, cols.collect())?;
         }
         Ok(())
     }
 
     /// Segments per track: state lanes, and a log line at every start and end.
     fn log_segments(enc: &Encoder<'_>) -> Result<()> {
-        let (replay, path, n) = (enc.replay, enc.path, enc.n);
-        let err = rr(path);
-        let send = |entity: &str, idx: &[usize], cols: Vec<re_sdk::SerializedComponentColumn>| {
-            enc.send(entity, idx, cols)
-        };
-        let ser = |what: &str, e: re_sdk::SerializationError| err(format!("{what}: {e}"));
+        let (replay, n) = (enc.replay, enc.n);
         // Segments per track: state lanes, and a log line at every start and end.
         let tracks: BTreeSet<&str> = replay.segments.iter().map(|s| s.track.as_str()).collect();
         for track in tracks {
@@ -414,8 +403,8 @@ mod imp {
             let cols = StateChange::new()
                 .with_state(lane.iter().map(|l| l.1.clone()))
                 .columns_of_unit_batches()
-                .map_err(|e| ser(&entity, e))?;
-            send(&entity, &idx, cols.collect())?;
+                .map_err(|e| enc.ser(&entity, e))?;
+            enc.send(&entity, &idx, cols.collect())?;
             events.sort_by_key(|e| e.0);
             let entity = format!("events/{key}");
             let idx: Vec<usize> = events.iter().map(|e| e.0).collect();
@@ -423,20 +412,15 @@ mod imp {
                 .with_many_text(events.iter().map(|e| e.1.clone()))
                 .with_many_level(events.iter().map(|e| e.2))
                 .columns_of_unit_batches()
-                .map_err(|e| ser(&entity, e))?;
-            send(&entity, &idx, cols.collect())?;
+                .map_err(|e| enc.ser(&entity, e))?;
+            enc.send(&entity, &idx, cols.collect())?;
         }
         Ok(())
     }
 
     /// Detector probabilities (running and online), verdicts and thresholds.
     fn log_detectors(enc: &Encoder<'_>) -> Result<()> {
-        let (rec, replay, path, n) = (enc.rec, enc.replay, enc.path, enc.n);
-        let err = rr(path);
-        let send = |entity: &str, idx: &[usize], cols: Vec<re_sdk::SerializedComponentColumn>| {
-            enc.send(entity, idx, cols)
-        };
-        let ser = |what: &str, e: re_sdk::SerializationError| err(format!("{what}: {e}"));
+        let (rec, replay, n) = (enc.rec, enc.replay, enc.n);
         // Detector probabilities and verdicts.
         let step_of = |time: f64| enc.step_of(time);
         let detectors: BTreeSet<&str> = replay
@@ -459,12 +443,12 @@ mod imp {
                     entity.as_str(),
                     &SeriesLines::new().with_names([format!("Detector_{d}, action so far")]),
                 )
-                .map_err(|e| err(e.to_string()))?;
+                .map_err(|e| enc.err(e.to_string()))?;
                 let idx: Vec<usize> = pts.iter().map(|p| step_of(p.time)).collect();
                 let cols = Scalars::new(pts.iter().map(|p| p.probability))
                     .columns_of_unit_batches()
-                    .map_err(|e| ser(&entity, e))?;
-                send(&entity, &idx, cols.collect())?;
+                    .map_err(|e| enc.ser(&entity, e))?;
+                enc.send(&entity, &idx, cols.collect())?;
             }
             let mut online: Vec<_> = replay.online.iter().filter(|p| p.detector == d).collect();
             online.sort_by(|a, b| a.time.total_cmp(&b.time));
@@ -477,12 +461,12 @@ mod imp {
                         .with_markers([MarkerShape::Plus])
                         .with_marker_sizes([2.0]),
                 )
-                .map_err(|e| err(e.to_string()))?;
+                .map_err(|e| enc.err(e.to_string()))?;
                 let idx: Vec<usize> = online.iter().map(|p| step_of(p.time)).collect();
                 let cols = Scalars::new(online.iter().map(|p| p.probability))
                     .columns_of_unit_batches()
-                    .map_err(|e| ser(&entity, e))?;
-                send(&entity, &idx, cols.collect())?;
+                    .map_err(|e| enc.ser(&entity, e))?;
+                enc.send(&entity, &idx, cols.collect())?;
             }
             let mut checks: Vec<_> = replay.checks.iter().filter(|c| c.detector == d).collect();
             checks.sort_by(|a, b| a.time.total_cmp(&b.time));
@@ -495,19 +479,19 @@ mod imp {
                         .with_markers([MarkerShape::Circle])
                         .with_marker_sizes([5.0]),
                 )
-                .map_err(|e| err(e.to_string()))?;
+                .map_err(|e| enc.err(e.to_string()))?;
                 let idx: Vec<usize> = checks.iter().map(|c| step_of(c.time)).collect();
                 let cols = Scalars::new(checks.iter().map(|c| c.probability))
                     .columns_of_unit_batches()
-                    .map_err(|e| ser(&entity, e))?;
-                send(&entity, &idx, cols.collect())?;
+                    .map_err(|e| enc.ser(&entity, e))?;
+                enc.send(&entity, &idx, cols.collect())?;
                 // The threshold as a line across the whole episode.
                 let entity = format!("detector/{d}/threshold");
                 let idx = [0, n.saturating_sub(1)];
                 let cols = Scalars::new([th, th])
                     .columns_of_unit_batches()
-                    .map_err(|e| ser(&entity, e))?;
-                send(&entity, &idx, cols.collect())?;
+                    .map_err(|e| enc.ser(&entity, e))?;
+                enc.send(&entity, &idx, cols.collect())?;
             }
         }
         Ok(())
@@ -515,12 +499,7 @@ mod imp {
 
     /// Every check as a log line, an error where the verdict is wrong.
     fn log_checks(enc: &Encoder<'_>) -> Result<()> {
-        let (replay, path) = (enc.replay, enc.path);
-        let err = rr(path);
-        let send = |entity: &str, idx: &[usize], cols: Vec<re_sdk::SerializedComponentColumn>| {
-            enc.send(entity, idx, cols)
-        };
-        let ser = |what: &str, e: re_sdk::SerializationError| err(format!("{what}: {e}"));
+        let replay = enc.replay;
         let step_of = |time: f64| enc.step_of(time);
         if !replay.checks.is_empty() {
             let mut checks: Vec<_> = replay.checks.iter().collect();
@@ -555,8 +534,8 @@ mod imp {
                 .with_many_text(text)
                 .with_many_level(level)
                 .columns_of_unit_batches()
-                .map_err(|e| ser("events/checks", e))?;
-            send("events/checks", &idx, cols.collect())?;
+                .map_err(|e| enc.ser("events/checks", e))?;
+            enc.send("events/checks", &idx, cols.collect())?;
         }
         Ok(())
     }

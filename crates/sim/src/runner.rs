@@ -314,7 +314,7 @@ pub fn run_draw_observed(
 ) -> Result<EpisodeRecord> {
     let mut world = World::new(model.clone(), draw.clone(), cfg.world.clone())?;
     let layout: FeatureLayout = world.layout().clone();
-    let mut rec = EpisodeRecord::empty(&draw, task, &layout);
+    let mut rec = EpisodeRecord::empty(draw.clone(), task, &layout);
     if let Some(why) = crate::skills::unreachable_target(task, &draw, model, &cfg.skills) {
         rec.invalid = Some(why);
         return Ok(rec);
@@ -453,12 +453,13 @@ pub fn run_draw_observed(
 }
 
 impl EpisodeRecord {
-    /// A record of no steps yet for an episode of `task` in `draw`, with `layout`'s features.
-    fn empty(draw: &EpisodeDraw, task: &Task, layout: &FeatureLayout) -> EpisodeRecord {
+    /// A record of no steps yet for an episode of `task` in `draw`, with `layout`'s features
+    /// (the runner's, and a keyboard session's).
+    pub fn empty(draw: EpisodeDraw, task: &Task, layout: &FeatureLayout) -> EpisodeRecord {
         EpisodeRecord {
             seed: draw.seed,
             task: task.name.clone(),
-            draw: draw.clone(),
+            draw,
             feature_names: layout.names(),
             time: Vec::new(),
             states: Vec::new(),
@@ -476,7 +477,7 @@ impl EpisodeRecord {
 
     /// Records one control step: its time, state, command and action, and the truth beside
     /// them (kept for the supervisor and the replay, never shown to a model).
-    fn push_step(
+    pub fn push_step(
         &mut self,
         time: f64,
         state: Vec<f64>,

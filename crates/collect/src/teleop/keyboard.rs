@@ -175,23 +175,7 @@ impl KeyboardSession {
         let truth = world.truth();
         let targets = ActionTargets::compute(task, 0, &draw, model, &cfg.skills);
         let monitor = ActionMonitor::begin(&targets, &draw, &truth, cfg.tolerances.clone());
-        let rec = EpisodeRecord {
-            seed,
-            task: task.name.clone(),
-            draw,
-            feature_names: layout.names(),
-            time: Vec::new(),
-            states: Vec::new(),
-            commands: Vec::new(),
-            action_index: Vec::new(),
-            truth_base: Vec::new(),
-            truth_cubes: Vec::new(),
-            truth_held: Vec::new(),
-            actions: Vec::new(),
-            invalid: None,
-            sim_seconds: 0.0,
-            steps: 0,
-        };
+        let rec = EpisodeRecord::empty(draw, task, &layout);
         Ok(KeyboardSession {
             world,
             model: model.clone(),
@@ -359,18 +343,9 @@ impl KeyboardSession {
             return Ok(());
         }
         let cmd = self.command();
-        let t = &self.truth;
-        self.rec.time.push(self.world.time());
-        self.rec.states.push(self.obs.to_vec(&self.layout));
-        self.rec.commands.push(cmd.to_vec());
-        self.rec.action_index.push(self.action);
-        self.rec.truth_base.push([t.base.x, t.base.y, t.base.yaw]);
+        let state = self.obs.to_vec(&self.layout);
         self.rec
-            .truth_cubes
-            .push(t.cubes.iter().map(|c| c.pos).collect());
-        self.rec
-            .truth_held
-            .push(t.cubes.iter().position(|c| c.held()));
+            .push_step(self.world.time(), state, &cmd, self.action, &self.truth);
         self.rec.steps += 1;
         self.world.step(&cmd)?;
         self.obs = self.world.observe();

@@ -5,13 +5,13 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
+use planguard_util::cache::Lookup;
+
 use planguard_data::Episode;
 use planguard_nn as nn;
 use planguard_plan::Result;
 
-use crate::{
-    episode_sequence, goal_sequence, Cache, GoalContext, KeyState, LearnConfig, LearnEvent,
-};
+use crate::{episode_sequence, goal_sequence, Cache, GoalContext, LearnConfig, LearnEvent};
 
 pub(crate) mod action_model;
 pub(crate) mod bundle;
@@ -70,12 +70,12 @@ impl Run<'_> {
             return Ok(Source::Given(p));
         }
         let state = self.cache.state(entry, key);
-        if state == KeyState::Complete {
+        if state == Lookup::Hit(()) {
             (self.on)(&LearnEvent::Stage { name, cached: true });
             self.cached.push(name.to_string());
             return Ok(Source::Cached);
         }
-        if let KeyState::Stale(reason) = &state {
+        if let Lookup::Stale(reason) = &state {
             (self.on)(&LearnEvent::Stale {
                 stage: name,
                 reason: reason.clone(),
@@ -87,7 +87,7 @@ impl Run<'_> {
         });
         self.cache.mark(entry, key, false)?;
         Ok(Source::Compute {
-            resume: state == KeyState::Incomplete,
+            resume: state == Lookup::Unfinished,
         })
     }
 }
