@@ -595,48 +595,43 @@ fn train_detector(a: DetectorArgs) -> anyhow::Result<()> {
     };
     let mut curves = serde_json::Map::new();
     for &act in &wanted {
-        let grouped = nn::fine_tune_set_grouped(&train_frags, act, wl, a.crops + 1, &mut rng)?;
-        let held = nn::fine_tune_set(&held_frags, act, wl, 1, &mut rng)?;
-        let (train, groups): (Vec<nn::LabeledWindow>, Vec<nn::WindowGroup>) =
-            grouped.into_iter().unzip();
-        if !train.iter().any(|w| w.success) {
-            eprintln!(
-                "skipping '{}': no successful fragment of it in the training demos",
-                names[act]
-            );
+        let name = &names[act];
+        let w = learn::detector_windows(
+            &train_frags,
+            &[],
+            &held_frags,
+            act,
+            wl,
+            a.crops,
+            &mut rng,
+            name,
+        )?;
+        if w.train_positives() == 0 {
+            eprintln!("skipping '{name}': no successful fragment of it in the training demos");
             continue;
         }
-        let (det, curve) = nn::fine_tune_weighted(
-            &meta.model,
-            &meta.params,
-            &meta.norm,
-            &train,
-            &nn::group_weights(&groups, a.failed_share),
-            &held,
-            &cfg,
-            &names[act],
-        )?;
-        let dir = a.out.join(&names[act]);
+        let (det, curve) =
+            learn::fine_tune_detector(&meta, &meta.norm, &w, a.failed_share, &cfg, name)?;
+        let dir = a.out.join(name);
         nn::save_detector(&det, &dir).with_context(|| format!("saving {}", dir.display()))?;
         if !a.json {
-            let last = curve.chosen_balanced_accuracy();
             println!(
                 "{:<12} train windows {:>4} (+{:>3}) held-out {:>4} (+{:>3}): balanced accuracy step 0 {:.3} -> step {} {:.3}",
-                names[act],
-                train.len(),
-                train.iter().filter(|w| w.success).count(),
-                held.len(),
-                held.iter().filter(|w| w.success).count(),
+                name,
+                w.train.len(),
+                w.train_positives(),
+                w.held.len(),
+                w.held_positives(),
                 curve.balanced_accuracy.first().copied().unwrap_or(f64::NAN),
                 curve.chosen_step,
-                last
+                curve.chosen_balanced_accuracy()
             );
         }
         curves.insert(
-            names[act].clone(),
+            name.clone(),
             serde_json::json!({
-                "train_windows": train.len(), "train_positives": train.iter().filter(|w| w.success).count(),
-                "heldout_windows": held.len(), "heldout_positives": held.iter().filter(|w| w.success).count(),
+                "train_windows": w.train.len(), "train_positives": w.train_positives(),
+                "heldout_windows": w.held.len(), "heldout_positives": w.held_positives(),
                 "curve": curve,
             }),
         );

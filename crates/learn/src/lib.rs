@@ -62,7 +62,10 @@ pub use settings::{
 pub use thresholds::{calibrate_threshold, ConformalCalibration, CHANCE_WARNING};
 use thresholds::{conformal_calibration, successful_end_windows};
 use windows::{augment_window, view_all, view_norm, AugmentFeatures, KindWindows, MonitorWindows};
-pub use windows::{AUGMENT_ARM_RAD, AUGMENT_FINGER_M, AUGMENT_TORSO_M, PHYSICAL_REASONS};
+pub use windows::{
+    detector_windows, fine_tune_detector, DetectorWindows, AUGMENT_ARM_RAD, AUGMENT_FINGER_M,
+    AUGMENT_TORSO_M, PHYSICAL_REASONS,
+};
 
 use planguard_plan::{
     Controllers, FailureAwarePlan, IntervalChecker, PlanError, PlanProvenance, Result,

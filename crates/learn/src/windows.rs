@@ -10,15 +10,108 @@ pub(crate) struct MonitorWindows {
     pub(crate) norm: nn::Normalizer,
 }
 
-/// One action kind's fine-tuning windows (viewed), their demo groups, the held-out windows and
-/// the normaliser, built before the kinds are fine-tuned in parallel.
+/// One action kind's fine-tuning windows (viewed) and the normaliser, built before the kinds
+/// are fine-tuned in parallel.
 pub(crate) struct KindWindows {
     pub(crate) kind: ActionKind,
     pub(crate) act: usize,
-    pub(crate) train: Vec<nn::LabeledWindow>,
-    pub(crate) groups: Vec<nn::WindowGroup>,
-    pub(crate) held: Vec<nn::LabeledWindow>,
+    pub(crate) windows: DetectorWindows,
     pub(crate) norm: nn::Normalizer,
+}
+
+/// The windows one Detector is fine-tuned on: training windows with their demo groups (which
+/// [`nn::group_weights`] weighs), and held-out windows (the curve, `keep_best`).
+///
+/// `planguard learn` and `planguard train detector` both cut them with [`detector_windows`]
+/// and fine-tune on them with [`fine_tune_detector`], so the two cannot drift apart.
+#[derive(Debug, Clone)]
+pub struct DetectorWindows {
+    /// The training windows.
+    pub train: Vec<nn::LabeledWindow>,
+    /// Each training window's group, one per window.
+    pub groups: Vec<nn::WindowGroup>,
+    /// The held-out windows.
+    pub held: Vec<nn::LabeledWindow>,
+}
+
+impl DetectorWindows {
+    /// How many training windows are positive (successful end stages).
+    pub fn train_positives(&self) -> usize {
+        self.train.iter().filter(|w| w.success).count()
+    }
+
+    /// How many held-out windows are positive.
+    pub fn held_positives(&self) -> usize {
+        self.held.iter().filter(|w| w.success).count()
+    }
+}
+
+/// Action `act`'s fine-tuning windows, all `wl` steps long, drawn from `rng` in this order:
+/// the demo fragments' (`train`) with `crops` extra random crops per stage, D_M's fragments'
+/// (`dm`, may be empty) with none (they are many already), then the held-out fragments' with
+/// none. `what` names the Detector in errors.
+#[allow(clippy::too_many_arguments)]
+pub fn detector_windows(
+    train: &[nn::Fragment],
+    dm: &[nn::Fragment],
+    held: &[nn::Fragment],
+    act: usize,
+    wl: usize,
+    crops: usize,
+    rng: &mut nn::Rng,
+    what: &str,
+) -> Result<DetectorWindows> {
+    let mut grouped = nn::fine_tune_set_grouped(train, act, wl, crops + 1, rng)
+        .map_err(|e| PlanError::nn(format!("fine-tuning set of `{what}`"), e))?;
+    grouped.extend(
+        nn::fine_tune_set_grouped(dm, act, wl, 1, rng)
+            .map_err(|e| PlanError::nn(format!("D_M fine-tuning set of `{what}`"), e))?,
+    );
+    let (train, groups) = grouped.into_iter().unzip();
+    let held = nn::fine_tune_set(held, act, wl, 1, rng)
+        .map_err(|e| PlanError::nn(format!("held-out set of `{what}`"), e))?;
+    Ok(DetectorWindows {
+        train,
+        groups,
+        held,
+    })
+}
+
+/// Fine-tunes one Detector of action `action` from the meta-learned Detect Model on `w`,
+/// normalised by `norm`: the loss weighs the windows by [`nn::group_weights`] with
+/// `failed_share` of the negatives' weight on failed end stages, or (at 0) by plain class
+/// balance ([`nn::fine_tune`]).
+pub fn fine_tune_detector(
+    meta: &nn::MetaDetectModel,
+    norm: &nn::Normalizer,
+    w: &DetectorWindows,
+    failed_share: f64,
+    ft: &nn::FineTuneConfig,
+    action: &str,
+) -> nn::Result<(nn::Detector, nn::FineTuneCurve)> {
+    if failed_share > 0.0 {
+        let weights = nn::group_weights(&w.groups, failed_share);
+        nn::fine_tune_weighted(
+            &meta.model,
+            &meta.params,
+            norm,
+            &w.train,
+            &weights,
+            &w.held,
+            ft,
+            action,
+        )
+    } else {
+        nn::fine_tune(
+            &meta.model,
+            &meta.params,
+            norm,
+            &w.train,
+            &w.held,
+            ft,
+            action,
+        )
+    }
 }
 
 /// The normalisation of a detector reading `view`: the meta-model's if it was pre-trained on

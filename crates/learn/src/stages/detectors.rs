@@ -99,7 +99,7 @@ pub(crate) fn run(
     };
     let (mut summary, mut warnings) = (Vec::new(), Vec::new());
     for (i, (s, tuned)) in sets.iter().zip(tuned_all).enumerate() {
-        let (kind, train) = (&s.kind, &s.train);
+        let (kind, train) = (&s.kind, &s.windows.train);
         let (mut det, curve) = tuned
             .and_then(|(d, c)| Ok((d.with_view(meta.view.clone())?, c)))
             .map_err(|e| PlanError::nn(format!("fine-tuning Detector_{kind}"), e))?;
@@ -252,37 +252,32 @@ impl WindowSets<'_> {
                 .iter()
                 .position(|n| n == kind.label())
                 .expect("checked against the labels above");
-            let mut grouped =
-                nn::fine_tune_set_grouped(train_frags, act, wl, cfg.fine_tune.crops + 1, &mut rng)
-                    .map_err(|e| PlanError::nn(format!("fine-tuning set of `{kind}`"), e))?;
-            // D_M fragments (if asked for) without extra crops: they are many already.
-            grouped.extend(
-                nn::fine_tune_set_grouped(dm_frags, act, wl, 1, &mut rng)
-                    .map_err(|e| PlanError::nn(format!("D_M fine-tuning set of `{kind}`"), e))?,
-            );
+            let mut w = detector_windows(
+                train_frags,
+                dm_frags,
+                held_frags,
+                act,
+                wl,
+                cfg.fine_tune.crops,
+                &mut rng,
+                kind.label(),
+            )?;
             if cfg.fine_tune.augment > 0 {
                 let mut arng = nn::Rng::new(cfg.seed ^ 0xA6 ^ ((i as u64) << 8));
-                let n0 = grouped.len();
+                let n0 = w.train.len();
                 for _ in 0..cfg.fine_tune.augment {
                     for k in 0..n0 {
-                        let (w, g) = &grouped[k];
-                        let aug = augment_window(&w.window, &aug_features, &mut arng);
-                        grouped.push((
-                            nn::LabeledWindow {
-                                window: aug,
-                                success: w.success,
-                            },
-                            *g,
-                        ));
+                        let aug = augment_window(&w.train[k].window, &aug_features, &mut arng);
+                        w.train.push(nn::LabeledWindow {
+                            window: aug,
+                            success: w.train[k].success,
+                        });
+                        w.groups.push(w.groups[k]);
                     }
                 }
             }
-            let (mut train, groups): (Vec<nn::LabeledWindow>, Vec<nn::WindowGroup>) =
-                grouped.into_iter().unzip();
-            let mut held = nn::fine_tune_set(held_frags, act, wl, 1, &mut rng)
-                .map_err(|e| PlanError::nn(format!("held-out set of `{kind}`"), e))?;
-            let norm = meta.prepare(&mut train, &mut held)?;
-            if !train.iter().any(|w| w.success) {
+            let norm = meta.prepare(&mut w.train, &mut w.held)?;
+            if w.train_positives() == 0 {
                 return Err(PlanError::Stage {
                     stage: "detectors".into(),
                     message: format!(
@@ -294,9 +289,7 @@ impl WindowSets<'_> {
             sets.push(KindWindows {
                 kind: *kind,
                 act,
-                train,
-                groups,
-                held,
+                windows: w,
                 norm,
             });
         }
@@ -315,29 +308,14 @@ fn fine_tune_all(
     sets.par_iter()
         .with_max_len(1)
         .map(|s| {
-            if cfg.fine_tune.failed_share > 0.0 {
-                let weights = nn::group_weights(&s.groups, cfg.fine_tune.failed_share);
-                nn::fine_tune_weighted(
-                    &meta.model,
-                    &meta.params,
-                    &s.norm,
-                    &s.train,
-                    &weights,
-                    &s.held,
-                    ft,
-                    s.kind.label(),
-                )
-            } else {
-                nn::fine_tune(
-                    &meta.model,
-                    &meta.params,
-                    &s.norm,
-                    &s.train,
-                    &s.held,
-                    ft,
-                    s.kind.label(),
-                )
-            }
+            fine_tune_detector(
+                meta,
+                &s.norm,
+                &s.windows,
+                cfg.fine_tune.failed_share,
+                ft,
+                s.kind.label(),
+            )
         })
         .collect()
 }
