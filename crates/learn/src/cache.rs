@@ -25,10 +25,10 @@ impl Cache {
         }
     }
     pub(crate) fn mark(&self, stage: &str, key: &serde_json::Value, complete: bool) -> Result<()> {
-        std::fs::create_dir_all(&self.dir).map_err(|e| PlanError::io(&self.dir, e))?;
+        std::fs::create_dir_all(&self.dir).map_err(|e| LearnError::io(&self.dir, e))?;
         let p = self.key_path(stage);
         let text = planguard_util::cache::key_file_bytes(key, complete);
-        planguard_util::write_atomic(&p, &text).map_err(|e| PlanError::io(&p, e.into_io()))
+        planguard_util::write_atomic(&p, &text).map_err(|e| LearnError::io(&p, e.into_io()))
     }
 }
 

@@ -19,7 +19,7 @@ pub fn select_demos(
     let ok = |e: &Episode| e.meta.verdict != Some(DemoVerdict::Failure);
     let n_ok = demos.iter().filter(|e| ok(e)).count();
     let n = n.unwrap_or(n_ok);
-    let bad = |message: String| PlanError::Dataset {
+    let bad = |message: String| LearnError::Dataset {
         path: what.to_path_buf(),
         message,
     };
@@ -66,14 +66,14 @@ pub fn demo_groups(eps: &[Episode]) -> Vec<Vec<usize>> {
 
 /// Opens a dataset and reads all episodes (an empty dataset is an error).
 pub fn open_dataset(dir: &Path) -> Result<(Dataset, Vec<Episode>)> {
-    let ds_err = |e: planguard_data::DataError| PlanError::Dataset {
+    let ds_err = |e: planguard_data::DataError| LearnError::Dataset {
         path: dir.to_path_buf(),
         message: e.to_string(),
     };
     let ds = Dataset::open(dir).map_err(ds_err)?;
     let eps = ds.read_all().map_err(ds_err)?;
     if eps.is_empty() {
-        return Err(PlanError::Dataset {
+        return Err(LearnError::Dataset {
             path: dir.to_path_buf(),
             message: "no episodes".into(),
         });
@@ -93,7 +93,7 @@ pub fn episode_sequence(ep: &Episode, with_commands: bool) -> Result<nn::Sequenc
         }
     }
     nn::Sequence::new(data, dim)
-        .map_err(|e| PlanError::nn(format!("episode {} features", ep.meta.episode_index), e))
+        .map_err(|e| LearnError::nn(format!("episode {} features", ep.meta.episode_index), e))
 }
 
 /// What [`goal_sequence`] needs to compute each step's goal: the task whose actions the
@@ -118,7 +118,7 @@ pub struct GoalContext<'a> {
 /// naming the episode.
 pub fn goal_sequence(ep: &Episode, labels: &[usize], g: &GoalContext) -> Result<nn::Sequence> {
     let idx = ep.meta.episode_index;
-    let bad = |message: String| PlanError::Stage {
+    let bad = |message: String| LearnError::Stage {
         stage: "goal features".into(),
         message: format!("episode {idx}: {message}"),
     };
@@ -166,7 +166,7 @@ pub fn goal_sequence(ep: &Episode, labels: &[usize], g: &GoalContext) -> Result<
         }
     }
     nn::Sequence::new(data, dim)
-        .map_err(|e| PlanError::nn(format!("episode {idx} goal features"), e))
+        .map_err(|e| LearnError::nn(format!("episode {idx} goal features"), e))
 }
 
 /// The visible per-step labels of an episode as `0..n` (an unlabelled or out-of-range step is
@@ -177,7 +177,7 @@ pub fn episode_labels(ep: &Episode, n: usize) -> Result<Vec<usize>> {
         .enumerate()
         .map(|(t, &l)| {
             if l == UNLABELLED || l < 0 || l as usize >= n {
-                Err(PlanError::Stage {
+                Err(LearnError::Stage {
                     stage: "labels".into(),
                     message: format!(
                         "episode {} step {t} has label {l}, expected 0..{n}",
@@ -233,7 +233,7 @@ pub fn segment_episodes_with(
         .map(|ep| {
             let seq = episode_sequence(ep, false)?;
             model.label_steps_with(&seq, decoding).map_err(|e| {
-                PlanError::nn(format!("segmenting episode {}", ep.meta.episode_index), e)
+                LearnError::nn(format!("segmenting episode {}", ep.meta.episode_index), e)
             })
         })
         .collect::<Result<Vec<_>>>()?;
@@ -258,7 +258,7 @@ pub fn score_segmentation(
                 .map(|&l| if l < 0 { usize::MAX } else { l as usize })
                 .collect();
             let s = nn::segmentation_scores(pred, &truth)
-                .map_err(|e| PlanError::nn("segmentation scores", e))?;
+                .map_err(|e| LearnError::nn("segmentation scores", e))?;
             sums[0] += s.edit;
             sums[1] += s.f1_10;
             sums[2] += s.f1_25;
@@ -274,7 +274,7 @@ pub fn score_segmentation(
     let n = scored as f64;
     Ok(Some(nn::SegmentationScores {
         frame_accuracy: nn::frame_accuracy(&all_p, &all_t)
-            .map_err(|e| PlanError::nn("frame accuracy", e))?,
+            .map_err(|e| LearnError::nn("frame accuracy", e))?,
         edit: sums[0] / n,
         f1_10: sums[1] / n,
         f1_25: sums[2] / n,
@@ -368,11 +368,12 @@ pub fn fit_interval_checker(
     }
     let mut rules = BTreeMap::new();
     for (k, e) in ends {
-        let r =
-            planguard_plan::IntervalPostcondition::fit(&e, opts).map_err(|e| PlanError::Stage {
+        let r = planguard_plan::IntervalPostcondition::fit(&e, opts).map_err(|e| {
+            LearnError::Stage {
                 stage: "baseline".into(),
                 message: format!("postcondition of `{k}`: {e}"),
-            })?;
+            }
+        })?;
         rules.insert(k, r);
     }
     Ok(IntervalChecker { rules, window_len })
@@ -396,7 +397,7 @@ pub(crate) fn perception_of(names: &[String], what: &Path) -> Result<bool> {
             return Ok(op);
         }
     }
-    Err(PlanError::FeatureLayout {
+    Err(LearnError::FeatureLayout {
         context: what.display().to_string(),
         message: format!(
             "its {} state features are not the simulated world's layout (with or without object perception)",

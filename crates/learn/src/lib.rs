@@ -43,6 +43,7 @@ use planguard_controllers::{
 };
 mod cache;
 mod episodes;
+mod error;
 mod settings;
 mod stages;
 mod thresholds;
@@ -55,6 +56,7 @@ pub use episodes::{
     fit_interval_checker, goal_sequence, open_dataset, score_segmentation, segment_episodes,
     segment_episodes_with, select_demos, split_validation, GoalContext,
 };
+pub use error::{LearnError, Result};
 pub use settings::{
     ActionModelSettings, ControllerChoice, DetectModelSettings, DetectorView, FineTuneSettings,
     LearnConfig, MonitorSettings, RELATIVE_POSE_FEATURES,
@@ -67,9 +69,7 @@ pub use windows::{
     AUGMENT_TORSO_M, PHYSICAL_REASONS,
 };
 
-use planguard_plan::{
-    Controllers, FailureAwarePlan, IntervalChecker, PlanError, PlanProvenance, Result,
-};
+use planguard_plan::{Controllers, FailureAwarePlan, IntervalChecker, PlanProvenance};
 
 /// What the pipeline reports as it goes.
 #[derive(Debug, Clone, PartialEq)]
@@ -141,7 +141,7 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
     // segments them). Said before any training, naming the folder.
     for ep in &random {
         if let Some(t) = ep.labels.iter().position(|&l| l == UNLABELLED) {
-            return Err(PlanError::Dataset {
+            return Err(LearnError::Dataset {
                 path: cfg.random.clone(),
                 message: format!(
                     "episode {} step {t} has no action label: --random needs random executions \
@@ -155,7 +155,7 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
     // And the other way round: random executions as demos were accepted, and their
     // supervisor labels then stood in for what the Action Model should find.
     if let Some(ep) = demos.iter().find(|e| e.meta.kind == EpisodeKind::Random) {
-        return Err(PlanError::Dataset {
+        return Err(LearnError::Dataset {
             path: cfg.demos.clone(),
             message: format!(
                 "episode {} is a random execution, not a demonstration: --demos needs demos (`planguard demo`, `planguard teleop`, or `data import --kind demo`)",
@@ -165,7 +165,7 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
     }
     let names = rds.info().action_labels.clone();
     if dds.info().action_labels != names {
-        return Err(PlanError::Dataset {
+        return Err(LearnError::Dataset {
             path: cfg.demos.clone(),
             message: format!(
                 "action labels [{}] differ from the random executions' [{}]",
@@ -175,7 +175,7 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
         });
     }
     if dds.info().state_names != rds.info().state_names {
-        return Err(PlanError::FeatureLayout {
+        return Err(LearnError::FeatureLayout {
             context: cfg.demos.display().to_string(),
             message: "its state features differ from the random executions'".into(),
         });
@@ -183,7 +183,7 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
     let op = perception_of(&rds.info().state_names, &cfg.random)?;
     for a in &cfg.task.actions {
         if !names.iter().any(|n| n == a.kind.label()) {
-            return Err(PlanError::UnknownKind {
+            return Err(LearnError::UnknownKind {
                 context: cfg.random.display().to_string(),
                 what: "action label".into(),
                 kind: a.kind.label().into(),
@@ -205,7 +205,7 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
     // The datasets' content, not only their paths: another dataset at the same path (or a
     // changed file) is not mistaken for the cached one.
     let content = |ds: &Dataset, p: &Path| {
-        ds.fingerprint().map_err(|e| PlanError::Dataset {
+        ds.fingerprint().map_err(|e| LearnError::Dataset {
             path: p.to_path_buf(),
             message: e.to_string(),
         })
@@ -228,7 +228,7 @@ pub fn learn(cfg: &LearnConfig, on: &mut dyn FnMut(&LearnEvent)) -> Result<Learn
     }
 
     // One learning run per cache folder: a second is refused, naming the first.
-    std::fs::create_dir_all(&cache.dir).map_err(|e| PlanError::io(&cache.dir, e))?;
+    std::fs::create_dir_all(&cache.dir).map_err(|e| LearnError::io(&cache.dir, e))?;
     let _lock = planguard_data::FolderLock::acquire(&cache.dir)?;
 
     let mut run = stages::Run {

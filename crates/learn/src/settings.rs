@@ -163,7 +163,7 @@ impl DetectModelSettings {
             self.failed_ends,
         )
         .map(Some)
-        .map_err(|e| PlanError::nn("stage categories of D_M", e))
+        .map_err(|e| LearnError::nn("stage categories of D_M", e))
     }
 }
 
@@ -316,13 +316,13 @@ pub const RELATIVE_POSE_FEATURES: [(&str, bool); 6] = [
 ];
 
 impl std::str::FromStr for DetectorView {
-    type Err = PlanError;
+    type Err = LearnError;
     fn from_str(s: &str) -> Result<Self> {
         match s {
             "raw" => Ok(Self::Raw),
             "relative" => Ok(Self::Relative),
             "no-pose" | "no_pose" => Ok(Self::NoPose),
-            other => Err(PlanError::InvalidArgument {
+            other => Err(LearnError::InvalidArgument {
                 what: "detector view".into(),
                 problem: format!("`{other}` is not one of: raw, relative, no-pose"),
             }),
@@ -340,7 +340,7 @@ impl DetectorView {
                 let (mut rel, mut ang) = (Vec::new(), Vec::new());
                 for (f, is_angle) in RELATIVE_POSE_FEATURES {
                     let i = names.iter().position(|n| n == f).ok_or_else(|| {
-                        PlanError::FeatureLayout {
+                        LearnError::FeatureLayout {
                             context: "detector view".into(),
                             message: format!("the state has no feature `{f}`"),
                         }

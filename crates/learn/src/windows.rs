@@ -62,14 +62,14 @@ pub fn detector_windows(
     what: &str,
 ) -> Result<DetectorWindows> {
     let mut grouped = nn::fine_tune_set_grouped(train, act, wl, crops + 1, rng)
-        .map_err(|e| PlanError::nn(format!("fine-tuning set of `{what}`"), e))?;
+        .map_err(|e| LearnError::nn(format!("fine-tuning set of `{what}`"), e))?;
     grouped.extend(
         nn::fine_tune_set_grouped(dm, act, wl, 1, rng)
-            .map_err(|e| PlanError::nn(format!("D_M fine-tuning set of `{what}`"), e))?,
+            .map_err(|e| LearnError::nn(format!("D_M fine-tuning set of `{what}`"), e))?,
     );
     let (train, groups) = grouped.into_iter().unzip();
     let held = nn::fine_tune_set(held, act, wl, 1, rng)
-        .map_err(|e| PlanError::nn(format!("held-out set of `{what}`"), e))?;
+        .map_err(|e| LearnError::nn(format!("held-out set of `{what}`"), e))?;
     Ok(DetectorWindows {
         train,
         groups,
@@ -127,7 +127,7 @@ pub(crate) fn view_norm(
     }
     let refs: Vec<&nn::Window> = train.iter().map(|w| &w.window).collect();
     view.refit_normalizer(meta, &refs)
-        .map_err(|e| PlanError::nn("detector view normalisation", e))
+        .map_err(|e| LearnError::nn("detector view normalisation", e))
 }
 
 /// Amplitudes of [`FineTuneSettings::augment`]: per window, one offset per arm joint and the
@@ -198,7 +198,7 @@ pub(crate) fn view_all(view: &nn::InputView, windows: &mut [nn::LabeledWindow]) 
     for w in windows {
         w.window = view
             .apply(&w.window)
-            .map_err(|e| PlanError::nn("detector view", e))?;
+            .map_err(|e| LearnError::nn("detector view", e))?;
     }
     Ok(())
 }

@@ -94,14 +94,6 @@ pub enum PlanError {
     /// error is large, and every plan result would carry its size.
     #[error(transparent)]
     Data(Box<planguard_data::DataError>),
-    /// A dataset could not be used.
-    #[error("dataset {path}: {message}")]
-    Dataset {
-        /// The dataset folder.
-        path: PathBuf,
-        /// What is wrong.
-        message: String,
-    },
     /// The neural network library failed (model files, shapes, training).
     #[error("{context}: {source}")]
     Nn {
@@ -126,10 +118,11 @@ pub enum PlanError {
         /// The error.
         source: Box<planguard_controllers::ControllersError>,
     },
-    /// A learning stage failed for another reason.
+    /// A step of running a plan failed for another reason. (The learning stages have their
+    /// own error, `planguard_learn::LearnError`.)
     #[error("learning stage `{stage}`: {message}")]
     Stage {
-        /// The stage (action-model, segment, controllers, detect-model, detectors, bundle).
+        /// The step (`execute`).
         stage: String,
         /// What went wrong.
         message: String,

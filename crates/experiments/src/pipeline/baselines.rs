@@ -89,7 +89,7 @@ pub(super) fn train_anomaly(
     wl: usize,
 ) -> Result<(AnomalyChecker, String)> {
     let n = cfg.main_demos;
-    let st = |e: planguard_plan::PlanError| ExperimentError::Stage {
+    let st = |e: planguard_learn::LearnError| ExperimentError::Stage {
         stage: format!("anomaly ({n})"),
         message: e.to_string(),
     };

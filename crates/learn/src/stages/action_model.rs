@@ -26,9 +26,9 @@ pub(crate) fn run(
     let adir = cache.dir.join("action_model");
     let action_model = match source {
         Source::Given(p) => nn::load_action_model(p)
-            .map_err(|e| PlanError::nn(format!("loading {}", p.display()), e))?,
+            .map_err(|e| LearnError::nn(format!("loading {}", p.display()), e))?,
         Source::Cached => nn::load_action_model(&adir)
-            .map_err(|e| PlanError::nn(format!("loading {}", adir.display()), e))?,
+            .map_err(|e| LearnError::nn(format!("loading {}", adir.display()), e))?,
         Source::Compute { resume } => {
             let mut data = Vec::with_capacity(random.len());
             for ep in random {
@@ -91,18 +91,18 @@ pub(crate) fn run(
                         }
                     }
                 })
-                .map_err(|e| PlanError::nn("training the Action Model", e))?;
+                .map_err(|e| LearnError::nn("training the Action Model", e))?;
             if let Some(e) = save_err {
-                return Err(PlanError::nn("checkpointing the Action Model", e));
+                return Err(LearnError::nn("checkpointing the Action Model", e));
             }
             nn::save_action_model(&model, &adir)
-                .map_err(|e| PlanError::nn(format!("saving {}", adir.display()), e))?;
+                .map_err(|e| LearnError::nn(format!("saving {}", adir.display()), e))?;
             cache.mark("action_model", &akey, true)?;
             model
         }
     };
     if action_model.model.config.num_classes != names.len() {
-        return Err(PlanError::Stage {
+        return Err(LearnError::Stage {
             stage: "action-model".into(),
             message: format!(
                 "the Action Model has {} classes, the datasets {} labels",

@@ -32,13 +32,13 @@ pub(crate) fn run(
             match run.source("controllers", "controllers", &ckey, None)? {
                 Source::Given(_) | Source::Cached => {
                     Controllers::Learned(Arc::new(LearnedControllers::load_json(&cpath).map_err(
-                        |e| PlanError::controllers(format!("loading {}", cpath.display()), e),
+                        |e| LearnError::controllers(format!("loading {}", cpath.display()), e),
                     )?))
                 }
                 Source::Compute { .. } => {
                     let c = fit(cfg, ccfg, seg_labels, demos, dds)?;
                     c.save_json(&cpath).map_err(|e| {
-                        PlanError::controllers(format!("saving {}", cpath.display()), e)
+                        LearnError::controllers(format!("saving {}", cpath.display()), e)
                     })?;
                     run.cache.mark("controllers", &ckey, true)?;
                     Controllers::Learned(Arc::new(c))
@@ -83,14 +83,14 @@ fn fit(
         }
         let mut e = ep.clone();
         e.set_labels(l.iter().map(|&x| x as i32).collect())
-            .map_err(|e| PlanError::Stage {
+            .map_err(|e| LearnError::Stage {
                 stage: "controllers".into(),
                 message: e.to_string(),
             })?;
         eps.push(e);
     }
     if eps.is_empty() {
-        return Err(PlanError::Stage {
+        return Err(LearnError::Stage {
             stage: "controllers".into(),
             message: format!(
                 "none of the {} demos used is a successful demonstration",
@@ -108,9 +108,9 @@ fn fit(
         &cfg.demos.display().to_string(),
         false,
     )
-    .map_err(|e| PlanError::controllers("cutting the segmented demos", e))?;
+    .map_err(|e| LearnError::controllers("cutting the segmented demos", e))?;
     LearnedControllers::fit(&frags, &cfg.robot, ccfg).map_err(|e| {
-        PlanError::controllers(
+        LearnError::controllers(
             "fitting the DMP controllers (use --scripted-controllers to run with the scripted skills)",
             e,
         )

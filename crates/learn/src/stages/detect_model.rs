@@ -75,11 +75,11 @@ pub(crate) fn run(
     let ddir = cache.dir.join("detect_model");
     let meta = match source {
         Source::Given(p) => nn::load_detect_model(p)
-            .map_err(|e| PlanError::nn(format!("loading {}", p.display()), e))?,
+            .map_err(|e| LearnError::nn(format!("loading {}", p.display()), e))?,
         Source::Cached => {
             meta_saw_view = true;
             nn::load_detect_model(&ddir)
-                .map_err(|e| PlanError::nn(format!("loading {}", ddir.display()), e))?
+                .map_err(|e| LearnError::nn(format!("loading {}", ddir.display()), e))?
         }
         Source::Compute { resume } => {
             let m = Pretraining {
@@ -96,7 +96,7 @@ pub(crate) fn run(
         }
     };
     if meta.model.config.input_dim != input_dim {
-        return Err(PlanError::FeatureLayout {
+        return Err(LearnError::FeatureLayout {
             context: "Detect Model".into(),
             message: format!(
                 "it reads {} features, the datasets have {}{}",
@@ -160,11 +160,11 @@ impl Pretraining<'_> {
             for w in c.windows.iter_mut().flatten() {
                 *w = view
                     .apply(w)
-                    .map_err(|e| PlanError::nn("detector view of D_M", e))?;
+                    .map_err(|e| LearnError::nn("detector view of D_M", e))?;
             }
             Ok(Some(c))
         };
-        let cats = cats_of(&train_eps)?.ok_or_else(|| PlanError::Stage {
+        let cats = cats_of(&train_eps)?.ok_or_else(|| LearnError::Stage {
             stage: "detect-model".into(),
             message: "no training episodes".into(),
         })?;
@@ -201,9 +201,9 @@ impl Pretraining<'_> {
                 nn::save_detect_model(m, ddir)
             },
         )
-        .map_err(|e| PlanError::nn("pre-training the Detect Model", e))?;
+        .map_err(|e| LearnError::nn("pre-training the Detect Model", e))?;
         nn::save_detect_model(&m, ddir)
-            .map_err(|e| PlanError::nn(format!("saving {}", ddir.display()), e))?;
+            .map_err(|e| LearnError::nn(format!("saving {}", ddir.display()), e))?;
         Ok(m)
     }
 }

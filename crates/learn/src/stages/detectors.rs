@@ -102,7 +102,7 @@ pub(crate) fn run(
         let (kind, train) = (&s.kind, &s.windows.train);
         let (mut det, curve) = tuned
             .and_then(|(d, c)| Ok((d.with_view(meta.view.clone())?, c)))
-            .map_err(|e| PlanError::nn(format!("fine-tuning Detector_{kind}"), e))?;
+            .map_err(|e| LearnError::nn(format!("fine-tuning Detector_{kind}"), e))?;
         let checks = ThresholdChecks {
             calib_frags: &calib_frags,
             held_frags: &held_frags,
@@ -278,7 +278,7 @@ impl WindowSets<'_> {
             }
             let norm = meta.prepare(&mut w.train, &mut w.held)?;
             if w.train_positives() == 0 {
-                return Err(PlanError::Stage {
+                return Err(LearnError::Stage {
                     stage: "detectors".into(),
                     message: format!(
                         "no successful `{kind}` fragment in the {} segmented demos: cannot fine-tune Detector_{kind}",
@@ -365,7 +365,9 @@ impl ThresholdChecks<'_> {
                         self.held_out_demos,
                     )
                 })
-                .map_err(|e| PlanError::nn(format!("conformal threshold of Detector_{kind}"), e))?;
+                .map_err(|e| {
+                    LearnError::nn(format!("conformal threshold of Detector_{kind}"), e)
+                })?;
             if let Some(t) = c.threshold {
                 det.threshold = t;
             } else {
@@ -396,7 +398,7 @@ impl ThresholdChecks<'_> {
                 continue;
             }
             let w = nn::stage_window(&f.seq, nn::Stage::End, wl)
-                .map_err(|e| PlanError::nn(format!("calibration window of `{kind}`"), e))?;
+                .map_err(|e| LearnError::nn(format!("calibration window of `{kind}`"), e))?;
             if f.success {
                 pos.push(w);
             } else {
@@ -409,7 +411,7 @@ impl ThresholdChecks<'_> {
             }
             Ok(det
                 .check_many(ws)
-                .map_err(|e| PlanError::nn(format!("calibrating Detector_{kind}"), e))?
+                .map_err(|e| LearnError::nn(format!("calibrating Detector_{kind}"), e))?
                 .iter()
                 .map(|v| v.probability)
                 .collect())

@@ -7,9 +7,9 @@ use std::path::Path;
 
 use planguard_util::cache::Lookup;
 
+use crate::Result;
 use planguard_data::Episode;
 use planguard_nn as nn;
-use planguard_plan::Result;
 
 use crate::{episode_sequence, goal_sequence, Cache, GoalContext, LearnConfig, LearnEvent};
 

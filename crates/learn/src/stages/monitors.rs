@@ -76,7 +76,7 @@ pub(crate) fn run(
                 .map(|w| w.window.clone())
                 .collect();
             let c = conformal_calibration(&m, &healthy, "held-out healthy windows", alpha, true)
-                .map_err(|e| PlanError::nn(format!("calibrating monitor_{kind}"), e))?;
+                .map_err(|e| LearnError::nn(format!("calibrating monitor_{kind}"), e))?;
             if let Some(t) = c.threshold {
                 m.threshold = t;
             } else {
@@ -139,7 +139,7 @@ impl WindowPools<'_> {
                 let (pos, neg) = pools.entry(kind).or_default();
                 let len = sgm.end() - sgm.start();
                 let win = |a: usize, b: usize| {
-                    nn::resample(&seq, a, b, wl).map_err(|e| PlanError::nn("monitor window", e))
+                    nn::resample(&seq, a, b, wl).map_err(|e| LearnError::nn("monitor window", e))
                 };
                 if ep.fragment_succeeded(kind.label(), sgm.span) {
                     if len <= width {
@@ -242,7 +242,7 @@ fn fine_tune_monitors(
                 )
                 .and_then(|(d, c)| Ok((d.with_view(view.clone())?, c)))
                 .map_err(|e| {
-                    PlanError::nn(format!("fine-tuning the online monitor of `{kind}`"), e)
+                    LearnError::nn(format!("fine-tuning the online monitor of `{kind}`"), e)
                 }),
             )
         })

@@ -77,12 +77,12 @@ pub(crate) fn run(
         seg_json["scores_decoded"] = json(&raw_scores);
         seg_json["decoding"] = json(decoding);
     }
-    std::fs::create_dir_all(&cache.dir).map_err(|e| PlanError::io(&cache.dir, e))?;
+    std::fs::create_dir_all(&cache.dir).map_err(|e| LearnError::io(&cache.dir, e))?;
     planguard_util::write_atomic(
         &seg_path,
         &serde_json::to_vec_pretty(&seg_json).expect("plain data"),
     )
-    .map_err(|e| PlanError::io(&seg_path, e.into_io()))?;
+    .map_err(|e| LearnError::io(&seg_path, e.into_io()))?;
     let dt = t0.elapsed().as_secs_f64();
     timings.insert("segment".to_string(), dt);
     on(&LearnEvent::Done {
