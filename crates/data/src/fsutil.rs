@@ -44,6 +44,21 @@ pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         .map_err(|e| DataError::io(e.path().to_path_buf(), e.into_io()))
 }
 
+/// A shared helper's file error as the data library's (naming the file asked for).
+pub(crate) fn util_io(e: planguard_util::UtilError) -> DataError {
+    let (_, path, source) = e.into_parts();
+    DataError::io(path, source)
+}
+
+/// A folder `out` built whole in a hidden sibling ([`temp_path`] of `tag`, for example
+/// `.runs.merge.tmp.4242`) and renamed into place by its `commit`; dropped uncommitted, it
+/// leaves nothing.
+pub(crate) fn staged_dir(out: &Path, tag: &str) -> Result<planguard_util::StagedDir> {
+    let staging = temp_path(&out.with_file_name(tag));
+    let old = out.with_file_name(format!(".{tag}.old.{}", std::process::id()));
+    planguard_util::StagedDir::new(out, staging, old).map_err(util_io)
+}
+
 /// Removes temp files left by an interrupted writer in `dir` (not recursive).
 pub(crate) fn remove_stale_temps(dir: &Path) -> Result<()> {
     planguard_util::remove_stale_temps(dir)

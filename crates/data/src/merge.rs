@@ -159,15 +159,14 @@ fn merge_inputs(inputs: &[PathBuf], out: &Path, indices: Indices) -> Result<Merg
     info.total_episodes = 0;
     info.total_frames = 0;
 
-    let staging = fsutil::temp_path(&out.with_file_name(format!(
-        "{}.merge",
-        out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()
-    )));
-    if staging.exists() {
-        std::fs::remove_dir_all(&staging).map_err(|e| DataError::io(&staging, e))?;
-    }
+    let name = out
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let staged = fsutil::staged_dir(out, &format!("{name}.merge"))?;
+    let staging = staged.path();
     let result = (|| {
-        let writer = DatasetWriter::open_or_create(&staging, info)?;
+        let writer = DatasetWriter::open_or_create(staging, info)?;
         let fill_truth = |ep: &mut crate::Episode| {
             if truth && ep.truth_labels.is_none() {
                 ep.truth_labels = Some(vec![crate::episode::UNLABELLED; ep.len()]);
@@ -206,17 +205,8 @@ fn merge_inputs(inputs: &[PathBuf], out: &Path, indices: Indices) -> Result<Merg
         let info = writer.finish()?;
         Ok::<_, DataError>((per_input, info))
     })();
-    let (per_input, info) = match result {
-        Ok(v) => v,
-        Err(e) => {
-            let _ = std::fs::remove_dir_all(&staging);
-            return Err(e);
-        }
-    };
-    if out.exists() {
-        std::fs::remove_dir(out).map_err(|e| DataError::io(out, e))?;
-    }
-    std::fs::rename(&staging, out).map_err(|e| DataError::io(out, e))?;
+    let (per_input, info) = result?;
+    staged.commit().map_err(fsutil::util_io)?;
     Ok(MergeReport {
         out: out.to_path_buf(),
         per_input,

@@ -264,6 +264,12 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> PlanError + '_ {
     move |e| PlanError::io(path, e)
 }
 
+/// A shared helper's file error as the plan's (`{path}: {source}`, naming the bundle).
+fn util_io(e: planguard_util::UtilError) -> PlanError {
+    let (_, path, source) = e.into_parts();
+    PlanError::io(path, source)
+}
+
 fn actions_for(task: &Task, controllers: &ControllerRef) -> Vec<PlanAction> {
     task.actions
         .iter()
@@ -778,28 +784,16 @@ impl FailureAwarePlan {
                 problem: format!("{} has no folder name", dir.display()),
             })?;
         remove_stale_siblings(&parent, &name);
-        let tmp = parent.join(format!(".{name}.tmp-{}", std::process::id()));
-        if tmp.exists() {
-            std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
-        }
-        std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
-        let r = self.write_into(&tmp);
-        if let Err(e) = r {
-            let _ = std::fs::remove_dir_all(&tmp);
-            return Err(e);
-        }
-        if dir.exists() {
-            let old = parent.join(format!(".{name}.old-{}", std::process::id()));
-            if old.exists() {
-                std::fs::remove_dir_all(&old).map_err(io(&old))?;
-            }
-            std::fs::rename(dir, &old).map_err(io(dir))?;
-            std::fs::rename(&tmp, dir).map_err(io(dir))?;
-            std::fs::remove_dir_all(&old).map_err(io(&old))?;
-        } else {
-            std::fs::rename(&tmp, dir).map_err(io(dir))?;
-        }
-        Ok(())
+        let pid = std::process::id();
+        let staged = planguard_util::StagedDir::new(
+            dir,
+            parent.join(format!(".{name}.tmp-{pid}")),
+            parent.join(format!(".{name}.old-{pid}")),
+        )
+        .map_err(util_io)?;
+        std::fs::create_dir_all(staged.path()).map_err(io(staged.path()))?;
+        self.write_into(staged.path())?;
+        staged.commit().map_err(util_io)
     }
 
     fn write_into(&self, dir: &Path) -> Result<()> {

@@ -73,6 +73,95 @@ pub fn remove_stale_temps(dir: &Path) -> Result<()> {
     Ok(())
 }
 
+/// A folder built whole or not at all: written at a hidden `staging` sibling, then put in
+/// `dir`'s place by [`StagedDir::commit`]. Dropped before `commit` (a write failed, an early
+/// return), it removes the staging folder and leaves `dir` as it was, so a reader never sees
+/// half a bundle or half a dataset.
+///
+/// The caller names the staging folder (and the `old` one an existing `dir` is moved to while
+/// it is swapped) so that each kind of folder keeps its own recognisable names for cleaning
+/// up after a killed run.
+#[derive(Debug)]
+pub struct StagedDir {
+    dir: PathBuf,
+    staging: PathBuf,
+    old: PathBuf,
+    committed: bool,
+}
+
+impl StagedDir {
+    /// Starts a staged `dir`: a `staging` folder a killed run left is removed first. The
+    /// staging folder is not created (a writer that creates its own folder can be given it).
+    pub fn new(dir: &Path, staging: PathBuf, old: PathBuf) -> Result<Self> {
+        if staging.exists() {
+            std::fs::remove_dir_all(&staging).map_err(|source| UtilError::Io {
+                action: "removing a left-over",
+                path: staging.clone(),
+                source,
+            })?;
+        }
+        Ok(StagedDir {
+            dir: dir.to_path_buf(),
+            staging,
+            old,
+            committed: false,
+        })
+    }
+
+    /// The folder to write into.
+    pub fn path(&self) -> &Path {
+        &self.staging
+    }
+
+    /// Puts the staging folder in `dir`'s place. An empty `dir` is removed first; any other
+    /// is moved to `old`, replaced, then removed (moved back if the replacing rename fails).
+    /// On failure the staging folder is removed and the error names `dir` (or `old`).
+    pub fn commit(mut self) -> Result<()> {
+        let io = |action: &'static str, path: &Path| {
+            let path = path.to_path_buf();
+            move |source| UtilError::Io {
+                action,
+                path,
+                source,
+            }
+        };
+        let empty = std::fs::read_dir(&self.dir).map(|mut d| d.next().is_none());
+        match empty {
+            Err(_) => std::fs::rename(&self.staging, &self.dir)
+                .map_err(io("renaming into place", &self.dir))?,
+            Ok(true) => {
+                std::fs::remove_dir(&self.dir).map_err(io("replacing", &self.dir))?;
+                std::fs::rename(&self.staging, &self.dir)
+                    .map_err(io("renaming into place", &self.dir))?
+            }
+            Ok(false) => {
+                if self.old.exists() {
+                    std::fs::remove_dir_all(&self.old)
+                        .map_err(io("removing a left-over", &self.old))?;
+                }
+                std::fs::rename(&self.dir, &self.old).map_err(io("replacing", &self.dir))?;
+                if let Err(e) = std::fs::rename(&self.staging, &self.dir) {
+                    let _ = std::fs::rename(&self.old, &self.dir);
+                    return Err(io("renaming into place", &self.dir)(e));
+                }
+                self.committed = true;
+                std::fs::remove_dir_all(&self.old)
+                    .map_err(io("removing the replaced", &self.old))?;
+            }
+        }
+        self.committed = true;
+        Ok(())
+    }
+}
+
+impl Drop for StagedDir {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = std::fs::remove_dir_all(&self.staging);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -129,5 +218,51 @@ mod tests {
         assert_eq!(left, vec![std::ffi::OsString::from("data.parquet")]);
         remove_stale_temps(&dir.join("missing")).unwrap();
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_staged_dir_replaces_whole_or_not_at_all() {
+        let root = scratch("staged");
+        let dir = root.join("bundle");
+        let (staging, old) = (root.join(".bundle.tmp"), root.join(".bundle.old"));
+        // A new folder.
+        let s = StagedDir::new(&dir, staging.clone(), old.clone()).unwrap();
+        std::fs::create_dir(s.path()).unwrap();
+        std::fs::write(s.path().join("a"), b"1").unwrap();
+        s.commit().unwrap();
+        assert_eq!(std::fs::read(dir.join("a")).unwrap(), b"1");
+        // A failed write (dropped before commit) leaves the old folder and no staging.
+        let s = StagedDir::new(&dir, staging.clone(), old.clone()).unwrap();
+        std::fs::create_dir(s.path()).unwrap();
+        std::fs::write(s.path().join("a"), b"half").unwrap();
+        drop(s);
+        assert_eq!(std::fs::read(dir.join("a")).unwrap(), b"1");
+        // A replacement, over a left-over staging folder of a killed run.
+        std::fs::create_dir(&staging).unwrap();
+        std::fs::write(staging.join("stale"), b"x").unwrap();
+        let s = StagedDir::new(&dir, staging.clone(), old.clone()).unwrap();
+        assert!(!staging.exists());
+        std::fs::create_dir(s.path()).unwrap();
+        std::fs::write(s.path().join("b"), b"2").unwrap();
+        s.commit().unwrap();
+        assert!(!dir.join("a").exists() && dir.join("b").exists());
+        let left: Vec<_> = std::fs::read_dir(&root)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(left, vec![std::ffi::OsString::from("bundle")]);
+        // An empty folder is replaced; a staging folder never written fails naming `dir`.
+        std::fs::remove_dir_all(&dir).unwrap();
+        std::fs::create_dir(&dir).unwrap();
+        let s = StagedDir::new(&dir, staging.clone(), old.clone()).unwrap();
+        std::fs::create_dir(s.path()).unwrap();
+        s.commit().unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+        let e = StagedDir::new(&dir, staging, old)
+            .unwrap()
+            .commit()
+            .unwrap_err();
+        assert_eq!(e.path(), dir.as_path());
+        std::fs::remove_dir_all(&root).unwrap();
     }
 }

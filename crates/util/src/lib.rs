@@ -22,5 +22,5 @@ mod rng;
 pub use angle::wrap_angle;
 pub use checksum::{fnv1a64, Fnv1a64};
 pub use error::{Result, UtilError};
-pub use fs::{is_temp_name, remove_stale_temps, temp_path, write_atomic};
+pub use fs::{is_temp_name, remove_stale_temps, temp_path, write_atomic, StagedDir};
 pub use rng::{derive_seed, splitmix64, Rng, SplitMix64};

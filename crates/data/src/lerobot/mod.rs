@@ -120,25 +120,9 @@ pub fn export_lerobot(ds: &Dataset, out: &Path, opts: &LeRobotOptions) -> Result
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "lerobot".into());
-    let staging = fsutil::temp_path(&out.with_file_name(format!("{name}.lerobot")));
-    if staging.exists() {
-        std::fs::remove_dir_all(&staging).map_err(|e| DataError::io(&staging, e))?;
-    }
-    let result = write_export(ds, &staging, fps, opts);
-    let mut report = match result {
-        Ok(r) => r,
-        Err(e) => {
-            let _ = std::fs::remove_dir_all(&staging);
-            return Err(e);
-        }
-    };
-    if out.exists() {
-        std::fs::remove_dir(out).map_err(|e| DataError::io(out, e))?;
-    }
-    std::fs::rename(&staging, out).map_err(|e| {
-        let _ = std::fs::remove_dir_all(&staging);
-        DataError::io(out, e)
-    })?;
+    let staged = fsutil::staged_dir(out, &format!("{name}.lerobot"))?;
+    let mut report = write_export(ds, staged.path(), fps, opts)?;
+    staged.commit().map_err(fsutil::util_io)?;
     report.out = out.to_path_buf();
     Ok(report)
 }
