@@ -1,5 +1,8 @@
 //! [`Replay`]: everything the viewer shows of one episode, built from a dataset episode or from
 //! a plan execution's simulator record, independent of rerun.
+//!
+//! Why one file this long (about 770 lines of code, 30 of tests): both sources fill the same
+//! tracks, poses and checks, through helpers private to building a [`Replay`].
 
 use crate::error::{invalid, ReplayError, Result};
 use crate::scene::{robot_boxes, scene_boxes, Box3, RobotPose};
