@@ -6,6 +6,16 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{Result, UtilError};
 
+/// An OS error while doing `action` on `path`, as the error of this crate.
+fn io(action: &'static str, path: &Path) -> impl FnOnce(std::io::Error) -> UtilError {
+    let path = path.to_path_buf();
+    move |source| UtilError::Io {
+        action,
+        path,
+        source,
+    }
+}
+
 /// The temp file used while writing `path`: hidden, in the same folder (so the rename is
 /// atomic), and tagged with the process id so two processes never share one
 /// (`out/.results.json.tmp.4242`).
@@ -27,13 +37,7 @@ pub fn is_temp_name(name: &str) -> bool {
 /// The parent folder must exist.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let tmp = temp_path(path);
-    let io = |action: &'static str| {
-        move |source| UtilError::Io {
-            action,
-            path: path.to_path_buf(),
-            source,
-        }
-    };
+    let io = |action| io(action, path);
     let result = (|| {
         let mut f = std::fs::File::create(&tmp).map_err(io("writing"))?;
         f.write_all(bytes).map_err(io("writing"))?;
@@ -50,14 +54,6 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 /// Removes the temp files a killed writer left in `dir` (not recursive; a missing folder has
 /// none).
 pub fn remove_stale_temps(dir: &Path) -> Result<()> {
-    let io = |action: &'static str, path: &Path| {
-        let path = path.to_path_buf();
-        move |source| UtilError::Io {
-            action,
-            path,
-            source,
-        }
-    };
     let entries = match std::fs::read_dir(dir) {
         Ok(e) => e,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
@@ -94,11 +90,7 @@ impl StagedDir {
     /// staging folder is not created (a writer that creates its own folder can be given it).
     pub fn new(dir: &Path, staging: PathBuf, old: PathBuf) -> Result<Self> {
         if staging.exists() {
-            std::fs::remove_dir_all(&staging).map_err(|source| UtilError::Io {
-                action: "removing a left-over",
-                path: staging.clone(),
-                source,
-            })?;
+            std::fs::remove_dir_all(&staging).map_err(io("removing a left-over", &staging))?;
         }
         Ok(StagedDir {
             dir: dir.to_path_buf(),
@@ -117,14 +109,6 @@ impl StagedDir {
     /// is moved to `old`, replaced, then removed (moved back if the replacing rename fails).
     /// On failure the staging folder is removed and the error names `dir` (or `old`).
     pub fn commit(mut self) -> Result<()> {
-        let io = |action: &'static str, path: &Path| {
-            let path = path.to_path_buf();
-            move |source| UtilError::Io {
-                action,
-                path,
-                source,
-            }
-        };
         let empty = std::fs::read_dir(&self.dir).map(|mut d| d.next().is_none());
         match empty {
             Err(_) => std::fs::rename(&self.staging, &self.dir)
