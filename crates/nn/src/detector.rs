@@ -301,8 +301,15 @@ impl Detector {
         self.check_window(0, window)?;
         match &self.fast {
             Some(f) => {
-                let seen = self.view.apply(window)?;
-                Ok(self.verdict(f.probabilities(&self.norm.apply(&seen.data))[1] as f64))
+                // The identity view (most detectors) reads the window as it is: no copy.
+                let seen;
+                let data = if self.view.is_identity() {
+                    &window.data
+                } else {
+                    seen = self.view.apply(window)?;
+                    &seen.data
+                };
+                Ok(self.verdict(f.probabilities(&self.norm.apply(data))[1] as f64))
             }
             None => Ok(self.check_many(std::slice::from_ref(window))?[0]),
         }

@@ -19,13 +19,19 @@ const ROUND: f32 = 12_582_912.0;
 #[inline(always)]
 pub fn exp_f32(x: f32) -> f32 {
     let x = x.clamp(-87.0, 88.0);
-    let n = (x * LOG2E + ROUND) - ROUND;
+    let t = x * LOG2E + ROUND;
+    let n = t - ROUND;
     let r = x - n * LN2_HI - n * LN2_LO;
     let p = 1.0
         + r * (1.0
             + r * (0.5
                 + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0))))));
-    let scale = f32::from_bits(((n as i32 + 127) as u32) << 23);
+    // `n` as an integer, read from `t`'s bits (t lies in [2^23, 2^24), where consecutive
+    // integers have consecutive bit patterns) rather than by `n as i32`: Rust's saturating
+    // float-to-int cast has a NaN branch that kept every loop calling this scalar (`perf`: the
+    // single-window check spent most of its time in scalar `exp`). Same value, same bits.
+    let ni = (t.to_bits() as i32).wrapping_sub(ROUND.to_bits() as i32);
+    let scale = f32::from_bits((ni.wrapping_add(127) as u32) << 23);
     p * scale
 }
 
@@ -135,6 +141,36 @@ mod tests {
         assert!(worst[2] < 1e-6, "tanh rel err {}", worst[2]);
         assert_eq!(exp_f32(-1000.0), exp_f32(-87.0));
         assert!(exp_f32(1000.0).is_finite());
+    }
+
+    /// The vectorisable exponent extraction must give the very bits the `n as i32` form did
+    /// (every result computed before the change stays as it was): every f32 from -100 to 100
+    /// whose bit pattern is a multiple of 61, and the clamp's edges.
+    #[test]
+    fn regression_exp_without_the_saturating_cast_gives_the_same_bits() {
+        fn exp_as_cast(x: f32) -> f32 {
+            let x = x.clamp(-87.0, 88.0);
+            let n = (x * LOG2E + ROUND) - ROUND;
+            let r = x - n * LN2_HI - n * LN2_LO;
+            let p = 1.0
+                + r * (1.0
+                    + r * (0.5
+                        + r * (1.0 / 6.0
+                            + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0))))));
+            p * f32::from_bits(((n as i32 + 127) as u32) << 23)
+        }
+        let mut checked = 0u64;
+        for hi in [0u32, 0x8000_0000] {
+            for b in (0..=100f32.to_bits()).step_by(61) {
+                let x = f32::from_bits(b | hi);
+                assert_eq!(exp_f32(x).to_bits(), exp_as_cast(x).to_bits(), "x = {x}");
+                checked += 1;
+            }
+        }
+        for x in [-1e9f32, -87.0, -86.99999, 87.99999, 88.0, 1e9, 0.0, -0.0] {
+            assert_eq!(exp_f32(x).to_bits(), exp_as_cast(x).to_bits(), "x = {x}");
+        }
+        assert!(checked > 30_000_000, "{checked}");
     }
 
     #[test]

@@ -12,6 +12,12 @@ use crate::matmul::mm;
 use crate::params::ParamSet;
 use candle_core::DType;
 
+thread_local! {
+    /// [`FastDetect::probabilities`]' intermediate buffers, kept between the checks a thread
+    /// runs (a monitor checks every few rows; allocating them each time was a few percent).
+    static SCRATCH: std::cell::Cell<Vec<f32>> = const { std::cell::Cell::new(Vec::new()) };
+}
+
 /// Copied f32 weights of one Detect Model, in layout order.
 #[derive(Debug, Clone)]
 pub(crate) struct FastDetect {
@@ -26,6 +32,7 @@ pub(crate) struct FastDetect {
     w: Vec<Vec<f32>>,
 }
 
+#[inline(always)]
 fn add_rows(x: &mut [f32], b: &[f32]) {
     for row in x.chunks_exact_mut(b.len()) {
         for (v, bb) in row.iter_mut().zip(b) {
@@ -34,14 +41,85 @@ fn add_rows(x: &mut [f32], b: &[f32]) {
     }
 }
 
-fn layer_norm(x: &[f32], g: &[f32], b: &[f32], out: &mut [f32]) {
-    let d = g.len();
-    for (row, o) in x.chunks_exact(d).zip(out.chunks_exact_mut(d)) {
-        let mean = row.iter().sum::<f32>() / d as f32;
-        let var = row.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / d as f32;
-        let inv = 1.0 / (var + 1e-5).sqrt();
+/// `out[r] = init + x[r, 0] + x[r, 1] + ...` for each row `r` of the row-major `x` (`d` columns),
+/// added in that order: the same bits as a plain loop over each row. Eight rows run side by
+/// side, so eight independent additions are in flight rather than one waiting for the last.
+#[inline(always)]
+fn row_sums(x: &[f32], d: usize, init: f32, out: &mut [f32]) {
+    const LANES: usize = 8;
+    let rows = x.len() / d;
+    let mut r = 0;
+    while r + LANES <= rows {
+        let mut acc = [init; LANES];
         for j in 0..d {
-            o[j] = (row[j] - mean) * inv * g[j] + b[j];
+            for (l, a) in acc.iter_mut().enumerate() {
+                *a += x[(r + l) * d + j];
+            }
+        }
+        out[r..r + LANES].copy_from_slice(&acc);
+        r += LANES;
+    }
+    for (o, row) in out[r..rows].iter_mut().zip(x[r * d..].chunks_exact(d)) {
+        let mut a = init;
+        for v in row {
+            a += v;
+        }
+        *o = a;
+    }
+}
+
+/// The largest value of each row of the row-major `x` (`d` columns), eight rows side by side
+/// (a maximum does not depend on the order it is taken in).
+#[inline(always)]
+fn row_maxima(x: &[f32], d: usize, out: &mut [f32]) {
+    const LANES: usize = 8;
+    let rows = x.len() / d;
+    let mut r = 0;
+    while r + LANES <= rows {
+        let mut acc = [f32::NEG_INFINITY; LANES];
+        for j in 0..d {
+            for (l, a) in acc.iter_mut().enumerate() {
+                *a = a.max(x[(r + l) * d + j]);
+            }
+        }
+        out[r..r + LANES].copy_from_slice(&acc);
+        r += LANES;
+    }
+    for (o, row) in out[r..rows].iter_mut().zip(x[r * d..].chunks_exact(d)) {
+        *o = row.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
+    }
+}
+
+/// Layer norm of each row of `x` into `out` (`x.len()` values, rows of `g.len()`); `sq` is
+/// scratch of the same size. The means and variances are the sums `Iterator::sum` gives
+/// (which starts from -0.0), in the same order.
+#[inline(always)]
+fn layer_norm(x: &[f32], g: &[f32], b: &[f32], out: &mut [f32], stats: &mut [f32]) {
+    let d = g.len();
+    let rows = x.len() / d;
+    let (mean, var) = stats[..2 * rows].split_at_mut(rows);
+    row_sums(x, d, -0.0, mean);
+    for m in mean.iter_mut() {
+        *m /= d as f32;
+    }
+    for ((o, row), &m) in out
+        .chunks_exact_mut(d)
+        .zip(x.chunks_exact(d))
+        .zip(mean.iter())
+    {
+        for (oj, v) in o.iter_mut().zip(row) {
+            *oj = (v - m) * (v - m);
+        }
+    }
+    row_sums(out, d, -0.0, var);
+    for ((o, row), (&m, &v)) in out
+        .chunks_exact_mut(d)
+        .zip(x.chunks_exact(d))
+        .zip(mean.iter().zip(var.iter()))
+    {
+        let inv = 1.0 / (v / d as f32 + 1e-5).sqrt();
+        for j in 0..d {
+            o[j] = (row[j] - m) * inv * g[j] + b[j];
         }
     }
 }
@@ -74,44 +152,65 @@ impl FastDetect {
     }
 
     /// Class probabilities of one normalised window `[s, f]`.
+    ///
+    /// On an x86-64 CPU with AVX2 the same code is compiled a second time for it and picked at
+    /// run time: the element-wise loops (the exponentials of the softmax and the GELU, the
+    /// layer norms) then run 8 lanes wide instead of SSE2's 4. The arithmetic is the same
+    /// operations in the same order (no fused multiply-add, the sums sequential), so both
+    /// give the same bits (`avx2_and_baseline_give_the_same_bits`).
     pub(crate) fn probabilities(&self, x: &[f32]) -> Vec<f32> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { self.probabilities_avx2(x) };
+        }
+        self.probabilities_baseline(x)
+    }
+
+    /// [`Self::probabilities`] compiled for AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn probabilities_avx2(&self, x: &[f32]) -> Vec<f32> {
+        self.probabilities_inline(x)
+    }
+
+    /// [`Self::probabilities`] for the crate's baseline target.
+    pub(crate) fn probabilities_baseline(&self, x: &[f32]) -> Vec<f32> {
+        self.probabilities_inline(x)
+    }
+
+    #[inline(always)]
+    fn probabilities_inline(&self, x: &[f32]) -> Vec<f32> {
         let (s, f, d, ff) = (self.s, self.f, self.d, self.ff);
         let dh = d / self.heads;
         let w = &self.w;
-        let mut h = self.pos.clone();
-        mm(&mut h, d, true, s, d, f, x, f, 1, &w[0], d, 1);
-        add_rows(&mut h, &w[1]);
-        let mut a = vec![0f32; s * d];
-        let mut qkv = vec![0f32; s * 3 * d];
-        let mut ctx = vec![0f32; s * d];
-        let mut scores = vec![0f32; s * s];
-        let mut hid = vec![0f32; s * ff];
+        // The intermediate buffers, reused from this thread's last check (each is written
+        // whole before it is read, so what a last check left there does not matter).
+        let mut buf = SCRATCH.with(|c| c.take());
+        buf.resize(s * (2 * d + 3 * d + d + s + ff + 3), 0.0);
+        let (h, rest) = buf.split_at_mut(s * d);
+        let (a, rest) = rest.split_at_mut(s * d);
+        let (qkv, rest) = rest.split_at_mut(s * 3 * d);
+        let (ctx, rest) = rest.split_at_mut(s * d);
+        let (scores, rest) = rest.split_at_mut(s * s);
+        let (hid, rest) = rest.split_at_mut(s * ff);
+        let (stats, sums) = rest.split_at_mut(2 * s);
+        h.copy_from_slice(&self.pos);
+        mm(h, d, true, s, d, f, x, f, 1, &w[0], d, 1);
+        add_rows(h, &w[1]);
         let scale = 1.0 / (dh as f32).sqrt();
         for l in 0..self.layers {
             let q = &w[2 + 12 * l..2 + 12 * (l + 1)];
-            layer_norm(&h, &q[0], &q[1], &mut a);
-            mm(
-                &mut qkv,
-                3 * d,
-                false,
-                s,
-                3 * d,
-                d,
-                &a,
-                d,
-                1,
-                &q[2],
-                3 * d,
-                1,
-            );
-            add_rows(&mut qkv, &q[3]);
+            layer_norm(h, &q[0], &q[1], a, stats);
+            mm(qkv, 3 * d, false, s, 3 * d, d, a, d, 1, &q[2], 3 * d, 1);
+            add_rows(qkv, &q[3]);
             for hd in 0..self.heads {
                 let qo = hd * dh;
                 let ko = d + hd * dh;
                 let vo = 2 * d + hd * dh;
                 // scores = q_h k_h^T
                 mm(
-                    &mut scores,
+                    scores,
                     s,
                     false,
                     s,
@@ -124,13 +223,17 @@ impl FastDetect {
                     1,
                     3 * d,
                 );
-                for row in scores.chunks_exact_mut(s) {
-                    let mx = row.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v)) * scale;
-                    let mut sum = 0.0;
+                // Separate loops so the exponentials vectorise; each row's sum stays a
+                // sequential reduction from 0, in the same order (the same bits).
+                row_maxima(scores, s, sums);
+                for (row, &m) in scores.chunks_exact_mut(s).zip(sums.iter()) {
+                    let mx = m * scale;
                     for v in row.iter_mut() {
                         *v = exp_f32(*v * scale - mx);
-                        sum += *v;
                     }
+                }
+                row_sums(scores, s, 0.0, sums);
+                for (row, &sum) in scores.chunks_exact_mut(s).zip(sums.iter()) {
                     let inv = 1.0 / sum;
                     for v in row.iter_mut() {
                         *v *= inv;
@@ -144,7 +247,7 @@ impl FastDetect {
                     s,
                     dh,
                     s,
-                    &scores,
+                    scores,
                     s,
                     1,
                     &qkv[vo..],
@@ -152,25 +255,26 @@ impl FastDetect {
                     1,
                 );
             }
-            mm(&mut h, d, true, s, d, d, &ctx, d, 1, &q[4], d, 1);
-            add_rows(&mut h, &q[5]);
-            layer_norm(&h, &q[6], &q[7], &mut a);
-            mm(&mut hid, ff, false, s, ff, d, &a, d, 1, &q[8], ff, 1);
-            add_rows(&mut hid, &q[9]);
+            mm(h, d, true, s, d, d, ctx, d, 1, &q[4], d, 1);
+            add_rows(h, &q[5]);
+            layer_norm(h, &q[6], &q[7], a, stats);
+            mm(hid, ff, false, s, ff, d, a, d, 1, &q[8], ff, 1);
+            add_rows(hid, &q[9]);
             for v in hid.iter_mut() {
                 *v *= sigmoid_f32(1.702 * *v);
             }
-            mm(&mut h, d, true, s, d, ff, &hid, ff, 1, &q[10], d, 1);
-            add_rows(&mut h, &q[11]);
+            mm(h, d, true, s, d, ff, hid, ff, 1, &q[10], d, 1);
+            add_rows(h, &q[11]);
         }
         let k = 2 + 12 * self.layers;
-        layer_norm(&h.clone(), &w[k], &w[k + 1], &mut h);
+        layer_norm(h, &w[k], &w[k + 1], a, stats);
         let mut pooled = vec![0f32; d];
-        for row in h.chunks_exact(d) {
+        for row in a.chunks_exact(d) {
             for (p, v) in pooled.iter_mut().zip(row) {
                 *p += v;
             }
         }
+        SCRATCH.with(|c| c.set(buf));
         for p in pooled.iter_mut() {
             *p /= s as f32;
         }
@@ -204,6 +308,51 @@ mod tests {
     use crate::params::init_params;
     use crate::rng::Rng;
     use candle_core::{Device, Tensor};
+
+    /// The row-parallel sums, maxima and layer norm give the very bits of the per-row loops
+    /// they replaced (the detectors' verdicts, and every result computed before, stay as they
+    /// were), for every row count around the eight lanes.
+    #[test]
+    fn regression_row_parallel_reductions_give_the_same_bits() {
+        fn layer_norm_per_row(x: &[f32], g: &[f32], b: &[f32], out: &mut [f32]) {
+            let d = g.len();
+            for (row, o) in x.chunks_exact(d).zip(out.chunks_exact_mut(d)) {
+                let mean = row.iter().sum::<f32>() / d as f32;
+                let var = row.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / d as f32;
+                let inv = 1.0 / (var + 1e-5).sqrt();
+                for j in 0..d {
+                    o[j] = (row[j] - mean) * inv * g[j] + b[j];
+                }
+            }
+        }
+        let bits = |v: &[f32]| v.iter().map(|p| p.to_bits()).collect::<Vec<_>>();
+        let mut rng = Rng::new(9);
+        for rows in [1, 7, 8, 9, 17, 40] {
+            for d in [3, 16, 64] {
+                let mut x: Vec<f32> = (0..rows * d).map(|_| 3.0 * rng.normal() as f32).collect();
+                x[0] = 1e4; // a large value makes the summation order matter
+                let g: Vec<f32> = (0..d).map(|_| 1.0 + rng.normal() as f32).collect();
+                let b: Vec<f32> = (0..d).map(|_| rng.normal() as f32).collect();
+                let (mut want, mut got) = (vec![0f32; rows * d], vec![0f32; rows * d]);
+                layer_norm_per_row(&x, &g, &b, &mut want);
+                layer_norm(&x, &g, &b, &mut got, &mut vec![0f32; 2 * rows]);
+                assert_eq!(bits(&want), bits(&got), "layer norm, {rows} x {d}");
+                let mut sums = vec![0f32; rows];
+                row_sums(&x, d, 0.0, &mut sums);
+                let per_row: Vec<f32> = x
+                    .chunks_exact(d)
+                    .map(|r| r.iter().fold(0.0, |a, v| a + v))
+                    .collect();
+                assert_eq!(bits(&per_row), bits(&sums), "sums, {rows} x {d}");
+                row_maxima(&x, d, &mut sums);
+                let per_row: Vec<f32> = x
+                    .chunks_exact(d)
+                    .map(|r| r.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v)))
+                    .collect();
+                assert_eq!(bits(&per_row), bits(&sums), "maxima, {rows} x {d}");
+            }
+        }
+    }
 
     #[test]
     fn fast_path_matches_the_candle_forward() {
@@ -246,6 +395,11 @@ mod tests {
                 for (a, b) in slow.iter().zip(&quick) {
                     assert!((a - b).abs() < 1e-5, "{slow:?} vs {quick:?}");
                 }
+                // avx2_and_baseline_give_the_same_bits: whichever path `probabilities` took,
+                // the baseline build gives the very same bits.
+                let base = fast.probabilities_baseline(&x);
+                let bits = |v: &[f32]| v.iter().map(|p| p.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&quick), bits(&base));
             }
         }
     }
