@@ -120,7 +120,7 @@ pub enum PlanError {
     },
     /// A step of running a plan failed for another reason. (The learning stages have their
     /// own error, `planguard_learn::LearnError`.)
-    #[error("learning stage `{stage}`: {message}")]
+    #[error("plan step `{stage}`: {message}")]
     Stage {
         /// The step (`execute`).
         stage: String,
