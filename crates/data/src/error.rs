@@ -265,3 +265,12 @@ impl DataError {
         }
     }
 }
+
+/// A shared helper's file error (`planguard_util`) as the data library's: the file asked for
+/// and the OS error.
+impl From<planguard_util::UtilError> for DataError {
+    fn from(e: planguard_util::UtilError) -> Self {
+        let (_, path, source) = e.into_parts();
+        DataError::io(path, source)
+    }
+}

@@ -40,14 +40,7 @@ where
 /// parent folder.
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     ensure_parent(path)?;
-    planguard_util::write_atomic(path, bytes)
-        .map_err(|e| DataError::io(e.path().to_path_buf(), e.into_io()))
-}
-
-/// A shared helper's file error as the data library's (naming the file asked for).
-pub(crate) fn util_io(e: planguard_util::UtilError) -> DataError {
-    let (_, path, source) = e.into_parts();
-    DataError::io(path, source)
+    Ok(planguard_util::write_atomic(path, bytes)?)
 }
 
 /// A folder `out` built whole in a hidden sibling ([`temp_path`] of `tag`, for example
@@ -56,13 +49,12 @@ pub(crate) fn util_io(e: planguard_util::UtilError) -> DataError {
 pub(crate) fn staged_dir(out: &Path, tag: &str) -> Result<planguard_util::StagedDir> {
     let staging = temp_path(&out.with_file_name(tag));
     let old = out.with_file_name(format!(".{tag}.old.{}", std::process::id()));
-    planguard_util::StagedDir::new(out, staging, old).map_err(util_io)
+    Ok(planguard_util::StagedDir::new(out, staging, old)?)
 }
 
 /// Removes temp files left by an interrupted writer in `dir` (not recursive).
 pub(crate) fn remove_stale_temps(dir: &Path) -> Result<()> {
-    planguard_util::remove_stale_temps(dir)
-        .map_err(|e| DataError::io(e.path().to_path_buf(), e.into_io()))
+    Ok(planguard_util::remove_stale_temps(dir)?)
 }
 
 #[cfg(test)]

@@ -206,7 +206,7 @@ fn merge_inputs(inputs: &[PathBuf], out: &Path, indices: Indices) -> Result<Merg
         Ok::<_, DataError>((per_input, info))
     })();
     let (per_input, info) = result?;
-    staged.commit().map_err(fsutil::util_io)?;
+    staged.commit()?;
     Ok(MergeReport {
         out: out.to_path_buf(),
         per_input,

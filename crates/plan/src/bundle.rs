@@ -264,12 +264,6 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> PlanError + '_ {
     move |e| PlanError::io(path, e)
 }
 
-/// A shared helper's file error as the plan's (`{path}: {source}`, naming the bundle).
-fn util_io(e: planguard_util::UtilError) -> PlanError {
-    let (_, path, source) = e.into_parts();
-    PlanError::io(path, source)
-}
-
 fn actions_for(task: &Task, controllers: &ControllerRef) -> Vec<PlanAction> {
     task.actions
         .iter()
@@ -789,11 +783,10 @@ impl FailureAwarePlan {
             dir,
             parent.join(format!(".{name}.tmp-{pid}")),
             parent.join(format!(".{name}.old-{pid}")),
-        )
-        .map_err(util_io)?;
+        )?;
         std::fs::create_dir_all(staged.path()).map_err(io(staged.path()))?;
         self.write_into(staged.path())?;
-        staged.commit().map_err(util_io)
+        Ok(staged.commit()?)
     }
 
     fn write_into(&self, dir: &Path) -> Result<()> {

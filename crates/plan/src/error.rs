@@ -182,3 +182,11 @@ impl From<planguard_data::DataError> for PlanError {
         PlanError::Data(Box::new(e))
     }
 }
+
+/// A shared helper's file error (`planguard_util`) as the plan's: `{path}: {source}`.
+impl From<planguard_util::UtilError> for PlanError {
+    fn from(e: planguard_util::UtilError) -> Self {
+        let (_, path, source) = e.into_parts();
+        PlanError::io(path, source)
+    }
+}

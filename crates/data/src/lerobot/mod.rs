@@ -122,7 +122,7 @@ pub fn export_lerobot(ds: &Dataset, out: &Path, opts: &LeRobotOptions) -> Result
         .unwrap_or_else(|| "lerobot".into());
     let staged = fsutil::staged_dir(out, &format!("{name}.lerobot"))?;
     let mut report = write_export(ds, staged.path(), fps, opts)?;
-    staged.commit().map_err(fsutil::util_io)?;
+    staged.commit()?;
     report.out = out.to_path_buf();
     Ok(report)
 }
