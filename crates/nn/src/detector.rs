@@ -301,15 +301,8 @@ impl Detector {
         self.check_window(0, window)?;
         match &self.fast {
             Some(f) => {
-                // The identity view (most detectors) reads the window as it is: no copy.
-                let seen;
-                let data = if self.view.is_identity() {
-                    &window.data
-                } else {
-                    seen = self.view.apply(window)?;
-                    &seen.data
-                };
-                Ok(self.verdict(f.probabilities(&self.norm.apply(data))[1] as f64))
+                let seen = self.view.view(window)?;
+                Ok(self.verdict(f.probabilities(&self.norm.apply(&seen.data))[1] as f64))
             }
             None => Ok(self.check_many(std::slice::from_ref(window))?[0]),
         }
@@ -320,9 +313,9 @@ impl Detector {
         let mut seen = Vec::with_capacity(windows.len());
         for (k, w) in windows.iter().enumerate() {
             self.check_window(k, w)?;
-            seen.push(self.view.apply(w)?);
+            seen.push(self.view.view(w)?);
         }
-        let refs: Vec<&Window> = seen.iter().collect();
+        let refs: Vec<&Window> = seen.iter().map(|w| w.as_ref()).collect();
         let probs = success_probabilities(&self.model, &self.params.tensors, &refs, &self.norm)?;
         Ok(probs.into_iter().map(|p| self.verdict(p)).collect())
     }

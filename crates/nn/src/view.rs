@@ -129,8 +129,14 @@ impl InputView {
 
     /// The window as this view sees it (a copy; the identity view returns it unchanged).
     pub fn apply(&self, w: &Window) -> Result<Window> {
+        self.view(w).map(std::borrow::Cow::into_owned)
+    }
+
+    /// The window as this view sees it, borrowed as it is under the identity view (most
+    /// detectors), so a check copies nothing it does not change.
+    pub fn view<'a>(&self, w: &'a Window) -> Result<std::borrow::Cow<'a, Window>> {
         if self.is_identity() {
-            return Ok(w.clone());
+            return Ok(std::borrow::Cow::Borrowed(w));
         }
         self.validate(w.dim)?;
         if w.len == 0 || w.data.len() != w.len * w.dim {
@@ -154,11 +160,11 @@ impl InputView {
                 row[j] = 0.0;
             }
         }
-        Ok(Window {
+        Ok(std::borrow::Cow::Owned(Window {
             data,
             len: w.len,
             dim: w.dim,
-        })
+        }))
     }
 
     /// `norm` with the statistics of the relative features refitted on `windows` (already seen
