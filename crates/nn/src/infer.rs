@@ -41,11 +41,12 @@ fn add_rows(x: &mut [f32], b: &[f32]) {
     }
 }
 
-/// `out[r] = init + x[r, 0] + x[r, 1] + ...` for each row `r` of the row-major `x` (`d` columns),
-/// added in that order: the same bits as a plain loop over each row. Eight rows run side by
-/// side, so eight independent additions are in flight rather than one waiting for the last.
+/// `out[r] = f(...f(f(init, x[r, 0]), x[r, 1])..., x[r, d-1])` for each row `r` of the
+/// row-major `x` (`d` columns), folded in that order: the same bits as a plain loop over each
+/// row. Eight rows run side by side, so eight independent operations are in flight rather than
+/// one waiting for the last (a row's sum was a chain of dependent additions).
 #[inline(always)]
-fn row_sums(x: &[f32], d: usize, init: f32, out: &mut [f32]) {
+fn fold_rows(x: &[f32], d: usize, init: f32, f: impl Fn(f32, f32) -> f32, out: &mut [f32]) {
     const LANES: usize = 8;
     let rows = x.len() / d;
     let mut r = 0;
@@ -53,41 +54,27 @@ fn row_sums(x: &[f32], d: usize, init: f32, out: &mut [f32]) {
         let mut acc = [init; LANES];
         for j in 0..d {
             for (l, a) in acc.iter_mut().enumerate() {
-                *a += x[(r + l) * d + j];
+                *a = f(*a, x[(r + l) * d + j]);
             }
         }
         out[r..r + LANES].copy_from_slice(&acc);
         r += LANES;
     }
     for (o, row) in out[r..rows].iter_mut().zip(x[r * d..].chunks_exact(d)) {
-        let mut a = init;
-        for v in row {
-            a += v;
-        }
-        *o = a;
+        *o = row.iter().fold(init, |a, &v| f(a, v));
     }
 }
 
-/// The largest value of each row of the row-major `x` (`d` columns), eight rows side by side
-/// (a maximum does not depend on the order it is taken in).
+/// Each row's sum from `init`, added in order ([`fold_rows`]).
+#[inline(always)]
+fn row_sums(x: &[f32], d: usize, init: f32, out: &mut [f32]) {
+    fold_rows(x, d, init, |a, v| a + v, out);
+}
+
+/// Each row's largest value ([`fold_rows`]; a maximum does not depend on the order anyway).
 #[inline(always)]
 fn row_maxima(x: &[f32], d: usize, out: &mut [f32]) {
-    const LANES: usize = 8;
-    let rows = x.len() / d;
-    let mut r = 0;
-    while r + LANES <= rows {
-        let mut acc = [f32::NEG_INFINITY; LANES];
-        for j in 0..d {
-            for (l, a) in acc.iter_mut().enumerate() {
-                *a = a.max(x[(r + l) * d + j]);
-            }
-        }
-        out[r..r + LANES].copy_from_slice(&acc);
-        r += LANES;
-    }
-    for (o, row) in out[r..rows].iter_mut().zip(x[r * d..].chunks_exact(d)) {
-        *o = row.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
-    }
+    fold_rows(x, d, f32::NEG_INFINITY, f32::max, out);
 }
 
 /// Layer norm of each row of `x` into `out` (`x.len()` values, rows of `g.len()`); `sq` is
