@@ -72,12 +72,8 @@ struct FitArgs {
     /// the default) or `least-squares` (joint; closer to the demos with few basis functions).
     #[arg(long, default_value = "locally-weighted")]
     regression: String,
-    /// Grip with this factor times the demos' force (at most the fingers' 60 N): the demos grip
-    /// with about 20 N, and a firmer grip avoids most slips (2 took SeR completion from 34 to 42
-    /// of 50), but the plan's detectors, which learned the demos' grip, then judge successful
-    /// transports failed (docs/controllers.md).
-    #[arg(long, default_value_t = 1.0, value_name = "FACTOR")]
-    grip_margin: f64,
+    #[command(flatten)]
+    grip: crate::grip_args::GripArgs,
     /// Output file.
     #[arg(long)]
     out: PathBuf,
@@ -178,8 +174,7 @@ fn fit(a: FitArgs) -> anyhow::Result<()> {
     let cfg = ControllersConfig {
         n_basis: a.basis,
         regression: a.regression.parse()?,
-        grip_margin: a.grip_margin,
-        ..ControllersConfig::default()
+        ..a.grip.config()
     };
     let learned = LearnedControllers::fit(&frags, &model, &cfg)
         .with_context(|| format!("learning controllers from {source}"))?;

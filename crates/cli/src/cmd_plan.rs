@@ -7,7 +7,6 @@ use std::path::PathBuf;
 use anyhow::Context as _;
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
-use planguard_controllers::ControllersConfig;
 use planguard_eval::{ConfusionCounts, DelayStats};
 use planguard_learn::{
     learn, ActionModelSettings, ControllerChoice, DetectModelSettings, FineTuneSettings,
@@ -99,12 +98,8 @@ pub struct LearnArgs {
     /// Use the scripted skills instead of learned DMP controllers (recorded in plan.json).
     #[arg(long)]
     scripted_controllers: bool,
-    /// Learned controllers grip with this factor times the demos' force (at most the fingers'
-    /// 60 N; docs/controllers.md: 2 avoids most slips, but the detectors, which learned the
-    /// demos' grip, then judge successful transports failed; demos recorded with `demo
-    /// --grip-force 32,44` teach both the firmer grip).
-    #[arg(long, default_value_t = 1.0, value_name = "FACTOR")]
-    grip_margin: f64,
+    #[command(flatten)]
+    grip: crate::grip_args::GripArgs,
     /// Action Model: maximum epochs.
     #[arg(long, default_value_t = 30)]
     epochs: usize,
@@ -374,10 +369,7 @@ pub fn run_learn(a: LearnArgs) -> anyhow::Result<()> {
     if a.scripted_controllers {
         cfg.controllers = ControllerChoice::Scripted;
     } else {
-        cfg.controllers = ControllerChoice::Learned(Box::new(ControllersConfig {
-            grip_margin: a.grip_margin,
-            ..ControllersConfig::default()
-        }));
+        cfg.controllers = ControllerChoice::Learned(Box::new(a.grip.config()));
     }
     cfg.monitors = MonitorSettings {
         enabled: !a.no_monitors,

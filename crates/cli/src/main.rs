@@ -18,6 +18,7 @@ mod cmd_reproduce;
 mod cmd_robot;
 mod cmd_sim;
 mod decode_args;
+mod grip_args;
 mod model_args;
 mod world_args;
 

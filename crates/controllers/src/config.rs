@@ -53,6 +53,15 @@ pub struct ControllersConfig {
     /// 3 -> 30 of 50, docs/controllers.md). Demos that grip firmly teach both (`planguard demo --grip-force`).
     #[serde(default = "one", skip_serializing_if = "is_one")]
     pub grip_margin: f64,
+    /// Servo the grip to this quantile of the demos' holding efforts (0..1; `grip.rs`): the
+    /// close command rises until the finger effort sensors read at least that, which makes up
+    /// for a weak finger gain. `None`: off. Ignored when `grip_force` is set. Files written
+    /// before it existed have no learned holding effort, so they run without it.
+    #[serde(default = "default_grip_feedback")]
+    pub grip_feedback: Option<f64>,
+    /// State features of the two finger effort sensors (N), read by the grip feedback.
+    #[serde(default = "default_finger_efforts")]
+    pub finger_effort_features: Vec<String>,
     /// Command column holding the commanded grip force (N), if the fragments carry commands.
     pub grip_force_command: String,
     /// Command column that is 1 while the gripper is commanded closed.
@@ -152,6 +161,20 @@ fn is_one(v: &f64) -> bool {
     *v == 1.0
 }
 
+/// The default quantile of the demos' holding efforts the grip is servoed to (also that of a
+/// file written before the option existed, which has no learned holding effort, so it does
+/// nothing there).
+pub const GRIP_FEEDBACK_QUANTILE: f64 = 0.5;
+
+fn default_grip_feedback() -> Option<f64> {
+    Some(GRIP_FEEDBACK_QUANTILE)
+}
+
+/// The finger effort features of the built-in state layout.
+fn default_finger_efforts() -> Vec<String> {
+    vec!["finger_r_effort".into(), "finger_l_effort".into()]
+}
+
 /// The regression of a controllers file written before the choice existed.
 fn legacy_regression() -> Regression {
     Regression::LocallyWeighted
@@ -176,6 +199,8 @@ impl Default for ControllersConfig {
             waypoint_max_distance: 0.3,
             grip_force: None,
             grip_margin: 1.0,
+            grip_feedback: default_grip_feedback(),
+            finger_effort_features: default_finger_efforts(),
             grip_force_command: "cmd_grip_force".into(),
             gripper_close_command: "cmd_gripper_close".into(),
             base_smoothing: 0.3,
@@ -225,6 +250,7 @@ impl ControllersConfig {
             ("base_features", &self.base_features, 3),
             ("arm_features", &self.arm_features, 8),
             ("finger_features", &self.finger_features, 2),
+            ("finger_effort_features", &self.finger_effort_features, 2),
         ] {
             if v.len() != n {
                 return Err(bad(format!("{what} needs {n} names, got {}", v.len())));
@@ -272,6 +298,13 @@ impl ControllersConfig {
         if let Some(f) = self.grip_force {
             if !(f.is_finite() && f > 0.0 && f <= MAX_GRIP_FORCE) {
                 return Err(bad(format!("grip_force must be in (0, 60] N, got {f}")));
+            }
+        }
+        if let Some(q) = self.grip_feedback {
+            if !(0.0..=1.0).contains(&q) {
+                return Err(bad(format!(
+                    "grip_feedback must be a quantile in [0, 1], got {q}"
+                )));
             }
         }
         if !(self.grip_margin.is_finite() && self.grip_margin > 0.0) {

@@ -13,6 +13,9 @@
 //!   the torso and arm joints replays the arm motion of the fragment (stowing while carrying),
 //!   and the gripper keeps the state it had in the demos (closed with the learned force while
 //!   carrying).
+//! - **The grip** ([`GripServo`], made by [`LearnedFactory`]): every close command rises until
+//!   the finger effort sensors read the demos' typical holding effort, which makes up for a
+//!   finger gain weaker than the demos' (the world draws one per episode).
 //! - **Arm actions** (`pick`, `place`): the fragment is cut into phases at observable events:
 //!   the start of the vertical descent, the gripper event (fingers start closing or opening),
 //!   and the start of the lift; e.g. pick = reach, descend, grip, lift. Each phase is a DMP
@@ -31,17 +34,21 @@ mod base;
 mod config;
 mod error;
 mod fragments;
+mod grip;
 mod model;
 mod reapproach;
 
 pub use arm::{ArmController, ArmModel, ArmPhase, ObjectKind, RelativePose};
 pub use base::{BaseController, BaseModel, BaseProgress, BaseSegment, SegmentFrame};
-pub use config::{ControllersConfig, MAX_GRIP_FORCE, TURN_IN_PLACE_SPEED};
+pub use config::{ControllersConfig, GRIP_FEEDBACK_QUANTILE, MAX_GRIP_FORCE, TURN_IN_PLACE_SPEED};
 pub use error::{ControllersError, Result};
 pub use fragments::recorded_draw;
 pub use fragments::{
     fragments_from_dataset, fragments_from_episodes, fragments_from_records, ActionFragment,
     FragmentSet, LabelSource,
+};
+pub use grip::{
+    servo_force, GripEstimate, GripServo, GAIN_SAMPLES, HOLDING_OPENING, RESTING_MOTION,
 };
 pub use model::{
     ActionModelKind, LearnedController, LearnedControllers, LearnedFactory, CONTROLLERS_FORMAT,

@@ -6,6 +6,7 @@ use super::base::{BaseController, BaseModel};
 use super::config::ControllersConfig;
 use super::error::{ControllersError, Result};
 use super::fragments::{ActionFragment, FragmentSet};
+use super::grip::{learned_grip_effort, GripEstimate, GripServo};
 use planguard_dmp::Dmp;
 use planguard_sim::{
     ActionController, ActionKind, ActionTargets, ControlOutput, ControllerFactory, EpisodeDraw,
@@ -66,6 +67,12 @@ pub struct LearnedControllers {
     pub actions: BTreeMap<String, LearnedController>,
     /// Fragments used per label.
     pub fragments_used: BTreeMap<String, usize>,
+    /// The demos' holding effort (N, as the finger effort sensors read), to which
+    /// [`LearnedFactory`] servos every close command ([`crate::GripServo`]); `None` runs the
+    /// learned forces as they are (grip feedback off, a fixed grip force, demos without effort
+    /// readings, or a file written before the feedback existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub grip_effort: Option<f64>,
 }
 
 #[derive(Serialize)]
@@ -105,6 +112,7 @@ impl LearnedControllers {
             config: cfg.clone(),
             actions,
             fragments_used: used,
+            grip_effort: learned_grip_effort(fragments.values().flatten(), cfg),
         })
     }
 
@@ -332,11 +340,13 @@ impl ActionController for Missing {
 }
 
 /// Makes the learned controllers for the simulator's episode runner, in place of
-/// [`planguard_sim::ScriptedFactory`].
+/// [`planguard_sim::ScriptedFactory`]. Make one per execution: its controllers share the
+/// execution's grip measurement ([`GripEstimate`]).
 pub struct LearnedFactory {
     controllers: Arc<LearnedControllers>,
     robot: RobotModel,
     dt: f64,
+    grip: GripEstimate,
 }
 
 impl LearnedFactory {
@@ -346,6 +356,28 @@ impl LearnedFactory {
             controllers,
             robot,
             dt,
+            grip: GripEstimate::new(),
+        }
+    }
+
+    /// The execution's grip measurement its controllers share (for a factory that makes some
+    /// controllers itself and wraps them with [`LearnedControllers::with_grip_feedback`]).
+    pub fn grip_estimate(&self) -> &GripEstimate {
+        &self.grip
+    }
+}
+
+impl LearnedControllers {
+    /// `c` with its close commands servoed to the demos' holding effort, measuring into the
+    /// execution's `grip`; `c` itself when the controllers have no holding effort.
+    pub fn with_grip_feedback(
+        &self,
+        c: Box<dyn ActionController>,
+        grip: &GripEstimate,
+    ) -> Box<dyn ActionController> {
+        match self.grip_effort {
+            Some(target) => Box::new(GripServo::new(c, target, grip.clone())),
+            None => c,
         }
     }
 }
@@ -357,7 +389,9 @@ impl ControllerFactory for LearnedFactory {
         targets: &ActionTargets,
         draw: &EpisodeDraw,
     ) -> Box<dyn ActionController> {
-        self.controllers
-            .controller(targets.kind, &self.robot, draw, self.dt)
+        let c = self
+            .controllers
+            .controller(targets.kind, &self.robot, draw, self.dt);
+        self.controllers.with_grip_feedback(c, &self.grip)
     }
 }

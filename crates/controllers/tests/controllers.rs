@@ -64,15 +64,20 @@ fn task(text: &str) -> Task {
 /// SeR with the physical parameters fixed at their nominal values (median friction, nominal
 /// grip gain, mean mass): a pick that fails here is the controller's fault.
 fn nominal_ser() -> Scenario {
+    ser_with(0.35, 1.0, 0.3)
+}
+
+/// SeR with the grip friction, the finger gain and the cube mass fixed.
+fn ser_with(friction: f64, gain: f64, mass: f64) -> Scenario {
     let text = std::fs::read_to_string(root().join("assets/scenarios/ser.toml")).expect("read");
     let mut out = String::new();
     for line in text.lines() {
         let l = if line.starts_with("grip_friction") {
-            "grip_friction = 0.35".to_string()
+            format!("grip_friction = {friction}")
         } else if line.starts_with("grip_force_gain") {
-            "grip_force_gain = 1.0".to_string()
+            format!("grip_force_gain = {gain}")
         } else if line.starts_with("cube_mass") {
-            "cube_mass = 0.3".to_string()
+            format!("cube_mass = {mass}")
         } else {
             line.to_string()
         };
@@ -128,6 +133,43 @@ fn learned_pick_picks_the_cube_in_ser_with_nominal_friction() {
 }
 
 #[test]
+fn regression_a_weak_finger_gain_slipped_the_learned_pick() {
+    // Fingers at 0.35 of their command: the demos' 20 N push 7 N, and a 0.6 kg cube at grip
+    // friction 0.35 needs 8.4 N per finger. The grip feedback reads the weak effort and closes
+    // harder; without it the cube stays on the table.
+    let fx = fixture();
+    let target = fx
+        .learned
+        .grip_effort
+        .expect("the scripted demos hold with effort readings");
+    assert!(target > 0.5, "holding effort {target}");
+    let t = task(
+        "name = \"mp\"\n[[actions]]\nkind = \"move\"\ntarget = \"TableA\"\n\
+         [[actions]]\nkind = \"pick\"\ntarget = \"cube1\"\n",
+    );
+    let cfg = EpisodeConfig::default();
+    let weak = ser_with(0.35, 0.35, 0.6);
+    let mut without = (*fx.learned).clone();
+    without.grip_effort = None;
+    let mut outcomes = Vec::new();
+    for learned in [fx.learned.clone(), Arc::new(without)] {
+        let mut f = LearnedFactory::new(learned, fx.model.clone(), cfg.world.control_dt());
+        let r = run_episode(&fx.model, &weak, &t, 3, &cfg, &mut f, None).expect("episode");
+        assert!(r.actions[0].success, "move: {:?}", r.actions[0].reason);
+        outcomes.push(r.actions[1].reason);
+    }
+    assert_eq!(
+        outcomes[0], None,
+        "with the grip feedback: {:?}",
+        outcomes[0]
+    );
+    assert!(
+        outcomes[1].is_some(),
+        "without it the pick held, so this test shows nothing"
+    );
+}
+
+#[test]
 fn learned_structure_follows_the_demos() {
     let fx = fixture();
     match &fx.learned.actions["transport"] {
@@ -176,6 +218,15 @@ fn controllers_file_round_trips() {
     );
 
     let text = fx.learned.to_json_string();
+    // A file written before the grip feedback existed loads and runs without it.
+    let mut old: serde_json::Value = serde_json::from_str(&text).expect("json");
+    old.as_object_mut().expect("object").remove("grip_effort");
+    let c = old["config"].as_object_mut().expect("config");
+    assert!(c.remove("grip_feedback").is_some() && c.remove("finger_effort_features").is_some());
+    let old = serde_json::to_string(&old).expect("json");
+    let back = LearnedControllers::from_json_str(&old, &path).expect("an older file");
+    assert_eq!(back.grip_effort, None);
+    assert_eq!(back.config, fx.learned.config);
     let bad_version = text.replacen(
         &format!("\"version\": {CONTROLLERS_VERSION}"),
         "\"version\": 99",

@@ -30,8 +30,9 @@ use crate::error::{ExperimentError, Result};
 /// 12 = a base action started near its goal docks, a route that cannot fit its time at twice
 /// the demos' speed may go about three times as fast, the south-corner-door layout; 13 = the
 /// learned base turns towards a reference that turns in place instead of tracking the point
-/// ahead of it (`ControllersConfig::turn_in_place_yaw`).
-pub const PIPELINE_REVISION: u32 = 13;
+/// ahead of it (`ControllersConfig::turn_in_place_yaw`); 14 = the learned controllers servo
+/// their grip to the demos' holding effort (`ControllersConfig::grip_feedback`).
+pub const PIPELINE_REVISION: u32 = 14;
 
 /// The version of recovery's behaviour, in the keys of the rows that recover only (so a change
 /// to recovery reruns those rows, not the whole pipeline). History: absent = session 3's first

@@ -48,7 +48,8 @@ impl ControllerFactory for Watched {
         match self.controllers.actions.get(targets.kind.label()) {
             Some(LearnedController::Base(b)) => {
                 *self.base.lock().expect("lock") = None;
-                Box::new(Shared(
+                let grip = self.inner.grip_estimate().clone();
+                let c = Box::new(Shared(
                     BaseController::new(
                         b.clone(),
                         self.controllers.config.clone(),
@@ -57,7 +58,8 @@ impl ControllerFactory for Watched {
                     )
                     .with_routes(self.controllers.base_routes(targets.kind.label())),
                     self.base.clone(),
-                ))
+                ));
+                self.controllers.with_grip_feedback(c, &grip)
             }
             _ => self.inner.make(index, targets, draw),
         }

@@ -1,0 +1,43 @@
+//! How the learned controllers grip, shared by `planguard learn` and `planguard controllers
+//! fit` (one flag set, one default, one meaning).
+
+use clap::Args;
+use planguard_controllers::{ControllersConfig, GRIP_FEEDBACK_QUANTILE};
+
+/// The grip's force factor and effort feedback.
+#[derive(Args, Debug, Clone)]
+pub(crate) struct GripArgs {
+    /// Learned controllers grip with this factor times the demos' force (at most the fingers'
+    /// 60 N; docs/controllers.md: 2 avoids most slips, but the detectors, which learned the
+    /// demos' grip, then judge successful transports failed; demos recorded with `demo
+    /// --grip-force 32,44` teach both the firmer grip).
+    #[arg(long, default_value_t = 1.0, value_name = "FACTOR")]
+    pub grip_margin: f64,
+    /// Servo each close command until the finger effort sensors read this quantile of the
+    /// demos' holding efforts (0 to 1), which makes up for a weak finger gain without leaving
+    /// the efforts the detectors learned; `off` runs the learned force as it is
+    /// (docs/controllers.md, "Grip-effort feedback").
+    #[arg(long, default_value_t = GRIP_FEEDBACK_QUANTILE.to_string(), value_name = "QUANTILE|off", value_parser = parse_grip_feedback)]
+    pub grip_feedback: String,
+}
+
+fn parse_grip_feedback(s: &str) -> Result<String, String> {
+    if s == "off" {
+        return Ok(s.into());
+    }
+    match s.parse::<f64>() {
+        Ok(q) if (0.0..=1.0).contains(&q) => Ok(s.into()),
+        _ => Err(format!("expected a quantile in [0, 1] or `off`, got `{s}`")),
+    }
+}
+
+impl GripArgs {
+    /// The default controllers configuration with these grip settings.
+    pub fn config(&self) -> ControllersConfig {
+        ControllersConfig {
+            grip_margin: self.grip_margin,
+            grip_feedback: self.grip_feedback.parse().ok(),
+            ..ControllersConfig::default()
+        }
+    }
+}

@@ -1,0 +1,280 @@
+//! Grip-effort feedback: the learned controllers close the fingers hard enough that the finger
+//! effort sensors read what they read in the demos.
+//!
+//! Why: a finger's push is its command times a gain that varies from robot to robot and
+//! episode to episode (the world draws it per episode, `physics.grip_force_gain`, about
+//! 0.95 +- 0.28). The demos command about 20 N, so on a weak-gain episode the learned grip
+//! pushes 4-8 N and the cube slides out of the fingers as the arm lifts (the slips traced in
+//! docs/controllers.md). The finger effort sensors read about a quarter of the actual push,
+//! linearly (41 SeR picks: 2.0 N at 8.2 N, 5.0 N at 20 N, 7.6 N at 30 N), so the ratio of the
+//! effort read to the force commanded measures the gain. [`GripServo`] measures it while the
+//! fingers rest on a cube and raises the command until the effort reads the demos' typical
+//! holding effort ([`learned_grip_effort`]), never below the learned force and never above the
+//! fingers' 60 N. The detectors then see the finger efforts the demos showed them, which a
+//! fixed firmer grip (`grip_margin`) does not give.
+//!
+//! What it cannot do: a cube too heavy or too slippery for the demos' effort still slips (the
+//! effort says how hard the fingers push, not whether that is enough).
+
+use super::config::{ControllersConfig, MAX_GRIP_FORCE};
+use super::fragments::ActionFragment;
+use planguard_sim::{ActionController, ActionTargets, ControlOutput, GripperCommand, Observation};
+use std::sync::{Arc, Mutex};
+
+/// Fingers more than this far open each (m) while commanded closed rest on something (they
+/// close to 0 on nothing; the smallest cubes hold them about 2 cm open).
+pub const HOLDING_OPENING: f64 = 0.005;
+/// The fingers count as resting when their mean opening moved less than this in one control
+/// step (m).
+pub const RESTING_MOTION: f64 = 0.0005;
+/// Resting samples of effort per newton averaged before the command is raised.
+pub const GAIN_SAMPLES: usize = 5;
+/// Fewest resting closed samples in the demos for a learned holding effort.
+const MIN_DEMO_SAMPLES: usize = 20;
+
+/// One execution's measurement of the gripper's effort per newton commanded, shared by the
+/// controllers of its actions (a transport goes on from the gain the pick measured). Make one
+/// per execution: the gain is the episode's.
+#[derive(Debug, Clone, Default)]
+pub struct GripEstimate(Arc<Mutex<GripState>>);
+
+#[derive(Debug, Default)]
+struct GripState {
+    /// The close force commanded at the previous control step (the effort read now answers it).
+    last_force: Option<f64>,
+    /// The mean finger opening at the previous step.
+    last_opening: Option<f64>,
+    /// The latest resting samples of effort / force.
+    samples: Vec<f64>,
+}
+
+impl GripEstimate {
+    /// A fresh estimate (nothing measured).
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The measured effort per newton commanded (mean of the latest [`GAIN_SAMPLES`] resting
+    /// samples), once that many were taken.
+    pub fn effort_per_newton(&self) -> Option<f64> {
+        let s = self.0.lock().expect("grip estimate lock");
+        (s.samples.len() >= GAIN_SAMPLES)
+            .then(|| s.samples.iter().sum::<f64>() / s.samples.len() as f64)
+    }
+
+    /// Reads one observation: a resting closed grip on something adds a sample.
+    fn observe(&self, obs: &Observation) {
+        let mut s = self.0.lock().expect("grip estimate lock");
+        let opening = 0.5 * (obs.finger_pos[0] + obs.finger_pos[1]);
+        let resting = s
+            .last_opening
+            .is_some_and(|o| (opening - o).abs() < RESTING_MOTION);
+        if let (Some(f), true) = (s.last_force, resting && opening > HOLDING_OPENING) {
+            let effort = 0.5 * (obs.finger_effort[0] + obs.finger_effort[1]);
+            if f > 0.0 && effort.is_finite() {
+                s.samples.push(effort.max(0.0) / f);
+                if s.samples.len() > GAIN_SAMPLES {
+                    s.samples.remove(0);
+                }
+            }
+        }
+        s.last_opening = Some(opening);
+    }
+
+    /// Records the command sent this step.
+    fn commanded(&self, gripper: &GripperCommand) {
+        let mut s = self.0.lock().expect("grip estimate lock");
+        s.last_force = match gripper {
+            GripperCommand::Close { force } => Some(*force),
+            GripperCommand::Open => None,
+        };
+    }
+}
+
+/// The force that makes the effort read `target` at `effort_per_newton`, at least `learned`
+/// and at most [`MAX_GRIP_FORCE`] (`learned` when nothing is measured yet).
+pub fn servo_force(learned: f64, target: f64, effort_per_newton: Option<f64>) -> f64 {
+    match effort_per_newton {
+        Some(k) if k > 0.0 => (target / k).clamp(learned, MAX_GRIP_FORCE.max(learned)),
+        Some(_) => MAX_GRIP_FORCE.max(learned),
+        None => learned,
+    }
+}
+
+/// Wraps a learned controller: its close commands are raised so the finger effort reads
+/// `target` (see the module docs); open commands pass unchanged.
+pub struct GripServo {
+    inner: Box<dyn ActionController>,
+    target: f64,
+    estimate: GripEstimate,
+}
+
+impl GripServo {
+    /// `inner` with its grip servoed to the holding effort `target` (N, as the sensors read),
+    /// measuring into the execution's `estimate`.
+    pub fn new(inner: Box<dyn ActionController>, target: f64, estimate: GripEstimate) -> Self {
+        Self {
+            inner,
+            target,
+            estimate,
+        }
+    }
+}
+
+impl ActionController for GripServo {
+    fn start(&mut self, obs: &Observation, targets: &ActionTargets) {
+        self.inner.start(obs, targets);
+    }
+
+    fn step(&mut self, obs: &Observation) -> ControlOutput {
+        self.estimate.observe(obs);
+        let mut out = self.inner.step(obs);
+        if let GripperCommand::Close { force } = out.command.gripper {
+            out.command.gripper = GripperCommand::Close {
+                force: servo_force(force, self.target, self.estimate.effort_per_newton()),
+            };
+        }
+        self.estimate.commanded(&out.command.gripper);
+        out
+    }
+}
+
+/// The demos' holding effort: the `cfg.grip_feedback` quantile of the finger effort (mean of
+/// the two fingers) over the fragments' steps where the gripper was commanded closed and the
+/// fingers rested on something, as [`GripEstimate`] samples them. `None` when the fragments
+/// carry no such steps (fewer than 20: no commands, or no effort sensors), grip feedback is
+/// off, or the grip force is fixed (`cfg.grip_force`).
+pub fn learned_grip_effort<'a>(
+    frags: impl IntoIterator<Item = &'a ActionFragment>,
+    cfg: &ControllersConfig,
+) -> Option<f64> {
+    let q = cfg.grip_feedback.filter(|_| cfg.grip_force.is_none())?;
+    let mut v = Vec::new();
+    for f in frags {
+        let cols = (
+            f.column(&cfg.gripper_close_command),
+            f.column(&cfg.finger_features[0]),
+            f.column(&cfg.finger_features[1]),
+            f.column(&cfg.finger_effort_features[0]),
+            f.column(&cfg.finger_effort_features[1]),
+        );
+        let (Ok(close), Ok(p0), Ok(p1), Ok(e0), Ok(e1)) = cols else {
+            continue;
+        };
+        let mut last: Option<f64> = None;
+        for r in &f.rows {
+            let opening = 0.5 * (r[p0] + r[p1]);
+            let resting = last.is_some_and(|o| (opening - o).abs() < RESTING_MOTION);
+            let effort = 0.5 * (r[e0] + r[e1]);
+            if r[close] > 0.5 && resting && opening > HOLDING_OPENING && effort.is_finite() {
+                v.push(effort);
+            }
+            last = Some(opening);
+        }
+    }
+    if v.len() < MIN_DEMO_SAMPLES {
+        return None;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    let m = v[((v.len() - 1) as f64 * q.clamp(0.0, 1.0)).round() as usize];
+    (m > 0.0).then_some(m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use planguard_sim::RobotCommand;
+
+    #[test]
+    fn servo_force_raises_a_weak_grip_to_the_target_but_never_lowers_or_exceeds_the_limit() {
+        // Effort 0.1 N per N commanded: 20 N reads 2 N; the demos read 5 N -> 50 N.
+        assert_eq!(servo_force(20.0, 5.0, Some(0.1)), 50.0);
+        // A strong gain reads more than the target already: keep the learned force.
+        assert_eq!(servo_force(20.0, 5.0, Some(0.4)), 20.0);
+        // A gain near zero: the fingers' limit.
+        assert_eq!(servo_force(20.0, 5.0, Some(0.01)), MAX_GRIP_FORCE);
+        assert_eq!(servo_force(20.0, 5.0, Some(0.0)), MAX_GRIP_FORCE);
+        // Nothing measured yet: the learned force.
+        assert_eq!(servo_force(20.0, 5.0, None), 20.0);
+    }
+
+    /// A controller that always commands a 20 N close.
+    struct Closing;
+    impl ActionController for Closing {
+        fn start(&mut self, _: &Observation, _: &ActionTargets) {}
+        fn step(&mut self, obs: &Observation) -> ControlOutput {
+            let mut command = RobotCommand::hold(obs.torso, obs.q);
+            command.gripper = GripperCommand::Close { force: 20.0 };
+            ControlOutput {
+                command,
+                done: false,
+            }
+        }
+    }
+
+    fn obs(opening: f64, effort: f64) -> Observation {
+        Observation {
+            time: 0.0,
+            odom: [0.0; 3],
+            odom_twist: [0.0; 2],
+            loc: [0.0; 3],
+            torso: 0.2,
+            q: [0.0; 7],
+            dq: [0.0; 7],
+            effort: [0.0; 7],
+            finger_pos: [opening; 2],
+            finger_effort: [effort; 2],
+            wrist_ft: [0.0; 6],
+            perception: None,
+        }
+    }
+
+    fn force(out: &ControlOutput) -> f64 {
+        match out.command.gripper {
+            GripperCommand::Close { force } => force,
+            GripperCommand::Open => panic!("open"),
+        }
+    }
+
+    #[test]
+    fn the_servo_measures_a_resting_grip_then_raises_the_command_and_the_next_action_keeps_it() {
+        let est = GripEstimate::new();
+        let mut pick = GripServo::new(Box::new(Closing), 5.0, est.clone());
+        // Closing on nothing yet (fingers moving): no samples, the learned force.
+        for k in 0..10 {
+            let out = pick.step(&obs(0.05 - 0.003 * k as f64, 0.0));
+            assert_eq!(force(&out), 20.0);
+        }
+        // Resting on a cube (from the second step: the first still moved), the sensors
+        // reading 0.1 N per N commanded (2 N at 20 N): after GAIN_SAMPLES samples, 50 N,
+        // which reads the target 5 N.
+        let mut effort = 0.0;
+        let mut forces = Vec::new();
+        for _ in 0..GAIN_SAMPLES + 5 {
+            let f = force(&pick.step(&obs(0.025, effort)));
+            effort = 0.1 * f;
+            forces.push(f);
+        }
+        assert_eq!(forces[..GAIN_SAMPLES], [20.0; GAIN_SAMPLES]);
+        for f in &forces[GAIN_SAMPLES..] {
+            assert!((f - 50.0).abs() < 1e-9, "{forces:?}");
+        }
+        // The next action's controller starts from the pick's measurement.
+        let mut transport = GripServo::new(Box::new(Closing), 5.0, est);
+        for _ in 0..20 {
+            let f = force(&transport.step(&obs(0.025, effort)));
+            effort = 0.1 * f;
+            assert!((f - 50.0).abs() < 1e-9, "{f}");
+        }
+    }
+
+    #[test]
+    fn fully_closed_fingers_give_no_samples() {
+        let est = GripEstimate::new();
+        let mut s = GripServo::new(Box::new(Closing), 5.0, est.clone());
+        for _ in 0..20 {
+            assert_eq!(force(&s.step(&obs(0.0, 0.1))), 20.0);
+        }
+        assert_eq!(est.effort_per_newton(), None);
+    }
+}
