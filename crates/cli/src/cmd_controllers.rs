@@ -27,7 +27,7 @@ pub struct ControllersArgs {
 enum ControllersCommand {
     /// Learn one DMP controller per action from demonstration fragments and save them as JSON.
     #[command(
-        after_help = "Examples:\n  planguard controllers fit --demos demos/ --out controllers.json --demos-used 5\n  planguard controllers fit --demos demos/ --out firm.json --demos-used 5 --grip-margin 2\n  planguard controllers fit --scripted-demos 5 --scenario assets/scenarios/ser.toml --out controllers.json"
+        after_help = "Examples:\n  planguard controllers fit --demos demos/ --out controllers.json --demos-used 5\n  planguard controllers fit --demos demos/ --out firm.json --demos-used 5 --grip-margin 2\n  planguard controllers fit --demos demos/ --out as-demos.json --demos-used 5 --grip-feedback off --regrasps 0\n  planguard controllers fit --scripted-demos 5 --scenario assets/scenarios/ser.toml --out controllers.json"
     )]
     Fit(FitArgs),
     /// Run the learned controllers on a task and print per-action failures and completions.

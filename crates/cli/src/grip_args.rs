@@ -4,7 +4,7 @@
 use clap::Args;
 use planguard_controllers::{ControllersConfig, GRIP_FEEDBACK_QUANTILE};
 
-/// The grip's force factor and effort feedback.
+/// The grip's force factor, effort feedback and re-grasps.
 #[derive(Args, Debug, Clone)]
 pub(crate) struct GripArgs {
     /// Learned controllers grip with this factor times the demos' force (at most the fingers'
@@ -19,6 +19,10 @@ pub(crate) struct GripArgs {
     /// (docs/controllers.md, "Grip-effort feedback").
     #[arg(long, default_value_t = GRIP_FEEDBACK_QUANTILE.to_string(), value_name = "QUANTILE|off", value_parser = parse_grip_feedback)]
     pub grip_feedback: String,
+    /// Times a learned pick grasps again, firmer, after the cube slid out of its fingers
+    /// during the lift (0: never).
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    pub regrasps: usize,
 }
 
 fn parse_grip_feedback(s: &str) -> Result<String, String> {
@@ -37,6 +41,7 @@ impl GripArgs {
         ControllersConfig {
             grip_margin: self.grip_margin,
             grip_feedback: self.grip_feedback.parse().ok(),
+            regrasps: self.regrasps,
             ..ControllersConfig::default()
         }
     }

@@ -6,6 +6,7 @@ use super::config::{
 };
 use super::error::{ControllersError, Result};
 use super::fragments::ActionFragment;
+use super::grip::HOLDING_OPENING;
 use planguard_dmp::{wrap_angle, Dmp, DmpConfig, DmpRunner, RolloutSpec, Trajectory};
 use planguard_sim::{
     ActionController, ActionTargets, ControlOutput, GripperCommand, Iso3, Mat3, Observation,
@@ -474,6 +475,10 @@ pub struct ArmController {
     done: bool,
     failed: bool,
     ik_error: f64,
+    /// Whether the fingers held the cube in this grasp's lift.
+    held: bool,
+    /// Grasps started again after a slip.
+    regrasps: usize,
 }
 
 impl ArmController {
@@ -495,7 +500,32 @@ impl ArmController {
             done: false,
             failed: false,
             ik_error: 0.0,
+            held: false,
+            regrasps: 0,
         }
+    }
+
+    /// Grasps started again after the cube slid out of the fingers.
+    pub fn regrasps(&self) -> usize {
+        self.regrasps
+    }
+
+    /// Whether the cube just slid out of the fingers during a pick's lift (they rested on it
+    /// in the grip, and now closed past it), with a re-grasp left: then the phases start over.
+    fn slipped(&mut self, obs: &Observation) -> bool {
+        let k = self.phase;
+        let ph = &self.model.phases;
+        if self.model.object != ObjectKind::Cube || !ph[k].gripper_closed || ph[0].gripper_closed {
+            return false;
+        }
+        if !(k > 0 && ph[k - 1].gripper_closed) {
+            return false; // not after the grip phase
+        }
+        let opening = 0.5 * (obs.finger_pos[0] + obs.finger_pos[1]);
+        if opening > HOLDING_OPENING {
+            self.held = true;
+        }
+        self.held && opening < 0.5 * HOLDING_OPENING && self.regrasps < self.cfg.regrasps
     }
 
     /// Whether the controller could not plan (no object pose, or a DMP refused its goal).
@@ -570,6 +600,8 @@ impl ActionController for ArmController {
         self.runner = None;
         self.done = false;
         self.failed = false;
+        self.held = false;
+        self.regrasps = 0;
     }
 
     fn step(&mut self, obs: &Observation) -> ControlOutput {
@@ -598,6 +630,16 @@ impl ActionController for ArmController {
                 command: cmd,
                 done: self.failed,
             };
+        }
+        if self.slipped(obs) {
+            // Grasp again from the reach, the gripper open (the cube is still below).
+            self.regrasps += 1;
+            self.held = false;
+            let mut start = vec![self.hold.0];
+            start.extend_from_slice(&self.hold.1);
+            if self.start_phase(0, start, None).is_err() {
+                self.failed = true;
+            }
         }
         let k = self.phase;
         let closed = self.model.phases[k].gripper_closed;

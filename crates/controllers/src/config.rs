@@ -59,6 +59,12 @@ pub struct ControllersConfig {
     /// before it existed have no learned holding effort, so they run without it.
     #[serde(default = "default_grip_feedback")]
     pub grip_feedback: Option<f64>,
+    /// Times a learned pick grasps again after the cube slid out of its fingers during the
+    /// lift (the fingers closed past it): it reopens, runs its phases again from the reach and
+    /// closes firmer (`grip.rs`, [`crate::SLIP_BOOST`] with the grip feedback). Files written
+    /// before it existed leave it at 0, as they ran.
+    #[serde(default)]
+    pub regrasps: usize,
     /// State features of the two finger effort sensors (N), read by the grip feedback.
     #[serde(default = "default_finger_efforts")]
     pub finger_effort_features: Vec<String>,
@@ -200,6 +206,7 @@ impl Default for ControllersConfig {
             grip_force: None,
             grip_margin: 1.0,
             grip_feedback: default_grip_feedback(),
+            regrasps: 1,
             finger_effort_features: default_finger_efforts(),
             grip_force_command: "cmd_grip_force".into(),
             gripper_close_command: "cmd_gripper_close".into(),

@@ -29,6 +29,10 @@ pub const HOLDING_OPENING: f64 = 0.005;
 pub const RESTING_MOTION: f64 = 0.0005;
 /// Resting samples of effort per newton averaged before the command is raised.
 pub const GAIN_SAMPLES: usize = 5;
+/// After the fingers lost a cube they held (they closed past it while still commanded closed),
+/// the rest of the execution servos to this times the holding effort: the cube needed more
+/// than the demos' grip (a slippery or heavy one), so a re-grasp grips firmer.
+pub const SLIP_BOOST: f64 = 2.0;
 /// Fewest resting closed samples in the demos for a learned holding effort.
 const MIN_DEMO_SAMPLES: usize = 20;
 
@@ -46,6 +50,10 @@ struct GripState {
     last_opening: Option<f64>,
     /// The latest resting samples of effort / force.
     samples: Vec<f64>,
+    /// Whether the fingers have rested on something since the gripper was last commanded open.
+    held: bool,
+    /// Whether the fingers lost a cube they held: the target is [`SLIP_BOOST`] times higher.
+    slipped: bool,
 }
 
 impl GripEstimate {
@@ -62,13 +70,37 @@ impl GripEstimate {
             .then(|| s.samples.iter().sum::<f64>() / s.samples.len() as f64)
     }
 
-    /// Reads one observation: a resting closed grip on something adds a sample.
+    /// Whether the fingers lost a cube they held during this execution (then the holding
+    /// effort is [`SLIP_BOOST`] times higher from then on).
+    pub fn slipped(&self) -> bool {
+        self.0.lock().expect("grip estimate lock").slipped
+    }
+
+    /// The factor on the holding effort: [`SLIP_BOOST`] after a slip, else 1.
+    fn boost(&self) -> f64 {
+        if self.slipped() {
+            SLIP_BOOST
+        } else {
+            1.0
+        }
+    }
+
+    /// Reads one observation: a resting closed grip on something adds a sample; fingers that
+    /// close past what they held mark a slip.
     fn observe(&self, obs: &Observation) {
         let mut s = self.0.lock().expect("grip estimate lock");
         let opening = 0.5 * (obs.finger_pos[0] + obs.finger_pos[1]);
         let resting = s
             .last_opening
             .is_some_and(|o| (opening - o).abs() < RESTING_MOTION);
+        if s.last_force.is_none() {
+            s.held = false;
+        } else if resting && opening > HOLDING_OPENING {
+            s.held = true;
+        } else if s.held && opening < 0.5 * HOLDING_OPENING {
+            s.held = false;
+            s.slipped = true;
+        }
         if let (Some(f), true) = (s.last_force, resting && opening > HOLDING_OPENING) {
             let effort = 0.5 * (obs.finger_effort[0] + obs.finger_effort[1]);
             if f > 0.0 && effort.is_finite() {
@@ -130,8 +162,9 @@ impl ActionController for GripServo {
         self.estimate.observe(obs);
         let mut out = self.inner.step(obs);
         if let GripperCommand::Close { force } = out.command.gripper {
+            let target = self.target * self.estimate.boost();
             out.command.gripper = GripperCommand::Close {
-                force: servo_force(force, self.target, self.estimate.effort_per_newton()),
+                force: servo_force(force, target, self.estimate.effort_per_newton()),
             };
         }
         self.estimate.commanded(&out.command.gripper);
@@ -266,6 +299,29 @@ mod tests {
             effort = 0.1 * f;
             assert!((f - 50.0).abs() < 1e-9, "{f}");
         }
+    }
+
+    #[test]
+    fn fingers_that_close_past_a_held_cube_double_the_target() {
+        let est = GripEstimate::new();
+        let mut s = GripServo::new(Box::new(Closing), 2.5, est.clone());
+        let mut effort = 0.0;
+        for _ in 0..GAIN_SAMPLES + 2 {
+            effort = 0.1 * force(&s.step(&obs(0.025, effort)));
+        }
+        assert!(!est.slipped());
+        // The cube slides out: the fingers close to nothing.
+        for k in 0..5 {
+            s.step(&obs(0.02 - 0.005 * k as f64, 0.0));
+        }
+        assert!(est.slipped());
+        // A re-grasp rests on the cube again: the servo now aims at twice the effort.
+        let mut f = 0.0;
+        for _ in 0..GAIN_SAMPLES + 2 {
+            f = force(&s.step(&obs(0.025, effort)));
+            effort = 0.1 * f;
+        }
+        assert!((f - 25.0 * SLIP_BOOST).abs() < 1e-9, "{f}");
     }
 
     #[test]

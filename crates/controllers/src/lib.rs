@@ -48,7 +48,7 @@ pub use fragments::{
     FragmentSet, LabelSource,
 };
 pub use grip::{
-    servo_force, GripEstimate, GripServo, GAIN_SAMPLES, HOLDING_OPENING, RESTING_MOTION,
+    servo_force, GripEstimate, GripServo, GAIN_SAMPLES, HOLDING_OPENING, RESTING_MOTION, SLIP_BOOST,
 };
 pub use model::{
     ActionModelKind, LearnedController, LearnedControllers, LearnedFactory, CONTROLLERS_FORMAT,

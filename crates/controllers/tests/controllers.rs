@@ -170,6 +170,40 @@ fn regression_a_weak_finger_gain_slipped_the_learned_pick() {
 }
 
 #[test]
+fn regression_a_pick_whose_cube_slid_out_of_the_fingers_gave_up() {
+    // A slippery pad (friction 0.16) and a 0.6 kg cube need 18.4 N per finger, more than the
+    // scripted demos' 10 N at a nominal gain: the cube slides out during the lift. The pick
+    // then grasps again, firmer (the grip feedback's slip boost), and holds it.
+    let fx = fixture();
+    let t = task(
+        "name = \"mp\"\n[[actions]]\nkind = \"move\"\ntarget = \"TableA\"\n\
+         [[actions]]\nkind = \"pick\"\ntarget = \"cube1\"\n",
+    );
+    let cfg = EpisodeConfig::default();
+    let slippery = ser_with(0.16, 1.0, 0.6);
+    assert_eq!(fx.learned.config.regrasps, 1, "the default re-grasps once");
+    let mut once = (*fx.learned).clone();
+    once.config.regrasps = 0;
+    let mut outcomes = Vec::new();
+    for learned in [fx.learned.clone(), Arc::new(once)] {
+        let mut f = LearnedFactory::new(learned, fx.model.clone(), cfg.world.control_dt());
+        let r = run_episode(&fx.model, &slippery, &t, 3, &cfg, &mut f, None).expect("episode");
+        assert!(r.actions[0].success, "move: {:?}", r.actions[0].reason);
+        let pick = &r.actions[1];
+        outcomes.push((pick.reason, pick.end_time - pick.start_time));
+    }
+    assert_eq!(outcomes[0].0, None, "with a re-grasp: {outcomes:?}");
+    assert!(
+        outcomes[1].0.is_some(),
+        "without it the pick held, so this test shows nothing: {outcomes:?}"
+    );
+    assert!(
+        outcomes[0].1 > outcomes[1].1 + 3.0,
+        "no second grasp: {outcomes:?}"
+    );
+}
+
+#[test]
 fn learned_structure_follows_the_demos() {
     let fx = fixture();
     match &fx.learned.actions["transport"] {
