@@ -61,6 +61,14 @@ fn task(text: &str) -> Task {
     Task::from_toml_str(text, Path::new("test-task.toml")).expect("task")
 }
 
+/// Move to TableA, pick cube1.
+fn move_and_pick() -> Task {
+    task(
+        "name = \"mp\"\n[[actions]]\nkind = \"move\"\ntarget = \"TableA\"\n\
+         [[actions]]\nkind = \"pick\"\ntarget = \"cube1\"\n",
+    )
+}
+
 /// SeR with the physical parameters fixed at their nominal values (median friction, nominal
 /// grip gain, mean mass): a pick that fails here is the controller's fault.
 fn nominal_ser() -> Scenario {
@@ -119,10 +127,7 @@ fn learned_base_controller_reaches_a_moved_goal() {
 #[test]
 fn learned_pick_picks_the_cube_in_ser_with_nominal_friction() {
     let fx = fixture();
-    let t = task(
-        "name = \"mp\"\n[[actions]]\nkind = \"move\"\ntarget = \"TableA\"\n\
-         [[actions]]\nkind = \"pick\"\ntarget = \"cube1\"\n",
-    );
+    let t = move_and_pick();
     let cfg = EpisodeConfig::default();
     let mut f = LearnedFactory::new(fx.learned.clone(), fx.model.clone(), cfg.world.control_dt());
     let r = run_episode(&fx.model, &nominal_ser(), &t, 3, &cfg, &mut f, None).expect("episode");
@@ -143,10 +148,7 @@ fn regression_a_weak_finger_gain_slipped_the_learned_pick() {
         .grip_effort
         .expect("the scripted demos hold with effort readings");
     assert!(target > 0.5, "holding effort {target}");
-    let t = task(
-        "name = \"mp\"\n[[actions]]\nkind = \"move\"\ntarget = \"TableA\"\n\
-         [[actions]]\nkind = \"pick\"\ntarget = \"cube1\"\n",
-    );
+    let t = move_and_pick();
     let cfg = EpisodeConfig::default();
     let weak = ser_with(0.35, 0.35, 0.6);
     let mut without = (*fx.learned).clone();
@@ -175,10 +177,7 @@ fn regression_a_pick_whose_cube_slid_out_of_the_fingers_gave_up() {
     // scripted demos' 10 N at a nominal gain: the cube slides out during the lift. The pick
     // then grasps again, firmer (the grip feedback's slip boost), and holds it.
     let fx = fixture();
-    let t = task(
-        "name = \"mp\"\n[[actions]]\nkind = \"move\"\ntarget = \"TableA\"\n\
-         [[actions]]\nkind = \"pick\"\ntarget = \"cube1\"\n",
-    );
+    let t = move_and_pick();
     let cfg = EpisodeConfig::default();
     let slippery = ser_with(0.16, 1.0, 0.6);
     assert_eq!(fx.learned.config.regrasps, 1, "the default re-grasps once");
