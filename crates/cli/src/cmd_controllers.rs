@@ -197,6 +197,18 @@ fn fit(a: FitArgs) -> anyhow::Result<()> {
             println!("  {label:<10} left out of the reversed route: {s}");
         }
     }
+    match (learned.grip_effort, learned.config.grip_feedback) {
+        (Some(e), Some(q)) => println!(
+            "  grip       servoed to the demos' holding effort {e:.2} N (quantile {q}), \
+             {} re-grasp(s) after a slip",
+            learned.config.regrasps
+        ),
+        _ => println!(
+            "  grip       as learned (no grip feedback: off, a fixed force, or demos without \
+             effort readings), {} re-grasp(s) after a slip",
+            learned.config.regrasps
+        ),
+    }
     println!("written to {}", a.out.display());
     Ok(())
 }

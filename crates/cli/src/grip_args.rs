@@ -46,3 +46,26 @@ impl GripArgs {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grip_feedback_takes_a_quantile_or_off_and_names_a_bad_value() {
+        assert_eq!(parse_grip_feedback("0.5").as_deref(), Ok("0.5"));
+        assert_eq!(parse_grip_feedback("off").as_deref(), Ok("off"));
+        for bad in ["1.5", "-0.1", "median", "NaN"] {
+            let e = parse_grip_feedback(bad).unwrap_err();
+            assert!(e.contains(bad) && e.contains("[0, 1]"), "{e}");
+        }
+        let args = |fb: &str| GripArgs {
+            grip_margin: 1.0,
+            grip_feedback: fb.into(),
+            regrasps: 0,
+        };
+        assert_eq!(args("0.75").config().grip_feedback, Some(0.75));
+        assert_eq!(args("off").config().grip_feedback, None);
+        assert_eq!(args("off").config().regrasps, 0);
+    }
+}
