@@ -6,7 +6,7 @@ use super::config::{
 };
 use super::error::{ControllersError, Result};
 use super::fragments::ActionFragment;
-use super::grip::HOLDING_OPENING;
+use super::grip::{closed_past, mean_opening, HOLDING_OPENING};
 use planguard_dmp::{wrap_angle, Dmp, DmpConfig, DmpRunner, RolloutSpec, Trajectory};
 use planguard_sim::{
     ActionController, ActionTargets, ControlOutput, GripperCommand, Iso3, Mat3, Observation,
@@ -521,11 +521,11 @@ impl ArmController {
         if !(k > 0 && ph[k - 1].gripper_closed) {
             return false; // not after the grip phase
         }
-        let opening = 0.5 * (obs.finger_pos[0] + obs.finger_pos[1]);
+        let opening = mean_opening(obs.finger_pos);
         if opening > HOLDING_OPENING {
             self.held = true;
         }
-        self.held && opening < 0.5 * HOLDING_OPENING && self.regrasps < self.cfg.regrasps
+        self.held && closed_past(opening) && self.regrasps < self.cfg.regrasps
     }
 
     /// Whether the controller could not plan (no object pose, or a DMP refused its goal).

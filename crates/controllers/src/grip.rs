@@ -36,6 +36,23 @@ pub const SLIP_BOOST: f64 = 2.0;
 /// Fewest resting closed samples in the demos for a learned holding effort.
 const MIN_DEMO_SAMPLES: usize = 20;
 
+/// The fingers' mean opening (m).
+pub(crate) fn mean_opening(fingers: [f64; 2]) -> f64 {
+    0.5 * (fingers[0] + fingers[1])
+}
+
+/// Whether fingers at `opening`, after `last` one step before, rest on something (the test
+/// both the run-time samples and the demos' holding effort use).
+fn rests_on_something(opening: f64, last: Option<f64>) -> bool {
+    opening > HOLDING_OPENING && last.is_some_and(|o| (opening - o).abs() < RESTING_MOTION)
+}
+
+/// Whether fingers at `opening` have closed past a cube they held (the test both the
+/// re-grasp of [`crate::ArmController`] and the [`SLIP_BOOST`] use).
+pub(crate) fn closed_past(opening: f64) -> bool {
+    opening < 0.5 * HOLDING_OPENING
+}
+
 /// One execution's measurement of the gripper's effort per newton commanded, shared by the
 /// controllers of its actions (a transport goes on from the gain the pick measured). Make one
 /// per execution: the gain is the episode's.
@@ -56,6 +73,13 @@ struct GripState {
     slipped: bool,
 }
 
+impl GripState {
+    fn effort_per_newton(&self) -> Option<f64> {
+        (self.samples.len() >= GAIN_SAMPLES)
+            .then(|| self.samples.iter().sum::<f64>() / self.samples.len() as f64)
+    }
+}
+
 impl GripEstimate {
     /// A fresh estimate (nothing measured).
     pub fn new() -> Self {
@@ -65,9 +89,10 @@ impl GripEstimate {
     /// The measured effort per newton commanded (mean of the latest [`GAIN_SAMPLES`] resting
     /// samples), once that many were taken.
     pub fn effort_per_newton(&self) -> Option<f64> {
-        let s = self.0.lock().expect("grip estimate lock");
-        (s.samples.len() >= GAIN_SAMPLES)
-            .then(|| s.samples.iter().sum::<f64>() / s.samples.len() as f64)
+        self.0
+            .lock()
+            .expect("grip estimate lock")
+            .effort_per_newton()
     }
 
     /// Whether the fingers lost a cube they held during this execution (then the holding
@@ -76,32 +101,30 @@ impl GripEstimate {
         self.0.lock().expect("grip estimate lock").slipped
     }
 
-    /// The factor on the holding effort: [`SLIP_BOOST`] after a slip, else 1.
-    fn boost(&self) -> f64 {
-        if self.slipped() {
-            SLIP_BOOST
-        } else {
-            1.0
-        }
+    /// The close force for a controller's `learned` one and the holding effort `target`:
+    /// [`servo_force`] at the measured gain, the target [`SLIP_BOOST`] times higher after a
+    /// slip.
+    fn force(&self, learned: f64, target: f64) -> f64 {
+        let s = self.0.lock().expect("grip estimate lock");
+        let boost = if s.slipped { SLIP_BOOST } else { 1.0 };
+        servo_force(learned, target * boost, s.effort_per_newton())
     }
 
     /// Reads one observation: a resting closed grip on something adds a sample; fingers that
     /// close past what they held mark a slip.
     fn observe(&self, obs: &Observation) {
         let mut s = self.0.lock().expect("grip estimate lock");
-        let opening = 0.5 * (obs.finger_pos[0] + obs.finger_pos[1]);
-        let resting = s
-            .last_opening
-            .is_some_and(|o| (opening - o).abs() < RESTING_MOTION);
+        let opening = mean_opening(obs.finger_pos);
+        let resting = rests_on_something(opening, s.last_opening);
         if s.last_force.is_none() {
             s.held = false;
-        } else if resting && opening > HOLDING_OPENING {
+        } else if resting {
             s.held = true;
-        } else if s.held && opening < 0.5 * HOLDING_OPENING {
+        } else if s.held && closed_past(opening) {
             s.held = false;
             s.slipped = true;
         }
-        if let (Some(f), true) = (s.last_force, resting && opening > HOLDING_OPENING) {
+        if let (Some(f), true) = (s.last_force, resting) {
             let effort = 0.5 * (obs.finger_effort[0] + obs.finger_effort[1]);
             if f > 0.0 && effort.is_finite() {
                 s.samples.push(effort.max(0.0) / f);
@@ -162,9 +185,8 @@ impl ActionController for GripServo {
         self.estimate.observe(obs);
         let mut out = self.inner.step(obs);
         if let GripperCommand::Close { force } = out.command.gripper {
-            let target = self.target * self.estimate.boost();
             out.command.gripper = GripperCommand::Close {
-                force: servo_force(force, target, self.estimate.effort_per_newton()),
+                force: self.estimate.force(force, self.target),
             };
         }
         self.estimate.commanded(&out.command.gripper);
@@ -196,10 +218,9 @@ pub fn learned_grip_effort<'a>(
         };
         let mut last: Option<f64> = None;
         for r in &f.rows {
-            let opening = 0.5 * (r[p0] + r[p1]);
-            let resting = last.is_some_and(|o| (opening - o).abs() < RESTING_MOTION);
+            let opening = mean_opening([r[p0], r[p1]]);
             let effort = 0.5 * (r[e0] + r[e1]);
-            if r[close] > 0.5 && resting && opening > HOLDING_OPENING && effort.is_finite() {
+            if r[close] > 0.5 && rests_on_something(opening, last) && effort.is_finite() {
                 v.push(effort);
             }
             last = Some(opening);
