@@ -85,7 +85,11 @@ pub struct ControllersConfig {
     pub arrive_yaw: f64,
     /// Consecutive steps within tolerance that end a base action.
     pub settle_steps: usize,
-    /// Time after the last DMP's duration after which a base action ends anyway (s).
+    /// Time after the last DMP's duration after which a base action ends anyway (s). It also
+    /// bounds a re-approach: one must end within `time_budget + settle_timeout`. Why 9 s and
+    /// not 5: the eight-step task's `move_2` used its whole 50 s route and ended 3.5 cm beside
+    /// the goal with no time left to re-approach (tuning seed 1000: 31 -> 40 of 50 completed);
+    /// 50 + 9 s still ends 1 s before the world's 60 s per action.
     pub settle_timeout: f64,
     /// Longest a base action's route may take (s; 0 = no limit): when the segments, slowed
     /// for a longer way, add up to more, they are all sped up together (at most to twice the
@@ -216,7 +220,7 @@ impl Default for ControllersConfig {
             arrive_pos: 0.012,
             arrive_yaw: 0.012,
             settle_steps: 10,
-            settle_timeout: 5.0,
+            settle_timeout: 9.0,
             time_budget: 50.0,
             table_clearance: 0.55,
             table_gain: 20.0,

@@ -31,8 +31,9 @@ use crate::error::{ExperimentError, Result};
 /// the demos' speed may go about three times as fast, the south-corner-door layout; 13 = the
 /// learned base turns towards a reference that turns in place instead of tracking the point
 /// ahead of it (`ControllersConfig::turn_in_place_yaw`); 14 = the learned controllers servo
-/// their grip to the demos' holding effort (`ControllersConfig::grip_feedback`).
-pub const PIPELINE_REVISION: u32 = 14;
+/// their grip to the demos' holding effort (`ControllersConfig::grip_feedback`); 15 = a base
+/// action may settle or re-approach for 9 s after its route, not 5 (`settle_timeout`).
+pub const PIPELINE_REVISION: u32 = 15;
 
 /// The version of recovery's behaviour, in the keys of the rows that recover only (so a change
 /// to recovery reruns those rows, not the whole pipeline). History: absent = session 3's first

@@ -170,18 +170,24 @@ pub(super) const MIN_BUDGET_FACTOR: f64 = 0.5;
 /// twice the speed keep that floor.
 pub(super) const MIN_LONG_ROUTE_FACTOR: f64 = 0.35;
 
+/// How far past `time_budget` a route played at twice the demos' speed may end before it is
+/// sped up further (s). It is the settle timeout the rule was chosen with (session 8), kept
+/// apart from `settle_timeout` since that became 9 s: a route must leave the base time to
+/// settle on its goal within the world's 60 s per action, not use the settling time to drive.
+pub(super) const MAX_ROUTE_OVERRUN: f64 = 5.0;
+
 /// The factor (<= 1) on every segment's duration of a route whose segments add up to `planned`
 /// seconds: 1 within `cfg.time_budget` (or without a budget), else what fits the budget, but at
 /// most twice the demos' speed ([`MIN_BUDGET_FACTOR`]), or about three times
-/// ([`MIN_LONG_ROUTE_FACTOR`]) for a route that would not end within the action's own time plan
-/// (`time_budget + settle_timeout`) even at twice their speed.
+/// ([`MIN_LONG_ROUTE_FACTOR`]) for a route that would not end within `time_budget` plus
+/// [`MAX_ROUTE_OVERRUN`] even at twice their speed.
 pub(super) fn budget_factor(planned: f64, cfg: &ControllersConfig) -> f64 {
     if cfg.time_budget <= 0.0 || planned <= cfg.time_budget {
         return 1.0;
     }
     let fit = cfg.time_budget / planned;
     let f = fit.max(MIN_BUDGET_FACTOR);
-    if planned * f > cfg.time_budget + cfg.settle_timeout {
+    if planned * f > cfg.time_budget + MAX_ROUTE_OVERRUN {
         fit.max(MIN_LONG_ROUTE_FACTOR)
     } else {
         f

@@ -5,12 +5,15 @@ fn regression_the_learned_transport_stalled_on_the_long_way_round_the_corner_doo
     // The corner-door layout's transport planned 122 s of the demos' motion; at twice
     // their speed (61 s) it ran past the 60 s every action has, and 39 of 50 stalled.
     let cfg = ControllersConfig::default();
-    assert_eq!((cfg.time_budget, cfg.settle_timeout), (50.0, 5.0));
+    assert_eq!((cfg.time_budget, cfg.settle_timeout), (50.0, 9.0));
     assert_eq!(budget_factor(40.0, &cfg), 1.0);
     // Fits at twice the speed: that floor holds (SeR and VeR routes are unchanged).
     assert_eq!(budget_factor(80.0, &cfg), 50.0 / 80.0);
     assert_eq!(budget_factor(108.0, &cfg), MIN_BUDGET_FACTOR);
-    // Would end after 55 s even at twice the speed: fast enough to fit the budget.
+    // Would end after 55 s even at twice the speed: fast enough to fit the budget. The
+    // longer settle timeout does not move that line.
+    assert_eq!(MAX_ROUTE_OVERRUN, 5.0);
+    assert!(budget_factor(112.0, &cfg) < MIN_BUDGET_FACTOR);
     let f = budget_factor(121.7, &cfg);
     assert!((121.7 * f - 50.0).abs() < 1e-9, "{f}");
     assert_eq!(budget_factor(300.0, &cfg), MIN_LONG_ROUTE_FACTOR);
