@@ -22,6 +22,39 @@ fn regression_the_learned_transport_stalled_on_the_long_way_round_the_corner_doo
     assert_eq!(budget_factor(300.0, &none), 1.0);
 }
 
+/// Regression (session 18's trace): the eight-step task's `move_2` used its whole 50 s route
+/// (the transport's, reversed) and stood 3.5 cm beside TableA's work pose, but a re-approach no
+/// longer fitted the 5 s settle time: 11 of seed 0's 50 eight-step executions ended it off
+/// target. With 9 s it fits.
+#[test]
+fn regression_move_2_had_no_time_left_to_re_approach() {
+    let cfg = ControllersConfig::default();
+    let goal = [2.0, 0.0, 0.0];
+    let pose = [2.0, 0.035, 0.0];
+    let back = (8.0 * 0.035f64).clamp(0.15, cfg.reapproach_distance);
+    let d = Reapproach::new(pose, goal, back).duration();
+    // Decided half a second after the route ended at 49.8 s.
+    let elapsed = 49.8 + REAPPROACH_AFTER_S;
+    assert!(
+        track::reapproach_in_time(elapsed, d, &cfg),
+        "{d} s from {elapsed} s"
+    );
+    let five = ControllersConfig {
+        settle_timeout: 5.0,
+        ..cfg.clone()
+    };
+    assert!(
+        !track::reapproach_in_time(elapsed, d, &five),
+        "{d} s from {elapsed} s"
+    );
+    // Without a budget, always.
+    let none = ControllersConfig {
+        time_budget: 0.0,
+        ..five
+    };
+    assert!(track::reapproach_in_time(1e6, d, &none));
+}
+
 #[test]
 fn tangent_reference_heads_along_sideways_motion() {
     // Moving along +y at 0.3 m/s with the DMP heading 0: the reference turns to +y.

@@ -226,9 +226,7 @@ impl BaseController {
         let goal = [self.goal.x, self.goal.y, self.goal.yaw];
         let back = (8.0 * sideways).clamp(0.15, self.cfg.reapproach_distance.max(0.15));
         let r = Reapproach::new(pose, goal, back);
-        let deadline = self.cfg.time_budget + self.cfg.settle_timeout;
-        if self.cfg.time_budget > 0.0 && self.elapsed + r.duration() + REAPPROACH_AFTER_S > deadline
-        {
+        if !reapproach_in_time(self.elapsed, r.duration(), &self.cfg) {
             return false;
         }
         self.reapproach = Some(r);
@@ -610,4 +608,12 @@ impl ActionController for BaseController {
             done: self.base_done && arm_done,
         }
     }
+}
+
+/// Whether a re-approach of `duration` seconds, decided `elapsed` seconds into the action, ends
+/// with [`REAPPROACH_AFTER_S`] to spare within the action's own time plan, `time_budget +
+/// settle_timeout` (always, without a budget).
+pub(super) fn reapproach_in_time(elapsed: f64, duration: f64, cfg: &ControllersConfig) -> bool {
+    cfg.time_budget <= 0.0
+        || elapsed + duration + REAPPROACH_AFTER_S <= cfg.time_budget + cfg.settle_timeout
 }
