@@ -162,6 +162,7 @@ pub struct GripServo {
     inner: Box<dyn ActionController>,
     target: f64,
     estimate: GripEstimate,
+    factor: f64,
 }
 
 impl GripServo {
@@ -172,7 +173,18 @@ impl GripServo {
             inner,
             target,
             estimate,
+            factor: 1.0,
         }
+    }
+
+    /// This servo gripping `factor` times as firmly: the learned force and the holding effort
+    /// it aims at both scaled, the command at most the fingers' [`MAX_GRIP_FORCE`]. Why here
+    /// and not by scaling its commands afterwards: the servo divides the effort it reads by
+    /// the force it commanded, so a force scaled after it read as a stronger finger and the
+    /// servo lowered its own command to match (recovery's re-grasps squeezed no harder).
+    pub fn scaled(mut self, factor: f64) -> Self {
+        self.factor = factor;
+        self
     }
 }
 
@@ -185,8 +197,12 @@ impl ActionController for GripServo {
         self.estimate.observe(obs);
         let mut out = self.inner.step(obs);
         if let GripperCommand::Close { force } = out.command.gripper {
+            let k = self.factor;
             out.command.gripper = GripperCommand::Close {
-                force: self.estimate.force(force, self.target),
+                force: self
+                    .estimate
+                    .force(force * k, self.target * k)
+                    .min(MAX_GRIP_FORCE.max(force)),
             };
         }
         self.estimate.commanded(&out.command.gripper);
@@ -343,6 +359,36 @@ mod tests {
             effort = 0.1 * f;
         }
         assert!((f - 25.0 * SLIP_BOOST).abs() < 1e-9, "{f}");
+    }
+
+    /// Regression (session 19): recovery's firmer re-grasp scaled the servo's commands after
+    /// it, the servo read the scaled force as a stronger finger and lowered its own command,
+    /// so a re-fetched cube was held no firmer than the first time (in seed 1's SeR recovery
+    /// row, 3 of the 8 executions recovery did not complete dropped the re-fetched cube
+    /// again). Scaled inside, the grip is twice the servo's.
+    #[test]
+    fn regression_a_re_grasp_scaled_after_the_servo_squeezed_no_harder() {
+        // The sensors read 0.1 N per N at the fingers; the learned force is 20 N.
+        let settle = |target: f64, inside: f64, after: f64| {
+            let est = GripEstimate::new();
+            let mut s = GripServo::new(Box::new(Closing), target, est).scaled(inside);
+            let (mut effort, mut f) = (0.0, 0.0);
+            for _ in 0..3 * GAIN_SAMPLES {
+                f = (force(&s.step(&obs(0.025, effort))) * after).min(MAX_GRIP_FORCE);
+                effort = 0.1 * f;
+            }
+            f
+        };
+        // A weak finger: the servo raises 20 N to 40 N to read 4 N.
+        assert!((settle(4.0, 1.0, 1.0) - 40.0).abs() < 1e-9);
+        // Doubled after the servo (the old way): the servo reads 0.2 N per N, halves its own
+        // command, and the fingers push the same 40 N.
+        assert!((settle(4.0, 1.0, 2.0) - 40.0).abs() < 1e-9);
+        // Doubled inside: 80 N wanted, the fingers' 60 N limit given.
+        assert_eq!(settle(4.0, 2.0, 1.0), MAX_GRIP_FORCE);
+        // Below the limit, exactly twice the servo's grip.
+        assert!((settle(2.5, 1.0, 1.0) - 25.0).abs() < 1e-9);
+        assert!((settle(2.5, 2.0, 1.0) - 50.0).abs() < 1e-9);
     }
 
     #[test]

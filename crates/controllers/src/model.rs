@@ -347,6 +347,9 @@ pub struct LearnedFactory {
     robot: RobotModel,
     dt: f64,
     grip: GripEstimate,
+    /// Recovery's grip factor for the controllers made from now on
+    /// ([`ControllerFactory::set_grip_factor`]).
+    grip_factor: f64,
 }
 
 impl LearnedFactory {
@@ -357,6 +360,7 @@ impl LearnedFactory {
             robot,
             dt,
             grip: GripEstimate::new(),
+            grip_factor: 1.0,
         }
     }
 
@@ -375,8 +379,19 @@ impl LearnedControllers {
         c: Box<dyn ActionController>,
         grip: &GripEstimate,
     ) -> Box<dyn ActionController> {
+        self.with_grip_feedback_scaled(c, grip, 1.0)
+    }
+
+    /// [`Self::with_grip_feedback`] gripping `factor` times as firmly: both the learned force
+    /// and the holding effort the servo aims at are scaled (recovery's firmer re-grasps).
+    fn with_grip_feedback_scaled(
+        &self,
+        c: Box<dyn ActionController>,
+        grip: &GripEstimate,
+        factor: f64,
+    ) -> Box<dyn ActionController> {
         match self.grip_effort {
-            Some(target) => Box::new(GripServo::new(c, target, grip.clone())),
+            Some(target) => Box::new(GripServo::new(c, target, grip.clone()).scaled(factor)),
             None => c,
         }
     }
@@ -392,6 +407,15 @@ impl ControllerFactory for LearnedFactory {
         let c = self
             .controllers
             .controller(targets.kind, &self.robot, draw, self.dt);
-        self.controllers.with_grip_feedback(c, &self.grip)
+        self.controllers
+            .with_grip_feedback_scaled(c, &self.grip, self.grip_factor)
+    }
+
+    /// Done by the grip servo when the controllers have a holding effort (the servo then aims
+    /// at `factor` times it and measures the force it really commands); without one, the
+    /// caller scales the commands as for any controller.
+    fn set_grip_factor(&mut self, factor: f64) -> bool {
+        self.grip_factor = factor;
+        self.controllers.grip_effort.is_some()
     }
 }

@@ -41,8 +41,10 @@ pub const PIPELINE_REVISION: u32 = 15;
 /// cube); 2 = the head camera is read outside the plan's state during recovery; 3 = a base
 /// action started near its goal docks, each re-grasp squeezes harder than the last, a
 /// re-attempted pick aims at the cube where the camera sees it, a cube not seen at rest is
-/// searched for, a cube in the hand is never taken for one at rest (session 8).
-pub const RECOVERY_REVISION: u32 = 3;
+/// searched for, a cube in the hand is never taken for one at rest (session 8); 4 = learned
+/// controllers that servo their grip squeeze harder on a re-grasp too (the servo scales its
+/// aim instead of reading a force scaled after it as a stronger finger; session 19).
+pub const RECOVERY_REVISION: u32 = 4;
 
 /// The code version that every cache key holds: `{"crate_version": .., "pipeline_revision": ..}`.
 pub(crate) fn code_version() -> serde_json::Value {

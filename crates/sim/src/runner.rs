@@ -162,6 +162,15 @@ pub trait ControllerFactory {
         targets: &ActionTargets,
         draw: &EpisodeDraw,
     ) -> Box<dyn ActionController>;
+
+    /// Asks the controllers made from now on to grip `factor` times as firmly as they would
+    /// (recovery's firmer re-grasps; 1 = as made). Returns whether this factory does it
+    /// itself; when it returns `false` (the default) the caller scales the close commands.
+    /// Why a factory may need to: a controller that servos its grip to a measured effort
+    /// would read a force scaled after it as a stronger finger and take the scaling back.
+    fn set_grip_factor(&mut self, _factor: f64) -> bool {
+        false
+    }
 }
 
 /// The scripted skills, optionally perturbed per action from a seeded stream.

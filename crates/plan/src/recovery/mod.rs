@@ -184,9 +184,11 @@ impl ActionController for GripBoost {
 
 /// The plan's controller factory, with floor picks ([`FLOOR_PICK`]) wrapped in
 /// [`TorsoShift`], and every controller made once `grip` holds a factor other than 1 (set by
-/// the executor when a lost cube is fetched) wrapped in [`GripBoost`] (a place too: closing
-/// with the plan's weaker force while lowering the cube loses it again); otherwise every
-/// action gets the plan's controller untouched.
+/// the executor when a lost cube is fetched) gripping that much firmer (a place too: closing
+/// with the plan's weaker force while lowering the cube loses it again): by the plan's own
+/// factory when it can ([`ControllerFactory::set_grip_factor`]: learned controllers that servo
+/// their grip), else wrapped in [`GripBoost`]; otherwise every action gets the plan's
+/// controller untouched.
 pub(crate) struct RecoveryFactory {
     /// The plan's factory.
     pub inner: Box<dyn ControllerFactory>,
@@ -204,12 +206,13 @@ impl ControllerFactory for RecoveryFactory {
         if targets.name == SEARCH {
             return Box::new(Search::new());
         }
+        let k = self.grip.get();
+        let scaled_inside = self.inner.set_grip_factor(k);
         let mut c = self.inner.make(index, targets, draw);
         if targets.kind == ActionKind::Pick && targets.name == FLOOR_PICK {
             c = Box::new(TorsoShift::new(c));
         }
-        let k = self.grip.get();
-        if k != 1.0 {
+        if k != 1.0 && !scaled_inside {
             c = Box::new(GripBoost(c, k));
         }
         c
@@ -677,6 +680,93 @@ mod tests {
             r[i("obj_visible")] = 1.0;
         }
         r
+    }
+
+    /// A factory of controllers that close at 20 N (times the factor it was asked for, when it
+    /// scales itself).
+    struct Closing20 {
+        scales_itself: bool,
+        factor: f64,
+    }
+
+    struct Close(f64);
+    impl ActionController for Close {
+        fn start(&mut self, _: &Observation, _: &ActionTargets) {}
+        fn step(&mut self, obs: &Observation) -> ControlOutput {
+            let mut command = RobotCommand::hold(obs.torso, obs.q);
+            command.gripper = GripperCommand::Close { force: self.0 };
+            ControlOutput {
+                command,
+                done: false,
+            }
+        }
+    }
+
+    impl ControllerFactory for Closing20 {
+        fn make(
+            &mut self,
+            _: usize,
+            _: &ActionTargets,
+            _: &EpisodeDraw,
+        ) -> Box<dyn ActionController> {
+            Box::new(Close(20.0 * self.factor))
+        }
+        fn set_grip_factor(&mut self, factor: f64) -> bool {
+            if self.scales_itself {
+                self.factor = factor;
+            }
+            self.scales_itself
+        }
+    }
+
+    /// The firmer re-grasp is applied once: by the plan's factory when it says it scales its
+    /// controllers itself (learned ones that servo their grip), else by the commands' boost.
+    #[test]
+    fn a_firmer_re_grasp_is_scaled_once_by_whoever_can() {
+        let (draw, _) = test_world();
+        let targets = ActionTargets {
+            kind: ActionKind::Pick,
+            name: "pick".into(),
+            target: "cube1".into(),
+            table: "TableA".into(),
+            base_goal: Pose2 {
+                x: 1.0,
+                y: 0.0,
+                yaw: 0.0,
+            },
+            cube: Some("cube1".into()),
+            cube_pos: None,
+            cube_yaw: 0.0,
+            cube_size: 0.05,
+            place_point: None,
+        };
+        let obs = Observation {
+            time: 0.0,
+            odom: [0.0; 3],
+            odom_twist: [0.0; 2],
+            loc: [1.0, 0.0, 0.0],
+            torso: 0.1,
+            q: [0.0; 7],
+            dq: [0.0; 7],
+            effort: [0.0; 7],
+            finger_pos: [0.025; 2],
+            finger_effort: [0.0; 2],
+            wrist_ft: [0.0; 6],
+            perception: None,
+        };
+        for scales_itself in [false, true] {
+            let grip = std::rc::Rc::new(std::cell::Cell::new(2.0));
+            let inner = Box::new(Closing20 {
+                scales_itself,
+                factor: 1.0,
+            });
+            let mut f = RecoveryFactory { inner, grip };
+            let mut c = f.make(1, &targets, &draw);
+            match c.step(&obs).command.gripper {
+                GripperCommand::Close { force } => assert_eq!(force, 40.0, "{scales_itself}"),
+                GripperCommand::Open => panic!("open"),
+            }
+        }
     }
 
     #[test]
