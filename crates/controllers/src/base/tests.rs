@@ -31,8 +31,7 @@ fn regression_move_2_had_no_time_left_to_re_approach() {
     let cfg = ControllersConfig::default();
     let goal = [2.0, 0.0, 0.0];
     let pose = [2.0, 0.035, 0.0];
-    let back = (8.0 * 0.035f64).clamp(0.15, cfg.reapproach_distance);
-    let d = Reapproach::new(pose, goal, back).duration();
+    let d = Reapproach::new(pose, goal, track::reapproach_back(0.035, &cfg)).duration();
     // Decided half a second after the route ended at 49.8 s.
     let elapsed = 49.8 + REAPPROACH_AFTER_S;
     assert!(

@@ -224,8 +224,7 @@ impl BaseController {
     /// one.
     fn reapproach_fits(&mut self, pose: [f64; 3], sideways: f64) -> bool {
         let goal = [self.goal.x, self.goal.y, self.goal.yaw];
-        let back = (8.0 * sideways).clamp(0.15, self.cfg.reapproach_distance.max(0.15));
-        let r = Reapproach::new(pose, goal, back);
+        let r = Reapproach::new(pose, goal, reapproach_back(sideways, &self.cfg));
         if !reapproach_in_time(self.elapsed, r.duration(), &self.cfg) {
             return false;
         }
@@ -616,4 +615,10 @@ impl ActionController for BaseController {
 pub(super) fn reapproach_in_time(elapsed: f64, duration: f64, cfg: &ControllersConfig) -> bool {
     cfg.time_budget <= 0.0
         || elapsed + duration + REAPPROACH_AFTER_S <= cfg.time_budget + cfg.settle_timeout
+}
+
+/// How far a re-approach from `sideways` beside the goal backs up: 8 times the error (a 7
+/// degree way in), at least 0.15 m and at most `reapproach_distance`.
+pub(super) fn reapproach_back(sideways: f64, cfg: &ControllersConfig) -> f64 {
+    (8.0 * sideways).clamp(0.15, cfg.reapproach_distance.max(0.15))
 }
