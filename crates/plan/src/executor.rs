@@ -37,7 +37,7 @@ use std::collections::BTreeMap;
 
 use planguard_metrics::{ConfusionCounts, ErrorCount, Judgement, TableRow};
 use planguard_sim::{
-    episode_seed, run_draw_observed, ActionKind, ActionRecord, EpisodeConfig, EpisodeRecord,
+    episode_seed, run_draw_observed, ActionKind, ActionRecord, EpisodeConfig, EpisodeDraw, EpisodeRecord,
     RobotModel, Scenario, Task,
 };
 use rayon::prelude::*;
@@ -53,7 +53,7 @@ use crate::recovery;
 use crate::trace::{ExecutionReport, ExecutionTrace, MonitoringStats, RecoveryNote, StopReason};
 
 /// One execution's trace, monitoring figures, record (if kept) and online probabilities.
-type One = (
+pub(crate) type One = (
     ExecutionTrace,
     MonitoringStats,
     Option<EpisodeRecord>,
@@ -61,33 +61,21 @@ type One = (
     Vec<RecoveryNote>,
 );
 
-/// Runs execution `run` of `task`.
-#[allow(clippy::too_many_arguments)]
-fn execute_one(
-    robot: &RobotModel,
-    scenario: &Scenario,
-    task: &Task,
-    controllers: &Controllers,
-    checker: &dyn ActionChecker,
-    opts: &ExecuteOptions,
-    cfg: &EpisodeConfig,
-    run: usize,
-) -> Result<One> {
-    let seed = episode_seed(opts.seed, run);
-    let draw = scenario.draw(seed);
-    let map = draw.clone();
-    // The plan's controllers; a recovery pick from the floor runs the plan's pick with the torso
-    // lowered (every other action, and every action without recovery, is untouched).
-    let grip = std::rc::Rc::new(std::cell::Cell::new(1.0));
-    let mut factory = recovery::RecoveryFactory {
-        inner: controllers.factory(robot, seed, cfg.world.control_dt()),
-        grip: grip.clone(),
-    };
-    let mut obs = PlanObserver {
+/// The observer that judges one execution in `draw` (the plan's side of the run: checks,
+/// recovery decisions, online monitoring).
+pub(crate) fn observer<'a>(
+    robot: &'a RobotModel,
+    checker: &'a dyn ActionChecker,
+    opts: &'a ExecuteOptions,
+    cfg: &'a EpisodeConfig,
+    draw: &'a EpisodeDraw,
+    grip: std::rc::Rc<std::cell::Cell<f64>>,
+) -> Result<PlanObserver<'a>> {
+    Ok(PlanObserver {
         checker,
         opts,
         robot,
-        draw: &map,
+        draw,
         skills: &cfg.skills,
         queue: Default::default(),
         fetching: None,
@@ -118,9 +106,46 @@ fn execute_one(
         physical: 0,
         stats: MonitoringStats::default(),
         online_probability: Vec::new(),
+    })
+}
+
+/// Runs execution `run` of `task`.
+#[allow(clippy::too_many_arguments)]
+fn execute_one(
+    robot: &RobotModel,
+    scenario: &Scenario,
+    task: &Task,
+    controllers: &Controllers,
+    checker: &dyn ActionChecker,
+    opts: &ExecuteOptions,
+    cfg: &EpisodeConfig,
+    run: usize,
+) -> Result<One> {
+    let seed = episode_seed(opts.seed, run);
+    let draw = scenario.draw(seed);
+    let map = draw.clone();
+    // The plan's controllers; a recovery pick from the floor runs the plan's pick with the torso
+    // lowered (every other action, and every action without recovery, is untouched).
+    let grip = std::rc::Rc::new(std::cell::Cell::new(1.0));
+    let mut factory = recovery::RecoveryFactory {
+        inner: controllers.factory(robot, seed, cfg.world.control_dt()),
+        grip: grip.clone(),
     };
+    let mut obs = observer(robot, checker, opts, cfg, &map, grip)?;
     let rec = run_draw_observed(robot, draw, task, cfg, &mut factory, &mut obs)
         .map_err(|e| PlanError::sim(format!("execution {run} (seed {seed})"), e))?;
+    finish(obs, rec, task, opts, run, seed)
+}
+
+/// One execution's trace (and the rest of [`One`]) from its observer and its record.
+pub(crate) fn finish(
+    obs: PlanObserver<'_>,
+    rec: EpisodeRecord,
+    task: &Task,
+    opts: &ExecuteOptions,
+    run: usize,
+    seed: u64,
+) -> Result<One> {
     if let Some(e) = obs.error {
         return Err(e);
     }
@@ -219,6 +244,17 @@ pub fn execute(
             r
         })
         .collect();
+    gather(results, task, options, checker)
+}
+
+/// The report of `task`'s executions from each execution's result (in run order): the first
+/// error, or every trace summarised into the paper's row.
+pub(crate) fn gather(
+    results: Vec<Result<One>>,
+    task: &Task,
+    options: &ExecuteOptions,
+    checker: &dyn ActionChecker,
+) -> Result<ExecutionReport> {
     let mut traces = Vec::with_capacity(results.len());
     let mut records = Vec::new();
     let mut online = Vec::new();

@@ -7,6 +7,8 @@
 //! - The executor: runs a plan with a check after every action (`plan.executor().runs(50).run(..)`,
 //!   [`PlanExecutor`]; underneath, [`execute`] with [`ExecuteOptions`]), with recovery after a
 //!   detected failure ([`Recovery`]) and online monitoring ([`Monitor`]).
+//! - Many checkers judging the same executions at the cost of one simulation each
+//!   ([`record_executions`], then [`judge_recorded`]), bit for bit as [`execute`] judges live.
 //! - The same checks on a stream of states from a robot outside the simulator
 //!   ([`StreamMonitor`]).
 //!
@@ -22,6 +24,7 @@ mod executor;
 mod monitor;
 mod observer;
 mod options;
+mod recorded;
 mod recovery;
 mod trace;
 
@@ -39,6 +42,7 @@ pub use controllers::Controllers;
 pub use error::{PlanError, Result};
 pub use execution::PlanExecutor;
 pub use executor::execute;
+pub use recorded::{judge_recorded, record_executions};
 pub use monitor::{EndCheck, OnlineAlarm, OnlineWindow, StreamMonitor, StreamSettings};
 pub use options::{ExecuteOptions, Monitor, Recovery};
 pub use trace::{

@@ -462,6 +462,37 @@ pub fn run_draw_observed(
 }
 
 impl EpisodeRecord {
+    /// The record [`run_draw_observed`] would have returned had its observer stopped the
+    /// episode at the end of `self.actions[action]` (`AfterAction::StopEpisode`): the outcomes
+    /// up to that one, the steps up to its end, the time at its end, and no physics error (one
+    /// in this record came later). With `steps` false the per-step vectors are left empty (the
+    /// outcomes alone, for judging). For an `action` past the last, the record as it is.
+    pub fn stopped_after(&self, action: usize, steps: bool) -> EpisodeRecord {
+        let Some(last) = self.actions.get(action) else {
+            return self.clone();
+        };
+        let actions = action + 1;
+        let end = last.end_step.min(self.time.len());
+        let keep = |n: usize| if steps { n } else { 0 };
+        EpisodeRecord {
+            seed: self.seed,
+            task: self.task.clone(),
+            draw: self.draw.clone(),
+            feature_names: self.feature_names.clone(),
+            time: self.time[..keep(end)].to_vec(),
+            states: self.states[..keep(end).min(self.states.len())].to_vec(),
+            commands: self.commands[..keep(end).min(self.commands.len())].to_vec(),
+            action_index: self.action_index[..keep(end).min(self.action_index.len())].to_vec(),
+            truth_base: self.truth_base[..keep(end).min(self.truth_base.len())].to_vec(),
+            truth_cubes: self.truth_cubes[..keep(end).min(self.truth_cubes.len())].to_vec(),
+            truth_held: self.truth_held[..keep(end).min(self.truth_held.len())].to_vec(),
+            actions: self.actions[..actions].to_vec(),
+            invalid: None,
+            sim_seconds: last.end_time,
+            steps: last.end_step,
+        }
+    }
+
     /// A record of no steps yet for an episode of `task` in `draw`, with `layout`'s features
     /// (the runner's, and a keyboard session's).
     pub fn empty(draw: EpisodeDraw, task: &Task, layout: &FeatureLayout) -> EpisodeRecord {
