@@ -78,6 +78,8 @@ struct Ctx<'a> {
     robot: RobotModel,
     stages: Vec<StageTiming>,
     notes: Vec<String>,
+    /// Executions simulated once for the rows that judge them ([`rows::SharedExecutions`]).
+    shared: rows::SharedExecutions,
     on: &'a mut (dyn FnMut(&str) + Send),
 }
 
@@ -281,6 +283,7 @@ fn run(
         robot,
         stages: Vec::new(),
         notes: Vec::new(),
+        shared: Default::default(),
         on,
     };
     let seeds = Seeds::new(cfg.seed);
@@ -321,8 +324,11 @@ fn run(
     let beyond_judges = beyond::judges_of(&plans, cfg.main_demos);
     beyond::heldout_rows(&mut cx, &runs, &beyond_judges, &mut results, &mut errors)?;
     beyond::completion(&mut cx, &runs, &t3, &mut results)?;
+    // Table 1-3's, the held-out scenes' and the completion rows have judged their executions.
+    cx.forget_shared_executions();
     beyond::recovery_rows(&mut cx, &runs, &beyond_judges, &t1, &t3, &mut results)?;
     beyond::firm_grip_and_long_task(&mut cx, &runs, &data, &mut results)?;
+    cx.forget_shared_executions();
     beyond::monitoring_rows(&mut cx, &runs, &beyond_judges, &mut results)?;
     beyond::fill_traces(&mut results, &t1.main_traces);
     if cfg.feature_ablation {

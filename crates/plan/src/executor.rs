@@ -37,8 +37,8 @@ use std::collections::BTreeMap;
 
 use planguard_metrics::{ConfusionCounts, ErrorCount, Judgement, TableRow};
 use planguard_sim::{
-    episode_seed, run_draw_observed, ActionKind, ActionRecord, EpisodeConfig, EpisodeDraw, EpisodeRecord,
-    RobotModel, Scenario, Task,
+    episode_seed, run_draw_observed, ActionKind, ActionRecord, EpisodeConfig, EpisodeDraw,
+    EpisodeRecord, RobotModel, Scenario, Task,
 };
 use rayon::prelude::*;
 

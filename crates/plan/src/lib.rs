@@ -42,9 +42,9 @@ pub use controllers::Controllers;
 pub use error::{PlanError, Result};
 pub use execution::PlanExecutor;
 pub use executor::execute;
-pub use recorded::{judge_recorded, record_executions};
 pub use monitor::{EndCheck, OnlineAlarm, OnlineWindow, StreamMonitor, StreamSettings};
 pub use options::{ExecuteOptions, Monitor, Recovery};
+pub use recorded::{judge_recorded, record_executions};
 pub use trace::{
     CheckRecord, ExecutionReport, ExecutionTrace, MonitoringStats, RecoveryDecision, RecoveryNote,
     StopReason,

@@ -68,11 +68,7 @@ pub fn judge_recorded(
     if records.len() != options.runs {
         return Err(PlanError::Stage {
             stage: "judging recorded executions".into(),
-            message: format!(
-                "{} records for {} executions",
-                records.len(),
-                options.runs
-            ),
+            message: format!("{} records for {} executions", records.len(), options.runs),
         });
     }
     let results: Vec<Result<One>> = records

@@ -100,7 +100,10 @@ fn judged_from_records_every_checker_gives_the_live_report_bit_for_bit() {
     // The checkers stopped executions after every one of the four actions, and let some run
     // to the end: the comparison covered each cut of the record.
     for n in 1..=4 {
-        assert!(stops.iter().any(|s| s.0 == n), "no stop after {n} checks: {stops:?}");
+        assert!(
+            stops.iter().any(|s| s.0 == n),
+            "no stop after {n} checks: {stops:?}"
+        );
     }
 }
 

@@ -132,7 +132,7 @@ pub(super) fn ablation(cx: &mut Ctx<'_>, a: AblationRuns<'_>) -> Result<Vec<Abla
         let Some((_, main_row)) = a.main_rows.iter().find(|(r, _)| *r == req) else {
             continue;
         };
-        let r = cx.row(
+        let r = cx.row_alone(
             &format!(
                 "ablation-ours-{main_n}-{tag}-{}",
                 req.label().to_lowercase()

@@ -9,14 +9,55 @@ use planguard_eval::{
     ActionInterval, FirstFailure, MapFigure, ProbabilityTrace, RecoveryRow, RequestType, TableRow,
 };
 use planguard_plan::{
-    execute, ActionChecker, CheckRecord, Controllers, ExecuteOptions, ExecutionTrace, Recovery,
+    execute, judge_recorded, record_executions, ActionChecker, CheckRecord, Controllers,
+    ExecuteOptions, ExecutionTrace, Monitor, Recovery,
 };
 use planguard_sim::{EpisodeRecord, Scenario, Task};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
+use std::sync::Arc;
+
+/// Executions simulated once and judged by every row that runs them
+/// ([`planguard_plan::judge_recorded`]): their records, by [`shared_key`].
+pub(super) type SharedExecutions = BTreeMap<String, Arc<Vec<EpisodeRecord>>>;
+
+/// The part of a record [`judge_recorded`] reads when the row keeps no records: the states (the
+/// checks' windows) and the outcomes; the commands, times and ground-truth paths are dropped.
+fn judged_part(mut r: EpisodeRecord) -> EpisodeRecord {
+    r.time = Vec::new();
+    r.commands = Vec::new();
+    r.action_index = Vec::new();
+    r.truth_base = Vec::new();
+    r.truth_cubes = Vec::new();
+    r.truth_held = Vec::new();
+    r
+}
+
+/// What makes two rows' executions the same: the scenario, the task, the controllers and the
+/// options (whether records are kept aside). Rows with the same key differ only in their
+/// checker, which cannot change the executions before they stop.
+fn shared_key(
+    scenario: &(PathBuf, Scenario),
+    task: &Task,
+    controllers: &Controllers,
+    opts: &ExecuteOptions,
+) -> String {
+    let controllers = match controllers {
+        Controllers::Scripted(p) => serde_json::json!({ "scripted": p }),
+        Controllers::Learned(c) => serde_json::json!({ "learned": &**c }),
+    };
+    serde_json::json!({
+        "scenario": scenario.0, "name": scenario.1.name, "task": task,
+        "controllers": controllers, "options": opts.clone().keep_records(false),
+    })
+    .to_string()
+}
 
 impl Ctx<'_> {
-    /// Runs (or reuses) one row: `runs` executions of `task` in `scenario`.
+    /// Runs (or reuses) one row: `runs` executions of `task` in `scenario`. Rows without
+    /// recovery or online monitoring judge executions simulated once for every row of the same
+    /// scenario, task, controllers and options ([`SharedExecutions`]); the results are the ones
+    /// a live run gives, bit for bit.
     #[allow(clippy::too_many_arguments)]
     pub(super) fn row(
         &mut self,
@@ -29,7 +70,62 @@ impl Ctx<'_> {
         experiment: &str,
         maps: bool,
     ) -> Result<RowResult> {
-        let t0 = StageStart::now();
+        // A row with maps keeps its records, which the shared executions do not keep whole.
+        let share = opts.recover == Recovery::None && opts.monitor == Monitor::End && !maps;
+        self.row_with(
+            id,
+            scenario,
+            task,
+            controllers,
+            checker,
+            opts,
+            experiment,
+            maps,
+            share,
+        )
+    }
+
+    /// [`Ctx::row`] for a row whose executions no other row runs: live, since a row that stops
+    /// early costs less than the shared executions, which never stop.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn row_alone(
+        &mut self,
+        id: &str,
+        scenario: &(PathBuf, Scenario),
+        task: &Task,
+        controllers: &Controllers,
+        checker: &dyn ActionChecker,
+        opts: ExecuteOptions,
+        experiment: &str,
+        maps: bool,
+    ) -> Result<RowResult> {
+        self.row_with(
+            id,
+            scenario,
+            task,
+            controllers,
+            checker,
+            opts,
+            experiment,
+            maps,
+            false,
+        )
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn row_with(
+        &mut self,
+        id: &str,
+        scenario: &(PathBuf, Scenario),
+        task: &Task,
+        controllers: &Controllers,
+        checker: &dyn ActionChecker,
+        opts: ExecuteOptions,
+        experiment: &str,
+        maps: bool,
+        share: bool,
+    ) -> Result<RowResult> {
+        let mut t0 = StageStart::now();
         let path = self.out.join("rows").join(format!("{id}.json"));
         let mut key = serde_json::json!({
             "upstream": self.key, "row": id, "scenario": scenario.0, "task": task,
@@ -52,15 +148,22 @@ impl Ctx<'_> {
         self.say(&format!("[{name}] {} executions ...", opts.runs));
         let dt = opts.episode.world.control_dt();
         let threshold = self.cfg.fine_tune.threshold;
-        let rep = execute(
-            &self.robot,
-            &scenario.1,
-            task,
-            controllers,
-            checker,
-            &opts,
-            &|| {},
-        )
+        let rep = if share {
+            let records = self.shared_executions(scenario, task, controllers, &opts)?;
+            // The simulation was a stage of its own: this row's time is its judging.
+            t0 = StageStart::now();
+            judge_recorded(&self.robot, task, checker, &opts, &records)
+        } else {
+            execute(
+                &self.robot,
+                &scenario.1,
+                task,
+                controllers,
+                checker,
+                &opts,
+                &|| {},
+            )
+        }
         .map_err(stage(name.clone()))?;
         let mut errors = rep.errors.clone();
         for e in &mut errors {
@@ -109,6 +212,46 @@ impl Ctx<'_> {
 }
 
 impl Ctx<'_> {
+    /// The executions of rows with these scenario, task, controllers and options, simulated on
+    /// the first call (as their own stage) with nothing stopping them, and kept for the others
+    /// with only what judging reads (the states and the outcomes: a third of a record's memory;
+    /// so a row that keeps its records runs live).
+    fn shared_executions(
+        &mut self,
+        scenario: &(PathBuf, Scenario),
+        task: &Task,
+        controllers: &Controllers,
+        opts: &ExecuteOptions,
+    ) -> Result<Arc<Vec<EpisodeRecord>>> {
+        let key = shared_key(scenario, task, controllers, opts);
+        if let Some(r) = self.shared.get(&key) {
+            return Ok(r.clone());
+        }
+        let t0 = StageStart::now();
+        let name = format!(
+            "simulate {} {} (seed {})",
+            scenario.1.name, task.name, opts.seed
+        );
+        self.say(&format!("[{name}] {} executions ...", opts.runs));
+        let records = record_executions(&self.robot, &scenario.1, task, controllers, opts, &|| {})
+            .map_err(stage(name.clone()))?;
+        let records: Vec<EpisodeRecord> = records.into_iter().map(judged_part).collect();
+        let records = Arc::new(records);
+        self.shared.insert(key, records.clone());
+        let summary = format!(
+            "{} executions judged by every row of this scene, task and seed",
+            records.len()
+        );
+        self.done(&name, t0, false, &summary);
+        Ok(records)
+    }
+
+    /// Drops the shared executions (their memory) once every row that judges them has run; a
+    /// later row with the same key would simulate them again, with the same results.
+    pub(super) fn forget_shared_executions(&mut self) {
+        self.shared.clear();
+    }
+
     /// Draws the maps of a row's typical executions into `DIR/maps/<id>-<k>.svg`; returns the
     /// figures and, when no execution could serve as the success map, a note saying so.
     pub(super) fn draw_maps(
