@@ -441,10 +441,16 @@ fn tiny_run_writes_every_table_and_a_rerun_reuses_the_cache() {
         .filter(|s| !s.cached && s.name != "report")
         .map(|s| s.name.as_str())
         .collect();
+    // The stale row judges SeR's shared executions, simulated again for it; the row with maps
+    // runs live (it keeps its records).
     assert_eq!(
         recomputed,
-        vec!["run table1-ours-noft-ser", "run table1-ours-2-ser"],
-        "only the stale row and the row with a missing map"
+        vec![
+            "simulate SeR pick_place (seed 100)",
+            "run table1-ours-noft-ser",
+            "run table1-ours-2-ser"
+        ],
+        "only the stale row (and its executions) and the row with a missing map"
     );
     assert!(out.join(&r1.traces.maps[0].path).is_file());
     assert_eq!(

@@ -6,7 +6,8 @@ use crate::cache;
 use crate::error::stage;
 use crate::error::Result;
 use planguard_eval::{
-    ActionInterval, FirstFailure, MapFigure, ProbabilityTrace, RecoveryRow, RequestType, TableRow,
+    ActionInterval, FirstFailure, MapFigure, ProbabilityTrace, RecoveryRow, RequestType,
+    StageTiming, TableRow,
 };
 use planguard_plan::{
     execute, judge_recorded, record_executions, ActionChecker, CheckRecord, Controllers,
@@ -18,8 +19,16 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 /// Executions simulated once and judged by every row that runs them
-/// ([`planguard_plan::judge_recorded`]): their records, by [`shared_key`].
-pub(super) type SharedExecutions = BTreeMap<String, Arc<Vec<EpisodeRecord>>>;
+/// ([`planguard_plan::judge_recorded`]), by [`shared_key`].
+pub(super) type SharedExecutions = BTreeMap<String, SharedGroup>;
+
+/// One scene's shared executions: their provenance stage (`simulate SCENE TASK (seed S)`,
+/// entered at the group's first row, cached or not, so a rerun lists the same stages), and
+/// their records once a row that is not cached needed them.
+pub(super) struct SharedGroup {
+    stage: usize,
+    records: Option<Arc<Vec<EpisodeRecord>>>,
+}
 
 /// The part of a record [`judge_recorded`] reads when the row keeps no records: the states (the
 /// checks' windows) and the outcomes; the commands, times and ground-truth paths are dropped.
@@ -126,6 +135,7 @@ impl Ctx<'_> {
         share: bool,
     ) -> Result<RowResult> {
         let mut t0 = StageStart::now();
+        let group = share.then(|| self.shared_group(scenario, task, controllers, &opts));
         let path = self.out.join("rows").join(format!("{id}.json"));
         let mut key = serde_json::json!({
             "upstream": self.key, "row": id, "scenario": scenario.0, "task": task,
@@ -148,8 +158,8 @@ impl Ctx<'_> {
         self.say(&format!("[{name}] {} executions ...", opts.runs));
         let dt = opts.episode.world.control_dt();
         let threshold = self.cfg.fine_tune.threshold;
-        let rep = if share {
-            let records = self.shared_executions(scenario, task, controllers, &opts)?;
+        let rep = if let Some(group) = group {
+            let records = self.shared_executions(&group, scenario, task, controllers, &opts)?;
             // The simulation was a stage of its own: this row's time is its judging.
             t0 = StageStart::now();
             judge_recorded(&self.robot, task, checker, &opts, &records)
@@ -212,37 +222,81 @@ impl Ctx<'_> {
 }
 
 impl Ctx<'_> {
-    /// The executions of rows with these scenario, task, controllers and options, simulated on
-    /// the first call (as their own stage) with nothing stopping them, and kept for the others
-    /// with only what judging reads (the states and the outcomes: a third of a record's memory;
-    /// so a row that keeps its records runs live).
-    fn shared_executions(
+    /// The key of the shared executions of rows with these scenario, task, controllers and
+    /// options; their stage is entered (as cached, until simulated) at the first such row.
+    fn shared_group(
         &mut self,
         scenario: &(PathBuf, Scenario),
         task: &Task,
         controllers: &Controllers,
         opts: &ExecuteOptions,
-    ) -> Result<Arc<Vec<EpisodeRecord>>> {
+    ) -> String {
         let key = shared_key(scenario, task, controllers, opts);
-        if let Some(r) = self.shared.get(&key) {
+        if !self.shared.contains_key(&key) {
+            self.stages.push(StageTiming {
+                name: format!(
+                    "simulate {} {} (seed {})",
+                    scenario.1.name, task.name, opts.seed
+                ),
+                wall_seconds: 0.0,
+                cached: true,
+                cpu_seconds: Some(0.0),
+            });
+            let stage = self.stages.len() - 1;
+            self.shared.insert(
+                key.clone(),
+                SharedGroup {
+                    stage,
+                    records: None,
+                },
+            );
+        }
+        key
+    }
+
+    /// The shared executions of `group` ([`Ctx::shared_group`]), simulated on the first call
+    /// with nothing stopping them, and kept for the group's other rows with only what judging
+    /// reads (the states and the outcomes: about a third of a record's memory; so a row that
+    /// keeps its records runs live).
+    fn shared_executions(
+        &mut self,
+        group: &str,
+        scenario: &(PathBuf, Scenario),
+        task: &Task,
+        controllers: &Controllers,
+        opts: &ExecuteOptions,
+    ) -> Result<Arc<Vec<EpisodeRecord>>> {
+        let Some(g) = self.shared.get(group) else {
+            return Err(crate::error::ExperimentError::Stage {
+                stage: format!("run {}", scenario.1.name),
+                message: "shared executions asked for before their group was entered".into(),
+            });
+        };
+        if let Some(r) = &g.records {
             return Ok(r.clone());
         }
+        let index = g.stage;
         let t0 = StageStart::now();
-        let name = format!(
-            "simulate {} {} (seed {})",
-            scenario.1.name, task.name, opts.seed
-        );
+        let name = self.stages[index].name.clone();
         self.say(&format!("[{name}] {} executions ...", opts.runs));
         let records = record_executions(&self.robot, &scenario.1, task, controllers, opts, &|| {})
             .map_err(stage(name.clone()))?;
         let records: Vec<EpisodeRecord> = records.into_iter().map(judged_part).collect();
         let records = Arc::new(records);
-        self.shared.insert(key, records.clone());
-        let summary = format!(
-            "{} executions judged by every row of this scene, task and seed",
+        if let Some(g) = self.shared.get_mut(group) {
+            g.records = Some(records.clone());
+        }
+        let s = t0.elapsed().as_secs_f64();
+        self.stages[index] = StageTiming {
+            name: name.clone(),
+            wall_seconds: s,
+            cached: false,
+            cpu_seconds: t0.cpu_seconds(),
+        };
+        self.say(&format!(
+            "[{name}] {} executions, judged by every row of this scene, task and seed, in {s:.1} s",
             records.len()
-        );
-        self.done(&name, t0, false, &summary);
+        ));
         Ok(records)
     }
 
@@ -676,5 +730,35 @@ mod tests {
             "the alarmed action is a segment too"
         );
         assert_eq!(p[0].segments[3].judged_success, Some(false));
+    }
+
+    #[test]
+    fn rows_share_executions_only_when_everything_but_the_checker_is_the_same() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets");
+        let load = |p: &str| {
+            let path = root.join(p);
+            (path.clone(), Scenario::load(&path).unwrap())
+        };
+        let (ser, ver) = (load("scenarios/ser.toml"), load("scenarios/ver.toml"));
+        let task = Task::load_for(root.join("tasks/pick_place.toml"), &ser.1).unwrap();
+        let scripted = Controllers::Scripted(planguard_sim::SkillParams::default());
+        let mut firmer = planguard_sim::SkillParams::default();
+        firmer.grip_force *= 2.0;
+        let firmer = Controllers::Scripted(firmer);
+        let opts = ExecuteOptions::default().runs(3).seed(7);
+        let key = shared_key(&ser, &task, &scripted, &opts);
+        // Keeping the records aside changes nothing in the executions.
+        assert_eq!(
+            key,
+            shared_key(&ser, &task, &scripted, &opts.clone().keep_records(true))
+        );
+        for other in [
+            shared_key(&ver, &task, &scripted, &opts),
+            shared_key(&ser, &task, &firmer, &opts),
+            shared_key(&ser, &task, &scripted, &opts.clone().seed(8)),
+            shared_key(&ser, &task, &scripted, &opts.clone().runs(4)),
+        ] {
+            assert_ne!(key, other);
+        }
     }
 }
