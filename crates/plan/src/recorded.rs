@@ -113,28 +113,7 @@ fn judge_one(
     let rec = match (stopped, opts.keep_records) {
         (Some(k), keep) => rec.stopped_after(k, keep),
         (None, true) => rec.clone(),
-        (None, false) => outcomes_only(rec),
+        (None, false) => rec.without_steps(),
     };
     finish(obs, rec, task, opts, run, seed)
-}
-
-/// `rec` without its per-step vectors: all [`finish`] reads of a record that is not kept.
-fn outcomes_only(rec: &EpisodeRecord) -> EpisodeRecord {
-    EpisodeRecord {
-        seed: rec.seed,
-        task: rec.task.clone(),
-        draw: rec.draw.clone(),
-        feature_names: Vec::new(),
-        time: Vec::new(),
-        states: Vec::new(),
-        commands: Vec::new(),
-        action_index: Vec::new(),
-        truth_base: Vec::new(),
-        truth_cubes: Vec::new(),
-        truth_held: Vec::new(),
-        actions: rec.actions.clone(),
-        invalid: rec.invalid.clone(),
-        sim_seconds: rec.sim_seconds,
-        steps: rec.steps,
-    }
 }

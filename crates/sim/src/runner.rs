@@ -468,28 +468,48 @@ impl EpisodeRecord {
     /// in this record came later). With `steps` false the per-step vectors are left empty (the
     /// outcomes alone, for judging). For an `action` past the last, the record as it is.
     pub fn stopped_after(&self, action: usize, steps: bool) -> EpisodeRecord {
-        let Some(last) = self.actions.get(action) else {
-            return self.clone();
+        let mut r = if steps {
+            self.clone()
+        } else {
+            self.without_steps()
         };
-        let actions = action + 1;
-        let end = last.end_step.min(self.time.len());
-        let keep = |n: usize| if steps { n } else { 0 };
+        let Some(last) = self.actions.get(action) else {
+            return r;
+        };
+        let end = last.end_step;
+        r.time.truncate(end);
+        r.states.truncate(end);
+        r.commands.truncate(end);
+        r.action_index.truncate(end);
+        r.truth_base.truncate(end);
+        r.truth_cubes.truncate(end);
+        r.truth_held.truncate(end);
+        r.actions.truncate(action + 1);
+        r.invalid = None;
+        r.sim_seconds = last.end_time;
+        r.steps = end;
+        r
+    }
+
+    /// This record without its per-step vectors (times, states, commands, ground-truth
+    /// paths): its outcomes, seed, draw and totals.
+    pub fn without_steps(&self) -> EpisodeRecord {
         EpisodeRecord {
             seed: self.seed,
             task: self.task.clone(),
             draw: self.draw.clone(),
             feature_names: self.feature_names.clone(),
-            time: self.time[..keep(end)].to_vec(),
-            states: self.states[..keep(end).min(self.states.len())].to_vec(),
-            commands: self.commands[..keep(end).min(self.commands.len())].to_vec(),
-            action_index: self.action_index[..keep(end).min(self.action_index.len())].to_vec(),
-            truth_base: self.truth_base[..keep(end).min(self.truth_base.len())].to_vec(),
-            truth_cubes: self.truth_cubes[..keep(end).min(self.truth_cubes.len())].to_vec(),
-            truth_held: self.truth_held[..keep(end).min(self.truth_held.len())].to_vec(),
-            actions: self.actions[..actions].to_vec(),
-            invalid: None,
-            sim_seconds: last.end_time,
-            steps: last.end_step,
+            time: Vec::new(),
+            states: Vec::new(),
+            commands: Vec::new(),
+            action_index: Vec::new(),
+            truth_base: Vec::new(),
+            truth_cubes: Vec::new(),
+            truth_held: Vec::new(),
+            actions: self.actions.clone(),
+            invalid: self.invalid.clone(),
+            sim_seconds: self.sim_seconds,
+            steps: self.steps,
         }
     }
 

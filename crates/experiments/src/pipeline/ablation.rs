@@ -132,7 +132,8 @@ pub(super) fn ablation(cx: &mut Ctx<'_>, a: AblationRuns<'_>) -> Result<Vec<Abla
         let Some((_, main_row)) = a.main_rows.iter().find(|(r, _)| *r == req) else {
             continue;
         };
-        let r = cx.row_alone(
+        // Live: no other row runs this feature layout's world.
+        let r = cx.row_with(
             &format!(
                 "ablation-ours-{main_n}-{tag}-{}",
                 req.label().to_lowercase()
@@ -143,6 +144,7 @@ pub(super) fn ablation(cx: &mut Ctx<'_>, a: AblationRuns<'_>) -> Result<Vec<Abla
             plan.detectors(),
             a.base_opts.clone().seed(seed).episode(ecfg.clone()),
             &format!("Ablation Ours ({main_n}) {label} {req}"),
+            false,
             false,
         )?;
         rows.push(AblationRow {

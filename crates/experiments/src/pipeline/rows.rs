@@ -94,35 +94,10 @@ impl Ctx<'_> {
         )
     }
 
-    /// [`Ctx::row`] for a row whose executions no other row runs: live, since a row that stops
-    /// early costs less than the shared executions, which never stop.
+    /// [`Ctx::row`], live unless `share` (a row whose executions no other row runs is better
+    /// live: a row that stops early costs less than shared executions, which never stop).
     #[allow(clippy::too_many_arguments)]
-    pub(super) fn row_alone(
-        &mut self,
-        id: &str,
-        scenario: &(PathBuf, Scenario),
-        task: &Task,
-        controllers: &Controllers,
-        checker: &dyn ActionChecker,
-        opts: ExecuteOptions,
-        experiment: &str,
-        maps: bool,
-    ) -> Result<RowResult> {
-        self.row_with(
-            id,
-            scenario,
-            task,
-            controllers,
-            checker,
-            opts,
-            experiment,
-            maps,
-            false,
-        )
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    fn row_with(
+    pub(super) fn row_with(
         &mut self,
         id: &str,
         scenario: &(PathBuf, Scenario),
