@@ -14,7 +14,9 @@
 
 use rayon::prelude::*;
 
-use planguard_sim::{episode_seed, EpisodeRecord, RobotModel, Scenario, Task};
+use planguard_sim::{
+    episode_seed, AfterAction, EpisodeObserver, EpisodeRecord, RobotModel, Scenario, Task,
+};
 
 use crate::checks::{ActionChecker, AlwaysSuccess};
 use crate::controllers::Controllers;
@@ -22,7 +24,6 @@ use crate::error::{PlanError, Result};
 use crate::executor::{execute, finish, gather, observer, One};
 use crate::options::{ExecuteOptions, Monitor, Recovery};
 use crate::trace::ExecutionReport;
-use planguard_sim::{AfterAction, EpisodeObserver};
 
 /// Runs `options.runs` executions of `task` with nothing stopping them (every check says
 /// "success") and returns their simulator records, in run order: the input of

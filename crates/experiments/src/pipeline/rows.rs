@@ -79,8 +79,6 @@ impl Ctx<'_> {
         experiment: &str,
         maps: bool,
     ) -> Result<RowResult> {
-        // A row with maps keeps its records, which the shared executions do not keep whole.
-        let share = opts.recover == Recovery::None && opts.monitor == Monitor::End && !maps;
         self.row_with(
             id,
             scenario,
@@ -90,12 +88,13 @@ impl Ctx<'_> {
             opts,
             experiment,
             maps,
-            share,
+            true,
         )
     }
 
-    /// [`Ctx::row`], live unless `share` (a row whose executions no other row runs is better
-    /// live: a row that stops early costs less than shared executions, which never stop).
+    /// [`Ctx::row`], always live unless `may_share` (a row whose executions no other row runs
+    /// is better live: a row that stops early costs less than shared executions, which never
+    /// stop).
     #[allow(clippy::too_many_arguments)]
     pub(super) fn row_with(
         &mut self,
@@ -107,8 +106,12 @@ impl Ctx<'_> {
         opts: ExecuteOptions,
         experiment: &str,
         maps: bool,
-        share: bool,
+        may_share: bool,
     ) -> Result<RowResult> {
+        // Only rows whose checks cannot change the executions share them; a row with maps
+        // keeps its records, which the shared executions do not keep whole.
+        let share =
+            may_share && opts.recover == Recovery::None && opts.monitor == Monitor::End && !maps;
         let mut t0 = StageStart::now();
         let group = share.then(|| self.shared_group(scenario, task, controllers, &opts));
         let path = self.out.join("rows").join(format!("{id}.json"));
